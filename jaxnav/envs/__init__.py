@@ -1,0 +1,2 @@
+"""Environments: pure `reset`/`step` functions with explicit params (gymnax style)."""
+from jaxnav.envs.objnav import ACTIONS, EnvParams, EnvState, ObjectNav, VecState

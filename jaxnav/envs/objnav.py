@@ -1,0 +1,119 @@
+"""Embodied object-goal navigation on MJX: discrete actions, semantic ray-scan observations, SAVN's reward."""
+import jax
+import jax.numpy as jnp
+
+from jaxnav import layout as layout_lib
+from jaxnav import struct, world as world_lib
+from jaxnav.spec import SceneSpec, default_spec
+
+ACTIONS = ("move_ahead", "turn_left", "turn_right", "done")
+MOVE, LEFT, RIGHT, DONE = range(4)
+STEP_PENALTY = -0.01   # SAVN (REFERENCES.md): -0.01 per step, +5 on Done with the target visible
+SUCCESS_REWARD = 5.0
+
+
+@struct.dataclass
+class EnvParams:
+  """One task: a house and the target class to find. vmap over these for a batch of tasks."""
+  layout: layout_lib.Layout
+  geoms: world_lib.Geoms
+  target: jax.Array        # () int32 index into spec.target_names
+
+
+@struct.dataclass
+class EnvState:
+  data: "mjx.Data"  # noqa: F821
+  t: jax.Array             # () int32 steps taken
+  visible: jax.Array       # () bool, target visible in the last observation (what Done is judged on)
+
+
+@struct.dataclass
+class VecState:
+  """An auto-resetting env's state: the episode state and the task it belongs to."""
+  state: EnvState
+  params: EnvParams
+
+
+class ObjectNav:
+  """ObjectNav in a generated house. All methods are pure functions of their arguments (self is static)."""
+
+  def __init__(self, spec: SceneSpec | None = None, rules=None):
+    self.spec = spec if spec is not None else default_spec()
+    self.rules = jnp.asarray(self.spec.ruleset("keys") if rules is None else rules, jnp.float32)
+    self.world = world_lib.make_world(self.spec)
+    self.num_classes = len(self.spec.class_names)
+    self.num_actions = len(ACTIONS)
+
+  # ------------------------------------------------------------------ tasks
+  def sample_params(self, key: jax.Array) -> EnvParams:
+    """A fresh house and a target class that it contains."""
+    k_layout, k_target = jax.random.split(key)
+    layout = layout_lib.sample_layout(k_layout, self.spec, self.rules)
+    slot = layout_lib._categorical(k_target, layout.target_mask.astype(jnp.float32))
+    return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
+                     target=jnp.maximum(layout.target_class[slot], 0))
+
+  def model(self, params: EnvParams):
+    return world_lib.with_geoms(self.world.model, params.geoms)
+
+  # ------------------------------------------------------------------ dynamics
+  def reset(self, key: jax.Array, params: EnvParams):
+    del key  # the spawn pose is part of the layout
+    model = self.model(params)
+    data = world_lib.reset_data(self.world, model, params.layout.spawn)
+    obs, visible = self.observe(model, data, params)
+    return obs, EnvState(data=data, t=jnp.zeros((), jnp.int32), visible=visible)
+
+  def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams):
+    model = self.model(params)
+    data, state, reward, done, info = self._transition(model, state, action)
+    obs, visible = self.observe(model, data, params)
+    return obs, state.replace(data=data, visible=visible), reward, done, info
+
+  def step_autoreset(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: EnvParams):
+    """Steps; a finished episode restarts at once in a task drawn from `pool` (EnvParams with a leading axis).
+
+    Returns the new episode's first observation where done (gymnasium's same-step autoreset); one ray scan per step.
+    """
+    params = vstate.params
+    data, state, reward, done, info = self._transition(self.model(params), vstate.state, action)
+    index = jax.random.randint(key, (), 0, jax.tree_util.tree_leaves(pool)[0].shape[0])
+    fresh = jax.tree_util.tree_map(lambda x: x[index], pool)
+    params = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, params)
+    model = self.model(params)
+    data = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b),
+                                  world_lib.reset_data(self.world, model, fresh.layout.spawn), data)
+    obs, visible = self.observe(model, data, params)
+    state = EnvState(data=data, t=jnp.where(done, 0, state.t), visible=visible)
+    return obs, VecState(state=state, params=params), reward, done, info
+
+  def _transition(self, model, state: EnvState, action):
+    spec = self.spec
+    pose = state.data.qpos[:3]
+    a = spec.actions
+    turn = jnp.deg2rad(a["turn_deg"])
+    heading = jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])
+    move = jnp.where(action == MOVE, a["move_distance"], 0.0)
+    yaw = pose[2] + jnp.where(action == LEFT, turn, 0.0) - jnp.where(action == RIGHT, turn, 0.0)
+    goal = jnp.concatenate([pose[:2] + move * heading, yaw[None]])
+    data = world_lib.drive(self.world, model, state.data, goal)
+    t = state.t + 1
+    success = (action == DONE) & state.visible
+    reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, 0.0)
+    done = (action == DONE) | (t >= a["max_steps"])
+    info = {"success": success, "pose": data.qpos[:3], "steps": t}
+    return data, state.replace(t=t), reward, done, info
+
+  # ------------------------------------------------------------------ observation
+  def observe(self, model, data, params: EnvParams):
+    """Semantic scan -> observation dict, and whether the target is visible within SAVN's distance."""
+    depth, cls = world_lib.ray_scan(self.world, model, data, params.geoms.cls)
+    target_cls = 2 + self.spec.num_furniture + params.target
+    visible = ((cls == target_cls) & (depth <= self.spec.sensor["visible_distance"])).any()
+    obs = {"depth": depth,                                                   # (R,) metres
+           "classes": cls,                                                   # (R,) class ids
+           "views": world_lib.view_classes(cls, self.num_classes),           # (3, classes) left/front/right
+           "room": world_lib.room_bits(self.spec, params.layout, data.qpos[:2]),  # (K,) seed 001's signal
+           "target": params.target}                                          # () target index
+    return obs, visible
+

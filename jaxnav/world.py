@@ -1,0 +1,228 @@
+"""MJX world: one fixed-capacity MJCF per spec, per-layout geom arrays, the robot's controller and its ray scan."""
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from jaxnav import struct
+from jaxnav.layout import Grid, Layout, SLOTS_PER_ROOM, make_grid
+from jaxnav.spec import SceneSpec
+
+WALL_CLASS = 1            # class ids: 0 nothing, 1 wall, 2.. furniture, then targets (SceneSpec.class_names)
+PARKED_Z = -50.0          # unused slots are parked far below the floor: no contact, no ray hit
+PARKED_HALF = 0.01
+RAY_GROUPS = (1, 0, 0, 0, 0, 0)  # rays see group 0 (walls, furniture, targets); the floor is group 1
+TRACKING_RATE = 12.0      # velocity actuators: kv = rate * inertia, a 1/12 s time constant, stable under Euler
+
+
+@struct.dataclass
+class Geoms:
+  """Per-layout values of the obstacle geoms (every geom but the floor and the robot). G obstacles."""
+  pos: jax.Array     # (G, 3)
+  size: jax.Array    # (G, 3) box half-extents
+  cls: jax.Array     # (G,) semantic class id, 0 where parked
+
+
+@functools.lru_cache(maxsize=None)
+def geom_counts(spec: SceneSpec) -> dict:
+  grid = make_grid(spec)
+  return dict(exterior=len(grid.ext_cell), interior=2 * grid.num_edges,
+              furniture=grid.num_cells * SLOTS_PER_ROOM, targets=spec.target_slots)
+
+
+def layout_geoms(spec: SceneSpec, layout: Layout) -> Geoms:
+  """Geom positions, sizes and classes of one layout, in the model's fixed geom order. Pure JAX."""
+  grid = make_grid(spec)
+  s, t, h = spec.cell_size, spec.wall_thickness, spec.wall_height
+  active, door = layout.room_active, layout.door
+
+  def wall(mid, vertical, offset, half_len, on):
+    """Box for a wall piece centred `offset` along the wall from `mid`."""
+    along = jnp.where(vertical[:, None], jnp.array([0.0, 1.0]), jnp.array([1.0, 0.0]))
+    xy = jnp.asarray(mid, jnp.float32) + offset[:, None] * along
+    half = jnp.where(vertical[:, None], jnp.stack([jnp.full_like(half_len, t / 2), half_len], -1),
+                     jnp.stack([half_len, jnp.full_like(half_len, t / 2)], -1))
+    return _place(xy, half, jnp.full(xy.shape[0], h / 2), on, WALL_CLASS)
+
+  n_x = len(grid.ext_cell)
+  ext = wall(grid.ext_mid, jnp.asarray(grid.ext_vertical), jnp.zeros(n_x), jnp.full(n_x, s / 2 + t / 2),
+             active[grid.ext_cell])
+  # Interior wall e: one full-length piece, or two pieces either side of a centred door.
+  ea, eb = grid.edge_cells.T
+  walled = active[ea] | active[eb]
+  vertical = jnp.asarray(grid.edge_vertical)
+  piece = (s - spec.door_width) / 4 + t / 4  # half-length of a piece beside a door, sealing the far corner
+  piece_off = (s + spec.door_width) / 4 + t / 4
+  first = wall(grid.edge_mid, vertical, jnp.where(door, -piece_off, 0.0), jnp.where(door, piece, s / 2 + t / 2),
+               walled)
+  second = wall(grid.edge_mid, vertical, jnp.full(door.shape, piece_off), jnp.full(door.shape, piece),
+                walled & door)
+  f_height = jnp.asarray(spec.furniture_height, jnp.float32)[jnp.maximum(layout.furn_class, 0)]
+  furn = _place(layout.furn_pos, layout.furn_half, f_height / 2, layout.furn_mask,
+                2 + jnp.maximum(layout.furn_class, 0))
+  hs = spec.target_half_size
+  tgt = _place(layout.target_pos, jnp.full(layout.target_pos.shape, hs), jnp.full(spec.target_slots, hs),
+               layout.target_mask, 2 + spec.num_furniture + jnp.maximum(layout.target_class, 0))
+  parts = (ext, first, second, furn, tgt)
+  return Geoms(*(jnp.concatenate([getattr(p, f) for p in parts]) for f in ("pos", "size", "cls")))
+
+
+def _place(xy, half_xy, half_z, on, cls) -> Geoms:
+  """Boxes standing on the floor; parked below it where `on` is False."""
+  pos = jnp.concatenate([xy, half_z[:, None]], -1)
+  size = jnp.concatenate([half_xy, half_z[:, None]], -1)
+  parked = jnp.array([0.0, 0.0, PARKED_Z])
+  return Geoms(pos=jnp.where(on[:, None], pos, parked), size=jnp.where(on[:, None], size, PARKED_HALF),
+               cls=jnp.where(on, jnp.broadcast_to(cls, on.shape), 0).astype(jnp.int32))
+
+
+# --------------------------------------------------------------------------------------------- MJCF
+def _fmt(v) -> str:
+  return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
+
+
+def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None) -> str:
+  """The scene as standalone MJCF. With `geoms=None`, the fixed-capacity template with every slot parked."""
+  counts = geom_counts(spec)
+  n = sum(counts.values())
+  if geoms is None:
+    pos = np.tile([0.0, 0.0, PARKED_Z], (n, 1))
+    size = np.full((n, 3), PARKED_HALF)
+  else:
+    pos, size = np.asarray(geoms.pos, np.float64), np.asarray(geoms.size, np.float64)
+  r, phys = spec.robot, spec.physics
+  rows, cols = spec.grid
+  inertia = 0.4 * r["mass"] * r["radius"] ** 2
+  lines = [f'<mujoco model="jaxnav-{spec.name}">',
+           f'  <option timestep="{phys["timestep"]}" integrator="Euler" iterations="{phys["iterations"]}" '
+           f'ls_iterations="{phys["ls_iterations"]}" gravity="0 0 0"><flag eulerdamp="disable"/></option>',
+           '  <custom>',
+           f'    <numeric name="max_contact_points" data="{phys["max_contact_points"]}"/>',
+           f'    <numeric name="max_geom_pairs" data="{phys["max_geom_pairs"]}"/>',
+           '  </custom>',
+           '  <asset><material name="matte" rgba="1 1 1 1"/></asset>',
+           '  <default><geom type="box" material="matte" contype="0" conaffinity="1" condim="1"/></default>',
+           '  <worldbody>',
+           f'    <geom name="floor" type="plane" size="{cols * spec.cell_size} {rows * spec.cell_size} 0.1" '
+           f'pos="{cols * spec.cell_size / 2} {rows * spec.cell_size / 2} 0" group="1" conaffinity="0"/>']
+  names = [f"{kind}{i}" for kind, k in counts.items() for i in range(k)]
+  first_target = n - counts["targets"]
+  for i, name in enumerate(names):
+    visual = ' conaffinity="0"' if i >= first_target else ""  # targets are seen, never bumped into
+    lines.append(f'    <geom name="{name}" pos="{_fmt(pos[i])}" size="{_fmt(size[i])}"{visual}/>')
+  spawn = np.zeros(3) if spawn is None else np.asarray(spawn, np.float64)
+  lines += [f'    <body name="robot" pos="0 0 {r["radius"]}">',
+            f'      <joint name="x" type="slide" axis="1 0 0" ref="0"/>',
+            f'      <joint name="y" type="slide" axis="0 1 0"/>',
+            f'      <joint name="yaw" type="hinge" axis="0 0 1"/>',
+            f'      <geom name="robot" type="sphere" size="{r["radius"]}" mass="{r["mass"]}" contype="1" '
+            f'conaffinity="0" group="1"/>',
+            '    </body>', '  </worldbody>', '  <actuator>',
+            f'    <velocity joint="x" kv="{TRACKING_RATE * r["mass"]}"/>',
+            f'    <velocity joint="y" kv="{TRACKING_RATE * r["mass"]}"/>',
+            f'    <velocity joint="yaw" kv="{TRACKING_RATE * inertia:.9g}"/>',
+            '  </actuator>',
+            f'  <keyframe><key name="spawn" qpos="{_fmt(spawn)}"/></keyframe>',
+            '</mujoco>']
+  return "\n".join(lines) + "\n"
+
+
+@struct.dataclass
+class World:
+  """The batched-by-layout MJX model's fixed part, plus the static facts step functions need."""
+  model: mjx.Model
+  data: mjx.Data                                  # a blank data, copied at every reset
+  spec: SceneSpec = struct.field(static=True)
+
+
+def make_world(spec: SceneSpec) -> World:
+  mj = mujoco.MjModel.from_xml_string(to_mjcf(spec))
+  model = mjx.put_model(mj)
+  return World(model=model, data=mjx.make_data(model), spec=spec)
+
+
+def with_geoms(model: mjx.Model, geoms: Geoms) -> mjx.Model:
+  """The model with one layout's obstacle geoms; under vmap over `geoms` this is the batched model.
+
+  Only array fields change (geom_pos, geom_size, geom_rbound), so one compiled step serves every layout.
+  Obstacles occupy geom ids 1..G; 0 is the floor and the last is the robot.
+  """
+  g = geoms.pos.shape[0]
+  rbound = jnp.linalg.norm(geoms.size, axis=-1)  # MJX's broadphase culls by bounding spheres
+  return model.replace(geom_pos=model.geom_pos.at[1:g + 1].set(geoms.pos),
+                       geom_size=model.geom_size.at[1:g + 1].set(geoms.size),
+                       geom_rbound=model.geom_rbound.at[1:g + 1].set(rbound))
+
+
+def batched_model(model: mjx.Model, geoms: Geoms) -> tuple[mjx.Model, mjx.Model]:
+  """A model whose layout fields carry a leading batch axis, and the matching `in_axes` pytree for jax.vmap."""
+  batched = jax.vmap(with_geoms, in_axes=(None, 0))(model, geoms)
+  in_axes = jax.tree_util.tree_map(lambda _: None, model).replace(geom_pos=0, geom_size=0, geom_rbound=0)
+  return batched, in_axes
+
+
+def reset_data(world: World, model: mjx.Model, pose: jax.Array) -> mjx.Data:
+  """Fresh data with the robot at pose (x, y, yaw) and kinematics computed for this model's geoms."""
+  data = world.data.replace(qpos=jnp.asarray(pose, jnp.float32))
+  return mjx.kinematics(model, data)
+
+
+# ----------------------------------------------------------------------------------------- robot
+def velocity_command(pose: jax.Array, goal: jax.Array, robot: dict) -> jax.Array:
+  """Go-to-pose controller: proportional world-frame velocity toward goal (x, y, yaw), saturated. (3,) -> (3,)"""
+  err_xy = goal[:2] - pose[:2]
+  v = robot["gain"] * err_xy
+  speed = jnp.linalg.norm(v)
+  v = v * jnp.minimum(1.0, robot["max_speed"] / jnp.maximum(speed, 1e-9))
+  err_yaw = jnp.arctan2(jnp.sin(goal[2] - pose[2]), jnp.cos(goal[2] - pose[2]))
+  w = jnp.clip(robot["gain"] * err_yaw, -robot["max_turn_rate"], robot["max_turn_rate"])
+  return jnp.concatenate([v, w[None]])
+
+
+def drive(world: World, model: mjx.Model, data: mjx.Data, goal: jax.Array) -> mjx.Data:
+  """Runs `substeps` physics steps, re-evaluating the go-to-pose controller at each."""
+  def substep(_, d):
+    return mjx.step(model, d.replace(ctrl=velocity_command(d.qpos, goal, world.spec.robot)))
+  return jax.lax.fori_loop(0, world.spec.physics["substeps"], substep, data)
+
+
+# ----------------------------------------------------------------------------------------- sensing
+def ray_directions(spec: SceneSpec, yaw) -> jax.Array:
+  """(R, 3) unit vectors, left (+fov/2) to right (-fov/2) of the heading."""
+  half = jnp.deg2rad(spec.sensor["fov_deg"]) / 2
+  angles = yaw + jnp.linspace(half, -half, spec.sensor["rays"])
+  return jnp.stack([jnp.cos(angles), jnp.sin(angles), jnp.zeros_like(angles)], -1)
+
+
+def ray_scan(world: World, model: mjx.Model, data: mjx.Data, geom_cls: jax.Array):
+  """Egocentric semantic scan with mjx.ray: (R,) depth in metres (max_range if nothing) and (R,) class ids."""
+  spec = world.spec
+  pose = data.qpos[:3]
+  origin = jnp.concatenate([pose[:2], jnp.array([spec.sensor["height"]])])
+  robot_body = model.nbody - 1
+  dist, gid = jax.vmap(lambda v: mjx.ray(model, data, origin, v, RAY_GROUPS, True, robot_body))(
+      ray_directions(spec, pose[2]))
+  hit = (gid >= 1) & (dist <= spec.sensor["max_range"])
+  full_cls = jnp.concatenate([jnp.zeros(1, jnp.int32), geom_cls, jnp.zeros(1, jnp.int32)])  # floor, obstacles, robot
+  depth = jnp.where(hit, dist, spec.sensor["max_range"])
+  return depth, jnp.where(hit, full_cls[jnp.maximum(gid, 0)], 0)
+
+
+def view_classes(cls: jax.Array, num_classes: int) -> jax.Array:
+  """(3, num_classes) bool: classes seen in the left, front and right thirds of the scan (seed 003's views)."""
+  n = cls.shape[-1]
+  sector = (jnp.arange(n) * 3) // n  # 0 left, 1 front, 2 right
+  seen = jax.nn.one_hot(cls, num_classes, dtype=bool) & (cls > 0)[:, None]  # (R, classes)
+  return jnp.stack([(seen & (sector == k)[:, None]).any(0) for k in range(3)])
+
+
+def room_bits(spec: SceneSpec, layout: Layout, xy: jax.Array) -> jax.Array:
+  """(K,) bool, seed 001's semantic signal: the type of the room the robot stands in."""
+  rows, cols = spec.grid
+  col = jnp.clip(jnp.floor(xy[0] / spec.cell_size), 0, cols - 1).astype(jnp.int32)
+  row = jnp.clip(jnp.floor(xy[1] / spec.cell_size), 0, rows - 1).astype(jnp.int32)
+  kind = layout.room_type[row * cols + col]
+  return (jnp.arange(spec.num_rooms) == kind) & (kind >= 0)
