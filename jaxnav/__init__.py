@@ -1,0 +1,10 @@
+"""jaxnav: object-goal navigation with semantic graph priors, in pure JAX and MuJoCo MJX."""
+import gymnasium as _gym
+
+from jaxnav.layout import Layout, make_generator, make_grid, sample_layout
+from jaxnav.spec import SceneSpec, SpecError, default_spec, load_spec, random_ruleset
+
+__version__ = "0.1.0"
+
+_gym.register(id="jaxnav/ObjectNav-v0", entry_point="jaxnav.wrappers.gym:ObjectNavGym",
+              vector_entry_point="jaxnav.wrappers.gym:ObjectNavVector")

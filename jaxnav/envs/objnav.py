@@ -101,7 +101,7 @@ class ObjectNav:
     success = (action == DONE) & state.visible
     reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, 0.0)
     done = (action == DONE) | (t >= a["max_steps"])
-    info = {"success": success, "pose": data.qpos[:3], "steps": t}
+    info = {"success": success, "truncated": done & (action != DONE), "pose": data.qpos[:3], "steps": t}
     return data, state.replace(t=t), reward, done, info
 
   # ------------------------------------------------------------------ observation

@@ -1,0 +1,161 @@
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench env --json`."""
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+
+def _median_rate(fn, work: float, repeats: int) -> tuple[float, list[float]]:
+  """Runs fn() `repeats` times; returns the median of work/seconds and every rate (machines here are noisy)."""
+  rates = []
+  for _ in range(repeats):
+    t = time.perf_counter()
+    fn()
+    rates.append(work / (time.perf_counter() - t))
+  return statistics.median(rates), rates
+
+
+def bench_env(args) -> dict:
+  """jaxnav's batched MJX env vs MuJoCo C through a gymnasium vector env, on the same exported scenes."""
+  import jax
+  import jax.numpy as jnp
+  import gymnasium as gym
+  import mujoco
+  import numpy as np
+  from mujoco import rollout
+
+  from jaxnav import world as world_lib
+  from jaxnav.envs.objnav import ObjectNav
+  from jaxnav.mujoco_c import MujocoObjectNav
+  from jaxnav.spec import load_spec
+  from jaxnav.wrappers.gym import ObjectNavVector  # noqa: F401  (same step as the vector env)
+
+  spec = load_spec(args.spec)
+  env = ObjectNav(spec)
+  substeps = spec.physics["substeps"]
+  b, n = args.batch, args.steps
+  devices = jax.devices()
+  if b % len(devices):
+    raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
+
+  # ---------------- jaxnav: the vector env's auto-resetting step, vmapped, scanned n steps per call.
+  pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(0), args.pool))
+  params = jax.tree_util.tree_map(lambda x: x[:b], pool)
+  from jaxnav.envs.objnav import VecState
+  _, state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(1), b), params)
+  vstate = VecState(state=state, params=params)
+  if len(devices) > 1:  # data parallel: the batch axis split over a 1-D device mesh
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    shard = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    vstate = jax.device_put(vstate, shard)
+
+  def rollout_jax(vstate, key):
+    def body(vstate, k):
+      k_act, k_step = jax.random.split(k)
+      action = jax.random.randint(k_act, (b,), 0, 3)  # moves and turns; Done would only add resets
+      _, vstate, reward, _, _ = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
+          jax.random.split(k_step, b), vstate, action, pool)
+      return vstate, reward.sum()
+    return jax.lax.scan(body, vstate, jax.random.split(key, n))
+
+  run = jax.jit(rollout_jax)
+  t = time.perf_counter()
+  compiled = run.lower(vstate, jax.random.key(2)).compile()
+  compile_s = time.perf_counter() - t
+  out = compiled(vstate, jax.random.key(2))
+  jax.block_until_ready(out)  # warm-up
+  vstate = out[0]
+  mjx_rate, mjx_rates = _median_rate(lambda: jax.block_until_ready(compiled(vstate, jax.random.key(3))),
+                                     b * n * substeps, args.repeats)
+
+  # ---------------- MuJoCo C: the same scenes exported, through gymnasium's SyncVectorEnv.
+  host = jax.tree_util.tree_map(np.asarray, params)
+  def scene(i):
+    xml = world_lib.to_mjcf(spec, jax.tree_util.tree_map(lambda x: x[i], host.geoms), host.layout.spawn[i])
+    return xml, host.geoms.cls[i], host.layout.spawn[i], host.layout.room_type[i], int(host.target[i])
+  scenes = [scene(i) for i in range(args.c_envs)]
+  vec = gym.vector.SyncVectorEnv([lambda s=s: MujocoObjectNav(spec, *s) for s in scenes],
+                                 autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+  vec.reset(seed=0)
+  rng = np.random.default_rng(0)
+  c_steps = args.c_steps
+  actions = rng.integers(0, 3, (c_steps, args.c_envs))
+  def run_c():
+    for a in actions:
+      vec.step(a)
+  run_c()  # warm-up
+  c_rate, c_rates = _median_rate(run_c, args.c_envs * c_steps * substeps, args.repeats)
+
+  # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
+  models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
+  nb = args.c_envs * 4
+  models = [models[i % len(models)] for i in range(nb)]
+  nthread = os.cpu_count() or 1
+  datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
+  state0 = np.zeros((nb, mujoco.mj_stateSize(models[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+  for i, m in enumerate(models):
+    d = mujoco.MjData(m)
+    d.qpos[:] = scenes[i % len(scenes)][2]
+    mujoco.mj_getState(m, d, state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+  ctrl = rng.uniform(-1, 1, (nb, args.rollout_steps, models[0].nu))
+  rollout.rollout(models, datas, state0, ctrl)  # warm-up
+  ceiling, _ = _median_rate(lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps,
+                            args.repeats)
+
+  return {
+      "benchmark": "env",
+      "mjx_steps_per_s": round(mjx_rate), "mujoco_c_steps_per_s": round(c_rate), "ratio": round(mjx_rate / c_rate, 3),
+      "compile_s": round(compile_s, 2), "batch": b, "devices": len(devices),
+      "mujoco_c_rollout_steps_per_s": round(ceiling), "rollout_threads": nthread,
+      "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
+              % (substeps, spec.sensor["rays"]),
+      "repeats": args.repeats, "statistic": "median",
+      "mjx_rates": [round(r) for r in mjx_rates], "mujoco_c_rates": [round(r) for r in c_rates],
+      "mujoco_c_envs": args.c_envs, "geoms": int(env.world.model.ngeom),
+      "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
+      "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+  }
+
+
+def main(argv=None):
+  parser = argparse.ArgumentParser(prog="python -m jaxnav.bench", description=__doc__)
+  sub = parser.add_subparsers(dest="which", required=True)
+  p = sub.add_parser("env", help="batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)")
+  p.add_argument("--batch", type=int, default=512, help="environments in the jitted batch")
+  p.add_argument("--steps", type=int, default=40, help="env steps per timed call")
+  p.add_argument("--pool", type=int, default=512, help="houses in the auto-reset pool")
+  p.add_argument("--c-envs", type=int, default=16, help="MuJoCo C environments in the gymnasium vector env")
+  p.add_argument("--c-steps", type=int, default=100, help="vector-env steps per timed MuJoCo C run")
+  p.add_argument("--rollout-steps", type=int, default=500, help="physics steps per mujoco.rollout trajectory")
+  p.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
+  p.add_argument("--devices", type=int, default=1, help="host CPU devices to shard the batch over")
+  p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  p.add_argument("--json", action="store_true", help="print one JSON object")
+  p.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  args = parser.parse_args(argv)
+  for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices"):
+    if getattr(args, name) < 1:
+      parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
+  if args.devices > 1:  # must be set before jax initialises its backend
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={args.devices}")
+  from jaxnav.spec import SpecError
+  try:
+    result = bench_env(args)
+  except SpecError as e:
+    parser.exit(2, f"bench: {e}\n")
+  result["command"] = "python -m jaxnav.bench " + " ".join(argv if argv is not None else sys.argv[1:])
+  if args.out:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    suffix = f"_{args.devices}dev" if args.devices > 1 else ""
+    (out / f"{args.which}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
+  print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,74 @@
+"""Scenes CLI: `python -m jaxnav.scenes render|export|check` — look at, export and validate generated houses."""
+import argparse
+import sys
+from pathlib import Path
+
+
+def scene_for_seed(spec, rules, seed: int):
+  """The EnvParams (layout, geoms, target) that seed `seed` gives; the same in every command."""
+  import jax
+  from jaxnav.envs.objnav import ObjectNav
+  env = ObjectNav(spec, rules)
+  return env, jax.jit(env.sample_params)(jax.random.key(seed))
+
+
+def _rules(spec, args):
+  from jaxnav.spec import random_ruleset
+  if args.random_model is not None:
+    return random_ruleset(spec, args.random_model)
+  return spec.ruleset(args.ruleset)
+
+
+def _writable(path: Path) -> Path:
+  if path.exists() and path.is_dir():
+    raise OSError(f"{path} is a directory")
+  if not path.parent.exists():
+    raise OSError(f"directory {path.parent} does not exist")
+  return path
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m jaxnav.scenes", description=__doc__)
+  sub = parser.add_subparsers(dest="command", required=True)
+  for name, help_ in (("render", "draw a top-down map (PNG)"), ("export", "write a standalone MJCF for MuJoCo C")):
+    p = sub.add_parser(name, help=help_)
+    p.add_argument("--seed", type=int, default=0, help="scene seed")
+    p.add_argument("--out", required=True, help="output file")
+    p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in scenes/default.toml)")
+    p.add_argument("--ruleset", default="keys", help="placement rule set from the spec")
+    p.add_argument("--random-model", type=int, default=None, metavar="K",
+                   help="use the K-th random placement model instead of a named rule set")
+  p = sub.add_parser("check", help="validate a scene spec file")
+  p.add_argument("spec", help="scene spec TOML")
+  args = parser.parse_args(argv)
+
+  from jaxnav.spec import SpecError, load_spec
+  try:
+    spec = load_spec(args.spec)
+    if args.command == "check":
+      print(f"{args.spec}: ok ({spec.num_rooms} room types, {spec.num_furniture} furniture classes, "
+            f"{spec.num_targets} targets, rule sets: {', '.join(spec.rulesets) or 'none'})")
+      return 0
+    out = _writable(Path(args.out))
+    rules = _rules(spec, args)
+  except (SpecError, OSError) as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+
+  import numpy as np
+  import jax
+  env, params = scene_for_seed(spec, rules, args.seed)
+  if args.command == "render":
+    from jaxnav.render import save_map
+    target = spec.target_names[int(params.target)]
+    save_map(spec, params.layout, params.geoms, out, title=f"{spec.name} house, seed {args.seed} (target: {target})")
+  else:
+    from jaxnav.world import to_mjcf
+    host = jax.tree_util.tree_map(np.asarray, params)
+    out.write_text(to_mjcf(spec, host.geoms, host.layout.spawn))
+  print(f"wrote {out}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

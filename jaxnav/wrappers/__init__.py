@@ -1,0 +1,1 @@
+"""Adapters to other libraries' interfaces; each imported on demand (brax pulls in flax and optax)."""

@@ -1,0 +1,113 @@
+"""Gymnasium interfaces to the jitted env: `jaxnav/ObjectNav-v0` and its batched vector env."""
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from jaxnav.envs.objnav import ObjectNav, VecState
+from jaxnav.spec import load_spec
+
+
+def observation_space(env: ObjectNav) -> gym.spaces.Dict:
+  s = env.spec
+  r = s.sensor["rays"]
+  return gym.spaces.Dict({
+      "depth": gym.spaces.Box(0.0, s.sensor["max_range"], (r,), np.float32),
+      "classes": gym.spaces.MultiDiscrete(np.full(r, env.num_classes), dtype=np.int32),
+      "views": gym.spaces.MultiBinary((3, env.num_classes)),
+      "room": gym.spaces.MultiBinary(s.num_rooms),
+      "target": gym.spaces.Discrete(s.num_targets),
+  })
+
+
+def to_numpy(obs: dict) -> dict:
+  """Host copies with the dtypes the spaces declare."""
+  return {"depth": np.asarray(obs["depth"], np.float32), "classes": np.asarray(obs["classes"], np.int32),
+          "views": np.asarray(obs["views"], np.int8), "room": np.asarray(obs["room"], np.int8),
+          "target": np.asarray(obs["target"], np.int64)}
+
+
+def _make_env(spec, ruleset) -> ObjectNav:
+  spec = load_spec(spec) if spec is None or not hasattr(spec, "grid") else spec
+  return ObjectNav(spec, spec.ruleset(ruleset) if isinstance(ruleset, str) else ruleset)
+
+
+class ObjectNavGym(gym.Env):
+  """One jaxnav ObjectNav episode at a time; every reset samples a new house and target."""
+  metadata = {"render_modes": []}
+
+  def __init__(self, spec=None, ruleset="keys"):
+    self.env = _make_env(spec, ruleset)
+    self.observation_space = observation_space(self.env)
+    self.action_space = gym.spaces.Discrete(self.env.num_actions)
+
+    def reset(key):
+      params = self.env.sample_params(key)
+      obs, state = self.env.reset(key, params)
+      return obs, state, params
+    self._reset = jax.jit(reset)
+    self._step = jax.jit(self.env.step)
+
+  def reset(self, *, seed=None, options=None):
+    super().reset(seed=seed)
+    key = jax.random.key(int(self.np_random.integers(2**31)))
+    obs, self._state, self._params = self._reset(key)
+    return to_numpy(obs), {}
+
+  def step(self, action):
+    action = int(action)
+    obs, self._state, reward, done, info = self._step(jax.random.key(0), self._state, jnp.int32(action),
+                                                      self._params)
+    truncated = bool(info["truncated"])
+    return to_numpy(obs), float(reward), bool(done) and not truncated, truncated, {"success": bool(info["success"])}
+
+
+class ObjectNavVector(VectorEnv):
+  """`num_envs` episodes stepped by one jitted, vmapped program; finished ones restart in the same step.
+
+  New tasks come from a pool of `pool_size` houses sampled at reset (sampling inside every step would cost
+  an all-pairs shortest-path solve per env per step).
+  """
+  metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+  def __init__(self, num_envs: int = 16, spec=None, ruleset="keys", pool_size: int = 1024):
+    self.env = _make_env(spec, ruleset)
+    self.num_envs = num_envs
+    self.pool_size = max(pool_size, num_envs)
+    self.single_observation_space = observation_space(self.env)
+    self.single_action_space = gym.spaces.Discrete(self.env.num_actions)
+    self.observation_space = batch_space(self.single_observation_space, num_envs)
+    self.action_space = batch_space(self.single_action_space, num_envs)
+    env = self.env
+
+    def reset(key):
+      k_pool, k_pick = jax.random.split(key)
+      pool = jax.vmap(env.sample_params)(jax.random.split(k_pool, self.pool_size))
+      params = jax.tree_util.tree_map(lambda x: x[:num_envs], pool)
+      obs, state = jax.vmap(env.reset)(jax.random.split(k_pick, num_envs), params)
+      return obs, VecState(state=state, params=params), pool
+
+    def step(key, vstate, action, pool):
+      k_next, k_step = jax.random.split(key)
+      out = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
+          jax.random.split(k_step, num_envs), vstate, action, pool)
+      return k_next, out
+    self._reset = jax.jit(reset)
+    self._step = jax.jit(step)
+
+  def reset(self, *, seed=None, options=None):
+    super().reset(seed=seed)
+    key = jax.random.key(int(self.np_random.integers(2**31)))
+    self._key, k_reset = jax.random.split(key)
+    obs, self._vstate, self._pool = self._reset(k_reset)
+    return to_numpy(obs), {}
+
+  def step(self, actions):
+    actions = jnp.asarray(np.asarray(actions), jnp.int32)
+    self._key, (obs, self._vstate, reward, done, info) = self._step(self._key, self._vstate, actions, self._pool)
+    done, truncated = np.asarray(done), np.asarray(info["truncated"])
+    return (to_numpy(obs), np.asarray(reward, np.float64), done & ~truncated, truncated,
+            {"success": np.asarray(info["success"])})
+
