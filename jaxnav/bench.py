@@ -67,8 +67,7 @@ def bench_env(args) -> dict:
   compiled = run.lower(vstate, jax.random.key(2)).compile()
   compile_s = time.perf_counter() - t
   out = compiled(vstate, jax.random.key(2))
-  jax.block_until_ready(out)  # warm-up
-  vstate = out[0]
+  jax.block_until_ready(out)  # warm-up (timed calls restart from the same state)
   mjx_rate, mjx_rates = _median_rate(lambda: jax.block_until_ready(compiled(vstate, jax.random.key(3))),
                                      b * n * substeps, args.repeats)
 

@@ -76,7 +76,10 @@ def make_grid(spec: SceneSpec) -> Grid:
 
 @struct.dataclass
 class Layout:
-  """One sampled house. C cells, E interior walls, S = 4C furniture slots, T target slots, N roadmap nodes."""
+  """One sampled house. C cells, E interior walls, S = 4C furniture slots, T target slots, N roadmap nodes.
+
+  Graph views (room_adjacency, room_furniture, furniture_target) are for one layout; vmap them over batches.
+  """
   room_active: jax.Array    # (C,) bool
   room_type: jax.Array      # (C,) int32, -1 where inactive
   door: jax.Array           # (E,) bool, a door in interior wall e
@@ -106,20 +109,17 @@ class Layout:
 
   def room_furniture(self) -> jax.Array:
     """(C, S) bool: furniture membership of each room."""
-    c = self.room_active.shape[-1]
-    member = jnp.repeat(jnp.eye(c, dtype=bool), SLOTS_PER_ROOM, axis=-1)
-    return member & self.furn_mask[..., None, :]
+    member = jnp.repeat(jnp.eye(self.room_active.shape[0], dtype=bool), SLOTS_PER_ROOM, axis=-1)
+    return member & self.furn_mask[None, :]
 
   def furniture_target(self) -> jax.Array:
     """(S, T) bool: target t sits near furniture s."""
-    s = self.furn_class.shape[-1]
-    return (jnp.arange(s)[:, None] == self.target_furn[..., None, :]) & self.target_mask[..., None, :]
+    slots = jnp.arange(self.furn_class.shape[0])[:, None]
+    return (slots == self.target_furn[None, :]) & self.target_mask[None, :]
 
   def approach_node(self, slot):
     """Roadmap node index of the pose in interaction range of a furniture slot."""
-    c = self.room_active.shape[-1]
-    e = self.door.shape[-1]
-    return c + e + slot
+    return self.room_active.shape[-1] + self.door.shape[-1] + slot
 
 
 def _categorical(key, weights):

@@ -1,0 +1,48 @@
+"""brax `Env` adapter, so brax's training code (wrappers, PPO, SAC) can drive ObjectNav. Imports brax: keep lazy."""
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+
+from jaxnav.envs.objnav import ObjectNav, VecState
+
+
+def flat_observation(env: ObjectNav, obs: dict) -> jax.Array:
+  """(R + 3*classes + K + T,) floats: normalised depth, view class sets, room bits, target one-hot."""
+  s = env.spec
+  return jnp.concatenate([obs["depth"] / s.sensor["max_range"], obs["views"].reshape(-1).astype(jnp.float32),
+                          obs["room"].astype(jnp.float32), jax.nn.one_hot(obs["target"], s.num_targets)])
+
+
+class BraxObjectNav(Env):
+  """Each reset samples a new house and target. Actions are scores, one per discrete action; the largest acts."""
+
+  def __init__(self, env: ObjectNav | None = None):
+    self.env = env if env is not None else ObjectNav()
+
+  def reset(self, rng: jax.Array) -> State:
+    params = self.env.sample_params(rng)
+    obs, state = self.env.reset(rng, params)
+    zero = jnp.zeros(())
+    return State(pipeline_state=VecState(state=state, params=params), obs=flat_observation(self.env, obs),
+                 reward=zero, done=zero, metrics={"success": zero})
+
+  def step(self, state: State, action: jax.Array) -> State:
+    vstate = state.pipeline_state
+    discrete = jnp.argmax(action).astype(jnp.int32)
+    obs, env_state, reward, done, info = self.env.step(jax.random.key(0), vstate.state, discrete, vstate.params)
+    return state.replace(pipeline_state=vstate.replace(state=env_state), obs=flat_observation(self.env, obs),
+                         reward=reward, done=done.astype(jnp.float32),
+                         metrics={"success": info["success"].astype(jnp.float32)})
+
+  @property
+  def observation_size(self) -> int:
+    s = self.env.spec
+    return s.sensor["rays"] + 3 * self.env.num_classes + s.num_rooms + s.num_targets
+
+  @property
+  def action_size(self) -> int:
+    return self.env.num_actions
+
+  @property
+  def backend(self) -> str:
+    return "mjx"
