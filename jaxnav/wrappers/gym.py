@@ -23,10 +23,11 @@ def observation_space(env: ObjectNav) -> gym.spaces.Dict:
 
 
 def to_numpy(obs: dict) -> dict:
-  """Host copies with the dtypes the spaces declare."""
+  """Host copies with the dtypes the spaces declare (a Discrete target is a plain int for one env)."""
+  target = np.asarray(obs["target"], np.int64)
   return {"depth": np.asarray(obs["depth"], np.float32), "classes": np.asarray(obs["classes"], np.int32),
           "views": np.asarray(obs["views"], np.int8), "room": np.asarray(obs["room"], np.int8),
-          "target": np.asarray(obs["target"], np.int64)}
+          "target": int(target) if target.ndim == 0 else target}
 
 
 def _make_env(spec, ruleset) -> ObjectNav:

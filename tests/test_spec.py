@@ -1,0 +1,66 @@
+"""Scene specs: the default loads; malformed files fail with one line naming the field and exit code 2."""
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from jaxnav.spec import DEFAULT_SPEC_PATH, SpecError, parse_spec, random_ruleset
+
+
+def raw_default():
+  return tomllib.loads(DEFAULT_SPEC_PATH.read_text())
+
+
+def test_default_spec_has_seed_vocabularies(spec):
+  assert set(spec.room_names) == {"kitchen", "living_room", "dining_room", "bedroom", "bathroom", "office",
+                                  "garage", "outdoor"}
+  keys = spec.ruleset("keys")
+  assert keys.shape == (20, spec.num_furniture)
+  np.testing.assert_allclose(keys.sum(1), 1.0)
+  f = spec.furniture_names.index
+  row = keys[spec.target_names.index("keys")]
+  assert set(np.flatnonzero(row)) == {f("bedside"), f("desk"), f("sofa"), f("armchair"), f("TV")}
+  assert keys[spec.target_names.index("milk"), f("fridge")] == pytest.approx(0.5)
+
+
+def test_random_rulesets_are_seeded_and_distinct(spec):
+  a, b = random_ruleset(spec, 0), random_ruleset(spec, 1)
+  np.testing.assert_array_equal(a, random_ruleset(spec, 0))
+  assert not np.allclose(a, b)
+  np.testing.assert_allclose(a.sum(1), 1.0)
+  assert ((a > 0).sum(1) <= 4).all()
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda r: r["house"].update(cell_size="big"), "house.cell_size"),
+    (lambda r: r["house"].update(grid=[3]), "house.grid"),
+    (lambda r: r["house"].update(min_rooms=9, max_rooms=6), "house.min_rooms"),
+    (lambda r: r["furniture"]["bed"].update(size=[3.0, 1.0]), "furniture.bed.size"),
+    (lambda r: r["furniture"]["sofa"]["rooms"].update(attic=1.0), "furniture.sofa.rooms.attic"),
+    (lambda r: r["rulesets"]["keys"].update(keys=["sofa", "piano"]), "rulesets.keys.keys"),
+    (lambda r: r["sensor"].update(rays=-3), "sensor.rays"),
+    (lambda r: r["rooms"]["kitchen"].update(colour="#ffffff"), "rooms.kitchen.colour"),
+    (lambda r: r.update(roof=1), "roof"),
+])
+def test_bad_fields_are_named(edit, field):
+  raw = raw_default()
+  edit(raw)
+  with pytest.raises(SpecError) as err:
+    parse_spec(raw)
+  assert str(err.value).startswith(field)
+
+
+def test_malformed_spec_file_exits_2_with_one_line(tmp_path):
+  bad = tmp_path / "bad.toml"
+  bad.write_text(DEFAULT_SPEC_PATH.read_text().replace("door_width = 1.0", "door_width = -1.0"))
+  out = subprocess.run([sys.executable, "-m", "jaxnav.scenes", "check", str(bad)], capture_output=True, text=True)
+  assert out.returncode == 2
+  lines = [l for l in out.stderr.splitlines() if l.strip()]
+  assert len(lines) == 1 and "house.door_width" in lines[0] and "Traceback" not in out.stderr
+  broken = tmp_path / "broken.toml"
+  broken.write_text("[house\ngrid = ")
+  out = subprocess.run([sys.executable, "-m", "jaxnav.scenes", "render", "--spec", str(broken), "--out",
+                        str(tmp_path / "m.png")], capture_output=True, text=True)
+  assert out.returncode == 2 and "not valid TOML" in out.stderr and not (tmp_path / "m.png").exists()
