@@ -1,0 +1,126 @@
+"""Training CLI: `python -m jaxnav.train`. With no flags: the random-agent ObjectNav baseline on 256 houses.
+
+Learning agents (GCN, MAML, ...) plug in as further --agent choices; every run writes DIR/config.json and
+DIR/summary.json and says where they went.
+"""
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+AGENTS = ("random",)
+TASKS = ("objnav",)
+
+
+def parse(argv):
+  p = argparse.ArgumentParser(prog="python -m jaxnav.train", description=__doc__,
+                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+  p.add_argument("--task", default="objnav", help=f"task, one of {', '.join(TASKS)}")
+  p.add_argument("--agent", default="random", help=f"agent, one of {', '.join(AGENTS)}")
+  p.add_argument("--envs", type=int, default=256, help="environments stepped together in one jitted batch")
+  p.add_argument("--episodes", type=int, default=512, help="episodes to finish before stopping")
+  p.add_argument("--chunk", type=int, default=25, help="env steps per jitted call (progress is reported between)")
+  p.add_argument("--seed", type=int, default=0, help="random seed")
+  p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  p.add_argument("--ruleset", default="keys", help="placement rule set of the spec")
+  p.add_argument("--maps", type=int, default=3, help="top-down maps of the first houses to draw")
+  p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
+  p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
+  args = p.parse_args(argv)
+  problems = [f"--task {args.task!r} is unknown (choose from {', '.join(TASKS)})" for _ in [0] if args.task not in TASKS]
+  problems += [f"--agent {args.agent!r} is unknown (choose from {', '.join(AGENTS)})" for _ in [0]
+               if args.agent not in AGENTS]
+  problems += [f"--{n} must be at least 1, got {getattr(args, n)}" for n in ("envs", "episodes", "chunk")
+               if getattr(args, n) < 1]
+  problems += [f"--maps must be at least 0, got {args.maps}" for _ in [0] if args.maps < 0]
+  if problems:
+    p.exit(2, f"error: {problems[0]}\n")
+  return args
+
+
+def run_dir(args) -> Path:
+  out = Path(args.out) if args.out else Path("runs") / f"{args.task}-{args.agent}-{time.strftime('%Y%m%d-%H%M%S')}"
+  if out.exists() and any(out.iterdir()) and not args.overwrite:
+    raise OSError(f"run directory {out} exists and is not empty (pass --overwrite to reuse it)")
+  out.mkdir(parents=True, exist_ok=True)
+  probe = out / ".write-test"
+  probe.write_text("")
+  probe.unlink()
+  return out
+
+
+def random_baseline(args, spec, out: Path) -> dict:
+  """Uniformly random actions in the auto-resetting batched MJX env until `episodes` episodes have ended."""
+  import jax
+  import jax.numpy as jnp
+  import numpy as np
+  from jaxnav.envs.objnav import ObjectNav, VecState
+
+  env = ObjectNav(spec, spec.ruleset(args.ruleset))
+  b = args.envs
+  key = jax.random.key(args.seed)
+  k_pool, k_reset, key = jax.random.split(key, 3)
+  pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(k_pool, max(b, 1024)))
+  params = jax.tree_util.tree_map(lambda x: x[:b], pool)
+  _, state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_reset, b), params)
+  vstate = VecState(state=state, params=params)
+
+  @jax.jit
+  def chunk(vstate, key):
+    def body(vstate, k):
+      k_act, k_step = jax.random.split(k)
+      action = jax.random.randint(k_act, (b,), 0, env.num_actions)
+      _, vstate, reward, done, info = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
+          jax.random.split(k_step, b), vstate, action, pool)
+      return vstate, (done, info["success"], info["steps"], reward)
+    return jax.lax.scan(body, vstate, jax.random.split(key, args.chunk))
+
+  successes, lengths, steps = [], [], 0
+  t0 = time.perf_counter()
+  while len(lengths) < args.episodes:
+    key, k = jax.random.split(key)
+    vstate, (done, success, length, _) = chunk(vstate, k)
+    done, success, length = map(np.asarray, (done, success, length))
+    successes += success[done].tolist()
+    lengths += length[done].tolist()
+    steps += done.size
+    rate = steps / (time.perf_counter() - t0)
+    print(f"\r[{min(len(lengths), args.episodes)}/{args.episodes} episodes] {rate:,.0f} env steps/s, "
+          f"success {np.mean(successes) if successes else 0:.3f}", end="", flush=True)
+  print()
+  for i in range(min(args.maps, b)):
+    from jaxnav.render import save_map
+    one = jax.tree_util.tree_map(lambda x: x[i], params)
+    save_map(spec, one.layout, one.geoms, out / f"house_{i}.png",
+             title=f"house {i} (target: {spec.target_names[int(one.target)]})")
+  successes, lengths = np.array(successes[:args.episodes]), np.array(lengths[:args.episodes])
+  return {"task": args.task, "agent": args.agent, "episodes": int(len(lengths)),
+          "success_mean": float(successes.mean()), "success_std": float(successes.std()),
+          "steps_mean": float(lengths.mean()), "steps_std": float(lengths.std()),
+          "env_steps": int(steps), "wall_s": round(time.perf_counter() - t0, 2),
+          "env_steps_per_s": round(steps / (time.perf_counter() - t0))}
+
+
+def main(argv=None) -> int:
+  args = parse(argv)
+  from jaxnav.spec import SpecError, load_spec
+  try:
+    spec = load_spec(args.spec)
+    spec.ruleset(args.ruleset)
+    out = run_dir(args)
+  except (SpecError, OSError) as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  (out / "config.json").write_text(json.dumps(vars(args), indent=2) + "\n")
+  print(f"jaxnav.train: {args.task} with the {args.agent} agent, {args.envs} envs -> {out}")
+  summary = random_baseline(args, spec, out)
+  (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+  print(f"success {summary['success_mean']:.3f} ± {summary['success_std']:.3f} over {summary['episodes']} episodes,"
+        f" {summary['steps_mean']:.1f} steps on average")
+  print(f"outputs: {out}/summary.json, {out}/config.json" + (f", {out}/house_*.png" if args.maps else ""))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
