@@ -1,5 +1,4 @@
 """Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench env --json`."""
-import argparse
 import json
 import os
 import platform
@@ -7,6 +6,8 @@ import statistics
 import sys
 import time
 from pathlib import Path
+
+from jaxnav.cli import ArgumentParser
 
 
 def _median_rate(fn, work: float, repeats: int) -> tuple[float, list[float]]:
@@ -31,8 +32,8 @@ def bench_env(args) -> dict:
   from jaxnav import world as world_lib
   from jaxnav.envs.objnav import ObjectNav
   from jaxnav.mujoco_c import MujocoObjectNav
+  from jaxnav.envs.objnav import VecState
   from jaxnav.spec import load_spec
-  from jaxnav.wrappers.gym import ObjectNavVector  # noqa: F401  (same step as the vector env)
 
   spec = load_spec(args.spec)
   env = ObjectNav(spec)
@@ -42,10 +43,9 @@ def bench_env(args) -> dict:
   if b % len(devices):
     raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
 
-  # ---------------- jaxnav: the vector env's auto-resetting step, vmapped, scanned n steps per call.
+  # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, scanned n steps per call.
   pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(0), args.pool))
   params = jax.tree_util.tree_map(lambda x: x[:b], pool)
-  from jaxnav.envs.objnav import VecState
   _, state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(1), b), params)
   vstate = VecState(state=state, params=params)
   if len(devices) > 1:  # data parallel: the batch axis split over a 1-D device mesh
@@ -121,7 +121,7 @@ def bench_env(args) -> dict:
 
 
 def main(argv=None):
-  parser = argparse.ArgumentParser(prog="python -m jaxnav.bench", description=__doc__)
+  parser = ArgumentParser(prog="python -m jaxnav.bench", description=__doc__)
   sub = parser.add_subparsers(dest="which", required=True)
   p = sub.add_parser("env", help="batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)")
   p.add_argument("--batch", type=int, default=512, help="environments in the jitted batch")

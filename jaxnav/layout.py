@@ -122,7 +122,7 @@ class Layout:
     return self.room_active.shape[-1] + self.door.shape[-1] + slot
 
 
-def _categorical(key, weights):
+def categorical(key, weights):
   """Samples an index with probability proportional to non-negative weights (last axis)."""
   logits = jnp.where(weights > 0, jnp.log(jnp.maximum(weights, 1e-30)), -jnp.inf)
   return jax.random.categorical(key, logits)
@@ -143,7 +143,7 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
   # Rooms: grow a connected set from a random cell; each new room's type depends on the room it opens from.
   n_rooms = jax.random.randint(k_n, (), spec.min_rooms, spec.max_rooms + 1)
   start = jax.random.randint(k_start, (), 0, n_cells)
-  type0 = _categorical(k_type0, base)
+  type0 = categorical(k_type0, base)
   active = jnp.zeros(n_cells, bool).at[start].set(True)
   room_type = jnp.full(n_cells, -1, jnp.int32).at[start].set(type0)
   door = jnp.zeros(n_edges, bool)
@@ -152,13 +152,13 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
     active, room_type, door = carry
     k_edge, k_type = jax.random.split(jax.random.fold_in(k_grow, i))
     frontier = active[ea] ^ active[eb]  # (E,) walls between the house and a free cell
-    e = _categorical(k_edge, frontier.astype(jnp.float32))
+    e = categorical(k_edge, frontier.astype(jnp.float32))
     parent, child = jnp.where(active[ea[e]], ea[e], eb[e]), jnp.where(active[ea[e]], eb[e], ea[e])
     used = jnp.zeros(spec.num_rooms, bool).at[room_type].set(True, mode="drop")
     w = base * affinity[room_type[parent]] * jnp.where(used, spec.repeat_penalty, 1.0)
     add = (i < n_rooms) & frontier.any()
     active = active.at[child].set(active[child] | add)
-    room_type = room_type.at[child].set(jnp.where(add, _categorical(k_type, w), room_type[child]))
+    room_type = room_type.at[child].set(jnp.where(add, categorical(k_type, w), room_type[child]))
     door = door.at[e].set(door[e] | add)
     return active, room_type, door
 
@@ -171,7 +171,7 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
   f_weight = jnp.asarray(spec.furniture_weight, jnp.float32)  # (K, F)
   slot_type = jnp.repeat(room_type, SLOTS_PER_ROOM)  # (S,)
   w = jnp.concatenate([f_weight[slot_type], jnp.asarray(spec.empty_weight, jnp.float32)[slot_type, None]], -1)
-  choice = _categorical(k_furn, w)
+  choice = categorical(k_furn, w)
   furn_class = jnp.where((choice < spec.num_furniture) & (slot_type >= 0), choice, -1).astype(jnp.int32)
   size = jnp.asarray(spec.furniture_size, jnp.float32)[jnp.maximum(furn_class, 0)]  # (S, 2)
   size = jnp.where(jax.random.bernoulli(k_rot, 0.5, (n_slots, 1)), size[:, ::-1], size)
@@ -196,8 +196,8 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
   def place(taken, k):
     k_cls, k_inst = jax.random.split(k)
     feasible = (hosts.sum(-1) > 0) & ~taken
-    cls = _categorical(k_cls, feasible.astype(jnp.float32))
-    inst = _categorical(k_inst, hosts[cls])
+    cls = categorical(k_cls, feasible.astype(jnp.float32))
+    inst = categorical(k_inst, hosts[cls])
     ok = feasible.any()
     return taken.at[cls].set(taken[cls] | ok), (jnp.where(ok, cls, -1), inst)
 
@@ -226,7 +226,7 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
 
   # Spawn: inside the furniture-free square around a random room's centre.
   k_cell, k_xy, k_yaw = jax.random.split(k_spawn, 3)
-  spawn_cell = _categorical(k_cell, active.astype(jnp.float32)).astype(jnp.int32)
+  spawn_cell = categorical(k_cell, active.astype(jnp.float32)).astype(jnp.int32)
   reach = spec.slot_clearance - spec.robot["radius"] - 0.05
   xy = jnp.asarray(grid.cell_center, jnp.float32)[spawn_cell] + jax.random.uniform(k_xy, (2,), minval=-reach,
                                                                                     maxval=reach)

@@ -1,7 +1,8 @@
 """Scenes CLI: `python -m jaxnav.scenes render|export|check` — look at, export and validate generated houses."""
-import argparse
 import sys
 from pathlib import Path
+
+from jaxnav.cli import ArgumentParser
 
 
 def scene_for_seed(spec, rules, seed: int):
@@ -28,7 +29,7 @@ def _writable(path: Path) -> Path:
 
 
 def main(argv=None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m jaxnav.scenes", description=__doc__)
+  parser = ArgumentParser(prog="python -m jaxnav.scenes", description=__doc__)
   sub = parser.add_subparsers(dest="command", required=True)
   for name, help_ in (("render", "draw a top-down map (PNG)"), ("export", "write a standalone MJCF for MuJoCo C")):
     p = sub.add_parser(name, help=help_)

@@ -196,15 +196,18 @@ def parse_spec(raw: dict) -> SceneSpec:
     raise SpecError("rooms: at least one room type is needed")
   room_names = tuple(rooms)
   room_colors, room_weight = [], []
-  affinity = np.ones((len(room_names),) * 2)
-  for i, (rname, room) in enumerate(rooms.items()):
+  given = {}  # (i, j) -> affinity; a pair listed from both sides keeps the larger value
+  for i, rname in enumerate(room_names):
     p = f"rooms.{rname}."
     room = _section(rooms, rname, "rooms.", {"color", "weight", "neighbours"})
     room_colors.append(_color(room, "color", p))
     room_weight.append(_number(room, "weight", p, lo=0.0))
     for other, w in _weights(room, "neighbours", p, room_names).items():
-      j = room_names.index(other)
-      affinity[i, j] = affinity[j, i] = max(float(w), affinity[i, j] if affinity[i, j] != 1 else 0.0)
+      pair = tuple(sorted((i, room_names.index(other))))
+      given[pair] = max(float(w), given.get(pair, 0.0))
+  affinity = np.ones((len(room_names),) * 2)
+  for (i, j), w in given.items():
+    affinity[i, j] = affinity[j, i] = w
   if sum(room_weight) <= 0:
     raise SpecError("rooms: at least one room type needs a positive weight")
 

@@ -9,12 +9,14 @@ import sys
 import time
 from pathlib import Path
 
+from jaxnav.cli import ArgumentParser
+
 AGENTS = ("random",)
 TASKS = ("objnav",)
 
 
 def parse(argv):
-  p = argparse.ArgumentParser(prog="python -m jaxnav.train", description=__doc__,
+  p = ArgumentParser(prog="python -m jaxnav.train", description=__doc__,
                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default="objnav", help=f"task, one of {', '.join(TASKS)}")
   p.add_argument("--agent", default="random", help=f"agent, one of {', '.join(AGENTS)}")
@@ -28,14 +30,15 @@ def parse(argv):
   p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
   args = p.parse_args(argv)
-  problems = [f"--task {args.task!r} is unknown (choose from {', '.join(TASKS)})" for _ in [0] if args.task not in TASKS]
-  problems += [f"--agent {args.agent!r} is unknown (choose from {', '.join(AGENTS)})" for _ in [0]
-               if args.agent not in AGENTS]
-  problems += [f"--{n} must be at least 1, got {getattr(args, n)}" for n in ("envs", "episodes", "chunk")
-               if getattr(args, n) < 1]
-  problems += [f"--maps must be at least 0, got {args.maps}" for _ in [0] if args.maps < 0]
-  if problems:
-    p.exit(2, f"error: {problems[0]}\n")
+  if args.task not in TASKS:
+    p.exit(2, f"error: --task {args.task!r} is unknown (choose from {', '.join(TASKS)})\n")
+  if args.agent not in AGENTS:
+    p.exit(2, f"error: --agent {args.agent!r} is unknown (choose from {', '.join(AGENTS)})\n")
+  for name in ("envs", "episodes", "chunk"):
+    if getattr(args, name) < 1:
+      p.exit(2, f"error: --{name} must be at least 1, got {getattr(args, name)}\n")
+  if args.maps < 0:
+    p.exit(2, f"error: --maps must be at least 0, got {args.maps}\n")
   return args
 
 

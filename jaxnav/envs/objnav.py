@@ -1,6 +1,7 @@
 """Embodied object-goal navigation on MJX: discrete actions, semantic ray-scan observations, SAVN's reward."""
 import jax
 import jax.numpy as jnp
+from mujoco import mjx
 
 from jaxnav import layout as layout_lib
 from jaxnav import struct, world as world_lib
@@ -22,7 +23,7 @@ class EnvParams:
 
 @struct.dataclass
 class EnvState:
-  data: "mjx.Data"  # noqa: F821
+  data: mjx.Data
   t: jax.Array             # () int32 steps taken
   visible: jax.Array       # () bool, target visible in the last observation (what Done is judged on)
 
@@ -49,7 +50,7 @@ class ObjectNav:
     """A fresh house and a target class that it contains."""
     k_layout, k_target = jax.random.split(key)
     layout = layout_lib.sample_layout(k_layout, self.spec, self.rules)
-    slot = layout_lib._categorical(k_target, layout.target_mask.astype(jnp.float32))
+    slot = layout_lib.categorical(k_target, layout.target_mask.astype(jnp.float32))
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
                      target=jnp.maximum(layout.target_class[slot], 0))
 
