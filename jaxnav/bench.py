@@ -44,7 +44,7 @@ def bench_env(args) -> dict:
     raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
 
   # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, scanned n steps per call.
-  pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(0), args.pool))
+  pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(0), max(args.pool, b)))
   params = jax.tree_util.tree_map(lambda x: x[:b], pool)
   _, state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(1), b), params)
   vstate = VecState(state=state, params=params)
@@ -77,17 +77,24 @@ def bench_env(args) -> dict:
     xml = world_lib.to_mjcf(spec, jax.tree_util.tree_map(lambda x: x[i], host.geoms), host.layout.spawn[i])
     return xml, host.geoms.cls[i], host.layout.spawn[i], host.layout.room_type[i], int(host.target[i])
   scenes = [scene(i) for i in range(args.c_envs)]
-  vec = gym.vector.SyncVectorEnv([lambda s=s: MujocoObjectNav(spec, *s) for s in scenes],
-                                 autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-  vec.reset(seed=0)
   rng = np.random.default_rng(0)
-  c_steps = args.c_steps
-  actions = rng.integers(0, 3, (c_steps, args.c_envs))
-  def run_c():
-    for a in actions:
-      vec.step(a)
-  run_c()  # warm-up
-  c_rate, c_rates = _median_rate(run_c, args.c_envs * c_steps * substeps, args.repeats)
+  actions = rng.integers(0, 3, (args.c_steps, args.c_envs))
+  makers = [lambda s=s: MujocoObjectNav(spec, *s) for s in scenes]
+
+  def race(vec) -> tuple[float, list[float]]:
+    vec.reset(seed=0)
+    def run_c():
+      for a in actions:
+        vec.step(a)
+    run_c()  # warm-up
+    out = _median_rate(run_c, args.c_envs * args.c_steps * substeps, args.repeats)
+    vec.close()
+    return out
+
+  same_step = gym.vector.AutoresetMode.SAME_STEP
+  c_rate, c_rates = race(gym.vector.SyncVectorEnv(makers, autoreset_mode=same_step))
+  # The same envs, one worker process each (gymnasium's AsyncVectorEnv), so both cores step MuJoCo.
+  async_rate, _ = race(gym.vector.AsyncVectorEnv(makers, autoreset_mode=same_step, context="fork"))
 
   # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
   models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
@@ -109,12 +116,15 @@ def bench_env(args) -> dict:
       "benchmark": "env",
       "mjx_steps_per_s": round(mjx_rate), "mujoco_c_steps_per_s": round(c_rate), "ratio": round(mjx_rate / c_rate, 3),
       "compile_s": round(compile_s, 2), "batch": b, "devices": len(devices),
+      "mujoco_c_async_steps_per_s": round(async_rate), "ratio_async": round(mjx_rate / async_rate, 3),
+      "async_processes": args.c_envs,
       "mujoco_c_rollout_steps_per_s": round(ceiling), "rollout_threads": nthread,
       "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
               % (substeps, spec.sensor["rays"]),
       "repeats": args.repeats, "statistic": "median",
       "mjx_rates": [round(r) for r in mjx_rates], "mujoco_c_rates": [round(r) for r in c_rates],
-      "mujoco_c_envs": args.c_envs, "geoms": int(env.world.model.ngeom),
+      "mujoco_c_envs": args.c_envs, "geoms": int(env.world.scene.ngeom),
+      "contact_proxies": spec.physics["contact_proxies"],
       "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
       "machine": f"{platform.machine()}, {os.cpu_count()} cores",
   }
@@ -126,7 +136,7 @@ def main(argv=None):
   p = sub.add_parser("env", help="batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)")
   p.add_argument("--batch", type=int, default=512, help="environments in the jitted batch")
   p.add_argument("--steps", type=int, default=40, help="env steps per timed call")
-  p.add_argument("--pool", type=int, default=512, help="houses in the auto-reset pool")
+  p.add_argument("--pool", type=int, default=512, help="houses in the auto-reset pool (at least --batch)")
   p.add_argument("--c-envs", type=int, default=16, help="MuJoCo C environments in the gymnasium vector env")
   p.add_argument("--c-steps", type=int, default=100, help="vector-env steps per timed MuJoCo C run")
   p.add_argument("--rollout-steps", type=int, default=500, help="physics steps per mujoco.rollout trajectory")

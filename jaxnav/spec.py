@@ -28,7 +28,7 @@ class SceneSpec:
   repeat_penalty: float
   target_slots: int
   robot: dict                      # radius, mass, max_speed, max_turn_rate, gain
-  physics: dict                    # timestep, substeps, iterations, ls_iterations, max_contact_points, max_geom_pairs
+  physics: dict                    # timestep, substeps, iterations, ls_iterations, max_contact_points, contact_proxies
   sensor: dict                     # rays, fov_deg, max_range, height, visible_distance
   actions: dict                    # move_distance, turn_deg, max_steps
   room_names: tuple[str, ...]
@@ -141,12 +141,12 @@ SECTIONS = {
     "robot": {"radius": (0.05, 1.0), "mass": (0.1, 1e3), "max_speed": (0.01, 10.0), "max_turn_rate": (0.01, 20.0),
               "gain": (0.1, 100.0)},
     "physics": {"timestep": (1e-4, 0.1), "substeps": (1, 100), "iterations": (1, 100), "ls_iterations": (1, 100),
-                "max_contact_points": (1, 64), "max_geom_pairs": (1, 256)},
+                "max_contact_points": (1, 64), "contact_proxies": (1, 64)},
     "sensor": {"rays": (3, 1024), "fov_deg": (1.0, 360.0), "max_range": (0.1, 100.0), "height": (0.01, 2.0),
                "visible_distance": (0.1, 100.0)},
     "actions": {"move_distance": (0.01, 2.0), "turn_deg": (1.0, 180.0), "max_steps": (1, 100_000)},
 }
-INTEGER_FIELDS = {"substeps", "iterations", "ls_iterations", "max_contact_points", "max_geom_pairs", "rays",
+INTEGER_FIELDS = {"substeps", "iterations", "ls_iterations", "max_contact_points", "contact_proxies", "rays",
                   "max_steps"}
 
 

@@ -28,9 +28,15 @@ class Geoms:
 
 @functools.lru_cache(maxsize=None)
 def geom_counts(spec: SceneSpec) -> dict:
+  """Obstacle geoms per kind, in model order (geom 0 is the floor; they start at 1)."""
   grid = make_grid(spec)
   return dict(exterior=len(grid.ext_cell), interior=2 * grid.num_edges,
               furniture=grid.num_cells * SLOTS_PER_ROOM, targets=spec.target_slots)
+
+
+def solid_mask(spec: SceneSpec) -> np.ndarray:
+  """(G,) True for the obstacles the robot can bump into: walls and furniture (targets are only seen)."""
+  return np.arange(sum(geom_counts(spec).values())) < sum(geom_counts(spec).values()) - spec.target_slots
 
 
 def layout_geoms(spec: SceneSpec, layout: Layout) -> Geoms:
@@ -84,8 +90,12 @@ def _fmt(v) -> str:
   return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
 
 
-def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None) -> str:
-  """The scene as standalone MJCF. With `geoms=None`, the fixed-capacity template with every slot parked."""
+def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None, physics_only: bool = False) -> str:
+  """The scene as standalone MJCF. With `geoms=None`, the fixed-capacity template with every slot parked.
+
+  `physics_only` gives MJX's physics model instead: the robot and `physics.contact_proxies` boxes standing in
+  for the obstacles it can touch (see `with_contact_proxies`); the scene itself is then only ray-cast.
+  """
   counts = geom_counts(spec)
   n = sum(counts.values())
   if geoms is None:
@@ -96,28 +106,28 @@ def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None) -> str:
   r, phys = spec.robot, spec.physics
   rows, cols = spec.grid
   inertia = 0.4 * r["mass"] * r["radius"] ** 2
-  lines = [f'<mujoco model="jaxnav-{spec.name}">',
+  lines = [f'<mujoco model="jaxnav-{spec.name}{"-physics" if physics_only else ""}">',
            f'  <option timestep="{phys["timestep"]}" integrator="Euler" iterations="{phys["iterations"]}" '
            f'ls_iterations="{phys["ls_iterations"]}" gravity="0 0 0"><flag eulerdamp="disable"/></option>',
-           '  <custom>',
-           f'    <numeric name="max_contact_points" data="{phys["max_contact_points"]}"/>',
-           f'    <numeric name="max_geom_pairs" data="{phys["max_geom_pairs"]}"/>',
-           '  </custom>',
+           f'  <custom><numeric name="max_contact_points" data="{phys["max_contact_points"]}"/></custom>',
            '  <asset><material name="matte" rgba="1 1 1 1"/></asset>',
            '  <default><geom type="box" material="matte" contype="0" conaffinity="1" condim="1"/></default>',
-           '  <worldbody>',
-           f'    <geom name="floor" type="plane" size="{cols * spec.cell_size} {rows * spec.cell_size} 0.1" '
-           f'pos="{cols * spec.cell_size / 2} {rows * spec.cell_size / 2} 0" group="1" conaffinity="0"/>']
-  names = [f"{kind}{i}" for kind, k in counts.items() for i in range(k)]
-  first_target = n - counts["targets"]
-  for i, name in enumerate(names):
-    visual = ' conaffinity="0"' if i >= first_target else ""  # targets are seen, never bumped into
-    lines.append(f'    <geom name="{name}" pos="{_fmt(pos[i])}" size="{_fmt(size[i])}"{visual}/>')
+           '  <worldbody>']
+  if physics_only:
+    lines += [f'    <geom name="proxy{i}" pos="0 0 {PARKED_Z}" size="{_fmt([PARKED_HALF] * 3)}"/>'
+              for i in range(phys["contact_proxies"])]
+  else:
+    lines.append(f'    <geom name="floor" type="plane" size="{cols * spec.cell_size} {rows * spec.cell_size} 0.1" '
+                 f'pos="{cols * spec.cell_size / 2} {rows * spec.cell_size / 2} 0" group="1" conaffinity="0"/>')
+    names = [f"{kind}{i}" for kind, k in counts.items() for i in range(k)]
+    for i, name in enumerate(names):
+      seen_only = ' conaffinity="0"' if i >= n - counts["targets"] else ""  # targets are never bumped into
+      lines.append(f'    <geom name="{name}" pos="{_fmt(pos[i])}" size="{_fmt(size[i])}"{seen_only}/>')
   spawn = np.zeros(3) if spawn is None else np.asarray(spawn, np.float64)
   lines += [f'    <body name="robot" pos="0 0 {r["radius"]}">',
-            f'      <joint name="x" type="slide" axis="1 0 0" ref="0"/>',
-            f'      <joint name="y" type="slide" axis="0 1 0"/>',
-            f'      <joint name="yaw" type="hinge" axis="0 0 1"/>',
+            '      <joint name="x" type="slide" axis="1 0 0"/>',
+            '      <joint name="y" type="slide" axis="0 1 0"/>',
+            '      <joint name="yaw" type="hinge" axis="0 0 1"/>',
             f'      <geom name="robot" type="sphere" size="{r["radius"]}" mass="{r["mass"]}" contype="1" '
             f'conaffinity="0" group="1"/>',
             '    </body>', '  </worldbody>', '  <actuator>',
@@ -132,42 +142,48 @@ def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None) -> str:
 
 @struct.dataclass
 class World:
-  """The batched-by-layout MJX model's fixed part, plus the static facts step functions need."""
-  model: mjx.Model
-  data: mjx.Data                                  # a blank data, copied at every reset
+  """The fixed parts of the MJX models, shared by every layout.
+
+  `scene` is the exported scene (floor, obstacles, robot); MJX only ray-casts it, so its geoms are static
+  and need no kinematics. `physics` is the robot among contact proxies; it is what mjx.step integrates.
+  """
+  scene: mjx.Model
+  scene_data: mjx.Data
+  physics: mjx.Model
+  physics_data: mjx.Data                          # blank, copied at every reset
   spec: SceneSpec = struct.field(static=True)
 
 
 def make_world(spec: SceneSpec) -> World:
-  mj = mujoco.MjModel.from_xml_string(to_mjcf(spec))
-  model = mjx.put_model(mj)
-  return World(model=model, data=mjx.make_data(model), spec=spec)
+  scene = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec)))
+  physics = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec, physics_only=True)))
+  return World(scene=scene, scene_data=mjx.make_data(scene), physics=physics, physics_data=mjx.make_data(physics),
+               spec=spec)
 
 
 def with_geoms(model: mjx.Model, geoms: Geoms) -> mjx.Model:
-  """The model with one layout's obstacle geoms; under vmap over `geoms` this is the batched model.
+  """The scene model with one layout's obstacle geoms; under vmap over `geoms` this is the batched model.
 
-  Only array fields change (geom_pos, geom_size, geom_rbound), so one compiled step serves every layout.
+  Only array fields change (geom_pos, geom_size, geom_rbound), so one compiled program serves every layout.
   Obstacles occupy geom ids 1..G; 0 is the floor and the last is the robot.
   """
   g = geoms.pos.shape[0]
-  rbound = jnp.linalg.norm(geoms.size, axis=-1)  # MJX's broadphase culls by bounding spheres
+  rbound = jnp.linalg.norm(geoms.size, axis=-1)
   return model.replace(geom_pos=model.geom_pos.at[1:g + 1].set(geoms.pos),
                        geom_size=model.geom_size.at[1:g + 1].set(geoms.size),
                        geom_rbound=model.geom_rbound.at[1:g + 1].set(rbound))
 
 
 def batched_model(model: mjx.Model, geoms: Geoms) -> tuple[mjx.Model, mjx.Model]:
-  """A model whose layout fields carry a leading batch axis, and the matching `in_axes` pytree for jax.vmap."""
+  """A scene model whose layout fields carry a leading batch axis, and the matching `in_axes` for jax.vmap."""
   batched = jax.vmap(with_geoms, in_axes=(None, 0))(model, geoms)
   in_axes = jax.tree_util.tree_map(lambda _: None, model).replace(geom_pos=0, geom_size=0, geom_rbound=0)
   return batched, in_axes
 
 
-def reset_data(world: World, model: mjx.Model, pose: jax.Array) -> mjx.Data:
-  """Fresh data with the robot at pose (x, y, yaw) and kinematics computed for this model's geoms."""
-  data = world.data.replace(qpos=jnp.asarray(pose, jnp.float32))
-  return mjx.kinematics(model, data)
+def reset_data(world: World, pose: jax.Array) -> mjx.Data:
+  """Fresh physics data with the robot at pose (x, y, yaw); mjx.step computes the rest."""
+  return world.physics_data.replace(qpos=jnp.asarray(pose, jnp.float32))
 
 
 # ----------------------------------------------------------------------------------------- robot
@@ -182,8 +198,33 @@ def velocity_command(pose: jax.Array, goal: jax.Array, robot: dict) -> jax.Array
   return jnp.concatenate([v, w[None]])
 
 
-def drive(world: World, model: mjx.Model, data: mjx.Data, goal: jax.Array) -> mjx.Data:
-  """Runs `substeps` physics steps, re-evaluating the go-to-pose controller at each."""
+def contact_reach(spec: SceneSpec) -> float:
+  """How far from its start an env step's physics can bring the robot's surface, plus a safety margin."""
+  p = spec.physics
+  return spec.robot["radius"] + spec.robot["max_speed"] * p["timestep"] * p["substeps"] + 0.1
+
+
+def with_contact_proxies(spec: SceneSpec, physics: mjx.Model, geoms: Geoms, xy: jax.Array) -> mjx.Model:
+  """The physics model with its proxy boxes copied from the walls and furniture nearest to the robot at `xy`.
+
+  MJX on CPU runs narrowphase and the solver on every possible pair, and contacts dominate its step
+  (profiled: 10x slower than contact-free with 72 obstacles). A handful of proxies, re-aimed once per env
+  step, carry every contact the step can make as long as no more than `contact_proxies` obstacles lie
+  within `contact_reach` of the robot (tests/test_world.py checks this over many houses and poses).
+  """
+  k = spec.physics["contact_proxies"]
+  solid = jnp.asarray(solid_mask(spec)) & (geoms.pos[:, 2] > 0)  # parked slots never collide
+  gap = jnp.linalg.norm(jnp.maximum(jnp.abs(xy - geoms.pos[:, :2]) - geoms.size[:, :2], 0.0), axis=-1)
+  _, nearest = jax.lax.top_k(-jnp.where(solid, gap, jnp.inf), k)
+  size = geoms.size[nearest]
+  return physics.replace(geom_pos=physics.geom_pos.at[:k].set(geoms.pos[nearest]),
+                         geom_size=physics.geom_size.at[:k].set(size),
+                         geom_rbound=physics.geom_rbound.at[:k].set(jnp.linalg.norm(size, axis=-1)))
+
+
+def drive(world: World, geoms: Geoms, data: mjx.Data, goal: jax.Array) -> mjx.Data:
+  """Runs `substeps` physics steps among one layout's obstacles, re-evaluating the go-to-pose controller at each."""
+  model = with_contact_proxies(world.spec, world.physics, geoms, data.qpos[:2])
   def substep(_, d):
     return mjx.step(model, d.replace(ctrl=velocity_command(d.qpos, goal, world.spec.robot)))
   return jax.lax.fori_loop(0, world.spec.physics["substeps"], substep, data)
@@ -197,16 +238,20 @@ def ray_directions(spec: SceneSpec, yaw) -> jax.Array:
   return jnp.stack([jnp.cos(angles), jnp.sin(angles), jnp.zeros_like(angles)], -1)
 
 
-def ray_scan(world: World, model: mjx.Model, data: mjx.Data, geom_cls: jax.Array):
-  """Egocentric semantic scan with mjx.ray: (R,) depth in metres (max_range if nothing) and (R,) class ids."""
+def ray_scan(world: World, geoms: Geoms, pose: jax.Array):
+  """Egocentric semantic scan with mjx.ray from pose (x, y, yaw): (R,) depth in metres (max_range if nothing)
+  and (R,) class ids."""
   spec = world.spec
-  pose = data.qpos[:3]
+  model = with_geoms(world.scene, geoms)
+  # Every scene geom is static (the robot is excluded), so its frame is its model placement: no kinematics.
+  data = world.scene_data.replace(geom_xpos=model.geom_pos,
+                                  geom_xmat=jnp.broadcast_to(jnp.eye(3), world.scene_data.geom_xmat.shape))
   origin = jnp.concatenate([pose[:2], jnp.array([spec.sensor["height"]])])
   robot_body = model.nbody - 1
   dist, gid = jax.vmap(lambda v: mjx.ray(model, data, origin, v, RAY_GROUPS, True, robot_body))(
       ray_directions(spec, pose[2]))
   hit = (gid >= 1) & (dist <= spec.sensor["max_range"])
-  full_cls = jnp.concatenate([jnp.zeros(1, jnp.int32), geom_cls, jnp.zeros(1, jnp.int32)])  # floor, obstacles, robot
+  full_cls = jnp.concatenate([jnp.zeros(1, jnp.int32), geoms.cls, jnp.zeros(1, jnp.int32)])  # floor, obstacles, robot
   depth = jnp.where(hit, dist, spec.sensor["max_range"])
   return depth, jnp.where(hit, full_cls[jnp.maximum(gid, 0)], 0)
 

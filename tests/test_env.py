@@ -51,7 +51,7 @@ def test_target_becomes_visible_at_its_landmark(env):
   node = np.asarray(jaxnav.make_grid(env.spec).node_pos)[layout.approach_node(layout.target_furn[slot])]
   d = layout.target_pos[slot] - node
   pose = jnp.array([node[0], node[1], np.arctan2(d[1], d[0])], jnp.float32)
-  observe = jax.jit(lambda p: env.observe(env.model(p), world.reset_data(env.world, env.model(p), pose), p))
+  observe = jax.jit(lambda p: env.observe(world.reset_data(env.world, pose), p))
   obs, visible = observe(params)
   assert bool(visible)
   assert obs["views"][1, 2 + env.spec.num_furniture + int(params.target)]

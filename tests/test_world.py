@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxnav import world
-from jaxnav.mujoco_c import MujocoScene
+from jaxnav.mujoco_c import MujocoScene, velocity_command
 
 RAY_DEPTH_TOL = 1e-4   # metres; float32 MJX against float64 C at identical poses
 PHYSICS_TOL = 1e-3     # metres / radians after 100 physics steps, contacts included
@@ -28,26 +28,29 @@ def scenes(env):
 
 @pytest.fixture(scope="module")
 def mjx_scan(env):
-  def scan(params, pose):
-    model = env.model(params)
-    data = world.reset_data(env.world, model, pose)
-    return world.ray_scan(env.world, model, data, params.geoms.cls)
-  return jax.jit(scan)
+  return jax.jit(lambda params, pose: world.ray_scan(env.world, params.geoms, pose))
 
 
-def test_exported_mjcf_matches_mjx_model(env, scenes):
+def test_exported_mjcf_matches_mjx_scene(env, scenes):
   params, scene = scenes[0]
-  mjx_model = env.model(params)
-  assert scene.model.ngeom == env.world.model.ngeom
-  np.testing.assert_allclose(scene.model.geom_pos, np.asarray(mjx_model.geom_pos), atol=1e-6)
-  np.testing.assert_allclose(scene.model.geom_size, np.asarray(mjx_model.geom_size), atol=1e-6)
+  mjx_scene = world.with_geoms(env.world.scene, params.geoms)
+  assert scene.model.ngeom == env.world.scene.ngeom
+  np.testing.assert_allclose(scene.model.geom_pos, np.asarray(mjx_scene.geom_pos), atol=1e-6)
+  np.testing.assert_allclose(scene.model.geom_size, np.asarray(mjx_scene.geom_size), atol=1e-6)
+  phys = env.world.physics
+  for name in ("opt.timestep", "body_mass", "actuator_gainprm", "dof_armature"):
+    obj_c, obj_j = scene.model, phys
+    for part in name.split("."):
+      obj_c, obj_j = getattr(obj_c, part), getattr(obj_j, part)
+    np.testing.assert_allclose(np.asarray(obj_c)[-1:] if name == "body_mass" else obj_c,
+                               np.asarray(obj_j)[-1:] if name == "body_mass" else obj_j, rtol=1e-6)
 
 
 def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
   rng = np.random.default_rng(0)
   hits = 0
   for params, scene in scenes:
-    # Poses: the spawn, each approach pose, each room centre, with random headings.
+    # Poses: the spawn, a dozen roadmap nodes (room centres, doors, approach poses), random headings.
     layout = jax.tree_util.tree_map(np.asarray, params.layout)
     nodes = np.asarray(world.make_grid(env.spec).node_pos)[layout.node_mask]
     xy = np.concatenate([layout.spawn[None, :2], nodes[:: max(1, len(nodes) // 12)]])
@@ -62,20 +65,22 @@ def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
   assert hits > 500  # the scans really hit walls, furniture and objects
 
 
-def test_physics_matches_mujoco_c(env, scenes):
-  """100 physics steps (20 env steps) of identical controls; the robot is driven into a wall on purpose."""
-  params, scene = scenes[1]
-  model = env.model(params)
+@pytest.mark.parametrize("house", [0, 1, 2])
+def test_physics_matches_mujoco_c(env, scenes, house):
+  """100 physics steps (20 env steps) under the same go-to-pose goals; the robot is driven into walls on purpose."""
+  params, scene = scenes[house]
   spawn = np.asarray(params.layout.spawn)
-  data = world.reset_data(env.world, model, jnp.asarray(spawn))
+  data = world.reset_data(env.world, jnp.asarray(spawn))
   scene.reset(spawn.astype(np.float64))
-  step = jax.jit(lambda d, u: jax.lax.fori_loop(0, 5, lambda _, d: world.mjx.step(model, d.replace(ctrl=u)), d))
+  drive = jax.jit(lambda d, g: world.drive(env.world, params.geoms, d, g))
   max_err, contacts = 0.0, 0
   for k in range(20):
-    u = np.array([1.5, 0.3, 0.5 if k % 4 else -0.8])  # a steady push towards +x: it meets a wall within 20 steps
-    data = step(data, jnp.asarray(u, jnp.float32))
-    for _ in range(5):
-      scene.data.ctrl[:] = u
+    q = scene.data.qpos.copy()
+    heading = 0.0 if k < 10 else math.pi / 2  # push east, then north: far beyond the room's walls
+    goal = np.array([q[0] + 3 * math.cos(heading), q[1] + 3 * math.sin(heading), q[2] + 0.4])
+    data = drive(data, jnp.asarray(goal, jnp.float32))
+    for _ in range(env.spec.physics["substeps"]):
+      scene.data.ctrl[:] = velocity_command(scene.data.qpos.tolist(), goal, env.spec.robot)
       world.mujoco.mj_step(scene.model, scene.data)
       contacts += scene.data.ncon
     max_err = max(max_err, np.abs(np.asarray(data.qpos) - scene.data.qpos).max())
@@ -83,13 +88,29 @@ def test_physics_matches_mujoco_c(env, scenes):
   assert max_err < PHYSICS_TOL
 
 
+def test_contact_proxies_cover_every_reachable_obstacle(spec, layouts):
+  """Over 1,024 houses and 64 free poses each, no more obstacles lie within reach than there are proxies."""
+  reach = world.contact_reach(spec)
+  geoms = jax.jit(jax.vmap(lambda l: world.layout_geoms(spec, l)))(layouts)
+  pos, size = np.asarray(geoms.pos), np.asarray(geoms.size)
+  solid = world.solid_mask(spec)[None] & (pos[..., 2] > 0)
+  nodes = world.make_grid(spec).node_pos
+  rng = np.random.default_rng(0)
+  worst = 0
+  for i in range(pos.shape[0]):
+    free = nodes[layouts.node_mask[i]]
+    pts = free[rng.integers(0, len(free), 64)] + rng.uniform(-0.3, 0.3, (64, 2))
+    gap = np.linalg.norm(np.maximum(np.abs(pts[:, None] - pos[i, None, :, :2]) - size[i, None, :, :2], 0), axis=-1)
+    worst = max(worst, ((gap < reach) & solid[i][None]).sum(1).max())
+  assert 2 <= worst <= spec.physics["contact_proxies"]
+
+
 def test_controller_reaches_goal(env, scenes):
   params, _ = scenes[2]
-  model = env.model(params)
   spawn = jnp.asarray(params.layout.spawn)
-  data = world.reset_data(env.world, model, spawn)
+  data = world.reset_data(env.world, spawn)
   goal = spawn + jnp.array([0.2, -0.1, 0.5])  # inside the free square around the room centre
-  drive = jax.jit(lambda d: world.drive(env.world, model, d, goal))
+  drive = jax.jit(lambda d: world.drive(env.world, params.geoms, d, goal))
   for _ in range(4):
     data = drive(data)
   np.testing.assert_allclose(np.asarray(data.qpos), np.asarray(goal), atol=0.02)

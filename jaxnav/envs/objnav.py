@@ -54,21 +54,16 @@ class ObjectNav:
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
                      target=jnp.maximum(layout.target_class[slot], 0))
 
-  def model(self, params: EnvParams):
-    return world_lib.with_geoms(self.world.model, params.geoms)
-
   # ------------------------------------------------------------------ dynamics
   def reset(self, key: jax.Array, params: EnvParams):
     del key  # the spawn pose is part of the layout
-    model = self.model(params)
-    data = world_lib.reset_data(self.world, model, params.layout.spawn)
-    obs, visible = self.observe(model, data, params)
+    data = world_lib.reset_data(self.world, params.layout.spawn)
+    obs, visible = self.observe(data, params)
     return obs, EnvState(data=data, t=jnp.zeros((), jnp.int32), visible=visible)
 
   def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams):
-    model = self.model(params)
-    data, state, reward, done, info = self._transition(model, state, action)
-    obs, visible = self.observe(model, data, params)
+    data, state, reward, done, info = self._transition(params, state, action)
+    obs, visible = self.observe(data, params)
     return obs, state.replace(data=data, visible=visible), reward, done, info
 
   def step_autoreset(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: EnvParams):
@@ -77,18 +72,17 @@ class ObjectNav:
     Returns the new episode's first observation where done (gymnasium's same-step autoreset); one ray scan per step.
     """
     params = vstate.params
-    data, state, reward, done, info = self._transition(self.model(params), vstate.state, action)
+    data, state, reward, done, info = self._transition(params, vstate.state, action)
     index = jax.random.randint(key, (), 0, jax.tree_util.tree_leaves(pool)[0].shape[0])
     fresh = jax.tree_util.tree_map(lambda x: x[index], pool)
     params = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, params)
-    model = self.model(params)
     data = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b),
-                                  world_lib.reset_data(self.world, model, fresh.layout.spawn), data)
-    obs, visible = self.observe(model, data, params)
+                                  world_lib.reset_data(self.world, fresh.layout.spawn), data)
+    obs, visible = self.observe(data, params)
     state = EnvState(data=data, t=jnp.where(done, 0, state.t), visible=visible)
     return obs, VecState(state=state, params=params), reward, done, info
 
-  def _transition(self, model, state: EnvState, action):
+  def _transition(self, params: EnvParams, state: EnvState, action):
     spec = self.spec
     pose = state.data.qpos[:3]
     a = spec.actions
@@ -97,7 +91,7 @@ class ObjectNav:
     move = jnp.where(action == MOVE, a["move_distance"], 0.0)
     yaw = pose[2] + jnp.where(action == LEFT, turn, 0.0) - jnp.where(action == RIGHT, turn, 0.0)
     goal = jnp.concatenate([pose[:2] + move * heading, yaw[None]])
-    data = world_lib.drive(self.world, model, state.data, goal)
+    data = world_lib.drive(self.world, params.geoms, state.data, goal)
     t = state.t + 1
     success = (action == DONE) & state.visible
     reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, 0.0)
@@ -106,9 +100,9 @@ class ObjectNav:
     return data, state.replace(t=t), reward, done, info
 
   # ------------------------------------------------------------------ observation
-  def observe(self, model, data, params: EnvParams):
+  def observe(self, data, params: EnvParams):
     """Semantic scan -> observation dict, and whether the target is visible within SAVN's distance."""
-    depth, cls = world_lib.ray_scan(self.world, model, data, params.geoms.cls)
+    depth, cls = world_lib.ray_scan(self.world, params.geoms, data.qpos[:3])
     target_cls = 2 + self.spec.num_furniture + params.target
     visible = ((cls == target_cls) & (depth <= self.spec.sensor["visible_distance"])).any()
     obs = {"depth": depth,                                                   # (R,) metres
