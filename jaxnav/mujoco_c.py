@@ -9,8 +9,9 @@ import mujoco
 import numpy as np
 
 from jaxnav import world as world_lib
-from jaxnav.envs.objnav import DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD
+from jaxnav.envs.objnav import ACTIONS, DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD
 from jaxnav.spec import SceneSpec
+from jaxnav.wrappers.gym import observation_space
 
 
 def velocity_command(pose, goal, robot) -> tuple[float, float, float]:
@@ -73,16 +74,11 @@ class MujocoObjectNav(gym.Env):
     self.scene = MujocoScene(spec, xml, geom_cls)
     self.spec, self.spawn, self.room_type, self.target = spec, np.asarray(spawn), np.asarray(room_type), target
     self.target_cls = 2 + spec.num_furniture + target
-    n_cls = len(spec.class_names)
-    self.observation_space = gym.spaces.Dict({
-        "depth": gym.spaces.Box(0.0, spec.sensor["max_range"], (spec.sensor["rays"],), np.float32),
-        "classes": gym.spaces.MultiDiscrete(np.full(spec.sensor["rays"], n_cls), dtype=np.int32),
-        "views": gym.spaces.MultiBinary((3, n_cls)), "room": gym.spaces.MultiBinary(spec.num_rooms),
-        "target": gym.spaces.Discrete(spec.num_targets)})
-    self.action_space = gym.spaces.Discrete(4)
+    self.observation_space = observation_space(spec)
+    self.action_space = gym.spaces.Discrete(len(ACTIONS))
     n = spec.sensor["rays"]
     self._sector = (np.arange(n) * 3) // n
-    self._n_cls = n_cls
+    self._n_cls = len(spec.class_names)
 
   def _obs(self):
     depth, cls = self.scene.scan()

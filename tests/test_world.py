@@ -114,3 +114,13 @@ def test_controller_reaches_goal(env, scenes):
   for _ in range(4):
     data = drive(data)
   np.testing.assert_allclose(np.asarray(data.qpos), np.asarray(goal), atol=0.02)
+
+
+def test_batched_model_in_axes(env):
+  """The explicit brax-style form: batched layout fields plus an in_axes pytree for jax.vmap."""
+  params = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(3), 4))
+  batched, in_axes = world.batched_model(env.world.scene, params.geoms)
+  assert batched.geom_pos.shape == (4,) + env.world.scene.geom_pos.shape
+  assert in_axes.geom_size == 0 and in_axes.body_mass is None
+  first = jax.vmap(lambda m: m.geom_pos[1:-1], in_axes=(in_axes,))(batched)
+  np.testing.assert_array_equal(np.asarray(first), np.asarray(params.geoms.pos))

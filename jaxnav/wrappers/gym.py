@@ -10,15 +10,15 @@ from jaxnav.envs.objnav import ObjectNav, VecState
 from jaxnav.spec import load_spec
 
 
-def observation_space(env: ObjectNav) -> gym.spaces.Dict:
-  s = env.spec
-  r = s.sensor["rays"]
+def observation_space(spec) -> gym.spaces.Dict:
+  """One ObjectNav observation (shared by the MuJoCo C twin)."""
+  r, n_cls = spec.sensor["rays"], len(spec.class_names)
   return gym.spaces.Dict({
-      "depth": gym.spaces.Box(0.0, s.sensor["max_range"], (r,), np.float32),
-      "classes": gym.spaces.MultiDiscrete(np.full(r, env.num_classes), dtype=np.int32),
-      "views": gym.spaces.MultiBinary((3, env.num_classes)),
-      "room": gym.spaces.MultiBinary(s.num_rooms),
-      "target": gym.spaces.Discrete(s.num_targets),
+      "depth": gym.spaces.Box(0.0, spec.sensor["max_range"], (r,), np.float32),
+      "classes": gym.spaces.MultiDiscrete(np.full(r, n_cls), dtype=np.int32),
+      "views": gym.spaces.MultiBinary((3, n_cls)),
+      "room": gym.spaces.MultiBinary(spec.num_rooms),
+      "target": gym.spaces.Discrete(spec.num_targets),
   })
 
 
@@ -41,7 +41,7 @@ class ObjectNavGym(gym.Env):
 
   def __init__(self, spec=None, ruleset="keys"):
     self.env = _make_env(spec, ruleset)
-    self.observation_space = observation_space(self.env)
+    self.observation_space = observation_space(self.env.spec)
     self.action_space = gym.spaces.Discrete(self.env.num_actions)
 
     def reset(key):
@@ -77,7 +77,7 @@ class ObjectNavVector(VectorEnv):
     self.env = _make_env(spec, ruleset)
     self.num_envs = num_envs
     self.pool_size = max(pool_size, num_envs)
-    self.single_observation_space = observation_space(self.env)
+    self.single_observation_space = observation_space(self.env.spec)
     self.single_action_space = gym.spaces.Discrete(self.env.num_actions)
     self.observation_space = batch_space(self.single_observation_space, num_envs)
     self.action_space = batch_space(self.single_action_space, num_envs)
