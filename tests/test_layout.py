@@ -82,9 +82,16 @@ def test_layout_properties(spec, sample_batch, geoms_of, spawn_dist, seed):
     check_layout(spec, grid, layout, g, d)
 
 
-def test_1024_distinct_layouts(spec, layouts):
+def test_1024_distinct_valid_layouts(spec, layouts, geoms_of, spawn_dist):
+  """One jit(vmap(sample_layout)) call over 1,024 keys: 1,024 different houses, each passing check_layout."""
   n = layouts.room_active.shape[0]
   assert n == 1024
+  geoms = jax.tree_util.tree_map(np.asarray, geoms_of(layouts))
+  dist = np.asarray(spawn_dist(layouts))
+  grid = make_grid(spec)
+  for i in range(n):
+    check_layout(spec, grid, jax.tree_util.tree_map(lambda x: x[i], layouts),
+                 jax.tree_util.tree_map(lambda x: x[i], geoms), dist[i])
   keys = {np.concatenate([layouts.room_type[i], layouts.furn_class[i], layouts.door[i],
                           layouts.spawn[i].round(4)]).tobytes() for i in range(n)}
   assert len(keys) == n
