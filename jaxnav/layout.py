@@ -128,10 +128,13 @@ def categorical(key, weights):
   return jax.random.categorical(key, logits)
 
 
-def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
+def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, target_key: jax.Array | None = None,
+                  geodesic: bool = True) -> Layout:
   """Samples one house. `rules` (T, F): P(landmark class | target), the hidden placement model.
 
   Pure and jittable; vmap over keys (and over rules, for several placement models) for batches.
+  `target_key` re-places the targets (and spawn) in the house `key` gives: the same map, new object positions.
+  `geodesic=False` skips the all-pairs shortest paths (node_dist is then the one-edge distance matrix).
   """
   grid = make_grid(spec)
   n_cells, n_edges = grid.num_cells, grid.num_edges
@@ -139,6 +142,8 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
   affinity = jnp.asarray(spec.room_affinity, jnp.float32)
   base = jnp.asarray(spec.room_weight, jnp.float32)
   (k_n, k_start, k_type0, k_grow, k_door, k_furn, k_rot, k_jit, k_tgt, k_spawn) = jax.random.split(key, 10)
+  if target_key is not None:
+    k_tgt, k_spawn = jax.random.split(target_key)
 
   # Rooms: grow a connected set from a random cell; each new room's type depends on the room it opens from.
   n_rooms = jax.random.randint(k_n, (), spec.min_rooms, spec.max_rooms + 1)
@@ -222,7 +227,8 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> Layout:
   node_mask = jnp.concatenate([active, door, jnp.repeat(active, SLOTS_PER_ROOM)])
   length = jnp.linalg.norm(node_pos[:, None] - node_pos[None], axis=-1)
   dist = jnp.where(node_adj, length, jnp.inf).at[jnp.arange(n_nodes), jnp.arange(n_nodes)].set(0.0)
-  dist = jax.lax.fori_loop(0, n_nodes, lambda k, d: jnp.minimum(d, d[:, k, None] + d[None, k, :]), dist)
+  if geodesic:
+    dist = jax.lax.fori_loop(0, n_nodes, lambda k, d: jnp.minimum(d, d[:, k, None] + d[None, k, :]), dist)
 
   # Spawn: inside the furniture-free square around a random room's centre.
   k_cell, k_xy, k_yaw = jax.random.split(k_spawn, 3)

@@ -1,0 +1,1 @@
+"""Agents: networks and their act functions, one module per method."""

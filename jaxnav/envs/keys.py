@@ -1,0 +1,116 @@
+"""Seed 000's graph-level search ("Where are the keys?"): pick pose nodes on a semantic map until the target is found.
+
+The map of a house has pose nodes (the free-space roadmap; feature 0) and landmark nodes (its furniture; feature
+= the class's word vector). Pose–pose edges join poses the robot can travel between, pose–landmark edges join a
+landmark to the pose in interaction range of it. Target objects are not in the map. An episode succeeds if one of
+the first `max_picks` visited poses is connected to the landmark the target lies next to.
+"""
+import jax
+import jax.numpy as jnp
+
+from jaxnav import layout as layout_lib
+from jaxnav import struct
+from jaxnav.spec import SceneSpec
+
+MAX_PICKS = 10
+
+
+@struct.dataclass
+class KeysTask:
+  """One episode's map and target. P pose nodes then S landmark nodes: N = P + S."""
+  node_class: jax.Array   # (N,) int32 furniture class of landmark nodes, -1 for pose nodes
+  adj: jax.Array          # (N, N) float32 map edges (symmetric, no self-loops)
+  pose_mask: jax.Array    # (N,) bool valid pose nodes (what the agent may pick)
+  goal: jax.Array         # (N,) bool pose nodes in reach of the target
+  prior: jax.Array        # (N,) P(target in reach of this pose) under the hidden model (oracle only)
+  target: jax.Array       # () int32 target class
+
+
+def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> KeysTask:
+  """The map of `layout` with its target slot `slot` as the episode's target."""
+  n_pose = layout.node_mask.shape[0]
+  n_slot = layout.furn_class.shape[0]
+  approach = layout.approach_node(jnp.arange(n_slot))  # (S,) pose node in reach of each landmark slot
+  present = layout.furn_mask
+  near = jnp.zeros((n_pose, n_slot)).at[approach, jnp.arange(n_slot)].set(present.astype(jnp.float32))
+  adj = jnp.block([[layout.node_adj.astype(jnp.float32), near], [near.T, jnp.zeros((n_slot, n_slot))]])
+  target = layout.target_class[slot]
+  landmark = layout.target_furn[slot]
+  goal = jnp.zeros(n_pose + n_slot, bool).at[approach[landmark]].set(True)
+  # The hidden model: P(target beside landmark j) ∝ rules[target, class_j] over the furniture present.
+  w = jnp.where(present, rules[target, jnp.maximum(layout.furn_class, 0)], 0.0)
+  p_slot = w / jnp.maximum(w.sum(), 1e-12)
+  prior = jnp.zeros(n_pose + n_slot).at[approach].add(p_slot)
+  return KeysTask(node_class=jnp.concatenate([jnp.full(n_pose, -1, jnp.int32), jnp.where(present, layout.furn_class, -1)]),
+                  adj=adj, pose_mask=jnp.concatenate([layout.node_mask, jnp.zeros(n_slot, bool)]), goal=goal,
+                  prior=prior, target=target)
+
+
+def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.Array | None = None,
+                house_key: jax.Array | None = None) -> KeysTask:
+  """A house under placement model `rules` (T, F) and one of its targets; objects placed afresh from `key`.
+
+  `house_key` fixes the house (rooms, doors, furniture) — a training environment — else it is new too.
+  `targets` (T,) bool restricts which target classes may be chosen (train / held-out splits); a house with
+  none of them placed falls back to any placed target — rare with 4 target slots, and counted by `task_ok`.
+  """
+  k_layout, k_slot = jax.random.split(key)
+  if house_key is None:
+    layout = layout_lib.sample_layout(k_layout, spec, rules, geodesic=False)
+  else:
+    layout = layout_lib.sample_layout(house_key, spec, rules, target_key=k_layout, geodesic=False)
+  placed = layout.target_mask
+  allowed = placed if targets is None else placed & targets[jnp.maximum(layout.target_class, 0)]
+  weights = jnp.where(allowed.any(), allowed, placed).astype(jnp.float32)
+  slot = layout_lib.categorical(k_slot, weights)
+  return make_task(layout, slot, rules)
+
+
+def task_ok(task: KeysTask, targets: jax.Array) -> jax.Array:
+  """Whether the task's target is in the allowed set (see sample_task's fallback)."""
+  return targets[task.target]
+
+
+def rollout(key: jax.Array, logits: jax.Array, task: KeysTask, max_picks: int = MAX_PICKS):
+  """Visits poses drawn from softmax(logits) without repeats, stopping at the first success.
+
+  Sampling without replacement is a Gumbel top-k, so no sequential loop is needed. Returns the (K,) picked
+  node ids, their (K,) log-probabilities under the successive renormalised softmax, the (K,) step mask
+  (steps taken: up to and including the success), success and steps.
+  """
+  masked = jnp.where(task.pose_mask, logits, -jnp.inf)
+  noisy = masked + jax.random.gumbel(key, masked.shape)
+  _, picks = jax.lax.top_k(noisy, max_picks)  # (K,) in visiting order
+  chosen = masked[picks]
+  # log π(a_t | earlier picks) = logit_t − logsumexp(logits of the nodes not yet visited)
+  removed = jnp.cumsum(jax.nn.one_hot(picks, masked.shape[0]), 0) - jax.nn.one_hot(picks, masked.shape[0])
+  remaining = jnp.where(removed > 0, -jnp.inf, masked[None, :])
+  log_probs = chosen - jax.nn.logsumexp(remaining, axis=-1)
+  hit = task.goal[picks] & jnp.isfinite(chosen)
+  first = jnp.argmax(hit)
+  success = hit.any()
+  steps = jnp.where(success, first + 1, max_picks)
+  taken = jnp.arange(max_picks) < steps
+  return picks, log_probs, taken, success, steps
+
+
+def random_logits(task: KeysTask) -> jax.Array:
+  """The random baseline: uniform over valid poses (never repeating, through rollout)."""
+  return jnp.zeros(task.pose_mask.shape)
+
+
+def oracle_logits(task: KeysTask) -> jax.Array:
+  """The oracle: knows the hidden model and visits poses by decreasing probability of holding the target.
+
+  Logits scaled so that the Gumbel noise of rollout only breaks ties.
+  """
+  return task.prior * 1e4
+
+
+def random_success_expectation(task: KeysTask, max_picks: int = MAX_PICKS) -> jax.Array:
+  """P(success) of uniform picks without repeats: 1 − C(n−g, K)/C(n, K) with n poses of which g are goals."""
+  n = task.pose_mask.sum().astype(jnp.float32)
+  g = (task.goal & task.pose_mask).sum().astype(jnp.float32)
+  k = jnp.arange(max_picks, dtype=jnp.float32)
+  miss = jnp.prod(jnp.where(k < n, (n - g - k) / (n - k), 1.0))
+  return 1.0 - jnp.maximum(miss, 0.0)

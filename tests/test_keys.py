@@ -1,0 +1,81 @@
+"""Seed 000's graph-level task: map structure, sampling without repeats, baselines, policy and REINFORCE."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav import semantics
+from jaxnav.agents import keys_gcn
+from jaxnav.algos import reinforce
+from jaxnav.envs import keys
+
+N_TASKS = 2000
+
+
+@pytest.fixture(scope="module")
+def tasks(spec):
+  rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
+  return jax.jit(jax.vmap(lambda k: keys.sample_task(k, spec, rules)))(jax.random.split(jax.random.key(0), N_TASKS))
+
+
+def evaluate(tasks, logits_fn, seed=1):
+  out = jax.jit(jax.vmap(lambda k, t: keys.rollout(k, logits_fn(t), t)))(
+      jax.random.split(jax.random.key(seed), N_TASKS), tasks)
+  return np.asarray(out[3]), np.asarray(out[4]), out
+
+
+def test_map_structure(tasks):
+  t = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), tasks)
+  assert (t.adj == t.adj.T).all() and (np.diag(t.adj) == 0).all()
+  landmarks = t.node_class >= 0
+  assert landmarks.any() and not (t.pose_mask & landmarks).any()
+  # each landmark hangs off exactly one pose (its approach pose); the goal is a valid pose next to the target's landmark
+  assert (t.adj[landmarks][:, ~landmarks].sum(1) == 1).all()
+  assert t.goal.sum() == 1 and t.pose_mask[t.goal].all()
+  np.testing.assert_allclose(t.prior.sum(), 1.0, rtol=1e-5)
+
+
+def test_random_baseline_matches_analytic_expectation(tasks):
+  success, _, out = evaluate(tasks, keys.random_logits)
+  expected = float(jax.vmap(keys.random_success_expectation)(tasks).mean())
+  assert abs(success.mean() - expected) < 0.02
+  picks = np.asarray(out[0])
+  assert all(len(set(row)) == len(row) for row in picks[:200])  # never repeats a pose
+
+
+def test_oracle_finds_nearly_everything(tasks):
+  success, steps, _ = evaluate(tasks, keys.oracle_logits)
+  assert success.mean() >= 0.95 and steps[success].mean() < 4
+
+
+def test_rollout_log_probs_are_sequential_softmax(tasks):
+  t = jax.tree_util.tree_map(lambda x: x[3], tasks)
+  logits = jax.random.normal(jax.random.key(5), t.pose_mask.shape)
+  picks, log_probs, taken, success, steps = keys.rollout(jax.random.key(6), logits, t)
+  masked = np.where(np.asarray(t.pose_mask), np.asarray(logits, np.float64), -np.inf)
+  for p, lp in zip(np.asarray(picks), np.asarray(log_probs)):
+    ref = masked[p] - np.log(np.exp(masked[np.isfinite(masked)]).sum())
+    np.testing.assert_allclose(lp, ref, rtol=1e-4)
+    masked[p] = -np.inf
+  assert int(steps) == (int(np.argmax(np.asarray(t.goal)[np.asarray(picks)])) + 1 if bool(success) else 10)
+  assert int(np.asarray(taken).sum()) == int(steps)
+
+
+def test_policy_shapes_and_landmark_logits(spec, tasks):
+  fv, tv = map(jnp.asarray, semantics.class_vectors(spec))
+  params = keys_gcn.init(jax.random.key(0), fv.shape[1])
+  assert params["theta"].shape == (fv.shape[1], 64)
+  t = jax.tree_util.tree_map(lambda x: x[0], tasks)
+  logits = np.asarray(keys_gcn.logits(params, t, fv, tv))
+  landmarks = np.asarray(t.node_class) >= 0
+  assert logits.shape == landmarks.shape and (logits[landmarks] == keys_gcn.LANDMARK_LOGIT).all()
+  assert np.isfinite(logits).all()
+
+
+def test_reinforce_returns_and_gradient_sign():
+  r = jnp.array([0.0, 0.0, 1.0, 5.0])
+  m = jnp.array([True, True, True, False])
+  np.testing.assert_allclose(reinforce.returns(r, m, 0.5), [0.25, 0.5, 1.0, 0.0])
+  # a rewarded action's log-probability goes up under gradient descent on the surrogate
+  grad = jax.grad(lambda lp: reinforce.loss(lp, r, m, gamma=0.0)[0])(jnp.zeros(4))
+  np.testing.assert_allclose(grad, [0.0, 0.0, -1.0, 0.0])
