@@ -128,12 +128,11 @@ def categorical(key, weights):
   return jax.random.categorical(key, logits)
 
 
-def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, target_key: jax.Array | None = None,
-                  geodesic: bool = True) -> Layout:
+def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: bool = True) -> Layout:
   """Samples one house. `rules` (T, F): P(landmark class | target), the hidden placement model.
 
   Pure and jittable; vmap over keys (and over rules, for several placement models) for batches.
-  `target_key` re-places the targets (and spawn) in the house `key` gives: the same map, new object positions.
+  The house (rooms, doors, furniture, roadmap) comes first; `place_objects` then adds targets and spawn.
   `geodesic=False` skips the all-pairs shortest paths (node_dist is then the one-edge distance matrix).
   """
   grid = make_grid(spec)
@@ -141,9 +140,7 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, target_key:
   ea, eb = jnp.asarray(grid.edge_cells[:, 0]), jnp.asarray(grid.edge_cells[:, 1])
   affinity = jnp.asarray(spec.room_affinity, jnp.float32)
   base = jnp.asarray(spec.room_weight, jnp.float32)
-  (k_n, k_start, k_type0, k_grow, k_door, k_furn, k_rot, k_jit, k_tgt, k_spawn) = jax.random.split(key, 10)
-  if target_key is not None:
-    k_tgt, k_spawn = jax.random.split(target_key)
+  (k_n, k_start, k_type0, k_grow, k_door, k_furn, k_rot, k_jit, k_objects) = jax.random.split(key, 9)
 
   # Rooms: grow a connected set from a random cell; each new room's type depends on the room it opens from.
   n_rooms = jax.random.randint(k_n, (), spec.min_rooms, spec.max_rooms + 1)
@@ -192,7 +189,38 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, target_key:
   furn_pos = centre + sign * offset
   furn_half = jnp.where(furn_class[:, None] >= 0, half, 0.0)
 
-  # Targets: distinct classes among those the house can host, each next to a landmark drawn by the rule set.
+  # Roadmap over free space, and its all-pairs geodesic distances (Floyd-Warshall).
+  node_pos = jnp.asarray(grid.node_pos, jnp.float32)
+  ne = jnp.asarray(grid.node_edges)
+  gate = jnp.asarray(grid.node_edge_gate)
+  edge_on = active[jnp.asarray(grid.node_edge_cell)] & jnp.where(gate >= 0, door[jnp.maximum(gate, 0)], True)
+  n_nodes = grid.num_nodes
+  node_adj = (jnp.zeros((n_nodes, n_nodes), bool).at[ne[:, 0], ne[:, 1]].set(edge_on)
+              .at[ne[:, 1], ne[:, 0]].set(edge_on))
+  node_mask = jnp.concatenate([active, door, jnp.repeat(active, SLOTS_PER_ROOM)])
+  length = jnp.linalg.norm(node_pos[:, None] - node_pos[None], axis=-1)
+  dist = jnp.where(node_adj, length, jnp.inf).at[jnp.arange(n_nodes), jnp.arange(n_nodes)].set(0.0)
+  if geodesic:
+    dist = jax.lax.fori_loop(0, n_nodes, lambda k, d: jnp.minimum(d, d[:, k, None] + d[None, k, :]), dist)
+
+  empty_targets = jnp.full(spec.target_slots, -1, jnp.int32)
+  house = Layout(room_active=active, room_type=room_type, door=door, furn_class=furn_class, furn_pos=furn_pos,
+                 furn_half=furn_half, target_class=empty_targets, target_furn=jnp.zeros_like(empty_targets),
+                 target_pos=jnp.zeros((spec.target_slots, 2)), spawn=jnp.zeros(3), spawn_cell=jnp.zeros((), jnp.int32),
+                 node_mask=node_mask, node_adj=node_adj, node_dist=dist)
+  return place_objects(k_objects, spec, house, rules)
+
+
+def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Array) -> Layout:
+  """(Re-)places the target objects and the robot's spawn in a house: the same map, new object positions.
+
+  Targets are distinct classes among those the house can host, each next to a landmark instance drawn with
+  probability ∝ rules[target, landmark class] (the hidden placement model).
+  """
+  grid = make_grid(spec)
+  k_tgt, k_spawn = jax.random.split(key)
+  furn_class, furn_pos, furn_half, active = house.furn_class, house.furn_pos, house.furn_half, house.room_active
+  sign = jnp.tile(jnp.asarray(grid.slot_sign, jnp.float32), (grid.num_cells, 1))  # (S, 2)
   rules = jnp.asarray(rules, jnp.float32)
   n_targets = rules.shape[0]
   present = furn_class >= 0
@@ -216,20 +244,6 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, target_key:
   along = 2.5 * spec.target_half_size * jnp.arange(spec.target_slots, dtype=jnp.float32)
   target_pos = corner - sign[target_furn] * jnp.stack([gap + along, jnp.full_like(along, gap)], -1)
 
-  # Roadmap over free space, and its all-pairs geodesic distances (Floyd-Warshall).
-  node_pos = jnp.asarray(grid.node_pos, jnp.float32)
-  ne = jnp.asarray(grid.node_edges)
-  gate = jnp.asarray(grid.node_edge_gate)
-  edge_on = active[jnp.asarray(grid.node_edge_cell)] & jnp.where(gate >= 0, door[jnp.maximum(gate, 0)], True)
-  n_nodes = grid.num_nodes
-  node_adj = (jnp.zeros((n_nodes, n_nodes), bool).at[ne[:, 0], ne[:, 1]].set(edge_on)
-              .at[ne[:, 1], ne[:, 0]].set(edge_on))
-  node_mask = jnp.concatenate([active, door, jnp.repeat(active, SLOTS_PER_ROOM)])
-  length = jnp.linalg.norm(node_pos[:, None] - node_pos[None], axis=-1)
-  dist = jnp.where(node_adj, length, jnp.inf).at[jnp.arange(n_nodes), jnp.arange(n_nodes)].set(0.0)
-  if geodesic:
-    dist = jax.lax.fori_loop(0, n_nodes, lambda k, d: jnp.minimum(d, d[:, k, None] + d[None, k, :]), dist)
-
   # Spawn: inside the furniture-free square around a random room's centre.
   k_cell, k_xy, k_yaw = jax.random.split(k_spawn, 3)
   spawn_cell = categorical(k_cell, active.astype(jnp.float32)).astype(jnp.int32)
@@ -238,9 +252,8 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, target_key:
                                                                                     maxval=reach)
   spawn = jnp.concatenate([xy, jax.random.uniform(k_yaw, (1,), minval=-jnp.pi, maxval=jnp.pi)])
 
-  return Layout(room_active=active, room_type=room_type, door=door, furn_class=furn_class, furn_pos=furn_pos,
-                furn_half=furn_half, target_class=target_class, target_furn=target_furn, target_pos=target_pos,
-                spawn=spawn, spawn_cell=spawn_cell, node_mask=node_mask, node_adj=node_adj, node_dist=dist)
+  return house.replace(target_class=target_class, target_furn=target_furn, target_pos=target_pos, spawn=spawn,
+                       spawn_cell=spawn_cell)
 
 
 def make_generator(spec: SceneSpec, rules):

@@ -47,18 +47,18 @@ def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> K
 
 
 def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.Array | None = None,
-                house_key: jax.Array | None = None) -> KeysTask:
+                house: layout_lib.Layout | None = None) -> KeysTask:
   """A house under placement model `rules` (T, F) and one of its targets; objects placed afresh from `key`.
 
-  `house_key` fixes the house (rooms, doors, furniture) — a training environment — else it is new too.
+  `house` fixes the map (rooms, doors, furniture) — a training environment — else a new house is sampled.
   `targets` (T,) bool restricts which target classes may be chosen (train / held-out splits); a house with
   none of them placed falls back to any placed target — rare with 4 target slots, and counted by `task_ok`.
   """
   k_layout, k_slot = jax.random.split(key)
-  if house_key is None:
+  if house is None:
     layout = layout_lib.sample_layout(k_layout, spec, rules, geodesic=False)
   else:
-    layout = layout_lib.sample_layout(house_key, spec, rules, target_key=k_layout, geodesic=False)
+    layout = layout_lib.place_objects(k_layout, spec, house, rules)
   placed = layout.target_mask
   allowed = placed if targets is None else placed & targets[jnp.maximum(layout.target_class, 0)]
   weights = jnp.where(allowed.any(), allowed, placed).astype(jnp.float32)
