@@ -1,7 +1,8 @@
-"""Training CLI: `python -m jaxnav.train`. With no flags: the random-agent ObjectNav baseline on 256 houses.
+"""Training CLI: `python -m jaxnav.train`. With no flags: a small version of seed 000's keys study (a few minutes).
 
-Learning agents (GCN, MAML, ...) plug in as further --agent choices; every run writes DIR/config.json and
-DIR/summary.json and says where they went.
+--task keys: GCN agents trained with REINFORCE on the graph-level search, 8 agents by default; seed 000's
+full study is `--models 20 --inits 10`. --task objnav: the random-agent ObjectNav baseline in the MJX env.
+Every run writes DIR/config.json and DIR/summary.json (plus plots and tables) and says where they went.
 """
 import argparse
 import json
@@ -11,32 +12,47 @@ from pathlib import Path
 
 from jaxnav.cli import ArgumentParser
 
-AGENTS = ("random",)
-TASKS = ("objnav",)
+AGENTS = {"keys": ("gcn",), "objnav": ("random",)}
+TASKS = tuple(AGENTS)
 
 
 def parse(argv):
   p = ArgumentParser(prog="python -m jaxnav.train", description=__doc__,
                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-  p.add_argument("--task", default="objnav", help=f"task, one of {', '.join(TASKS)}")
-  p.add_argument("--agent", default="random", help=f"agent, one of {', '.join(AGENTS)}")
-  p.add_argument("--envs", type=int, default=256, help="environments stepped together in one jitted batch")
-  p.add_argument("--episodes", type=int, default=512, help="episodes to finish before stopping")
-  p.add_argument("--chunk", type=int, default=25, help="env steps per jitted call (progress is reported between)")
+  p.add_argument("--task", default="keys", help=f"task, one of {', '.join(TASKS)}")
+  p.add_argument("--agent", default=None, help="agent (keys: gcn; objnav: random)")
+  keys = p.add_argument_group("keys task (seed 000)")
+  keys.add_argument("--models", type=int, default=4, help="hidden placement models (the paper: 20)")
+  keys.add_argument("--inits", type=int, default=2, help="initialisations per model (the paper: 10)")
+  keys.add_argument("--train-episodes", type=int, default=4000, help="training episodes per agent")
+  keys.add_argument("--episodes-per-update", type=int, default=8, help="REINFORCE batch per Adam update")
+  keys.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate")
+  keys.add_argument("--gamma", type=float, default=0.0, help="discount of the REINFORCE returns")
+  keys.add_argument("--houses", type=int, default=32, help="training houses per agent")
+  keys.add_argument("--held-out-targets", type=int, default=4, help="target classes kept for the unseen_targets split")
+  keys.add_argument("--eval-episodes", type=int, default=250, help="evaluation episodes per agent, split and policy")
+  keys.add_argument("--model-seed", type=int, default=0, help="placement model k is random_ruleset(spec, seed + k)")
+  objnav = p.add_argument_group("objnav task")
+  objnav.add_argument("--envs", type=int, default=256, help="environments stepped together in one jitted batch")
+  objnav.add_argument("--episodes", type=int, default=512, help="episodes to finish before stopping")
+  objnav.add_argument("--chunk", type=int, default=25, help="env steps per jitted call (progress is reported between)")
   p.add_argument("--seed", type=int, default=0, help="random seed")
   p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
-  p.add_argument("--ruleset", default="keys", help="placement rule set of the spec")
+  objnav.add_argument("--ruleset", default="keys", help="placement rule set of the spec")
   p.add_argument("--maps", type=int, default=3, help="top-down maps of the first houses to draw")
   p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
   args = p.parse_args(argv)
   if args.task not in TASKS:
     p.exit(2, f"error: --task {args.task!r} is unknown (choose from {', '.join(TASKS)})\n")
-  if args.agent not in AGENTS:
-    p.exit(2, f"error: --agent {args.agent!r} is unknown (choose from {', '.join(AGENTS)})\n")
-  for name in ("envs", "episodes", "chunk"):
+  args.agent = args.agent or AGENTS[args.task][0]
+  if args.agent not in AGENTS[args.task]:
+    p.exit(2, f"error: --agent {args.agent!r} is unknown for --task {args.task} "
+              f"(choose from {', '.join(AGENTS[args.task])})\n")
+  for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses",
+               "eval_episodes"):
     if getattr(args, name) < 1:
-      p.exit(2, f"error: --{name} must be at least 1, got {getattr(args, name)}\n")
+      p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
   if args.maps < 0:
     p.exit(2, f"error: --maps must be at least 0, got {args.maps}\n")
   return args
@@ -105,18 +121,62 @@ def random_baseline(args, spec, out: Path) -> dict:
           "env_steps_per_s": round(steps / (time.perf_counter() - t0))}
 
 
+def keys_study(args, spec, out: Path) -> dict:
+  """Trains every agent in one jitted program, evaluates the three splits, writes plots and tables."""
+  import jax
+  import numpy as np
+  from jaxnav import keys_study as ks
+  from jaxnav.plots import keys_curves, keys_table
+
+  cfg = ks.KeysConfig(models=args.models, inits=args.inits, episodes=args.train_episodes,
+                      episodes_per_update=args.episodes_per_update, lr=args.lr, gamma=args.gamma,
+                      houses=args.houses, held_out_targets=args.held_out_targets, eval_episodes=args.eval_episodes,
+                      model_seed=args.model_seed)
+  key = jax.random.key(args.seed)
+  k_train, k_eval = jax.random.split(key)
+  print(f"training {cfg.agents} agents x {cfg.episodes} episodes ({cfg.updates} updates of {cfg.episodes_per_update})"
+        " in one jitted program ...", flush=True)
+  t0 = time.perf_counter()
+  train = jax.jit(ks.make_train(cfg, spec)).lower(k_train).compile()
+  compile_s = time.perf_counter() - t0
+  params, houses, curves = jax.block_until_ready(train(k_train))
+  train_s = time.perf_counter() - t0 - compile_s
+  print(f"trained in {train_s:.1f} s after {compile_s:.1f} s compiling "
+        f"({cfg.agents * cfg.episodes / train_s:,.0f} episodes/s); evaluating ...", flush=True)
+  summary = ks.summarise(ks.make_evaluate(cfg, spec)(k_eval, params, houses))
+  summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.episodes, "train_wall_s": round(train_s, 2),
+                    "compile_s": round(compile_s, 2),
+                    "episodes_per_s": round(cfg.agents * cfg.episodes / train_s)}
+  keys_curves(jax.tree_util.tree_map(np.asarray, curves), cfg, out / "curves.png")
+  (out / "table.md").write_text(keys_table(summary, ks.PAPER))
+  print((out / "table.md").read_text())
+  return summary
+
+
 def main(argv=None) -> int:
   args = parse(argv)
   from jaxnav.spec import SpecError, load_spec
   try:
     spec = load_spec(args.spec)
     spec.ruleset(args.ruleset)
+    if args.task == "keys":
+      if not 1 <= args.held_out_targets < spec.num_targets:
+        raise SpecError(f"--held-out-targets must be in 1..{spec.num_targets - 1}, got {args.held_out_targets}")
+      if args.train_episodes < args.episodes_per_update:
+        raise SpecError("--train-episodes must be at least --episodes-per-update")
+      if not (args.lr > 0 and 0 <= args.gamma <= 1):
+        raise SpecError("--lr must be positive and --gamma within [0, 1]")
     out = run_dir(args)
   except (SpecError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
   (out / "config.json").write_text(json.dumps(vars(args), indent=2) + "\n")
-  print(f"jaxnav.train: {args.task} with the {args.agent} agent, {args.envs} envs -> {out}")
+  print(f"jaxnav.train: {args.task} with the {args.agent} agent -> {out}")
+  if args.task == "keys":
+    summary = keys_study(args, spec, out)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"outputs: {out}/summary.json, {out}/table.md, {out}/curves.png, {out}/config.json")
+    return 0
   summary = random_baseline(args, spec, out)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
   print(f"success {summary['success_mean']:.3f} ± {summary['success_std']:.3f} over {summary['episodes']} episodes,"

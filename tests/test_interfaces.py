@@ -63,17 +63,19 @@ def test_brax_training_wrappers_drive_env(env):
 
 def test_train_default_job_small(tmp_path):
   out = tmp_path / "run"
-  res = run("jaxnav.train", "--envs", "8", "--episodes", "8", "--chunk", "10", "--maps", "1", "--out", str(out))
+  res = run("jaxnav.train", "--task", "objnav", "--envs", "8", "--episodes", "8", "--chunk", "10", "--maps", "1",
+            "--out", str(out))
   assert res.returncode == 0, res.stderr
   summary = json.loads((out / "summary.json").read_text())
   assert summary["episodes"] == 8 and 0.0 <= summary["success_mean"] <= 1.0 and summary["steps_mean"] >= 1
   assert (out / "house_0.png").exists() and str(out) in res.stdout
-  again = run("jaxnav.train", "--envs", "8", "--out", str(out))  # never clobbers an existing run
+  again = run("jaxnav.train", "--task", "objnav", "--envs", "8", "--out", str(out))  # never clobbers a run
   assert again.returncode == 2 and "exists" in again.stderr and again.stderr.count("\n") == 1
 
 
 def test_bad_flags_exit_2_with_one_line():
   for args in (("jaxnav.train", "--bogus"), ("jaxnav.train", "--envs", "-3"), ("jaxnav.train", "--agent", "gcnn"),
+               ("jaxnav.train", "--held-out-targets", "40"), ("jaxnav.train", "--lr", "-1"),
                ("jaxnav.bench", "env", "--batch", "0"), ("jaxnav.scenes", "render")):
     res = run(*args)
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, args

@@ -1,0 +1,39 @@
+"""Figures and tables of a run: learning curves with percentile bands, results beside the paper's."""
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+
+def keys_curves(curves: dict, cfg, path) -> None:
+  """Seed 000 Fig. 4: reward, success and steps per update, mean over agents with the 5–95 % band."""
+  fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+  episodes = (np.arange(cfg.updates) + 1) * cfg.episodes_per_update
+  for ax, name in zip(axes, ("reward", "success", "steps")):
+    values = curves[name]  # (A, U)
+    lo, hi = np.percentile(values, [5, 95], axis=0)
+    ax.fill_between(episodes, lo, hi, alpha=0.25, label="5–95 % of agents")
+    ax.plot(episodes, values.mean(0), label=f"mean of {values.shape[0]} agents")
+    ax.set_xlabel("training episodes per agent")
+    ax.set_title(name)
+    ax.grid(alpha=0.3)
+  axes[1].legend(loc="lower right")
+  fig.suptitle(f"keys task: {cfg.models} placement models x {cfg.inits} initialisations, REINFORCE")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def keys_table(summary: dict, paper: dict) -> str:
+  """Markdown: success and steps per split and policy, ours beside seed 000's Tables 1, 2 and II."""
+  lines = ["| split | policy | success (ours) | success (paper) | steps (ours) | steps (paper) |",
+           "|---|---|---|---|---|---|"]
+  for split in ("train_envs", "unseen_envs", "unseen_targets"):
+    for policy, ours in summary[split].items():
+      ref = paper.get((split, policy))
+      steps = "–" if ours["steps_mean"] is None else f"{ours['steps_mean']:.2f} ± {ours['steps_std']:.2f}"
+      lines.append(f"| {split} | {policy} | {ours['success_mean']:.2f} ± {ours['success_std']:.2f} | "
+                   f"{f'{ref[0]:.2f} ± {ref[1]:.2f}' if ref else '–'} | {steps} | "
+                   f"{f'{ref[2]:.2f} ± {ref[3]:.2f}' if ref else '–'} |")
+  return "\n".join(lines) + "\n"

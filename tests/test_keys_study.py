@@ -1,0 +1,51 @@
+"""The keys study end to end on a small budget: agents learn far beyond random; the CLI writes its outputs."""
+import json
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from jaxnav import keys_study as ks
+
+CFG = ks.KeysConfig(models=2, inits=2, episodes=2400, episodes_per_update=8, houses=16, eval_episodes=100)
+
+
+@pytest.fixture(scope="module")
+def trained(spec):
+  params, houses, curves = jax.jit(ks.make_train(CFG, spec))(jax.random.key(0))
+  results = ks.make_evaluate(CFG, spec)(jax.random.key(1), params, houses)
+  return params, curves, ks.summarise(results)
+
+
+def test_shapes_and_summary_fields(trained):
+  params, curves, summary = trained
+  assert params["theta"].shape[0] == CFG.agents
+  assert curves["success"].shape == (CFG.agents, CFG.updates)
+  for split in ks.SPLITS:
+    for policy in ks.POLICIES:
+      entry = summary[split][policy]
+      assert set(entry) == {"success_mean", "success_std", "steps_mean", "steps_std"}
+      assert 0.0 <= entry["success_mean"] <= 1.0
+
+
+def test_gcn_learns_far_beyond_random(trained):
+  _, curves, summary = trained
+  first, last = np.asarray(curves["success"])[:, :20].mean(), np.asarray(curves["success"])[:, -50:].mean()
+  assert last > first + 0.3
+  for split in ("train_envs", "unseen_envs"):
+    assert summary[split]["gcn"]["success_mean"] > summary[split]["random"]["success_mean"] + 0.35
+  assert summary["unseen_envs"]["oracle"]["success_mean"] >= 0.95
+
+
+def test_cli_writes_summary_table_and_curves(tmp_path):
+  out = tmp_path / "keys"
+  res = subprocess.run([sys.executable, "-m", "jaxnav.train", "--models", "1", "--inits", "1", "--train-episodes",
+                        "16", "--eval-episodes", "8", "--houses", "2", "--out", str(out)], capture_output=True,
+                       text=True)
+  assert res.returncode == 0, res.stderr
+  summary = json.loads((out / "summary.json").read_text())
+  assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 1
+  assert "| unseen_envs | gcn |" in (out / "table.md").read_text()
+  assert (out / "curves.png").stat().st_size > 10_000 and str(out) in res.stdout
