@@ -42,6 +42,10 @@ class KeysConfig:
   held_out_targets: int = 4        # target classes never trained on, for the unseen_targets split
   eval_episodes: int = 250         # per agent, split and policy
   model_seed: int = 0              # placement model k is random_ruleset(spec, model_seed + k)
+  pretrain_steps: int = 0          # proxy-task (supervised) steps before REINFORCE; 0 = none
+  pretrain_batch: int = 32
+  pretrain_lr: float = 1e-3
+  pretrain_model_seed: int = 1000  # the proxy task's houses come from a different placement model
 
   @property
   def agents(self) -> int:
@@ -87,10 +91,30 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
         params, jax.random.split(key, cfg.episodes_per_update), houses, rules)
     return loss.mean(), aux
 
+  proxy_rules = jnp.asarray(random_ruleset(spec, cfg.pretrain_model_seed), jnp.float32)
+  pre_opt = optim.adam(cfg.pretrain_lr)
+
+  def proxy_loss(params, key):
+    """Binary cross-entropy of each pose node's logit against 'connected to an instance of the query'."""
+    tasks = jax.vmap(lambda k: keys.proxy_task(k, spec, proxy_rules))(jax.random.split(key, cfg.pretrain_batch))
+    logits = jax.vmap(lambda t: keys_gcn.logits(params, t, furniture_vec, furniture_vec))(tasks)
+    bce = jnp.logaddexp(0.0, logits) - tasks.goal * logits
+    return jnp.sum(jnp.where(tasks.pose_mask, bce, 0.0)) / tasks.pose_mask.sum()
+
+  def pretrain(params, key):
+    def step(carry, k):
+      p, s = carry
+      p, s = pre_opt.update(jax.grad(proxy_loss)(p, k), s, p)
+      return (p, s), None
+    (params, _), _ = jax.lax.scan(step, (params, pre_opt.init(params)), jax.random.split(key, cfg.pretrain_steps))
+    return params
+
   def train_agent(key, rules):
-    k_init, k_houses, k_train = jax.random.split(key, 3)
+    k_init, k_houses, k_train, k_pre = jax.random.split(key, 4)
     houses = jax.vmap(lambda k: sample_layout(k, spec, rules, geodesic=False))(jax.random.split(k_houses, cfg.houses))
     params = keys_gcn.init(k_init, furniture_vec.shape[1])
+    if cfg.pretrain_steps:
+      params = pretrain(params, k_pre)
 
     def update(carry, k):
       params, opt_state = carry
@@ -107,8 +131,11 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
   return train
 
 
-def make_evaluate(cfg: KeysConfig, spec: SceneSpec):
-  """evaluate(key, params, houses) -> {(split, policy): (success (A, E), steps (A, E))}."""
+def make_evaluate(cfg: KeysConfig, spec: SceneSpec, policies_to_run: tuple = POLICIES, gcn_name: str = "gcn"):
+  """evaluate(key, params, houses) -> {(split, policy): (success (A, E), steps (A, E))}.
+
+  The same key gives the same episodes, so two parameter sets are compared on identical houses and targets.
+  """
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
   unseen = jnp.asarray(held_out(spec, cfg))
   rules_all = agent_rules(spec, cfg)
@@ -128,13 +155,38 @@ def make_evaluate(cfg: KeysConfig, spec: SceneSpec):
   def evaluate(key, params, houses):
     out = {}
     for i, split in enumerate(SPLITS):
-      for j, policy in enumerate(POLICIES):
-        k = jax.random.fold_in(key, 10 * i + j)  # the same episodes for every policy of a split would also do
+      k = jax.random.fold_in(key, i)  # every policy of a split meets the same episodes
+      for policy in policies_to_run:
         per_agent = jax.vmap(lambda kk, p, h, r: jax.vmap(lambda e: one(e, p, h, r, split, policy))(
             jax.random.split(kk, cfg.eval_episodes)))
-        out[split, policy] = per_agent(jax.random.split(k, cfg.agents), params, houses, rules_all)
+        name = gcn_name if policy == "gcn" else policy
+        out[split, name] = per_agent(jax.random.split(k, cfg.agents), params, houses, rules_all)
     return out
   return jax.jit(evaluate)
+
+
+def episodes_to_reach(curves: dict, cfg: KeysConfig, level: float = 0.9, window: int = 25):
+  """Training episodes until the agents' mean success (moving average over `window` updates) reaches `level`."""
+  success = np.asarray(curves["success"]).mean(0)
+  window = min(window, success.size)
+  smooth = np.convolve(success, np.ones(window) / window, mode="valid")
+  hit = np.flatnonzero(smooth >= level)
+  return int((hit[0] + window) * cfg.episodes_per_update) if hit.size else None
+
+
+def random_expectation(key, cfg: KeysConfig, spec: SceneSpec) -> dict:
+  """The random policy's analytic success, 1 − C(n−1, 10)/C(n, 10) = 10/n for n poses, averaged over houses."""
+  rules = agent_rules(spec, cfg)
+  unseen = jnp.asarray(held_out(spec, cfg))
+  def expect(k, r, targets):
+    tasks = jax.vmap(lambda kk: keys.sample_task(kk, spec, r, targets))(jax.random.split(k, cfg.eval_episodes))
+    return jax.vmap(keys.random_success_expectation)(tasks).mean()
+  out = {}
+  for i, (split, targets) in enumerate((("unseen_envs", ~unseen), ("unseen_targets", unseen))):
+    per_agent = jax.jit(jax.vmap(lambda k, r: expect(k, r, targets)))(jax.random.split(jax.random.fold_in(key, i),
+                                                                                        cfg.agents), rules)
+    out[split] = float(per_agent.mean())
+  return out
 
 
 def summarise(results) -> dict:

@@ -25,6 +25,30 @@ def keys_curves(curves: dict, cfg, path) -> None:
   plt.close(fig)
 
 
+def pretraining_curves(curves: dict, cfg, path) -> None:
+  """Seed 000's "faster convergence": mean success per update with and without proxy-task pre-training."""
+  fig, ax = plt.subplots(figsize=(7, 4.5))
+  episodes = (np.arange(cfg.updates) + 1) * cfg.episodes_per_update
+  for name, c in curves.items():
+    values = c["success"]
+    lo, hi = np.percentile(values, [5, 95], axis=0)
+    ax.fill_between(episodes, lo, hi, alpha=0.2)
+    window = min(25, values.shape[1])  # short runs: a shorter window keeps the curve's length
+    smooth = np.convolve(values.mean(0), np.ones(window) / window, mode="same")
+    ax.plot(episodes, smooth, label=name.replace("_", " "))
+  for level in (0.8, 0.9):
+    ax.axhline(level, color="grey", lw=0.7, ls="--")
+  ax.set_xlabel("training episodes per agent")
+  ax.set_ylabel("success (moving average of 25 updates)")
+  ax.set_ylim(0, 1)
+  ax.grid(alpha=0.3)
+  ax.legend(loc="lower right")
+  ax.set_title("keys task: learning with and without proxy-task pre-training")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
 def keys_table(summary: dict, paper: dict) -> str:
   """Markdown: success and steps per split and policy, ours beside seed 000's Tables 1, 2 and II."""
   lines = ["| split | policy | success (ours) | success (paper) | steps (ours) | steps (paper) |",
@@ -36,4 +60,9 @@ def keys_table(summary: dict, paper: dict) -> str:
       lines.append(f"| {split} | {policy} | {ours['success_mean']:.2f} ± {ours['success_std']:.2f} | "
                    f"{f'{ref[0]:.2f} ± {ref[1]:.2f}' if ref else '–'} | {steps} | "
                    f"{f'{ref[2]:.2f} ± {ref[3]:.2f}' if ref else '–'} |")
+  analytic = summary.get("random_analytic")
+  if analytic:
+    lines.append("")
+    lines.append("Random policy, analytic expectation 1 − C(n−g, 10)/C(n, 10) over the evaluation houses: "
+                 + ", ".join(f"{split} {p:.3f}" for split, p in analytic.items()))
   return "\n".join(lines) + "\n"

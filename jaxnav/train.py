@@ -32,6 +32,8 @@ def parse(argv):
   keys.add_argument("--held-out-targets", type=int, default=4, help="target classes kept for the unseen_targets split")
   keys.add_argument("--eval-episodes", type=int, default=250, help="evaluation episodes per agent, split and policy")
   keys.add_argument("--model-seed", type=int, default=0, help="placement model k is random_ruleset(spec, seed + k)")
+  keys.add_argument("--pretrain-steps", type=int, default=300,
+                    help="proxy-task pre-training steps for the gcn_pretrained agents (0: train without only)")
   objnav = p.add_argument_group("objnav task")
   objnav.add_argument("--envs", type=int, default=256, help="environments stepped together in one jitted batch")
   objnav.add_argument("--episodes", type=int, default=512, help="episodes to finish before stopping")
@@ -49,6 +51,8 @@ def parse(argv):
   if args.agent not in AGENTS[args.task]:
     p.exit(2, f"error: --agent {args.agent!r} is unknown for --task {args.task} "
               f"(choose from {', '.join(AGENTS[args.task])})\n")
+  if args.pretrain_steps < 0:
+    p.exit(2, f"error: --pretrain-steps must be at least 0, got {args.pretrain_steps}\n")
   for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses",
                "eval_episodes"):
     if getattr(args, name) < 1:
@@ -122,34 +126,49 @@ def random_baseline(args, spec, out: Path) -> dict:
 
 
 def keys_study(args, spec, out: Path) -> dict:
-  """Trains every agent in one jitted program, evaluates the three splits, writes plots and tables."""
+  """Trains every agent in one jitted program (without, then with pre-training), evaluates, plots, tabulates."""
+  import dataclasses
   import jax
   import numpy as np
   from jaxnav import keys_study as ks
-  from jaxnav.plots import keys_curves, keys_table
+  from jaxnav.plots import keys_curves, keys_table, pretraining_curves
 
   cfg = ks.KeysConfig(models=args.models, inits=args.inits, episodes=args.train_episodes,
                       episodes_per_update=args.episodes_per_update, lr=args.lr, gamma=args.gamma,
                       houses=args.houses, held_out_targets=args.held_out_targets, eval_episodes=args.eval_episodes,
                       model_seed=args.model_seed)
-  key = jax.random.key(args.seed)
-  k_train, k_eval = jax.random.split(key)
-  print(f"training {cfg.agents} agents x {cfg.episodes} episodes ({cfg.updates} updates of {cfg.episodes_per_update})"
-        " in one jitted program ...", flush=True)
-  t0 = time.perf_counter()
-  train = jax.jit(ks.make_train(cfg, spec)).lower(k_train).compile()
-  compile_s = time.perf_counter() - t0
-  params, houses, curves = jax.block_until_ready(train(k_train))
-  train_s = time.perf_counter() - t0 - compile_s
-  print(f"trained in {train_s:.1f} s after {compile_s:.1f} s compiling "
-        f"({cfg.agents * cfg.episodes / train_s:,.0f} episodes/s); evaluating ...", flush=True)
-  summary = ks.summarise(ks.make_evaluate(cfg, spec)(k_eval, params, houses))
-  summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.episodes, "train_wall_s": round(train_s, 2),
-                    "compile_s": round(compile_s, 2),
-                    "episodes_per_s": round(cfg.agents * cfg.episodes / train_s)}
-  keys_curves(jax.tree_util.tree_map(np.asarray, curves), cfg, out / "curves.png")
+  k_train, k_eval = jax.random.split(jax.random.key(args.seed))
+  variants = [("gcn", cfg)] + ([("gcn_pretrained", dataclasses.replace(cfg, pretrain_steps=args.pretrain_steps))]
+                               if args.pretrain_steps else [])
+  summary, curves, timing = {}, {}, {}
+  for name, c in variants:
+    print(f"[{name}] training {c.agents} agents x {c.episodes} episodes ({c.updates} updates of "
+          f"{c.episodes_per_update}{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''}) "
+          "in one jitted program ...", flush=True)
+    t0 = time.perf_counter()
+    train = jax.jit(ks.make_train(c, spec)).lower(k_train).compile()  # same key: same inits and houses
+    compile_s = time.perf_counter() - t0
+    params, houses, run_curves = jax.block_until_ready(train(k_train))
+    train_s = time.perf_counter() - t0 - compile_s
+    print(f"[{name}] trained in {train_s:.1f} s after {compile_s:.1f} s compiling "
+          f"({c.agents * c.episodes / train_s:,.0f} episodes/s); evaluating ...", flush=True)
+    policies = ks.POLICIES if name == "gcn" else ("gcn",)
+    for split, entries in ks.summarise(ks.make_evaluate(c, spec, policies, name)(k_eval, params, houses)).items():
+      summary.setdefault(split, {}).update(entries)
+    curves[name] = jax.tree_util.tree_map(np.asarray, run_curves)
+    timing[name] = {"train_wall_s": round(train_s, 2), "compile_s": round(compile_s, 2),
+                    "episodes_per_s": round(c.agents * c.episodes / train_s),
+                    "episodes_to_0.8": ks.episodes_to_reach(curves[name], c, 0.8),
+                    "episodes_to_0.9": ks.episodes_to_reach(curves[name], c, 0.9)}
+  summary["random_analytic"] = ks.random_expectation(k_eval, cfg, spec)
+  summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.episodes, **timing}
+  keys_curves(curves["gcn"], cfg, out / "curves.png")
+  if len(variants) > 1:
+    pretraining_curves(curves, cfg, out / "pretraining.png")
   (out / "table.md").write_text(keys_table(summary, ks.PAPER))
   print((out / "table.md").read_text())
+  for name, t in timing.items():
+    print(f"[{name}] episodes to 0.8 success: {t['episodes_to_0.8']}, to 0.9: {t['episodes_to_0.9']}")
   return summary
 
 
@@ -175,7 +194,8 @@ def main(argv=None) -> int:
   if args.task == "keys":
     summary = keys_study(args, spec, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"outputs: {out}/summary.json, {out}/table.md, {out}/curves.png, {out}/config.json")
+    print(f"outputs: {out}/summary.json, {out}/table.md, {out}/curves.png"
+          f"{f', {out}/pretraining.png' if args.pretrain_steps else ''}, {out}/config.json")
     return 0
   summary = random_baseline(args, spec, out)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -79,3 +79,13 @@ def test_reinforce_returns_and_gradient_sign():
   # a rewarded action's log-probability goes up under gradient descent on the surrogate
   grad = jax.grad(lambda lp: reinforce.loss(lp, r, m, gamma=0.0)[0])(jnp.zeros(4))
   np.testing.assert_allclose(grad, [0.0, 0.0, -1.0, 0.0])
+
+
+def test_proxy_task_labels_poses_next_to_the_query_class(spec):
+  rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
+  t = jax.tree_util.tree_map(np.asarray, jax.jit(lambda k: keys.proxy_task(k, spec, rules))(jax.random.key(2)))
+  landmarks_of_query = np.flatnonzero(t.node_class == t.target)
+  assert landmarks_of_query.size >= 1
+  expected = t.pose_mask & (t.adj[:, landmarks_of_query] > 0).any(1)
+  np.testing.assert_array_equal(t.goal, expected)
+  assert t.goal.sum() == landmarks_of_query.size  # one approach pose per landmark

@@ -30,6 +30,15 @@ def test_shapes_and_summary_fields(trained):
       assert 0.0 <= entry["success_mean"] <= 1.0
 
 
+def test_proxy_pretraining_starts_learning_ahead(spec):
+  """Seed 000's claim, at a small scale: pre-trained agents succeed more early in REINFORCE training."""
+  cfg = ks.KeysConfig(models=2, inits=2, episodes=400, houses=16, pretrain_steps=200)
+  _, _, with_pre = jax.jit(ks.make_train(cfg, spec))(jax.random.key(3))
+  plain = ks.KeysConfig(models=2, inits=2, episodes=400, houses=16)
+  _, _, without = jax.jit(ks.make_train(plain, spec))(jax.random.key(3))
+  assert np.asarray(with_pre["success"])[:, :10].mean() > np.asarray(without["success"])[:, :10].mean() + 0.1
+
+
 def test_gcn_learns_far_beyond_random(trained):
   _, curves, summary = trained
   first, last = np.asarray(curves["success"])[:, :20].mean(), np.asarray(curves["success"])[:, -50:].mean()
@@ -42,10 +51,12 @@ def test_gcn_learns_far_beyond_random(trained):
 def test_cli_writes_summary_table_and_curves(tmp_path):
   out = tmp_path / "keys"
   res = subprocess.run([sys.executable, "-m", "jaxnav.train", "--models", "1", "--inits", "1", "--train-episodes",
-                        "16", "--eval-episodes", "8", "--houses", "2", "--out", str(out)], capture_output=True,
-                       text=True)
+                        "16", "--eval-episodes", "8", "--houses", "2", "--pretrain-steps", "3", "--out", str(out)],
+                       capture_output=True, text=True)
   assert res.returncode == 0, res.stderr
   summary = json.loads((out / "summary.json").read_text())
   assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 1
+  assert "gcn_pretrained" in summary["unseen_envs"] and 0 < summary["random_analytic"]["unseen_envs"] < 1
+  assert (out / "pretraining.png").exists()
   assert "| unseen_envs | gcn |" in (out / "table.md").read_text()
   assert (out / "curves.png").stat().st_size > 10_000 and str(out) in res.stdout

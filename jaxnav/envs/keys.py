@@ -26,14 +26,25 @@ class KeysTask:
   target: jax.Array       # () int32 target class
 
 
+def map_graph(layout: layout_lib.Layout):
+  """(N,) node classes, (N, N) adjacency and (N,) valid-pose mask of a layout's semantic map."""
+  n_pose = layout.node_mask.shape[0]
+  n_slot = layout.furn_class.shape[0]
+  approach = layout.approach_node(jnp.arange(n_slot))  # (S,) pose node in reach of each landmark slot
+  near = jnp.zeros((n_pose, n_slot)).at[approach, jnp.arange(n_slot)].set(layout.furn_mask.astype(jnp.float32))
+  adj = jnp.block([[layout.node_adj.astype(jnp.float32), near], [near.T, jnp.zeros((n_slot, n_slot))]])
+  node_class = jnp.concatenate([jnp.full(n_pose, -1, jnp.int32), jnp.where(layout.furn_mask, layout.furn_class, -1)])
+  pose_mask = jnp.concatenate([layout.node_mask, jnp.zeros(n_slot, bool)])
+  return node_class, adj, pose_mask
+
+
 def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> KeysTask:
   """The map of `layout` with its target slot `slot` as the episode's target."""
   n_pose = layout.node_mask.shape[0]
   n_slot = layout.furn_class.shape[0]
-  approach = layout.approach_node(jnp.arange(n_slot))  # (S,) pose node in reach of each landmark slot
+  approach = layout.approach_node(jnp.arange(n_slot))
   present = layout.furn_mask
-  near = jnp.zeros((n_pose, n_slot)).at[approach, jnp.arange(n_slot)].set(present.astype(jnp.float32))
-  adj = jnp.block([[layout.node_adj.astype(jnp.float32), near], [near.T, jnp.zeros((n_slot, n_slot))]])
+  node_class, adj, pose_mask = map_graph(layout)
   target = layout.target_class[slot]
   landmark = layout.target_furn[slot]
   goal = jnp.zeros(n_pose + n_slot, bool).at[approach[landmark]].set(True)
@@ -41,9 +52,23 @@ def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> K
   w = jnp.where(present, rules[target, jnp.maximum(layout.furn_class, 0)], 0.0)
   p_slot = w / jnp.maximum(w.sum(), 1e-12)
   prior = jnp.zeros(n_pose + n_slot).at[approach].add(p_slot)
-  return KeysTask(node_class=jnp.concatenate([jnp.full(n_pose, -1, jnp.int32), jnp.where(present, layout.furn_class, -1)]),
-                  adj=adj, pose_mask=jnp.concatenate([layout.node_mask, jnp.zeros(n_slot, bool)]), goal=goal,
-                  prior=prior, target=target)
+  return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=prior, target=target)
+
+
+def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
+  """Seed 000's pre-training task: given a class, which pose nodes are connected to an instance of it?
+
+  The query is a furniture class present in the house (its word vector plays y_target), so the labels need
+  no placement model and no topology; `target` indexes furniture classes here.
+  """
+  k_layout, k_query = jax.random.split(key)
+  layout = layout_lib.sample_layout(k_layout, spec, rules, geodesic=False)
+  node_class, adj, pose_mask = map_graph(layout)
+  present = jnp.zeros(spec.num_furniture).at[jnp.maximum(layout.furn_class, 0)].add(layout.furn_mask)
+  query = layout_lib.categorical(k_query, present)
+  goal = pose_mask & (adj * (node_class == query)[None, :]).any(-1)
+  return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=goal / goal.sum(),
+                  target=query.astype(jnp.int32))
 
 
 def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.Array | None = None,
