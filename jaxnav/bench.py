@@ -23,7 +23,6 @@ def _median_rate(fn, work: float, repeats: int) -> tuple[float, list[float]]:
 def bench_env(args) -> dict:
   """jaxnav's batched MJX env vs MuJoCo C through a gymnasium vector env, on the same exported scenes."""
   import jax
-  import jax.numpy as jnp
   import gymnasium as gym
   import mujoco
   import numpy as np

@@ -76,7 +76,6 @@ def run_dir(args) -> Path:
 def random_baseline(args, spec, out: Path) -> dict:
   """Uniformly random actions in the auto-resetting batched MJX env until `episodes` episodes have ended."""
   import jax
-  import jax.numpy as jnp
   import numpy as np
   from jaxnav.envs.objnav import ObjectNav, VecState
 

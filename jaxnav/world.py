@@ -8,7 +8,7 @@ import numpy as np
 from mujoco import mjx
 
 from jaxnav import struct
-from jaxnav.layout import Grid, Layout, SLOTS_PER_ROOM, make_grid
+from jaxnav.layout import Layout, SLOTS_PER_ROOM, make_grid
 from jaxnav.spec import SceneSpec
 
 WALL_CLASS = 1            # class ids: 0 nothing, 1 wall, 2.. furniture, then targets (SceneSpec.class_names)
