@@ -18,7 +18,7 @@ TASKS = tuple(AGENTS)
 
 def parse(argv):
   p = ArgumentParser(prog="python -m jaxnav.train", description=__doc__,
-                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default="keys", help=f"task, one of {', '.join(TASKS)}")
   p.add_argument("--agent", default=None, help="agent (keys: gcn; objnav: random)")
   keys = p.add_argument_group("keys task (seed 000)")
@@ -41,7 +41,7 @@ def parse(argv):
   p.add_argument("--seed", type=int, default=0, help="random seed")
   p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   objnav.add_argument("--ruleset", default="keys", help="placement rule set of the spec")
-  p.add_argument("--maps", type=int, default=3, help="top-down maps of the first houses to draw")
+  objnav.add_argument("--maps", type=int, default=3, help="top-down maps of the first houses to draw")
   p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
   args = p.parse_args(argv)
