@@ -77,7 +77,7 @@ def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.
 
   `house` fixes the map (rooms, doors, furniture) — a training environment — else a new house is sampled.
   `targets` (T,) bool restricts which target classes may be chosen (train / held-out splits); a house with
-  none of them placed falls back to any placed target — rare with 4 target slots, and counted by `task_ok`.
+  none of them placed falls back to any placed target (rare with 4 target slots).
   """
   k_layout, k_slot = jax.random.split(key)
   if house is None:
@@ -89,11 +89,6 @@ def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.
   weights = jnp.where(allowed.any(), allowed, placed).astype(jnp.float32)
   slot = layout_lib.categorical(k_slot, weights)
   return make_task(layout, slot, rules)
-
-
-def task_ok(task: KeysTask, targets: jax.Array) -> jax.Array:
-  """Whether the task's target is in the allowed set (see sample_task's fallback)."""
-  return targets[task.target]
 
 
 def rollout(key: jax.Array, logits: jax.Array, task: KeysTask, max_picks: int = MAX_PICKS):
