@@ -29,9 +29,8 @@ def bench_env(args) -> dict:
   from mujoco import rollout
 
   from jaxnav import world as world_lib
-  from jaxnav.envs.objnav import ObjectNav
+  from jaxnav.envs.objnav import MOVE, RIGHT, ObjectNav
   from jaxnav.mujoco_c import MujocoObjectNav
-  from jaxnav.envs.objnav import VecState
   from jaxnav.spec import load_spec
 
   spec = load_spec(args.spec)
@@ -43,23 +42,15 @@ def bench_env(args) -> dict:
     raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
 
   # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, scanned n steps per call.
-  pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(0), max(args.pool, b)))
-  params = jax.tree_util.tree_map(lambda x: x[:b], pool)
-  _, state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(1), b), params)
-  vstate = VecState(state=state, params=params)
+  _, vstate, pool = jax.jit(env.init_batch, static_argnums=(1, 2))(jax.random.key(0), b, args.pool)
+  params = vstate.params
   if len(devices) > 1:  # data parallel: the batch axis split over a 1-D device mesh
     mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
     shard = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     vstate = jax.device_put(vstate, shard)
 
-  def rollout_jax(vstate, key):
-    def body(vstate, k):
-      k_act, k_step = jax.random.split(k)
-      action = jax.random.randint(k_act, (b,), 0, 3)  # moves and turns; Done would only add resets
-      _, vstate, reward, _, _ = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
-          jax.random.split(k_step, b), vstate, action, pool)
-      return vstate, reward.sum()
-    return jax.lax.scan(body, vstate, jax.random.split(key, n))
+  def rollout_jax(vstate, key):  # moves and turns only: Done would just add resets
+    return env.random_rollout(key, vstate, pool, n, RIGHT - MOVE + 1)
 
   run = jax.jit(rollout_jax)
   t = time.perf_counter()

@@ -69,6 +69,12 @@ def agent_rules(spec: SceneSpec, cfg: KeysConfig) -> jnp.ndarray:
   return jnp.asarray(np.repeat(models, cfg.inits, axis=0), jnp.float32)
 
 
+def pick_house(key: jax.Array, houses):
+  """One layout, uniformly, from a stacked pytree of houses."""
+  n = jax.tree_util.tree_leaves(houses)[0].shape[0]
+  return jax.tree_util.tree_map(lambda x: x[jax.random.randint(key, (), 0, n)], houses)
+
+
 def make_train(cfg: KeysConfig, spec: SceneSpec):
   """train(key) -> (params, curves) for all agents at once: vmap over agents of a scan over updates."""
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
@@ -78,7 +84,7 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
 
   def episode_loss(params, key, houses, rules):
     k_house, k_task, k_pick = jax.random.split(key, 3)
-    house = jax.tree_util.tree_map(lambda x: x[jax.random.randint(k_house, (), 0, cfg.houses)], houses)
+    house = pick_house(k_house, houses)
     task = keys.sample_task(k_task, spec, rules, train_targets, house=house)
     logits = keys_gcn.logits(params, task, furniture_vec, target_vec)
     _, log_probs, taken, success, steps = keys.rollout(k_pick, logits, task)
@@ -145,7 +151,7 @@ def make_evaluate(cfg: KeysConfig, spec: SceneSpec, policies_to_run: tuple = POL
   def one(key, params, houses, rules, split, policy):
     k_house, k_task, k_pick = jax.random.split(key, 3)
     if split == "train_envs":
-      house = jax.tree_util.tree_map(lambda x: x[jax.random.randint(k_house, (), 0, cfg.houses)], houses)
+      house = pick_house(k_house, houses)
       task = keys.sample_task(k_task, spec, rules, ~unseen, house=house)
     else:
       task = keys.sample_task(k_task, spec, rules, unseen if split == "unseen_targets" else ~unseen)

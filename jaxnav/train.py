@@ -77,26 +77,14 @@ def random_baseline(args, spec, out: Path) -> dict:
   """Uniformly random actions in the auto-resetting batched MJX env until `episodes` episodes have ended."""
   import jax
   import numpy as np
-  from jaxnav.envs.objnav import ObjectNav, VecState
+  from jaxnav.envs.objnav import ObjectNav
 
   env = ObjectNav(spec, spec.ruleset(args.ruleset))
   b = args.envs
-  key = jax.random.key(args.seed)
-  k_pool, k_reset, key = jax.random.split(key, 3)
-  pool = jax.jit(jax.vmap(env.sample_params))(jax.random.split(k_pool, max(b, 1024)))
-  params = jax.tree_util.tree_map(lambda x: x[:b], pool)
-  _, state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_reset, b), params)
-  vstate = VecState(state=state, params=params)
-
-  @jax.jit
-  def chunk(vstate, key):
-    def body(vstate, k):
-      k_act, k_step = jax.random.split(k)
-      action = jax.random.randint(k_act, (b,), 0, env.num_actions)
-      _, vstate, reward, done, info = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
-          jax.random.split(k_step, b), vstate, action, pool)
-      return vstate, (done, info["success"], info["steps"], reward)
-    return jax.lax.scan(body, vstate, jax.random.split(key, args.chunk))
+  k_init, key = jax.random.split(jax.random.key(args.seed))
+  _, vstate, pool = jax.jit(env.init_batch, static_argnums=(1, 2))(k_init, b, 1024)
+  params = vstate.params
+  chunk = jax.jit(lambda vstate, key: env.random_rollout(key, vstate, pool, args.chunk, env.num_actions))
 
   successes, lengths, steps = [], [], 0
   t0 = time.perf_counter()

@@ -82,6 +82,32 @@ class ObjectNav:
     state = EnvState(data=data, t=jnp.where(done, 0, state.t), visible=visible)
     return obs, VecState(state=state, params=params), reward, done, info
 
+  def init_batch(self, key: jax.Array, batch: int, pool_size: int):
+    """A pool of max(pool_size, batch) tasks and `batch` episodes started in its first tasks.
+
+    Returns (obs, VecState, pool) for `step_autoreset`; pure, so jit it (pool_size and batch are static).
+    """
+    k_pool, k_reset = jax.random.split(key)
+    pool = jax.vmap(self.sample_params)(jax.random.split(k_pool, max(pool_size, batch)))
+    params = jax.tree_util.tree_map(lambda x: x[:batch], pool)
+    obs, state = jax.vmap(self.reset)(jax.random.split(k_reset, batch), params)
+    return obs, VecState(state=state, params=params), pool
+
+  def random_rollout(self, key: jax.Array, vstate: VecState, pool: EnvParams, steps: int, num_actions: int):
+    """`steps` auto-resetting batched steps of uniform random actions among the first `num_actions`.
+
+    Returns the final VecState and per-step (T, B) done, success, episode length and reward.
+    """
+    batch = vstate.state.t.shape[0]
+
+    def body(vstate, k):
+      k_act, k_step = jax.random.split(k)
+      action = jax.random.randint(k_act, (batch,), 0, num_actions)
+      _, vstate, reward, done, info = jax.vmap(self.step_autoreset, in_axes=(0, 0, 0, None))(
+          jax.random.split(k_step, batch), vstate, action, pool)
+      return vstate, (done, info["success"], info["steps"], reward)
+    return jax.lax.scan(body, vstate, jax.random.split(key, steps))
+
   def _transition(self, params: EnvParams, state: EnvState, action):
     spec = self.spec
     pose = state.data.qpos[:3]

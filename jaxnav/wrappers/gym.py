@@ -6,7 +6,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from jaxnav.envs.objnav import ObjectNav, VecState
+from jaxnav.envs.objnav import ObjectNav
 from jaxnav.spec import load_spec
 
 
@@ -83,19 +83,12 @@ class ObjectNavVector(VectorEnv):
     self.action_space = batch_space(self.single_action_space, num_envs)
     env = self.env
 
-    def reset(key):
-      k_pool, k_pick = jax.random.split(key)
-      pool = jax.vmap(env.sample_params)(jax.random.split(k_pool, self.pool_size))
-      params = jax.tree_util.tree_map(lambda x: x[:num_envs], pool)
-      obs, state = jax.vmap(env.reset)(jax.random.split(k_pick, num_envs), params)
-      return obs, VecState(state=state, params=params), pool
-
     def step(key, vstate, action, pool):
       k_next, k_step = jax.random.split(key)
       out = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
           jax.random.split(k_step, num_envs), vstate, action, pool)
       return k_next, out
-    self._reset = jax.jit(reset)
+    self._reset = jax.jit(lambda key: env.init_batch(key, num_envs, self.pool_size))
     self._step = jax.jit(step)
 
   def reset(self, *, seed=None, options=None):
