@@ -1,4 +1,5 @@
-"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench env --json`."""
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys} --json`."""
+import argparse
 import json
 import os
 import platform
@@ -135,16 +136,33 @@ def main(argv=None):
   p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   p.add_argument("--json", action="store_true", help="print one JSON object")
   p.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  k = sub.add_parser("keys", help="keys-study training (200 GCN agents, REINFORCE) vs PyTorch loop and torch.func")
+  k.add_argument("--models", type=int, default=20, help="placement models")
+  k.add_argument("--inits", type=int, default=10, help="initialisations per model")
+  k.add_argument("--episodes", type=int, default=200, help="jaxnav: episodes per agent per timed call")
+  k.add_argument("--maps", type=int, default=32, help="pre-sampled maps per placement model")
+  k.add_argument("--torch-loop-episodes", type=int, default=3, help="PyTorch loop: episodes per agent per timed run")
+  k.add_argument("--torch-vmap-episodes", type=int, default=20, help="torch.func: episodes per agent per timed run")
+  k.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
+  k.add_argument("--devices", type=int, default=1, help=argparse.SUPPRESS)
+  k.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  k.add_argument("--json", action="store_true", help="print one JSON object")
+  k.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
   args = parser.parse_args(argv)
-  for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices"):
-    if getattr(args, name) < 1:
+  for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices", "models",
+               "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes"):
+    if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
   if args.devices > 1:  # must be set before jax initialises its backend
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={args.devices}")
   from jaxnav.spec import SpecError
   try:
-    result = bench_env(args)
+    if args.which == "keys":
+      from jaxnav.bench_keys import bench_keys
+      result = bench_keys(args)
+    else:
+      result = bench_env(args)
   except SpecError as e:
     parser.exit(2, f"bench: {e}\n")
   result["command"] = "python -m jaxnav.bench " + " ".join(argv if argv is not None else sys.argv[1:])

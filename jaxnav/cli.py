@@ -1,9 +1,56 @@
-"""Shared CLI plumbing: bad input is one line naming the problem and exit code 2."""
+"""Shared CLI plumbing: bad input is one line naming the problem and exit code 2; TOML recipes as defaults."""
 import argparse
+import tomllib
+from pathlib import Path
 
 
 class ArgumentParser(argparse.ArgumentParser):
-  """argparse without the usage dump on errors."""
+  """argparse without the usage dump on errors, and `--config recipe.toml` whose settings flags override."""
 
   def error(self, message):
     self.exit(2, f"{self.prog}: error: {message}\n")
+
+  def parse_args(self, args=None, namespace=None):
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--config")
+    known, _ = pre.parse_known_args(args)
+    if known.config:
+      self.set_defaults(**self.recipe(known.config))
+    return super().parse_args(args, namespace)
+
+  def recipe(self, path: str) -> dict:
+    """A TOML recipe's settings as parser defaults; keys are flag names (tables only group them)."""
+    try:
+      raw = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+      self.error(f"--config {path}: no such file")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+      self.error(f"--config {path}: not valid TOML ({e})")
+    flat = {}
+    for key, value in raw.items():
+      flat.update(value if isinstance(value, dict) else {key: value})
+    actions = {a.dest: a for a in self._actions}
+    out = {}
+    for key, value in flat.items():
+      dest = key.replace("-", "_")
+      action = actions.get(dest)
+      if action is None or dest in ("help", "config"):
+        self.error(f"--config {path}: unknown setting {key!r}")
+      out[dest] = self._recipe_value(path, key, action, value)
+    return out
+
+  def _recipe_value(self, path, key, action, value):
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+      value = ",".join(value)  # lists of names are comma-separated flags
+    if isinstance(action, argparse._StoreTrueAction):
+      ok = isinstance(value, bool)
+    elif action.type in (int, float):
+      ok = isinstance(value, (int, float) if action.type is float else int) and not isinstance(value, bool)
+    else:
+      ok = isinstance(value, str)
+    if not ok:
+      kind = "true/false" if isinstance(action, argparse._StoreTrueAction) else getattr(action.type, "__name__", "str")
+      self.error(f"--config {path}: {key} = {value!r} should be {kind}")
+    if action.choices is not None and value not in action.choices:
+      self.error(f"--config {path}: {key} = {value!r} is not one of {', '.join(map(str, action.choices))}")
+    return value

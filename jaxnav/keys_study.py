@@ -14,10 +14,9 @@ from jaxnav.agents import keys_gcn
 from jaxnav.algos import reinforce
 from jaxnav.envs import keys
 from jaxnav.layout import sample_layout
-from jaxnav.spec import SceneSpec, random_ruleset
+from jaxnav.spec import SceneSpec, SpecError, random_ruleset
 
 SPLITS = ("train_envs", "unseen_envs", "unseen_targets")
-POLICIES = ("random", "oracle", "gcn")
 PAPER = {  # seed 000, Tables 1, 2 and II: (success mean, success std, steps mean, steps std)
     ("train_envs", "random"): (0.33, 0.47, 5.00, 2.70), ("train_envs", "gcn"): (0.98, 0.13, 1.41, 1.03),
     ("train_envs", "gcn_pretrained"): (0.99, 0.09, 1.45, 1.09), ("train_envs", "oracle"): (0.99, 0.09, 1.66, 1.51),
@@ -34,16 +33,23 @@ class KeysConfig:
   """The study's settings; derived sizes are properties, never stored."""
   models: int = 20                 # hidden placement models, each a random_ruleset (seed 000 uses 20)
   inits: int = 10                  # network initialisations per model (seed 000 uses 10)
-  episodes: int = 8000             # training episodes per agent
-  episodes_per_update: int = 8     # REINFORCE batch; 1 is seed 000's setting but plateaus here (see README)
-  lr: float = 3e-3                 # Adam
+  episodes: int = 1000             # training episodes per agent (seed 000: 1,000)
+  episodes_per_update: int = 2     # REINFORCE batch per Adam step (seed 000: 1; see eval/keys/README.md)
+  lr: float = 2e-3                 # Adam (seed 000: 1e-4 — far slower here)
   gamma: float = 0.0               # picks do not change the map: each pick's own reward is its exact credit
+  baseline_decay: float = 0.8      # the per-pick baseline is a moving average of returns over updates
+  entropy: float = 0.3             # bonus on the first pick's entropy: keeps confidently wrong picks correctable
   houses: int = 32                 # training houses per agent (targets re-placed every episode)
-  held_out_targets: int = 4        # target classes never trained on, for the unseen_targets split
+  # target classes never trained on (the unseen_targets split): one per semantic group of seed 000's rules,
+  # so each has trained siblings near the same furniture (fork, milk, t-shirt, glasses)
+  held_out_targets: tuple = ("spoon", "juice", "socks", "keys")
   eval_episodes: int = 250         # per agent, split and policy
-  model_seed: int = 0              # placement model k is random_ruleset(spec, model_seed + k)
+  embodied_agents: int = 20        # the embodied check drives the MJX robot for the first agents' picks,
+  embodied_episodes: int = 10      # this many unseen houses each (0: skip it)
+  model_seed: int = 0              # placement model k is random_ruleset(spec, model_seed + k, ...)
+  model_support: str = "keys"      # rule set whose target→landmark pairs every model keeps; "" = random pairs
   pretrain_steps: int = 0          # proxy-task (supervised) steps before REINFORCE; 0 = none
-  pretrain_batch: int = 32
+  pretrain_batch: int = 8
   pretrain_lr: float = 1e-3
   pretrain_model_seed: int = 1000  # the proxy task's houses come from a different placement model
 
@@ -57,15 +63,20 @@ class KeysConfig:
 
 
 def held_out(spec: SceneSpec, cfg: KeysConfig) -> np.ndarray:
-  """(T,) bool: the last `held_out_targets` target classes are never trained on."""
-  mask = np.zeros(spec.num_targets, bool)
-  mask[spec.num_targets - cfg.held_out_targets:] = True
+  """(T,) bool: the `held_out_targets` classes, never trained on."""
+  unknown = sorted(set(cfg.held_out_targets) - set(spec.target_names))
+  if unknown:
+    raise SpecError(f"held-out target {unknown[0]!r} is not a target class of this spec")
+  mask = np.isin(spec.target_names, cfg.held_out_targets)
+  if not 1 <= mask.sum() < spec.num_targets:
+    raise SpecError(f"held-out targets must be 1..{spec.num_targets - 1} classes, got {int(mask.sum())}")
   return mask
 
 
 def agent_rules(spec: SceneSpec, cfg: KeysConfig) -> jnp.ndarray:
   """(A, T, F): each agent's hidden placement model (models repeated over initialisations)."""
-  models = np.stack([random_ruleset(spec, cfg.model_seed + k) for k in range(cfg.models)])
+  support = spec.ruleset(cfg.model_support) > 0 if cfg.model_support else None
+  models = np.stack([random_ruleset(spec, cfg.model_seed + k, support=support) for k in range(cfg.models)])
   return jnp.asarray(np.repeat(models, cfg.inits, axis=0), jnp.float32)
 
 
@@ -82,30 +93,32 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
   rules_all = agent_rules(spec, cfg)
   opt = optim.adam(cfg.lr)
 
-  def episode_loss(params, key, houses, rules):
+  def episode_loss(params, key, houses, rules, baseline):
     k_house, k_task, k_pick = jax.random.split(key, 3)
     house = pick_house(k_house, houses)
     task = keys.sample_task(k_task, spec, rules, train_targets, house=house)
     logits = keys_gcn.logits(params, task, furniture_vec, target_vec)
     _, log_probs, taken, success, steps = keys.rollout(k_pick, logits, task)
     reward = jnp.where(success & (jnp.arange(keys.MAX_PICKS) == steps - 1), 1.0, 0.0)  # (K,)
-    loss, _ = reinforce.loss(log_probs, reward, taken, gamma=cfg.gamma, baseline=0.0)
-    return loss, (success, steps, reward.sum())
+    loss, _ = reinforce.loss(log_probs, reward, taken, gamma=cfg.gamma, baseline=baseline)
+    loss = loss - cfg.entropy * reinforce.entropy(logits, task.pose_mask)
+    return loss, (success, steps, reinforce.returns(reward, taken, cfg.gamma), taken)
 
-  def batch_loss(params, key, houses, rules):
-    loss, aux = jax.vmap(episode_loss, in_axes=(None, 0, None, None))(
-        params, jax.random.split(key, cfg.episodes_per_update), houses, rules)
+  def batch_loss(params, key, houses, rules, baseline):
+    loss, aux = jax.vmap(episode_loss, in_axes=(None, 0, None, None, None))(
+        params, jax.random.split(key, cfg.episodes_per_update), houses, rules, baseline)
     return loss.mean(), aux
 
   proxy_rules = jnp.asarray(random_ruleset(spec, cfg.pretrain_model_seed), jnp.float32)
   pre_opt = optim.adam(cfg.pretrain_lr)
 
   def proxy_loss(params, key):
-    """Binary cross-entropy of each pose node's logit against 'connected to an instance of the query'."""
+    """Cross-entropy of the policy's pose distribution against 'connected to an instance of the query':
+    −log Σ_{connected poses} π(pose). A softmax, as the policy's own, keeps the logits at its scale."""
     tasks = jax.vmap(lambda k: keys.proxy_task(k, spec, proxy_rules))(jax.random.split(key, cfg.pretrain_batch))
     logits = jax.vmap(lambda t: keys_gcn.logits(params, t, furniture_vec, furniture_vec))(tasks)
-    bce = jnp.logaddexp(0.0, logits) - tasks.goal * logits
-    return jnp.sum(jnp.where(tasks.pose_mask, bce, 0.0)) / tasks.pose_mask.sum()
+    log_p = jax.nn.log_softmax(jnp.where(tasks.pose_mask, logits, -1e9), -1)
+    return -jnp.mean(jax.nn.logsumexp(jnp.where(tasks.goal, log_p, -1e9), -1))
 
   def pretrain(params, key):
     def step(carry, k):
@@ -123,13 +136,18 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
       params = pretrain(params, k_pre)
 
     def update(carry, k):
-      params, opt_state = carry
-      grads, (success, steps, reward) = jax.grad(batch_loss, has_aux=True)(params, k, houses, rules)
+      params, opt_state, baseline = carry
+      grads, (success, steps, ret, taken) = jax.grad(batch_loss, has_aux=True)(params, k, houses, rules, baseline)
       params, opt_state = opt.update(grads, opt_state, params)
-      curve = {"success": success.mean(), "steps": steps.mean(), "reward": reward.mean()}
-      return (params, opt_state), curve
+      if cfg.baseline_decay:  # E[return from pick t | pick t taken], a moving average over updates (K,)
+        seen = jnp.sum(ret, 0) / jnp.maximum(jnp.sum(taken, 0), 1)
+        decay = jnp.where(jnp.any(taken, 0), cfg.baseline_decay, 1.0)  # picks no episode reached keep theirs
+        baseline = decay * baseline + (1 - decay) * seen
+      curve = {"success": success.mean(), "steps": steps.mean(), "reward": ret[:, 0].mean()}
+      return (params, opt_state, baseline), curve
 
-    (params, _), curves = jax.lax.scan(update, (params, opt.init(params)), jax.random.split(k_train, cfg.updates))
+    carry = (params, opt.init(params), jnp.zeros(keys.MAX_PICKS))
+    (params, _, _), curves = jax.lax.scan(update, carry, jax.random.split(k_train, cfg.updates))
     return params, houses, curves
 
   def train(key):
@@ -137,36 +155,37 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
   return train
 
 
-def make_evaluate(cfg: KeysConfig, spec: SceneSpec, policies_to_run: tuple = POLICIES, gcn_name: str = "gcn"):
-  """evaluate(key, params, houses) -> {(split, policy): (success (A, E), steps (A, E))}.
+def make_evaluate(cfg: KeysConfig, spec: SceneSpec):
+  """evaluate(key, trained, houses) -> {(split, policy): (success (A, E), steps (A, E), target class (A, E))}.
 
-  The same key gives the same episodes, so two parameter sets are compared on identical houses and targets.
+  `trained` is {name: (A, ...) parameters}; the policies are random, oracle and every trained set. Each episode
+  (house, objects, target) is sampled once and met by every policy, so their numbers compare like for like.
   """
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
   unseen = jnp.asarray(held_out(spec, cfg))
   rules_all = agent_rules(spec, cfg)
-  policies = {"random": lambda p, t: keys.random_logits(t), "oracle": lambda p, t: keys.oracle_logits(t),
-              "gcn": lambda p, t: keys_gcn.logits(p, t, furniture_vec, target_vec)}
 
-  def one(key, params, houses, rules, split, policy):
+  def one(key, trained, houses, rules, split):
     k_house, k_task, k_pick = jax.random.split(key, 3)
     if split == "train_envs":
-      house = pick_house(k_house, houses)
-      task = keys.sample_task(k_task, spec, rules, ~unseen, house=house)
+      task = keys.sample_task(k_task, spec, rules, ~unseen, house=pick_house(k_house, houses))
     else:
       task = keys.sample_task(k_task, spec, rules, unseen if split == "unseen_targets" else ~unseen)
-    _, _, _, success, steps = keys.rollout(k_pick, policies[policy](params, task), task)
-    return success, steps
+    logits = {"random": keys.random_logits(task), "oracle": keys.oracle_logits(task)}
+    logits.update({name: keys_gcn.logits(p, task, furniture_vec, target_vec) for name, p in trained.items()})
+    out = {}
+    for name, lg in logits.items():
+      _, _, _, success, steps = keys.rollout(k_pick, lg, task)
+      out[name] = success, steps, task.target
+    return out
 
-  def evaluate(key, params, houses):
+  def evaluate(key, trained, houses):
     out = {}
     for i, split in enumerate(SPLITS):
-      k = jax.random.fold_in(key, i)  # every policy of a split meets the same episodes
-      for policy in policies_to_run:
-        per_agent = jax.vmap(lambda kk, p, h, r: jax.vmap(lambda e: one(e, p, h, r, split, policy))(
-            jax.random.split(kk, cfg.eval_episodes)))
-        name = gcn_name if policy == "gcn" else policy
-        out[split, name] = per_agent(jax.random.split(k, cfg.agents), params, houses, rules_all)
+      per_agent = jax.vmap(lambda k, p, h, r: jax.vmap(lambda e: one(e, p, h, r, split))(
+          jax.random.split(k, cfg.eval_episodes)))
+      res = per_agent(jax.random.split(jax.random.fold_in(key, i), cfg.agents), trained, houses, rules_all)
+      out.update({(split, name): v for name, v in res.items()})
     return out
   return jax.jit(evaluate)
 
@@ -198,7 +217,7 @@ def random_expectation(key, cfg: KeysConfig, spec: SceneSpec) -> dict:
 def summarise(results) -> dict:
   """summary.json's body: per split and policy, success and steps (steps over successful episodes, as seed 000)."""
   summary = {}
-  for (split, policy), (success, steps) in results.items():
+  for (split, policy), (success, steps, _) in results.items():
     success, steps = np.asarray(success, float), np.asarray(steps, float)
     found = steps[success > 0]
     summary.setdefault(split, {})[policy] = {
@@ -206,3 +225,15 @@ def summarise(results) -> dict:
         "steps_mean": float(found.mean()) if found.size else None,
         "steps_std": float(found.std()) if found.size else None}
   return summary
+
+
+def classwise(results, spec: SceneSpec) -> dict:
+  """Seed 000 Fig. 6: {split: {policy: {target class: success}}} on unseen houses, seen and held-out targets."""
+  out = {}
+  for (split, policy), (success, _, target) in results.items():
+    if split == "train_envs":
+      continue
+    success, target = np.asarray(success, float).ravel(), np.asarray(target).ravel()
+    out.setdefault(split, {})[policy] = {spec.target_names[c]: float(success[target == c].mean())
+                                         for c in np.unique(target)}
+  return out

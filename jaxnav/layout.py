@@ -128,12 +128,14 @@ def categorical(key, weights):
   return jax.random.categorical(key, logits)
 
 
-def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: bool = True) -> Layout:
+def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: bool = True,
+                  first_targets: jax.Array | None = None) -> Layout:
   """Samples one house. `rules` (T, F): P(landmark class | target), the hidden placement model.
 
   Pure and jittable; vmap over keys (and over rules, for several placement models) for batches.
   The house (rooms, doors, furniture, roadmap) comes first; `place_objects` then adds targets and spawn.
   `geodesic=False` skips the all-pairs shortest paths (node_dist is then the one-edge distance matrix).
+  `first_targets`: see `place_objects`.
   """
   grid = make_grid(spec)
   n_cells, n_edges = grid.num_cells, grid.num_edges
@@ -208,14 +210,16 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: b
                  furn_half=furn_half, target_class=empty_targets, target_furn=jnp.zeros_like(empty_targets),
                  target_pos=jnp.zeros((spec.target_slots, 2)), spawn=jnp.zeros(3), spawn_cell=jnp.zeros((), jnp.int32),
                  node_mask=node_mask, node_adj=node_adj, node_dist=dist)
-  return place_objects(k_objects, spec, house, rules)
+  return place_objects(k_objects, spec, house, rules, first_targets)
 
 
-def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Array) -> Layout:
+def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Array,
+                  first_targets: jax.Array | None = None) -> Layout:
   """(Re-)places the target objects and the robot's spawn in a house: the same map, new object positions.
 
   Targets are distinct classes among those the house can host, each next to a landmark instance drawn with
-  probability ∝ rules[target, landmark class] (the hidden placement model).
+  probability ∝ rules[target, landmark class] (the hidden placement model). `first_targets` (T,) bool
+  restricts the first slot's class to those (when the house can host one): an episode's target from a split.
   """
   grid = make_grid(spec)
   k_tgt, k_spawn = jax.random.split(key)
@@ -226,10 +230,13 @@ def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Arr
   present = furn_class >= 0
   hosts = jnp.where(present[None, :], rules[:, jnp.maximum(furn_class, 0)], 0.0)  # (T_classes, S)
 
+  allowed_first = jnp.ones(n_targets, bool) if first_targets is None else first_targets
+
   def place(taken, k):
     k_cls, k_inst = jax.random.split(k)
     feasible = (hosts.sum(-1) > 0) & ~taken
-    cls = categorical(k_cls, feasible.astype(jnp.float32))
+    preferred = feasible & jnp.where(taken.any(), True, allowed_first)  # restriction on the first slot only
+    cls = categorical(k_cls, jnp.where(preferred.any(), preferred, feasible).astype(jnp.float32))
     inst = categorical(k_inst, hosts[cls])
     ok = feasible.any()
     return taken.at[cls].set(taken[cls] | ok), (jnp.where(ok, cls, -1), inst)

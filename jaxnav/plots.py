@@ -60,9 +60,40 @@ def keys_table(summary: dict, paper: dict) -> str:
       lines.append(f"| {split} | {policy} | {ours['success_mean']:.2f} ± {ours['success_std']:.2f} | "
                    f"{f'{ref[0]:.2f} ± {ref[1]:.2f}' if ref else '–'} | {steps} | "
                    f"{f'{ref[2]:.2f} ± {ref[3]:.2f}' if ref else '–'} |")
+  embodied = summary.get("embodied")
+  if embodied:
+    lines += ["", "Embodied check (MJX robot driving each picked pose along the roadmap; unseen houses, trained targets):",
+              "", "| policy | graph success | embodied success | SPL | path (m, successful) | optimal (m) |",
+              "|---|---|---|---|---|---|"]
+    for policy, m in embodied.items():
+      path = "–" if m["path_m_mean"] is None else f"{m['path_m_mean']:.1f}"
+      lines.append(f"| {policy} | {m['graph_success_mean']:.2f} | {m['success_mean']:.2f} | "
+                   f"{m['spl_mean']:.2f} ± {m['spl_std']:.2f} | {path} | {m['optimal_m_mean']:.1f} |")
   analytic = summary.get("random_analytic")
   if analytic:
     lines.append("")
     lines.append("Random policy, analytic expectation 1 − C(n−g, 10)/C(n, 10) over the evaluation houses: "
                  + ", ".join(f"{split} {p:.3f}" for split, p in analytic.items()))
   return "\n".join(lines) + "\n"
+
+
+def keys_classwise(classwise: dict, path) -> None:
+  """Seed 000 Fig. 6: success per target class and policy — trained classes, then the held-out ones."""
+  groups = [(split, classwise[split]) for split in ("unseen_envs", "unseen_targets") if split in classwise]
+  policies = list(groups[0][1])
+  classes = [(split, c) for split, per in groups for c in per[policies[0]]]
+  x = np.arange(len(classes))
+  width = 0.8 / len(policies)
+  fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(classes)), 4.5))
+  for i, policy in enumerate(policies):
+    ax.bar(x + (i - (len(policies) - 1) / 2) * width, [dict(groups)[s][policy].get(c, np.nan) for s, c in classes],
+           width, label=policy.replace("_", " "))
+  ax.set_xticks(x, [c + (" *" if s == "unseen_targets" else "") for s, c in classes], rotation=60, ha="right")
+  ax.set_ylabel("success within 10 picks")
+  ax.set_ylim(0, 1.05)
+  ax.grid(axis="y", alpha=0.3)
+  ax.legend(loc="lower left", ncols=len(policies), fontsize=8)
+  ax.set_title("keys task, unseen houses: success per target class (* never trained on)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)

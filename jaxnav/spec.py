@@ -78,19 +78,23 @@ class SceneSpec:
     return self.rulesets[name]
 
 
-def random_ruleset(spec: SceneSpec, seed: int, max_landmarks: int = 4) -> np.ndarray:
-  """A random hidden placement model (seed 000 trains on 20): each target near 1..max_landmarks classes.
+def random_ruleset(spec: SceneSpec, seed: int, max_landmarks: int = 4, support: np.ndarray | None = None) -> np.ndarray:
+  """A random hidden placement model (seed 000 trains on 20). Returns (T, F) rows summing to 1.
 
-  Landmark weights are Dirichlet(1); only classes that occur in some room type are eligible.
-  Returns (T, F) rows summing to 1.
+  With `support` (T, F) bool — e.g. `spec.ruleset("keys") > 0` — each target keeps the landmark classes the
+  semantic rules allow and only their weights are drawn, Dirichlet(1): knives stay in kitchens, in new
+  proportions. Without it each target lies near 1..max_landmarks classes chosen at random from those that
+  occur in some room type (no semantics at all).
   """
   rng = np.random.default_rng(seed)
   eligible = np.flatnonzero(spec.furniture_weight.sum(0) > 0)
   rules = np.zeros((spec.num_targets, spec.num_furniture))
   for t in range(spec.num_targets):
-    k = rng.integers(1, max_landmarks + 1)
-    chosen = rng.choice(eligible, size=k, replace=False)
-    rules[t, chosen] = rng.dirichlet(np.ones(k))
+    if support is None:
+      chosen = rng.choice(eligible, size=rng.integers(1, max_landmarks + 1), replace=False)
+    else:
+      chosen = np.flatnonzero(support[t])
+    rules[t, chosen] = rng.dirichlet(np.ones(chosen.size))
   return rules
 
 

@@ -11,6 +11,9 @@ import time
 from pathlib import Path
 
 from jaxnav.cli import ArgumentParser
+from jaxnav.keys_study import KeysConfig
+
+KEYS_DEFAULTS = KeysConfig()
 
 AGENTS = {"keys": ("gcn",), "objnav": ("random",)}
 TASKS = tuple(AGENTS)
@@ -21,23 +24,37 @@ def parse(argv):
                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default="keys", help=f"task, one of {', '.join(TASKS)}")
   p.add_argument("--agent", default=None, help="agent (keys: gcn; objnav: random)")
+  d = KEYS_DEFAULTS
   keys = p.add_argument_group("keys task (seed 000)")
   keys.add_argument("--models", type=int, default=4, help="hidden placement models (the paper: 20)")
   keys.add_argument("--inits", type=int, default=2, help="initialisations per model (the paper: 10)")
-  keys.add_argument("--train-episodes", type=int, default=4000, help="training episodes per agent")
-  keys.add_argument("--episodes-per-update", type=int, default=8, help="REINFORCE batch per Adam update")
-  keys.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate")
-  keys.add_argument("--gamma", type=float, default=0.0, help="discount of the REINFORCE returns")
-  keys.add_argument("--houses", type=int, default=32, help="training houses per agent")
-  keys.add_argument("--held-out-targets", type=int, default=4, help="target classes kept for the unseen_targets split")
-  keys.add_argument("--eval-episodes", type=int, default=250, help="evaluation episodes per agent, split and policy")
-  keys.add_argument("--model-seed", type=int, default=0, help="placement model k is random_ruleset(spec, seed + k)")
-  keys.add_argument("--pretrain-steps", type=int, default=300,
+  keys.add_argument("--train-episodes", type=int, default=d.episodes, help="training episodes per agent")
+  keys.add_argument("--episodes-per-update", type=int, default=d.episodes_per_update,
+                    help="REINFORCE batch per Adam update")
+  keys.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate")
+  keys.add_argument("--gamma", type=float, default=d.gamma, help="discount of the REINFORCE returns")
+  keys.add_argument("--baseline-decay", type=float, default=d.baseline_decay,
+                    help="moving-average decay of the per-pick return baseline (0: no baseline)")
+  keys.add_argument("--entropy", type=float, default=d.entropy, help="weight of the entropy bonus")
+  keys.add_argument("--houses", type=int, default=d.houses, help="training houses per agent")
+  keys.add_argument("--held-out-targets", default=",".join(d.held_out_targets),
+                    help="comma-separated target classes kept for the unseen_targets split")
+  keys.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
+                    help="evaluation episodes per agent, split and policy")
+  keys.add_argument("--embodied-episodes", type=int, default=d.embodied_episodes,
+                    help=f"unseen houses per agent (first {d.embodied_agents} agents) in which the MJX robot drives "
+                         "the picks (0: skip)")
+  keys.add_argument("--model-seed", type=int, default=d.model_seed,
+                    help="placement model k is random_ruleset(spec, seed + k)")
+  keys.add_argument("--model-support", default=d.model_support,
+                    help="rule set whose target-landmark pairs the placement models keep ('' = random pairs)")
+  keys.add_argument("--pretrain-steps", type=int, default=100,
                     help="proxy-task pre-training steps for the gcn_pretrained agents (0: train without only)")
   objnav = p.add_argument_group("objnav task")
   objnav.add_argument("--envs", type=int, default=256, help="environments stepped together in one jitted batch")
   objnav.add_argument("--episodes", type=int, default=512, help="episodes to finish before stopping")
   objnav.add_argument("--chunk", type=int, default=25, help="env steps per jitted call (progress is reported between)")
+  p.add_argument("--config", default=None, help="TOML recipe (train/*.toml); flags given here override it")
   p.add_argument("--seed", type=int, default=0, help="random seed")
   p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   objnav.add_argument("--ruleset", default="keys", help="placement rule set of the spec")
@@ -51,14 +68,13 @@ def parse(argv):
   if args.agent not in AGENTS[args.task]:
     p.exit(2, f"error: --agent {args.agent!r} is unknown for --task {args.task} "
               f"(choose from {', '.join(AGENTS[args.task])})\n")
-  if args.pretrain_steps < 0:
-    p.exit(2, f"error: --pretrain-steps must be at least 0, got {args.pretrain_steps}\n")
   for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses",
                "eval_episodes"):
     if getattr(args, name) < 1:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
-  if args.maps < 0:
-    p.exit(2, f"error: --maps must be at least 0, got {args.maps}\n")
+  for name in ("maps", "pretrain_steps", "model_seed", "embodied_episodes"):
+    if getattr(args, name) < 0:
+      p.exit(2, f"error: --{name.replace('_', '-')} must be at least 0, got {getattr(args, name)}\n")
   return args
 
 
@@ -112,22 +128,44 @@ def random_baseline(args, spec, out: Path) -> dict:
           "env_steps_per_s": round(steps / (time.perf_counter() - t0))}
 
 
-def keys_study(args, spec, out: Path) -> dict:
-  """Trains every agent in one jitted program (without, then with pre-training), evaluates, plots, tabulates."""
+def keys_config(args, spec):
+  """The KeysConfig of the flags, validated against the spec (SpecError naming the flag otherwise)."""
+  from jaxnav.keys_study import held_out
+  from jaxnav.spec import SpecError
+  cfg = KeysConfig(models=args.models, inits=args.inits, episodes=args.train_episodes,
+                   episodes_per_update=args.episodes_per_update, lr=args.lr, gamma=args.gamma,
+                   baseline_decay=args.baseline_decay, entropy=args.entropy, houses=args.houses,
+                   held_out_targets=tuple(t.strip() for t in args.held_out_targets.split(",") if t.strip()),
+                   eval_episodes=args.eval_episodes, embodied_episodes=args.embodied_episodes,
+                   model_seed=args.model_seed, model_support=args.model_support)
+  try:
+    held_out(spec, cfg)
+  except SpecError as e:
+    raise SpecError(f"--held-out-targets: {e}") from None
+  if cfg.model_support:
+    spec.ruleset(cfg.model_support)
+  if cfg.episodes < cfg.episodes_per_update:
+    raise SpecError("--train-episodes must be at least --episodes-per-update")
+  if not (cfg.lr > 0 and 0 <= cfg.gamma <= 1 and 0 <= cfg.baseline_decay < 1 and cfg.entropy >= 0):
+    raise SpecError("--lr must be positive, --gamma within [0, 1], --baseline-decay within [0, 1), --entropy >= 0")
+  return cfg
+
+
+def keys_study(args, cfg, spec, out: Path) -> dict:
+  """Trains every agent in one jitted program (without, then with pre-training), saves, evaluates, plots."""
   import dataclasses
   import jax
   import numpy as np
+  from jaxnav import checkpoint
   from jaxnav import keys_study as ks
-  from jaxnav.plots import keys_curves, keys_table, pretraining_curves
+  from jaxnav.eval import keys_report
+  from jaxnav.plots import keys_curves, pretraining_curves
 
-  cfg = ks.KeysConfig(models=args.models, inits=args.inits, episodes=args.train_episodes,
-                      episodes_per_update=args.episodes_per_update, lr=args.lr, gamma=args.gamma,
-                      houses=args.houses, held_out_targets=args.held_out_targets, eval_episodes=args.eval_episodes,
-                      model_seed=args.model_seed)
   k_train, k_eval = jax.random.split(jax.random.key(args.seed))
   variants = [("gcn", cfg)] + ([("gcn_pretrained", dataclasses.replace(cfg, pretrain_steps=args.pretrain_steps))]
                                if args.pretrain_steps else [])
-  summary, curves, timing = {}, {}, {}
+  trained, curves, timing = {}, {}, {}
+  (out / "checkpoints").mkdir()
   for name, c in variants:
     print(f"[{name}] training {c.agents} agents x {c.episodes} episodes ({c.updates} updates of "
           f"{c.episodes_per_update}{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''}) "
@@ -138,22 +176,21 @@ def keys_study(args, spec, out: Path) -> dict:
     params, houses, run_curves = jax.block_until_ready(train(k_train))
     train_s = time.perf_counter() - t0 - compile_s
     print(f"[{name}] trained in {train_s:.1f} s after {compile_s:.1f} s compiling "
-          f"({c.agents * c.episodes / train_s:,.0f} episodes/s); evaluating ...", flush=True)
-    policies = ks.POLICIES if name == "gcn" else ("gcn",)
-    for split, entries in ks.summarise(ks.make_evaluate(c, spec, policies, name)(k_eval, params, houses)).items():
-      summary.setdefault(split, {}).update(entries)
+          f"({c.agents * c.episodes / train_s:,.0f} episodes/s)", flush=True)
+    checkpoint.save(out / "checkpoints" / f"{name}.npz", {"params": params, "houses": houses},
+                    {"task": "keys", "policy": name, "seed": args.seed, "config": dataclasses.asdict(c)})
+    trained[name] = params, houses
     curves[name] = jax.tree_util.tree_map(np.asarray, run_curves)
     timing[name] = {"train_wall_s": round(train_s, 2), "compile_s": round(compile_s, 2),
                     "episodes_per_s": round(c.agents * c.episodes / train_s),
                     "episodes_to_0.8": ks.episodes_to_reach(curves[name], c, 0.8),
                     "episodes_to_0.9": ks.episodes_to_reach(curves[name], c, 0.9)}
-  summary["random_analytic"] = ks.random_expectation(k_eval, cfg, spec)
+  print("evaluating ...", flush=True)
+  summary = keys_report(cfg, spec, trained, k_eval, out)
   summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.episodes, **timing}
   keys_curves(curves["gcn"], cfg, out / "curves.png")
   if len(variants) > 1:
     pretraining_curves(curves, cfg, out / "pretraining.png")
-  (out / "table.md").write_text(keys_table(summary, ks.PAPER))
-  print((out / "table.md").read_text())
   for name, t in timing.items():
     print(f"[{name}] episodes to 0.8 success: {t['episodes_to_0.8']}, to 0.9: {t['episodes_to_0.9']}")
   return summary
@@ -165,13 +202,7 @@ def main(argv=None) -> int:
   try:
     spec = load_spec(args.spec)
     spec.ruleset(args.ruleset)
-    if args.task == "keys":
-      if not 1 <= args.held_out_targets < spec.num_targets:
-        raise SpecError(f"--held-out-targets must be in 1..{spec.num_targets - 1}, got {args.held_out_targets}")
-      if args.train_episodes < args.episodes_per_update:
-        raise SpecError("--train-episodes must be at least --episodes-per-update")
-      if not (args.lr > 0 and 0 <= args.gamma <= 1):
-        raise SpecError("--lr must be positive and --gamma within [0, 1]")
+    cfg = keys_config(args, spec) if args.task == "keys" else None
     out = run_dir(args)
   except (SpecError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
@@ -179,10 +210,10 @@ def main(argv=None) -> int:
   (out / "config.json").write_text(json.dumps(vars(args), indent=2) + "\n")
   print(f"jaxnav.train: {args.task} with the {args.agent} agent -> {out}")
   if args.task == "keys":
-    summary = keys_study(args, spec, out)
+    summary = keys_study(args, cfg, spec, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"outputs: {out}/summary.json, {out}/table.md, {out}/curves.png"
-          f"{f', {out}/pretraining.png' if args.pretrain_steps else ''}, {out}/config.json")
+    print(f"outputs: {out}/summary.json, {out}/table.md, {out}/curves.png, {out}/classwise.png"
+          f"{f', {out}/pretraining.png' if args.pretrain_steps else ''}, {out}/checkpoints/, {out}/config.json")
     return 0
   summary = random_baseline(args, spec, out)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

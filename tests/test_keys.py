@@ -89,3 +89,19 @@ def test_proxy_task_labels_poses_next_to_the_query_class(spec):
   expected = t.pose_mask & (t.adj[:, landmarks_of_query] > 0).any(1)
   np.testing.assert_array_equal(t.goal, expected)
   assert t.goal.sum() == landmarks_of_query.size  # one approach pose per landmark
+
+
+def test_split_targets_are_respected(spec):
+  """Episodes of a split only ever target its classes (held-out targets never leak into training)."""
+  rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
+  held = jnp.asarray(np.isin(spec.target_names, ("spoon", "juice", "socks", "keys")))
+  for split in (held, ~held):
+    t = jax.jit(jax.vmap(lambda k: keys.sample_task(k, spec, rules, split)))(jax.random.split(jax.random.key(2), 500))
+    assert np.asarray(split)[np.asarray(t.target)].mean() >= 0.98  # the rest: houses hosting none of them
+
+
+def test_entropy_bonus_matches_formula():
+  logits, mask = jnp.array([1.0, 2.0, 0.5, 7.0]), jnp.array([True, True, True, False])
+  p = np.exp([1.0, 2.0, 0.5]) / np.exp([1.0, 2.0, 0.5]).sum()
+  np.testing.assert_allclose(reinforce.entropy(logits, mask), -(p * np.log(p)).sum(), rtol=1e-5)
+  assert jnp.isfinite(jax.grad(reinforce.entropy)(logits, mask)).all()

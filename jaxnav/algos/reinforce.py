@@ -18,3 +18,9 @@ def loss(log_probs: jax.Array, rewards: jax.Array, mask: jax.Array, gamma: float
   v = returns(rewards, mask, gamma)
   surrogate = -jnp.sum(jnp.where(mask, log_probs * jax.lax.stop_gradient(v - baseline), 0.0))
   return surrogate, {"loss/reinforce": surrogate, "perf/return": v[0]}
+
+
+def entropy(logits: jax.Array, mask: jax.Array) -> jax.Array:
+  """() entropy of softmax(logits) over the `mask`ed actions; finite masking keeps its gradient NaN-free."""
+  log_p = jax.nn.log_softmax(jnp.where(mask, logits, -1e9))
+  return -jnp.sum(jnp.where(mask, jnp.exp(log_p) * log_p, 0.0))

@@ -73,22 +73,17 @@ def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
 
 def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.Array | None = None,
                 house: layout_lib.Layout | None = None) -> KeysTask:
-  """A house under placement model `rules` (T, F) and one of its targets; objects placed afresh from `key`.
+  """A house under placement model `rules` (T, F) and its first target; objects placed afresh from `key`.
 
   `house` fixes the map (rooms, doors, furniture) — a training environment — else a new house is sampled.
-  `targets` (T,) bool restricts which target classes may be chosen (train / held-out splits); a house with
-  none of them placed falls back to any placed target (rare with 4 target slots).
+  `targets` (T,) bool restricts the episode's target class (train / held-out splits) to those the house
+  can host; a house that can host none of them (rare) keeps an unrestricted target.
   """
-  k_layout, k_slot = jax.random.split(key)
   if house is None:
-    layout = layout_lib.sample_layout(k_layout, spec, rules, geodesic=False)
+    layout = layout_lib.sample_layout(key, spec, rules, geodesic=False, first_targets=targets)
   else:
-    layout = layout_lib.place_objects(k_layout, spec, house, rules)
-  placed = layout.target_mask
-  allowed = placed if targets is None else placed & targets[jnp.maximum(layout.target_class, 0)]
-  weights = jnp.where(allowed.any(), allowed, placed).astype(jnp.float32)
-  slot = layout_lib.categorical(k_slot, weights)
-  return make_task(layout, slot, rules)
+    layout = layout_lib.place_objects(key, spec, house, rules, targets)
+  return make_task(layout, 0, rules)
 
 
 def rollout(key: jax.Array, logits: jax.Array, task: KeysTask, max_picks: int = MAX_PICKS):

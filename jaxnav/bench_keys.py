@@ -1,0 +1,234 @@
+"""Keys-study training throughput: jaxnav's vmapped agents vs PyTorch CPU, one agent after another and torch.func.
+
+Every implementation trains `agents` independent seed-000 agents (GCN policy, 10 picks without repeats, REINFORCE
+with γ = 0, a moving-average baseline per pick and an entropy bonus, one Adam update per episode) on the same
+pre-sampled maps: each agent draws its episodes from the maps of its placement model. torch is optional.
+"""
+import math
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav import optim, semantics
+from jaxnav.agents import keys_gcn
+from jaxnav.algos import reinforce
+from jaxnav.envs import keys
+from jaxnav.keys_study import KeysConfig, agent_rules, held_out
+from jaxnav.spec import SceneSpec
+
+
+def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> keys.KeysTask:
+  """(M, maps) tasks: `maps` episodes (house, objects, target) of each placement model."""
+  rules = agent_rules(spec, cfg)[::cfg.inits]  # one row per model
+  targets = jnp.asarray(~held_out(spec, cfg))
+  sample = jax.vmap(jax.vmap(lambda k, r: keys.sample_task(k, spec, r, targets), (0, None)))
+  return jax.jit(sample)(jax.random.split(key, (cfg.models, maps)), rules)
+
+
+def network_flops(spec: SceneSpec, n_nodes: int) -> float:
+  """Matmul flops of one episode's forward pass (2·m·n·k each); backward is counted as twice the forward."""
+  d, h = semantics.class_vectors(spec)[0].shape[1], keys_gcn.HIDDEN
+  forward = 2 * (spec.num_furniture * d * h + n_nodes * n_nodes * h + d * h
+                 + n_nodes * (2 * h * 64 + 64 * 32 + 32))
+  return 3.0 * forward
+
+
+def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int):
+  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program."""
+  furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
+  opt = optim.adam(cfg.lr)
+  maps = pools.target.shape[1]
+
+  def loss(params, task, key, baseline):
+    logits = keys_gcn.logits(params, task, furniture_vec, target_vec)
+    _, log_probs, taken, success, steps = keys.rollout(key, logits, task)
+    reward = jnp.where(success & (jnp.arange(keys.MAX_PICKS) == steps - 1), 1.0, 0.0)
+    surrogate, _ = reinforce.loss(log_probs, reward, taken, gamma=0.0, baseline=baseline)
+    return surrogate - cfg.entropy * reinforce.entropy(logits, task.pose_mask), (reward, taken)
+
+  def agent(params, key, model):
+    def update(carry, k):
+      params, state, baseline = carry
+      k_map, k_pick = jax.random.split(k)
+      task = jax.tree_util.tree_map(lambda x: x[model, jax.random.randint(k_map, (), 0, maps)], pools)
+      grads, (reward, taken) = jax.grad(loss, has_aux=True)(params, task, k_pick, baseline)
+      params, state = opt.update(grads, state, params)
+      decay = jnp.where(taken, cfg.baseline_decay, 1.0)
+      return (params, state, decay * baseline + (1 - decay) * reward), None
+    carry = (params, opt.init(params), jnp.zeros(keys.MAX_PICKS))
+    return jax.lax.scan(update, carry, jax.random.split(key, episodes))[0][0]
+
+  models = jnp.arange(cfg.agents) // cfg.inits
+  return jax.jit(lambda params, key: jax.vmap(agent)(params, jax.random.split(key, cfg.agents), models))
+
+
+# ----------------------------------------------------------------------------------------- PyTorch peers
+def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
+  """(loop(episodes_per_agent), vmapped(episodes_per_agent)): the same training in PyTorch, each returning
+  nothing; written as a PyTorch user would (nn.Module + torch.optim; torch.func for the vectorised one)."""
+  import torch
+  from torch import nn
+  from torch.func import functional_call, grad, stack_module_state, vmap
+
+  furniture_vec, target_vec = (torch.from_numpy(np.asarray(v)) for v in semantics.class_vectors(spec))
+  pool = {k: torch.from_numpy(np.asarray(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal",
+                                                                       "target")}
+  n_maps = pool["target"].shape[1]
+  k_picks = keys.MAX_PICKS
+
+  class GCNPolicy(nn.Module):
+    def __init__(self):
+      super().__init__()
+      d, h = furniture_vec.shape[1], keys_gcn.HIDDEN
+      self.theta = nn.Parameter(torch.empty(d, h))
+      nn.init.xavier_uniform_(self.theta)
+      self.head = nn.Sequential(nn.Linear(2 * h, 64), nn.ReLU(), nn.Linear(64, 32), nn.ReLU(), nn.Linear(32, 1))
+
+    def forward(self, node_class, adj, target):
+      a = adj + torch.eye(adj.shape[-1])
+      d = a.sum(-1).rsqrt()
+      a = d[:, None] * a * d[None, :]
+      projected = furniture_vec @ self.theta  # (F, 64), as jaxnav: the vocabulary once, nodes gather
+      y = torch.where(node_class[:, None] >= 0, projected[node_class.clamp(min=0)], 0.0)
+      z = torch.relu(a @ y)
+      z_target = torch.relu(target_vec.index_select(0, target.reshape(1))[0] @ self.theta)
+      out = self.head(torch.cat([z, z_target.expand_as(z)], -1)).squeeze(-1)
+      return torch.where(node_class >= 0, keys_gcn.LANDMARK_LOGIT, out)
+
+  def episode_loss(logits, pose_mask, goal, uniform, baseline):
+    """REINFORCE surrogate of one episode of 10 picks without repeats (Gumbel top-k), as keys.rollout."""
+    masked = logits.masked_fill(~pose_mask, -math.inf)
+    picks = torch.topk(masked - torch.log(-torch.log(uniform)), k_picks).indices
+    one_hot = (picks[:, None] == torch.arange(logits.shape[0])).float()  # F.one_hot does not vmap
+    removed = one_hot.cumsum(0) - one_hot
+    remaining = masked[None, :].masked_fill(removed > 0, -math.inf)
+    log_probs = masked[picks] - torch.logsumexp(remaining, -1)
+    hit = goal[picks]
+    first = torch.argmax(hit.int())
+    success = hit.any()
+    steps = torch.where(success, first + 1, k_picks)
+    taken = torch.arange(k_picks) < steps
+    reward = (success & (torch.arange(k_picks) == steps - 1)).float()
+    log_p = torch.log_softmax(logits.masked_fill(~pose_mask, -1e9), -1)
+    entropy = -(torch.where(pose_mask, log_p.exp() * log_p, 0.0)).sum()
+    surrogate = -(torch.where(taken, log_probs * (reward - baseline), 0.0)).sum()
+    return surrogate - cfg.entropy * entropy, reward.detach(), taken
+
+  def ema(baseline, reward, taken):
+    decay = torch.where(taken, cfg.baseline_decay, 1.0)
+    return decay * baseline + (1 - decay) * reward
+
+  def sample(model, generator):
+    """One episode's map (from the agent's model's pool) and uniform noise for its picks."""
+    i = int(torch.randint(n_maps, (), generator=generator))
+    task = {k: v[model, i] for k, v in pool.items()}
+    return task, torch.rand(task["adj"].shape[0], generator=generator).clamp_min(1e-12)
+
+  def loop(episodes: int):
+    """The paper's setup: each agent trained on its own, one episode and one Adam step at a time."""
+    generator = torch.Generator().manual_seed(0)
+    for a in range(cfg.agents):
+      policy = GCNPolicy()
+      opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
+      baseline = torch.zeros(k_picks)
+      for _ in range(episodes):
+        task, uniform = sample(a // cfg.inits, generator)
+        logits = policy(task["node_class"], task["adj"], task["target"])
+        loss, reward, taken = episode_loss(logits, task["pose_mask"], task["goal"], uniform, baseline)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        baseline = ema(baseline, reward, taken)
+
+  policies = [GCNPolicy() for _ in range(cfg.agents)]
+  base = GCNPolicy().to("meta")
+
+  def vmapped(episodes: int):
+    """All agents at once: stacked parameters, torch.func.vmap of grad of functional_call, one Adam (elementwise,
+    so per agent) over the stacked tensors."""
+    params, _ = stack_module_state(policies)
+    params = {k: v.detach().requires_grad_() for k, v in params.items()}
+    opt = torch.optim.Adam(params.values(), lr=cfg.lr)
+    generator = torch.Generator().manual_seed(0)
+    models = torch.arange(cfg.agents) // cfg.inits
+
+    def loss(p, node_class, adj, target, pose_mask, goal, uniform, baseline):
+      logits = functional_call(base, p, (node_class, adj, target))
+      surrogate, reward, taken = episode_loss(logits, pose_mask, goal, uniform, baseline)
+      return surrogate, (reward, taken)
+
+    batched_grad = vmap(grad(loss, has_aux=True))
+    baseline = torch.zeros(cfg.agents, k_picks)
+    for _ in range(episodes):
+      idx = torch.randint(n_maps, (cfg.agents,), generator=generator)
+      task = {k: v[models, idx] for k, v in pool.items()}
+      uniform = torch.rand(task["adj"].shape[:2], generator=generator).clamp_min(1e-12)
+      grads, (reward, taken) = batched_grad(params, task["node_class"], task["adj"], task["target"],
+                                            task["pose_mask"], task["goal"], uniform, baseline)
+      for k, p in params.items():
+        p.grad = grads[k]
+      opt.step()
+      baseline = ema(baseline, reward, taken)
+  return loop, vmapped
+
+
+def bench_keys(args) -> dict:
+  from jaxnav.bench import _median_rate
+  from jaxnav.spec import load_spec
+
+  spec = load_spec(args.spec)
+  cfg = KeysConfig(models=args.models, inits=args.inits, episodes_per_update=1)
+  pools = make_pools(cfg, spec, args.maps, jax.random.key(0))
+  n_nodes = int(pools.adj.shape[-1])
+  flops = network_flops(spec, n_nodes)
+  params = jax.vmap(lambda k: keys_gcn.init(k, semantics.class_vectors(spec)[0].shape[1]))(
+      jax.random.split(jax.random.key(1), cfg.agents))
+
+  train = make_jax_train(cfg, spec, pools, args.episodes)
+  t = time.perf_counter()
+  compiled = train.lower(params, jax.random.key(2)).compile()
+  compile_s = time.perf_counter() - t
+  jax.block_until_ready(compiled(params, jax.random.key(2)))  # warm-up
+  work = cfg.agents * args.episodes
+  jax_rate, jax_rates = _median_rate(lambda: jax.block_until_ready(compiled(params, jax.random.key(3))), work,
+                                     args.repeats)
+
+  n = 2048  # the machine's matmul peak through the same XLA backend
+  a = jax.random.normal(jax.random.key(4), (n, n))
+  matmul = jax.jit(lambda x: x @ x)
+  jax.block_until_ready(matmul(a))
+  peak, _ = _median_rate(lambda: jax.block_until_ready(matmul(a)), 2 * n ** 3 / 1e9, args.repeats)
+
+  result = {
+      "benchmark": "keys", "agents": cfg.agents, "jaxnav_episodes_per_s": round(jax_rate),
+      "jaxnav_compile_s": round(compile_s, 2), "jaxnav_episodes_per_agent": args.episodes,
+      "jaxnav_rates": [round(r) for r in jax_rates],
+      "network_gflop_per_episode": round(flops / 1e9, 5), "map_nodes": n_nodes,
+      "jaxnav_network_gflop_per_s": round(jax_rate * flops / 1e9, 2), "matmul_peak_gflop_per_s": round(peak, 1),
+      "matmul_peak_fraction": round(jax_rate * flops / 1e9 / peak, 4),
+  }
+  try:
+    import torch
+  except ImportError:
+    result["torch"] = "not installed: pip install torch (bench-only) to add the PyTorch columns"
+    return result
+  torch.set_num_threads(os.cpu_count() or 1)
+  loop, vmapped = torch_peers(cfg, spec, pools)
+  loop(1)  # warm-up
+  loop_rate, loop_rates = _median_rate(lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes,
+                                       args.repeats)
+  vmapped(2)
+  vmap_rate, vmap_rates = _median_rate(lambda: vmapped(args.torch_vmap_episodes),
+                                       cfg.agents * args.torch_vmap_episodes, args.repeats)
+  result.update({
+      "torch_loop_episodes_per_s": round(loop_rate, 1), "torch_vmap_episodes_per_s": round(vmap_rate, 1),
+      "ratio_loop": round(jax_rate / loop_rate, 1), "ratio_vmap": round(jax_rate / vmap_rate, 2),
+      "torch_loop_rates": [round(r, 1) for r in loop_rates], "torch_vmap_rates": [round(r, 1) for r in vmap_rates],
+      "torch_loop_episodes_per_agent": args.torch_loop_episodes,
+      "torch_vmap_episodes_per_agent": args.torch_vmap_episodes,
+      "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+  })
+  return result

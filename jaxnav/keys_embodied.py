@@ -1,0 +1,111 @@
+"""The keys task embodied: the MJX robot drives to each pose a policy picks, along the roadmap, until it finds the target.
+
+Graph-level success counts picks; here the same pick sequence is executed by the physics robot of the scenes
+(contacts, velocity actuators, the go-to-pose controller), giving metres travelled and SPL
+(success weighted by optimal path length over the path actually driven, Anderson et al. 2018).
+"""
+import jax
+import jax.numpy as jnp
+
+from jaxnav import world as world_lib
+from jaxnav.envs import keys
+from jaxnav.layout import make_grid, sample_layout, spawn_distance
+from jaxnav.spec import SceneSpec
+
+REACHED = 0.15  # m: a waypoint counts as reached this close to its node
+
+
+def next_hop(adj: jax.Array, dist: jax.Array, here: jax.Array, goal: jax.Array) -> jax.Array:
+  """The roadmap neighbour of node `here` on a shortest path to node `goal` (`goal` itself once there)."""
+  via = jnp.where(adj[here], dist[here] + dist[:, goal], jnp.inf)  # (N,) path lengths through each neighbour
+  return jnp.where(here == goal, goal, jnp.argmin(via))
+
+
+def execute(world: world_lib.World, layout, geoms, picks: jax.Array, steps: jax.Array, goal_node: jax.Array,
+            max_env_steps: int):
+  """Drives from the spawn through the first `steps` picked pose nodes. Returns (reached all, metres driven,
+  env steps used, optimal metres from the spawn to the goal pose)."""
+  spec = world.spec
+  node_pos = jnp.asarray(make_grid(spec).node_pos, jnp.float32)
+  adj, dist = layout.node_adj, layout.node_dist
+  start = layout.spawn_cell  # room centres are the first roadmap nodes: the spawn's room centre is the way in
+
+  def body(carry, _):
+    data, k, here, waypoint, metres, done = carry
+    pose = data.qpos[:3]
+    at_waypoint = jnp.linalg.norm(pose[:2] - node_pos[waypoint]) < REACHED
+    here = jnp.where(at_waypoint, waypoint, here)
+    k = k + (at_waypoint & (waypoint == picks[k])).astype(jnp.int32)  # arrived at pick k
+    done = done | (k >= steps)
+    waypoint = jnp.where(at_waypoint, next_hop(adj, dist, here, picks[jnp.minimum(k, steps - 1)]), waypoint)
+    goal = jnp.concatenate([node_pos[waypoint], pose[2:3]])
+    new = world_lib.drive(world, geoms, data, goal)
+    new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), data, new)
+    metres = metres + jnp.linalg.norm(new.qpos[:2] - data.qpos[:2])
+    return (new, k, here, waypoint, metres, done), None
+
+  data = world_lib.reset_data(world, layout.spawn)
+  carry = (data, jnp.int32(0), start, start, jnp.float32(0.0), jnp.bool_(False))
+  (_, _, _, _, metres, done), _ = jax.lax.scan(body, carry, None, length=max_env_steps)
+  optimal = spawn_distance(layout, make_grid(spec))[goal_node]
+  return done, metres, optimal
+
+
+def make_embodied(spec: SceneSpec, logits_fn, max_env_steps: int = 600):
+  """embodied(key, params, rules, targets) -> per-episode dict for one new house under placement model `rules`.
+
+  `logits_fn(params, task)` is the policy; `targets` (T,) bool the split's classes. Vmap over episodes/agents.
+  """
+  world = world_lib.make_world(spec)
+  n_pose = make_grid(spec).num_nodes
+
+  def embodied(key, params, rules, targets):
+    k_layout, k_pick = jax.random.split(key)
+    layout = sample_layout(k_layout, spec, rules, geodesic=True, first_targets=targets)
+    task = keys.make_task(layout, 0, rules)
+    picks, _, _, success, steps = keys.rollout(k_pick, logits_fn(params, task), task)
+    goal_node = jnp.argmax(task.goal[:n_pose])
+    reached, metres, optimal = execute(world, layout, world_lib.layout_geoms(spec, layout), picks, steps,
+                                       goal_node, max_env_steps)
+    found = success & reached
+    spl = jnp.where(found, optimal / jnp.maximum(metres, optimal), 0.0)
+    return {"graph_success": success, "success": found, "steps": steps, "path_m": metres, "optimal_m": optimal,
+            "spl": spl, "reached": reached}
+  return embodied
+
+
+def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
+  """{policy: metrics} of random, oracle and every trained parameter set {name: (A, ...) params} on unseen
+  houses: the first `cfg.embodied_agents` agents × `cfg.embodied_episodes` episodes each, one compilation."""
+  from jaxnav import semantics
+  from jaxnav.agents import keys_gcn
+  from jaxnav.keys_study import agent_rules, held_out
+
+  furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
+
+  def logits_fn(params_and_policy, task):
+    params, policy = params_and_policy  # policy 0: random, 1: oracle, 2: the GCN with these parameters
+    return jnp.select([policy == 0, policy == 1],
+                      [keys.random_logits(task), keys.oracle_logits(task)],
+                      keys_gcn.logits(params, task, furniture_vec, target_vec))
+
+  embodied = make_embodied(spec, logits_fn)
+  n = min(cfg.embodied_agents, cfg.agents)
+  rules = agent_rules(spec, cfg)[:n]
+  targets = jnp.asarray(~held_out(spec, cfg))
+  per_agent = jax.jit(jax.vmap(lambda k, p, r, policy: jax.vmap(lambda e: embodied(e, (p, policy), r, targets))(
+      jax.random.split(k, cfg.embodied_episodes)), in_axes=(0, 0, 0, None)))
+  keys_ = jax.random.split(key, n)  # every policy meets the same houses, targets and spawns
+  first = jax.tree_util.tree_map(lambda x: x[:n], next(iter(trained.values())))
+  runs = {"random": (first, 0), "oracle": (first, 1)}
+  runs.update({name: (jax.tree_util.tree_map(lambda x: x[:n], p), 2) for name, p in trained.items()})
+  out = {}
+  for name, (params, policy) in runs.items():
+    m = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(keys_, params, rules, policy))
+    found = m["success"] > 0
+    out[name] = {"episodes": int(m["success"].size), "graph_success_mean": float(m["graph_success"].mean()),
+                 "success_mean": float(m["success"].mean()), "spl_mean": float(m["spl"].mean()),
+                 "spl_std": float(m["spl"].std()),
+                 "path_m_mean": float(m["path_m"][found].mean()) if found.any() else None,
+                 "optimal_m_mean": float(m["optimal_m"].mean())}
+  return out
