@@ -1,5 +1,4 @@
 """Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys} --json`."""
-import argparse
 import json
 import os
 import platform
@@ -144,7 +143,7 @@ def main(argv=None):
   k.add_argument("--torch-loop-episodes", type=int, default=3, help="PyTorch loop: episodes per agent per timed run")
   k.add_argument("--torch-vmap-episodes", type=int, default=20, help="torch.func: episodes per agent per timed run")
   k.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
-  k.add_argument("--devices", type=int, default=1, help=argparse.SUPPRESS)
+  k.add_argument("--devices", type=int, default=1, help="host CPU devices to shard the agents over")
   k.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   k.add_argument("--json", action="store_true", help="print one JSON object")
   k.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")

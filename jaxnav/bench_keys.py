@@ -28,16 +28,22 @@ def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> keys.KeysTas
   return jax.jit(sample)(jax.random.split(key, (cfg.models, maps)), rules)
 
 
-def network_flops(spec: SceneSpec, n_nodes: int) -> float:
-  """Matmul flops of one episode's forward pass (2·m·n·k each); backward is counted as twice the forward."""
+def network_flops(spec: SceneSpec, n_pose: int, n_landmark: int) -> float:
+  """Matmul flops (2·m·n·k each) of one episode as keys_gcn computes it — vocabulary and target projections,
+  Â[pose, landmark] (YΘ), the head on pose nodes with f1's target half once — forward plus a backward counted
+  as twice the forward."""
   d, h = semantics.class_vectors(spec)[0].shape[1], keys_gcn.HIDDEN
-  forward = 2 * (spec.num_furniture * d * h + n_nodes * n_nodes * h + d * h
-                 + n_nodes * (2 * h * 64 + 64 * 32 + 32))
+  forward = 2 * (spec.num_furniture * d * h + d * h + n_pose * n_landmark * h + h * 64
+                 + n_pose * (h * 64 + 64 * 32 + 32))
   return 3.0 * forward
 
 
-def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int):
-  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program."""
+def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int, chunk: int | None = None):
+  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program.
+
+  `chunk` agents are vmapped together and the chunks run one after another (lax.map), so that a chunk's
+  parameters and Adam moments stay in cache across its episodes; None vmaps all agents at once.
+  """
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
   opt = optim.adam(cfg.lr)
   maps = pools.target.shape[1]
@@ -62,7 +68,14 @@ def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episo
     return jax.lax.scan(update, carry, jax.random.split(key, episodes))[0][0]
 
   models = jnp.arange(cfg.agents) // cfg.inits
-  return jax.jit(lambda params, key: jax.vmap(agent)(params, jax.random.split(key, cfg.agents), models))
+  chunk = chunk or cfg.agents
+
+  def train(params, key):
+    xs = (params, jax.random.split(key, cfg.agents), models)
+    xs = jax.tree_util.tree_map(lambda x: x.reshape((cfg.agents // chunk, chunk) + x.shape[1:]), xs)
+    out = jax.lax.map(lambda x: jax.vmap(agent)(*x), xs)
+    return jax.tree_util.tree_map(lambda x: x.reshape((cfg.agents,) + x.shape[2:]), out)
+  return jax.jit(train)
 
 
 # ----------------------------------------------------------------------------------------- PyTorch peers
@@ -74,9 +87,10 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
   from torch.func import functional_call, grad, stack_module_state, vmap
 
   furniture_vec, target_vec = (torch.from_numpy(np.asarray(v)) for v in semantics.class_vectors(spec))
-  pool = {k: torch.from_numpy(np.asarray(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal",
+  pool = {k: torch.from_numpy(np.array(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal",
                                                                        "target")}
   n_maps = pool["target"].shape[1]
+  n_pose = pools.n_pose
   k_picks = keys.MAX_PICKS
 
   class GCNPolicy(nn.Module):
@@ -88,15 +102,21 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
       self.head = nn.Sequential(nn.Linear(2 * h, 64), nn.ReLU(), nn.Linear(64, 32), nn.ReLU(), nn.Linear(32, 1))
 
     def forward(self, node_class, adj, target):
+      """As keys_gcn.logits: pose rows of ReLU(Â Y Θ) only, f1's target half once per map."""
+      p = n_pose
       a = adj + torch.eye(adj.shape[-1])
       d = a.sum(-1).rsqrt()
-      a = d[:, None] * a * d[None, :]
-      projected = furniture_vec @ self.theta  # (F, 64), as jaxnav: the vocabulary once, nodes gather
-      y = torch.where(node_class[:, None] >= 0, projected[node_class.clamp(min=0)], 0.0)
-      z = torch.relu(a @ y)
+      a_pose_landmark = d[:p, None] * a[:p, p:] * d[None, p:]
+      projected = furniture_vec @ self.theta  # (F, 64): the vocabulary once, nodes gather
+      landmark = node_class[p:]
+      y = torch.where(landmark[:, None] >= 0, projected[landmark.clamp(min=0)], 0.0)
+      z = torch.relu(a_pose_landmark @ y)
       z_target = torch.relu(target_vec.index_select(0, target.reshape(1))[0] @ self.theta)
-      out = self.head(torch.cat([z, z_target.expand_as(z)], -1)).squeeze(-1)
-      return torch.where(node_class >= 0, keys_gcn.LANDMARK_LOGIT, out)
+      first = self.head[0]
+      h = torch.relu(z @ first.weight[:, :keys_gcn.HIDDEN].T
+                     + (z_target @ first.weight[:, keys_gcn.HIDDEN:].T + first.bias))
+      out = self.head[2:](h).squeeze(-1)
+      return torch.cat([out, torch.full((node_class.shape[0] - p,), keys_gcn.LANDMARK_LOGIT)])
 
   def episode_loss(logits, pose_mask, goal, uniform, baseline):
     """REINFORCE surrogate of one episode of 10 picks without repeats (Gumbel top-k), as keys.rollout."""
@@ -182,11 +202,17 @@ def bench_keys(args) -> dict:
   spec = load_spec(args.spec)
   cfg = KeysConfig(models=args.models, inits=args.inits, episodes_per_update=1)
   pools = make_pools(cfg, spec, args.maps, jax.random.key(0))
-  n_nodes = int(pools.adj.shape[-1])
-  flops = network_flops(spec, n_nodes)
+  n_nodes, n_pose = int(pools.adj.shape[-1]), pools.n_pose
+  flops = network_flops(spec, n_pose, n_nodes - n_pose)
   params = jax.vmap(lambda k: keys_gcn.init(k, semantics.class_vectors(spec)[0].shape[1]))(
       jax.random.split(jax.random.key(1), cfg.agents))
 
+  devices = jax.devices()
+  if len(devices) > 1:  # data parallel: the agent axis split over a 1-D mesh of host devices
+    if cfg.agents % len(devices):
+      raise SystemExit(f"bench: {cfg.agents} agents are not divisible by the {len(devices)} devices")
+    mesh = jax.sharding.Mesh(np.array(devices), ("agents",))
+    params = jax.device_put(params, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("agents")))
   train = make_jax_train(cfg, spec, pools, args.episodes)
   t = time.perf_counter()
   compiled = train.lower(params, jax.random.key(2)).compile()
@@ -203,10 +229,10 @@ def bench_keys(args) -> dict:
   peak, _ = _median_rate(lambda: jax.block_until_ready(matmul(a)), 2 * n ** 3 / 1e9, args.repeats)
 
   result = {
-      "benchmark": "keys", "agents": cfg.agents, "jaxnav_episodes_per_s": round(jax_rate),
+      "benchmark": "keys", "agents": cfg.agents, "devices": len(devices), "jaxnav_episodes_per_s": round(jax_rate),
       "jaxnav_compile_s": round(compile_s, 2), "jaxnav_episodes_per_agent": args.episodes,
       "jaxnav_rates": [round(r) for r in jax_rates],
-      "network_gflop_per_episode": round(flops / 1e9, 5), "map_nodes": n_nodes,
+      "network_gflop_per_episode": round(flops / 1e9, 5), "map_nodes": n_nodes, "map_pose_nodes": n_pose,
       "jaxnav_network_gflop_per_s": round(jax_rate * flops / 1e9, 2), "matmul_peak_gflop_per_s": round(peak, 1),
       "matmul_peak_fraction": round(jax_rate * flops / 1e9 / peak, 4),
   }

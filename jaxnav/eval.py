@@ -25,7 +25,7 @@ def keys_report(cfg, spec, trained: dict, key, out: Path) -> dict:
   results = ks.make_evaluate(cfg, spec)(key, {name: p for name, (p, _) in trained.items()}, houses)
   summary = ks.summarise(results)
   summary["random_analytic"] = ks.random_expectation(key, cfg, spec)
-  summary["classwise"] = ks.classwise(results, spec)
+  summary["classwise"] = ks.classwise(results, spec, cfg)
   if cfg.embodied_episodes:
     from jaxnav import keys_embodied
     summary["embodied"] = keys_embodied.evaluate(cfg, spec, {n: p for n, (p, _) in trained.items()},

@@ -227,13 +227,16 @@ def summarise(results) -> dict:
   return summary
 
 
-def classwise(results, spec: SceneSpec) -> dict:
-  """Seed 000 Fig. 6: {split: {policy: {target class: success}}} on unseen houses, seen and held-out targets."""
+def classwise(results, spec: SceneSpec, cfg: KeysConfig) -> dict:
+  """Seed 000 Fig. 6: {split: {policy: {target class: success}}} on unseen houses, trained and held-out targets
+  (each split's own classes: a house that can host none of them keeps another target, and is left out here)."""
   out = {}
+  unseen = held_out(spec, cfg)
   for (split, policy), (success, _, target) in results.items():
     if split == "train_envs":
       continue
     success, target = np.asarray(success, float).ravel(), np.asarray(target).ravel()
+    own = unseen if split == "unseen_targets" else ~unseen
     out.setdefault(split, {})[policy] = {spec.target_names[c]: float(success[target == c].mean())
-                                         for c in np.unique(target)}
+                                         for c in np.unique(target) if own[c]}
   return out

@@ -6,17 +6,26 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
+def _smoothed(values: np.ndarray, cfg, window: int = 25):
+  """(episodes (U',), per-agent moving averages (A, U')) of per-update values (A, U): a handful of episodes per
+  update make raw per-agent curves too noisy for a percentile band."""
+  window = max(1, min(window, values.shape[1]))
+  kernel = np.ones(window) / window
+  smooth = np.stack([np.convolve(v, kernel, mode="valid") for v in values])
+  episodes = (np.arange(smooth.shape[1]) + window) * cfg.episodes_per_update
+  return episodes, smooth
+
+
 def keys_curves(curves: dict, cfg, path) -> None:
   """Seed 000 Fig. 4: reward, success and steps per update, mean over agents with the 5–95 % band."""
   fig, axes = plt.subplots(1, 3, figsize=(14, 4))
-  episodes = (np.arange(cfg.updates) + 1) * cfg.episodes_per_update
   for ax, name in zip(axes, ("reward", "success", "steps")):
-    values = curves[name]  # (A, U)
+    episodes, values = _smoothed(np.asarray(curves[name], float), cfg)
     lo, hi = np.percentile(values, [5, 95], axis=0)
     ax.fill_between(episodes, lo, hi, alpha=0.25, label="5–95 % of agents")
     ax.plot(episodes, values.mean(0), label=f"mean of {values.shape[0]} agents")
     ax.set_xlabel("training episodes per agent")
-    ax.set_title(name)
+    ax.set_title(f"{name} (moving average of 25 updates)")
     ax.grid(alpha=0.3)
   axes[1].legend(loc="lower right")
   fig.suptitle(f"keys task: {cfg.models} placement models x {cfg.inits} initialisations, REINFORCE")
@@ -28,14 +37,11 @@ def keys_curves(curves: dict, cfg, path) -> None:
 def pretraining_curves(curves: dict, cfg, path) -> None:
   """Seed 000's "faster convergence": mean success per update with and without proxy-task pre-training."""
   fig, ax = plt.subplots(figsize=(7, 4.5))
-  episodes = (np.arange(cfg.updates) + 1) * cfg.episodes_per_update
   for name, c in curves.items():
-    values = c["success"]
+    episodes, values = _smoothed(np.asarray(c["success"], float), cfg)
     lo, hi = np.percentile(values, [5, 95], axis=0)
     ax.fill_between(episodes, lo, hi, alpha=0.2)
-    window = min(25, values.shape[1])  # short runs: a shorter window keeps the curve's length
-    smooth = np.convolve(values.mean(0), np.ones(window) / window, mode="same")
-    ax.plot(episodes, smooth, label=name.replace("_", " "))
+    ax.plot(episodes, values.mean(0), label=name.replace("_", " "))
   for level in (0.8, 0.9):
     ax.axhline(level, color="grey", lw=0.7, ls="--")
   ax.set_xlabel("training episodes per agent")
@@ -43,7 +49,7 @@ def pretraining_curves(curves: dict, cfg, path) -> None:
   ax.set_ylim(0, 1)
   ax.grid(alpha=0.3)
   ax.legend(loc="lower right")
-  ax.set_title("keys task: learning with and without proxy-task pre-training")
+  ax.set_title("keys task: learning with and without proxy-task pre-training (5–95 % band)")
   fig.tight_layout()
   fig.savefig(path, dpi=100)
   plt.close(fig)

@@ -188,6 +188,7 @@ def keys_study(args, cfg, spec, out: Path) -> dict:
   print("evaluating ...", flush=True)
   summary = keys_report(cfg, spec, trained, k_eval, out)
   summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.episodes, **timing}
+  np.savez_compressed(out / "curves.npz", **{f"{name}.{k}": v for name, c in curves.items() for k, v in c.items()})
   keys_curves(curves["gcn"], cfg, out / "curves.png")
   if len(variants) > 1:
     pretraining_curves(curves, cfg, out / "pretraining.png")
@@ -212,8 +213,8 @@ def main(argv=None) -> int:
   if args.task == "keys":
     summary = keys_study(args, cfg, spec, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"outputs: {out}/summary.json, {out}/table.md, {out}/curves.png, {out}/classwise.png"
-          f"{f', {out}/pretraining.png' if args.pretrain_steps else ''}, {out}/checkpoints/, {out}/config.json")
+    plots = "curves.png, classwise.png" + (", pretraining.png" if args.pretrain_steps else "")
+    print(f"outputs in {out}/: summary.json, table.md, {plots}, curves.npz, checkpoints/, config.json")
     return 0
   summary = random_baseline(args, spec, out)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -10,7 +10,8 @@ from jaxnav import nn
 from jaxnav.envs.keys import KeysTask
 
 HIDDEN = 64
-HEAD = nn.mlp((64, 32, 1))
+HEAD = nn.mlp((64, 32, 1))       # f1, f2, f3 (parameters: a list of three dense layers)
+HEAD_TAIL = nn.mlp((32, 1))      # f3(f2(·)): applied with the head's last two layers
 LANDMARK_LOGIT = -100.0
 
 
@@ -19,17 +20,26 @@ def init(key: jax.Array, embed_dim: int) -> dict:
   return {"theta": nn.glorot(k_theta, (embed_dim, HIDDEN)), "head": HEAD.init(k_head, 2 * HIDDEN)}
 
 
-def node_embeddings(params, task: KeysTask, class_vectors: jax.Array) -> jax.Array:
-  """(N, 64) Z. Θ projects the (F, D) vocabulary once; nodes gather their row (pose nodes: zero features)."""
-  projected = class_vectors @ params["theta"]  # (F, 64): F·D·64 flops instead of N·D·64
-  y_theta = jnp.where(task.node_class[:, None] >= 0, projected[jnp.maximum(task.node_class, 0)], 0.0)
-  return jax.nn.relu(nn.gcn_norm(task.adj) @ y_theta)
+def pose_embeddings(params, task: KeysTask, class_vectors: jax.Array) -> jax.Array:
+  """(P, 64): the pose rows of Z = ReLU(Â Y Θ).
+
+  Pose nodes have zero features, so (Â Y Θ)_pose = Â[pose, landmark] (Y Θ)_landmark exactly; landmark rows of
+  Z are never used (their logits are fixed). Θ projects the (F, D) vocabulary once: F·D·64 flops, not N·D·64.
+  """
+  p = task.n_pose
+  projected = class_vectors @ params["theta"]  # (F, 64)
+  landmark = task.node_class[p:]  # (S,)
+  y_theta = jnp.where(landmark[:, None] >= 0, projected[jnp.maximum(landmark, 0)], 0.0)  # (S, 64)
+  return jax.nn.relu(nn.gcn_norm(task.adj)[:p, p:] @ y_theta)
 
 
 def logits(params, task: KeysTask, class_vectors: jax.Array, target_vectors: jax.Array) -> jax.Array:
-  """(N,) node logits for this map and target."""
-  z = node_embeddings(params, task, class_vectors)
+  """(N,) node logits for this map and target: f3(f2(f1([z_i; z_target]))) on poses, −100 on landmarks."""
+  z = pose_embeddings(params, task, class_vectors)  # (P, 64)
   z_target = jax.nn.relu(target_vectors[task.target] @ params["theta"])  # (64,)
-  features = jnp.concatenate([z, jnp.broadcast_to(z_target, z.shape)], -1)  # (N, 128)
-  out = HEAD.apply(params["head"], features)[:, 0]
-  return jnp.where(task.node_class >= 0, LANDMARK_LOGIT, out)
+  first, *rest = params["head"]
+  # f1([z_i; z_t]) = z_i W_z + (z_t W_t + b): the target half once per map instead of once per node
+  w_z, w_t = first["w"][:HIDDEN], first["w"][HIDDEN:]
+  h = jax.nn.relu(z @ w_z + (z_target @ w_t + first["b"]))  # (P, 64)
+  out = HEAD_TAIL.apply(rest, h)[:, 0]  # (P,)
+  return jnp.concatenate([out, jnp.full(task.node_class.shape[0] - task.n_pose, LANDMARK_LOGIT)])

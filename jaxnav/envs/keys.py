@@ -24,6 +24,7 @@ class KeysTask:
   goal: jax.Array         # (N,) bool pose nodes in reach of the target
   prior: jax.Array        # (N,) P(target in reach of this pose) under the hidden model (oracle only)
   target: jax.Array       # () int32 target class
+  n_pose: int = struct.field(static=True, default=0)  # P: nodes [0, P) are poses, [P, N) landmark slots
 
 
 def map_graph(layout: layout_lib.Layout):
@@ -52,7 +53,8 @@ def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> K
   w = jnp.where(present, rules[target, jnp.maximum(layout.furn_class, 0)], 0.0)
   p_slot = w / jnp.maximum(w.sum(), 1e-12)
   prior = jnp.zeros(n_pose + n_slot).at[approach].add(p_slot)
-  return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=prior, target=target)
+  return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=prior, target=target,
+                  n_pose=n_pose)
 
 
 def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
@@ -68,7 +70,7 @@ def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
   query = layout_lib.categorical(k_query, present)
   goal = pose_mask & (adj * (node_class == query)[None, :]).any(-1)
   return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=goal / goal.sum(),
-                  target=query.astype(jnp.int32))
+                  target=query.astype(jnp.int32), n_pose=layout.node_mask.shape[0])
 
 
 def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.Array | None = None,
