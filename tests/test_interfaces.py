@@ -48,6 +48,17 @@ def test_bench_env_json(tmp_path):
   assert json.loads((tmp_path / "env.json").read_text())["ratio"] == result["ratio"]
 
 
+def test_bench_keys_json(tmp_path):
+  out = run("jaxnav.bench", "keys", "--json", "--models", "1", "--inits", "2", "--episodes", "3", "--maps", "2",
+            "--torch-loop-episodes", "1", "--torch-vmap-episodes", "1", "--repeats", "1", "--out", str(tmp_path))
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  assert result["agents"] == 2 and result["jaxnav_episodes_per_s"] > 0 and 0 < result["matmul_peak_fraction"]
+  torch_columns = {"torch_loop_episodes_per_s", "torch_vmap_episodes_per_s", "ratio_loop", "ratio_vmap"}
+  assert torch_columns <= set(result) or "not installed" in result["torch"]  # torch is a bench-only extra
+  assert (tmp_path / "keys.json").exists()
+
+
 def test_brax_training_wrappers_drive_env(env):
   from brax.envs.wrappers import training
   from jaxnav.wrappers.brax import BraxObjectNav
