@@ -165,7 +165,7 @@ def keys_study(args, cfg, spec, out: Path) -> dict:
   variants = [("gcn", cfg)] + ([("gcn_pretrained", dataclasses.replace(cfg, pretrain_steps=args.pretrain_steps))]
                                if args.pretrain_steps else [])
   trained, curves, timing = {}, {}, {}
-  (out / "checkpoints").mkdir()
+  (out / "checkpoints").mkdir(exist_ok=True)
   for name, c in variants:
     print(f"[{name}] training {c.agents} agents x {c.episodes} episodes ({c.updates} updates of "
           f"{c.episodes_per_update}{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''}) "
