@@ -37,7 +37,7 @@ class KeysConfig:
   episodes_per_update: int = 2     # REINFORCE batch per Adam step (seed 000: 1; see eval/keys/README.md)
   lr: float = 2e-3                 # Adam (seed 000: 1e-4 — far slower here)
   gamma: float = 0.0               # picks do not change the map: each pick's own reward is its exact credit
-  baseline_decay: float = 0.8      # the per-pick baseline is a moving average of returns over updates
+  baseline_decay: float = 0.9      # the per-pick baseline is a moving average of returns over updates
   entropy: float = 0.3             # bonus on the first pick's entropy: keeps confidently wrong picks correctable
   houses: int = 32                 # training houses per agent (targets re-placed every episode)
   # target classes never trained on (the unseen_targets split): one per semantic group of seed 000's rules,
