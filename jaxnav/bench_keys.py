@@ -14,9 +14,8 @@ import numpy as np
 
 from jaxnav import optim, semantics
 from jaxnav.agents import keys_gcn
-from jaxnav.algos import reinforce
 from jaxnav.envs import keys
-from jaxnav.keys_study import KeysConfig, agent_rules, held_out
+from jaxnav.keys_study import KeysConfig, agent_rules, episode_loss, held_out, update_baseline
 from jaxnav.spec import SceneSpec
 
 
@@ -38,44 +37,28 @@ def network_flops(spec: SceneSpec, n_pose: int, n_landmark: int) -> float:
   return 3.0 * forward
 
 
-def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int, chunk: int | None = None):
-  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program.
-
-  `chunk` agents are vmapped together and the chunks run one after another (lax.map), so that a chunk's
-  parameters and Adam moments stay in cache across its episodes; None vmaps all agents at once.
-  """
+def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int):
+  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program."""
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
   opt = optim.adam(cfg.lr)
   maps = pools.target.shape[1]
 
   def loss(params, task, key, baseline):
-    logits = keys_gcn.logits(params, task, furniture_vec, target_vec)
-    _, log_probs, taken, success, steps = keys.rollout(key, logits, task)
-    reward = jnp.where(success & (jnp.arange(keys.MAX_PICKS) == steps - 1), 1.0, 0.0)
-    surrogate, _ = reinforce.loss(log_probs, reward, taken, gamma=0.0, baseline=baseline)
-    return surrogate - cfg.entropy * reinforce.entropy(logits, task.pose_mask), (reward, taken)
+    return episode_loss(cfg, keys_gcn.logits(params, task, furniture_vec, target_vec), task, key, baseline)
 
   def agent(params, key, model):
     def update(carry, k):
       params, state, baseline = carry
       k_map, k_pick = jax.random.split(k)
       task = jax.tree_util.tree_map(lambda x: x[model, jax.random.randint(k_map, (), 0, maps)], pools)
-      grads, (reward, taken) = jax.grad(loss, has_aux=True)(params, task, k_pick, baseline)
+      grads, (_, _, ret, taken) = jax.grad(loss, has_aux=True)(params, task, k_pick, baseline)
       params, state = opt.update(grads, state, params)
-      decay = jnp.where(taken, cfg.baseline_decay, 1.0)
-      return (params, state, decay * baseline + (1 - decay) * reward), None
+      return (params, state, update_baseline(cfg, baseline, ret[None], taken[None])), None
     carry = (params, opt.init(params), jnp.zeros(keys.MAX_PICKS))
     return jax.lax.scan(update, carry, jax.random.split(key, episodes))[0][0]
 
   models = jnp.arange(cfg.agents) // cfg.inits
-  chunk = chunk or cfg.agents
-
-  def train(params, key):
-    xs = (params, jax.random.split(key, cfg.agents), models)
-    xs = jax.tree_util.tree_map(lambda x: x.reshape((cfg.agents // chunk, chunk) + x.shape[1:]), xs)
-    out = jax.lax.map(lambda x: jax.vmap(agent)(*x), xs)
-    return jax.tree_util.tree_map(lambda x: x.reshape((cfg.agents,) + x.shape[2:]), out)
-  return jax.jit(train)
+  return jax.jit(lambda params, key: jax.vmap(agent)(params, jax.random.split(key, cfg.agents), models))
 
 
 # ----------------------------------------------------------------------------------------- PyTorch peers

@@ -93,7 +93,6 @@ def main(argv=None) -> int:
     cfg, trained, seed = keys_checkpoints(Path(args.checkpoint), spec)
     if args.eval_episodes:
       cfg = dataclasses.replace(cfg, eval_episodes=args.eval_episodes)
-    args.agent = "gcn"
     args.out = args.out or str(Path("runs") / f"eval-{args.task}-{time.strftime('%Y%m%d-%H%M%S')}")
     out = run_dir(args)
   except (SpecError, CheckpointError, OSError) as e:

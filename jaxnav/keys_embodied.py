@@ -7,8 +7,11 @@ Graph-level success counts picks; here the same pick sequence is executed by the
 import jax
 import jax.numpy as jnp
 
+from jaxnav import semantics
 from jaxnav import world as world_lib
+from jaxnav.agents import keys_gcn
 from jaxnav.envs import keys
+from jaxnav.keys_study import agent_rules, held_out
 from jaxnav.layout import make_grid, sample_layout, spawn_distance
 from jaxnav.spec import SceneSpec
 
@@ -24,9 +27,9 @@ def next_hop(adj: jax.Array, dist: jax.Array, here: jax.Array, goal: jax.Array) 
 def execute(world: world_lib.World, layout, geoms, picks: jax.Array, steps: jax.Array, goal_node: jax.Array,
             max_env_steps: int):
   """Drives from the spawn through the first `steps` picked pose nodes. Returns (reached all, metres driven,
-  env steps used, optimal metres from the spawn to the goal pose)."""
-  spec = world.spec
-  node_pos = jnp.asarray(make_grid(spec).node_pos, jnp.float32)
+  optimal metres from the spawn to the goal pose)."""
+  grid = make_grid(world.spec)
+  node_pos = jnp.asarray(grid.node_pos, jnp.float32)
   adj, dist = layout.node_adj, layout.node_dist
   start = layout.spawn_cell  # room centres are the first roadmap nodes: the spawn's room centre is the way in
 
@@ -47,7 +50,7 @@ def execute(world: world_lib.World, layout, geoms, picks: jax.Array, steps: jax.
   data = world_lib.reset_data(world, layout.spawn)
   carry = (data, jnp.int32(0), start, start, jnp.float32(0.0), jnp.bool_(False))
   (_, _, _, _, metres, done), _ = jax.lax.scan(body, carry, None, length=max_env_steps)
-  optimal = spawn_distance(layout, make_grid(spec))[goal_node]
+  optimal = spawn_distance(layout, grid)[goal_node]
   return done, metres, optimal
 
 
@@ -77,10 +80,6 @@ def make_embodied(spec: SceneSpec, logits_fn, max_env_steps: int = 600):
 def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
   """{policy: metrics} of random, oracle and every trained parameter set {name: (A, ...) params} on unseen
   houses: the first `cfg.embodied_agents` agents × `cfg.embodied_episodes` episodes each, one compilation."""
-  from jaxnav import semantics
-  from jaxnav.agents import keys_gcn
-  from jaxnav.keys_study import agent_rules, held_out
-
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
 
   def logits_fn(params_and_policy, task):

@@ -86,6 +86,25 @@ def pick_house(key: jax.Array, houses):
   return jax.tree_util.tree_map(lambda x: x[jax.random.randint(key, (), 0, n)], houses)
 
 
+def episode_loss(cfg: KeysConfig, logits: jax.Array, task: keys.KeysTask, key: jax.Array, baseline: jax.Array):
+  """One episode from `logits` (N,): its REINFORCE surrogate with the entropy bonus, and (success, steps,
+  returns (K,), taken (K,)). Reward 1 at the pick that finds the target."""
+  _, log_probs, taken, success, steps = keys.rollout(key, logits, task)
+  reward = jnp.where(success & (jnp.arange(keys.MAX_PICKS) == steps - 1), 1.0, 0.0)  # (K,)
+  loss, _ = reinforce.loss(log_probs, reward, taken, gamma=cfg.gamma, baseline=baseline)
+  loss = loss - cfg.entropy * reinforce.entropy(logits, task.pose_mask)
+  return loss, (success, steps, reinforce.returns(reward, taken, cfg.gamma), taken)
+
+
+def update_baseline(cfg: KeysConfig, baseline: jax.Array, ret: jax.Array, taken: jax.Array) -> jax.Array:
+  """(K,) E[return from pick t | pick t taken], a moving average over updates of a batch's (E, K) returns."""
+  if not cfg.baseline_decay:
+    return baseline
+  seen = jnp.sum(ret, 0) / jnp.maximum(jnp.sum(taken, 0), 1)
+  decay = jnp.where(jnp.any(taken, 0), cfg.baseline_decay, 1.0)  # picks no episode reached keep theirs
+  return decay * baseline + (1 - decay) * seen
+
+
 def make_train(cfg: KeysConfig, spec: SceneSpec):
   """train(key) -> (params, curves) for all agents at once: vmap over agents of a scan over updates."""
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
@@ -93,19 +112,13 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
   rules_all = agent_rules(spec, cfg)
   opt = optim.adam(cfg.lr)
 
-  def episode_loss(params, key, houses, rules, baseline):
+  def house_episode_loss(params, key, houses, rules, baseline):
     k_house, k_task, k_pick = jax.random.split(key, 3)
-    house = pick_house(k_house, houses)
-    task = keys.sample_task(k_task, spec, rules, train_targets, house=house)
-    logits = keys_gcn.logits(params, task, furniture_vec, target_vec)
-    _, log_probs, taken, success, steps = keys.rollout(k_pick, logits, task)
-    reward = jnp.where(success & (jnp.arange(keys.MAX_PICKS) == steps - 1), 1.0, 0.0)  # (K,)
-    loss, _ = reinforce.loss(log_probs, reward, taken, gamma=cfg.gamma, baseline=baseline)
-    loss = loss - cfg.entropy * reinforce.entropy(logits, task.pose_mask)
-    return loss, (success, steps, reinforce.returns(reward, taken, cfg.gamma), taken)
+    task = keys.sample_task(k_task, spec, rules, train_targets, house=pick_house(k_house, houses))
+    return episode_loss(cfg, keys_gcn.logits(params, task, furniture_vec, target_vec), task, k_pick, baseline)
 
   def batch_loss(params, key, houses, rules, baseline):
-    loss, aux = jax.vmap(episode_loss, in_axes=(None, 0, None, None, None))(
+    loss, aux = jax.vmap(house_episode_loss, in_axes=(None, 0, None, None, None))(
         params, jax.random.split(key, cfg.episodes_per_update), houses, rules, baseline)
     return loss.mean(), aux
 
@@ -139,10 +152,7 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
       params, opt_state, baseline = carry
       grads, (success, steps, ret, taken) = jax.grad(batch_loss, has_aux=True)(params, k, houses, rules, baseline)
       params, opt_state = opt.update(grads, opt_state, params)
-      if cfg.baseline_decay:  # E[return from pick t | pick t taken], a moving average over updates (K,)
-        seen = jnp.sum(ret, 0) / jnp.maximum(jnp.sum(taken, 0), 1)
-        decay = jnp.where(jnp.any(taken, 0), cfg.baseline_decay, 1.0)  # picks no episode reached keep theirs
-        baseline = decay * baseline + (1 - decay) * seen
+      baseline = update_baseline(cfg, baseline, ret, taken)
       curve = {"success": success.mean(), "steps": steps.mean(), "reward": ret[:, 0].mean()}
       return (params, opt_state, baseline), curve
 

@@ -13,8 +13,6 @@ from pathlib import Path
 from jaxnav.cli import ArgumentParser
 from jaxnav.keys_study import KeysConfig
 
-KEYS_DEFAULTS = KeysConfig()
-
 AGENTS = {"keys": ("gcn",), "objnav": ("random",)}
 TASKS = tuple(AGENTS)
 
@@ -24,7 +22,7 @@ def parse(argv):
                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default="keys", help=f"task, one of {', '.join(TASKS)}")
   p.add_argument("--agent", default=None, help="agent (keys: gcn; objnav: random)")
-  d = KEYS_DEFAULTS
+  d = KeysConfig()  # the keys flags' defaults
   keys = p.add_argument_group("keys task (seed 000)")
   keys.add_argument("--models", type=int, default=4, help="hidden placement models (the paper: 20)")
   keys.add_argument("--inits", type=int, default=2, help="initialisations per model (the paper: 10)")
