@@ -147,12 +147,18 @@ def main(argv=None):
   k.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   k.add_argument("--json", action="store_true", help="print one JSON object")
   k.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  m = sub.add_parser("maml-sinusoid", help="Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP")
+  m.add_argument("--iterations", type=int, default=70000, help="outer steps (MAML) and pre-training steps")
+  m.add_argument("--eval-tasks", type=int, default=600, help="test tasks")
+  m.add_argument("--seed", type=int, default=0, help="random seed")
+  m.add_argument("--json", action="store_true", help="print one JSON object")
+  m.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
   args = parser.parse_args(argv)
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices", "models",
-               "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes"):
+               "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
-  if args.devices > 1:  # must be set before jax initialises its backend
+  if getattr(args, "devices", 1) > 1:  # must be set before jax initialises its backend
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={args.devices}")
   from jaxnav.spec import SpecError
@@ -160,6 +166,9 @@ def main(argv=None):
     if args.which == "keys":
       from jaxnav.bench_keys import bench_keys
       result = bench_keys(args)
+    elif args.which == "maml-sinusoid":
+      from jaxnav.bench_maml import bench_sinusoid
+      result = bench_sinusoid(args)
     else:
       result = bench_env(args)
   except SpecError as e:
@@ -168,8 +177,8 @@ def main(argv=None):
   if args.out:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    suffix = f"_{args.devices}dev" if args.devices > 1 else ""
-    (out / f"{args.which}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
+    suffix = f"_{args.devices}dev" if getattr(args, "devices", 1) > 1 else ""
+    (out / f"{args.which.replace('-', '_')}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
   print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 
 
