@@ -1,4 +1,5 @@
-"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys} --json`."""
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,maml,maml-sinusoid}`."""
+import argparse
 import json
 import os
 import platform
@@ -18,6 +19,19 @@ def _median_rate(fn, work: float, repeats: int) -> tuple[float, list[float]]:
     fn()
     rates.append(work / (time.perf_counter() - t))
   return statistics.median(rates), rates
+
+
+def _numbers(kind):
+  def parse(text: str) -> tuple:
+    try:
+      return tuple(kind(x) for x in text.split(",") if x.strip())
+    except ValueError:
+      raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of {kind.__name__}s") from None
+  parse.__name__ = f"{kind.__name__} list"
+  return parse
+
+
+_ints, _floats = _numbers(int), _numbers(float)
 
 
 def bench_env(args) -> dict:
@@ -153,9 +167,24 @@ def main(argv=None):
   m.add_argument("--seed", type=int, default=0, help="random seed")
   m.add_argument("--json", action="store_true", help="print one JSON object")
   m.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  q = sub.add_parser("maml", help="keys-task MAML: meta-update time vmapped vs a loop over tasks; vmapped grid search")
+  q.add_argument("--meta-batches", type=_ints, default=(1, 8, 32, 128), help="meta-batch sizes, comma-separated")
+  q.add_argument("--trajectories", type=int, default=10, help="K episodes per inner step and outer loss")
+  q.add_argument("--grid-alpha", type=_floats, default=(0.25, 0.5, 1.0), help="inner step sizes of the grid")
+  q.add_argument("--grid-beta", type=_floats, default=(5e-4, 1e-3), help="outer Adam rates of the grid")
+  q.add_argument("--grid-n", type=_ints, default=(25, 50, 100), help="outer-update counts N of the grid (increasing)")
+  q.add_argument("--grid-meta-batch", type=int, default=4, help="tasks per outer update in the grid search")
+  q.add_argument("--grid-val-tasks", type=int, default=8, help="validation tasks (unseen models) scoring the grid")
+  q.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
+  q.add_argument("--devices", type=int, default=1, help="host CPU devices to shard the tasks (and grid points) over")
+  q.add_argument("--seed", type=int, default=0, help="random seed")
+  q.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  q.add_argument("--json", action="store_true", help="print one JSON object")
+  q.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
   args = parser.parse_args(argv)
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices", "models",
-               "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks"):
+               "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
+               "trajectories", "grid_meta_batch", "grid_val_tasks"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
   if getattr(args, "devices", 1) > 1:  # must be set before jax initialises its backend
@@ -166,6 +195,11 @@ def main(argv=None):
     if args.which == "keys":
       from jaxnav.bench_keys import bench_keys
       result = bench_keys(args)
+    elif args.which == "maml":
+      if list(args.grid_n) != sorted(set(args.grid_n)) or min(args.meta_batches + args.grid_n) < 1:
+        parser.exit(2, "bench: --grid-n must be increasing positive counts and --meta-batches positive\n")
+      from jaxnav.bench_maml import bench_maml
+      result = bench_maml(args)
     elif args.which == "maml-sinusoid":
       from jaxnav.bench_maml import bench_sinusoid
       result = bench_sinusoid(args)

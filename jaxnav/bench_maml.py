@@ -37,3 +37,128 @@ def bench_sinusoid(args) -> dict:
   result["published_maml_mse"] = "0.77 ± 0.11 (Li et al. 2017, Table 1)"
   result["pretrained_over_maml"] = round(result["pretrained_mse"] / result["maml_mse"], 2)
   return result
+
+
+def bench_maml(args) -> dict:
+  """Keys-task MAML: time per meta-update, vmapped over the meta-batch vs a Python loop over its tasks (each task's
+  meta-gradient jitted, summed, one Adam step), for several meta-batch sizes; then seed 004's (N, α, β) grid search
+  as one vmapped program vs the same grid points one after another."""
+  import dataclasses
+
+  import jax.numpy as jnp
+
+  from jaxnav import keys_maml as km
+  from jaxnav import optim
+  from jaxnav.algos import maml
+  from jaxnav.bench import _median_rate
+  from jaxnav.spec import load_spec
+
+  spec = load_spec(args.spec)
+  tmap = jax.tree_util.tree_map
+  cfg = km.MamlConfig(trajectories=args.trajectories)
+  study = km.make_study(cfg, spec)
+  k_houses, k_init, k_tasks, k_grid = jax.random.split(jax.random.key(args.seed), 4)
+  houses, can_host = jax.jit(study.sample_houses)(k_houses)
+  sample = study.make_sampler(houses, can_host)
+  weights = study.task_weights(can_host, study.seen_model, ~study.unseen_target)
+  meta, state = study.meta_init(study.init(k_init), cfg.inner_lr)
+  opt = optim.adam(cfg.outer_lr)
+
+  def draw(key, n, weights):
+    """A meta-batch of n tasks drawn by `weights`: (inner (n, 1, K) and outer (n, K)) loss batches."""
+    k_t, k_i, k_o = jax.random.split(key, 3)
+    tasks = study.sample_tasks(k_t, weights, n)
+    inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.trajectories)))(jax.random.split(k_i, n),
+                                                                                           tasks)
+    return inner, jax.vmap(lambda k, t: sample(k, t, cfg.trajectories))(jax.random.split(k_o, n), tasks)
+  batches = jax.jit(draw, static_argnums=1)
+
+  update = jax.jit(maml.make_meta_update(study.loss, opt))
+  task_grad = jax.jit(jax.grad(lambda mp, tr, va: maml.task_loss(
+      study.loss, {**mp, "lr": jax.lax.stop_gradient(mp["lr"])}, tr, va)[0]))
+  add = jax.jit(lambda a, b: tmap(jnp.add, a, b))
+  step = jax.jit(lambda g, s, mp, n: opt.update(tmap(lambda x: x / n, g), s, mp))
+
+  def loop_update(per_task):
+    grads = None
+    for tr, va in per_task:
+      g = task_grad(meta, tr, va)
+      grads = g if grads is None else add(grads, g)
+    return step(grads, state, meta, len(per_task))
+
+  devices = jax.devices()
+  mesh = jax.sharding.Mesh(np.array(devices), ("tasks",))
+
+  def shard(tree, n):
+    """Data parallel over host devices: the task axis split over the mesh when it divides (else replicated)."""
+    if len(devices) == 1 or n % len(devices):
+      return tree
+    return jax.device_put(tree, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("tasks")))
+
+  rows = []
+  for n in args.meta_batches:
+    inner, outer = shard(batches(jax.random.fold_in(k_tasks, n), n, weights), n)
+    per_task = [(tmap(lambda x: x[i], inner), tmap(lambda x: x[i], outer)) for i in range(n)]
+    t = time.perf_counter()
+    jax.block_until_ready(update(meta, state, inner, outer))
+    compile_s = time.perf_counter() - t
+    jax.block_until_ready(loop_update(per_task))  # compiles the per-task pieces
+    vmapped, v_rates = _median_rate(lambda: jax.block_until_ready(update(meta, state, inner, outer)), 1, args.repeats)
+    loop, l_rates = _median_rate(lambda: jax.block_until_ready(loop_update(per_task)), 1, args.repeats)
+    rows.append({"meta_batch": n, "vmapped_ms": round(1e3 / vmapped, 2), "loop_ms": round(1e3 / loop, 2),
+                 "speedup": round(vmapped / loop, 2), "vmapped_compile_s": round(compile_s, 2),
+                 "episodes": n * cfg.trajectories * 2, "vmapped_ms_all": [round(1e3 / r, 2) for r in v_rates],
+                 "loop_ms_all": [round(1e3 / r, 2) for r in l_rates]})
+    print(f"meta-batch {n}: vmapped {1e3 / vmapped:.1f} ms, loop {1e3 / loop:.1f} ms per meta-update", flush=True)
+
+  # ---------------- (N, α, β) grid search: meta-train each (α, β) with snapshots at every N, score each snapshot
+  g_cfg = dataclasses.replace(cfg, meta_batch=args.grid_meta_batch)
+  g_study = km.make_study(g_cfg, spec)
+  k_val, k_run = jax.random.split(k_grid)
+  val_inner, val_outer = batches(k_val, args.grid_val_tasks,
+                                 study.task_weights(can_host, ~study.seen_model, ~study.unseen_target))
+
+  def grid_point(alpha, beta):
+    """(len(N),) validation success after one inner step, of the meta-parameters after each N outer updates."""
+    meta_g, state_g = g_study.meta_init(study.init(k_init), alpha)
+    scores, done = [], 0
+    for i, n in enumerate(args.grid_n):
+      meta_g, state_g, _ = g_study.meta_train(jax.random.fold_in(k_run, i), g_study.loss, sample, weights, meta_g,
+                                              state_g, beta, n - done)
+      done = n
+      _, metrics = maml.meta_loss(g_study.loss, meta_g, val_inner, val_outer)
+      scores.append(metrics["outer"]["success"].mean())
+    return jnp.stack(scores)
+
+  alphas, betas = (jnp.asarray(x, jnp.float32).ravel() for x in jnp.meshgrid(jnp.asarray(args.grid_alpha),
+                                                                              jnp.asarray(args.grid_beta)))
+  vmapped_grid = jax.jit(jax.vmap(grid_point))
+  one_point = jax.jit(grid_point)
+  alphas, betas = shard((alphas, betas), alphas.size)
+  t = time.perf_counter()
+  vmapped_grid = vmapped_grid.lower(alphas, betas).compile()
+  one_point = one_point.lower(alphas[0], betas[0]).compile()
+  grid_compile_s = time.perf_counter() - t
+  t = time.perf_counter()
+  scores = np.asarray(jax.block_until_ready(vmapped_grid(alphas, betas)))  # (points, len(N))
+  grid_vmapped_s = time.perf_counter() - t
+  t = time.perf_counter()
+  sequential = np.stack([np.asarray(jax.block_until_ready(one_point(a, b))) for a, b in zip(alphas, betas)])
+  grid_sequential_s = time.perf_counter() - t
+  best = np.unravel_index(np.argmax(scores), scores.shape)
+  print(f"grid of {scores.size} points: vmapped {grid_vmapped_s:.1f} s, one after another {grid_sequential_s:.1f} s",
+        flush=True)
+  return {
+      "benchmark": "maml", "devices": len(devices), "trajectories": cfg.trajectories, "inner_steps": cfg.inner_steps,
+      "second_order": True, "repeats": args.repeats, "meta_update": rows,
+      "grid": {"alpha": list(args.grid_alpha), "beta": list(args.grid_beta), "n": list(args.grid_n),
+               "meta_batch": args.grid_meta_batch, "validation_tasks": args.grid_val_tasks,
+               "points": int(scores.size), "vmapped_s": round(grid_vmapped_s, 2),
+               "sequential_s": round(grid_sequential_s, 2), "speedup": round(grid_sequential_s / grid_vmapped_s, 2),
+               "compile_s": round(grid_compile_s, 2),
+               "validation_success": scores.astype(float).round(3).tolist(),
+               "max_abs_difference_vmapped_vs_sequential": round(float(np.abs(scores - sequential).max()), 4),
+               "best": {"n": args.grid_n[best[1]], "alpha": round(float(alphas[best[0]]), 6),
+                        "beta": round(float(betas[best[0]]), 6),
+                        "validation_success": round(float(scores[best]), 3)}},
+  }

@@ -103,3 +103,47 @@ def keys_classwise(classwise: dict, path) -> None:
   fig.tight_layout()
   fig.savefig(path, dpi=100)
   plt.close(fig)
+
+
+def maml_adaptation(results: dict, scenarios, methods, path) -> None:
+  """Seed 004 Fig. 5: success during adaptation to new tasks, per scenario and method, mean over seeds × tasks
+  with the band of the seeds' means."""
+  fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 4), sharey=True)
+  for ax, scenario in zip(np.atleast_1d(axes), scenarios):
+    for method in methods:
+      curve = np.asarray(results[scenario][method]["curve"], float)  # (seeds, tasks, updates + 1)
+      per_seed = curve.mean(1)
+      x = np.arange(curve.shape[-1])
+      ax.plot(x, per_seed.mean(0), label=method)
+      ax.fill_between(x, per_seed.min(0), per_seed.max(0), alpha=0.2)
+    ax.set_title(scenario)
+    ax.set_xlabel("adaptation updates (last point: evaluation after them)")
+    ax.grid(alpha=0.3)
+  np.atleast_1d(axes)[0].set_ylabel("success@10")
+  np.atleast_1d(axes)[0].legend(loc="lower right")
+  fig.suptitle("keys task: adaptation to unfamiliar tasks (band: min–max over seeds)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def maml_training(results: dict, path) -> None:
+  """Meta-training: success before and after the inner step, and the plain agent's, per outer update."""
+  fig, ax = plt.subplots(figsize=(7, 4.5))
+  curves = {"MAML, before adaptation": results["meta_curve"]["inner_success"],
+            "MAML, after the inner step": results["meta_curve"]["outer_success"],
+            "plain REINFORCE agent": results["baseline_curve"]}
+  for name, curve in curves.items():
+    curve = np.asarray(curve, float)  # (seeds, N)
+    window = max(1, min(10, curve.shape[1]))
+    smooth = np.stack([np.convolve(c, np.ones(window) / window, mode="valid") for c in curve])
+    x = np.arange(smooth.shape[1]) + window
+    ax.plot(x, smooth.mean(0), label=name)
+    ax.fill_between(x, smooth.min(0), smooth.max(0), alpha=0.2)
+  ax.set_xlabel("outer updates")
+  ax.set_ylabel(f"success@10 (moving average of {window})")
+  ax.grid(alpha=0.3)
+  ax.legend(loc="lower right")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from jaxnav.cli import ArgumentParser
+from jaxnav.keys_maml import MamlConfig
 from jaxnav.keys_study import KeysConfig
 
 AGENTS = {"keys": ("gcn",), "objnav": ("random",)}
@@ -33,7 +34,8 @@ def parse(argv):
   keys.add_argument("--gamma", type=float, default=d.gamma, help="discount of the REINFORCE returns")
   keys.add_argument("--baseline-decay", type=float, default=d.baseline_decay,
                     help="moving-average decay of the per-pick return baseline (0: no baseline)")
-  keys.add_argument("--entropy", type=float, default=d.entropy, help="weight of the entropy bonus")
+  keys.add_argument("--entropy", type=float, default=None,
+                    help=f"weight of the entropy bonus (default: {d.entropy}; --meta maml: {MamlConfig.entropy})")
   keys.add_argument("--houses", type=int, default=d.houses, help="training houses per agent")
   keys.add_argument("--held-out-targets", default=",".join(d.held_out_targets),
                     help="comma-separated target classes kept for the unseen_targets split")
@@ -44,10 +46,38 @@ def parse(argv):
                          "the picks (0: skip)")
   keys.add_argument("--model-seed", type=int, default=d.model_seed,
                     help="placement model k is random_ruleset(spec, seed + k)")
-  keys.add_argument("--model-support", default=d.model_support,
-                    help="rule set whose target-landmark pairs the placement models keep ('' = random pairs)")
+  keys.add_argument("--model-support", default=None,
+                    help="rule set whose target-landmark pairs the placement models keep ('' = random pairs; "
+                         f"default: {d.model_support!r}; --meta maml: {MamlConfig.model_support!r})")
   keys.add_argument("--pretrain-steps", type=int, default=100,
                     help="proxy-task pre-training steps for the gcn_pretrained agents (0: train without only)")
+  m = MamlConfig()
+  meta = p.add_argument_group("--meta maml: seed 004's MAML on the keys task (shares --held-out-targets, "
+                              "--model-seed, --model-support, --houses, --entropy)")
+  meta.add_argument("--meta", default="none", help="meta-learning: none, or maml (with --task keys)")
+  meta.add_argument("--seeds", type=int, default=3, help="independent repetitions of the whole study (one vmap)")
+  meta.add_argument("--train-models", type=int, default=m.train_models, help="placement models of meta-training")
+  meta.add_argument("--unseen-models", type=int, default=m.unseen_models,
+                    help="new placement models of the unseen_model and both_unseen scenarios")
+  meta.add_argument("--unseen-model-seed", type=int, default=m.unseen_model_seed,
+                    help="unseen model k is random_ruleset(spec, seed + k)")
+  meta.add_argument("--iterations", type=int, default=m.iterations, help="N: outer (meta) updates")
+  meta.add_argument("--meta-batch", type=int, default=m.meta_batch, help="tasks per outer update")
+  meta.add_argument("--trajectories", type=int, default=m.trajectories,
+                    help="K: episodes per inner step, per outer loss and per adaptation update")
+  meta.add_argument("--inner-steps", type=int, default=m.inner_steps, help="inner SGD steps per task")
+  meta.add_argument("--inner-lr", type=float, default=m.inner_lr, help="alpha: inner and adaptation SGD step")
+  meta.add_argument("--outer-lr", type=float, default=m.outer_lr, help="beta: outer Adam learning rate")
+  meta.add_argument("--learn-inner-lr", action="store_true", help="meta-learn alpha per parameter array")
+  meta.add_argument("--first-order", action="store_true", help="first-order MAML (no second derivatives)")
+  meta.add_argument("--adapt-updates", type=int, default=m.adapt_updates, help="Algorithm 2 updates per test task")
+  meta.add_argument("--eval-tasks", type=int, default=m.eval_tasks, help="test tasks per scenario")
+  meta.add_argument("--task-episodes", type=int, default=m.eval_episodes,
+                    help="evaluation episodes per test task after adaptation")
+  meta.add_argument("--target-encoding", default=m.target_encoding, choices=("word", "onehot"),
+                    help="targets as word vectors or one-hot codes")
+  meta.add_argument("--onehot-ablation", action="store_true",
+                    help="also run the study with one-hot targets (seed 004's Our(oh) ablation)")
   objnav = p.add_argument_group("objnav task")
   objnav.add_argument("--envs", type=int, default=256, help="environments stepped together in one jitted batch")
   objnav.add_argument("--episodes", type=int, default=512, help="episodes to finish before stopping")
@@ -62,6 +92,9 @@ def parse(argv):
   args = p.parse_args(argv)
   if args.task not in TASKS:
     p.exit(2, f"error: --task {args.task!r} is unknown (choose from {', '.join(TASKS)})\n")
+  if args.meta not in ("none", "maml") or (args.meta == "maml" and args.task != "keys"):
+    p.exit(2, f"error: --meta {args.meta!r} is unknown for --task {args.task} (choose from none"
+              f"{', maml' if args.task == 'keys' else ''})\n")
   args.agent = args.agent or AGENTS[args.task][0]
   if args.agent not in AGENTS[args.task]:
     p.exit(2, f"error: --agent {args.agent!r} is unknown for --task {args.task} "
@@ -70,7 +103,11 @@ def parse(argv):
                "eval_episodes"):
     if getattr(args, name) < 1:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
-  for name in ("maps", "pretrain_steps", "model_seed", "embodied_episodes"):
+  for name in ("seeds", "train_models", "unseen_models", "iterations", "meta_batch", "trajectories", "inner_steps",
+               "eval_tasks", "task_episodes"):
+    if getattr(args, name) < 1:
+      p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
+  for name in ("maps", "pretrain_steps", "model_seed", "embodied_episodes", "adapt_updates", "unseen_model_seed"):
     if getattr(args, name) < 0:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 0, got {getattr(args, name)}\n")
   return args
@@ -126,16 +163,22 @@ def random_baseline(args, spec, out: Path) -> dict:
           "env_steps_per_s": round(steps / (time.perf_counter() - t0))}
 
 
+def _or(value, default):
+  """A flag that defaults per study (None: not given)."""
+  return default if value is None else value
+
+
 def keys_config(args, spec):
   """The KeysConfig of the flags, validated against the spec (SpecError naming the flag otherwise)."""
   from jaxnav.keys_study import held_out
   from jaxnav.spec import SpecError
   cfg = KeysConfig(models=args.models, inits=args.inits, episodes=args.train_episodes,
                    episodes_per_update=args.episodes_per_update, lr=args.lr, gamma=args.gamma,
-                   baseline_decay=args.baseline_decay, entropy=args.entropy, houses=args.houses,
+                   baseline_decay=args.baseline_decay, entropy=_or(args.entropy, KeysConfig.entropy),
+                   houses=args.houses,
                    held_out_targets=tuple(t.strip() for t in args.held_out_targets.split(",") if t.strip()),
                    eval_episodes=args.eval_episodes, embodied_episodes=args.embodied_episodes,
-                   model_seed=args.model_seed, model_support=args.model_support)
+                   model_seed=args.model_seed, model_support=_or(args.model_support, KeysConfig.model_support))
   try:
     held_out(spec, cfg)
   except SpecError as e:
@@ -195,19 +238,96 @@ def keys_study(args, cfg, spec, out: Path) -> dict:
   return summary
 
 
+def maml_config(args, spec) -> MamlConfig:
+  """The MamlConfig of the flags, validated against the spec (SpecError naming the setting otherwise)."""
+  from jaxnav.keys_maml import validate
+  cfg = MamlConfig(train_models=args.train_models, unseen_models=args.unseen_models, houses=args.houses,
+                   held_out_targets=tuple(t.strip() for t in args.held_out_targets.split(",") if t.strip()),
+                   model_seed=args.model_seed, unseen_model_seed=args.unseen_model_seed,
+                   model_support=_or(args.model_support, MamlConfig.model_support), iterations=args.iterations,
+                   meta_batch=args.meta_batch,
+                   trajectories=args.trajectories, inner_steps=args.inner_steps, inner_lr=args.inner_lr,
+                   outer_lr=args.outer_lr, learn_inner_lr=args.learn_inner_lr, first_order=args.first_order,
+                   entropy=_or(args.entropy, MamlConfig.entropy), adapt_updates=args.adapt_updates,
+                   eval_tasks=args.eval_tasks,
+                   eval_episodes=args.task_episodes, target_encoding=args.target_encoding)
+  validate(cfg, spec)
+  return cfg
+
+
+def maml_study(args, cfg: MamlConfig, spec, out: Path) -> dict:
+  """Seed 004 on the keys task for `--seeds` seeds in one jitted program (then once more with one-hot targets
+  for the ablation); writes the table, adaptation and meta-training plots, curves and meta-parameters."""
+  import dataclasses
+  import jax
+  import numpy as np
+  from jaxnav import checkpoint
+  from jaxnav import keys_maml as km
+  from jaxnav.plots import maml_adaptation, maml_training
+
+  seed_keys = jax.random.split(jax.random.key(args.seed), args.seeds)
+  encodings = [cfg.target_encoding] + (["onehot" if cfg.target_encoding == "word" else "word"]
+                                       if args.onehot_ablation else [])
+  results, timing = {}, {}
+  t0 = time.perf_counter()
+  vectors = {e: km.target_vectors(spec, dataclasses.replace(cfg, target_encoding=e)) for e in encodings}
+  study = jax.jit(jax.vmap(km.make_study(cfg, spec).run, (0, None))).lower(seed_keys, vectors[encodings[0]]).compile()
+  compile_s = time.perf_counter() - t0  # one program for both encodings: the target vectors are an argument
+  for encoding in encodings:
+    print(f"[maml, {encoding} targets] {args.seeds} seeds x ({cfg.iterations} meta-updates of {cfg.meta_batch} "
+          f"tasks, the plain agent on the same {cfg.iterations * cfg.episodes_per_update} episodes, then "
+          f"{len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x {len(km.METHODS)} methods) in one jitted "
+          f"program{f' (compiled in {compile_s:.1f} s)' if encoding == encodings[0] else ''} ...", flush=True)
+    t = time.perf_counter()
+    results[encoding] = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(study(seed_keys, vectors[encoding])))
+    timing[encoding] = {"wall_s": round(time.perf_counter() - t, 2)}
+    print(f"[maml, {encoding} targets] done in {timing[encoding]['wall_s']:.1f} s", flush=True)
+  main = results[cfg.target_encoding]
+  summary = km.summarise(main, cfg)
+  summary["run"] = {"seeds": args.seeds, "meta_training_episodes": cfg.iterations * cfg.episodes_per_update,
+                    "compile_s": round(compile_s, 2), **{f"{enc}_targets": t for enc, t in timing.items()}}
+  text = km.table(summary, cfg)
+  if args.onehot_ablation:
+    summary["ablation_target_encoding"] = {enc: km.summarise(r, cfg) for enc, r in results.items()}
+    text += "\n" + km.ablation_table(summary["ablation_target_encoding"])
+  (out / "table.md").write_text(text)
+  print(text)
+  maml_adaptation(main, km.SCENARIOS, km.METHODS, out / "adaptation.png")
+  maml_training(main, out / "meta_training.png")
+  np.savez_compressed(out / "curves.npz", **{
+      f"{enc}.{scenario}.{method}": r[scenario][method]["curve"] for enc, r in results.items()
+      for scenario in km.SCENARIOS for method in km.METHODS},
+      **{f"{enc}.meta.{k}": v for enc, r in results.items() for k, v in r["meta_curve"].items()},
+      **{f"{enc}.no_adapt_training": r["baseline_curve"] for enc, r in results.items()})
+  (out / "checkpoints").mkdir(exist_ok=True)
+  checkpoint.save(out / "checkpoints" / "maml.npz", main["params"],
+                  {"task": "keys", "meta": "maml", "seed": args.seed, "seeds": args.seeds,
+                   "config": dataclasses.asdict(cfg)})
+  return summary
+
+
 def main(argv=None) -> int:
   args = parse(argv)
   from jaxnav.spec import SpecError, load_spec
   try:
     spec = load_spec(args.spec)
     spec.ruleset(args.ruleset)
-    cfg = keys_config(args, spec) if args.task == "keys" else None
+    if args.meta == "maml":
+      cfg = maml_config(args, spec)
+    else:
+      cfg = keys_config(args, spec) if args.task == "keys" else None
     out = run_dir(args)
   except (SpecError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
   (out / "config.json").write_text(json.dumps(vars(args), indent=2) + "\n")
-  print(f"jaxnav.train: {args.task} with the {args.agent} agent -> {out}")
+  print(f"jaxnav.train: {args.task} with the {args.agent} agent{' (MAML)' if args.meta == 'maml' else ''} -> {out}")
+  if args.meta == "maml":
+    summary = maml_study(args, cfg, spec, out)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"outputs in {out}/: summary.json, table.md, adaptation.png, meta_training.png, curves.npz, "
+          "checkpoints/maml.npz, config.json")
+    return 0
   if args.task == "keys":
     summary = keys_study(args, cfg, spec, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -1,0 +1,324 @@
+"""Seed 004's MAML procedure on the keys task: meta-train (Algorithm 1), meta-adapt to new tasks (Algorithm 2).
+
+A task is (placement model, target class): its episodes are houses of that model, objects placed afresh, that
+target. Meta-training samples tasks from the training models × trained targets; the three scenarios then adapt to
+an untrained target in seen houses (`unseen_target`), a trained target under a new placement model in new houses
+(`unseen_model`), or both (`both_unseen`), against the plain REINFORCE agent without adaptation (`no_adapt`), the
+same agent fine-tuned with the same budget (`finetune`) and a blank model trained on the task alone (`scratch`).
+Every adaptation is Algorithm 2: `adapt_updates` policy-gradient SGD steps of K fresh episodes each.
+The whole study of one seed is a pure function, so seeds are one more `jax.vmap`.
+"""
+import dataclasses
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav import optim, semantics
+from jaxnav.agents import keys_gcn
+from jaxnav.algos import maml, reinforce
+from jaxnav.envs import keys
+from jaxnav.layout import categorical, place_objects, sample_layout
+from jaxnav.spec import SceneSpec, SpecError, random_ruleset
+
+SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
+METHODS = ("no_adapt", "finetune", "maml", "scratch")
+
+
+@dataclasses.dataclass(frozen=True)
+class MamlConfig:
+  train_models: int = 8          # placement models seen in meta-training (model_seed + k)
+  unseen_models: int = 4         # new placement models of unseen_model / both_unseen (unseen_model_seed + k)
+  houses: int = 32               # houses per placement model
+  held_out_targets: tuple = ("spoon", "juice", "socks", "keys")
+  model_seed: int = 0
+  unseen_model_seed: int = 500
+  # "" = each model draws its own target→landmark pairs, so a new model is a genuinely unfamiliar house
+  # distribution (with "keys", as the keys study, models differ only in proportions: no adaptation is needed)
+  model_support: str = ""
+  iterations: int = 300          # N: outer updates (seed 004: 500)
+  meta_batch: int = 16           # tasks per outer update
+  trajectories: int = 10         # K episodes per inner step and for the outer loss (seed 004: 20)
+  inner_steps: int = 1
+  inner_lr: float = 0.5          # α, SGD on the REINFORCE surrogate; also Algorithm 2's step
+  outer_lr: float = 1e-3         # β, Adam
+  learn_inner_lr: bool = False   # Meta-SGD-style α per parameter array, meta-learned
+  first_order: bool = False
+  entropy: float = 0.1           # entropy bonus on the first pick (as the keys study)
+  adapt_updates: int = 10        # Algorithm 2 on each test task
+  eval_tasks: int = 8            # test tasks per scenario
+  eval_episodes: int = 100       # episodes per test task after adaptation
+  target_encoding: str = "word"  # "word" vectors or "onehot" targets (seed 004's Our(oh) ablation)
+
+  @property
+  def episodes_per_update(self) -> int:
+    """Episodes one outer update consumes: K per inner step and K for the outer loss, per task."""
+    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
+
+
+def validate(cfg: MamlConfig, spec: SceneSpec):
+  """Raises SpecError naming the first impossible setting."""
+  unknown = sorted(set(cfg.held_out_targets) - set(spec.target_names))
+  if unknown:
+    raise SpecError(f"held-out target {unknown[0]!r} is not a target class of this spec")
+  if not 1 <= len(set(cfg.held_out_targets)) < spec.num_targets:
+    raise SpecError(f"held-out targets must be 1..{spec.num_targets - 1} classes")
+  if cfg.target_encoding not in ("word", "onehot"):
+    raise SpecError(f"target encoding must be word or onehot, got {cfg.target_encoding!r}")
+  for name in ("train_models", "unseen_models", "houses", "iterations", "meta_batch", "trajectories", "inner_steps",
+               "eval_tasks", "eval_episodes"):
+    if getattr(cfg, name) < 1:
+      raise SpecError(f"{name.replace('_', '-')} must be at least 1, got {getattr(cfg, name)}")
+  if cfg.adapt_updates < 0 or not (cfg.inner_lr > 0 and cfg.outer_lr > 0 and cfg.entropy >= 0):
+    raise SpecError("adapt-updates must be >= 0, inner-lr and outer-lr positive, entropy >= 0")
+  if cfg.model_support:
+    spec.ruleset(cfg.model_support)
+
+
+def model_rules(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
+  """(M, T, F): the training models, then the unseen ones."""
+  support = spec.ruleset(cfg.model_support) > 0 if cfg.model_support else None
+  seeds = [cfg.model_seed + k for k in range(cfg.train_models)]
+  seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
+  return jnp.asarray(np.stack([random_ruleset(spec, s, support=support) for s in seeds]), jnp.float32)
+
+
+def target_vectors(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
+  """(T, D) target encodings: word vectors, or one-hot codes in the same space (no relation to any landmark)."""
+  furniture_vec, target_vec = semantics.class_vectors(spec)
+  if cfg.target_encoding == "onehot":
+    return jnp.eye(spec.num_targets, furniture_vec.shape[1])
+  return jnp.asarray(target_vec)
+
+
+class Study(NamedTuple):
+  """The study of one seed (`run`) and the parts it is made of, for benchmarks and notebooks."""
+  run: Callable             # run(key, target_vectors=cfg's) -> results (see make_study)
+  sample_houses: Callable   # (key) -> (houses (M, H), can_host (M, H, T))
+  make_sampler: Callable    # (houses, can_host) -> sample(key, task (2,), n) -> loss batch of n episodes
+  task_weights: Callable    # (can_host, models (M,) bool, targets (T,) bool) -> (M, T) weights
+  sample_tasks: Callable    # (key, weights, n) -> (n, 2) tasks
+  loss: Callable            # (params, batch) -> (REINFORCE loss, {"success", "steps"}), cfg's target encoding
+  meta_init: Callable       # (params, alpha) -> (meta, opt_state)
+  meta_train: Callable      # (key, loss, sample, weights, meta, state, beta, iterations) -> (meta, state, curve)
+  init: Callable            # (key) -> fresh GCN parameters
+  seen_model: jax.Array     # (M,) bool: the meta-training models
+  unseen_target: jax.Array  # (T,) bool: the held-out targets
+
+
+def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
+  """Study.run(key) -> results of one seed (vmap it over keys for several):
+
+  {"meta_curve": {"inner_success", "outer_success"} (N,), "baseline_curve": (N,),
+   scenario: {method: {"success" (tasks,), "steps" (tasks,), "curve" (tasks, U + 1)}}}
+  """
+  validate(cfg, spec)
+  furniture_vec = jnp.asarray(semantics.class_vectors(spec)[0])
+  default_targets = target_vectors(spec, cfg)
+  rules = model_rules(spec, cfg)  # (M, T, F)
+  n_models = rules.shape[0]
+  unseen_target = jnp.asarray(np.isin(spec.target_names, cfg.held_out_targets))  # (T,)
+  seen_model = jnp.arange(n_models) < cfg.train_models  # (M,)
+  k_picks = keys.MAX_PICKS
+  opt = optim.adam(cfg.outer_lr)
+  n_embed = furniture_vec.shape[1]
+
+  def sample_houses(key):
+    """Stacked (M, H) houses and can_host (M, H, T): whether a house has furniture a target may lie beside."""
+    houses = jax.vmap(lambda k, r: jax.vmap(lambda kk: sample_layout(kk, spec, r, geodesic=False))(
+        jax.random.split(k, cfg.houses)))(jax.random.split(key, n_models), rules)
+    weights = rules[jnp.arange(n_models)[:, None, None], :, jnp.maximum(houses.furn_class, 0)]  # (M, H, S, T)
+    can_host = jnp.any((weights > 0) & (houses.furn_class >= 0)[..., None], axis=2)
+    return houses, can_host
+
+  def task_weights(can_host, models, targets):
+    """(M, T) sampling weights of the tasks (model, target) of a scenario that some house can host."""
+    return (models[:, None] & targets[None, :] & can_host.any(1)).astype(jnp.float32)
+
+  def sample_tasks(key, weights, n):
+    """(n, 2) int32 tasks (model, target) drawn uniformly from the non-zero weights."""
+    flat = jax.vmap(lambda k: categorical(k, weights.reshape(-1)))(jax.random.split(key, n))
+    return jnp.stack([flat // spec.num_targets, flat % spec.num_targets], -1).astype(jnp.int32)
+
+  def make_sampler(houses, can_host):
+    def sample(key, task, n: int):
+      """A batch of n episodes of task (model, target) — houses of that model that can host the target, objects
+      placed afresh — and the (n,) keys of their picks: what the policy-gradient loss takes."""
+      m, t = task[0], task[1]
+      k_house, k_objects, k_picks = jax.random.split(key, 3)
+      h = jax.vmap(lambda k: categorical(k, can_host[m, :, t].astype(jnp.float32)))(jax.random.split(k_house, n))
+      house = jax.tree_util.tree_map(lambda x: x[m, h], houses)
+      first = jnp.arange(spec.num_targets) == t
+      layouts = jax.vmap(lambda k, hs: place_objects(k, spec, hs, rules[m], first))(jax.random.split(k_objects, n),
+                                                                                     house)
+      return jax.vmap(lambda lay: keys.make_task(lay, 0, rules[m]))(layouts), jax.random.split(k_picks, n)
+    return sample
+
+  def make_loss(target_vec):
+    return lambda params, batch: loss(params, batch, target_vec)
+
+  def loss(params, batch, target_vec):
+    """REINFORCE on a batch of episodes (γ = 0: each pick's reward is its credit) with the batch's per-pick mean
+    return as baseline and the first pick's entropy bonus; picks are sampled here, from `params`."""
+    episodes, pick_keys = batch
+    logits = jax.vmap(lambda e: keys_gcn.logits(params, e, furniture_vec, target_vec))(episodes)
+    _, log_probs, taken, success, steps = jax.vmap(keys.rollout)(pick_keys, logits, episodes)
+    reward = (success[:, None] & (jnp.arange(k_picks) == steps[:, None] - 1)).astype(jnp.float32)  # (K, picks)
+    baseline = reward.sum(0) / jnp.maximum(taken.sum(0), 1)
+    advantage = jax.lax.stop_gradient(reward - baseline)
+    surrogate = -jnp.mean(jnp.sum(jnp.where(taken, log_probs * advantage, 0.0), -1))
+    entropy = jnp.mean(jax.vmap(reinforce.entropy)(logits, episodes.pose_mask))
+    return surrogate - cfg.entropy * entropy, {"success": success.mean(), "steps": steps.mean()}
+
+  def meta_train(key, loss, sample, weights, meta, state, beta, iterations: int):
+    """Algorithm 1: `iterations` outer Adam(β) updates of meta = {"params", "lr"}, each on a meta-batch of tasks
+    adapted with `inner_steps` SGD steps. Continues from (meta, state); α and β may be traced (a vmapped grid)."""
+    update = maml.make_meta_update(loss, optim.adam(beta), first_order=cfg.first_order, learn_lr=cfg.learn_inner_lr)
+
+    def step(carry, k):
+      meta, state = carry
+      k_task, k_inner, k_outer = jax.random.split(k, 3)
+      tasks = sample_tasks(k_task, weights, cfg.meta_batch)
+      inner = jax.vmap(lambda kk, t: jax.vmap(lambda k3: sample(k3, t, cfg.trajectories))(
+          jax.random.split(kk, cfg.inner_steps)))(jax.random.split(k_inner, cfg.meta_batch), tasks)
+      outer = jax.vmap(lambda kk, t: sample(kk, t, cfg.trajectories))(jax.random.split(k_outer, cfg.meta_batch), tasks)
+      meta, state, metrics = update(meta, state, inner, outer)
+      return (meta, state), {"inner_success": metrics["inner"]["success"][:, 0].mean(),
+                             "outer_success": metrics["outer"]["success"].mean()}
+    (meta, state), curve = jax.lax.scan(step, (meta, state), jax.random.split(key, iterations))
+    return meta, state, curve
+
+  def meta_init(params, alpha):
+    """Meta-parameters {"params": θ, "lr": α per parameter array} and their Adam state."""
+    meta = {"params": params, "lr": maml.inner_lr(params, alpha, per="leaf")}
+    return meta, optim.adam(0.0).init(meta)
+
+  def plain_train(key, loss, sample, weights, params):
+    """The keys issue's REINFORCE agent on the same tasks, the same number of episodes and of Adam updates."""
+    per_task = cfg.trajectories * (cfg.inner_steps + 1)
+
+    def mean_loss(p, batch):
+      values, metrics = jax.vmap(lambda b: loss(p, b))(batch)
+      return values.mean(), metrics
+
+    def step(carry, k):
+      params, state = carry
+      k_task, k_ep = jax.random.split(k)
+      tasks = sample_tasks(k_task, weights, cfg.meta_batch)
+      batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, cfg.meta_batch), tasks)
+      grads, metrics = jax.grad(mean_loss, has_aux=True)(params, batch)
+      params, state = opt.update(grads, state, params)
+      return (params, state), metrics["success"].mean()
+    (params, _), curve = jax.lax.scan(step, (params, opt.init(params)), jax.random.split(key, cfg.iterations))
+    return params, curve
+
+  def adapt_and_evaluate(key, loss, sample, params, lr, task):
+    """Algorithm 2 on one task: the success curve over `adapt_updates` SGD steps, then success and steps of the
+    adapted policy on `eval_episodes` fresh episodes."""
+    k_adapt, k_eval = jax.random.split(key)
+    batches = jax.vmap(lambda k: sample(k, task, cfg.trajectories))(jax.random.split(k_adapt, cfg.adapt_updates))
+    adapted, metrics = maml.adapt(loss, params, lr, batches)
+    _, final = loss(adapted, sample(k_eval, task, cfg.eval_episodes))
+    curve = jnp.concatenate([metrics["success"], final["success"][None]])
+    return final["success"], final["steps"], curve
+
+  def study(key, target_vec=default_targets):
+    """One seed; `target_vec` (T, D) an argument so that both target encodings share one compiled program."""
+    loss = make_loss(target_vec)
+    k_houses, k_init, k_meta, k_plain, k_tasks, k_adapt = jax.random.split(key, 6)
+    houses, can_host = sample_houses(k_houses)
+    sample = make_sampler(houses, can_host)
+    init = keys_gcn.init(k_init, n_embed)
+    train_weights = task_weights(can_host, seen_model, ~unseen_target)
+    meta, _, meta_curve = meta_train(k_meta, loss, sample, train_weights, *meta_init(init, cfg.inner_lr), cfg.outer_lr,
+                                     cfg.iterations)
+    plain, plain_curve = plain_train(k_plain, loss, sample, train_weights, init)
+    # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
+    base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
+    scratch = keys_gcn.init(jax.random.fold_in(k_init, 1), furniture_vec.shape[1])
+    starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
+              "maml": (meta["params"], meta["lr"]), "scratch": (scratch, base_lr)}
+    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
+    scenario_sets = {"unseen_target": (seen_model, unseen_target), "unseen_model": (~seen_model, ~unseen_target),
+                     "both_unseen": (~seen_model, unseen_target)}
+    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(k_tasks, i), task_weights(can_host, m, t), cfg.eval_tasks)
+                             for i, (m, t) in enumerate(scenario_sets.values())])  # (scenarios · tasks, 2)
+    ks = jax.random.split(k_adapt, tasks.shape[0])  # the same episodes for every method
+    per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(k, loss, sample, p, lr, t), (0, 0, None, None))
+    success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
+    out = {"meta_curve": meta_curve, "baseline_curve": plain_curve,
+           "params": {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}}
+    for i, scenario in enumerate(scenario_sets):
+      rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
+      out[scenario] = {m: {"success": success[j, rows], "steps": steps[j, rows], "curve": curve[j, rows]}
+                       for j, m in enumerate(METHODS)}
+      out[scenario]["tasks"] = tasks[rows]
+    return out
+  return Study(study, sample_houses, make_sampler, task_weights, sample_tasks, make_loss(default_targets), meta_init,
+               meta_train,
+               lambda key: keys_gcn.init(key, n_embed), seen_model, unseen_target)
+
+
+def summarise(results, cfg: MamlConfig) -> dict:
+  """summary.json's body: per scenario and method, success@10 and steps (10 for a miss) after adaptation over
+  seeds × tasks, with the std over seeds of each seed's mean; success after one adaptation update; and MAML's
+  paired gap to each other method (same tasks and episodes in every seed): mean and standard error over seeds."""
+  summary = {}
+  for scenario in SCENARIOS:
+    r = results[scenario]
+    per_seed = {m: np.asarray(r[m]["success"], float).mean(1) for m in METHODS}  # (seeds,)
+    for method in METHODS:
+      success, steps = np.asarray(r[method]["success"], float), np.asarray(r[method]["steps"], float)
+      after_one = np.asarray(r[method]["curve"], float)[..., min(1, cfg.adapt_updates)]
+      summary.setdefault(scenario, {})[method] = {
+          "success_mean": float(success.mean()), "success_std": float(per_seed[method].std()),
+          "steps_mean": float(steps.mean()), "steps_std": float(steps.mean(1).std()),
+          "success_after_one_update": float(after_one.mean()), "seeds": int(success.shape[0])}
+    summary[scenario]["maml_gap"] = {}
+    for other in ("no_adapt", "finetune", "scratch"):
+      gap = per_seed["maml"] - per_seed[other]
+      summary[scenario]["maml_gap"][other] = {"mean": float(gap.mean()),
+                                              "sem": float(gap.std(ddof=1) / np.sqrt(gap.size)) if gap.size > 1
+                                              else None}
+  return summary
+
+
+def table(summary: dict, cfg: MamlConfig) -> str:
+  """Markdown: success@10 (± std over seeds), mean steps and success after one update per scenario and method,
+  with whether MAML's paired gap to fine-tuning and to no adaptation exceeds twice its standard error."""
+  lines = ["| scenario | " + " | ".join(METHODS) + " |", "|---" * (len(METHODS) + 1) + "|"]
+  for scenario in SCENARIOS:
+    cells = [f"{r['success_mean']:.3f} ± {r['success_std']:.3f} ({r['steps_mean']:.2f} steps; "
+             f"{r['success_after_one_update']:.2f} after 1 update)"
+             for r in (summary[scenario][m] for m in METHODS)]
+    lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+  seeds = summary[SCENARIOS[0]]["maml"]["seeds"]
+  lines += ["", f"success@10 after {cfg.adapt_updates} adaptation updates of {cfg.trajectories} episodes "
+            f"(no_adapt: none), {cfg.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.eval_episodes} "
+            "episodes each; ± is the std of the seeds' means; steps count 10 for a miss; 'after 1 update' is the "
+            "success of the episodes of the second adaptation update.", ""]
+  for scenario in SCENARIOS:
+    for other in ("finetune", "no_adapt"):
+      g = summary[scenario]["maml_gap"][other]
+      if g["sem"] is None:
+        lines.append(f"- {scenario}: MAML − {other} = {g['mean']:+.3f} (one seed: no verdict)")
+        continue
+      verdict = ("beats" if g["mean"] > 2 * g["sem"] else "loses to" if g["mean"] < -2 * g["sem"]
+                 else "is within noise of")
+      lines.append(f"- {scenario}: MAML {verdict} {other} after adaptation ({g['mean']:+.3f} ± {g['sem']:.3f}, "
+                   "paired over seeds)")
+  return "\n".join(lines) + "\n"
+
+
+def ablation_table(by_encoding: dict) -> str:
+  """Markdown: seed 004's target-encoding ablation, success@10 per scenario for word vectors vs one-hot targets."""
+  encodings = list(by_encoding)
+  lines = ["| scenario | method | " + " | ".join(f"{e} targets" for e in encodings) + " |",
+           "|---|---|" + "---|" * len(encodings)]
+  for scenario in SCENARIOS:
+    for method in ("no_adapt", "maml"):
+      cells = [f"{s[scenario][method]['success_mean']:.3f} ± {s[scenario][method]['success_std']:.3f}"
+               for s in by_encoding.values()]
+      lines.append(f"| {scenario} | {method} | " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"

@@ -1,0 +1,79 @@
+"""Seed 004's MAML study on the keys task: the CLI's outputs on a tiny budget, task sampling, bad input."""
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav import keys_maml as km
+from jaxnav.train import main
+
+TINY = ["--meta", "maml", "--seeds", "2", "--iterations", "4", "--meta-batch", "2", "--trajectories", "4",
+        "--houses", "4", "--train-models", "2", "--unseen-models", "2", "--eval-tasks", "2", "--task-episodes", "8",
+        "--adapt-updates", "2", "--onehot-ablation"]
+
+
+@pytest.fixture(scope="module")
+def study_run(tmp_path_factory):
+  """One tiny study through the CLI (both target encodings share one compiled program)."""
+  out = tmp_path_factory.mktemp("maml") / "run"
+  assert main(TINY + ["--out", str(out)]) == 0
+  return out, json.loads((out / "summary.json").read_text())
+
+
+def test_summary_has_every_scenario_and_method(study_run):
+  out, summary = study_run
+  for scenario in km.SCENARIOS:
+    for method in km.METHODS:
+      r = summary[scenario][method]
+      assert 0 <= r["success_mean"] <= 1 and r["success_std"] >= 0 and 1 <= r["steps_mean"] <= 10
+      assert r["seeds"] == 2
+  assert set(summary["ablation_target_encoding"]) == {"word", "onehot"}
+  assert summary["run"]["compile_s"] > 0 and summary["run"]["onehot_targets"]["wall_s"] > 0
+  table = (out / "table.md").read_text()
+  assert "MAML" in table and "onehot targets" in table
+  for name in ("adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz", "config.json"):
+    assert (out / name).exists(), name
+
+
+def test_no_adapt_is_the_plain_agent_unchanged(study_run):
+  out, _ = study_run
+  curves = np.load(out / "curves.npz")
+  for scenario in km.SCENARIOS:
+    no_adapt, finetune = curves[f"word.{scenario}.no_adapt"], curves[f"word.{scenario}.finetune"]
+    assert no_adapt.shape == (2, 2, 3)  # (seeds, tasks, adaptation updates + the final evaluation)
+    # α = 0: the same episodes before adaptation as finetune, which then starts from the same parameters
+    np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
+  assert curves["word.meta.outer_success"].shape == (2, 4)
+
+
+def test_tasks_come_from_their_scenario(spec):
+  cfg = km.MamlConfig(houses=4, train_models=2, unseen_models=2)
+  study = km.make_study(cfg, spec)
+  _, can_host = jax.jit(study.sample_houses)(jax.random.key(0))
+  weights = study.task_weights(can_host, ~study.seen_model, study.unseen_target)  # both_unseen
+  tasks = np.asarray(study.sample_tasks(jax.random.key(1), weights, 64))
+  assert (tasks[:, 0] >= cfg.train_models).all()
+  assert np.isin(np.asarray(spec.target_names)[tasks[:, 1]], cfg.held_out_targets).all()
+  assert np.asarray(can_host)[tasks[:, 0]].any(1)[np.arange(64), tasks[:, 1]].all()  # a house can host it
+
+
+def test_onehot_targets_carry_no_word_similarity(spec):
+  vectors = km.target_vectors(spec, km.MamlConfig(target_encoding="onehot"))
+  assert vectors.shape[0] == spec.num_targets
+  np.testing.assert_array_equal(vectors @ vectors.T, jnp.eye(spec.num_targets))
+
+
+def run(*args):
+  return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
+
+
+def test_bad_maml_flags_exit_2_with_one_line():
+  for args in (("--meta", "reptile"), ("--task", "objnav", "--meta", "maml"), ("--meta", "maml", "--iterations", "0"),
+               ("--meta", "maml", "--held-out-targets", "unicorn"), ("--meta", "maml", "--inner-lr", "-1"),
+               ("--meta", "maml", "--target-encoding", "bits")):
+    res = run("jaxnav.train", *args)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, (args, res.stderr)
