@@ -176,7 +176,6 @@ def main(argv=None):
   q.add_argument("--grid-meta-batch", type=int, default=4, help="tasks per outer update in the grid search")
   q.add_argument("--grid-val-tasks", type=int, default=8, help="validation tasks (unseen models) scoring the grid")
   q.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
-  q.add_argument("--devices", type=int, default=1, help="host CPU devices to shard the tasks (and grid points) over")
   q.add_argument("--seed", type=int, default=0, help="random seed")
   q.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   q.add_argument("--json", action="store_true", help="print one JSON object")

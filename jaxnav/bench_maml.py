@@ -86,18 +86,9 @@ def bench_maml(args) -> dict:
       grads = g if grads is None else add(grads, g)
     return step(grads, state, meta, len(per_task))
 
-  devices = jax.devices()
-  mesh = jax.sharding.Mesh(np.array(devices), ("tasks",))
-
-  def shard(tree, n):
-    """Data parallel over host devices: the task axis split over the mesh when it divides (else replicated)."""
-    if len(devices) == 1 or n % len(devices):
-      return tree
-    return jax.device_put(tree, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("tasks")))
-
   rows = []
   for n in args.meta_batches:
-    inner, outer = shard(batches(jax.random.fold_in(k_tasks, n), n, weights), n)
+    inner, outer = batches(jax.random.fold_in(k_tasks, n), n, weights)
     per_task = [(tmap(lambda x: x[i], inner), tmap(lambda x: x[i], outer)) for i in range(n)]
     t = time.perf_counter()
     jax.block_until_ready(update(meta, state, inner, outer))
@@ -134,7 +125,6 @@ def bench_maml(args) -> dict:
                                                                               jnp.asarray(args.grid_beta)))
   vmapped_grid = jax.jit(jax.vmap(grid_point))
   one_point = jax.jit(grid_point)
-  alphas, betas = shard((alphas, betas), alphas.size)
   t = time.perf_counter()
   vmapped_grid = vmapped_grid.lower(alphas, betas).compile()
   one_point = one_point.lower(alphas[0], betas[0]).compile()
@@ -149,7 +139,7 @@ def bench_maml(args) -> dict:
   print(f"grid of {scores.size} points: vmapped {grid_vmapped_s:.1f} s, one after another {grid_sequential_s:.1f} s",
         flush=True)
   return {
-      "benchmark": "maml", "devices": len(devices), "trajectories": cfg.trajectories, "inner_steps": cfg.inner_steps,
+      "benchmark": "maml", "trajectories": cfg.trajectories, "inner_steps": cfg.inner_steps,
       "second_order": True, "repeats": args.repeats, "meta_update": rows,
       "grid": {"alpha": list(args.grid_alpha), "beta": list(args.grid_beta), "n": list(args.grid_n),
                "meta_batch": args.grid_meta_batch, "validation_tasks": args.grid_val_tasks,

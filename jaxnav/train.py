@@ -5,6 +5,7 @@ full study is `--models 20 --inits 10`. --task objnav: the random-agent ObjectNa
 Every run writes DIR/config.json and DIR/summary.json (plus plots and tables) and says where they went.
 """
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -194,7 +195,6 @@ def keys_config(args, spec):
 
 def keys_study(args, cfg, spec, out: Path) -> dict:
   """Trains every agent in one jitted program (without, then with pre-training), saves, evaluates, plots."""
-  import dataclasses
   import jax
   import numpy as np
   from jaxnav import checkpoint
@@ -258,7 +258,6 @@ def maml_config(args, spec) -> MamlConfig:
 def maml_study(args, cfg: MamlConfig, spec, out: Path) -> dict:
   """Seed 004 on the keys task for `--seeds` seeds in one jitted program (then once more with one-hot targets
   for the ablation); writes the table, adaptation and meta-training plots, curves and meta-parameters."""
-  import dataclasses
   import jax
   import numpy as np
   from jaxnav import checkpoint
@@ -320,7 +319,8 @@ def main(argv=None) -> int:
   except (SpecError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
-  (out / "config.json").write_text(json.dumps(vars(args), indent=2) + "\n")
+  resolved = {"resolved": dataclasses.asdict(cfg)} if cfg is not None else {}  # flags' per-study defaults filled in
+  (out / "config.json").write_text(json.dumps({**vars(args), **resolved}, indent=2) + "\n")
   print(f"jaxnav.train: {args.task} with the {args.agent} agent{' (MAML)' if args.meta == 'maml' else ''} -> {out}")
   if args.meta == "maml":
     summary = maml_study(args, cfg, spec, out)

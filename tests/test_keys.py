@@ -105,3 +105,25 @@ def test_entropy_bonus_matches_formula():
   p = np.exp([1.0, 2.0, 0.5]) / np.exp([1.0, 2.0, 0.5]).sum()
   np.testing.assert_allclose(reinforce.entropy(logits, mask), -(p * np.log(p)).sum(), rtol=1e-5)
   assert jnp.isfinite(jax.grad(reinforce.entropy)(logits, mask)).all()
+
+
+def test_policy_is_seed_000s_gcn_formula(spec, tasks):
+  """keys_gcn computes only what it needs; the logits equal the full ReLU(gcn_norm(A) Y Θ) + head in numpy."""
+  fv, tv = semantics.class_vectors(spec)
+  params = keys_gcn.init(jax.random.key(3), fv.shape[1])
+  for i in range(3):
+    t = jax.tree_util.tree_map(lambda x: x[i], tasks)
+    adj, node_class = np.asarray(t.adj, np.float64), np.asarray(t.node_class)
+    y = np.where(node_class[:, None] >= 0, fv[np.maximum(node_class, 0)], 0.0)  # pose nodes: feature 0
+    a_hat = adj + np.eye(len(adj))
+    d = 1 / np.sqrt(a_hat.sum(1))
+    theta = np.asarray(params["theta"], np.float64)
+    z = np.maximum((d[:, None] * a_hat * d[None, :]) @ y @ theta, 0)
+    z_t = np.maximum(tv[int(t.target)] @ theta, 0)
+    h = np.concatenate([z, np.tile(z_t, (len(z), 1))], 1)
+    for layer, last in zip(params["head"], (False, False, True)):
+      h = h @ np.asarray(layer["w"]) + np.asarray(layer["b"])
+      h = h if last else np.maximum(h, 0)
+    expected = np.where(np.arange(len(adj)) >= t.n_pose, keys_gcn.LANDMARK_LOGIT, h[:, 0])
+    np.testing.assert_allclose(np.asarray(keys_gcn.logits(params, t, jnp.asarray(fv), jnp.asarray(tv))), expected,
+                               rtol=1e-4, atol=1e-5)

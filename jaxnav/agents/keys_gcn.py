@@ -23,14 +23,16 @@ def init(key: jax.Array, embed_dim: int) -> dict:
 def pose_embeddings(params, task: KeysTask, class_vectors: jax.Array) -> jax.Array:
   """(P, 64): the pose rows of Z = ReLU(Â Y Θ).
 
-  Pose nodes have zero features, so (Â Y Θ)_pose = Â[pose, landmark] (Y Θ)_landmark exactly; landmark rows of
-  Z are never used (their logits are fixed). Θ projects the (F, D) vocabulary once: F·D·64 flops, not N·D·64.
+  Pose nodes have zero features, so (Â Y Θ)_pose = Â[pose, landmark] Y_landmark Θ exactly, and Y_landmark is a
+  one-hot class matrix times the vocabulary: (Â[pose, landmark] onehot) (V Θ). Θ projects the (F, D) vocabulary
+  once (F·D·64 flops, not N·D·64); the (P, F) class-count matrix is data, so the backward pass is two matmuls —
+  no scatter, which XLA runs element by element on CPU. Landmark rows of Z are never used (fixed logits).
   """
   p = task.n_pose
-  projected = class_vectors @ params["theta"]  # (F, 64)
-  landmark = task.node_class[p:]  # (S,)
-  y_theta = jnp.where(landmark[:, None] >= 0, projected[jnp.maximum(landmark, 0)], 0.0)  # (S, 64)
-  return jax.nn.relu(nn.gcn_norm(task.adj)[:p, p:] @ y_theta)
+  d_inv_sqrt = jax.lax.rsqrt(task.adj.sum(-1) + 1.0)  # degrees of A + I, as nn.gcn_norm
+  a_pose_landmark = d_inv_sqrt[:p, None] * task.adj[:p, p:] * d_inv_sqrt[None, p:]  # (P, S): no self-loops here
+  classes = jax.nn.one_hot(task.node_class[p:], class_vectors.shape[0])  # (S, F); empty slots (-1) are zero rows
+  return jax.nn.relu((a_pose_landmark @ classes) @ (class_vectors @ params["theta"]))
 
 
 def logits(params, task: KeysTask, class_vectors: jax.Array, target_vectors: jax.Array) -> jax.Array:
