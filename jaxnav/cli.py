@@ -1,7 +1,27 @@
 """Shared CLI plumbing: bad input is one line naming the problem and exit code 2; TOML recipes as defaults."""
 import argparse
+import os
 import tomllib
 from pathlib import Path
+
+# XLA's persistent compilation cache: a rerun of the same program skips XLA's compile (tracing remains).
+COMPILE_CACHE = Path(os.environ.get("JAXNAV_COMPILE_CACHE", Path.home() / ".cache" / "jaxnav" / "xla"))
+
+
+def add_compile_cache_flags(parser: argparse.ArgumentParser) -> None:
+  parser.add_argument("--compile-cache", default=str(COMPILE_CACHE),
+                      help="directory of XLA's persistent compilation cache (env JAXNAV_COMPILE_CACHE)")
+  parser.add_argument("--no-compile-cache", action="store_true", help="compile everything afresh")
+
+
+def enable_compile_cache(args) -> None:
+  """Points jax at the cache directory unless --no-compile-cache; programs that compile in under a second are
+  not worth a file."""
+  if args.no_compile_cache:
+    return
+  import jax
+  jax.config.update("jax_compilation_cache_dir", args.compile_cache)
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser
+from jaxnav.cli import ArgumentParser, add_compile_cache_flags, enable_compile_cache
 
 
 def keys_report(cfg, spec, trained: dict, key, out: Path) -> dict:
@@ -75,6 +75,7 @@ def parse(argv):
   p.add_argument("--spec", default=None, help="scene spec TOML the agents were trained on (default: built-in)")
   p.add_argument("--out", default=None, help="output directory (default: runs/eval-<task>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty directory")
+  add_compile_cache_flags(p)
   args = p.parse_args(argv)
   if args.task != "keys":
     p.exit(2, f"error: --task {args.task!r} has no evaluation yet (choose from keys)\n")
@@ -85,6 +86,7 @@ def parse(argv):
 
 def main(argv=None) -> int:
   args = parse(argv)
+  enable_compile_cache(args)
   from jaxnav.checkpoint import CheckpointError
   from jaxnav.spec import SpecError, load_spec
   from jaxnav.train import run_dir

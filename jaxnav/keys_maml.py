@@ -110,8 +110,8 @@ class Study(NamedTuple):
 def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   """Study.run(key) -> results of one seed (vmap it over keys for several):
 
-  {"meta_curve": {"inner_success", "outer_success"} (N,), "baseline_curve": (N,),
-   scenario: {method: {"success" (tasks,), "steps" (tasks,), "curve" (tasks, U + 1)}}}
+  {"meta_curve": {"inner_success", "outer_success"} (N,), "baseline_curve": (N,), "params": {...},
+   scenario: {method: {"success" (tasks,), "steps" (tasks,), "curve" (tasks, U + 1)}, "tasks": (tasks, 2)}}
   """
   validate(cfg, spec)
   furniture_vec = jnp.asarray(semantics.class_vectors(spec)[0])
@@ -156,9 +156,9 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     return sample
 
   def make_loss(target_vec):
-    return lambda params, batch: loss(params, batch, target_vec)
+    return lambda params, batch: reinforce_loss(params, batch, target_vec)
 
-  def loss(params, batch, target_vec):
+  def reinforce_loss(params, batch, target_vec):
     """REINFORCE on a batch of episodes (γ = 0: each pick's reward is its credit) with the batch's per-pick mean
     return as baseline and the first pick's entropy bonus; picks are sampled here, from `params`."""
     episodes, pick_keys = batch
@@ -192,7 +192,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   def meta_init(params, alpha):
     """Meta-parameters {"params": θ, "lr": α per parameter array} and their Adam state."""
     meta = {"params": params, "lr": maml.inner_lr(params, alpha, per="leaf")}
-    return meta, optim.adam(0.0).init(meta)
+    return meta, opt.init(meta)  # Adam's state does not depend on its learning rate
 
   def plain_train(key, loss, sample, weights, params):
     """The keys issue's REINFORCE agent on the same tasks, the same number of episodes and of Adam updates."""
@@ -236,7 +236,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     plain, plain_curve = plain_train(k_plain, loss, sample, train_weights, init)
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
     base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
-    scratch = keys_gcn.init(jax.random.fold_in(k_init, 1), furniture_vec.shape[1])
+    scratch = keys_gcn.init(jax.random.fold_in(k_init, 1), n_embed)
     starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
               "maml": (meta["params"], meta["lr"]), "scratch": (scratch, base_lr)}
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
@@ -256,8 +256,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
       out[scenario]["tasks"] = tasks[rows]
     return out
   return Study(study, sample_houses, make_sampler, task_weights, sample_tasks, make_loss(default_targets), meta_init,
-               meta_train,
-               lambda key: keys_gcn.init(key, n_embed), seen_model, unseen_target)
+               meta_train, lambda key: keys_gcn.init(key, n_embed), seen_model, unseen_target)
 
 
 def summarise(results, cfg: MamlConfig) -> dict:

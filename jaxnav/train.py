@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser
+from jaxnav.cli import ArgumentParser, add_compile_cache_flags, enable_compile_cache
 from jaxnav.keys_maml import MamlConfig
 from jaxnav.keys_study import KeysConfig
 
@@ -90,6 +90,7 @@ def parse(argv):
   objnav.add_argument("--maps", type=int, default=3, help="top-down maps of the first houses to draw")
   p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
+  add_compile_cache_flags(p)
   args = p.parse_args(argv)
   if args.task not in TASKS:
     p.exit(2, f"error: --task {args.task!r} is unknown (choose from {', '.join(TASKS)})\n")
@@ -307,6 +308,7 @@ def maml_study(args, cfg: MamlConfig, spec, out: Path) -> dict:
 
 def main(argv=None) -> int:
   args = parse(argv)
+  enable_compile_cache(args)
   from jaxnav.spec import SpecError, load_spec
   try:
     spec = load_spec(args.spec)

@@ -53,8 +53,10 @@ def test_train_then_eval_cli(tmp_path):
   out, again = tmp_path / "keys", tmp_path / "eval"
   res = subprocess.run([sys.executable, "-m", "jaxnav.train", "--models", "1", "--inits", "1", "--train-episodes",
                         "16", "--eval-episodes", "8", "--houses", "2", "--pretrain-steps", "3",
-                        "--embodied-episodes", "2", "--out", str(out)], capture_output=True, text=True)
+                        "--embodied-episodes", "2", "--out", str(out), "--compile-cache", str(tmp_path / "xla")],
+                       capture_output=True, text=True)
   assert res.returncode == 0, res.stderr
+  assert any((tmp_path / "xla").iterdir())  # the persistent compilation cache is on by default
   summary = json.loads((out / "summary.json").read_text())
   assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 1
   assert "gcn_pretrained" in summary["unseen_envs"] and 0 < summary["random_analytic"]["unseen_envs"] < 1
