@@ -1,5 +1,11 @@
 """Shared, compiled-once fixtures: the default spec, env, and a batch of 1,024 sampled layouts."""
-import jax
+import os
+import tempfile
+
+# The CLIs' persistent compilation cache goes to a fresh folder for the session, not the user's ~/.cache.
+os.environ.setdefault("JAXNAV_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxnav-test-xla-"))
+
+import jax  # noqa: E402
 import numpy as np
 import pytest
 
