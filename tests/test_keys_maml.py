@@ -1,7 +1,5 @@
 """Seed 004's MAML study on the keys task: the CLI's outputs on a tiny budget, task sampling, bad input."""
 import json
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -67,13 +65,14 @@ def test_onehot_targets_carry_no_word_similarity(spec):
   np.testing.assert_array_equal(vectors @ vectors.T, jnp.eye(spec.num_targets))
 
 
-def run(*args):
-  return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
-
-
-def test_bad_maml_flags_exit_2_with_one_line():
+def test_bad_maml_flags_exit_2_with_one_line(capsys, tmp_path):
   for args in (("--meta", "reptile"), ("--task", "objnav", "--meta", "maml"), ("--meta", "maml", "--iterations", "0"),
                ("--meta", "maml", "--held-out-targets", "unicorn"), ("--meta", "maml", "--inner-lr", "-1"),
                ("--meta", "maml", "--target-encoding", "bits")):
-    res = run("jaxnav.train", *args)
-    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, (args, res.stderr)
+    try:  # in-process: argparse exits, a bad config returns 2
+      code = main(list(args) + ["--out", str(tmp_path / "never")])
+    except SystemExit as e:
+      code = e.code
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, (args, err)
+  assert not (tmp_path / "never").exists()  # nothing written
