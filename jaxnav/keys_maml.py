@@ -20,7 +20,8 @@ from jaxnav.agents import keys_gcn
 from jaxnav.algos import maml, reinforce
 from jaxnav.envs import keys
 from jaxnav.layout import categorical, place_objects, sample_layout
-from jaxnav.spec import SceneSpec, SpecError, random_ruleset
+from jaxnav.keys_study import held_out, placement_models
+from jaxnav.spec import SceneSpec, SpecError
 
 SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
@@ -59,11 +60,7 @@ class MamlConfig:
 
 def validate(cfg: MamlConfig, spec: SceneSpec):
   """Raises SpecError naming the first impossible setting."""
-  unknown = sorted(set(cfg.held_out_targets) - set(spec.target_names))
-  if unknown:
-    raise SpecError(f"held-out target {unknown[0]!r} is not a target class of this spec")
-  if not 1 <= len(set(cfg.held_out_targets)) < spec.num_targets:
-    raise SpecError(f"held-out targets must be 1..{spec.num_targets - 1} classes")
+  held_out(spec, cfg)
   if cfg.target_encoding not in ("word", "onehot"):
     raise SpecError(f"target encoding must be word or onehot, got {cfg.target_encoding!r}")
   for name in ("train_models", "unseen_models", "houses", "iterations", "meta_batch", "trajectories", "inner_steps",
@@ -78,10 +75,9 @@ def validate(cfg: MamlConfig, spec: SceneSpec):
 
 def model_rules(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
   """(M, T, F): the training models, then the unseen ones."""
-  support = spec.ruleset(cfg.model_support) > 0 if cfg.model_support else None
   seeds = [cfg.model_seed + k for k in range(cfg.train_models)]
   seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
-  return jnp.asarray(np.stack([random_ruleset(spec, s, support=support) for s in seeds]), jnp.float32)
+  return jnp.asarray(placement_models(spec, seeds, cfg.model_support), jnp.float32)
 
 
 def target_vectors(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
@@ -118,7 +114,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   default_targets = target_vectors(spec, cfg)
   rules = model_rules(spec, cfg)  # (M, T, F)
   n_models = rules.shape[0]
-  unseen_target = jnp.asarray(np.isin(spec.target_names, cfg.held_out_targets))  # (T,)
+  unseen_target = jnp.asarray(held_out(spec, cfg))  # (T,)
   seen_model = jnp.arange(n_models) < cfg.train_models  # (M,)
   k_picks = keys.MAX_PICKS
   opt = optim.adam(cfg.outer_lr)

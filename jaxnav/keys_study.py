@@ -73,10 +73,15 @@ def held_out(spec: SceneSpec, cfg: KeysConfig) -> np.ndarray:
   return mask
 
 
+def placement_models(spec: SceneSpec, seeds, support: str) -> np.ndarray:
+  """(M, T, F): random_ruleset of each seed, keeping rule set `support`'s target→landmark pairs ('' = random)."""
+  mask = spec.ruleset(support) > 0 if support else None
+  return np.stack([random_ruleset(spec, s, support=mask) for s in seeds])
+
+
 def agent_rules(spec: SceneSpec, cfg: KeysConfig) -> jnp.ndarray:
   """(A, T, F): each agent's hidden placement model (models repeated over initialisations)."""
-  support = spec.ruleset(cfg.model_support) > 0 if cfg.model_support else None
-  models = np.stack([random_ruleset(spec, cfg.model_seed + k, support=support) for k in range(cfg.models)])
+  models = placement_models(spec, range(cfg.model_seed, cfg.model_seed + cfg.models), cfg.model_support)
   return jnp.asarray(np.repeat(models, cfg.inits, axis=0), jnp.float32)
 
 
