@@ -2,7 +2,7 @@
 
 `save` writes to a temporary file and renames it, so a crash mid-write leaves the previous checkpoint intact.
 `load` needs a template of the tree (e.g. from `jax.eval_shape`): the file must match it leaf for leaf, and
-any object (pickled) array is refused.
+any object (pickled) array is refused. Typed PRNG keys are stored as their raw key data and re-wrapped on load.
 """
 import json
 import os
@@ -23,12 +23,17 @@ def _names(tree) -> list[str]:
   return [jax.tree_util.keystr(path) for path, _ in jax.tree_util.tree_leaves_with_path(tree)]
 
 
+def _is_key(x) -> bool:
+  return jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
 def save(path, tree, meta: dict) -> Path:
   """Writes `tree`'s leaves and `meta` (JSON-able) to `path` (.npz) atomically; returns the path."""
   path = Path(path)
-  leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
-  arrays = {f"leaf_{i}": x for i, x in enumerate(leaves)}
-  header = {"format": FORMAT, "leaves": _names(tree), "meta": meta}
+  leaves = jax.tree_util.tree_leaves(tree)
+  arrays = {f"leaf_{i}": np.asarray(jax.random.key_data(x) if _is_key(x) else x) for i, x in enumerate(leaves)}
+  header = {"format": FORMAT, "leaves": _names(tree), "meta": meta,
+            "keys": {str(i): [str(x.dtype), str(jax.random.key_impl(x))] for i, x in enumerate(leaves) if _is_key(x)}}
   arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
   tmp = path.with_name(path.name + ".tmp")
   with open(tmp, "wb") as f:
@@ -53,12 +58,18 @@ def load(path, like):
     raise CheckpointError(f"{path}: its arrays do not belong to this model (structure differs)")
   template = jax.tree_util.tree_leaves(like)
   leaves = []
+  stored_keys = header.get("keys", {})
   for i, (name, want) in enumerate(zip(names, template)):
     got = _array(data, f"leaf_{i}", path)
-    if got.shape != tuple(want.shape) or got.dtype != np.dtype(want.dtype):
+    is_key = _is_key(want)
+    key_dtype, impl = stored_keys.get(str(i), (None, None))
+    if key_dtype != (str(want.dtype) if is_key else None):
+      raise CheckpointError(f"{path}: {name} is {key_dtype or got.dtype}, this config needs {want.dtype}")
+    raw = jax.eval_shape(jax.random.key_data, want) if is_key else want
+    if got.shape != tuple(raw.shape) or got.dtype != np.dtype(raw.dtype):
       raise CheckpointError(f"{path}: {name} is {got.dtype}{list(got.shape)}, this config needs "
-                            f"{np.dtype(want.dtype)}{list(want.shape)}")
-    leaves.append(got)
+                            f"{np.dtype(raw.dtype)}{list(raw.shape)}")
+    leaves.append(jax.random.wrap_key_data(got, impl=impl) if is_key else got)
   return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves), header["meta"]
 
 

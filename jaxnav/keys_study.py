@@ -1,9 +1,11 @@
 """Seed 000's study: many GCN agents (placement models × initialisations) trained with REINFORCE in one program.
 
-`make_train(cfg, spec) -> train(key)` returns every agent's parameters and learning curves; `evaluate` scores
-the GCN, random and oracle policies on the training houses, unseen houses and held-out target classes.
+`make_train(cfg, spec) -> train(key)` returns every agent's parameters and learning curves (`make_trainer`: the
+same in resumable chunks); `evaluate` scores the GCN, random and oracle policies on the training houses, unseen
+houses and held-out target classes.
 """
 import dataclasses
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -110,8 +112,24 @@ def update_baseline(cfg: KeysConfig, baseline: jax.Array, ret: jax.Array, taken:
   return decay * baseline + (1 - decay) * seen
 
 
-def make_train(cfg: KeysConfig, spec: SceneSpec):
-  """train(key) -> (params, curves) for all agents at once: vmap over agents of a scan over updates."""
+class TrainState(NamedTuple):
+  """Every agent's training state (leading axis A) between chunks of updates; what a resumable checkpoint holds."""
+  params: dict
+  opt_state: dict
+  baseline: jax.Array     # (A, K) per-pick return baseline
+  houses: object          # (A, H, ...) Layout: each agent's training houses
+  update_keys: jax.Array  # (A, U) PRNG keys: update u of an agent draws its episodes from update_keys[u]
+  update: jax.Array       # () int32, updates done (the same for every agent)
+
+
+class Trainer(NamedTuple):
+  """init(key) -> TrainState; run(state, n) -> (state, curves {name: (A, n)}) with n static."""
+  init: Callable
+  run: Callable
+
+
+def make_trainer(cfg: KeysConfig, spec: SceneSpec) -> Trainer:
+  """The study as init + resumable chunks of updates: vmap over agents of a scan over updates."""
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
   train_targets = jnp.asarray(~held_out(spec, cfg))
   rules_all = agent_rules(spec, cfg)
@@ -125,7 +143,7 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
   def batch_loss(params, key, houses, rules, baseline):
     loss, aux = jax.vmap(house_episode_loss, in_axes=(None, 0, None, None, None))(
         params, jax.random.split(key, cfg.episodes_per_update), houses, rules, baseline)
-    return loss.mean(), aux
+    return loss.mean(), (loss.mean(),) + aux
 
   proxy_rules = jnp.asarray(random_ruleset(spec, cfg.pretrain_model_seed), jnp.float32)
   pre_opt = optim.adam(cfg.pretrain_lr)
@@ -146,27 +164,51 @@ def make_train(cfg: KeysConfig, spec: SceneSpec):
     (params, _), _ = jax.lax.scan(step, (params, pre_opt.init(params)), jax.random.split(key, cfg.pretrain_steps))
     return params
 
-  def train_agent(key, rules):
+  def init_agent(key, rules):
     k_init, k_houses, k_train, k_pre = jax.random.split(key, 4)
     houses = jax.vmap(lambda k: sample_layout(k, spec, rules, geodesic=False))(jax.random.split(k_houses, cfg.houses))
     params = keys_gcn.init(k_init, furniture_vec.shape[1])
     if cfg.pretrain_steps:
       params = pretrain(params, k_pre)
+    return TrainState(params, opt.init(params), jnp.zeros(keys.MAX_PICKS), houses,
+                      jax.random.split(k_train, cfg.updates), jnp.zeros((), jnp.int32))
 
-    def update(carry, k):
+  def init(key):
+    return jax.vmap(init_agent, out_axes=TrainState(0, 0, 0, 0, 0, None))(jax.random.split(key, cfg.agents),
+                                                                            rules_all)
+
+  def run_agent(state: TrainState, rules, n: int):
+    def update(carry, u):
       params, opt_state, baseline = carry
-      grads, (success, steps, ret, taken) = jax.grad(batch_loss, has_aux=True)(params, k, houses, rules, baseline)
+      grads, (loss, success, steps, ret, taken) = jax.grad(batch_loss, has_aux=True)(
+          params, state.update_keys[u], state.houses, rules, baseline)
       params, opt_state = opt.update(grads, opt_state, params)
       baseline = update_baseline(cfg, baseline, ret, taken)
-      curve = {"success": success.mean(), "steps": steps.mean(), "reward": ret[:, 0].mean()}
+      curve = {"success": success.mean(), "steps": steps.mean(), "reward": ret[:, 0].mean(), "loss": loss}
       return (params, opt_state, baseline), curve
 
-    carry = (params, opt.init(params), jnp.zeros(keys.MAX_PICKS))
-    (params, _, _), curves = jax.lax.scan(update, carry, jax.random.split(k_train, cfg.updates))
-    return params, houses, curves
+    todo = state.update + jnp.arange(n)
+    (params, opt_state, baseline), curves = jax.lax.scan(
+        update, (state.params, state.opt_state, state.baseline), todo)
+    return state._replace(params=params, opt_state=opt_state, baseline=baseline), curves
+
+  def run(state: TrainState, n: int = cfg.updates):
+    """The next `n` updates of every agent (n static, at most cfg.updates − state.update)."""
+    axes = TrainState(0, 0, 0, 0, 0, None)
+    state, curves = jax.vmap(lambda s, r: run_agent(s, r, n), in_axes=(axes, 0), out_axes=(axes, 0))(
+        state, rules_all)
+    return state._replace(update=state.update + n), curves
+
+  return Trainer(init, run)
+
+
+def make_train(cfg: KeysConfig, spec: SceneSpec):
+  """train(key) -> (params, houses, curves) for all agents at once: every update in one scan."""
+  trainer = make_trainer(cfg, spec)
 
   def train(key):
-    return jax.vmap(train_agent)(jax.random.split(key, cfg.agents), rules_all)
+    state, curves = trainer.run(trainer.init(key), cfg.updates)
+    return state.params, state.houses, curves
   return train
 
 

@@ -91,7 +91,32 @@ def parse(argv):
   p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
   add_compile_cache_flags(p)
+  run = p.add_argument_group("run control (--task keys: chunks, checkpoints, resume, logs, devices)")
+  run.add_argument("--log-every", type=int, default=25,
+                   help="updates per jitted chunk; progress, metrics.jsonl and TensorBoard between chunks")
+  run.add_argument("--checkpoint-every", type=int, default=100,
+                   help="updates between resumable checkpoints (DIR/resume/*.npz; also at the end and on "
+                        "SIGINT/SIGTERM)")
+  run.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the interrupted run in DIR with its saved config (bitwise as if uninterrupted)")
+  run.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tensorboard")
+  run.add_argument("--devices", type=int, default=1, help="shard the agents over this many devices")
+  run.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="multi-host: jax.distributed coordinator address (with --num-processes, --process-id)")
+  run.add_argument("--num-processes", type=int, default=1, help="multi-host: processes in the job")
+  run.add_argument("--process-id", type=int, default=0, help="multi-host: this process's index")
+  saved = resumed_defaults(p, argv)
   args = p.parse_args(argv)
+  if args.resume:
+    changed = [k for k, v in saved.items() if getattr(args, k) != v]
+    if args.config or changed:
+      what = "--config" if args.config else f"--{changed[0].replace('_', '-')} {getattr(args, changed[0])}"
+      p.exit(2, f"error: --resume {args.resume}: {what} differs from the run's config.json; a resumed run keeps "
+                "its config\n")
+    if args.task != "keys" or args.meta != "none":
+      p.exit(2, f"error: --resume {args.resume}: resuming is for --task keys runs (this is --task {args.task}"
+                f"{' --meta ' + args.meta if args.meta != 'none' else ''})\n")
+    args.out, args.overwrite = args.resume, True
   if args.task not in TASKS:
     p.exit(2, f"error: --task {args.task!r} is unknown (choose from {', '.join(TASKS)})\n")
   if args.meta not in ("none", "maml") or (args.meta == "maml" and args.task != "keys"):
@@ -109,10 +134,46 @@ def parse(argv):
                "eval_tasks", "task_episodes"):
     if getattr(args, name) < 1:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
+  for name in ("log_every", "checkpoint_every", "devices", "num_processes"):
+    if getattr(args, name) < 1:
+      p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
+  if not 0 <= args.process_id < args.num_processes:
+    p.exit(2, f"error: --process-id {args.process_id} must be within [0, --num-processes {args.num_processes})\n")
+  if args.devices > 1 and (args.task != "keys" or args.meta != "none"):
+    p.exit(2, "error: --devices shards the agents of --task keys; this task runs on one device\n")
+  if args.tensorboard:
+    try:
+      import tensorboardX  # noqa: F401
+    except ImportError:
+      p.exit(2, "error: --tensorboard needs tensorboardX (pip install 'jaxnav[tensorboard]')\n")
   for name in ("maps", "pretrain_steps", "model_seed", "embodied_episodes", "adapt_updates", "unseen_model_seed"):
     if getattr(args, name) < 0:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 0, got {getattr(args, name)}\n")
   return args
+
+
+RUN_CONTROL = ("resume", "out", "overwrite", "config", "compile_cache", "no_compile_cache", "tensorboard", "devices",
+               "coordinator", "num_processes", "process_id")  # flags a resumed run may change
+
+
+def resumed_defaults(p: ArgumentParser, argv) -> dict:
+  """With --resume DIR: DIR/config.json's settings (not the run-control ones) as the parser's defaults."""
+  pre = argparse.ArgumentParser(add_help=False)
+  pre.add_argument("--resume")
+  known, _ = pre.parse_known_args(argv)
+  if not known.resume:
+    return {}
+  path = Path(known.resume) / "config.json"
+  try:
+    saved = json.loads(path.read_text())
+  except FileNotFoundError:
+    p.error(f"--resume {known.resume}: no config.json there (not a jaxnav.train run directory)")
+  except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    p.error(f"--resume {known.resume}: unreadable config.json ({e})")
+  dests = {a.dest for a in p._actions}
+  saved = {k: v for k, v in saved.items() if k in dests and k not in RUN_CONTROL} if isinstance(saved, dict) else {}
+  p.set_defaults(**saved)
+  return saved
 
 
 def run_dir(args) -> Path:
@@ -194,8 +255,86 @@ def keys_config(args, spec):
   return cfg
 
 
-def keys_study(args, cfg, spec, out: Path) -> dict:
-  """Trains every agent in one jitted program (without, then with pre-training), saves, evaluates, plots."""
+def keys_variants(args, cfg) -> list:
+  """[(name, KeysConfig)]: plain REINFORCE, then (with --pretrain-steps) the proxy-task pre-trained agents."""
+  return [("gcn", cfg)] + ([("gcn_pretrained", dataclasses.replace(cfg, pretrain_steps=args.pretrain_steps))]
+                           if args.pretrain_steps else [])
+
+
+def resume_meta(args, name: str, c) -> dict:
+  """What a resumable checkpoint of variant `name` must carry to continue this run (JSON round-tripped)."""
+  return json.loads(json.dumps({"task": "keys", "policy": name, "seed": args.seed, "log_every": args.log_every,
+                                "config": dataclasses.asdict(c)}))
+
+
+def check_resume(args, cfg, out: Path) -> None:
+  """Refuses (CheckpointError) resumable checkpoints in `out` that another config or seed wrote."""
+  from jaxnav import checkpoint
+  for name, c in keys_variants(args, cfg):
+    path = out / "resume" / f"{name}.npz"
+    if not path.exists():
+      continue
+    meta, want = checkpoint.read_meta(path), resume_meta(args, name, c)
+    have = {k: meta.get(k) for k in want}
+    if have != want:
+      diff = sorted(k for k in want["config"] if (have.get("config") or {}).get(k) != want["config"][k])
+      diff += [k for k in want if k != "config" and have[k] != want[k]]
+      raise checkpoint.CheckpointError(f"{path}: written by a different run (differs in {', '.join(diff)}); "
+                                       "it cannot continue this one")
+
+
+def keys_train_variant(args, name, c, spec, key, out: Path, log, stop):
+  """Trains one variant in chunks from its resumable checkpoint (if any): (params, houses, curves, timing)."""
+  import jax
+  import numpy as np
+  from jaxnav import checkpoint, devices
+  from jaxnav import keys_study as ks
+  from jaxnav.fit import fit
+
+  trainer = ks.make_trainer(c, spec)
+  like = jax.eval_shape(trainer.init, key)
+  sharding = devices.agent_sharding(args.devices, like) if args.devices > 1 else None
+  path = out / "resume" / f"{name}.npz"
+  timing = {"compile_s": 0.0, "train_wall_s": 0.0}
+  t0 = time.perf_counter()
+  if path.exists():
+    blank = {k: jax.ShapeDtypeStruct((c.agents, c.updates), np.float32) for k in ("success", "steps", "reward",
+                                                                                   "loss")}
+    tree, meta = checkpoint.load(path, {"state": like, "curves": blank})
+    state = jax.device_put(tree["state"], sharding) if sharding is not None else jax.device_put(tree["state"])
+    curves = {k: np.array(v) for k, v in tree["curves"].items()}
+    timing = meta["timing"]
+    print(f"[{name}] resuming at update {int(state.update)} of {c.updates} from {path}", flush=True)
+  else:
+    print(f"[{name}] {c.agents} agents x {c.episodes} episodes ({c.updates} updates of {c.episodes_per_update}"
+          f"{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''}), {args.log_every} "
+          f"updates per jitted chunk{f' on {args.devices} devices' if sharding is not None else ''} ...",
+          flush=True)
+    init = jax.jit(trainer.init, **({} if sharding is None else {"out_shardings": sharding})).lower(key).compile()
+    timing["compile_s"] += time.perf_counter() - t0
+    t1 = time.perf_counter()
+    state = jax.block_until_ready(init(key))  # same key for every variant: same inits and houses
+    timing["train_wall_s"] += time.perf_counter() - t1
+    curves = {k: np.full((c.agents, c.updates), np.nan, np.float32) for k in ("success", "steps", "reward", "loss")}
+
+  def save(state, curves, chunks):
+    path.parent.mkdir(exist_ok=True)
+    so_far = {"compile_s": timing["compile_s"] + chunks["compile_s"],
+              "train_wall_s": timing["train_wall_s"] + chunks["train_s"]}
+    checkpoint.save(path, {"state": state, "curves": curves},
+                    {**resume_meta(args, name, c), "update": int(state.update), "timing": so_far})
+
+  state, chunks = fit(trainer.run, state, curves, total=c.updates, chunk=args.log_every,
+                      checkpoint_every=args.checkpoint_every, save=save, sharding=sharding, stop=stop,
+                      log=lambda u, m, rate: log.log(name, u, c.updates, m, rate))
+  timing["compile_s"] += chunks["compile_s"]
+  timing["train_wall_s"] += chunks["train_s"]
+  return state.params, state.houses, curves, {k: round(v, 2) for k, v in timing.items()}
+
+
+def keys_study(args, cfg, spec, out: Path, log, stop) -> dict:
+  """Trains every agent (without, then with pre-training) in jitted chunks, saves, evaluates, plots; `stop`:
+  the signals caught so far (see jaxnav.fit)."""
   import jax
   import numpy as np
   from jaxnav import checkpoint
@@ -204,27 +343,17 @@ def keys_study(args, cfg, spec, out: Path) -> dict:
   from jaxnav.plots import keys_curves, pretraining_curves
 
   k_train, k_eval = jax.random.split(jax.random.key(args.seed))
-  variants = [("gcn", cfg)] + ([("gcn_pretrained", dataclasses.replace(cfg, pretrain_steps=args.pretrain_steps))]
-                               if args.pretrain_steps else [])
   trained, curves, timing = {}, {}, {}
   (out / "checkpoints").mkdir(exist_ok=True)
+  variants = keys_variants(args, cfg)
   for name, c in variants:
-    print(f"[{name}] training {c.agents} agents x {c.episodes} episodes ({c.updates} updates of "
-          f"{c.episodes_per_update}{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''}) "
-          "in one jitted program ...", flush=True)
-    t0 = time.perf_counter()
-    train = jax.jit(ks.make_train(c, spec)).lower(k_train).compile()  # same key: same inits and houses
-    compile_s = time.perf_counter() - t0
-    params, houses, run_curves = jax.block_until_ready(train(k_train))
-    train_s = time.perf_counter() - t0 - compile_s
-    print(f"[{name}] trained in {train_s:.1f} s after {compile_s:.1f} s compiling "
-          f"({c.agents * c.episodes / train_s:,.0f} episodes/s)", flush=True)
+    params, houses, curves[name], t = keys_train_variant(args, name, c, spec, k_train, out, log, stop)
+    print(f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
+          f"({c.agents * c.episodes / t['train_wall_s']:,.0f} episodes/s)", flush=True)
     checkpoint.save(out / "checkpoints" / f"{name}.npz", {"params": params, "houses": houses},
                     {"task": "keys", "policy": name, "seed": args.seed, "config": dataclasses.asdict(c)})
     trained[name] = params, houses
-    curves[name] = jax.tree_util.tree_map(np.asarray, run_curves)
-    timing[name] = {"train_wall_s": round(train_s, 2), "compile_s": round(compile_s, 2),
-                    "episodes_per_s": round(c.agents * c.episodes / train_s),
+    timing[name] = {**t, "episodes_per_s": round(c.agents * c.episodes / t["train_wall_s"]),
                     "episodes_to_0.8": ks.episodes_to_reach(curves[name], c, 0.8),
                     "episodes_to_0.9": ks.episodes_to_reach(curves[name], c, 0.9)}
   print("evaluating ...", flush=True)
@@ -309,21 +438,31 @@ def maml_study(args, cfg: MamlConfig, spec, out: Path) -> dict:
 def main(argv=None) -> int:
   args = parse(argv)
   enable_compile_cache(args)
+  from jaxnav import devices
+  from jaxnav.checkpoint import CheckpointError
   from jaxnav.spec import SpecError, load_spec
   try:
+    if args.num_processes > 1:
+      devices.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     spec = load_spec(args.spec)
     spec.ruleset(args.ruleset)
     if args.meta == "maml":
       cfg = maml_config(args, spec)
     else:
       cfg = keys_config(args, spec) if args.task == "keys" else None
+    if args.task == "keys" and args.meta == "none":
+      devices.check(args.devices, cfg.agents)
     out = run_dir(args)
-  except (SpecError, OSError) as e:
+    if args.resume:
+      check_resume(args, cfg, out)
+  except (SpecError, CheckpointError, OSError, ValueError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
-  resolved = {"resolved": dataclasses.asdict(cfg)} if cfg is not None else {}  # flags' per-study defaults filled in
-  (out / "config.json").write_text(json.dumps({**vars(args), **resolved}, indent=2) + "\n")
-  print(f"jaxnav.train: {args.task} with the {args.agent} agent{' (MAML)' if args.meta == 'maml' else ''} -> {out}")
+  if not args.resume:  # a resumed run keeps the config.json it was started with
+    resolved = {"resolved": dataclasses.asdict(cfg)} if cfg is not None else {}  # per-study defaults filled in
+    (out / "config.json").write_text(json.dumps({**vars(args), **resolved}, indent=2) + "\n")
+  print(f"jaxnav.train: {args.task} with the {args.agent} agent{' (MAML)' if args.meta == 'maml' else ''} -> {out}",
+        flush=True)
   if args.meta == "maml":
     summary = maml_study(args, cfg, spec, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -331,10 +470,22 @@ def main(argv=None) -> int:
           "checkpoints/maml.npz, config.json")
     return 0
   if args.task == "keys":
-    summary = keys_study(args, cfg, spec, out)
+    from jaxnav.fit import NONFINITE_EXIT, Stopped, stop_signals
+    from jaxnav.progress import RunLog
+    log = RunLog(out, args.tensorboard)
+    try:
+      with stop_signals() as stop:
+        summary = keys_study(args, cfg, spec, out, log, stop)
+    except Stopped as e:
+      hint = "" if e.code == NONFINITE_EXIT else f"; continue with: python -m jaxnav.train --resume {out}"
+      print(f"stopped: {e} ({out}/resume/){hint}", file=sys.stderr)
+      return e.code
+    finally:
+      log.close()
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plots = "curves.png, classwise.png" + (", pretraining.png" if args.pretrain_steps else "")
-    print(f"outputs in {out}/: summary.json, table.md, {plots}, curves.npz, checkpoints/, config.json")
+    print(f"outputs in {out}/: summary.json, table.md, {plots}, curves.npz, metrics.jsonl, checkpoints/, "
+          f"resume/, config.json{', tensorboard/' if args.tensorboard else ''}")
     return 0
   summary = random_baseline(args, spec, out)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

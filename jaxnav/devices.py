@@ -1,0 +1,30 @@
+"""Scale-out with JAX's own runtime: agents sharded over a 1-D device mesh; multi-host via jax.distributed."""
+import jax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+AXIS = "agents"
+
+
+def check(devices: int, batch: int) -> None:
+  """Raises ValueError (one line) unless `batch` agents split evenly over `devices` available devices."""
+  have = jax.device_count()
+  if devices > have:
+    hint = " (on CPU: XLA_FLAGS=--xla_force_host_platform_device_count=N)" if jax.default_backend() == "cpu" else ""
+    raise ValueError(f"--devices {devices}: only {have} device{'s' * (have > 1)} available{hint}")
+  if batch % devices:
+    raise ValueError(f"--devices {devices}: the batch of {batch} agents does not divide evenly over {devices} "
+                     "devices")
+
+
+def agent_sharding(devices: int, like):
+  """A pytree like `like` of NamedShardings: leading (agent) axis split over `devices` devices, scalars
+  replicated. Over processes, the mesh spans every process's devices (jax.devices() is global)."""
+  mesh = Mesh(jax.devices()[:devices], (AXIS,))
+  return jax.tree_util.tree_map(
+      lambda x: NamedSharding(mesh, PartitionSpec(AXIS) if x.ndim else PartitionSpec()), like)
+
+
+def initialize_distributed(coordinator, num_processes: int, process_id: int) -> None:
+  """jax.distributed.initialize, so jax.devices() lists every process's devices. A None coordinator is read from
+  $JAX_COORDINATOR_ADDRESS or a detected cluster (SLURM, Open MPI, ...)."""
+  jax.distributed.initialize(coordinator, num_processes, process_id)

@@ -1,0 +1,98 @@
+"""Chunked training on the host: one jitted chunk of updates at a time, with progress, checkpoints every N updates
+and on SIGINT/SIGTERM, and a NaN/inf guard.
+
+An interrupted and resumed run executes the same chunks (the same compiled programs on the same states) as an
+uninterrupted one, so it ends bitwise identical.
+"""
+import contextlib
+import signal
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+NONFINITE_EXIT = 3  # exit status of a run stopped by the NaN/inf guard (2 is bad input)
+
+
+class Stopped(Exception):
+  """Training stopped before its last update, its state checkpointed; `code` is the process's exit status."""
+
+  def __init__(self, message: str, code: int):
+    super().__init__(message)
+    self.code = code
+
+
+@contextlib.contextmanager
+def stop_signals():
+  """Yields a list that SIGINT/SIGTERM append their number to, so `fit` stops at the end of its current (or
+  next) chunk; a second signal interrupts at once. Off the main thread (no handlers there) it stays empty."""
+  stop, previous = [], {}
+
+  def handler(signum, frame):
+    if stop:
+      raise KeyboardInterrupt
+    stop.append(signum)
+    print(f"\n{signal.Signals(signum).name}: checkpointing at the end of this chunk (again to stop at once)",
+          flush=True)
+  try:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+      previous[sig] = signal.signal(sig, handler)
+  except ValueError:
+    pass
+  try:
+    yield stop
+  finally:
+    for sig, old in previous.items():
+      signal.signal(sig, old)
+
+
+@jax.jit
+def _all_finite(tree) -> jax.Array:
+  leaves = [x for x in jax.tree_util.tree_leaves(tree) if jnp.issubdtype(x.dtype, jnp.inexact)]
+  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: int, save, log, sharding=None,
+        stop=()):
+  """Runs `run(state, n) -> (state, {name: (A, n)})` from `state.update` to `total` in chunks of `chunk` updates.
+
+  `curves` ({name: (A, total)} numpy, NaN where not run yet) is filled in place; it must hold "loss".
+  `save(state, curves, timing)` writes a resumable checkpoint: every `checkpoint_every` updates (at a chunk's
+  end), at the end, when `stop` (the list `stop_signals` yields) holds a signal (then Stopped, exit 128 + the
+  signal) and, when a chunk's loss or `state.params` are not finite, for the state before that chunk (then
+  Stopped, NONFINITE_EXIT). `log(update, metrics, updates_per_s)` gets each chunk's means. `sharding` (a pytree
+  like `state`) pins the state's placement. Returns (state, {"compile_s", "train_s"}).
+  """
+  compiled, timing = {}, {"compile_s": 0.0, "train_s": 0.0}
+  done = saved = int(state.update)
+  while done < total:
+    n = min(chunk, total - done)  # a shorter last chunk compiles once more
+    if n not in compiled:
+      t0 = time.perf_counter()
+      pinned = {} if sharding is None else {"in_shardings": (sharding,)}
+      compiled[n] = jax.jit(lambda s, n=n: run(s, n), **pinned).lower(state).compile()
+      timing["compile_s"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    new, part = compiled[n](state)
+    part = jax.device_get(part)
+    finite = bool(_all_finite(new.params))
+    seconds = time.perf_counter() - t0
+    bad = np.flatnonzero(~np.isfinite(part["loss"]).all(0))
+    if bad.size or not finite:
+      save(state, curves, timing)
+      where = f"loss at update {done + bad[0] + 1}" if bad.size else f"parameters after update {done + n}"
+      raise Stopped(f"non-finite {where} of {total}; the last good checkpoint is at update {done}", NONFINITE_EXIT)
+    if sharding is not None:
+      new = jax.device_put(new, sharding)
+    for name, values in part.items():
+      curves[name][:, done:done + n] = values
+    state, done = new, done + n
+    timing["train_s"] += seconds
+    log(done, {name: np.nanmean(values) for name, values in part.items()}, n / seconds)
+    if stop or done - saved >= checkpoint_every or done == total:
+      save(state, curves, timing)
+      saved = done
+    if stop and done < total:
+      raise Stopped(f"{signal.Signals(stop[0]).name} at update {done} of {total}; checkpoint saved", 128 + stop[0])
+  return state, timing

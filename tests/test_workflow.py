@@ -1,0 +1,205 @@
+"""The research loop on a tiny keys study: outputs and logs, evaluation of a run, interrupt + resume (bitwise),
+the NaN guard, sharded == single-device, atomic checkpoints under a kill, and the exit-2 error cases."""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import jax
+import numpy as np
+import pytest
+
+from jaxnav import checkpoint
+from jaxnav import eval as jaxnav_eval
+from jaxnav import keys_study as ks
+from jaxnav.progress import RunLog
+from jaxnav.train import keys_train_variant, main
+
+TINY = ["--models", "1", "--inits", "2", "--train-episodes", "60", "--eval-episodes", "8", "--houses", "2",
+        "--log-every", "5", "--checkpoint-every", "10"]
+FULL = TINY + ["--pretrain-steps", "3", "--embodied-episodes", "2"]
+
+
+def arrays(path):
+  with np.load(path) as data:
+    return {k: data[k] for k in data.files}
+
+
+def same_arrays(a, b) -> bool:
+  a, b = arrays(a), arrays(b)
+  return a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a if k != "header")
+
+
+def metrics(run):
+  """{(run name, update): record without its timing} of DIR/metrics.jsonl."""
+  records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+  return {(r["run"], r["update"]): {k: v for k, v in r.items() if k not in ("time", "updates_per_s")}
+          for r in records}
+
+
+def exit_code(argv, capsys) -> tuple[int, str]:
+  """(exit status, stderr) of jaxnav.train in-process: argparse exits, bad settings return 2."""
+  try:
+    code = main(argv)
+  except SystemExit as e:
+    code = e.code
+  return code, capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+  """One uninterrupted run, both variants, with TensorBoard events."""
+  out = tmp_path_factory.mktemp("workflow") / "full"
+  assert main(FULL + ["--tensorboard", "--out", str(out)]) == 0
+  return out
+
+
+def test_run_writes_outputs_logs_and_checkpoints(run):
+  summary = json.loads((run / "summary.json").read_text())
+  assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 2
+  assert "gcn_pretrained" in summary["unseen_envs"] and 0 < summary["random_analytic"]["unseen_envs"] < 1
+  assert set(summary["embodied"]) == {"random", "oracle", "gcn", "gcn_pretrained"}
+  assert summary["embodied"]["oracle"]["success_mean"] == 1.0
+  assert "| unseen_envs | gcn |" in (run / "table.md").read_text()
+  for png in ("curves.png", "pretraining.png", "classwise.png"):
+    assert (run / png).stat().st_size > 10_000
+  config = json.loads((run / "config.json").read_text())
+  assert config["train_episodes"] == 60 and config["resolved"]["entropy"] == 0.3  # flags + per-study defaults
+  assert sorted(u for name, u in metrics(run) if name == "gcn") == [5, 10, 15, 20, 25, 30]
+  assert all(0 <= r["success"] <= 1 and np.isfinite(r["loss"]) for r in metrics(run).values())
+  assert list((run / "tensorboard").glob("events.out.tfevents.*"))
+  assert checkpoint.read_meta(run / "resume" / "gcn.npz")["update"] == 30
+  assert any(Path(os.environ["JAXNAV_COMPILE_CACHE"]).iterdir())  # the compilation cache is on by default
+
+
+def test_eval_of_a_run_reproduces_its_summary(run, tmp_path, capsys):
+  again = tmp_path / "eval"
+  assert jaxnav_eval.main(["--task", "keys", "--checkpoint", str(run), "--out", str(again)]) == 0
+  evaluated, trained = (json.loads((d / "summary.json").read_text()) for d in (again, run))
+  assert {k: v for k, v in evaluated.items() if k != "run"} == {k: v for k, v in trained.items() if k != "run"}
+  checkpoint.save(tmp_path / "objnav.npz", {"w": np.zeros(3)}, {"task": "objnav"})
+  (tmp_path / "empty").mkdir()
+  (tmp_path / "corrupt.npz").write_bytes((run / "checkpoints" / "gcn.npz").read_bytes()[:2000])
+  for bad, message in ((tmp_path / "objnav.npz", "not keys"), (tmp_path / "empty", "no checkpoints"),
+                       (tmp_path / "missing", "no such checkpoint"), (tmp_path / "corrupt.npz", "not a readable")):
+    code = jaxnav_eval.main(["--checkpoint", str(bad), "--out", str(tmp_path / "never")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count("\n") == 1, err
+  assert not (tmp_path / "never").exists()
+
+
+def test_interrupted_then_resumed_run_is_bitwise_identical(run, tmp_path):
+  """SIGINT while the first variant compiles: it stops after its first chunk with a checkpoint (exit 130);
+  --resume finishes both variants exactly as the uninterrupted run did."""
+  part = tmp_path / "part"
+  child = subprocess.Popen([sys.executable, "-m", "jaxnav.train", *FULL, "--out", str(part)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  for line in child.stdout:  # "[gcn] ..." is printed once the signal handlers are in place
+    if line.startswith("[gcn]"):
+      child.send_signal(signal.SIGINT)
+      break
+  _, err = child.communicate(timeout=300)
+  assert child.returncode == 128 + signal.SIGINT, err
+  assert "--resume" in err and checkpoint.read_meta(part / "resume" / "gcn.npz")["update"] == 5
+  assert not (part / "summary.json").exists()
+
+  assert main(["--resume", str(part), "--tensorboard"]) == 0
+  for name in ("gcn", "gcn_pretrained"):
+    assert same_arrays(run / "checkpoints" / f"{name}.npz", part / "checkpoints" / f"{name}.npz")
+  assert same_arrays(run / "curves.npz", part / "curves.npz")
+  drop_run = (lambda d: {k: v for k, v in json.loads((d / "summary.json").read_text()).items() if k != "run"})
+  assert drop_run(run) == drop_run(part)
+  assert metrics(run) == metrics(part)  # update 5 from the first process, the rest after resuming
+
+
+def test_resume_refuses_another_config(run, tmp_path, capsys):
+  code, err = exit_code(["--resume", str(run), "--lr", "0.5"], capsys)
+  assert code == 2 and "--lr 0.5 differs" in err and err.count("\n") == 1
+  foreign = tmp_path / "foreign"
+  (foreign / "resume").mkdir(parents=True)
+  config = json.loads((run / "config.json").read_text())
+  (foreign / "config.json").write_text(json.dumps({**config, "lr": 0.5}))
+  shutil.copy(run / "resume" / "gcn.npz", foreign / "resume" / "gcn.npz")
+  code, err = exit_code(["--resume", str(foreign)], capsys)
+  assert code == 2 and "written by a different run (differs in lr)" in err and err.count("\n") == 1
+  code, err = exit_code(["--resume", str(tmp_path / "nowhere")], capsys)
+  assert code == 2 and "no config.json" in err and err.count("\n") == 1
+
+
+def test_nan_guard_stops_with_the_update_and_keeps_the_last_good_checkpoint(tmp_path, capsys):
+  out = tmp_path / "diverged"
+  code, err = exit_code(TINY + ["--pretrain-steps", "0", "--embodied-episodes", "0", "--lr", "1e30",
+                                "--out", str(out)], capsys)
+  assert code == 3 and "non-finite loss at update 2 of 30" in err and err.count("\n") == 1, err
+  meta = checkpoint.read_meta(out / "resume" / "gcn.npz")
+  assert meta["update"] == 0 and not (out / "summary.json").exists()
+
+
+def test_sharded_over_two_devices_equals_single_device(run, spec, tmp_path):
+  """The training path of `--devices 2` against the one-device run: the same episodes and losses (float
+  tolerance; Adam's sign-like first steps turn last-bit gradient differences into ~lr-sized parameter ones)."""
+  assert jax.device_count() == 2  # conftest's XLA_FLAGS
+  cfg = ks.KeysConfig(models=1, inits=2, episodes=60, houses=2)  # TINY's
+  log = RunLog(tmp_path)
+  args = SimpleNamespace(devices=2, seed=0, log_every=5, checkpoint_every=100)
+  k_train, _ = jax.random.split(jax.random.key(args.seed))  # as jaxnav.train
+  params, houses, curves, _ = keys_train_variant(args, "gcn", cfg, spec, k_train, tmp_path, log, stop=[])
+  log.close()
+  assert len(params["theta"].sharding.device_set) == 2
+  single = arrays(run / "curves.npz")
+  np.testing.assert_array_equal(single["gcn.success"], curves["success"])
+  np.testing.assert_array_equal(single["gcn.loss"][:, 0], curves["loss"][:, 0])  # same init, same first loss
+  np.testing.assert_allclose(single["gcn.loss"], curves["loss"], atol=0.05)
+  trained, _ = checkpoint.load(run / "checkpoints" / "gcn.npz", {"params": params, "houses": houses})
+  for a, b in zip(jax.tree_util.tree_leaves(trained["params"]), jax.tree_util.tree_leaves(params)):
+    np.testing.assert_allclose(a, b, atol=cfg.lr * cfg.updates)
+
+
+def test_checkpoint_survives_a_kill_while_saving(tmp_path):
+  """SIGKILL in the middle of writing a 400 MB checkpoint over an older one: the older one still loads."""
+  path = tmp_path / "c.npz"
+  old = {"w": np.arange(10, dtype=np.float32)}
+  checkpoint.save(path, old, {"n": 1})
+  code = (f"import numpy as np; from jaxnav import checkpoint\n"
+          f"checkpoint.save({str(path)!r}, {{'w': np.ones(100_000_000, np.float32)}}, {{'n': 2}})\n")
+  child = subprocess.Popen([sys.executable, "-c", code])
+  tmp = path.with_name(path.name + ".tmp")
+  deadline = time.time() + 60
+  while not (tmp.exists() and tmp.stat().st_size > 1_000_000) and time.time() < deadline and child.poll() is None:
+    time.sleep(0.01)
+  child.kill()
+  child.wait()
+  assert tmp.exists(), "the save finished before it could be killed"
+  tree, meta = checkpoint.load(path, old)
+  np.testing.assert_array_equal(tree["w"], old["w"])
+  assert meta == {"n": 1}
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "roomnav"], "--task 'roomnav' is unknown"),
+    (["--agent", "ppo"], "--agent 'ppo' is unknown"),
+    (["--lr-schedule", "cosine"], "unrecognized arguments"),
+    (["--models", "-1"], "--models must be at least 1"),
+    (["--models", "1", "--inits", "3", "--devices", "2"], "3 agents does not divide evenly over 2"),
+    (["--devices", "4"], "only 2 devices available"),
+    (["--log-every", "0"], "--log-every must be at least 1"),
+    (["--tensorboard", "--task", "keys", "--held-out-targets", "unicorn"], "'unicorn' is not a target"),
+    (["--config", "{tmp}/missing.toml"], "no such file"),
+    (["--config", "{tmp}/bad.toml"], "not valid TOML"),
+    (["--out", "{tmp}/file/run"], "Not a directory"),
+    (["--out", "{tmp}/busy"], "exists and is not empty"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
+  (tmp_path / "bad.toml").write_text("models = \n")
+  (tmp_path / "file").write_text("")
+  (tmp_path / "busy").mkdir()
+  (tmp_path / "busy" / "keep.txt").write_text("results")
+  argv = [a.format(tmp=tmp_path) for a in argv]
+  code, err = exit_code(argv + ([] if "--out" in argv else ["--out", str(tmp_path / "never")]), capsys)
+  assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err, err
+  assert not (tmp_path / "never").exists() and (tmp_path / "busy" / "keep.txt").read_text() == "results"
