@@ -1,4 +1,5 @@
-"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,maml,maml-sinusoid}`."""
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,maml,maml-sinusoid,
+devices}`."""
 import argparse
 import json
 import os
@@ -180,13 +181,24 @@ def main(argv=None):
   q.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   q.add_argument("--json", action="store_true", help="print one JSON object")
   q.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  d = sub.add_parser("devices", help="keys-study training chunks on 1 vs N host devices (agents sharded)")
+  d.add_argument("--devices", type=int, default=2, help="N: the sharded run's host devices")
+  d.add_argument("--models", type=int, default=20, help="placement models")
+  d.add_argument("--inits", type=int, default=10, help="initialisations per model")
+  d.add_argument("--chunk", type=int, default=25, help="updates per timed jitted chunk (jaxnav.train's --log-every)")
+  d.add_argument("--repeats", type=int, default=3, help="timed chunks per worker")
+  d.add_argument("--rounds", type=int, default=3, help="alternating 1-device / N-device worker rounds")
+  d.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)  # internal: one device count's process
+  d.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  d.add_argument("--json", action="store_true", help="print one JSON object")
+  d.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
   args = parser.parse_args(argv)
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
-               "trajectories", "grid_meta_batch", "grid_val_tasks"):
+               "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
-  if getattr(args, "devices", 1) > 1:  # must be set before jax initialises its backend
+  if getattr(args, "devices", 1) > 1 and args.which != "devices":  # before jax initialises its backend
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={args.devices}")
   from jaxnav.spec import SpecError
@@ -199,6 +211,12 @@ def main(argv=None):
         parser.exit(2, "bench: --grid-n must be increasing positive counts and --meta-batches positive\n")
       from jaxnav.bench_maml import bench_maml
       result = bench_maml(args)
+    elif args.which == "devices":
+      from jaxnav import bench_devices
+      if args.devices < 2 or (args.models * args.inits) % args.devices:
+        parser.exit(2, f"bench: devices compares 1 with --devices N >= 2 that divides the {args.models * args.inits}"
+                       " agents\n")
+      result = bench_devices.worker(args) if args.worker else bench_devices.bench_devices(args)
     elif args.which == "maml-sinusoid":
       from jaxnav.bench_maml import bench_sinusoid
       result = bench_sinusoid(args)
@@ -210,7 +228,7 @@ def main(argv=None):
   if args.out:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    suffix = f"_{args.devices}dev" if getattr(args, "devices", 1) > 1 else ""
+    suffix = f"_{args.devices}dev" if getattr(args, "devices", 1) > 1 and args.which != "devices" else ""
     (out / f"{args.which.replace('-', '_')}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
   print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 

@@ -28,3 +28,23 @@ def initialize_distributed(coordinator, num_processes: int, process_id: int) -> 
   """jax.distributed.initialize, so jax.devices() lists every process's devices. A None coordinator is read from
   $JAX_COORDINATOR_ADDRESS or a detected cluster (SLURM, Open MPI, ...)."""
   jax.distributed.initialize(coordinator, num_processes, process_id)
+
+
+def to_host(tree):
+  """`tree` as numpy on every process: the shards of other processes gathered (a collective: every process
+  calls it). Typed PRNG keys travel as their key data."""
+  if jax.process_count() == 1:
+    return jax.device_get(tree)
+  from jax.experimental import multihost_utils
+
+  def gather(x):
+    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+      impl = jax.random.key_impl(x)
+      return jax.random.wrap_key_data(multihost_utils.process_allgather(jax.random.key_data(x), tiled=True), impl=impl)
+    return multihost_utils.process_allgather(x, tiled=True)
+  return jax.tree_util.tree_map(gather, tree)
+
+
+def is_primary() -> bool:
+  """Whether this process writes the run's files (process 0 of a multi-host job; always, on one host)."""
+  return jax.process_index() == 0

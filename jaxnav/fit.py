@@ -12,6 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav import devices
+
 NONFINITE_EXIT = 3  # exit status of a run stopped by the NaN/inf guard (2 is bad input)
 
 
@@ -70,12 +72,12 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
     n = min(chunk, total - done)  # a shorter last chunk compiles once more
     if n not in compiled:
       t0 = time.perf_counter()
-      pinned = {} if sharding is None else {"in_shardings": (sharding,)}
+      pinned = {} if sharding is None else {"in_shardings": (sharding,), "out_shardings": (sharding, None)}
       compiled[n] = jax.jit(lambda s, n=n: run(s, n), **pinned).lower(state).compile()
       timing["compile_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     new, part = compiled[n](state)
-    part = jax.device_get(part)
+    part = devices.to_host(part)  # (on several hosts: every host's agents)
     finite = bool(_all_finite(new.params))
     seconds = time.perf_counter() - t0
     bad = np.flatnonzero(~np.isfinite(part["loss"]).all(0))
@@ -83,8 +85,6 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
       save(state, curves, timing)
       where = f"loss at update {done + bad[0] + 1}" if bad.size else f"parameters after update {done + n}"
       raise Stopped(f"non-finite {where} of {total}; the last good checkpoint is at update {done}", NONFINITE_EXIT)
-    if sharding is not None:
-      new = jax.device_put(new, sharding)
     for name, values in part.items():
       curves[name][:, done:done + n] = values
     state, done = new, done + n

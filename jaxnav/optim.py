@@ -42,18 +42,21 @@ def adam(lr, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8, amsgrad: boo
   """Adam (Kingma & Ba 2015) with bias correction; `amsgrad` keeps the running maximum of v (SAVN uses it)."""
   def init(params):
     zeros = tmap(jnp.zeros_like, params)
-    return {"count": jnp.zeros((), jnp.int32), "m": zeros, "v": zeros, "v_max": zeros}
+    state = {"count": jnp.zeros((), jnp.int32), "m": zeros, "v": zeros}
+    return {**state, "v_max": zeros} if amsgrad else state  # no dead copy of v to carry and checkpoint
 
   def update(grads, state, params):
     count = state["count"] + 1
     m = tmap(lambda m, g: b1 * m + (1 - b1) * g, state["m"], grads)
     v = tmap(lambda v, g: b2 * v + (1 - b2) * g * g, state["v"], grads)
-    v_max = tmap(jnp.maximum, state["v_max"], v) if amsgrad else state["v_max"]
+    new = {"count": count, "m": m, "v": v}
+    if amsgrad:
+      new["v_max"] = tmap(jnp.maximum, state["v_max"], v)
     t = count.astype(jnp.float32)
     m_scale, v_scale = 1 / (1 - b1 ** t), 1 / (1 - b2 ** t)
-    second = v_max if amsgrad else v
+    second = new["v_max"] if amsgrad else v
     params = tmap(lambda p, m, v: p - lr * (m * m_scale) / (jnp.sqrt(v * v_scale) + eps), params, m, second)
-    return params, {"count": count, "m": m, "v": v, "v_max": v_max}
+    return params, new
   return Optimizer(init, update)
 
 

@@ -10,6 +10,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 from jaxnav.cli import ArgumentParser, add_compile_cache_flags, enable_compile_cache
 from jaxnav.keys_maml import MamlConfig
@@ -139,6 +140,8 @@ def parse(argv):
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
   if not 0 <= args.process_id < args.num_processes:
     p.exit(2, f"error: --process-id {args.process_id} must be within [0, --num-processes {args.num_processes})\n")
+  if args.num_processes > 1 and (not args.out or args.task != "keys" or args.meta != "none"):
+    p.exit(2, "error: --num-processes > 1 runs --task keys studies and needs the same --out on every process\n")
   if args.devices > 1 and (args.task != "keys" or args.meta != "none"):
     p.exit(2, "error: --devices shards the agents of --task keys; this task runs on one device\n")
   if args.tensorboard:
@@ -176,8 +179,12 @@ def resumed_defaults(p: ArgumentParser, argv) -> dict:
   return saved
 
 
-def run_dir(args) -> Path:
+def run_dir(args, primary: bool = True) -> Path:
+  """The run directory, checked writable and (without --overwrite) empty; other processes of a multi-host job
+  only read it (process 0 writes)."""
   out = Path(args.out) if args.out else Path("runs") / f"{args.task}-{args.agent}-{time.strftime('%Y%m%d-%H%M%S')}"
+  if not primary:
+    return out
   if out.exists() and any(out.iterdir()) and not args.overwrite:
     raise OSError(f"run directory {out} exists and is not empty (pass --overwrite to reuse it)")
   out.mkdir(parents=True, exist_ok=True)
@@ -318,6 +325,9 @@ def keys_train_variant(args, name, c, spec, key, out: Path, log, stop):
     curves = {k: np.full((c.agents, c.updates), np.nan, np.float32) for k in ("success", "steps", "reward", "loss")}
 
   def save(state, curves, chunks):
+    state = devices.to_host(state)  # every process takes part in the gather; process 0 writes
+    if not devices.is_primary():
+      return
     path.parent.mkdir(exist_ok=True)
     so_far = {"compile_s": timing["compile_s"] + chunks["compile_s"],
               "train_wall_s": timing["train_wall_s"] + chunks["train_s"]}
@@ -329,7 +339,25 @@ def keys_train_variant(args, name, c, spec, key, out: Path, log, stop):
                       log=lambda u, m, rate: log.log(name, u, c.updates, m, rate))
   timing["compile_s"] += chunks["compile_s"]
   timing["train_wall_s"] += chunks["train_s"]
-  return state.params, state.houses, curves, {k: round(v, 2) for k, v in timing.items()}
+  params, houses = devices.to_host((state.params, state.houses)) if jax.process_count() > 1 else (state.params,
+                                                                                                   state.houses)
+  return params, houses, curves, {k: round(v, 2) for k, v in timing.items()}
+
+
+def keys_worker(args, cfg, spec, out: Path) -> int:
+  """A multi-host job's process > 0: trains its shard of every variant beside process 0, writes nothing."""
+  import jax
+  from jaxnav.fit import Stopped, stop_signals
+  k_train, _ = jax.random.split(jax.random.key(args.seed))
+  silent = SimpleNamespace(log=lambda *a: None)
+  try:
+    with stop_signals() as stop:
+      for name, c in keys_variants(args, cfg):
+        keys_train_variant(args, name, c, spec, k_train, out, silent, stop)
+  except Stopped as e:
+    return e.code
+  print(f"process {jax.process_index()}: training done; process 0 writes {out}")
+  return 0
 
 
 def keys_study(args, cfg, spec, out: Path, log, stop) -> dict:
@@ -452,12 +480,14 @@ def main(argv=None) -> int:
       cfg = keys_config(args, spec) if args.task == "keys" else None
     if args.task == "keys" and args.meta == "none":
       devices.check(args.devices, cfg.agents)
-    out = run_dir(args)
+    out = run_dir(args, devices.is_primary())
     if args.resume:
       check_resume(args, cfg, out)
-  except (SpecError, CheckpointError, OSError, ValueError) as e:
+  except (SpecError, CheckpointError, OSError, ValueError, RuntimeError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
+  if not devices.is_primary():
+    return keys_worker(args, cfg, spec, out)
   if not args.resume:  # a resumed run keeps the config.json it was started with
     resolved = {"resolved": dataclasses.asdict(cfg)} if cfg is not None else {}  # per-study defaults filled in
     (out / "config.json").write_text(json.dumps({**vars(args), **resolved}, indent=2) + "\n")
