@@ -93,8 +93,9 @@ def main(argv=None) -> int:
   try:
     spec = load_spec(args.spec)
     cfg, trained, seed = keys_checkpoints(Path(args.checkpoint), spec)
-    if args.eval_episodes:
-      cfg = dataclasses.replace(cfg, eval_episodes=args.eval_episodes)
+    # a train-only run (--eval-episodes 0) is scored with the default budget unless told otherwise
+    cfg = dataclasses.replace(cfg, eval_episodes=args.eval_episodes or cfg.eval_episodes or
+                              type(cfg)().eval_episodes)
     args.out = args.out or str(Path("runs") / f"eval-{args.task}-{time.strftime('%Y%m%d-%H%M%S')}")
     out = run_dir(args)
   except (SpecError, CheckpointError, OSError) as e:

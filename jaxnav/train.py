@@ -20,7 +20,8 @@ AGENTS = {"keys": ("gcn",), "objnav": ("random",)}
 TASKS = tuple(AGENTS)
 
 
-def parse(argv):
+def parser() -> ArgumentParser:
+  """Every flag of `python -m jaxnav.train`, with its default and help text (`--help`)."""
   p = ArgumentParser(prog="python -m jaxnav.train", description=__doc__,
                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default="keys", help=f"task, one of {', '.join(TASKS)}")
@@ -37,12 +38,12 @@ def parse(argv):
   keys.add_argument("--baseline-decay", type=float, default=d.baseline_decay,
                     help="moving-average decay of the per-pick return baseline (0: no baseline)")
   keys.add_argument("--entropy", type=float, default=None,
-                    help=f"weight of the entropy bonus (default: {d.entropy}; --meta maml: {MamlConfig.entropy})")
+                    help=f"weight of the entropy bonus (None: {d.entropy}; with --meta maml: {MamlConfig.entropy})")
   keys.add_argument("--houses", type=int, default=d.houses, help="training houses per agent")
   keys.add_argument("--held-out-targets", default=",".join(d.held_out_targets),
                     help="comma-separated target classes kept for the unseen_targets split")
   keys.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
-                    help="evaluation episodes per agent, split and policy")
+                    help="evaluation episodes per agent, split and policy (0: train only, for jaxnav.eval later)")
   keys.add_argument("--embodied-episodes", type=int, default=d.embodied_episodes,
                     help=f"unseen houses per agent (first {d.embodied_agents} agents) in which the MJX robot drives "
                          "the picks (0: skip)")
@@ -50,7 +51,7 @@ def parse(argv):
                     help="placement model k is random_ruleset(spec, seed + k)")
   keys.add_argument("--model-support", default=None,
                     help="rule set whose target-landmark pairs the placement models keep ('' = random pairs; "
-                         f"default: {d.model_support!r}; --meta maml: {MamlConfig.model_support!r})")
+                         f"None: {d.model_support!r}; with --meta maml: {MamlConfig.model_support!r})")
   keys.add_argument("--pretrain-steps", type=int, default=100,
                     help="proxy-task pre-training steps for the gcn_pretrained agents (0: train without only)")
   m = MamlConfig()
@@ -86,10 +87,10 @@ def parse(argv):
   objnav.add_argument("--chunk", type=int, default=25, help="env steps per jitted call (progress is reported between)")
   p.add_argument("--config", default=None, help="TOML recipe (train/*.toml); flags given here override it")
   p.add_argument("--seed", type=int, default=0, help="random seed")
-  p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  p.add_argument("--spec", default=None, help="scene spec TOML (None: the built-in one)")
   objnav.add_argument("--ruleset", default="keys", help="placement rule set of the spec")
   objnav.add_argument("--maps", type=int, default=3, help="top-down maps of the first houses to draw")
-  p.add_argument("--out", default=None, help="run directory (default: runs/<task>-<agent>-<time>)")
+  p.add_argument("--out", default=None, help="run directory (None: runs/<task>-<agent>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty run directory")
   add_compile_cache_flags(p)
   run = p.add_argument_group("run control (--task keys: chunks, checkpoints, resume, logs, devices)")
@@ -106,6 +107,11 @@ def parse(argv):
                    help="multi-host: jax.distributed coordinator address (with --num-processes, --process-id)")
   run.add_argument("--num-processes", type=int, default=1, help="multi-host: processes in the job")
   run.add_argument("--process-id", type=int, default=0, help="multi-host: this process's index")
+  return p
+
+
+def parse(argv):
+  p = parser()
   saved = resumed_defaults(p, argv)
   args = p.parse_args(argv)
   if args.resume:
@@ -127,8 +133,7 @@ def parse(argv):
   if args.agent not in AGENTS[args.task]:
     p.exit(2, f"error: --agent {args.agent!r} is unknown for --task {args.task} "
               f"(choose from {', '.join(AGENTS[args.task])})\n")
-  for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses",
-               "eval_episodes"):
+  for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses"):
     if getattr(args, name) < 1:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
   for name in ("seeds", "train_models", "unseen_models", "iterations", "meta_batch", "trajectories", "inner_steps",
@@ -149,7 +154,7 @@ def parse(argv):
       import tensorboardX  # noqa: F401
     except ImportError:
       p.exit(2, "error: --tensorboard needs tensorboardX (pip install 'jaxnav[tensorboard]')\n")
-  for name in ("maps", "pretrain_steps", "model_seed", "embodied_episodes", "adapt_updates", "unseen_model_seed"):
+  for name in ("eval_episodes", "maps", "pretrain_steps", "model_seed", "embodied_episodes", "adapt_updates", "unseen_model_seed"):
     if getattr(args, name) < 0:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 0, got {getattr(args, name)}\n")
   return args
@@ -384,8 +389,9 @@ def keys_study(args, cfg, spec, out: Path, log, stop) -> dict:
     timing[name] = {**t, "episodes_per_s": round(c.agents * c.episodes / t["train_wall_s"]),
                     "episodes_to_0.8": ks.episodes_to_reach(curves[name], c, 0.8),
                     "episodes_to_0.9": ks.episodes_to_reach(curves[name], c, 0.9)}
-  print("evaluating ...", flush=True)
-  summary = keys_report(cfg, spec, trained, k_eval, out)
+  if cfg.eval_episodes:
+    print("evaluating ...", flush=True)
+  summary = keys_report(cfg, spec, trained, k_eval, out) if cfg.eval_episodes else {}  # 0: jaxnav.eval later
   summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.episodes, **timing}
   np.savez_compressed(out / "curves.npz", **{f"{name}.{k}": v for name, c in curves.items() for k, v in c.items()})
   keys_curves(curves["gcn"], cfg, out / "curves.png")
@@ -513,8 +519,9 @@ def main(argv=None) -> int:
     finally:
       log.close()
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plots = "curves.png, classwise.png" + (", pretraining.png" if args.pretrain_steps else "")
-    print(f"outputs in {out}/: summary.json, table.md, {plots}, curves.npz, metrics.jsonl, checkpoints/, "
+    plots = ("table.md, classwise.png, " if cfg.eval_episodes else "") + "curves.png" + (
+        ", pretraining.png" if args.pretrain_steps else "")
+    print(f"outputs in {out}/: summary.json, {plots}, curves.npz, metrics.jsonl, checkpoints/, "
           f"resume/, config.json{', tensorboard/' if args.tensorboard else ''}")
     return 0
   summary = random_baseline(args, spec, out)

@@ -1,9 +1,10 @@
 """CLI plumbing: TOML recipes under flags, and the one-line exit-2 errors for bad recipes."""
+import argparse
 from pathlib import Path
 
 import pytest
 
-from jaxnav.train import parse
+from jaxnav.train import parse, parser
 
 
 def write(tmp_path, text):
@@ -42,3 +43,15 @@ def test_missing_recipe_exits_2(tmp_path, capsys):
 def test_shipped_recipes_parse():
   args = parse(["--config", str(Path(__file__).parents[1] / "train" / "keys_seed000.toml")])
   assert (args.models, args.inits, args.train_episodes) == (20, 10, 1000)
+
+
+def test_help_lists_every_flag_with_its_default_and_help(capsys):
+  p = parser()
+  with pytest.raises(SystemExit) as e:
+    p.parse_args(["--help"])
+  text = " ".join(capsys.readouterr().out.split())  # unwrap the lines
+  flags = [a for a in p._actions if a.dest not in ("help",) and a.help != argparse.SUPPRESS]
+  assert e.value.code == 0 and len(flags) > 40
+  for action in flags:
+    assert action.help and action.option_strings[0] in text, action.dest
+  assert text.count("(default: ") == len(flags)

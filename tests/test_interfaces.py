@@ -85,8 +85,7 @@ def test_train_default_job_small(tmp_path):
 
 
 def test_bad_flags_exit_2_with_one_line():
-  for args in (("jaxnav.train", "--bogus"), ("jaxnav.train", "--envs", "-3"), ("jaxnav.train", "--agent", "gcnn"),
-               ("jaxnav.train", "--held-out-targets", "40"), ("jaxnav.train", "--lr", "-1"),
-               ("jaxnav.bench", "env", "--batch", "0"), ("jaxnav.scenes", "render")):
+  """In real processes (the train CLI's other cases run in-process: tests/test_workflow.py)."""
+  for args in (("jaxnav.train", "--bogus"), ("jaxnav.bench", "env", "--batch", "0"), ("jaxnav.scenes", "render")):
     res = run(*args)
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, args

@@ -1,4 +1,4 @@
-"""The keys study end to end on a small budget: agents learn far beyond random (the CLI: test_workflow.py)."""
+"""The keys study end to end on a small budget: agents learn far beyond random (the CLI and pre-training: test_workflow.py)."""
 import jax
 import numpy as np
 import pytest
@@ -24,15 +24,6 @@ def test_shapes_and_summary_fields(trained):
       entry = summary[split][policy]
       assert set(entry) == {"success_mean", "success_std", "steps_mean", "steps_std"}
       assert 0.0 <= entry["success_mean"] <= 1.0
-
-
-def test_proxy_pretraining_starts_learning_ahead(spec):
-  """Seed 000's claim, at a small scale: pre-trained agents succeed more early in REINFORCE training."""
-  cfg = ks.KeysConfig(models=2, inits=2, episodes=400, houses=16, pretrain_steps=100)
-  _, _, with_pre = jax.jit(ks.make_train(cfg, spec))(jax.random.key(3))
-  plain = ks.KeysConfig(models=2, inits=2, episodes=400, houses=16)
-  _, _, without = jax.jit(ks.make_train(plain, spec))(jax.random.key(3))
-  assert np.asarray(with_pre["success"])[:, :10].mean() > np.asarray(without["success"])[:, :10].mean() + 0.1
 
 
 def test_gcn_learns_far_beyond_random(trained):

@@ -4,6 +4,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -20,9 +21,9 @@ from jaxnav import keys_study as ks
 from jaxnav.progress import RunLog
 from jaxnav.train import keys_train_variant, main
 
-TINY = ["--models", "1", "--inits", "2", "--train-episodes", "60", "--eval-episodes", "8", "--houses", "2",
+TINY = ["--models", "2", "--inits", "2", "--train-episodes", "60", "--eval-episodes", "8", "--houses", "16",
         "--log-every", "5", "--checkpoint-every", "10"]
-FULL = TINY + ["--pretrain-steps", "3", "--embodied-episodes", "2"]
+FULL = TINY + ["--pretrain-steps", "100", "--embodied-episodes", "2"]
 
 
 def arrays(path):
@@ -61,7 +62,7 @@ def run(tmp_path_factory):
 
 def test_run_writes_outputs_logs_and_checkpoints(run):
   summary = json.loads((run / "summary.json").read_text())
-  assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 2
+  assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 4
   assert "gcn_pretrained" in summary["unseen_envs"] and 0 < summary["random_analytic"]["unseen_envs"] < 1
   assert set(summary["embodied"]) == {"random", "oracle", "gcn", "gcn_pretrained"}
   assert summary["embodied"]["oracle"]["success_mean"] == 1.0
@@ -75,6 +76,12 @@ def test_run_writes_outputs_logs_and_checkpoints(run):
   assert list((run / "tensorboard").glob("events.out.tfevents.*"))
   assert checkpoint.read_meta(run / "resume" / "gcn.npz")["update"] == 30
   assert any(Path(os.environ["JAXNAV_COMPILE_CACHE"]).iterdir())  # the compilation cache is on by default
+
+
+def test_proxy_pretraining_starts_learning_ahead(run):
+  """Seed 000's claim, at a small scale: pre-trained agents succeed more in their first REINFORCE updates."""
+  curves = arrays(run / "curves.npz")
+  assert curves["gcn_pretrained.success"][:, :10].mean() > curves["gcn.success"][:, :10].mean() + 0.1
 
 
 def test_eval_of_a_run_reproduces_its_summary(run, tmp_path, capsys):
@@ -144,7 +151,7 @@ def test_sharded_over_two_devices_equals_single_device(run, spec, tmp_path):
   """The training path of `--devices 2` against the one-device run: the same episodes and losses (float
   tolerance; Adam's sign-like first steps turn last-bit gradient differences into ~lr-sized parameter ones)."""
   assert jax.device_count() == 2  # conftest's XLA_FLAGS
-  cfg = ks.KeysConfig(models=1, inits=2, episodes=60, houses=2)  # TINY's
+  cfg = ks.KeysConfig(models=2, inits=2, episodes=60, houses=16)  # TINY's
   log = RunLog(tmp_path)
   args = SimpleNamespace(devices=2, seed=0, log_every=5, checkpoint_every=100)
   k_train, _ = jax.random.split(jax.random.key(args.seed))  # as jaxnav.train
@@ -158,6 +165,28 @@ def test_sharded_over_two_devices_equals_single_device(run, spec, tmp_path):
   trained, _ = checkpoint.load(run / "checkpoints" / "gcn.npz", {"params": params, "houses": houses})
   for a, b in zip(jax.tree_util.tree_leaves(trained["params"]), jax.tree_util.tree_leaves(params)):
     np.testing.assert_allclose(a, b, atol=cfg.lr * cfg.updates)
+
+
+def test_two_processes_train_like_one(run, tmp_path):
+  """jax.distributed over two local processes (one CPU device each, Gloo collectives), the agents sharded over
+  both: the same episodes as the one-process run; process 0 writes the run, process 1 nothing."""
+  out = tmp_path / "two-hosts"
+  with socket.socket() as s:
+    s.bind(("localhost", 0))
+    port = s.getsockname()[1]
+  cmd = [sys.executable, "-m", "jaxnav.train", *TINY, "--pretrain-steps", "0", "--eval-episodes", "0",
+         "--devices", "2", "--coordinator", f"localhost:{port}", "--num-processes", "2", "--out", str(out)]
+  env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=1"}
+  procs = [subprocess.Popen(cmd + ["--process-id", str(i)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True) for i in (0, 1)]
+  logs = [p.communicate(timeout=600)[0] for p in procs]
+  assert [p.returncode for p in procs] == [0, 0], logs
+  assert "process 1: training done" in logs[1]
+  single, two = arrays(run / "curves.npz"), arrays(out / "curves.npz")
+  np.testing.assert_array_equal(single["gcn.success"], two["gcn.success"])
+  np.testing.assert_allclose(single["gcn.loss"], two["gcn.loss"], atol=0.05)
+  assert json.loads((out / "summary.json").read_text())["run"]["agents"] == 4  # train only: --eval-episodes 0
+  assert not (out / "table.md").exists() and checkpoint.read_meta(out / "checkpoints" / "gcn.npz")["policy"] == "gcn"
 
 
 def test_checkpoint_survives_a_kill_while_saving(tmp_path):
@@ -186,6 +215,11 @@ def test_checkpoint_survives_a_kill_while_saving(tmp_path):
     (["--lr-schedule", "cosine"], "unrecognized arguments"),
     (["--models", "-1"], "--models must be at least 1"),
     (["--models", "1", "--inits", "3", "--devices", "2"], "3 agents does not divide evenly over 2"),
+    (["--envs", "-3"], "--envs must be at least 1"),
+    (["--agent", "gcnn"], "--agent 'gcnn' is unknown"),
+    (["--held-out-targets", "40"], "'40' is not a target"),
+    (["--lr", "-1"], "--lr must be positive"),
+    (["--num-processes", "2", "--process-id", "2"], "--process-id 2 must be within"),
     (["--devices", "4"], "only 2 devices available"),
     (["--log-every", "0"], "--log-every must be at least 1"),
     (["--tensorboard", "--task", "keys", "--held-out-targets", "unicorn"], "'unicorn' is not a target"),
