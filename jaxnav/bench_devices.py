@@ -45,7 +45,8 @@ def bench_devices(args) -> dict:
   for _ in range(args.rounds):
     for n in counts:
       cmd = [sys.executable, "-m", "jaxnav.bench", "devices", "--worker", str(n), "--models", str(args.models),
-             "--inits", str(args.inits), "--chunk", str(args.chunk), "--repeats", str(args.repeats), "--out", "", "--json"]
+             "--inits", str(args.inits), "--chunk", str(args.chunk), "--repeats", str(args.repeats), "--out", "",
+             "--json"]
       if args.spec:
         cmd += ["--spec", args.spec]
       env = {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n}"}

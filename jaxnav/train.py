@@ -133,14 +133,9 @@ def parse(argv):
   if args.agent not in AGENTS[args.task]:
     p.exit(2, f"error: --agent {args.agent!r} is unknown for --task {args.task} "
               f"(choose from {', '.join(AGENTS[args.task])})\n")
-  for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses"):
-    if getattr(args, name) < 1:
-      p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
-  for name in ("seeds", "train_models", "unseen_models", "iterations", "meta_batch", "trajectories", "inner_steps",
-               "eval_tasks", "task_episodes"):
-    if getattr(args, name) < 1:
-      p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
-  for name in ("log_every", "checkpoint_every", "devices", "num_processes"):
+  for name in ("envs", "episodes", "chunk", "models", "inits", "train_episodes", "episodes_per_update", "houses",
+               "seeds", "train_models", "unseen_models", "iterations", "meta_batch", "trajectories", "inner_steps",
+               "eval_tasks", "task_episodes", "log_every", "checkpoint_every", "devices", "num_processes"):
     if getattr(args, name) < 1:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}\n")
   if not 0 <= args.process_id < args.num_processes:
@@ -154,7 +149,8 @@ def parse(argv):
       import tensorboardX  # noqa: F401
     except ImportError:
       p.exit(2, "error: --tensorboard needs tensorboardX (pip install 'jaxnav[tensorboard]')\n")
-  for name in ("eval_episodes", "maps", "pretrain_steps", "model_seed", "embodied_episodes", "adapt_updates", "unseen_model_seed"):
+  for name in ("eval_episodes", "maps", "pretrain_steps", "model_seed", "embodied_episodes", "adapt_updates",
+               "unseen_model_seed"):
     if getattr(args, name) < 0:
       p.exit(2, f"error: --{name.replace('_', '-')} must be at least 0, got {getattr(args, name)}\n")
   return args
