@@ -59,10 +59,10 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
         stop=()):
   """Runs `run(state, n) -> (state, {name: (A, n)})` from `state.update` to `total` in chunks of `chunk` updates.
 
-  `curves` ({name: (A, total)} numpy, NaN where not run yet) is filled in place; it must hold "loss".
+  `curves` ({name: (A, total)} numpy, NaN where not run yet) is filled in place.
   `save(state, curves, timing)` writes a resumable checkpoint: every `checkpoint_every` updates (at a chunk's
   end), at the end, when `stop` (the list `stop_signals` yields) holds a signal (then Stopped, exit 128 + the
-  signal) and, when a chunk's loss or `state.params` are not finite, for the state before that chunk (then
+  signal) and, when a chunk's curves or `state.params` are not finite, for the state before that chunk (then
   Stopped, NONFINITE_EXIT). `log(update, metrics, updates_per_s)` gets each chunk's means. `sharding` (a pytree
   like `state`) pins the state's placement. Returns (state, {"compile_s", "train_s"}).
   """
@@ -80,10 +80,11 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
     part = devices.to_host(part)  # (on several hosts: every host's agents)
     finite = bool(_all_finite(new.params))
     seconds = time.perf_counter() - t0
-    bad = np.flatnonzero(~np.isfinite(part["loss"]).all(0))
-    if bad.size or not finite:
+    nonfinite = {name: np.flatnonzero(~np.isfinite(values).all(0)) for name, values in part.items()}
+    first = min(((u[0], name) for name, u in nonfinite.items() if u.size), default=None)  # (update in chunk, curve)
+    if first is not None or not finite:
       save(state, curves, timing)
-      where = f"loss at update {done + bad[0] + 1}" if bad.size else f"parameters after update {done + n}"
+      where = f"{first[1]} at update {done + first[0] + 1}" if first else f"parameters after update {done + n}"
       raise Stopped(f"non-finite {where} of {total}; the last good checkpoint is at update {done}", NONFINITE_EXIT)
     for name, values in part.items():
       curves[name][:, done:done + n] = values

@@ -6,7 +6,8 @@ an untrained target in seen houses (`unseen_target`), a trained target under a n
 (`unseen_model`), or both (`both_unseen`), against the plain REINFORCE agent without adaptation (`no_adapt`), the
 same agent fine-tuned with the same budget (`finetune`) and a blank model trained on the task alone (`scratch`).
 Every adaptation is Algorithm 2: `adapt_updates` policy-gradient SGD steps of K fresh episodes each.
-The whole study of one seed is a pure function, so seeds are one more `jax.vmap`.
+The whole study of one seed is a pure function, so seeds are one more `jax.vmap`; `begin`, `advance` and
+`finish` are the same study in resumable chunks of meta-updates.
 """
 import dataclasses
 from typing import Callable, NamedTuple
@@ -88,9 +89,23 @@ def target_vectors(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
   return jnp.asarray(target_vec)
 
 
+class StudyState(NamedTuple):
+  """One seed's study between chunks of (meta-)training: what a resumable checkpoint holds."""
+  params: dict              # {"maml": meta {"params", "lr"}, "plain": the plain agent's parameters}
+  opt_state: dict           # {"maml": Adam state of meta, "plain": Adam state of the plain agent}
+  houses: object            # (M, H, ...) Layout
+  can_host: jax.Array       # (M, H, T) bool
+  target_vec: jax.Array     # (T, D) the target encoding (an array, so both encodings share one program)
+  keys: dict                # {"init", "tasks", "adapt"}: keys of the evaluation; {"meta", "plain"}: (N,) per update
+  update: jax.Array         # () int32, outer updates done
+
+
 class Study(NamedTuple):
-  """The study of one seed (`run`) and the parts it is made of, for benchmarks and notebooks."""
+  """The study of one seed (`run` = begin, advance N, finish) and its parts, for benchmarks and notebooks."""
   run: Callable             # run(key, target_vectors=cfg's) -> results (see make_study)
+  begin: Callable           # (key, target_vectors) -> StudyState before the first update
+  advance: Callable         # (state, n) -> (state, {"inner_success", "outer_success", "plain_success"} (n,))
+  finish: Callable          # (state) -> results without the training curves
   sample_houses: Callable   # (key) -> (houses (M, H), can_host (M, H, T))
   make_sampler: Callable    # (houses, can_host) -> sample(key, task (2,), n) -> loss batch of n episodes
   task_weights: Callable    # (can_host, models (M,) bool, targets (T,) bool) -> (M, T) weights
@@ -167,9 +182,9 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     entropy = jnp.mean(jax.vmap(reinforce.entropy)(logits, episodes.pose_mask))
     return surrogate - cfg.entropy * entropy, {"success": success.mean(), "steps": steps.mean()}
 
-  def meta_train(key, loss, sample, weights, meta, state, beta, iterations: int):
-    """Algorithm 1: `iterations` outer Adam(β) updates of meta = {"params", "lr"}, each on a meta-batch of tasks
-    adapted with `inner_steps` SGD steps. Continues from (meta, state); α and β may be traced (a vmapped grid)."""
+  def make_meta_step(loss, sample, weights, beta):
+    """One outer Adam(β) update of meta = {"params", "lr"} on a meta-batch of tasks adapted with `inner_steps`
+    SGD steps: ((meta, state), key) -> ((meta, state), {"inner_success", "outer_success"})."""
     update = maml.make_meta_update(loss, optim.adam(beta), first_order=cfg.first_order, learn_lr=cfg.learn_inner_lr)
 
     def step(carry, k):
@@ -182,6 +197,12 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
       meta, state, metrics = update(meta, state, inner, outer)
       return (meta, state), {"inner_success": metrics["inner"]["success"][:, 0].mean(),
                              "outer_success": metrics["outer"]["success"].mean()}
+    return step
+
+  def meta_train(key, loss, sample, weights, meta, state, beta, iterations: int):
+    """Algorithm 1: `iterations` meta-updates continuing from (meta, state); α and β may be traced (a vmapped
+    grid)."""
+    step = make_meta_step(loss, sample, weights, beta)
     (meta, state), curve = jax.lax.scan(step, (meta, state), jax.random.split(key, iterations))
     return meta, state, curve
 
@@ -190,24 +211,21 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     meta = {"params": params, "lr": maml.inner_lr(params, alpha, per="leaf")}
     return meta, opt.init(meta)  # Adam's state does not depend on its learning rate
 
-  def plain_train(key, loss, sample, weights, params):
-    """The keys issue's REINFORCE agent on the same tasks, the same number of episodes and of Adam updates."""
+  def plain_step(loss, sample, weights, params, state, key):
+    """One Adam update of the keys issue's REINFORCE agent on the same tasks and as many episodes as a
+    meta-update consumes."""
     per_task = cfg.trajectories * (cfg.inner_steps + 1)
 
     def mean_loss(p, batch):
       values, metrics = jax.vmap(lambda b: loss(p, b))(batch)
       return values.mean(), metrics
 
-    def step(carry, k):
-      params, state = carry
-      k_task, k_ep = jax.random.split(k)
-      tasks = sample_tasks(k_task, weights, cfg.meta_batch)
-      batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, cfg.meta_batch), tasks)
-      grads, metrics = jax.grad(mean_loss, has_aux=True)(params, batch)
-      params, state = opt.update(grads, state, params)
-      return (params, state), metrics["success"].mean()
-    (params, _), curve = jax.lax.scan(step, (params, opt.init(params)), jax.random.split(key, cfg.iterations))
-    return params, curve
+    k_task, k_ep = jax.random.split(key)
+    tasks = sample_tasks(k_task, weights, cfg.meta_batch)
+    batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, cfg.meta_batch), tasks)
+    grads, metrics = jax.grad(mean_loss, has_aux=True)(params, batch)
+    params, state = opt.update(grads, state, params)
+    return params, state, metrics["success"].mean()
 
   def adapt_and_evaluate(key, loss, sample, params, lr, task):
     """Algorithm 2 on one task: the success curve over `adapt_updates` SGD steps, then success and steps of the
@@ -219,39 +237,67 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     curve = jnp.concatenate([metrics["success"], final["success"][None]])
     return final["success"], final["steps"], curve
 
-  def study(key, target_vec=default_targets):
-    """One seed; `target_vec` (T, D) an argument so that both target encodings share one compiled program."""
-    loss = make_loss(target_vec)
+  def begin(key, target_vec=default_targets) -> StudyState:
     k_houses, k_init, k_meta, k_plain, k_tasks, k_adapt = jax.random.split(key, 6)
     houses, can_host = sample_houses(k_houses)
-    sample = make_sampler(houses, can_host)
     init = keys_gcn.init(k_init, n_embed)
-    train_weights = task_weights(can_host, seen_model, ~unseen_target)
-    meta, _, meta_curve = meta_train(k_meta, loss, sample, train_weights, *meta_init(init, cfg.inner_lr), cfg.outer_lr,
-                                     cfg.iterations)
-    plain, plain_curve = plain_train(k_plain, loss, sample, train_weights, init)
+    meta, meta_state = meta_init(init, cfg.inner_lr)
+    return StudyState({"maml": meta, "plain": init}, {"maml": meta_state, "plain": opt.init(init)}, houses,
+                      can_host, target_vec, {"init": k_init, "tasks": k_tasks, "adapt": k_adapt,
+                                             "meta": jax.random.split(k_meta, cfg.iterations),
+                                             "plain": jax.random.split(k_plain, cfg.iterations)},
+                      jnp.zeros((), jnp.int32))
+
+  def advance(st: StudyState, n: int):
+    """The next n meta-updates (Algorithm 1) and n updates of the plain agent (n static, at most N − done)."""
+    loss, sample = make_loss(st.target_vec), make_sampler(st.houses, st.can_host)
+    weights = task_weights(st.can_host, seen_model, ~unseen_target)
+    meta_step = make_meta_step(loss, sample, weights, cfg.outer_lr)
+
+    def step(carry, u):
+      (meta, meta_state), (plain, plain_state) = carry
+      (meta, meta_state), curve = meta_step((meta, meta_state), st.keys["meta"][u])
+      plain, plain_state, curve["plain_success"] = plain_step(loss, sample, weights, plain, plain_state,
+                                                              st.keys["plain"][u])
+      return ((meta, meta_state), (plain, plain_state)), curve
+    carry = ((st.params["maml"], st.opt_state["maml"]), (st.params["plain"], st.opt_state["plain"]))
+    ((meta, meta_state), (plain, plain_state)), curves = jax.lax.scan(step, carry, st.update + jnp.arange(n))
+    return st._replace(params={"maml": meta, "plain": plain}, opt_state={"maml": meta_state, "plain": plain_state},
+                       update=st.update + n), curves
+
+  def finish(st: StudyState) -> dict:
+    """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method)."""
+    loss, sample = make_loss(st.target_vec), make_sampler(st.houses, st.can_host)
+    meta, plain = st.params["maml"], st.params["plain"]
+    init = keys_gcn.init(st.keys["init"], n_embed)
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
     base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
-    scratch = keys_gcn.init(jax.random.fold_in(k_init, 1), n_embed)
+    scratch = keys_gcn.init(jax.random.fold_in(st.keys["init"], 1), n_embed)
     starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
               "maml": (meta["params"], meta["lr"]), "scratch": (scratch, base_lr)}
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
     scenario_sets = {"unseen_target": (seen_model, unseen_target), "unseen_model": (~seen_model, ~unseen_target),
                      "both_unseen": (~seen_model, unseen_target)}
-    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(k_tasks, i), task_weights(can_host, m, t), cfg.eval_tasks)
+    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(st.keys["tasks"], i),
+                                          task_weights(st.can_host, m, t), cfg.eval_tasks)
                              for i, (m, t) in enumerate(scenario_sets.values())])  # (scenarios · tasks, 2)
-    ks = jax.random.split(k_adapt, tasks.shape[0])  # the same episodes for every method
+    ks = jax.random.split(st.keys["adapt"], tasks.shape[0])  # the same episodes for every method
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(k, loss, sample, p, lr, t), (0, 0, None, None))
     success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
-    out = {"meta_curve": meta_curve, "baseline_curve": plain_curve,
-           "params": {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}}
+    out = {"params": {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}}
     for i, scenario in enumerate(scenario_sets):
       rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
       out[scenario] = {m: {"success": success[j, rows], "steps": steps[j, rows], "curve": curve[j, rows]}
                        for j, m in enumerate(METHODS)}
       out[scenario]["tasks"] = tasks[rows]
     return out
-  return Study(study, sample_houses, make_sampler, task_weights, sample_tasks, make_loss(default_targets), meta_init,
+
+  def study(key, target_vec=default_targets):
+    """One seed, start to end; `target_vec` (T, D) an argument so that both encodings share one program."""
+    st, curves = advance(begin(key, target_vec), cfg.iterations)
+    return {**finish(st), "baseline_curve": curves.pop("plain_success"), "meta_curve": curves}
+  return Study(study, begin, advance, finish, sample_houses, make_sampler, task_weights, sample_tasks,
+               make_loss(default_targets), meta_init,
                meta_train, lambda key: keys_gcn.init(key, n_embed), seen_model, unseen_target)
 
 

@@ -120,9 +120,8 @@ def parse(argv):
       what = "--config" if args.config else f"--{changed[0].replace('_', '-')} {getattr(args, changed[0])}"
       p.exit(2, f"error: --resume {args.resume}: {what} differs from the run's config.json; a resumed run keeps "
                 "its config\n")
-    if args.task != "keys" or args.meta != "none":
-      p.exit(2, f"error: --resume {args.resume}: resuming is for --task keys runs (this is --task {args.task}"
-                f"{' --meta ' + args.meta if args.meta != 'none' else ''})\n")
+    if args.task != "keys":
+      p.exit(2, f"error: --resume {args.resume}: resuming is for --task keys runs (this is --task {args.task})\n")
     args.out, args.overwrite = args.resume, True
   if args.task not in TASKS:
     p.exit(2, f"error: --task {args.task!r} is unknown (choose from {', '.join(TASKS)})\n")
@@ -278,7 +277,9 @@ def resume_meta(args, name: str, c) -> dict:
 def check_resume(args, cfg, out: Path) -> None:
   """Refuses (CheckpointError) resumable checkpoints in `out` that another config or seed wrote."""
   from jaxnav import checkpoint
-  for name, c in keys_variants(args, cfg):
+  names = ([(f"maml_{e}", cfg) for e in maml_encodings(args, cfg)] if args.meta == "maml"
+           else keys_variants(args, cfg))
+  for name, c in names:
     path = out / "resume" / f"{name}.npz"
     if not path.exists():
       continue
@@ -291,39 +292,35 @@ def check_resume(args, cfg, out: Path) -> None:
                                        "it cannot continue this one")
 
 
-def keys_train_variant(args, name, c, spec, key, out: Path, log, stop):
-  """Trains one variant in chunks from its resumable checkpoint (if any): (params, houses, curves, timing)."""
+def resumable(args, name: str, c, init, run, key, curve_names, batch: int, total: int, out: Path, log, stop,
+              sharding=None, what: str = ""):
+  """Trains `name` in jitted chunks — from DIR/resume/<name>.npz when there is one, else from `init(key)` — to
+  `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n)` is one chunk (jaxnav.fit)."""
   import jax
   import numpy as np
   from jaxnav import checkpoint, devices
-  from jaxnav import keys_study as ks
   from jaxnav.fit import fit
 
-  trainer = ks.make_trainer(c, spec)
-  like = jax.eval_shape(trainer.init, key)
-  sharding = devices.agent_sharding(args.devices, like) if args.devices > 1 else None
+  like = jax.eval_shape(init, key)
   path = out / "resume" / f"{name}.npz"
   timing = {"compile_s": 0.0, "train_wall_s": 0.0}
   t0 = time.perf_counter()
   if path.exists():
-    blank = {k: jax.ShapeDtypeStruct((c.agents, c.updates), np.float32) for k in ("success", "steps", "reward",
-                                                                                   "loss")}
+    blank = {k: jax.ShapeDtypeStruct((batch, total), np.float32) for k in curve_names}
     tree, meta = checkpoint.load(path, {"state": like, "curves": blank})
     state = jax.device_put(tree["state"], sharding) if sharding is not None else jax.device_put(tree["state"])
     curves = {k: np.array(v) for k, v in tree["curves"].items()}
     timing = meta["timing"]
-    print(f"[{name}] resuming at update {int(state.update)} of {c.updates} from {path}", flush=True)
+    print(f"[{name}] resuming at update {int(state.update)} of {total} from {path}", flush=True)
   else:
-    print(f"[{name}] {c.agents} agents x {c.episodes} episodes ({c.updates} updates of {c.episodes_per_update}"
-          f"{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''}), {args.log_every} "
-          f"updates per jitted chunk{f' on {args.devices} devices' if sharding is not None else ''} ...",
-          flush=True)
-    init = jax.jit(trainer.init, **({} if sharding is None else {"out_shardings": sharding})).lower(key).compile()
+    print(f"[{name}] {what}, {args.log_every} updates per jitted chunk"
+          f"{f' on {args.devices} devices' if sharding is not None else ''} ...", flush=True)
+    compiled = jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(key).compile()
     timing["compile_s"] += time.perf_counter() - t0
     t1 = time.perf_counter()
-    state = jax.block_until_ready(init(key))  # same key for every variant: same inits and houses
+    state = jax.block_until_ready(compiled(key))
     timing["train_wall_s"] += time.perf_counter() - t1
-    curves = {k: np.full((c.agents, c.updates), np.nan, np.float32) for k in ("success", "steps", "reward", "loss")}
+    curves = {k: np.full((batch, total), np.nan, np.float32) for k in curve_names}
 
   def save(state, curves, chunks):
     state = devices.to_host(state)  # every process takes part in the gather; process 0 writes
@@ -335,11 +332,26 @@ def keys_train_variant(args, name, c, spec, key, out: Path, log, stop):
     checkpoint.save(path, {"state": state, "curves": curves},
                     {**resume_meta(args, name, c), "update": int(state.update), "timing": so_far})
 
-  state, chunks = fit(trainer.run, state, curves, total=c.updates, chunk=args.log_every,
-                      checkpoint_every=args.checkpoint_every, save=save, sharding=sharding, stop=stop,
-                      log=lambda u, m, rate: log.log(name, u, c.updates, m, rate))
+  state, chunks = fit(run, state, curves, total=total, chunk=args.log_every, checkpoint_every=args.checkpoint_every,
+                      save=save, sharding=sharding, stop=stop, log=lambda u, m, rate: log.log(name, u, total, m, rate))
   timing["compile_s"] += chunks["compile_s"]
   timing["train_wall_s"] += chunks["train_s"]
+  return state, curves, timing
+
+
+def keys_train_variant(args, name, c, spec, key, out: Path, log, stop):
+  """Trains one variant of the keys study, resumably: (params, houses, curves, timing)."""
+  import jax
+  from jaxnav import devices
+  from jaxnav import keys_study as ks
+
+  trainer = ks.make_trainer(c, spec)
+  sharding = devices.agent_sharding(args.devices, jax.eval_shape(trainer.init, key)) if args.devices > 1 else None
+  what = (f"{c.agents} agents x {c.episodes} episodes ({c.updates} updates of {c.episodes_per_update}"
+          f"{f', after {c.pretrain_steps} proxy-task steps' if c.pretrain_steps else ''})")
+  state, curves, timing = resumable(args, name, c, trainer.init, trainer.run, key,
+                                    ("success", "steps", "reward", "loss"), c.agents, c.updates, out, log, stop,
+                                    sharding, what)  # the same key for every variant: same inits and houses
   params, houses = devices.to_host((state.params, state.houses)) if jax.process_count() > 1 else (state.params,
                                                                                                    state.houses)
   return params, houses, curves, {k: round(v, 2) for k, v in timing.items()}
@@ -415,36 +427,52 @@ def maml_config(args, spec) -> MamlConfig:
   return cfg
 
 
-def maml_study(args, cfg: MamlConfig, spec, out: Path) -> dict:
-  """Seed 004 on the keys task for `--seeds` seeds in one jitted program (then once more with one-hot targets
-  for the ablation); writes the table, adaptation and meta-training plots, curves and meta-parameters."""
+def maml_encodings(args, cfg: MamlConfig) -> list:
+  """The study's target encoding, then (with --onehot-ablation) the other one."""
+  return [cfg.target_encoding] + (["onehot" if cfg.target_encoding == "word" else "word"]
+                                  if args.onehot_ablation else [])
+
+
+def maml_study(args, cfg: MamlConfig, spec, out: Path, log, stop) -> dict:
+  """Seed 004 on the keys task for `--seeds` seeds vmapped, in resumable chunks of meta-updates, then evaluated
+  (and once more with the other target encoding for the ablation: the same compiled programs, the encoding is an
+  array); writes the table, adaptation and meta-training plots, curves and meta-parameters."""
   import jax
   import numpy as np
   from jaxnav import checkpoint
   from jaxnav import keys_maml as km
   from jaxnav.plots import maml_adaptation, maml_training
 
+  study = km.make_study(cfg, spec)
+  axes = km.StudyState(0, 0, 0, 0, 0, 0, None)  # the update counter is shared by the seeds
+  begin = jax.vmap(study.begin, (0, None), axes)
+  advance = lambda st, n: jax.vmap(lambda s: study.advance(s, n), (axes,), (axes, 0))(st)  # noqa: E731
+  finish = jax.jit(jax.vmap(study.finish, (axes,)))
   seed_keys = jax.random.split(jax.random.key(args.seed), args.seeds)
-  encodings = [cfg.target_encoding] + (["onehot" if cfg.target_encoding == "word" else "word"]
-                                       if args.onehot_ablation else [])
   results, timing = {}, {}
-  t0 = time.perf_counter()
-  vectors = {e: km.target_vectors(spec, dataclasses.replace(cfg, target_encoding=e)) for e in encodings}
-  study = jax.jit(jax.vmap(km.make_study(cfg, spec).run, (0, None))).lower(seed_keys, vectors[encodings[0]]).compile()
-  compile_s = time.perf_counter() - t0  # one program for both encodings: the target vectors are an argument
-  for encoding in encodings:
-    print(f"[maml, {encoding} targets] {args.seeds} seeds x ({cfg.iterations} meta-updates of {cfg.meta_batch} "
-          f"tasks, the plain agent on the same {cfg.iterations * cfg.episodes_per_update} episodes, then "
-          f"{len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x {len(km.METHODS)} methods) in one jitted "
-          f"program{f' (compiled in {compile_s:.1f} s)' if encoding == encodings[0] else ''} ...", flush=True)
-    t = time.perf_counter()
-    results[encoding] = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(study(seed_keys, vectors[encoding])))
-    timing[encoding] = {"wall_s": round(time.perf_counter() - t, 2)}
-    print(f"[maml, {encoding} targets] done in {timing[encoding]['wall_s']:.1f} s", flush=True)
+  for encoding in maml_encodings(args, cfg):
+    vectors = km.target_vectors(spec, dataclasses.replace(cfg, target_encoding=encoding))
+    what = (f"{args.seeds} seeds x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks, the plain agent on "
+            f"the same {cfg.iterations * cfg.episodes_per_update} episodes; {encoding} targets")
+    state, curves, t = resumable(args, f"maml_{encoding}", cfg, lambda kv: begin(*kv), advance, (seed_keys, vectors),
+                                 ("inner_success", "outer_success", "plain_success"), args.seeds, cfg.iterations,
+                                 out, log, stop, what=what)
+    print(f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x "
+          f"{len(km.METHODS)} methods ...", flush=True)
+    t0 = time.perf_counter()
+    compiled = finish.lower(state).compile()
+    t1 = time.perf_counter()
+    result = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(compiled(state)))
+    t["compile_s"] += t1 - t0
+    t["wall_s"] = t.pop("train_wall_s") + time.perf_counter() - t1
+    results[encoding] = {**result, "baseline_curve": curves["plain_success"],
+                         "meta_curve": {k: curves[k] for k in ("inner_success", "outer_success")}}
+    timing[f"{encoding}_targets"] = {k: round(v, 2) for k, v in t.items()}
+    print(f"[maml_{encoding}] done: {t['wall_s']:.1f} s after {t['compile_s']:.1f} s compiling", flush=True)
   main = results[cfg.target_encoding]
   summary = km.summarise(main, cfg)
   summary["run"] = {"seeds": args.seeds, "meta_training_episodes": cfg.iterations * cfg.episodes_per_update,
-                    "compile_s": round(compile_s, 2), **{f"{enc}_targets": t for enc, t in timing.items()}}
+                    **timing}
   text = km.table(summary, cfg)
   if args.onehot_ablation:
     summary["ablation_target_encoding"] = {enc: km.summarise(r, cfg) for enc, r in results.items()}
@@ -495,19 +523,13 @@ def main(argv=None) -> int:
     (out / "config.json").write_text(json.dumps({**vars(args), **resolved}, indent=2) + "\n")
   print(f"jaxnav.train: {args.task} with the {args.agent} agent{' (MAML)' if args.meta == 'maml' else ''} -> {out}",
         flush=True)
-  if args.meta == "maml":
-    summary = maml_study(args, cfg, spec, out)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"outputs in {out}/: summary.json, table.md, adaptation.png, meta_training.png, curves.npz, "
-          "checkpoints/maml.npz, config.json")
-    return 0
   if args.task == "keys":
     from jaxnav.fit import NONFINITE_EXIT, Stopped, stop_signals
     from jaxnav.progress import RunLog
     log = RunLog(out, args.tensorboard)
     try:
       with stop_signals() as stop:
-        summary = keys_study(args, cfg, spec, out, log, stop)
+        summary = (maml_study if args.meta == "maml" else keys_study)(args, cfg, spec, out, log, stop)
     except Stopped as e:
       hint = "" if e.code == NONFINITE_EXIT else f"; continue with: python -m jaxnav.train --resume {out}"
       print(f"stopped: {e} ({out}/resume/){hint}", file=sys.stderr)
@@ -515,10 +537,13 @@ def main(argv=None) -> int:
     finally:
       log.close()
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plots = ("table.md, classwise.png, " if cfg.eval_episodes else "") + "curves.png" + (
-        ", pretraining.png" if args.pretrain_steps else "")
-    print(f"outputs in {out}/: summary.json, {plots}, curves.npz, metrics.jsonl, checkpoints/, "
-          f"resume/, config.json{', tensorboard/' if args.tensorboard else ''}")
+    if args.meta == "maml":
+      files = "table.md, adaptation.png, meta_training.png, curves.npz, checkpoints/maml.npz"
+    else:
+      files = ("table.md, classwise.png, " if cfg.eval_episodes else "") + "curves.png" + (
+          ", pretraining.png" if args.pretrain_steps else "") + ", curves.npz, checkpoints/"
+    print(f"outputs in {out}/: summary.json, {files}, metrics.jsonl, resume/, config.json"
+          f"{', tensorboard/' if args.tensorboard else ''}")
     return 0
   summary = random_baseline(args, spec, out)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -1,17 +1,22 @@
-"""Seed 004's MAML study on the keys task: the CLI's outputs on a tiny budget, task sampling, bad input."""
+"""Seed 004's MAML study on the keys task: the CLI's outputs on a tiny budget, chunks vs one program, interrupt +
+resume (bitwise), task sampling, bad input."""
 import json
+import signal
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxnav import checkpoint
 from jaxnav import keys_maml as km
 from jaxnav.train import main
 
 TINY = ["--meta", "maml", "--seeds", "2", "--iterations", "4", "--meta-batch", "2", "--trajectories", "4",
         "--houses", "4", "--train-models", "2", "--unseen-models", "2", "--eval-tasks", "2", "--task-episodes", "8",
-        "--adapt-updates", "2", "--onehot-ablation"]
+        "--adapt-updates", "2", "--onehot-ablation", "--log-every", "2"]
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +35,7 @@ def test_summary_has_every_scenario_and_method(study_run):
       assert 0 <= r["success_mean"] <= 1 and r["success_std"] >= 0 and 1 <= r["steps_mean"] <= 10
       assert r["seeds"] == 2
   assert set(summary["ablation_target_encoding"]) == {"word", "onehot"}
-  assert summary["run"]["compile_s"] > 0 and summary["run"]["onehot_targets"]["wall_s"] > 0
+  assert summary["run"]["word_targets"]["compile_s"] > 0 and summary["run"]["onehot_targets"]["wall_s"] > 0
   table = (out / "table.md").read_text()
   assert "MAML" in table and "onehot targets" in table
   for name in ("adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz", "config.json"):
@@ -46,6 +51,42 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
     # α = 0: the same episodes before adaptation as finetune, which then starts from the same parameters
     np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
   assert curves["word.meta.outer_success"].shape == (2, 4)
+
+
+def test_study_in_chunks_is_the_one_program_study(study_run, spec):
+  """Study.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
+  out, _ = study_run
+  cfg = km.MamlConfig(train_models=2, unseen_models=2, houses=4, iterations=4, meta_batch=2, trajectories=4,
+                      eval_tasks=2, eval_episodes=8, adapt_updates=2)  # TINY's
+  seed_keys = jax.random.split(jax.random.key(0), 2)
+  results = jax.jit(jax.vmap(km.make_study(cfg, spec).run))(seed_keys)
+  curves = np.load(out / "curves.npz")
+  np.testing.assert_array_equal(results["meta_curve"]["outer_success"], curves["word.meta.outer_success"])
+  np.testing.assert_array_equal(results["baseline_curve"], curves["word.no_adapt_training"])
+  np.testing.assert_array_equal(results["unseen_model"]["maml"]["curve"], curves["word.unseen_model.maml"])
+
+
+def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path):
+  """SIGINT while the first encoding compiles: it stops after one chunk of 2 meta-updates with a checkpoint;
+  --resume finishes both encodings exactly as the uninterrupted run did."""
+  out, summary = study_run
+  part = tmp_path / "part"
+  child = subprocess.Popen([sys.executable, "-m", "jaxnav.train", *TINY, "--out", str(part)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  for line in child.stdout:  # "[maml_word] ..." is printed once the signal handlers are in place
+    if line.startswith("[maml_word]"):
+      child.send_signal(signal.SIGINT)
+      break
+  _, err = child.communicate(timeout=600)
+  assert child.returncode == 128 + signal.SIGINT, err
+  assert checkpoint.read_meta(part / "resume" / "maml_word.npz")["update"] == 2
+  assert main(["--resume", str(part)]) == 0
+  with np.load(out / "curves.npz") as a, np.load(part / "curves.npz") as b:
+    assert a.files == b.files and all(np.array_equal(a[k], b[k]) for k in a.files)
+  with np.load(out / "checkpoints" / "maml.npz") as a, np.load(part / "checkpoints" / "maml.npz") as b:
+    assert all(np.array_equal(a[k], b[k]) for k in a.files if k != "header")
+  resumed = json.loads((part / "summary.json").read_text())
+  assert {k: v for k, v in resumed.items() if k != "run"} == {k: v for k, v in summary.items() if k != "run"}
 
 
 def test_tasks_come_from_their_scenario(spec):

@@ -1,4 +1,4 @@
-"""The keys study end to end on a small budget: agents learn far beyond random (the CLI and pre-training: test_workflow.py)."""
+"""The keys study on a small budget: agents learn far beyond random (the CLI and pre-training: test_workflow.py)."""
 import jax
 import numpy as np
 import pytest
