@@ -1,5 +1,6 @@
 """Scale-out with JAX's own runtime: agents sharded over a 1-D device mesh; multi-host via jax.distributed."""
 import jax
+import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 AXIS = "agents"
@@ -48,3 +49,11 @@ def to_host(tree):
 def is_primary() -> bool:
   """Whether this process writes the run's files (process 0 of a multi-host job; always, on one host)."""
   return jax.process_index() == 0
+
+
+def any_process(flag: bool) -> bool:
+  """Whether `flag` holds on any process (a collective), so that all of them stop at the same chunk."""
+  if jax.process_count() == 1:
+    return flag
+  from jax.experimental import multihost_utils
+  return bool(multihost_utils.process_allgather(np.array(flag)).any())

@@ -56,7 +56,7 @@ def _all_finite(tree) -> jax.Array:
 
 
 def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: int, save, log, sharding=None,
-        stop=()):
+        stop=(), programs=None):
   """Runs `run(state, n) -> (state, {name: (A, n)})` from `state.update` to `total` in chunks of `chunk` updates.
 
   `curves` ({name: (A, total)} numpy, NaN where not run yet) is filled in place.
@@ -64,9 +64,10 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
   end), at the end, when `stop` (the list `stop_signals` yields) holds a signal (then Stopped, exit 128 + the
   signal) and, when a chunk's curves or `state.params` are not finite, for the state before that chunk (then
   Stopped, NONFINITE_EXIT). `log(update, metrics, updates_per_s)` gets each chunk's means. `sharding` (a pytree
-  like `state`) pins the state's placement. Returns (state, {"compile_s", "train_s"}).
+  like `state`) pins the state's placement. `programs` ({n: compiled chunk}) shares compiled chunks between calls
+  with states of one shape. Returns (state, {"compile_s", "train_s"}).
   """
-  compiled, timing = {}, {"compile_s": 0.0, "train_s": 0.0}
+  compiled, timing = {} if programs is None else programs, {"compile_s": 0.0, "train_s": 0.0}
   done = saved = int(state.update)
   while done < total:
     n = min(chunk, total - done)  # a shorter last chunk compiles once more
@@ -91,9 +92,11 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
     state, done = new, done + n
     timing["train_s"] += seconds
     log(done, {name: np.nanmean(values) for name, values in part.items()}, n / seconds)
-    if stop or done - saved >= checkpoint_every or done == total:
+    stopping = devices.any_process(bool(stop))  # on several hosts: a signal to any of them stops all, together
+    if stopping or done - saved >= checkpoint_every or done == total:
       save(state, curves, timing)
       saved = done
-    if stop and done < total:
-      raise Stopped(f"{signal.Signals(stop[0]).name} at update {done} of {total}; checkpoint saved", 128 + stop[0])
+    if stopping and done < total:
+      signum = stop[0] if stop else signal.SIGTERM  # a process that caught none stops as if terminated
+      raise Stopped(f"{signal.Signals(signum).name} at update {done} of {total}; checkpoint saved", 128 + signum)
   return state, timing

@@ -28,7 +28,8 @@ class RunLog:
         self.writer.add_scalar(f"{name}/{key}", value, update)
       self.writer.add_scalar(f"{name}/updates_per_s", updates_per_s, update)
       self.writer.flush()
-    self.stream.write(bar(name, update, total, updates_per_s, values.get("success"), tty=self.stream.isatty()))
+    success = values.get("success", values.get("outer_success"))  # MAML: success with the adapted parameters
+    self.stream.write(bar(name, update, total, updates_per_s, success, tty=self.stream.isatty()))
     self.stream.flush()
 
   def close(self) -> None:

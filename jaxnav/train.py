@@ -293,15 +293,17 @@ def check_resume(args, cfg, out: Path) -> None:
 
 
 def resumable(args, name: str, c, init, run, key, curve_names, batch: int, total: int, out: Path, log, stop,
-              sharding=None, what: str = ""):
+              sharding=None, what: str = "", programs=None):
   """Trains `name` in jitted chunks — from DIR/resume/<name>.npz when there is one, else from `init(key)` — to
-  `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n)` is one chunk (jaxnav.fit)."""
+  `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n)` is one chunk (jaxnav.fit);
+  `programs` (a dict) keeps the compiled init and chunks for another call with the same shapes."""
   import jax
   import numpy as np
   from jaxnav import checkpoint, devices
   from jaxnav.fit import fit
 
   like = jax.eval_shape(init, key)
+  programs = {} if programs is None else programs
   path = out / "resume" / f"{name}.npz"
   timing = {"compile_s": 0.0, "train_wall_s": 0.0}
   t0 = time.perf_counter()
@@ -315,10 +317,12 @@ def resumable(args, name: str, c, init, run, key, curve_names, batch: int, total
   else:
     print(f"[{name}] {what}, {args.log_every} updates per jitted chunk"
           f"{f' on {args.devices} devices' if sharding is not None else ''} ...", flush=True)
-    compiled = jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(key).compile()
+    if "init" not in programs:
+      programs["init"] = jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(
+          key).compile()
     timing["compile_s"] += time.perf_counter() - t0
     t1 = time.perf_counter()
-    state = jax.block_until_ready(compiled(key))
+    state = jax.block_until_ready(programs["init"](key))
     timing["train_wall_s"] += time.perf_counter() - t1
     curves = {k: np.full((batch, total), np.nan, np.float32) for k in curve_names}
 
@@ -333,7 +337,8 @@ def resumable(args, name: str, c, init, run, key, curve_names, batch: int, total
                     {**resume_meta(args, name, c), "update": int(state.update), "timing": so_far})
 
   state, chunks = fit(run, state, curves, total=total, chunk=args.log_every, checkpoint_every=args.checkpoint_every,
-                      save=save, sharding=sharding, stop=stop, log=lambda u, m, rate: log.log(name, u, total, m, rate))
+                      save=save, sharding=sharding, stop=stop, log=lambda u, m, rate: log.log(name, u, total, m, rate),
+                      programs=programs.setdefault("chunks", {}))
   timing["compile_s"] += chunks["compile_s"]
   timing["train_wall_s"] += chunks["train_s"]
   return state, curves, timing
@@ -449,20 +454,21 @@ def maml_study(args, cfg: MamlConfig, spec, out: Path, log, stop) -> dict:
   advance = lambda st, n: jax.vmap(lambda s: study.advance(s, n), (axes,), (axes, 0))(st)  # noqa: E731
   finish = jax.jit(jax.vmap(study.finish, (axes,)))
   seed_keys = jax.random.split(jax.random.key(args.seed), args.seeds)
-  results, timing = {}, {}
+  results, timing, programs = {}, {}, {}  # one set of compiled programs for both encodings (an array in the state)
   for encoding in maml_encodings(args, cfg):
     vectors = km.target_vectors(spec, dataclasses.replace(cfg, target_encoding=encoding))
     what = (f"{args.seeds} seeds x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks, the plain agent on "
             f"the same {cfg.iterations * cfg.episodes_per_update} episodes; {encoding} targets")
     state, curves, t = resumable(args, f"maml_{encoding}", cfg, lambda kv: begin(*kv), advance, (seed_keys, vectors),
                                  ("inner_success", "outer_success", "plain_success"), args.seeds, cfg.iterations,
-                                 out, log, stop, what=what)
+                                 out, log, stop, what=what, programs=programs)
     print(f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x "
           f"{len(km.METHODS)} methods ...", flush=True)
     t0 = time.perf_counter()
-    compiled = finish.lower(state).compile()
+    if "finish" not in programs:
+      programs["finish"] = finish.lower(state).compile()
     t1 = time.perf_counter()
-    result = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(compiled(state)))
+    result = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(programs["finish"](state)))
     t["compile_s"] += t1 - t0
     t["wall_s"] = t.pop("train_wall_s") + time.perf_counter() - t1
     results[encoding] = {**result, "baseline_curve": curves["plain_success"],
