@@ -1,5 +1,8 @@
-"""Shared, compiled-once fixtures: the default spec, env, and a batch of 1,024 sampled layouts."""
+"""Shared fixtures: the default spec, env, 1,024 layouts compiled once; a SIGINT-on-cue runner for the train CLI."""
 import os
+import signal
+import subprocess
+import sys
 import tempfile
 
 # The CLIs' persistent compilation cache goes to a fresh folder for the session, not the user's ~/.cache.
@@ -38,3 +41,19 @@ def layouts(sample_batch):
   """1,024 layouts as numpy arrays."""
   batch = sample_batch(jax.random.split(jax.random.key(2026), 1024))
   return jax.tree_util.tree_map(np.asarray, batch)
+
+
+@pytest.fixture
+def interrupted():
+  """run(argv, prefix) -> (exit status, stderr) of `python -m jaxnav.train argv`, sent SIGINT as soon as it prints
+  a line starting with `prefix` (its signal handlers are in place by then)."""
+  def run(argv, prefix):
+    child = subprocess.Popen([sys.executable, "-m", "jaxnav.train", *argv], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    for line in child.stdout:
+      if line.startswith(prefix):
+        child.send_signal(signal.SIGINT)
+        break
+    _, err = child.communicate(timeout=600)
+    return child.returncode, err
+  return run

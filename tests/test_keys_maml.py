@@ -2,8 +2,6 @@
 resume (bitwise), task sampling, bad input."""
 import json
 import signal
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -66,19 +64,13 @@ def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   np.testing.assert_array_equal(results["unseen_model"]["maml"]["curve"], curves["word.unseen_model.maml"])
 
 
-def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path):
+def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path, interrupted):
   """SIGINT while the first encoding compiles: it stops after one chunk of 2 meta-updates with a checkpoint;
   --resume finishes both encodings exactly as the uninterrupted run did."""
   out, summary = study_run
   part = tmp_path / "part"
-  child = subprocess.Popen([sys.executable, "-m", "jaxnav.train", *TINY, "--out", str(part)],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-  for line in child.stdout:  # "[maml_word] ..." is printed once the signal handlers are in place
-    if line.startswith("[maml_word]"):
-      child.send_signal(signal.SIGINT)
-      break
-  _, err = child.communicate(timeout=600)
-  assert child.returncode == 128 + signal.SIGINT, err
+  code, err = interrupted([*TINY, "--out", str(part)], "[maml_word]")
+  assert code == 128 + signal.SIGINT, err
   assert checkpoint.read_meta(part / "resume" / "maml_word.npz")["update"] == 2
   assert main(["--resume", str(part)]) == 0
   with np.load(out / "curves.npz") as a, np.load(part / "curves.npz") as b:

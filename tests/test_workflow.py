@@ -100,18 +100,12 @@ def test_eval_of_a_run_reproduces_its_summary(run, tmp_path, capsys):
   assert not (tmp_path / "never").exists()
 
 
-def test_interrupted_then_resumed_run_is_bitwise_identical(run, tmp_path):
+def test_interrupted_then_resumed_run_is_bitwise_identical(run, tmp_path, interrupted):
   """SIGINT while the first variant compiles: it stops after its first chunk with a checkpoint (exit 130);
   --resume finishes both variants exactly as the uninterrupted run did."""
   part = tmp_path / "part"
-  child = subprocess.Popen([sys.executable, "-m", "jaxnav.train", *FULL, "--out", str(part)],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-  for line in child.stdout:  # "[gcn] ..." is printed once the signal handlers are in place
-    if line.startswith("[gcn]"):
-      child.send_signal(signal.SIGINT)
-      break
-  _, err = child.communicate(timeout=300)
-  assert child.returncode == 128 + signal.SIGINT, err
+  code, err = interrupted([*FULL, "--out", str(part)], "[gcn]")
+  assert code == 128 + signal.SIGINT, err
   assert "--resume" in err and checkpoint.read_meta(part / "resume" / "gcn.npz")["update"] == 5
   assert not (part / "summary.json").exists()
 
