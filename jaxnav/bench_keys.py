@@ -6,6 +6,7 @@ pre-sampled maps: each agent draws its episodes from the maps of its placement m
 """
 import math
 import os
+import statistics
 import time
 
 import jax
@@ -179,7 +180,6 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
 
 
 def bench_keys(args) -> dict:
-  from jaxnav.bench import _median_rate
   from jaxnav.spec import load_spec
 
   spec = load_spec(args.spec)
@@ -201,41 +201,56 @@ def bench_keys(args) -> dict:
   compiled = train.lower(params, jax.random.key(2)).compile()
   compile_s = time.perf_counter() - t
   jax.block_until_ready(compiled(params, jax.random.key(2)))  # warm-up
-  work = cfg.agents * args.episodes
-  jax_rate, jax_rates = _median_rate(lambda: jax.block_until_ready(compiled(params, jax.random.key(3))), work,
-                                     args.repeats)
-
   n = 2048  # the machine's matmul peak through the same XLA backend
   a = jax.random.normal(jax.random.key(4), (n, n))
   matmul = jax.jit(lambda x: x @ x)
   jax.block_until_ready(matmul(a))
-  peak, _ = _median_rate(lambda: jax.block_until_ready(matmul(a)), 2 * n ** 3 / 1e9, args.repeats)
 
-  result = {
-      "benchmark": "keys", "agents": cfg.agents, "devices": len(devices), "jaxnav_episodes_per_s": round(jax_rate),
-      "jaxnav_compile_s": round(compile_s, 2), "jaxnav_episodes_per_agent": args.episodes,
-      "jaxnav_rates": [round(r) for r in jax_rates],
-      "network_gflop_per_episode": round(flops / 1e9, 5), "map_nodes": n_nodes, "map_pose_nodes": n_pose,
-      "jaxnav_network_gflop_per_s": round(jax_rate * flops / 1e9, 2), "matmul_peak_gflop_per_s": round(peak, 1),
-      "matmul_peak_fraction": round(jax_rate * flops / 1e9 / peak, 4),
-  }
+  # what each round times: (name, call, work); rounds alternate them so that the host's drift hits all alike
+  timed = [("jaxnav", lambda: jax.block_until_ready(compiled(params, jax.random.key(3))), cfg.agents * args.episodes),
+           ("matmul", lambda: jax.block_until_ready(matmul(a)), 2 * n ** 3 / 1e9)]
   try:
     import torch
   except ImportError:
+    torch = None
+  if torch is not None:
+    torch.set_num_threads(os.cpu_count() or 1)
+    loop, vmapped = torch_peers(cfg, spec, pools)
+    loop(1)  # warm-up
+    vmapped(2)
+    timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
+              ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
+  rates = {name: [] for name, _, _ in timed}
+  for _ in range(args.repeats):
+    for name, call, work in timed:
+      t = time.perf_counter()
+      call()
+      rates[name].append(work / (time.perf_counter() - t))
+  median = {name: statistics.median(r) for name, r in rates.items()}
+
+  result = {
+      "benchmark": "keys", "agents": cfg.agents, "devices": len(devices),
+      "jaxnav_episodes_per_s": round(median["jaxnav"]), "jaxnav_compile_s": round(compile_s, 2),
+      "jaxnav_episodes_per_agent": args.episodes, "jaxnav_rates": [round(r) for r in rates["jaxnav"]],
+      "network_gflop_per_episode": round(flops / 1e9, 5), "map_nodes": n_nodes, "map_pose_nodes": n_pose,
+      "jaxnav_network_gflop_per_s": round(median["jaxnav"] * flops / 1e9, 2),
+      "matmul_peak_gflop_per_s": round(median["matmul"], 1),
+      "matmul_peak_fraction": round(median["jaxnav"] * flops / 1e9 / median["matmul"], 4),
+      "note": f"{args.repeats} rounds, each timing every implementation in turn; medians over rounds, ratios "
+              "the median of the rounds' ratios",
+  }
+  if torch is None:
     result["torch"] = "not installed: pip install torch (bench-only) to add the PyTorch columns"
     return result
-  torch.set_num_threads(os.cpu_count() or 1)
-  loop, vmapped = torch_peers(cfg, spec, pools)
-  loop(1)  # warm-up
-  loop_rate, loop_rates = _median_rate(lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes,
-                                       args.repeats)
-  vmapped(2)
-  vmap_rate, vmap_rates = _median_rate(lambda: vmapped(args.torch_vmap_episodes),
-                                       cfg.agents * args.torch_vmap_episodes, args.repeats)
+
+  def ratio(peer):
+    return statistics.median(j / p for j, p in zip(rates["jaxnav"], rates[peer]))
   result.update({
-      "torch_loop_episodes_per_s": round(loop_rate, 1), "torch_vmap_episodes_per_s": round(vmap_rate, 1),
-      "ratio_loop": round(jax_rate / loop_rate, 1), "ratio_vmap": round(jax_rate / vmap_rate, 2),
-      "torch_loop_rates": [round(r, 1) for r in loop_rates], "torch_vmap_rates": [round(r, 1) for r in vmap_rates],
+      "torch_loop_episodes_per_s": round(median["torch_loop"], 1),
+      "torch_vmap_episodes_per_s": round(median["torch_vmap"], 1),
+      "ratio_loop": round(ratio("torch_loop"), 1), "ratio_vmap": round(ratio("torch_vmap"), 2),
+      "torch_loop_rates": [round(r, 1) for r in rates["torch_loop"]],
+      "torch_vmap_rates": [round(r, 1) for r in rates["torch_vmap"]],
       "torch_loop_episodes_per_agent": args.torch_loop_episodes,
       "torch_vmap_episodes_per_agent": args.torch_vmap_episodes,
       "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
