@@ -64,8 +64,9 @@ def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episo
 
 # ----------------------------------------------------------------------------------------- PyTorch peers
 def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
-  """(loop(episodes_per_agent), vmapped(episodes_per_agent)): the same training in PyTorch, each returning
-  nothing; written as a PyTorch user would (nn.Module + torch.optim; torch.func for the vectorised one)."""
+  """(loop(episodes_per_agent), vmapped(episodes_per_agent)): the same training in PyTorch, written as a PyTorch
+  user would (nn.Module + torch.optim; torch.func for the vectorised one). Modules, optimisers and stacked
+  parameters are made here, once; each call trains on from where the last one stopped."""
   import torch
   from torch import nn
   from torch.func import functional_call, grad, stack_module_state, vmap
@@ -131,13 +132,14 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
     task = {k: v[model, i] for k, v in pool.items()}
     return task, torch.rand(task["adj"].shape[0], generator=generator).clamp_min(1e-12)
 
+  generator = torch.Generator().manual_seed(0)
+  # every agent's module, optimiser and baseline made once: the timed calls below only train (continuing)
+  agents = [(policy, torch.optim.Adam(policy.parameters(), lr=cfg.lr), torch.zeros(k_picks))
+            for policy in (GCNPolicy() for _ in range(cfg.agents))]
+
   def loop(episodes: int):
     """The paper's setup: each agent trained on its own, one episode and one Adam step at a time."""
-    generator = torch.Generator().manual_seed(0)
-    for a in range(cfg.agents):
-      policy = GCNPolicy()
-      opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
-      baseline = torch.zeros(k_picks)
+    for a, (policy, opt, baseline) in enumerate(agents):
       for _ in range(episodes):
         task, uniform = sample(a // cfg.inits, generator)
         logits = policy(task["node_class"], task["adj"], task["target"])
@@ -146,36 +148,37 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
         loss.backward()
         opt.step()
         baseline = ema(baseline, reward, taken)
+      agents[a] = (policy, opt, baseline)
 
-  policies = [GCNPolicy() for _ in range(cfg.agents)]
+  # all agents at once: stacked parameters, torch.func.vmap of grad of functional_call, one Adam (elementwise,
+  # so per agent) over the stacked tensors
+  params, _ = stack_module_state([GCNPolicy() for _ in range(cfg.agents)])
+  params = {k: v.detach().requires_grad_() for k, v in params.items()}
+  stacked_opt = torch.optim.Adam(params.values(), lr=cfg.lr)
   base = GCNPolicy().to("meta")
+  models = torch.arange(cfg.agents) // cfg.inits
+
+  def loss(p, node_class, adj, target, pose_mask, goal, uniform, baseline):
+    logits = functional_call(base, p, (node_class, adj, target))
+    surrogate, reward, taken = episode_loss(logits, pose_mask, goal, uniform, baseline)
+    return surrogate, (reward, taken)
+
+  batched_grad = vmap(grad(loss, has_aux=True))
+  stacked_baseline = torch.zeros(cfg.agents, k_picks)
 
   def vmapped(episodes: int):
-    """All agents at once: stacked parameters, torch.func.vmap of grad of functional_call, one Adam (elementwise,
-    so per agent) over the stacked tensors."""
-    params, _ = stack_module_state(policies)
-    params = {k: v.detach().requires_grad_() for k, v in params.items()}
-    opt = torch.optim.Adam(params.values(), lr=cfg.lr)
-    generator = torch.Generator().manual_seed(0)
-    models = torch.arange(cfg.agents) // cfg.inits
-
-    def loss(p, node_class, adj, target, pose_mask, goal, uniform, baseline):
-      logits = functional_call(base, p, (node_class, adj, target))
-      surrogate, reward, taken = episode_loss(logits, pose_mask, goal, uniform, baseline)
-      return surrogate, (reward, taken)
-
-    batched_grad = vmap(grad(loss, has_aux=True))
-    baseline = torch.zeros(cfg.agents, k_picks)
+    """`episodes` updates of every agent at once."""
+    nonlocal stacked_baseline
     for _ in range(episodes):
       idx = torch.randint(n_maps, (cfg.agents,), generator=generator)
       task = {k: v[models, idx] for k, v in pool.items()}
       uniform = torch.rand(task["adj"].shape[:2], generator=generator).clamp_min(1e-12)
       grads, (reward, taken) = batched_grad(params, task["node_class"], task["adj"], task["target"],
-                                            task["pose_mask"], task["goal"], uniform, baseline)
+                                            task["pose_mask"], task["goal"], uniform, stacked_baseline)
       for k, p in params.items():
         p.grad = grads[k]
-      opt.step()
-      baseline = ema(baseline, reward, taken)
+      stacked_opt.step()
+      stacked_baseline = ema(stacked_baseline, reward, taken)
   return loop, vmapped
 
 
@@ -216,8 +219,8 @@ def bench_keys(args) -> dict:
   if torch is not None:
     torch.set_num_threads(os.cpu_count() or 1)
     loop, vmapped = torch_peers(cfg, spec, pools)
-    loop(1)  # warm-up
-    vmapped(2)
+    loop(1)  # warm-up; torch.func reaches its steady rate after some tens of updates
+    vmapped(2 * args.torch_vmap_episodes)
     timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
               ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
   rates = {name: [] for name, _, _ in timed}
