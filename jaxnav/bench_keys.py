@@ -126,13 +126,14 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
     decay = torch.where(taken, cfg.baseline_decay, 1.0)
     return decay * baseline + (1 - decay) * reward
 
-  def sample(model, generator):
+  generator = torch.Generator().manual_seed(0)  # one stream for both peers' maps and pick noise
+
+  def sample(model):
     """One episode's map (from the agent's model's pool) and uniform noise for its picks."""
     i = int(torch.randint(n_maps, (), generator=generator))
     task = {k: v[model, i] for k, v in pool.items()}
     return task, torch.rand(task["adj"].shape[0], generator=generator).clamp_min(1e-12)
 
-  generator = torch.Generator().manual_seed(0)
   # every agent's module, optimiser and baseline made once: the timed calls below only train (continuing)
   agents = [(policy, torch.optim.Adam(policy.parameters(), lr=cfg.lr), torch.zeros(k_picks))
             for policy in (GCNPolicy() for _ in range(cfg.agents))]
@@ -141,7 +142,7 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
     """The paper's setup: each agent trained on its own, one episode and one Adam step at a time."""
     for a, (policy, opt, baseline) in enumerate(agents):
       for _ in range(episodes):
-        task, uniform = sample(a // cfg.inits, generator)
+        task, uniform = sample(a // cfg.inits)
         logits = policy(task["node_class"], task["adj"], task["target"])
         loss, reward, taken = episode_loss(logits, task["pose_mask"], task["goal"], uniform, baseline)
         opt.zero_grad()
