@@ -269,6 +269,11 @@ def make_generator(spec: SceneSpec, rules):
   return lambda key: sample_layout(key, spec, rules)
 
 
+def fixed_generator(layout: Layout):
+  """`generator(key) -> layout`, always the same house: a tiny deterministic generator for tests."""
+  return lambda key: layout
+
+
 def spawn_distance(layout: Layout, grid: Grid) -> jax.Array:
   """(N,) geodesic distance from the spawn pose to every roadmap node (straight to its room centre first)."""
   centre = jnp.asarray(grid.cell_center, jnp.float32)[layout.spawn_cell]

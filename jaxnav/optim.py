@@ -75,3 +75,13 @@ def clipped(opt: Optimizer, max_norm: float) -> Optimizer:
   """`opt` applied to gradients clipped to a global norm of max_norm."""
   return Optimizer(opt.init, lambda grads, state, params: opt.update(clip_by_global_norm(grads, max_norm),
                                                                      state, params))
+
+
+def step(loss: Callable, opt: Optimizer) -> Callable:
+  """One gradient step: step(params, state, *batch) -> (params, state, aux) for `loss(params, *batch) -> (value,
+  aux)`. The one update every trainer (REINFORCE, MAML's plain agent, pre-training, regression) is built from."""
+  def update(params, state, *batch):
+    grads, aux = jax.grad(loss, has_aux=True)(params, *batch)
+    params, state = opt.update(grads, state, params)
+    return params, state, aux
+  return update

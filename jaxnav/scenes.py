@@ -2,7 +2,7 @@
 import sys
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser
+from jaxnav.config import ArgumentParser
 
 
 def scene_for_seed(spec, rules, seed: int):

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from jaxnav.mjx import mjx
 
 from jaxnav import struct
 from jaxnav.layout import Layout, SLOTS_PER_ROOM, make_grid

@@ -1,4 +1,4 @@
 """Environments: pure `reset`/`step` functions with explicit params (gymnax style)."""
-from jaxnav.envs.objnav import ACTIONS, EnvParams, EnvState, ObjectNav, VecState
+from jaxnav.envs.objnav import ACTIONS, EnvParams, EnvState, ObjectNav
 
-__all__ = ["ACTIONS", "EnvParams", "EnvState", "ObjectNav", "VecState"]
+__all__ = ["ACTIONS", "EnvParams", "EnvState", "ObjectNav"]

@@ -1,7 +1,7 @@
 """Embodied object-goal navigation on MJX: discrete actions, semantic ray-scan observations, SAVN's reward."""
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
+from jaxnav.mjx import mjx
 
 from jaxnav import layout as layout_lib
 from jaxnav import struct, world as world_lib
@@ -28,19 +28,18 @@ class EnvState:
   visible: jax.Array       # () bool, target visible in the last observation (what Done is judged on)
 
 
-@struct.dataclass
-class VecState:
-  """An auto-resetting env's state: the episode state and the task it belongs to."""
-  state: EnvState
-  params: EnvParams
-
-
 class ObjectNav:
-  """ObjectNav in a generated house. All methods are pure functions of their arguments (self is static)."""
+  """ObjectNav in a generated house: `reset` and `step` only (batching and auto-reset: jaxnav.wrappers.autoreset).
+  All methods are pure functions of their arguments (self is static).
 
-  def __init__(self, spec: SceneSpec | None = None, rules=None):
+  Houses come from `generator(key) -> Layout` (default: the spec's sampler under placement model `rules`); a
+  fixed one (`jaxnav.layout.fixed_generator`) gives tests a deterministic house.
+  """
+
+  def __init__(self, spec: SceneSpec | None = None, rules=None, generator=None):
     self.spec = spec if spec is not None else default_spec()
     self.rules = jnp.asarray(self.spec.ruleset("keys") if rules is None else rules, jnp.float32)
+    self.generator = generator if generator is not None else layout_lib.make_generator(self.spec, self.rules)
     self.world = world_lib.make_world(self.spec)
     self.num_classes = len(self.spec.class_names)
     self.num_actions = len(ACTIONS)
@@ -49,7 +48,7 @@ class ObjectNav:
   def sample_params(self, key: jax.Array) -> EnvParams:
     """A fresh house and a target class that it contains."""
     k_layout, k_target = jax.random.split(key)
-    layout = layout_lib.sample_layout(k_layout, self.spec, self.rules)
+    layout = self.generator(k_layout)
     slot = layout_lib.categorical(k_target, layout.target_mask.astype(jnp.float32))
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
                      target=jnp.maximum(layout.target_class[slot], 0))
@@ -62,51 +61,10 @@ class ObjectNav:
     return obs, EnvState(data=data, t=jnp.zeros((), jnp.int32), visible=visible)
 
   def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams):
+    del key  # the dynamics are deterministic
     data, state, reward, done, info = self._transition(params, state, action)
     obs, visible = self.observe(data, params)
     return obs, state.replace(data=data, visible=visible), reward, done, info
-
-  def step_autoreset(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: EnvParams):
-    """Steps; a finished episode restarts at once in a task drawn from `pool` (EnvParams with a leading axis).
-
-    Returns the new episode's first observation where done (gymnasium's same-step autoreset); one ray scan per step.
-    """
-    params = vstate.params
-    data, state, reward, done, info = self._transition(params, vstate.state, action)
-    index = jax.random.randint(key, (), 0, jax.tree_util.tree_leaves(pool)[0].shape[0])
-    fresh = jax.tree_util.tree_map(lambda x: x[index], pool)
-    params = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, params)
-    data = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b),
-                                  world_lib.reset_data(self.world, fresh.layout.spawn), data)
-    obs, visible = self.observe(data, params)
-    state = EnvState(data=data, t=jnp.where(done, 0, state.t), visible=visible)
-    return obs, VecState(state=state, params=params), reward, done, info
-
-  def init_batch(self, key: jax.Array, batch: int, pool_size: int):
-    """A pool of max(pool_size, batch) tasks and `batch` episodes started in its first tasks.
-
-    Returns (obs, VecState, pool) for `step_autoreset`; pure, so jit it (pool_size and batch are static).
-    """
-    k_pool, k_reset = jax.random.split(key)
-    pool = jax.vmap(self.sample_params)(jax.random.split(k_pool, max(pool_size, batch)))
-    params = jax.tree_util.tree_map(lambda x: x[:batch], pool)
-    obs, state = jax.vmap(self.reset)(jax.random.split(k_reset, batch), params)
-    return obs, VecState(state=state, params=params), pool
-
-  def random_rollout(self, key: jax.Array, vstate: VecState, pool: EnvParams, steps: int, num_actions: int):
-    """`steps` auto-resetting batched steps of uniform random actions among the first `num_actions`.
-
-    Returns the final VecState and per-step (T, B) done, success, episode length and reward.
-    """
-    batch = vstate.state.t.shape[0]
-
-    def body(vstate, k):
-      k_act, k_step = jax.random.split(k)
-      action = jax.random.randint(k_act, (batch,), 0, num_actions)
-      _, vstate, reward, done, info = jax.vmap(self.step_autoreset, in_axes=(0, 0, 0, None))(
-          jax.random.split(k_step, batch), vstate, action, pool)
-      return vstate, (done, info["success"], info["steps"], reward)
-    return jax.lax.scan(body, vstate, jax.random.split(key, steps))
 
   def _transition(self, params: EnvParams, state: EnvState, action):
     spec = self.spec

@@ -3,7 +3,8 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
-from jaxnav.envs.objnav import ObjectNav, VecState
+from jaxnav.envs.objnav import ObjectNav
+from jaxnav.wrappers.autoreset import VecState
 
 
 def flat_observation(env: ObjectNav, obs: dict) -> jax.Array:

@@ -8,6 +8,7 @@ from gymnasium.vector.utils import batch_space
 
 from jaxnav.envs.objnav import ObjectNav
 from jaxnav.spec import load_spec
+from jaxnav.wrappers.autoreset import AutoReset
 
 
 def observation_space(spec) -> gym.spaces.Dict:
@@ -81,14 +82,13 @@ class ObjectNavVector(VectorEnv):
     self.single_action_space = gym.spaces.Discrete(self.env.num_actions)
     self.observation_space = batch_space(self.single_observation_space, num_envs)
     self.action_space = batch_space(self.single_action_space, num_envs)
-    env = self.env
+    auto = AutoReset(self.env)
 
     def step(key, vstate, action, pool):
       k_next, k_step = jax.random.split(key)
-      out = jax.vmap(env.step_autoreset, in_axes=(0, 0, 0, None))(
-          jax.random.split(k_step, num_envs), vstate, action, pool)
+      out = jax.vmap(auto.step, in_axes=(0, 0, 0, None))(jax.random.split(k_step, num_envs), vstate, action, pool)
       return k_next, out
-    self._reset = jax.jit(lambda key: env.init_batch(key, num_envs, self.pool_size))
+    self._reset = jax.jit(lambda key: auto.init(key, num_envs, self.pool_size))
     self._step = jax.jit(step)
 
   def reset(self, *, seed=None, options=None):

@@ -1,6 +1,6 @@
-"""Keys-study training throughput: jaxnav's vmapped agents vs PyTorch CPU, one agent after another and torch.func.
+"""`python -m jaxnav.bench keys`: keys-study training throughput, jaxnav's vmapped agents vs PyTorch CPU, one agent after another and torch.func.
 
-Every implementation trains `agents` independent seed-000 agents (GCN policy, 10 picks without repeats, REINFORCE
+Every implementation trains `agents` independent keys-study agents (GCN policy, 10 picks without repeats, REINFORCE
 with γ = 0, a moving-average baseline per pick and an entropy bonus, one Adam update per episode) on the same
 pre-sampled maps: each agent draws its episodes from the maps of its placement model. torch is optional.
 """
@@ -14,16 +14,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import optim, semantics
-from jaxnav.agents import keys_gcn
-from jaxnav.envs import keys
-from jaxnav.keys_study import KeysConfig, agent_rules, episode_loss, held_out, update_baseline
-from jaxnav.spec import SceneSpec
+from jaxnav.bench.timing import interleaved_rates, median_ratio
+from jaxnav.spec import SceneSpec, load_spec
+from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import policy
+from jaxnav.tasks.keys.config import KeysConfig, held_out
+from jaxnav.tasks.keys.study import agent_rules, make_agent_update
 
 
 def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> keys.KeysTask:
   """(M, maps) tasks: `maps` episodes (house, objects, target) of each placement model."""
   rules = agent_rules(spec, cfg)[::cfg.inits]  # one row per model
-  targets = jnp.asarray(~held_out(spec, cfg))
+  targets = jnp.asarray(~held_out(spec, cfg.splits))
   sample = jax.vmap(jax.vmap(lambda k, r: keys.sample_task(k, spec, r, targets), (0, None)))
   return jax.jit(sample)(jax.random.split(key, (cfg.models, maps)), rules)
 
@@ -32,31 +34,26 @@ def network_flops(spec: SceneSpec, n_pose: int, n_landmark: int) -> float:
   """Matmul flops (2·m·n·k each) of one episode as keys_gcn computes it — vocabulary and target projections,
   Â[pose, landmark] (YΘ), the head on pose nodes with f1's target half once — forward plus a backward counted
   as twice the forward."""
-  d, h = semantics.class_vectors(spec)[0].shape[1], keys_gcn.HIDDEN
+  d, h = semantics.class_vectors(spec)[0].shape[1], policy.HIDDEN
   forward = 2 * (spec.num_furniture * d * h + d * h + n_pose * n_landmark * h + h * 64
                  + n_pose * (h * 64 + 64 * 32 + 32))
   return 3.0 * forward
 
 
 def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int):
-  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program."""
-  furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
-  opt = optim.adam(cfg.lr)
+  """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program — the
+  study's own update step, its episodes drawn from the agent's model's pre-sampled maps."""
   maps = pools.target.shape[1]
+  opt_init = optim.adam(cfg.lr).init
 
-  def loss(params, task, key, baseline):
-    return episode_loss(cfg, keys_gcn.logits(params, task, furniture_vec, target_vec), task, key, baseline)
+  def pool_task(key, model):
+    return jax.tree_util.tree_map(lambda x: x[model, jax.random.randint(key, (), 0, maps)], pools)
+
+  update = make_agent_update(cfg, spec, pool_task)
 
   def agent(params, key, model):
-    def update(carry, k):
-      params, state, baseline = carry
-      k_map, k_pick = jax.random.split(k)
-      task = jax.tree_util.tree_map(lambda x: x[model, jax.random.randint(k_map, (), 0, maps)], pools)
-      grads, (_, _, ret, taken) = jax.grad(loss, has_aux=True)(params, task, k_pick, baseline)
-      params, state = opt.update(grads, state, params)
-      return (params, state, update_baseline(cfg, baseline, ret[None], taken[None])), None
-    carry = (params, opt.init(params), jnp.zeros(keys.MAX_PICKS))
-    return jax.lax.scan(update, carry, jax.random.split(key, episodes))[0][0]
+    carry = (params, opt_init(params), jnp.zeros(keys.MAX_PICKS))
+    return jax.lax.scan(lambda c, k: (update(c, k, model)[0], None), carry, jax.random.split(key, episodes))[0][0]
 
   models = jnp.arange(cfg.agents) // cfg.inits
   return jax.jit(lambda params, key: jax.vmap(agent)(params, jax.random.split(key, cfg.agents), models))
@@ -81,13 +78,13 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
   class GCNPolicy(nn.Module):
     def __init__(self):
       super().__init__()
-      d, h = furniture_vec.shape[1], keys_gcn.HIDDEN
+      d, h = furniture_vec.shape[1], policy.HIDDEN
       self.theta = nn.Parameter(torch.empty(d, h))
       nn.init.xavier_uniform_(self.theta)
       self.head = nn.Sequential(nn.Linear(2 * h, 64), nn.ReLU(), nn.Linear(64, 32), nn.ReLU(), nn.Linear(32, 1))
 
     def forward(self, node_class, adj, target):
-      """As keys_gcn.logits: pose rows of ReLU(Â Y Θ) only, f1's target half once per map."""
+      """As policy.logits: pose rows of ReLU(Â Y Θ) only, f1's target half once per map."""
       p = n_pose
       a = adj + torch.eye(adj.shape[-1])
       d = a.sum(-1).rsqrt()
@@ -98,10 +95,10 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
       z = torch.relu(a_pose_landmark @ y)
       z_target = torch.relu(target_vec.index_select(0, target.reshape(1))[0] @ self.theta)
       first = self.head[0]
-      h = torch.relu(z @ first.weight[:, :keys_gcn.HIDDEN].T
-                     + (z_target @ first.weight[:, keys_gcn.HIDDEN:].T + first.bias))
+      h = torch.relu(z @ first.weight[:, :policy.HIDDEN].T
+                     + (z_target @ first.weight[:, policy.HIDDEN:].T + first.bias))
       out = self.head[2:](h).squeeze(-1)
-      return torch.cat([out, torch.full((node_class.shape[0] - p,), keys_gcn.LANDMARK_LOGIT)])
+      return torch.cat([out, torch.full((node_class.shape[0] - p,), policy.LANDMARK_LOGIT)])
 
   def episode_loss(logits, pose_mask, goal, uniform, baseline):
     """REINFORCE surrogate of one episode of 10 picks without repeats (Gumbel top-k), as keys.rollout."""
@@ -183,15 +180,13 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
   return loop, vmapped
 
 
-def bench_keys(args) -> dict:
-  from jaxnav.spec import load_spec
-
+def run(args) -> dict:
   spec = load_spec(args.spec)
   cfg = KeysConfig(models=args.models, inits=args.inits, episodes_per_update=1)
   pools = make_pools(cfg, spec, args.maps, jax.random.key(0))
   n_nodes, n_pose = int(pools.adj.shape[-1]), pools.n_pose
   flops = network_flops(spec, n_pose, n_nodes - n_pose)
-  params = jax.vmap(lambda k: keys_gcn.init(k, semantics.class_vectors(spec)[0].shape[1]))(
+  params = jax.vmap(lambda k: policy.init(k, semantics.class_vectors(spec)[0].shape[1]))(
       jax.random.split(jax.random.key(1), cfg.agents))
 
   devices = jax.devices()
@@ -224,12 +219,7 @@ def bench_keys(args) -> dict:
     vmapped(2 * args.torch_vmap_episodes)
     timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
               ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
-  rates = {name: [] for name, _, _ in timed}
-  for _ in range(args.repeats):
-    for name, call, work in timed:
-      t = time.perf_counter()
-      call()
-      rates[name].append(work / (time.perf_counter() - t))
+  rates = interleaved_rates(timed, args.repeats)
   median = {name: statistics.median(r) for name, r in rates.items()}
 
   result = {
@@ -247,12 +237,11 @@ def bench_keys(args) -> dict:
     result["torch"] = "not installed: pip install torch (bench-only) to add the PyTorch columns"
     return result
 
-  def ratio(peer):
-    return statistics.median(j / p for j, p in zip(rates["jaxnav"], rates[peer]))
   result.update({
       "torch_loop_episodes_per_s": round(median["torch_loop"], 1),
       "torch_vmap_episodes_per_s": round(median["torch_vmap"], 1),
-      "ratio_loop": round(ratio("torch_loop"), 1), "ratio_vmap": round(ratio("torch_vmap"), 2),
+      "ratio_loop": round(median_ratio(rates["jaxnav"], rates["torch_loop"]), 1),
+      "ratio_vmap": round(median_ratio(rates["jaxnav"], rates["torch_vmap"]), 2),
       "torch_loop_rates": [round(r, 1) for r in rates["torch_loop"]],
       "torch_vmap_rates": [round(r, 1) for r in rates["torch_vmap"]],
       "torch_loop_episodes_per_agent": args.torch_loop_episodes,

@@ -1,61 +1,27 @@
-"""MAML benchmarks: the sinusoid regression check, and meta-update time vmapped vs a Python loop over tasks."""
+"""`python -m jaxnav.bench maml`: keys-task MAML's meta-update vmapped vs a Python loop over tasks, and the
+vmapped (N, α, β) grid search vs its points one after another."""
+import dataclasses
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-
-def bench_sinusoid(args) -> dict:
-  """Finn et al.'s 10-shot sinusoid: MSE after one step for MAML (second and first order) and the pre-trained MLP."""
-  from jaxnav import sinusoid
-
-  cfg = sinusoid.SinusoidConfig(iterations=args.iterations, eval_tasks=args.eval_tasks)
-  k_train, k_val, k_test = jax.random.split(jax.random.key(args.seed), 3)
-  result = {"benchmark": "maml-sinusoid", "shots": cfg.shots, "inner_steps": 1, "inner_lr": cfg.inner_lr,
-            "meta_batch": cfg.meta_batch, "iterations": cfg.iterations, "eval_tasks": cfg.eval_tasks,
-            "eval_points": cfg.eval_points}
-  evaluate = jax.jit(sinusoid.evaluate, static_argnums=(2, 3))
-  for name, method, first_order in (("maml", "maml", False), ("fomaml", "maml", True),
-                                    ("pretrained", "pretrained", False)):
-    t = time.perf_counter()
-    train = jax.jit(sinusoid.make_train(cfg, method, first_order)).lower(k_train).compile()
-    compile_s = time.perf_counter() - t
-    t = time.perf_counter()
-    params, _ = jax.block_until_ready(train(k_train))
-    train_s = time.perf_counter() - t
-    lr = cfg.inner_lr
-    if method == "pretrained":  # its fine-tuning step size, tuned on validation tasks (as Finn et al.)
-      lr = min(cfg.finetune_lrs, key=lambda a: float(evaluate(params, k_val, cfg, a).mean()))
-    mse = np.asarray(evaluate(params, k_test, cfg, lr))
-    result.update({f"{name}_mse": round(float(mse.mean()), 3),
-                   f"{name}_mse_ci95": round(float(1.96 * mse.std() / np.sqrt(mse.size)), 3),
-                   f"{name}_train_s": round(train_s, 2), f"{name}_compile_s": round(compile_s, 2)})
-    if method == "pretrained":
-      result["pretrained_finetune_lr"] = lr
-    print(f"[{name}] {cfg.iterations} iterations in {train_s:.1f} s (+{compile_s:.1f} s compile): "
-          f"MSE after one step {mse.mean():.3f}", flush=True)
-  result["published_maml_mse"] = "0.77 ± 0.11 (Li et al. 2017, Table 1)"
-  result["pretrained_over_maml"] = round(result["pretrained_mse"] / result["maml_mse"], 2)
-  return result
+from jaxnav import optim
+from jaxnav.algos import maml
+from jaxnav.bench.timing import median_rate
+from jaxnav.spec import load_spec
+from jaxnav.tasks.keys import maml as km
+from jaxnav.tasks.keys.config import MamlConfig
 
 
-def bench_maml(args) -> dict:
+def run(args) -> dict:
   """Keys-task MAML: time per meta-update, vmapped over the meta-batch vs a Python loop over its tasks (each task's
-  meta-gradient jitted, summed, one Adam step), for several meta-batch sizes; then seed 004's (N, α, β) grid search
+  meta-gradient jitted, summed, one Adam step), for several meta-batch sizes; then text-MAML's (N, α, β) grid search
   as one vmapped program vs the same grid points one after another."""
-  import dataclasses
-
-  import jax.numpy as jnp
-
-  from jaxnav import keys_maml as km
-  from jaxnav import optim
-  from jaxnav.algos import maml
-  from jaxnav.bench import _median_rate
-  from jaxnav.spec import load_spec
-
   spec = load_spec(args.spec)
   tmap = jax.tree_util.tree_map
-  cfg = km.MamlConfig(trajectories=args.trajectories)
+  cfg = MamlConfig(trajectories=args.trajectories)
   study = km.make_study(cfg, spec)
   k_houses, k_init, k_tasks, k_grid = jax.random.split(jax.random.key(args.seed), 4)
   houses, can_host = jax.jit(study.sample_houses)(k_houses)
@@ -94,8 +60,8 @@ def bench_maml(args) -> dict:
     jax.block_until_ready(update(meta, state, inner, outer))
     compile_s = time.perf_counter() - t
     jax.block_until_ready(loop_update(per_task))  # compiles the per-task pieces
-    vmapped, v_rates = _median_rate(lambda: jax.block_until_ready(update(meta, state, inner, outer)), 1, args.repeats)
-    loop, l_rates = _median_rate(lambda: jax.block_until_ready(loop_update(per_task)), 1, args.repeats)
+    vmapped, v_rates = median_rate(lambda: jax.block_until_ready(update(meta, state, inner, outer)), 1, args.repeats)
+    loop, l_rates = median_rate(lambda: jax.block_until_ready(loop_update(per_task)), 1, args.repeats)
     rows.append({"meta_batch": n, "vmapped_ms": round(1e3 / vmapped, 2), "loop_ms": round(1e3 / loop, 2),
                  "speedup": round(vmapped / loop, 2), "vmapped_compile_s": round(compile_s, 2),
                  "episodes": n * cfg.trajectories * 2, "vmapped_ms_all": [round(1e3 / r, 2) for r in v_rates],

@@ -1,25 +1,15 @@
 """Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,maml,maml-sinusoid,
-devices}`."""
+devices}` (one module each; results to --out, the command beside them)."""
 import argparse
+import importlib
 import json
 import os
-import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser
+from jaxnav.config import ArgumentParser
 
-
-def _median_rate(fn, work: float, repeats: int) -> tuple[float, list[float]]:
-  """Runs fn() `repeats` times; returns the median of work/seconds and every rate (machines here are noisy)."""
-  rates = []
-  for _ in range(repeats):
-    t = time.perf_counter()
-    fn()
-    rates.append(work / (time.perf_counter() - t))
-  return statistics.median(rates), rates
+MODULES = {"env": "env", "keys": "keys", "maml": "maml", "maml-sinusoid": "sinusoid", "devices": "devices"}
 
 
 def _numbers(kind):
@@ -33,106 +23,6 @@ def _numbers(kind):
 
 
 _ints, _floats = _numbers(int), _numbers(float)
-
-
-def bench_env(args) -> dict:
-  """jaxnav's batched MJX env vs MuJoCo C through a gymnasium vector env, on the same exported scenes."""
-  import jax
-  import gymnasium as gym
-  import mujoco
-  import numpy as np
-  from mujoco import rollout
-
-  from jaxnav import world as world_lib
-  from jaxnav.envs.objnav import MOVE, RIGHT, ObjectNav
-  from jaxnav.mujoco_c import MujocoObjectNav
-  from jaxnav.spec import load_spec
-
-  spec = load_spec(args.spec)
-  env = ObjectNav(spec)
-  substeps = spec.physics["substeps"]
-  b, n = args.batch, args.steps
-  devices = jax.devices()
-  if b % len(devices):
-    raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
-
-  # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, scanned n steps per call.
-  _, vstate, pool = jax.jit(env.init_batch, static_argnums=(1, 2))(jax.random.key(0), b, args.pool)
-  params = vstate.params
-  if len(devices) > 1:  # data parallel: the batch axis split over a 1-D device mesh
-    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
-    shard = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-    vstate = jax.device_put(vstate, shard)
-
-  def rollout_jax(vstate, key):  # moves and turns only: Done would just add resets
-    return env.random_rollout(key, vstate, pool, n, RIGHT - MOVE + 1)
-
-  run = jax.jit(rollout_jax)
-  t = time.perf_counter()
-  compiled = run.lower(vstate, jax.random.key(2)).compile()
-  compile_s = time.perf_counter() - t
-  out = compiled(vstate, jax.random.key(2))
-  jax.block_until_ready(out)  # warm-up (timed calls restart from the same state)
-  mjx_rate, mjx_rates = _median_rate(lambda: jax.block_until_ready(compiled(vstate, jax.random.key(3))),
-                                     b * n * substeps, args.repeats)
-
-  # ---------------- MuJoCo C: the same scenes exported, through gymnasium's SyncVectorEnv.
-  host = jax.tree_util.tree_map(np.asarray, params)
-  def scene(i):
-    xml = world_lib.to_mjcf(spec, jax.tree_util.tree_map(lambda x: x[i], host.geoms), host.layout.spawn[i])
-    return xml, host.geoms.cls[i], host.layout.spawn[i], host.layout.room_type[i], int(host.target[i])
-  scenes = [scene(i) for i in range(args.c_envs)]
-  rng = np.random.default_rng(0)
-  actions = rng.integers(0, 3, (args.c_steps, args.c_envs))
-  makers = [lambda s=s: MujocoObjectNav(spec, *s) for s in scenes]
-
-  def race(vec) -> tuple[float, list[float]]:
-    vec.reset(seed=0)
-    def run_c():
-      for a in actions:
-        vec.step(a)
-    run_c()  # warm-up
-    out = _median_rate(run_c, args.c_envs * args.c_steps * substeps, args.repeats)
-    vec.close()
-    return out
-
-  same_step = gym.vector.AutoresetMode.SAME_STEP
-  c_rate, c_rates = race(gym.vector.SyncVectorEnv(makers, autoreset_mode=same_step))
-  # The same envs, one worker process each (gymnasium's AsyncVectorEnv), so both cores step MuJoCo.
-  async_rate, _ = race(gym.vector.AsyncVectorEnv(makers, autoreset_mode=same_step, context="fork"))
-
-  # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
-  models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
-  nb = args.c_envs * 4
-  models = [models[i % len(models)] for i in range(nb)]
-  nthread = os.cpu_count() or 1
-  datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
-  state0 = np.zeros((nb, mujoco.mj_stateSize(models[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)))
-  for i, m in enumerate(models):
-    d = mujoco.MjData(m)
-    d.qpos[:] = scenes[i % len(scenes)][2]
-    mujoco.mj_getState(m, d, state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-  ctrl = rng.uniform(-1, 1, (nb, args.rollout_steps, models[0].nu))
-  rollout.rollout(models, datas, state0, ctrl)  # warm-up
-  ceiling, _ = _median_rate(lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps,
-                            args.repeats)
-
-  return {
-      "benchmark": "env",
-      "mjx_steps_per_s": round(mjx_rate), "mujoco_c_steps_per_s": round(c_rate), "ratio": round(mjx_rate / c_rate, 3),
-      "compile_s": round(compile_s, 2), "batch": b, "devices": len(devices),
-      "mujoco_c_async_steps_per_s": round(async_rate), "ratio_async": round(mjx_rate / async_rate, 3),
-      "async_processes": args.c_envs,
-      "mujoco_c_rollout_steps_per_s": round(ceiling), "rollout_threads": nthread,
-      "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
-              % (substeps, spec.sensor["rays"]),
-      "repeats": args.repeats, "statistic": "median",
-      "mjx_rates": [round(r) for r in mjx_rates], "mujoco_c_rates": [round(r) for r in c_rates],
-      "mujoco_c_envs": args.c_envs, "geoms": int(env.world.scene.ngeom),
-      "contact_proxies": spec.physics["contact_proxies"],
-      "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
-      "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-  }
 
 
 def main(argv=None):
@@ -201,27 +91,16 @@ def main(argv=None):
   if getattr(args, "devices", 1) > 1 and args.which != "devices":  # before jax initialises its backend
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={args.devices}")
+  if args.which == "maml" and (list(args.grid_n) != sorted(set(args.grid_n)) or
+                              min(args.meta_batches + args.grid_n) < 1):
+    parser.exit(2, "bench: --grid-n must be increasing positive counts and --meta-batches positive\n")
+  if args.which == "devices" and (args.devices < 2 or (args.models * args.inits) % args.devices):
+    parser.exit(2, f"bench: devices compares 1 with --devices N >= 2 that divides the {args.models * args.inits}"
+                   " agents\n")
+  # imported only now: XLA_FLAGS (--devices) must be set before jax starts its backend
   from jaxnav.spec import SpecError
   try:
-    if args.which == "keys":
-      from jaxnav.bench_keys import bench_keys
-      result = bench_keys(args)
-    elif args.which == "maml":
-      if list(args.grid_n) != sorted(set(args.grid_n)) or min(args.meta_batches + args.grid_n) < 1:
-        parser.exit(2, "bench: --grid-n must be increasing positive counts and --meta-batches positive\n")
-      from jaxnav.bench_maml import bench_maml
-      result = bench_maml(args)
-    elif args.which == "devices":
-      from jaxnav import bench_devices
-      if args.devices < 2 or (args.models * args.inits) % args.devices:
-        parser.exit(2, f"bench: devices compares 1 with --devices N >= 2 that divides the {args.models * args.inits}"
-                       " agents\n")
-      result = bench_devices.worker(args) if args.worker else bench_devices.bench_devices(args)
-    elif args.which == "maml-sinusoid":
-      from jaxnav.bench_maml import bench_sinusoid
-      result = bench_sinusoid(args)
-    else:
-      result = bench_env(args)
+    result = importlib.import_module(f"jaxnav.bench.{MODULES[args.which]}").run(args)
   except SpecError as e:
     parser.exit(2, f"bench: {e}\n")
   result["command"] = "python -m jaxnav.bench " + " ".join(argv if argv is not None else sys.argv[1:])

@@ -14,15 +14,16 @@ import time
 
 def worker(args) -> dict:
   """In a process started with N host devices: compile a chunk of the study's training, time it."""
-  import jax
+  import jax  # here, in a worker process started with its own XLA_FLAGS
   from jaxnav import devices
-  from jaxnav import keys_study as ks
   from jaxnav.spec import load_spec
+  from jaxnav.tasks.keys.config import KeysConfig
+  from jaxnav.tasks.keys.study import make_trainer
 
   spec = load_spec(args.spec)
-  cfg = ks.KeysConfig(models=args.models, inits=args.inits, episodes=args.chunk * 2 * (args.repeats + 1))
+  cfg = KeysConfig(models=args.models, inits=args.inits, train_episodes=args.chunk * 2 * (args.repeats + 1))
   devices.check(args.worker, cfg.agents)
-  trainer = ks.make_trainer(cfg, spec)
+  trainer = make_trainer(cfg, spec)
   key = jax.random.key(0)
   sharding = devices.agent_sharding(args.worker, jax.eval_shape(trainer.init, key))
   state = jax.block_until_ready(jax.jit(trainer.init, out_shardings=sharding)(key))
@@ -38,7 +39,11 @@ def worker(args) -> dict:
   return {"devices": args.worker, "compile_s": round(compile_s, 2), "episodes_per_s": rates}
 
 
-def bench_devices(args) -> dict:
+def run(args) -> dict:
+  return worker(args) if args.worker else compare(args)
+
+
+def compare(args) -> dict:
   """Alternates 1-device and N-device workers; medians and their ratio."""
   counts = (1, args.devices)
   rates, compile_s = {n: [] for n in counts}, {n: [] for n in counts}

@@ -9,11 +9,12 @@ import jax.numpy as jnp
 
 from jaxnav import semantics
 from jaxnav import world as world_lib
-from jaxnav.agents import keys_gcn
-from jaxnav.envs import keys
-from jaxnav.keys_study import agent_rules, held_out
 from jaxnav.layout import make_grid, sample_layout, spawn_distance
 from jaxnav.spec import SceneSpec
+from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import policy
+from jaxnav.tasks.keys.config import held_out
+from jaxnav.tasks.keys.study import agent_rules
 
 REACHED = 0.15  # m: a waypoint counts as reached this close to its node
 
@@ -82,25 +83,25 @@ def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
   houses: the first `cfg.embodied_agents` agents × `cfg.embodied_episodes` episodes each, one compilation."""
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))
 
-  def logits_fn(params_and_policy, task):
-    params, policy = params_and_policy  # policy 0: random, 1: oracle, 2: the GCN with these parameters
-    return jnp.select([policy == 0, policy == 1],
+  def logits_fn(params_and_kind, task):
+    params, kind = params_and_kind  # 0: random, 1: oracle, 2: the GCN with these parameters
+    return jnp.select([kind == 0, kind == 1],
                       [keys.random_logits(task), keys.oracle_logits(task)],
-                      keys_gcn.logits(params, task, furniture_vec, target_vec))
+                      policy.logits(params, task, furniture_vec, target_vec))
 
   embodied = make_embodied(spec, logits_fn)
   n = min(cfg.embodied_agents, cfg.agents)
   rules = agent_rules(spec, cfg)[:n]
-  targets = jnp.asarray(~held_out(spec, cfg))
-  per_agent = jax.jit(jax.vmap(lambda k, p, r, policy: jax.vmap(lambda e: embodied(e, (p, policy), r, targets))(
+  targets = jnp.asarray(~held_out(spec, cfg.splits))
+  per_agent = jax.jit(jax.vmap(lambda k, p, r, kind: jax.vmap(lambda e: embodied(e, (p, kind), r, targets))(
       jax.random.split(k, cfg.embodied_episodes)), in_axes=(0, 0, 0, None)))
   keys_ = jax.random.split(key, n)  # every policy meets the same houses, targets and spawns
   first = jax.tree_util.tree_map(lambda x: x[:n], next(iter(trained.values())))
   runs = {"random": (first, 0), "oracle": (first, 1)}
   runs.update({name: (jax.tree_util.tree_map(lambda x: x[:n], p), 2) for name, p in trained.items()})
   out = {}
-  for name, (params, policy) in runs.items():
-    m = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(keys_, params, rules, policy))
+  for name, (params, kind) in runs.items():
+    m = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(keys_, params, rules, kind))
     found = m["success"] > 0
     out[name] = {"episodes": int(m["success"].size), "graph_success_mean": float(m["graph_success"].mean()),
                  "success_mean": float(m["success"].mean()), "spl_mean": float(m["spl"].mean()),

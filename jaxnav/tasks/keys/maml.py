@@ -1,4 +1,4 @@
-"""Seed 004's MAML procedure on the keys task: meta-train (Algorithm 1), meta-adapt to new tasks (Algorithm 2).
+"""text-MAML's procedure on the keys task: meta-train (Algorithm 1), meta-adapt to new tasks (Algorithm 2).
 
 A task is (placement model, target class): its episodes are houses of that model, objects placed afresh, that
 target. Meta-training samples tasks from the training models × trained targets; the three scenarios then adapt to
@@ -9,7 +9,6 @@ Every adaptation is Algorithm 2: `adapt_updates` policy-gradient SGD steps of K 
 The whole study of one seed is a pure function, so seeds are one more `jax.vmap`; `begin`, `advance` and
 `finish` are the same study in resumable chunks of meta-updates.
 """
-import dataclasses
 from typing import Callable, NamedTuple
 
 import jax
@@ -17,68 +16,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import optim, semantics
-from jaxnav.agents import keys_gcn
-from jaxnav.algos import maml, reinforce
-from jaxnav.envs import keys
+from jaxnav.algos import maml
 from jaxnav.layout import categorical, place_objects, sample_layout
-from jaxnav.keys_study import held_out, placement_models
-from jaxnav.spec import SceneSpec, SpecError
+from jaxnav.spec import SceneSpec
+from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import loss as loss_lib
+from jaxnav.tasks.keys import policy
+from jaxnav.tasks.keys.config import MamlConfig, held_out, placement_models, validate_maml
 
 SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
 
 
-@dataclasses.dataclass(frozen=True)
-class MamlConfig:
-  train_models: int = 8          # placement models seen in meta-training (model_seed + k)
-  unseen_models: int = 4         # new placement models of unseen_model / both_unseen (unseen_model_seed + k)
-  houses: int = 32               # houses per placement model
-  held_out_targets: tuple = ("spoon", "juice", "socks", "keys")
-  model_seed: int = 0
-  unseen_model_seed: int = 500
-  # "" = each model draws its own target→landmark pairs, so a new model is a genuinely unfamiliar house
-  # distribution (with "keys", as the keys study, models differ only in proportions: no adaptation is needed)
-  model_support: str = ""
-  iterations: int = 300          # N: outer updates (seed 004: 500)
-  meta_batch: int = 16           # tasks per outer update
-  trajectories: int = 10         # K episodes per inner step and for the outer loss (seed 004: 20)
-  inner_steps: int = 1
-  inner_lr: float = 0.5          # α, SGD on the REINFORCE surrogate; also Algorithm 2's step
-  outer_lr: float = 1e-3         # β, Adam
-  learn_inner_lr: bool = False   # Meta-SGD-style α per parameter array, meta-learned
-  first_order: bool = False
-  entropy: float = 0.1           # entropy bonus on the first pick (as the keys study)
-  adapt_updates: int = 10        # Algorithm 2 on each test task
-  eval_tasks: int = 8            # test tasks per scenario
-  eval_episodes: int = 100       # episodes per test task after adaptation
-  target_encoding: str = "word"  # "word" vectors or "onehot" targets (seed 004's Our(oh) ablation)
-
-  @property
-  def episodes_per_update(self) -> int:
-    """Episodes one outer update consumes: K per inner step and K for the outer loss, per task."""
-    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
-
-
-def validate(cfg: MamlConfig, spec: SceneSpec):
-  """Raises SpecError naming the first impossible setting."""
-  held_out(spec, cfg)
-  if cfg.target_encoding not in ("word", "onehot"):
-    raise SpecError(f"target encoding must be word or onehot, got {cfg.target_encoding!r}")
-  for name in ("train_models", "unseen_models", "houses", "iterations", "meta_batch", "trajectories", "inner_steps",
-               "eval_tasks", "eval_episodes"):
-    if getattr(cfg, name) < 1:
-      raise SpecError(f"{name.replace('_', '-')} must be at least 1, got {getattr(cfg, name)}")
-  if cfg.adapt_updates < 0 or not (cfg.inner_lr > 0 and cfg.outer_lr > 0 and cfg.entropy >= 0):
-    raise SpecError("adapt-updates must be >= 0, inner-lr and outer-lr positive, entropy >= 0")
-  if cfg.model_support:
-    spec.ruleset(cfg.model_support)
-
-
 def model_rules(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
   """(M, T, F): the training models, then the unseen ones."""
-  seeds = [cfg.model_seed + k for k in range(cfg.train_models)]
+  seeds = [cfg.splits.model_seed + k for k in range(cfg.train_models)]
   seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
-  return jnp.asarray(placement_models(spec, seeds, cfg.model_support), jnp.float32)
+  return jnp.asarray(placement_models(spec, seeds, cfg.splits.model_support), jnp.float32)
 
 
 def target_vectors(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
@@ -124,21 +78,20 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   {"meta_curve": {"inner_success", "outer_success"} (N,), "baseline_curve": (N,), "params": {...},
    scenario: {method: {"success" (tasks,), "steps" (tasks,), "curve" (tasks, U + 1)}, "tasks": (tasks, 2)}}
   """
-  validate(cfg, spec)
+  validate_maml(cfg, spec)
   furniture_vec = jnp.asarray(semantics.class_vectors(spec)[0])
   default_targets = target_vectors(spec, cfg)
   rules = model_rules(spec, cfg)  # (M, T, F)
   n_models = rules.shape[0]
-  unseen_target = jnp.asarray(held_out(spec, cfg))  # (T,)
+  unseen_target = jnp.asarray(held_out(spec, cfg.splits))  # (T,)
   seen_model = jnp.arange(n_models) < cfg.train_models  # (M,)
-  k_picks = keys.MAX_PICKS
   opt = optim.adam(cfg.outer_lr)
   n_embed = furniture_vec.shape[1]
 
   def sample_houses(key):
     """Stacked (M, H) houses and can_host (M, H, T): whether a house has furniture a target may lie beside."""
     houses = jax.vmap(lambda k, r: jax.vmap(lambda kk: sample_layout(kk, spec, r, geodesic=False))(
-        jax.random.split(k, cfg.houses)))(jax.random.split(key, n_models), rules)
+        jax.random.split(k, cfg.splits.houses)))(jax.random.split(key, n_models), rules)
     weights = rules[jnp.arange(n_models)[:, None, None], :, jnp.maximum(houses.furn_class, 0)]  # (M, H, S, T)
     can_host = jnp.any((weights > 0) & (houses.furn_class >= 0)[..., None], axis=2)
     return houses, can_host
@@ -171,16 +124,14 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
 
   def reinforce_loss(params, batch, target_vec):
     """REINFORCE on a batch of episodes (γ = 0: each pick's reward is its credit) with the batch's per-pick mean
-    return as baseline and the first pick's entropy bonus; picks are sampled here, from `params`."""
+    reward as baseline and the first pick's entropy bonus; picks are sampled here, from `params`."""
     episodes, pick_keys = batch
-    logits = jax.vmap(lambda e: keys_gcn.logits(params, e, furniture_vec, target_vec))(episodes)
-    _, log_probs, taken, success, steps = jax.vmap(keys.rollout)(pick_keys, logits, episodes)
-    reward = (success[:, None] & (jnp.arange(k_picks) == steps[:, None] - 1)).astype(jnp.float32)  # (K, picks)
-    baseline = reward.sum(0) / jnp.maximum(taken.sum(0), 1)
-    advantage = jax.lax.stop_gradient(reward - baseline)
-    surrogate = -jnp.mean(jnp.sum(jnp.where(taken, log_probs * advantage, 0.0), -1))
-    entropy = jnp.mean(jax.vmap(reinforce.entropy)(logits, episodes.pose_mask))
-    return surrogate - cfg.entropy * entropy, {"success": success.mean(), "steps": steps.mean()}
+    logits = jax.vmap(lambda e: policy.logits(params, e, furniture_vec, target_vec))(episodes)
+    played = jax.vmap(loss_lib.play)(pick_keys, logits, episodes)
+    baseline = loss_lib.batch_baseline(played)
+    values = jax.vmap(lambda lg, e, p: loss_lib.surrogate(lg, e, p, baseline, gamma=0.0, entropy=cfg.entropy))(
+        logits, episodes, played)
+    return values.mean(), {"success": played.success.mean(), "steps": played.steps.mean()}
 
   def make_meta_step(loss, sample, weights, beta):
     """One outer Adam(β) update of meta = {"params", "lr"} on a meta-batch of tasks adapted with `inner_steps`
@@ -212,7 +163,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     return meta, opt.init(meta)  # Adam's state does not depend on its learning rate
 
   def plain_step(loss, sample, weights, params, state, key):
-    """One Adam update of the keys issue's REINFORCE agent on the same tasks and as many episodes as a
+    """One Adam update of the keys study's REINFORCE agent on the same tasks and as many episodes as a
     meta-update consumes."""
     per_task = cfg.trajectories * (cfg.inner_steps + 1)
 
@@ -223,8 +174,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     k_task, k_ep = jax.random.split(key)
     tasks = sample_tasks(k_task, weights, cfg.meta_batch)
     batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, cfg.meta_batch), tasks)
-    grads, metrics = jax.grad(mean_loss, has_aux=True)(params, batch)
-    params, state = opt.update(grads, state, params)
+    params, state, metrics = optim.step(mean_loss, opt)(params, state, batch)
     return params, state, metrics["success"].mean()
 
   def adapt_and_evaluate(key, loss, sample, params, lr, task):
@@ -233,14 +183,14 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     k_adapt, k_eval = jax.random.split(key)
     batches = jax.vmap(lambda k: sample(k, task, cfg.trajectories))(jax.random.split(k_adapt, cfg.adapt_updates))
     adapted, metrics = maml.adapt(loss, params, lr, batches)
-    _, final = loss(adapted, sample(k_eval, task, cfg.eval_episodes))
+    _, final = loss(adapted, sample(k_eval, task, cfg.task_episodes))
     curve = jnp.concatenate([metrics["success"], final["success"][None]])
     return final["success"], final["steps"], curve
 
   def begin(key, target_vec=default_targets) -> StudyState:
     k_houses, k_init, k_meta, k_plain, k_tasks, k_adapt = jax.random.split(key, 6)
     houses, can_host = sample_houses(k_houses)
-    init = keys_gcn.init(k_init, n_embed)
+    init = policy.init(k_init, n_embed)
     meta, meta_state = meta_init(init, cfg.inner_lr)
     return StudyState({"maml": meta, "plain": init}, {"maml": meta_state, "plain": opt.init(init)}, houses,
                       can_host, target_vec, {"init": k_init, "tasks": k_tasks, "adapt": k_adapt,
@@ -269,10 +219,10 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method)."""
     loss, sample = make_loss(st.target_vec), make_sampler(st.houses, st.can_host)
     meta, plain = st.params["maml"], st.params["plain"]
-    init = keys_gcn.init(st.keys["init"], n_embed)
+    init = policy.init(st.keys["init"], n_embed)
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
     base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
-    scratch = keys_gcn.init(jax.random.fold_in(st.keys["init"], 1), n_embed)
+    scratch = policy.init(jax.random.fold_in(st.keys["init"], 1), n_embed)
     starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
               "maml": (meta["params"], meta["lr"]), "scratch": (scratch, base_lr)}
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
@@ -298,7 +248,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     return {**finish(st), "baseline_curve": curves.pop("plain_success"), "meta_curve": curves}
   return Study(study, begin, advance, finish, sample_houses, make_sampler, task_weights, sample_tasks,
                make_loss(default_targets), meta_init,
-               meta_train, lambda key: keys_gcn.init(key, n_embed), seen_model, unseen_target)
+               meta_train, lambda key: policy.init(key, n_embed), seen_model, unseen_target)
 
 
 def summarise(results, cfg: MamlConfig) -> dict:
@@ -336,7 +286,7 @@ def table(summary: dict, cfg: MamlConfig) -> str:
     lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
   seeds = summary[SCENARIOS[0]]["maml"]["seeds"]
   lines += ["", f"success@10 after {cfg.adapt_updates} adaptation updates of {cfg.trajectories} episodes "
-            f"(no_adapt: none), {cfg.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.eval_episodes} "
+            f"(no_adapt: none), {cfg.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.task_episodes} "
             "episodes each; ± is the std of the seeds' means; steps count 10 for a miss; 'after 1 update' is the "
             "success of the episodes of the second adaptation update.", ""]
   for scenario in SCENARIOS:
@@ -353,7 +303,7 @@ def table(summary: dict, cfg: MamlConfig) -> str:
 
 
 def ablation_table(by_encoding: dict) -> str:
-  """Markdown: seed 004's target-encoding ablation, success@10 per scenario for word vectors vs one-hot targets."""
+  """Markdown: text-MAML's target-encoding ablation, success@10 per scenario for word vectors vs one-hot targets."""
   encodings = list(by_encoding)
   lines = ["| scenario | method | " + " | ".join(f"{e} targets" for e in encodings) + " |",
            "|---|---|" + "---|" * len(encodings)]

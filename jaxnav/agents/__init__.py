@@ -1,1 +1,0 @@
-"""Agents: networks and their act functions, one module per method."""

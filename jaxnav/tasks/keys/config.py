@@ -1,0 +1,133 @@
+"""The keys task's configs — the study (Sünderhauf 2019) and text-MAML on it — each the one source of its flags."""
+import dataclasses
+
+import numpy as np
+
+from jaxnav.config import option
+from jaxnav.spec import SceneSpec, SpecError, random_ruleset
+
+
+@dataclasses.dataclass(frozen=True)
+class Splits:
+  """Which houses and targets a study trains on, and which it keeps for its held-out splits."""
+  houses: int = option(32, "houses per placement model (the keys study: each agent's training houses)", min=1)
+  # one per semantic group of the keys rules, so each has trained siblings near the same furniture
+  held_out_targets: tuple = option(("spoon", "juice", "socks", "keys"),
+                                   "comma-separated target classes kept for the unseen_targets split")
+  model_seed: int = option(0, "placement model k is random_ruleset(spec, seed + k)", min=0)
+  model_support: str = option("keys", "rule set whose target-landmark pairs the placement models keep ('' = "
+                                      "random pairs)")
+
+
+@dataclasses.dataclass(frozen=True)
+class KeysConfig:
+  """The keys study: GCN agents (placement models x initialisations) trained with REINFORCE, with and without
+  proxy-task pre-training. Derived sizes are properties, never stored."""
+  models: int = option(4, "hidden placement models (the paper: 20)", min=1)
+  inits: int = option(2, "initialisations per model (the paper: 10)", min=1)
+  train_episodes: int = option(1000, "training episodes per agent", min=1)
+  episodes_per_update: int = option(2, "REINFORCE batch per Adam update (the paper: 1; see eval/keys/README.md)",
+                                    min=1)
+  lr: float = option(2e-3, "Adam learning rate (the paper: 1e-4, far slower here)")
+  gamma: float = option(0.0, "discount of the REINFORCE returns (picks do not change the map: each pick's own "
+                             "reward is its credit)")
+  baseline_decay: float = option(0.9, "moving-average decay of the per-pick return baseline (0: no baseline)")
+  entropy: float = option(0.3, "weight of the entropy bonus on the first pick (keeps confident wrong picks "
+                               "correctable)")
+  splits: Splits = option(factory=Splits)
+  eval_episodes: int = option(250, "evaluation episodes per agent, split and policy (0: train only, for "
+                                   "jaxnav.eval later)", min=0)
+  embodied_agents: int = option(20, "the embodied check drives the MJX robot for the first this many agents' "
+                                    "picks", min=1)
+  embodied_episodes: int = option(10, "unseen houses per agent in which the MJX robot drives the picks (0: skip)",
+                                  min=0)
+  pretrain_steps: int = option(100, "proxy-task pre-training steps of the gcn_pretrained agents (0: train the "
+                                    "plain agents only)", min=0)
+  pretrain_batch: int = option(8, "proxy-task maps per pre-training step", min=1)
+  pretrain_lr: float = option(1e-3, "Adam learning rate of the pre-training")
+  pretrain_model_seed: int = option(1000, "the proxy task's houses come from this placement model", min=0)
+
+  @property
+  def agents(self) -> int:
+    return self.models * self.inits
+
+  @property
+  def updates(self) -> int:
+    return self.train_episodes // self.episodes_per_update
+
+
+@dataclasses.dataclass(frozen=True)
+class MamlConfig:
+  """text-MAML on the keys task: meta-train (Algorithm 1) on (placement model, target) tasks, meta-adapt
+  (Algorithm 2) in three scenarios, against fine-tuning, no adaptation and training from scratch."""
+  seeds: int = option(3, "independent repetitions of the whole study (one vmap)", min=1)
+  train_models: int = option(8, "placement models of meta-training", min=1)
+  unseen_models: int = option(4, "new placement models of the unseen_model and both_unseen scenarios", min=1)
+  unseen_model_seed: int = option(500, "unseen model k is random_ruleset(spec, seed + k)", min=0)
+  # "" = each model draws its own target→landmark pairs, so a new model is a genuinely unfamiliar house
+  # distribution (with "keys", as the keys study, models differ only in proportions: no adaptation is needed)
+  splits: Splits = option(factory=lambda: Splits(model_support=""))
+  iterations: int = option(300, "N: outer (meta) updates (text-MAML: 500)", min=1)
+  meta_batch: int = option(16, "tasks per outer update", min=1)
+  trajectories: int = option(10, "K: episodes per inner step, per outer loss and per adaptation update "
+                                 "(text-MAML: 20)", min=1)
+  inner_steps: int = option(1, "inner SGD steps per task", min=1)
+  inner_lr: float = option(0.5, "alpha: inner and adaptation SGD step")
+  outer_lr: float = option(1e-3, "beta: outer Adam learning rate")
+  learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array")
+  first_order: bool = option(False, "first-order MAML (no second derivatives)")
+  entropy: float = option(0.1, "weight of the entropy bonus on the first pick")
+  adapt_updates: int = option(10, "Algorithm 2 updates per test task", min=0)
+  eval_tasks: int = option(8, "test tasks per scenario", min=1)
+  task_episodes: int = option(100, "evaluation episodes per test task after adaptation", min=1)
+  target_encoding: str = option("word", "targets as word vectors or one-hot codes", choices=("word", "onehot"))
+  onehot_ablation: bool = option(False, "also run the study with one-hot targets (text-MAML's Our(oh) ablation)")
+
+  @property
+  def episodes_per_update(self) -> int:
+    """Episodes one outer update consumes: K per inner step and K for the outer loss, per task."""
+    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
+
+
+def held_out(spec: SceneSpec, splits: Splits) -> np.ndarray:
+  """(T,) bool: the `held_out_targets` classes, never trained on."""
+  unknown = sorted(set(splits.held_out_targets) - set(spec.target_names))
+  if unknown:
+    raise SpecError(f"--held-out-targets: held-out target {unknown[0]!r} is not a target class of this spec")
+  mask = np.isin(spec.target_names, splits.held_out_targets)
+  if not 1 <= mask.sum() < spec.num_targets:
+    raise SpecError(f"--held-out-targets: held-out targets must be 1..{spec.num_targets - 1} classes, got "
+                    f"{int(mask.sum())}")
+  return mask
+
+
+def placement_models(spec: SceneSpec, seeds, support: str) -> np.ndarray:
+  """(M, T, F): random_ruleset of each seed, keeping rule set `support`'s target→landmark pairs ('' = random)."""
+  mask = spec.ruleset(support) > 0 if support else None
+  return np.stack([random_ruleset(spec, s, support=mask) for s in seeds])
+
+
+def validate_splits(splits: Splits, spec: SceneSpec) -> None:
+  held_out(spec, splits)
+  if splits.model_support:
+    spec.ruleset(splits.model_support)
+
+
+def validate_keys(cfg: KeysConfig, spec: SceneSpec) -> None:
+  """Raises SpecError naming the first impossible setting."""
+  validate_splits(cfg.splits, spec)
+  if cfg.train_episodes < cfg.episodes_per_update:
+    raise SpecError("--train-episodes must be at least --episodes-per-update")
+  if not (cfg.lr > 0 and 0 <= cfg.gamma <= 1 and 0 <= cfg.baseline_decay < 1 and cfg.entropy >= 0
+          and cfg.pretrain_lr > 0):
+    raise SpecError("--lr and --pretrain-lr must be positive, --gamma within [0, 1], --baseline-decay within "
+                    "[0, 1), --entropy >= 0")
+
+
+def validate_maml(cfg: MamlConfig, spec: SceneSpec) -> None:
+  """Raises SpecError naming the first impossible setting."""
+  validate_splits(cfg.splits, spec)
+  if cfg.target_encoding not in ("word", "onehot"):
+    raise SpecError(f"target encoding must be word or onehot, got {cfg.target_encoding!r}")
+  if not (cfg.inner_lr > 0 and cfg.outer_lr > 0 and cfg.entropy >= 0):
+    raise SpecError("--inner-lr and --outer-lr must be positive, --entropy >= 0")

@@ -1,0 +1,161 @@
+"""The research workflow every task shares: run-control settings, the task record the CLIs dispatch on, the run
+directory, and the resume driver (train in checkpointed chunks from where an interrupted run stopped)."""
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import jax
+import numpy as np
+
+from jaxnav import checkpoint, devices
+from jaxnav.config import option
+from jaxnav.fit import fit
+from jaxnav.progress import RunLog
+from jaxnav.spec import SceneSpec
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+  """How a run is driven (not what it computes): a resumed run may change these."""
+  seed: int = option(0, "random seed")
+  spec: str = option(None, "scene spec TOML (None: the built-in one)")
+  out: str = option(None, "run directory (None: runs/<task>-<agent>-<time>)")
+  overwrite: bool = option(False, "allow writing into an existing non-empty run directory")
+  log_every: int = option(25, "updates per jitted chunk; progress, metrics.jsonl and TensorBoard between chunks",
+                          min=1)
+  checkpoint_every: int = option(100, "updates between resumable checkpoints (DIR/resume/*.npz; also at the end "
+                                      "and on SIGINT/SIGTERM)", min=1)
+  resume: str = option(None, "continue the interrupted run in this directory with its saved config (bitwise as "
+                             "if uninterrupted)")
+  tensorboard: bool = option(False, "also write TensorBoard events to DIR/tensorboard")
+  devices: int = option(1, "shard the agents over this many devices", min=1)
+  coordinator: str = option(None, "multi-host: jax.distributed coordinator address HOST:PORT (with "
+                                  "--num-processes, --process-id)")
+  num_processes: int = option(1, "multi-host: processes in the job", min=1)
+  process_id: int = option(0, "multi-host: this process's index")
+
+
+# settings a resumed run may change (besides RunConfig's seed, which it keeps)
+RUN_CONTROL = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "seed") + (
+    "config", "compile_cache", "no_compile_cache")
+
+
+class Task(NamedTuple):
+  """What the CLIs need of a task (one registry entry): its config class, how to check, run and score it."""
+  config: type                 # frozen dataclass: its fields are the task's flags and recipe keys
+  validate: Callable           # (cfg, spec) -> None, SpecError naming the first impossible setting
+  run: Callable                # (cfg, Job) -> (summary, [output files]); (None, []) on a worker process
+  agents: tuple = ()           # --agent choices, the first the default
+  resumable: bool = False      # trains in checkpointed chunks: --resume, --log-every, NaN guard
+  shards: Callable = None      # (cfg) -> the agents that --devices and the multi-host flags shard; None: one device
+  checkpoints: Callable = None  # (cfg) -> [(name, cfg)]: its resumable checkpoints, for --resume's checks
+  load: Callable = None        # (path, spec) -> trained, for jaxnav.eval (CheckpointError if foreign)
+  evaluate: Callable = None    # (trained, spec, episodes | None, seed | None, out) -> (summary, files)
+
+
+class Job(NamedTuple):
+  """What a task's run gets besides its own config."""
+  task: str
+  run: RunConfig
+  spec: SceneSpec
+  out: Path
+  log: RunLog | None
+  stop: list                   # the signals caught so far (jaxnav.fit.stop_signals)
+
+
+def run_dir(out: str | None, default_name: str, overwrite: bool, primary: bool = True) -> Path:
+  """The run directory, checked writable and (without `overwrite`) empty; other processes of a multi-host job
+  only read it (process 0 writes)."""
+  out = Path(out) if out else Path("runs") / f"{default_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+  if not primary:
+    return out
+  if out.exists() and any(out.iterdir()) and not overwrite:
+    raise OSError(f"run directory {out} exists and is not empty (pass --overwrite to reuse it)")
+  out.mkdir(parents=True, exist_ok=True)
+  probe = out / ".write-test"
+  probe.write_text("")
+  probe.unlink()
+  return out
+
+
+def resume_meta(job_task: str, run: RunConfig, name: str, cfg) -> dict:
+  """What a resumable checkpoint of `name` must carry to continue this run (JSON round-tripped)."""
+  return json.loads(json.dumps({"task": job_task, "policy": name, "seed": run.seed, "log_every": run.log_every,
+                                "config": dataclasses.asdict(cfg)}))
+
+
+def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> None:
+  """Refuses (CheckpointError) resumable checkpoints in `out` that another config or seed wrote."""
+  for name, c in task.checkpoints(cfg):
+    path = out / "resume" / f"{name}.npz"
+    if not path.exists():
+      continue
+    meta, want = checkpoint.read_meta(path), resume_meta(task_name, run, name, c)
+    have = {k: meta.get(k) for k in want}
+    if have != want:
+      diff = sorted(_differences(have.get("config") or {}, want["config"]))
+      diff += [k for k in want if k != "config" and have[k] != want[k]]
+      raise checkpoint.CheckpointError(f"{path}: written by a different run (differs in {', '.join(diff)}); "
+                                       "it cannot continue this one")
+
+
+def _differences(have: dict, want: dict) -> list:
+  """The (flat) field names whose values differ between two asdict'ed configs."""
+  out = []
+  for k, v in want.items():
+    if isinstance(v, dict):
+      out += _differences(have.get(k) if isinstance(have.get(k), dict) else {}, v)
+    elif have.get(k) != v:
+      out.append(k)
+  return out
+
+
+def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int, total: int, sharding=None,
+              what: str = "", programs=None):
+  """Trains `name` in jitted chunks — from DIR/resume/<name>.npz when there is one, else from `init(key)` — to
+  `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n)` is one chunk (jaxnav.fit);
+  `programs` (a dict) keeps the compiled init and chunks for another call with the same shapes."""
+  like = jax.eval_shape(init, key)
+  programs = {} if programs is None else programs
+  path = job.out / "resume" / f"{name}.npz"
+  timing = {"compile_s": 0.0, "train_wall_s": 0.0}
+  t0 = time.perf_counter()
+  if path.exists():
+    blank = {k: jax.ShapeDtypeStruct((batch, total), np.float32) for k in curve_names}
+    tree, meta = checkpoint.load(path, {"state": like, "curves": blank})
+    state = jax.device_put(tree["state"], sharding) if sharding is not None else jax.device_put(tree["state"])
+    curves = {k: np.array(v) for k, v in tree["curves"].items()}
+    timing = meta["timing"]
+    print(f"[{name}] resuming at update {int(state.update)} of {total} from {path}", flush=True)
+  else:
+    if job.log is not None:
+      print(f"[{name}] {what}, {job.run.log_every} updates per jitted chunk"
+            f"{f' on {job.run.devices} devices' if sharding is not None else ''} ...", flush=True)
+    if "init" not in programs:
+      programs["init"] = jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(
+          key).compile()
+    timing["compile_s"] += time.perf_counter() - t0
+    t1 = time.perf_counter()
+    state = jax.block_until_ready(programs["init"](key))
+    timing["train_wall_s"] += time.perf_counter() - t1
+    curves = {k: np.full((batch, total), np.nan, np.float32) for k in curve_names}
+
+  def save(state, curves, chunks):
+    state = devices.to_host(state)  # every process takes part in the gather; process 0 writes
+    if not devices.is_primary():
+      return
+    path.parent.mkdir(exist_ok=True)
+    so_far = {"compile_s": timing["compile_s"] + chunks["compile_s"],
+              "train_wall_s": timing["train_wall_s"] + chunks["train_s"]}
+    checkpoint.save(path, {"state": state, "curves": curves},
+                    {**resume_meta(job.task, job.run, name, cfg), "update": int(state.update), "timing": so_far})
+
+  log = (lambda u, m, rate: job.log.log(name, u, total, m, rate)) if job.log is not None else (lambda *a: None)
+  state, chunks = fit(run, state, curves, total=total, chunk=job.run.log_every,
+                      checkpoint_every=job.run.checkpoint_every, save=save, sharding=sharding, stop=job.stop,
+                      log=log, programs=programs.setdefault("chunks", {}))
+  timing["compile_s"] += chunks["compile_s"]
+  timing["train_wall_s"] += chunks["train_s"]
+  return state, curves, timing

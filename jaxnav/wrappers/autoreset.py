@@ -1,0 +1,78 @@
+"""Batching for pure envs: an auto-resetting wrapper over a pool of tasks, and a scanned rollout helper.
+
+The pool holds each task's first observation and state (as brax's AutoResetWrapper keeps its first state), so a
+finished episode restarts in the same step without a second observation: one ray scan per env step.
+"""
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from jaxnav import struct
+
+
+@struct.dataclass
+class Pool:
+  """Tasks to restart in, with their first observation and state (leading axis: pool size)."""
+  params: object
+  obs: dict
+  state: object
+
+
+@struct.dataclass
+class VecState:
+  """An auto-resetting env's state: the episode state and the task it belongs to."""
+  state: object
+  params: object
+
+
+def _pick(done, new, old):
+  return jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), new, old)
+
+
+class AutoReset:
+  """`env` (reset/step/sample_params) whose finished episodes restart at once in a task drawn from a pool
+  (gymnasium's same-step autoreset). `step` is one env's; vmap it over the batch with the pool shared."""
+
+  def __init__(self, env):
+    self.env = env
+
+  def make_pool(self, key: jax.Array, size: int) -> Pool:
+    params = jax.vmap(self.env.sample_params)(jax.random.split(key, size))
+    obs, state = jax.vmap(self.env.reset)(jax.random.split(key, size), params)
+    return Pool(params=params, obs=obs, state=state)
+
+  def init(self, key: jax.Array, batch: int, pool_size: int):
+    """A pool of max(pool_size, batch) tasks and `batch` episodes started in its first tasks: (obs, VecState,
+    pool). Pure, so jit it (batch and pool_size static)."""
+    pool = self.make_pool(key, max(pool_size, batch))
+    first = jax.tree_util.tree_map(lambda x: x[:batch], pool)
+    return first.obs, VecState(state=first.state, params=first.params), pool
+
+  def step(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: Pool):
+    """Steps; where done, the returned observation and state are a fresh pool task's first ones."""
+    k_step, k_pool = jax.random.split(key)
+    obs, state, reward, done, info = self.env.step(k_step, vstate.state, action, vstate.params)
+    index = jax.random.randint(k_pool, (), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
+    fresh = jax.tree_util.tree_map(lambda x: x[index], pool)
+    vstate = _pick(done, VecState(state=fresh.state, params=fresh.params), VecState(state=state, params=vstate.params))
+    return _pick(done, fresh.obs, obs), vstate, reward, done, info
+
+
+def rollout(auto: AutoReset, key: jax.Array, obs, vstate: VecState, pool: Pool, steps: int, act: Callable):
+  """`steps` batched auto-resetting steps of actions `act(key, obs) -> (B,)`: the final (obs, VecState) and per
+  step (T, B) done, success, episode length and reward."""
+  batch = jax.tree_util.tree_leaves(vstate.params)[0].shape[0]
+  step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
+
+  def body(carry, k):
+    obs, vstate = carry
+    k_act, k_step = jax.random.split(k)
+    obs, vstate, reward, done, info = step(jax.random.split(k_step, batch), vstate, act(k_act, obs), pool)
+    return (obs, vstate), (done, info["success"], info["steps"], reward)
+  return jax.lax.scan(body, (obs, vstate), jax.random.split(key, steps))
+
+
+def random_actions(num_actions: int) -> Callable:
+  """act(key, obs) -> (B,) uniform actions among the first `num_actions`."""
+  return lambda key, obs: jax.random.randint(key, obs["target"].shape, 0, num_actions)
