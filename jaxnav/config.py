@@ -70,6 +70,9 @@ def build(cls, values: dict):
 
 def from_dict(cls, data: dict):
   """A config from its `dataclasses.asdict` (JSON round-tripped: lists back to tuples); TypeError if foreign."""
+  unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
+  if unknown:
+    raise TypeError(f"{cls.__name__} has no field {sorted(unknown)[0]!r}")
   kwargs = {}
   for f in dataclasses.fields(cls):
     if f.name not in data:

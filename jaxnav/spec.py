@@ -79,7 +79,7 @@ class SceneSpec:
 
 
 def random_ruleset(spec: SceneSpec, seed: int, max_landmarks: int = 4, support: np.ndarray | None = None) -> np.ndarray:
-  """A random hidden placement model (seed 000 trains on 20). Returns (T, F) rows summing to 1.
+  """A random hidden placement model (the keys paper trains on 20). Returns (T, F) rows summing to 1.
 
   With `support` (T, F) bool — e.g. `spec.ruleset("keys") > 0` — each target keeps the landmark classes the
   semantic rules allow and only their weights are drawn, Dirichlet(1): knives stay in kitchens, in new

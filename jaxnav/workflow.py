@@ -37,8 +37,9 @@ class RunConfig:
   process_id: int = option(0, "multi-host: this process's index")
 
 
-# settings a resumed run may change (besides RunConfig's seed, which it keeps)
-RUN_CONTROL = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "seed") + (
+# settings a resumed run may change; it keeps the rest (seed, spec and chunking decide what it computes)
+RUN_CONTROL = tuple(f.name for f in dataclasses.fields(RunConfig)
+                    if f.name not in ("seed", "spec", "log_every", "checkpoint_every")) + (
     "config", "compile_cache", "no_compile_cache")
 
 

@@ -257,7 +257,7 @@ def ray_scan(world: World, geoms: Geoms, pose: jax.Array):
 
 
 def view_classes(cls: jax.Array, num_classes: int) -> jax.Array:
-  """(3, num_classes) bool: classes seen in the left, front and right thirds of the scan (seed 003's views)."""
+  """(3, num_classes) bool: classes seen in the left, front and right thirds of the scan (MGRL's views)."""
   n = cls.shape[-1]
   sector = (jnp.arange(n) * 3) // n  # 0 left, 1 front, 2 right
   seen = jax.nn.one_hot(cls, num_classes, dtype=bool) & (cls > 0)[:, None]  # (R, classes)
@@ -265,7 +265,7 @@ def view_classes(cls: jax.Array, num_classes: int) -> jax.Array:
 
 
 def room_bits(spec: SceneSpec, layout: Layout, xy: jax.Array) -> jax.Array:
-  """(K,) bool, seed 001's semantic signal: the type of the room the robot stands in."""
+  """(K,) bool, BRM's semantic signal: the type of the room the robot stands in."""
   rows, cols = spec.grid
   col = jnp.clip(jnp.floor(xy[0] / spec.cell_size), 0, cols - 1).astype(jnp.int32)
   row = jnp.clip(jnp.floor(xy[1] / spec.cell_size), 0, rows - 1).astype(jnp.int32)

@@ -32,7 +32,7 @@ def env(spec):
 
 @pytest.fixture(scope="session")
 def sample_batch(spec):
-  """jit(vmap(sample_layout)) under the seed-000 rules, compiled once for the whole session."""
+  """jit(vmap(sample_layout)) under the keys-paper rules, compiled once for the whole session."""
   return jax.jit(jax.vmap(make_generator(spec, spec.ruleset("keys"))))
 
 

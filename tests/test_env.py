@@ -79,3 +79,25 @@ def test_reset_and_step_compile_once(env):
       _, state, reward, _, _ = step_b(keys, state, jnp.full(b, a, jnp.int32), params)
   jax.block_until_ready(reward)
   assert traces == {"reset": 1, "step": 1}
+
+
+def test_autoreset_restarts_finished_episodes_from_the_pool(env):
+  """A fixed generator makes every pool task the same house: a Done restarts at t = 0 at its spawn with its first
+  observation; an unfinished episode goes on."""
+  from jaxnav.layout import fixed_generator
+  from jaxnav.envs.objnav import ObjectNav
+  from jaxnav.wrappers.autoreset import AutoReset
+
+  house = jax.jit(env.generator)(jax.random.key(5))
+  auto = AutoReset(ObjectNav(env.spec, generator=fixed_generator(house)))
+  obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), 2, 4)
+  np.testing.assert_array_equal(pool.params.layout.spawn, np.broadcast_to(house.spawn, pool.params.layout.spawn.shape))
+  step = jax.jit(jax.vmap(auto.step, in_axes=(0, 0, 0, None)))
+  keys = jax.random.split(jax.random.key(1), 2)
+  obs1, vstate1, _, done, _ = step(keys, vstate, jnp.array([MOVE, MOVE]), pool)
+  obs2, vstate2, _, done2, info = step(keys, vstate1, jnp.array([MOVE, DONE]), pool)
+  assert not done.any() and done2.tolist() == [False, True] and info["steps"].tolist() == [2, 2]
+  assert vstate2.state.t.tolist() == [2, 0]
+  np.testing.assert_array_equal(vstate2.state.data.qpos[1], vstate.state.data.qpos[1])  # back at the spawn
+  np.testing.assert_array_equal(obs2["depth"][1], obs["depth"][1])  # the first observation again
+  assert not np.array_equal(vstate2.state.data.qpos[0], vstate.state.data.qpos[0])  # episode 0 moved on

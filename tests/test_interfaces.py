@@ -13,6 +13,12 @@ def run(*args):
   return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
 
 
+def test_clis_start_quietly():
+  """No import noise (mujoco-mjx's notes about its absent optional Warp backend are dropped at the import)."""
+  res = run("jaxnav.train", "--task", "objnav", "--help")
+  assert res.returncode == 0 and res.stdout.startswith("usage:") and "warp" not in res.stdout + res.stderr
+
+
 def test_import_does_not_pull_flax_optax_brax():
   code = "import sys, jaxnav, jaxnav.envs, jaxnav.world; print(sorted(m for m in ('flax', 'optax', 'brax') if m in sys.modules))"
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -34,29 +40,6 @@ def test_scenes_render_and_export(tmp_path):
 def test_unwritable_output_exits_2(tmp_path):
   out = run("jaxnav.scenes", "render", "--out", str(tmp_path / "missing" / "map.png"))
   assert out.returncode == 2 and out.stderr.count("\n") == 1 and "does not exist" in out.stderr
-
-
-def test_bench_env_json(tmp_path):
-  out = run("jaxnav.bench", "env", "--json", "--batch", "8", "--steps", "2", "--pool", "8", "--c-envs", "2",
-            "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1", "--out", str(tmp_path))
-  assert out.returncode == 0, out.stderr
-  result = json.loads(out.stdout.strip().splitlines()[-1])
-  for key in ("mjx_steps_per_s", "mujoco_c_steps_per_s", "ratio", "compile_s", "batch",
-              "mujoco_c_rollout_steps_per_s"):
-    assert key in result
-  assert result["batch"] == 8 and result["mjx_steps_per_s"] > 0 and result["compile_s"] > 0
-  assert json.loads((tmp_path / "env.json").read_text())["ratio"] == result["ratio"]
-
-
-def test_bench_keys_json(tmp_path):
-  out = run("jaxnav.bench", "keys", "--json", "--models", "1", "--inits", "2", "--episodes", "3", "--maps", "2",
-            "--torch-loop-episodes", "1", "--torch-vmap-episodes", "1", "--repeats", "1", "--out", str(tmp_path))
-  assert out.returncode == 0, out.stderr
-  result = json.loads(out.stdout.strip().splitlines()[-1])
-  assert result["agents"] == 2 and result["jaxnav_episodes_per_s"] > 0 and 0 < result["matmul_peak_fraction"]
-  torch_columns = {"torch_loop_episodes_per_s", "torch_vmap_episodes_per_s", "ratio_loop", "ratio_vmap"}
-  assert torch_columns <= set(result) or "not installed" in result["torch"]  # torch is a bench-only extra
-  assert (tmp_path / "keys.json").exists()
 
 
 def test_brax_training_wrappers_drive_env(env):
@@ -86,6 +69,6 @@ def test_train_default_job_small(tmp_path):
 
 def test_bad_flags_exit_2_with_one_line():
   """In real processes (the train CLI's other cases run in-process: tests/test_workflow.py)."""
-  for args in (("jaxnav.train", "--bogus"), ("jaxnav.bench", "env", "--batch", "0"), ("jaxnav.scenes", "render")):
+  for args in (("jaxnav.train", "--bogus"), ("jaxnav.scenes", "render")):
     res = run(*args)
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, args

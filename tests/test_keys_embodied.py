@@ -4,8 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import keys_embodied
-from jaxnav.envs import keys
+from jaxnav.tasks.keys import embodied as keys_embodied
+from jaxnav.tasks.keys import env as keys
 
 EPISODES = 12
 

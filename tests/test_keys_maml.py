@@ -1,4 +1,4 @@
-"""Seed 004's MAML study on the keys task: the CLI's outputs on a tiny budget, chunks vs one program, interrupt +
+"""text-MAML's study on the keys task: the CLI's outputs on a tiny budget, chunks vs one program, interrupt +
 resume (bitwise), task sampling, bad input."""
 import json
 import signal
@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from jaxnav import checkpoint
-from jaxnav import keys_maml as km
+from jaxnav.tasks.keys import maml as km
+from jaxnav.tasks.keys.config import MamlConfig, Splits
 from jaxnav.train import main
 
 TINY = ["--meta", "maml", "--seeds", "2", "--iterations", "4", "--meta-batch", "2", "--trajectories", "4",
@@ -54,8 +55,8 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
 def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   """Study.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
   out, _ = study_run
-  cfg = km.MamlConfig(train_models=2, unseen_models=2, houses=4, iterations=4, meta_batch=2, trajectories=4,
-                      eval_tasks=2, eval_episodes=8, adapt_updates=2)  # TINY's
+  cfg = MamlConfig(train_models=2, unseen_models=2, splits=Splits(houses=4, model_support=""), iterations=4,
+                   meta_batch=2, trajectories=4, eval_tasks=2, task_episodes=8, adapt_updates=2)  # TINY's
   seed_keys = jax.random.split(jax.random.key(0), 2)
   results = jax.jit(jax.vmap(km.make_study(cfg, spec).run))(seed_keys)
   curves = np.load(out / "curves.npz")
@@ -82,18 +83,18 @@ def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path
 
 
 def test_tasks_come_from_their_scenario(spec):
-  cfg = km.MamlConfig(houses=4, train_models=2, unseen_models=2)
+  cfg = MamlConfig(splits=Splits(houses=4, model_support=""), train_models=2, unseen_models=2)
   study = km.make_study(cfg, spec)
   _, can_host = jax.jit(study.sample_houses)(jax.random.key(0))
   weights = study.task_weights(can_host, ~study.seen_model, study.unseen_target)  # both_unseen
   tasks = np.asarray(study.sample_tasks(jax.random.key(1), weights, 64))
   assert (tasks[:, 0] >= cfg.train_models).all()
-  assert np.isin(np.asarray(spec.target_names)[tasks[:, 1]], cfg.held_out_targets).all()
+  assert np.isin(np.asarray(spec.target_names)[tasks[:, 1]], cfg.splits.held_out_targets).all()
   assert np.asarray(can_host)[tasks[:, 0]].any(1)[np.arange(64), tasks[:, 1]].all()  # a house can host it
 
 
 def test_onehot_targets_carry_no_word_similarity(spec):
-  vectors = km.target_vectors(spec, km.MamlConfig(target_encoding="onehot"))
+  vectors = km.target_vectors(spec, MamlConfig(target_encoding="onehot"))
   assert vectors.shape[0] == spec.num_targets
   np.testing.assert_array_equal(vectors @ vectors.T, jnp.eye(spec.num_targets))
 

@@ -3,9 +3,10 @@ import jax
 import numpy as np
 import pytest
 
-from jaxnav import keys_study as ks
+from jaxnav.tasks.keys import study as ks
+from jaxnav.tasks.keys.config import KeysConfig, Splits
 
-CFG = ks.KeysConfig(models=2, inits=2, episodes=1000, houses=16, eval_episodes=100)
+CFG = KeysConfig(models=2, inits=2, train_episodes=1000, splits=Splits(houses=16), eval_episodes=100)
 
 
 @pytest.fixture(scope="module")
@@ -17,12 +18,12 @@ def trained(spec):
 
 def test_shapes_and_summary_fields(trained):
   params, curves, summary = trained
-  assert params["theta"].shape[0] == CFG.agents
+  assert params["theta_t"].shape[0] == CFG.agents
   assert curves["success"].shape == (CFG.agents, CFG.updates)
   for split in ks.SPLITS:
     for policy in ("random", "oracle", "gcn"):
       entry = summary[split][policy]
-      assert set(entry) == {"success_mean", "success_std", "steps_mean", "steps_std"}
+      assert set(entry) == {"success_mean", "success_std", "success_ci95", "steps_mean", "steps_std"}
       assert 0.0 <= entry["success_mean"] <= 1.0
 
 

@@ -4,7 +4,8 @@ import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import nn, sinusoid
+from jaxnav import nn
+from jaxnav.bench import sinusoid
 from jaxnav.algos import maml
 
 NET = nn.mlp((5, 1), activation=jnp.tanh)  # smooth, so second-order terms are non-zero and finite differences clean

@@ -9,7 +9,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import jax
 import numpy as np
@@ -17,9 +16,11 @@ import pytest
 
 from jaxnav import checkpoint
 from jaxnav import eval as jaxnav_eval
-from jaxnav import keys_study as ks
 from jaxnav.progress import RunLog
-from jaxnav.train import keys_train_variant, main
+from jaxnav.tasks.keys.config import KeysConfig, Splits
+from jaxnav.tasks.keys.run import train_variant
+from jaxnav.train import main
+from jaxnav.workflow import Job, RunConfig
 
 TINY = ["--models", "2", "--inits", "2", "--train-episodes", "60", "--eval-episodes", "8", "--houses", "16",
         "--log-every", "5", "--checkpoint-every", "10"]
@@ -79,7 +80,7 @@ def test_run_writes_outputs_logs_and_checkpoints(run):
 
 
 def test_proxy_pretraining_starts_learning_ahead(run):
-  """Seed 000's claim, at a small scale: pre-trained agents succeed more in their first REINFORCE updates."""
+  """The keys paper's claim, at a small scale: pre-trained agents succeed more in their first REINFORCE updates."""
   curves = arrays(run / "curves.npz")
   assert curves["gcn_pretrained.success"][:, :10].mean() > curves["gcn.success"][:, :10].mean() + 0.1
 
@@ -92,7 +93,7 @@ def test_eval_of_a_run_reproduces_its_summary(run, tmp_path, capsys):
   checkpoint.save(tmp_path / "objnav.npz", {"w": np.zeros(3)}, {"task": "objnav"})
   (tmp_path / "empty").mkdir()
   (tmp_path / "corrupt.npz").write_bytes((run / "checkpoints" / "gcn.npz").read_bytes()[:2000])
-  for bad, message in ((tmp_path / "objnav.npz", "not keys"), (tmp_path / "empty", "no checkpoints"),
+  for bad, message in ((tmp_path / "objnav.npz", "not the keys study"), (tmp_path / "empty", "no checkpoints"),
                        (tmp_path / "missing", "no such checkpoint"), (tmp_path / "corrupt.npz", "not a readable")):
     code = jaxnav_eval.main(["--checkpoint", str(bad), "--out", str(tmp_path / "never")])
     err = capsys.readouterr().err
@@ -145,13 +146,14 @@ def test_sharded_over_two_devices_equals_single_device(run, spec, tmp_path):
   """The training path of `--devices 2` against the one-device run: the same episodes and losses (float
   tolerance; Adam's sign-like first steps turn last-bit gradient differences into ~lr-sized parameter ones)."""
   assert jax.device_count() == 2  # conftest's XLA_FLAGS
-  cfg = ks.KeysConfig(models=2, inits=2, episodes=60, houses=16)  # TINY's
+  cfg = KeysConfig(models=2, inits=2, train_episodes=60, splits=Splits(houses=16))  # TINY's
   log = RunLog(tmp_path)
-  args = SimpleNamespace(devices=2, seed=0, log_every=5, checkpoint_every=100)
-  k_train, _ = jax.random.split(jax.random.key(args.seed))  # as jaxnav.train
-  params, houses, curves, _ = keys_train_variant(args, "gcn", cfg, spec, k_train, tmp_path, log, stop=[])
+  run_cfg = RunConfig(devices=2, log_every=5)
+  k_train, _ = jax.random.split(jax.random.key(run_cfg.seed))  # as jaxnav.train
+  job = Job("keys", run_cfg, spec, tmp_path, log, stop=[])
+  params, houses, curves, _ = train_variant(cfg, job, "gcn", False, k_train)
   log.close()
-  assert len(params["theta"].sharding.device_set) == 2
+  assert len(params["theta_t"].sharding.device_set) == 2
   single = arrays(run / "curves.npz")
   np.testing.assert_array_equal(single["gcn.success"], curves["success"])
   np.testing.assert_array_equal(single["gcn.loss"][:, 0], curves["loss"][:, 0])  # same init, same first loss
@@ -209,7 +211,8 @@ def test_checkpoint_survives_a_kill_while_saving(tmp_path):
     (["--lr-schedule", "cosine"], "unrecognized arguments"),
     (["--models", "-1"], "--models must be at least 1"),
     (["--models", "1", "--inits", "3", "--devices", "2"], "3 agents does not divide evenly over 2"),
-    (["--envs", "-3"], "--envs must be at least 1"),
+    (["--task", "objnav", "--envs", "-3"], "--envs must be at least 1"),
+    (["--envs", "8"], "unrecognized arguments"),  # an objnav flag is not a keys flag
     (["--agent", "gcnn"], "--agent 'gcnn' is unknown"),
     (["--held-out-targets", "40"], "'40' is not a target"),
     (["--lr", "-1"], "--lr must be positive"),

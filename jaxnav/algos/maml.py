@@ -3,7 +3,7 @@
 `loss(params, batch) -> (loss, metrics)` is all it needs. A "batch" is whatever the loss takes: data points for
 regression, or a PRNG key (plus task data) from which a policy-gradient loss samples its own trajectories, so
 RL inner loops sample inside the loop with the adapted parameters. Meta-parameters are {"params": θ, "lr": α},
-α a scalar, one per leaf (seed 002's α per parameter set) or one per element (Meta-SGD) — see `inner_lr`.
+α a scalar, one per leaf (distil-adapt's α per parameter set) or one per element (Meta-SGD) — see `inner_lr`.
 Everything is a pure function; a meta-batch of tasks is one `jax.vmap`, a grid of hyper-parameters another.
 """
 from typing import Callable

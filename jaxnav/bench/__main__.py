@@ -25,63 +25,59 @@ def _numbers(kind):
 _ints, _floats = _numbers(int), _numbers(float)
 
 
+def command(sub, name: str, help: str, flags: list, repeats=5, spec: bool = True):
+  """One benchmark's subcommand: its own `flags` [(flag, type, default, help)], then the shared ones."""
+  p = sub.add_parser(name, help=help)
+  for flag, kind, default, text in flags:
+    p.add_argument(flag, type=kind, default=default, help=text)
+  if repeats:
+    p.add_argument("--repeats", type=int, default=repeats, help="timed repetitions; the median is reported")
+  if spec:
+    p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
+  p.add_argument("--json", action="store_true", help="print one JSON object")
+  p.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  return p
+
+
 def main(argv=None):
   parser = ArgumentParser(prog="python -m jaxnav.bench", description=__doc__)
   sub = parser.add_subparsers(dest="which", required=True)
-  p = sub.add_parser("env", help="batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)")
-  p.add_argument("--batch", type=int, default=512, help="environments in the jitted batch")
-  p.add_argument("--steps", type=int, default=40, help="env steps per timed call")
-  p.add_argument("--pool", type=int, default=512, help="houses in the auto-reset pool (at least --batch)")
-  p.add_argument("--c-envs", type=int, default=16, help="MuJoCo C environments in the gymnasium vector env")
-  p.add_argument("--c-steps", type=int, default=100, help="vector-env steps per timed MuJoCo C run")
-  p.add_argument("--rollout-steps", type=int, default=500, help="physics steps per mujoco.rollout trajectory")
-  p.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
-  p.add_argument("--devices", type=int, default=1, help="host CPU devices to shard the batch over")
-  p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
-  p.add_argument("--json", action="store_true", help="print one JSON object")
-  p.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
-  k = sub.add_parser("keys", help="keys-study training (200 GCN agents, REINFORCE) vs PyTorch loop and torch.func")
-  k.add_argument("--models", type=int, default=20, help="placement models")
-  k.add_argument("--inits", type=int, default=10, help="initialisations per model")
-  k.add_argument("--episodes", type=int, default=200, help="jaxnav: episodes per agent per timed call")
-  k.add_argument("--maps", type=int, default=32, help="pre-sampled maps per placement model")
-  k.add_argument("--torch-loop-episodes", type=int, default=3, help="PyTorch loop: episodes per agent per timed run")
-  k.add_argument("--torch-vmap-episodes", type=int, default=20, help="torch.func: episodes per agent per timed run")
-  k.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
-  k.add_argument("--devices", type=int, default=1, help="host CPU devices to shard the agents over")
-  k.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
-  k.add_argument("--json", action="store_true", help="print one JSON object")
-  k.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
-  m = sub.add_parser("maml-sinusoid", help="Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP")
-  m.add_argument("--iterations", type=int, default=70000, help="outer steps (MAML) and pre-training steps")
-  m.add_argument("--eval-tasks", type=int, default=600, help="test tasks")
-  m.add_argument("--seed", type=int, default=0, help="random seed")
-  m.add_argument("--json", action="store_true", help="print one JSON object")
-  m.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
-  q = sub.add_parser("maml", help="keys-task MAML: meta-update time vmapped vs a loop over tasks; vmapped grid search")
-  q.add_argument("--meta-batches", type=_ints, default=(1, 8, 32, 128), help="meta-batch sizes, comma-separated")
-  q.add_argument("--trajectories", type=int, default=10, help="K episodes per inner step and outer loss")
-  q.add_argument("--grid-alpha", type=_floats, default=(0.25, 0.5, 1.0), help="inner step sizes of the grid")
-  q.add_argument("--grid-beta", type=_floats, default=(5e-4, 1e-3), help="outer Adam rates of the grid")
-  q.add_argument("--grid-n", type=_ints, default=(25, 50, 100), help="outer-update counts N of the grid (increasing)")
-  q.add_argument("--grid-meta-batch", type=int, default=4, help="tasks per outer update in the grid search")
-  q.add_argument("--grid-val-tasks", type=int, default=8, help="validation tasks (unseen models) scoring the grid")
-  q.add_argument("--repeats", type=int, default=5, help="timed repetitions; the median is reported")
-  q.add_argument("--seed", type=int, default=0, help="random seed")
-  q.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
-  q.add_argument("--json", action="store_true", help="print one JSON object")
-  q.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
-  d = sub.add_parser("devices", help="keys-study training chunks on 1 vs N host devices (agents sharded)")
-  d.add_argument("--devices", type=int, default=2, help="N: the sharded run's host devices")
-  d.add_argument("--models", type=int, default=20, help="placement models")
-  d.add_argument("--inits", type=int, default=10, help="initialisations per model")
-  d.add_argument("--chunk", type=int, default=25, help="updates per timed jitted chunk (jaxnav.train's --log-every)")
-  d.add_argument("--repeats", type=int, default=3, help="timed chunks per worker")
-  d.add_argument("--rounds", type=int, default=3, help="alternating 1-device / N-device worker rounds")
+  command(sub, "env", "batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)", [
+      ("--batch", int, 512, "environments in the jitted batch"),
+      ("--steps", int, 40, "env steps per timed call"),
+      ("--pool", int, 512, "houses in the auto-reset pool (at least --batch)"),
+      ("--c-envs", int, 16, "MuJoCo C environments in the gymnasium vector env"),
+      ("--c-steps", int, 100, "vector-env steps per timed MuJoCo C run"),
+      ("--rollout-steps", int, 500, "physics steps per mujoco.rollout trajectory"),
+      ("--devices", int, 1, "host CPU devices to shard the batch over")])
+  command(sub, "keys", "keys-study training (200 GCN agents, REINFORCE) vs PyTorch loop and torch.func", [
+      ("--models", int, 20, "placement models"),
+      ("--inits", int, 10, "initialisations per model"),
+      ("--episodes", int, 200, "jaxnav: episodes per agent per timed call"),
+      ("--maps", int, 32, "pre-sampled maps per placement model"),
+      ("--torch-loop-episodes", int, 3, "PyTorch loop: episodes per agent per timed run"),
+      ("--torch-vmap-episodes", int, 20, "torch.func: episodes per agent per timed run"),
+      ("--devices", int, 1, "host CPU devices to shard the agents over")])
+  command(sub, "maml-sinusoid", "Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP", [
+      ("--iterations", int, 70000, "outer steps (MAML) and pre-training steps"),
+      ("--eval-tasks", int, 600, "test tasks"),
+      ("--seed", int, 0, "random seed")], repeats=0, spec=False)
+  command(sub, "maml", "keys-task MAML: meta-update time vmapped vs a loop over tasks; vmapped grid search", [
+      ("--meta-batches", _ints, (1, 8, 32, 128), "meta-batch sizes, comma-separated"),
+      ("--trajectories", int, 10, "K episodes per inner step and outer loss"),
+      ("--grid-alpha", _floats, (0.25, 0.5, 1.0), "inner step sizes of the grid"),
+      ("--grid-beta", _floats, (5e-4, 1e-3), "outer Adam rates of the grid"),
+      ("--grid-n", _ints, (25, 50, 100), "outer-update counts N of the grid (increasing)"),
+      ("--grid-meta-batch", int, 4, "tasks per outer update in the grid search"),
+      ("--grid-val-tasks", int, 8, "validation tasks (unseen models) scoring the grid"),
+      ("--seed", int, 0, "random seed")])
+  d = command(sub, "devices", "keys-study training chunks on 1 vs N host devices (agents sharded)", [
+      ("--devices", int, 2, "N: the sharded run's host devices"),
+      ("--models", int, 20, "placement models"),
+      ("--inits", int, 10, "initialisations per model"),
+      ("--chunk", int, 25, "updates per timed jitted chunk (jaxnav.train's --log-every)"),
+      ("--rounds", int, 3, "alternating 1-device / N-device worker rounds")], repeats=3)
   d.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)  # internal: one device count's process
-  d.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
-  d.add_argument("--json", action="store_true", help="print one JSON object")
-  d.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
   args = parser.parse_args(argv)
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",

@@ -92,7 +92,7 @@ class ObjectNav:
     obs = {"depth": depth,                                                   # (R,) metres
            "classes": cls,                                                   # (R,) class ids
            "views": world_lib.view_classes(cls, self.num_classes),           # (3, classes) left/front/right
-           "room": world_lib.room_bits(self.spec, params.layout, data.qpos[:2]),  # (K,) seed 001's signal
+           "room": world_lib.room_bits(self.spec, params.layout, data.qpos[:2]),  # (K,) BRM's signal
            "target": params.target}                                          # () target index
     return obs, visible
 

@@ -1,8 +1,10 @@
 """The registry of tasks the CLIs run: (task, meta-learning) -> its Task record. A new task is a package + a line."""
-from jaxnav.tasks import keys, objnav
+from jaxnav.tasks.keys.run import MAML as KEYS_MAML
+from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
+from jaxnav.tasks.objnav.run import RANDOM as OBJNAV_RANDOM
 
 TASKS = {
-    ("keys", "none"): keys.STUDY,
-    ("keys", "maml"): keys.MAML,
-    ("objnav", "none"): objnav.RANDOM,
+    ("keys", "none"): KEYS_STUDY,
+    ("keys", "maml"): KEYS_MAML,
+    ("objnav", "none"): OBJNAV_RANDOM,
 }

@@ -118,10 +118,10 @@ def validate_keys(cfg: KeysConfig, spec: SceneSpec) -> None:
   validate_splits(cfg.splits, spec)
   if cfg.train_episodes < cfg.episodes_per_update:
     raise SpecError("--train-episodes must be at least --episodes-per-update")
-  if not (cfg.lr > 0 and 0 <= cfg.gamma <= 1 and 0 <= cfg.baseline_decay < 1 and cfg.entropy >= 0
-          and cfg.pretrain_lr > 0):
-    raise SpecError("--lr and --pretrain-lr must be positive, --gamma within [0, 1], --baseline-decay within "
-                    "[0, 1), --entropy >= 0")
+  if not (cfg.lr > 0 and 0 <= cfg.gamma <= 1 and 0 <= cfg.baseline_decay < 1 and cfg.entropy >= 0):
+    raise SpecError("--lr must be positive, --gamma within [0, 1], --baseline-decay within [0, 1), --entropy >= 0")
+  if not cfg.pretrain_lr > 0:
+    raise SpecError("--pretrain-lr must be positive")
 
 
 def validate_maml(cfg: MamlConfig, spec: SceneSpec) -> None:

@@ -1,4 +1,4 @@
-"""Seed 000's graph-level search ("Where are the keys?"): pick pose nodes on a semantic map until the target is found.
+"""The keys paper's graph-level search ("Where are the keys?"): pick pose nodes on a semantic map until the target is found.
 
 The map of a house has pose nodes (the free-space roadmap; feature 0) and landmark nodes (its furniture; feature
 = the class's word vector). Pose–pose edges join poses the robot can travel between, pose–landmark edges join a
@@ -58,7 +58,7 @@ def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> K
 
 
 def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
-  """Seed 000's pre-training task: given a class, which pose nodes are connected to an instance of it?
+  """The keys paper's pre-training task: given a class, which pose nodes are connected to an instance of it?
 
   The query is a furniture class present in the house (its word vector plays y_target), so the labels need
   no placement model and no topology; `target` indexes furniture classes here.

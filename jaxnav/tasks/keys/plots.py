@@ -17,7 +17,7 @@ def _smoothed(values: np.ndarray, cfg, window: int = 25):
 
 
 def keys_curves(curves: dict, cfg, path) -> None:
-  """Seed 000 Fig. 4: reward, success and steps per update, mean over agents with the 5–95 % band."""
+  """The keys paper Fig. 4: reward, success and steps per update, mean over agents with the 5–95 % band."""
   fig, axes = plt.subplots(1, 3, figsize=(14, 4))
   for ax, name in zip(axes, ("reward", "success", "steps")):
     episodes, values = _smoothed(np.asarray(curves[name], float), cfg)
@@ -35,7 +35,7 @@ def keys_curves(curves: dict, cfg, path) -> None:
 
 
 def pretraining_curves(curves: dict, cfg, path) -> None:
-  """Seed 000's "faster convergence": mean success per update with and without proxy-task pre-training."""
+  """The keys paper's "faster convergence": mean success per update with and without proxy-task pre-training."""
   fig, ax = plt.subplots(figsize=(7, 4.5))
   for name, c in curves.items():
     episodes, values = _smoothed(np.asarray(c["success"], float), cfg)
@@ -56,7 +56,7 @@ def pretraining_curves(curves: dict, cfg, path) -> None:
 
 
 def keys_table(summary: dict, paper: dict) -> str:
-  """Markdown: success and steps per split and policy, ours beside seed 000's Tables 1, 2 and II."""
+  """Markdown: success and steps per split and policy, ours beside the keys paper's Tables 1, 2 and II."""
   lines = ["| split | policy | success (ours) | success (paper) | steps (ours) | steps (paper) |",
            "|---|---|---|---|---|---|"]
   for split in ("train_envs", "unseen_envs", "unseen_targets"):
@@ -84,7 +84,7 @@ def keys_table(summary: dict, paper: dict) -> str:
 
 
 def keys_classwise(classwise: dict, path) -> None:
-  """Seed 000 Fig. 6: success per target class and policy — trained classes, then the held-out ones."""
+  """The keys paper Fig. 6: success per target class and policy — trained classes, then the held-out ones."""
   groups = [(split, classwise[split]) for split in ("unseen_envs", "unseen_targets") if split in classwise]
   policies = list(groups[0][1])
   classes = [(split, c) for split, per in groups for c in per[policies[0]]]
@@ -106,7 +106,7 @@ def keys_classwise(classwise: dict, path) -> None:
 
 
 def maml_adaptation(results: dict, scenarios, methods, path) -> None:
-  """Seed 004 Fig. 5: success during adaptation to new tasks, per scenario and method, mean over seeds × tasks
+  """text-MAML Fig. 5: success during adaptation to new tasks, per scenario and method, mean over seeds × tasks
   with the band of the seeds' means."""
   fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 4), sharey=True)
   for ax, scenario in zip(np.atleast_1d(axes), scenarios):

@@ -8,11 +8,11 @@ import numpy as np
 
 from jaxnav import checkpoint, devices
 from jaxnav.tasks.keys import maml as km
+from jaxnav.tasks.keys import report
 from jaxnav.tasks.keys import study as ks
-from jaxnav.tasks.keys.config import KeysConfig, MamlConfig
+from jaxnav.tasks.keys.config import KeysConfig, MamlConfig, validate_keys, validate_maml
 from jaxnav.tasks.keys.plots import keys_curves, maml_adaptation, maml_training, pretraining_curves
-from jaxnav.tasks.keys.report import report
-from jaxnav.workflow import Job, resumable
+from jaxnav.workflow import Job, Task, resumable
 
 
 def variants(cfg: KeysConfig) -> list:
@@ -63,7 +63,7 @@ def run_study(cfg: KeysConfig, job: Job):
                     "episodes_to_0.9": ks.episodes_to_reach(curves[name], cfg, 0.9)}
   if cfg.eval_episodes:
     print("evaluating ...", flush=True)
-  summary = report(cfg, job.spec, trained, k_eval, out) if cfg.eval_episodes else {}  # 0: jaxnav.eval later
+  summary = report.report(cfg, job.spec, trained, k_eval, out) if cfg.eval_episodes else {}  # 0: jaxnav.eval later
   summary["run"] = {"agents": cfg.agents, "episodes_per_agent": cfg.train_episodes, **timing}
   np.savez_compressed(out / "curves.npz", **{f"{name}.{k}": v for name, c in curves.items() for k, v in c.items()})
   keys_curves(curves["gcn"], cfg, out / "curves.png")
@@ -140,3 +140,8 @@ def run_maml(cfg: MamlConfig, job: Job):
                   {"task": "keys", "meta": "maml", "seed": job.run.seed, "seeds": cfg.seeds,
                    "config": dataclasses.asdict(cfg)})
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
+
+
+STUDY = Task(KeysConfig, validate_keys, run_study, agents=("gcn",), resumable=True, shards=lambda cfg: cfg.agents,
+             checkpoints=study_checkpoints, load=report.load, evaluate=report.evaluate)
+MAML = Task(MamlConfig, validate_maml, run_maml, agents=("gcn",), resumable=True, checkpoints=maml_checkpoints)

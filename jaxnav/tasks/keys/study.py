@@ -226,13 +226,16 @@ def random_expectation(key, cfg: KeysConfig, spec: SceneSpec) -> dict:
 
 
 def summarise(results) -> dict:
-  """summary.json's body: per split and policy, success and steps (steps over successful episodes, as the paper)."""
+  """summary.json's body: per split and policy, success (its std over episodes and the 95 % half-width of the mean
+over agents) and steps (over successful episodes, as the paper)."""
   summary = {}
   for (split, policy), (success, steps, _) in results.items():
-    success, steps = np.asarray(success, float), np.asarray(steps, float)
+    success, steps = np.asarray(success, float), np.asarray(steps, float)  # (A, E)
     found = steps[success > 0]
+    per_agent = success.mean(1)  # the agents' spread: how far the mean may move with other agents
     summary.setdefault(split, {})[policy] = {
         "success_mean": float(success.mean()), "success_std": float(success.std()),
+        "success_ci95": float(1.96 * per_agent.std(ddof=1) / np.sqrt(per_agent.size)) if per_agent.size > 1 else None,
         "steps_mean": float(found.mean()) if found.size else None,
         "steps_std": float(found.std()) if found.size else None}
   return summary

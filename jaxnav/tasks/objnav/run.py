@@ -6,8 +6,8 @@ import numpy as np
 
 from jaxnav.envs.objnav import ObjectNav
 from jaxnav.render import save_map
-from jaxnav.tasks.objnav.config import ObjNavConfig
-from jaxnav.workflow import Job
+from jaxnav.tasks.objnav.config import ObjNavConfig, validate
+from jaxnav.workflow import Job, Task
 from jaxnav.wrappers.autoreset import AutoReset, random_actions, rollout
 
 
@@ -49,3 +49,6 @@ def run_random(cfg: ObjNavConfig, job: Job):
   print(f"success {summary['success_mean']:.3f} ± {summary['success_std']:.3f} over {summary['episodes']} episodes,"
         f" {summary['steps_mean']:.1f} steps on average")
   return summary, ["house_*.png"] if maps else []
+
+
+RANDOM = Task(ObjNavConfig, validate, run_random, agents=("random",))

@@ -1,13 +1,13 @@
-"""Seed 000's graph-level task: map structure, sampling without repeats, baselines, policy and REINFORCE."""
+"""The keys paper's graph-level task: map structure, sampling without repeats, baselines, policy and REINFORCE."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxnav import semantics
-from jaxnav.agents import keys_gcn
 from jaxnav.algos import reinforce
-from jaxnav.envs import keys
+from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import policy as keys_gcn
 
 N_TASKS = 2000
 
@@ -64,7 +64,7 @@ def test_rollout_log_probs_are_sequential_softmax(tasks):
 def test_policy_shapes_and_landmark_logits(spec, tasks):
   fv, tv = map(jnp.asarray, semantics.class_vectors(spec))
   params = keys_gcn.init(jax.random.key(0), fv.shape[1])
-  assert params["theta"].shape == (fv.shape[1], 64)
+  assert params["theta_t"].shape == (64, fv.shape[1])
   t = jax.tree_util.tree_map(lambda x: x[0], tasks)
   logits = np.asarray(keys_gcn.logits(params, t, fv, tv))
   landmarks = np.asarray(t.node_class) >= 0
@@ -117,7 +117,7 @@ def test_policy_is_seed_000s_gcn_formula(spec, tasks):
     y = np.where(node_class[:, None] >= 0, fv[np.maximum(node_class, 0)], 0.0)  # pose nodes: feature 0
     a_hat = adj + np.eye(len(adj))
     d = 1 / np.sqrt(a_hat.sum(1))
-    theta = np.asarray(params["theta"], np.float64)
+    theta = np.asarray(params["theta_t"], np.float64).T
     z = np.maximum((d[:, None] * a_hat * d[None, :]) @ y @ theta, 0)
     z_t = np.maximum(tv[int(t.target)] @ theta, 0)
     h = np.concatenate([z, np.tile(z_t, (len(z), 1))], 1)

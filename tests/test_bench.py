@@ -1,0 +1,37 @@
+"""The benchmark commands run on tiny budgets and write their JSON (timings are measured by the benches, never
+asserted here)."""
+import json
+import subprocess
+import sys
+
+
+def run(*args):
+  return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
+
+
+def test_bench_env_json(tmp_path):
+  out = run("jaxnav.bench", "env", "--json", "--batch", "8", "--steps", "2", "--pool", "8", "--c-envs", "2",
+            "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1", "--out", str(tmp_path))
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  for key in ("mjx_steps_per_s", "mujoco_c_steps_per_s", "ratio", "compile_s", "batch",
+              "mujoco_c_rollout_steps_per_s"):
+    assert key in result
+  assert result["batch"] == 8 and result["mjx_steps_per_s"] > 0 and result["compile_s"] > 0
+  assert json.loads((tmp_path / "env.json").read_text())["ratio"] == result["ratio"]
+
+
+def test_bench_keys_json(tmp_path):
+  out = run("jaxnav.bench", "keys", "--json", "--models", "1", "--inits", "2", "--episodes", "3", "--maps", "2",
+            "--torch-loop-episodes", "1", "--torch-vmap-episodes", "1", "--repeats", "1", "--out", str(tmp_path))
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  assert result["agents"] == 2 and result["jaxnav_episodes_per_s"] > 0 and 0 < result["matmul_peak_fraction"]
+  torch_columns = {"torch_loop_episodes_per_s", "torch_vmap_episodes_per_s", "ratio_loop", "ratio_vmap"}
+  assert torch_columns <= set(result) or "not installed" in result["torch"]  # torch is a bench-only extra
+  assert (tmp_path / "keys.json").exists()
+
+
+def test_bench_bad_flags_exit_2_with_one_line():
+  res = run("jaxnav.bench", "env", "--batch", "0")
+  assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
