@@ -55,21 +55,24 @@ def add_flags(parser: argparse.ArgumentParser, cls, title: str | None = None) ->
       group.add_argument(flag(f.name), type=kind, default=default, choices=f.metadata.get("choices"), **kw)
 
 
-def build(cls, values: dict):
-  """The config of `cls` from flag values by field name (nested configs from the same flat namespace)."""
+def build(cls, values: dict, base=None):
+  """The config of `cls` from flag values by field name (nested configs from the same flat namespace, on top of
+  their own defaults, e.g. MamlConfig's Splits)."""
+  base = cls() if base is None else base
   kwargs = {}
   for f in dataclasses.fields(cls):
-    nested = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+    nested = getattr(base, f.name)
     if dataclasses.is_dataclass(nested):
-      kwargs[f.name] = build(type(nested), values)
+      kwargs[f.name] = build(type(nested), values, nested)
     elif f.name in values:
       value = values[f.name]
       kwargs[f.name] = tuple(v.strip() for v in value.split(",") if v.strip()) if f.type is tuple else value
-  return cls(**kwargs)
+  return dataclasses.replace(base, **kwargs)
 
 
-def from_dict(cls, data: dict):
+def from_dict(cls, data: dict, base=None):
   """A config from its `dataclasses.asdict` (JSON round-tripped: lists back to tuples); TypeError if foreign."""
+  base = cls() if base is None else base
   unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
   if unknown:
     raise TypeError(f"{cls.__name__} has no field {sorted(unknown)[0]!r}")
@@ -77,12 +80,11 @@ def from_dict(cls, data: dict):
   for f in dataclasses.fields(cls):
     if f.name not in data:
       continue
-    value = data[f.name]
-    nested = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+    value, nested = data[f.name], getattr(base, f.name)
     if dataclasses.is_dataclass(nested):
-      value = from_dict(type(nested), value)
+      value = from_dict(type(nested), value, nested)
     kwargs[f.name] = tuple(value) if f.type is tuple else value
-  return cls(**kwargs)
+  return dataclasses.replace(base, **kwargs)
 
 
 def check_minimums(cfg) -> None:

@@ -4,6 +4,7 @@ With no flags: a small version of the keys study (8 GCN agents, a few minutes). 
 and DIR/summary.json (plus the task's plots and tables) and says where they went.
 """
 import argparse
+import contextlib
 import dataclasses
 import json
 import sys
@@ -41,7 +42,7 @@ def saved_config(resume: str) -> dict:
 
 def choose(argv):
   """(task, meta, Task) of this command: its flags first, then the recipe's, then a resumed run's config.json."""
-  pre = argparse.ArgumentParser(add_help=False)
+  pre = ArgumentParser(prog=PROG, add_help=False)
   for name in ("--task", "--meta", "--config", "--resume"):
     pre.add_argument(name)
   known, _ = pre.parse_known_args(argv)
@@ -74,12 +75,16 @@ def parse(argv):
   name, meta, task = choose(argv)
   p = parser(name, meta, task)
   saved = {}
-  pre = argparse.ArgumentParser(add_help=False)
+  pre = ArgumentParser(prog=PROG, add_help=False)
   pre.add_argument("--resume")
   resume = pre.parse_known_args(argv)[0].resume
   if resume:  # the run's settings become the defaults; a flag that changes one is refused below
-    dests = {a.dest for a in p._actions}
-    saved = {k: v for k, v in saved_config(resume).items() if k in dests and k not in RUN_CONTROL}
+    actions = {a.dest: a for a in p._actions}
+    saved = {k: v for k, v in saved_config(resume).items() if k in actions and k not in RUN_CONTROL}
+    for k, v in saved.items():  # a None or another type: a config.json of another version
+      default = actions[k].default
+      if (v is None) != (default is None) or default is not None and not isinstance(v, type(default)):
+        fail(f"--resume {resume}: its config.json was written by another version of jaxnav ({k} = {v!r})")
     p.set_defaults(**saved)
   args = p.parse_args(argv)
   if resume:
@@ -136,8 +141,8 @@ def main(argv=None) -> int:
   print(f"jaxnav.train: {name} with the {args.agent} agent{f' ({args.meta})' if args.meta != 'none' else ''} "
         f"-> {out}", flush=True)
   log = RunLog(out, run.tensorboard) if task.resumable and primary else None
-  try:
-    with stop_signals() as stop:
+  try:  # a resumable task checkpoints on SIGINT/SIGTERM; any other stops at once
+    with stop_signals() if task.resumable else contextlib.nullcontext([]) as stop:
       summary, files = task.run(cfg, Job(name, run, spec, out, log, stop))
   except Stopped as e:
     hint = "" if e.code == NONFINITE_EXIT else f"; continue with: {PROG} --resume {out}"

@@ -7,7 +7,7 @@ import pytest
 from jaxnav import semantics
 from jaxnav.algos import reinforce
 from jaxnav.tasks.keys import env as keys
-from jaxnav.tasks.keys import policy as keys_gcn
+from jaxnav.tasks.keys import policy
 
 N_TASKS = 2000
 
@@ -63,12 +63,12 @@ def test_rollout_log_probs_are_sequential_softmax(tasks):
 
 def test_policy_shapes_and_landmark_logits(spec, tasks):
   fv, tv = map(jnp.asarray, semantics.class_vectors(spec))
-  params = keys_gcn.init(jax.random.key(0), fv.shape[1])
+  params = policy.init(jax.random.key(0), fv.shape[1])
   assert params["theta_t"].shape == (64, fv.shape[1])
   t = jax.tree_util.tree_map(lambda x: x[0], tasks)
-  logits = np.asarray(keys_gcn.logits(params, t, fv, tv))
+  logits = np.asarray(policy.logits(params, t, fv, tv))
   landmarks = np.asarray(t.node_class) >= 0
-  assert logits.shape == landmarks.shape and (logits[landmarks] == keys_gcn.LANDMARK_LOGIT).all()
+  assert logits.shape == landmarks.shape and (logits[landmarks] == policy.LANDMARK_LOGIT).all()
   assert np.isfinite(logits).all()
 
 
@@ -107,10 +107,10 @@ def test_entropy_bonus_matches_formula():
   assert jnp.isfinite(jax.grad(reinforce.entropy)(logits, mask)).all()
 
 
-def test_policy_is_seed_000s_gcn_formula(spec, tasks):
-  """keys_gcn computes only what it needs; the logits equal the full ReLU(gcn_norm(A) Y Θ) + head in numpy."""
+def test_policy_is_the_keys_papers_gcn_formula(spec, tasks):
+  """the policy computes only what it needs; the logits equal the full ReLU(gcn_norm(A) Y Θ) + head in numpy."""
   fv, tv = semantics.class_vectors(spec)
-  params = keys_gcn.init(jax.random.key(3), fv.shape[1])
+  params = policy.init(jax.random.key(3), fv.shape[1])
   for i in range(3):
     t = jax.tree_util.tree_map(lambda x: x[i], tasks)
     adj, node_class = np.asarray(t.adj, np.float64), np.asarray(t.node_class)
@@ -124,6 +124,6 @@ def test_policy_is_seed_000s_gcn_formula(spec, tasks):
     for layer, last in zip(params["head"], (False, False, True)):
       h = h @ np.asarray(layer["w"]) + np.asarray(layer["b"])
       h = h if last else np.maximum(h, 0)
-    expected = np.where(np.arange(len(adj)) >= t.n_pose, keys_gcn.LANDMARK_LOGIT, h[:, 0])
-    np.testing.assert_allclose(np.asarray(keys_gcn.logits(params, t, jnp.asarray(fv), jnp.asarray(tv))), expected,
+    expected = np.where(np.arange(len(adj)) >= t.n_pose, policy.LANDMARK_LOGIT, h[:, 0])
+    np.testing.assert_allclose(np.asarray(policy.logits(params, t, jnp.asarray(fv), jnp.asarray(tv))), expected,
                                rtol=1e-4, atol=1e-5)

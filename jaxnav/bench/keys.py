@@ -31,7 +31,7 @@ def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> keys.KeysTas
 
 
 def network_flops(spec: SceneSpec, n_pose: int, n_landmark: int) -> float:
-  """Matmul flops (2·m·n·k each) of one episode as keys_gcn computes it — vocabulary and target projections,
+  """Matmul flops (2·m·n·k each) of one episode as tasks.keys.policy computes it — vocabulary and target projections,
   Â[pose, landmark] (YΘ), the head on pose nodes with f1's target half once — forward plus a backward counted
   as twice the forward."""
   d, h = semantics.class_vectors(spec)[0].shape[1], policy.HIDDEN

@@ -38,8 +38,9 @@ class AutoReset:
     self.env = env
 
   def make_pool(self, key: jax.Array, size: int) -> Pool:
-    params = jax.vmap(self.env.sample_params)(jax.random.split(key, size))
-    obs, state = jax.vmap(self.env.reset)(jax.random.split(key, size), params)
+    k_params, k_reset = jax.random.split(key)
+    params = jax.vmap(self.env.sample_params)(jax.random.split(k_params, size))
+    obs, state = jax.vmap(self.env.reset)(jax.random.split(k_reset, size), params)
     return Pool(params=params, obs=obs, state=state)
 
   def init(self, key: jax.Array, batch: int, pool_size: int):
