@@ -14,7 +14,7 @@ from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
 from jaxnav.workflow import run_dir
 
-SCORED = sorted(name for (name, meta), task in TASKS.items() if task.evaluate is not None)
+SCORED = sorted(name for (name, meta), task in TASKS.items() if meta == "none" and task.evaluate is not None)
 
 
 def parse(argv):
@@ -51,7 +51,8 @@ def main(argv=None) -> int:
   summary, files = task.evaluate(trained, spec, args.eval_episodes, args.seed, out)
   summary["run"]["checkpoint"] = str(args.checkpoint)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-  (out / "config.json").write_text(json.dumps(vars(args), indent=2) + "\n")
+  (out / "config.json").write_text(json.dumps({**vars(args), "resolved": summary["run"].get("config")}, indent=2)
+                                   + "\n")
   print(f"outputs in {out}/: summary.json, {', '.join(files)}, config.json")
   return 0
 

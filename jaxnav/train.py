@@ -135,11 +135,12 @@ def main(argv=None) -> int:
     print(f"error: {e}", file=sys.stderr)
     return 2
   primary = devices.is_primary()
-  if primary and not run.resume:  # a resumed run keeps the config.json it was started with
-    (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2)
-                                     + "\n")
-  print(f"jaxnav.train: {name} with the {args.agent} agent{f' ({args.meta})' if args.meta != 'none' else ''} "
-        f"-> {out}", flush=True)
+  if primary:
+    if not run.resume:  # a resumed run keeps the config.json it was started with
+      (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2)
+                                       + "\n")
+    print(f"jaxnav.train: {name} with the {args.agent} agent{f' ({args.meta})' if args.meta != 'none' else ''} "
+          f"-> {out}", flush=True)
   log = RunLog(out, run.tensorboard) if task.resumable and primary else None
   try:  # a resumable task checkpoints on SIGINT/SIGTERM; any other stops at once
     with stop_signals() if task.resumable else contextlib.nullcontext([]) as stop:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jaxnav.tasks.keys import embodied as keys_embodied
-from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import env
 
 EPISODES = 12
 
@@ -15,7 +15,7 @@ def runs(spec):
   rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
   targets = jnp.ones(spec.num_targets, bool)
   def logits_fn(policy, task):
-    return jnp.where(policy == 1, keys.oracle_logits(task), keys.random_logits(task))
+    return jnp.where(policy == 1, env.oracle_logits(task), env.random_logits(task))
   embodied = jax.jit(jax.vmap(keys_embodied.make_embodied(spec, logits_fn), in_axes=(0, None, None, None)))
   ks = jax.random.split(jax.random.key(0), EPISODES)
   return {name: jax.tree_util.tree_map(np.asarray, embodied(ks, jnp.int32(i), rules, targets))

@@ -6,7 +6,7 @@ import pytest
 
 from jaxnav import semantics
 from jaxnav.algos import reinforce
-from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import env
 from jaxnav.tasks.keys import policy
 
 N_TASKS = 2000
@@ -15,11 +15,11 @@ N_TASKS = 2000
 @pytest.fixture(scope="module")
 def tasks(spec):
   rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
-  return jax.jit(jax.vmap(lambda k: keys.sample_task(k, spec, rules)))(jax.random.split(jax.random.key(0), N_TASKS))
+  return jax.jit(jax.vmap(lambda k: env.sample_task(k, spec, rules)))(jax.random.split(jax.random.key(0), N_TASKS))
 
 
 def evaluate(tasks, logits_fn, seed=1):
-  out = jax.jit(jax.vmap(lambda k, t: keys.rollout(k, logits_fn(t), t)))(
+  out = jax.jit(jax.vmap(lambda k, t: env.rollout(k, logits_fn(t), t)))(
       jax.random.split(jax.random.key(seed), N_TASKS), tasks)
   return np.asarray(out[3]), np.asarray(out[4]), out
 
@@ -36,22 +36,22 @@ def test_map_structure(tasks):
 
 
 def test_random_baseline_matches_analytic_expectation(tasks):
-  success, _, out = evaluate(tasks, keys.random_logits)
-  expected = float(jax.vmap(keys.random_success_expectation)(tasks).mean())
+  success, _, out = evaluate(tasks, env.random_logits)
+  expected = float(jax.vmap(env.random_success_expectation)(tasks).mean())
   assert abs(success.mean() - expected) < 0.02
   picks = np.asarray(out[0])
   assert all(len(set(row)) == len(row) for row in picks[:200])  # never repeats a pose
 
 
 def test_oracle_finds_nearly_everything(tasks):
-  success, steps, _ = evaluate(tasks, keys.oracle_logits)
+  success, steps, _ = evaluate(tasks, env.oracle_logits)
   assert success.mean() >= 0.95 and steps[success].mean() < 4
 
 
 def test_rollout_log_probs_are_sequential_softmax(tasks):
   t = jax.tree_util.tree_map(lambda x: x[3], tasks)
   logits = jax.random.normal(jax.random.key(5), t.pose_mask.shape)
-  picks, log_probs, taken, success, steps = keys.rollout(jax.random.key(6), logits, t)
+  picks, log_probs, taken, success, steps = env.rollout(jax.random.key(6), logits, t)
   masked = np.where(np.asarray(t.pose_mask), np.asarray(logits, np.float64), -np.inf)
   for p, lp in zip(np.asarray(picks), np.asarray(log_probs)):
     ref = masked[p] - np.log(np.exp(masked[np.isfinite(masked)]).sum())
@@ -83,7 +83,7 @@ def test_reinforce_returns_and_gradient_sign():
 
 def test_proxy_task_labels_poses_next_to_the_query_class(spec):
   rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
-  t = jax.tree_util.tree_map(np.asarray, jax.jit(lambda k: keys.proxy_task(k, spec, rules))(jax.random.key(2)))
+  t = jax.tree_util.tree_map(np.asarray, jax.jit(lambda k: env.proxy_task(k, spec, rules))(jax.random.key(2)))
   landmarks_of_query = np.flatnonzero(t.node_class == t.target)
   assert landmarks_of_query.size >= 1
   expected = t.pose_mask & (t.adj[:, landmarks_of_query] > 0).any(1)
@@ -96,7 +96,7 @@ def test_split_targets_are_respected(spec):
   rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
   held = jnp.asarray(np.isin(spec.target_names, ("spoon", "juice", "socks", "keys")))
   for split in (held, ~held):
-    t = jax.jit(jax.vmap(lambda k: keys.sample_task(k, spec, rules, split)))(jax.random.split(jax.random.key(2), 500))
+    t = jax.jit(jax.vmap(lambda k: env.sample_task(k, spec, rules, split)))(jax.random.split(jax.random.key(2), 500))
     assert np.asarray(split)[np.asarray(t.target)].mean() >= 0.98  # the rest: houses hosting none of them
 
 
@@ -121,7 +121,9 @@ def test_policy_is_the_keys_papers_gcn_formula(spec, tasks):
     z = np.maximum((d[:, None] * a_hat * d[None, :]) @ y @ theta, 0)
     z_t = np.maximum(tv[int(t.target)] @ theta, 0)
     h = np.concatenate([z, np.tile(z_t, (len(z), 1))], 1)
-    for layer, last in zip(params["head"], (False, False, True)):
+    f1 = params["f1"]
+    layers = [{"w": np.concatenate([f1["w_z"], f1["w_t"]]), "b": f1["b"]}, *params["head"]]
+    for layer, last in zip(layers, (False, False, True)):
       h = h @ np.asarray(layer["w"]) + np.asarray(layer["b"])
       h = h if last else np.maximum(h, 0)
     expected = np.where(np.arange(len(adj)) >= t.n_pose, policy.LANDMARK_LOGIT, h[:, 0])

@@ -28,7 +28,7 @@ def run(args) -> dict:
   if b % len(devices):
     raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
 
-  # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, scanned n steps per call.
+  # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, n steps per call.
   auto = AutoReset(env)
   obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), b, args.pool)
   params = vstate.params

@@ -1,4 +1,4 @@
-"""`python -m jaxnav.bench keys`: keys-study training throughput, jaxnav's vmapped agents vs PyTorch CPU, one agent after another and torch.func.
+"""`python -m jaxnav.bench keys`: keys-study training, jaxnav's vmapped agents vs PyTorch (a loop, torch.func).
 
 Every implementation trains `agents` independent keys-study agents (GCN policy, 10 picks without repeats, REINFORCE
 with γ = 0, a moving-average baseline per pick and an entropy bonus, one Adam update per episode) on the same
@@ -16,17 +16,17 @@ import numpy as np
 from jaxnav import optim, semantics
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.spec import SceneSpec, load_spec
-from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import env
 from jaxnav.tasks.keys import policy
 from jaxnav.tasks.keys.config import KeysConfig, held_out
 from jaxnav.tasks.keys.study import agent_rules, make_agent_update
 
 
-def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> keys.KeysTask:
+def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> env.KeysTask:
   """(M, maps) tasks: `maps` episodes (house, objects, target) of each placement model."""
   rules = agent_rules(spec, cfg)[::cfg.inits]  # one row per model
   targets = jnp.asarray(~held_out(spec, cfg.splits))
-  sample = jax.vmap(jax.vmap(lambda k, r: keys.sample_task(k, spec, r, targets), (0, None)))
+  sample = jax.vmap(jax.vmap(lambda k, r: env.sample_task(k, spec, r, targets), (0, None)))
   return jax.jit(sample)(jax.random.split(key, (cfg.models, maps)), rules)
 
 
@@ -40,7 +40,7 @@ def network_flops(spec: SceneSpec, n_pose: int, n_landmark: int) -> float:
   return 3.0 * forward
 
 
-def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episodes: int):
+def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, episodes: int):
   """train(params, key) -> params: `episodes` single-episode updates per agent, all agents in one program — the
   study's own update step, its episodes drawn from the agent's model's pre-sampled maps."""
   maps = pools.target.shape[1]
@@ -52,7 +52,7 @@ def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episo
   update = make_agent_update(cfg, spec, pool_task)
 
   def agent(params, key, model):
-    carry = (params, opt_init(params), jnp.zeros(keys.MAX_PICKS))
+    carry = (params, opt_init(params), jnp.zeros(env.MAX_PICKS))
     return jax.lax.scan(lambda c, k: (update(c, k, model)[0], None), carry, jax.random.split(key, episodes))[0][0]
 
   models = jnp.arange(cfg.agents) // cfg.inits
@@ -60,7 +60,7 @@ def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask, episo
 
 
 # ----------------------------------------------------------------------------------------- PyTorch peers
-def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
+def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask):
   """(loop(episodes_per_agent), vmapped(episodes_per_agent)): the same training in PyTorch, written as a PyTorch
   user would (nn.Module + torch.optim; torch.func for the vectorised one). Modules, optimisers and stacked
   parameters are made here, once; each call trains on from where the last one stopped."""
@@ -73,7 +73,7 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
                                                                        "target")}
   n_maps = pool["target"].shape[1]
   n_pose = pools.n_pose
-  k_picks = keys.MAX_PICKS
+  k_picks = env.MAX_PICKS
 
   class GCNPolicy(nn.Module):
     def __init__(self):
@@ -101,7 +101,7 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: keys.KeysTask):
       return torch.cat([out, torch.full((node_class.shape[0] - p,), policy.LANDMARK_LOGIT)])
 
   def episode_loss(logits, pose_mask, goal, uniform, baseline):
-    """REINFORCE surrogate of one episode of 10 picks without repeats (Gumbel top-k), as keys.rollout."""
+    """REINFORCE surrogate of one episode of 10 picks without repeats (Gumbel top-k), as env.rollout."""
     masked = logits.masked_fill(~pose_mask, -math.inf)
     picks = torch.topk(masked - torch.log(-torch.log(uniform)), k_picks).indices
     one_hot = (picks[:, None] == torch.arange(logits.shape[0])).float()  # F.one_hot does not vmap

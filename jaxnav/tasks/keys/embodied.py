@@ -11,7 +11,7 @@ from jaxnav import semantics
 from jaxnav import world as world_lib
 from jaxnav.layout import make_grid, sample_layout, spawn_distance
 from jaxnav.spec import SceneSpec
-from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import env
 from jaxnav.tasks.keys import policy
 from jaxnav.tasks.keys.config import held_out
 from jaxnav.tasks.keys.study import agent_rules
@@ -66,8 +66,8 @@ def make_embodied(spec: SceneSpec, logits_fn, max_env_steps: int = 600):
   def embodied(key, params, rules, targets):
     k_layout, k_pick = jax.random.split(key)
     layout = sample_layout(k_layout, spec, rules, geodesic=True, first_targets=targets)
-    task = keys.make_task(layout, 0, rules)
-    picks, _, _, success, steps = keys.rollout(k_pick, logits_fn(params, task), task)
+    task = env.make_task(layout, 0, rules)
+    picks, _, _, success, steps = env.rollout(k_pick, logits_fn(params, task), task)
     goal_node = jnp.argmax(task.goal[:n_pose])
     reached, metres, optimal = execute(world, layout, world_lib.layout_geoms(spec, layout), picks, steps,
                                        goal_node, max_env_steps)
@@ -86,7 +86,7 @@ def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
   def logits_fn(params_and_kind, task):
     params, kind = params_and_kind  # 0: random, 1: oracle, 2: the GCN with these parameters
     return jnp.select([kind == 0, kind == 1],
-                      [keys.random_logits(task), keys.oracle_logits(task)],
+                      [env.random_logits(task), env.oracle_logits(task)],
                       policy.logits(params, task, furniture_vec, target_vec))
 
   embodied = make_embodied(spec, logits_fn)
@@ -95,13 +95,13 @@ def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
   targets = jnp.asarray(~held_out(spec, cfg.splits))
   per_agent = jax.jit(jax.vmap(lambda k, p, r, kind: jax.vmap(lambda e: embodied(e, (p, kind), r, targets))(
       jax.random.split(k, cfg.embodied_episodes)), in_axes=(0, 0, 0, None)))
-  keys_ = jax.random.split(key, n)  # every policy meets the same houses, targets and spawns
+  agent_keys = jax.random.split(key, n)  # every policy meets the same houses, targets and spawns
   first = jax.tree_util.tree_map(lambda x: x[:n], next(iter(trained.values())))
   runs = {"random": (first, 0), "oracle": (first, 1)}
   runs.update({name: (jax.tree_util.tree_map(lambda x: x[:n], p), 2) for name, p in trained.items()})
   out = {}
   for name, (params, kind) in runs.items():
-    m = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(keys_, params, rules, kind))
+    m = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(agent_keys, params, rules, kind))
     found = m["success"] > 0
     out[name] = {"episodes": int(m["success"].size), "graph_success_mean": float(m["graph_success"].mean()),
                  "success_mean": float(m["success"].mean()), "spl_mean": float(m["spl"].mean()),

@@ -19,7 +19,7 @@ from jaxnav import optim, semantics
 from jaxnav.algos import maml
 from jaxnav.layout import categorical, place_objects, sample_layout
 from jaxnav.spec import SceneSpec
-from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import env
 from jaxnav.tasks.keys import loss as loss_lib
 from jaxnav.tasks.keys import policy
 from jaxnav.tasks.keys.config import MamlConfig, held_out, placement_models, validate_maml
@@ -50,7 +50,7 @@ class StudyState(NamedTuple):
   houses: object            # (M, H, ...) Layout
   can_host: jax.Array       # (M, H, T) bool
   target_vec: jax.Array     # (T, D) the target encoding (an array, so both encodings share one program)
-  keys: dict                # {"init", "tasks", "adapt"}: keys of the evaluation; {"meta", "plain"}: (N,) per update
+  rngs: dict                # PRNG keys: {"init", "tasks", "adapt"} of the evaluation, {"meta", "plain"} (N,) per update
   update: jax.Array         # () int32, outer updates done
 
 
@@ -116,7 +116,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
       first = jnp.arange(spec.num_targets) == t
       layouts = jax.vmap(lambda k, hs: place_objects(k, spec, hs, rules[m], first))(jax.random.split(k_objects, n),
                                                                                      house)
-      return jax.vmap(lambda lay: keys.make_task(lay, 0, rules[m]))(layouts), jax.random.split(k_picks, n)
+      return jax.vmap(lambda lay: env.make_task(lay, 0, rules[m]))(layouts), jax.random.split(k_picks, n)
     return sample
 
   def make_loss(target_vec):
@@ -206,9 +206,9 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
 
     def step(carry, u):
       (meta, meta_state), (plain, plain_state) = carry
-      (meta, meta_state), curve = meta_step((meta, meta_state), st.keys["meta"][u])
+      (meta, meta_state), curve = meta_step((meta, meta_state), st.rngs["meta"][u])
       plain, plain_state, curve["plain_success"] = plain_step(loss, sample, weights, plain, plain_state,
-                                                              st.keys["plain"][u])
+                                                              st.rngs["plain"][u])
       return ((meta, meta_state), (plain, plain_state)), curve
     carry = ((st.params["maml"], st.opt_state["maml"]), (st.params["plain"], st.opt_state["plain"]))
     ((meta, meta_state), (plain, plain_state)), curves = jax.lax.scan(step, carry, st.update + jnp.arange(n))
@@ -219,19 +219,19 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method)."""
     loss, sample = make_loss(st.target_vec), make_sampler(st.houses, st.can_host)
     meta, plain = st.params["maml"], st.params["plain"]
-    init = policy.init(st.keys["init"], n_embed)
+    init = policy.init(st.rngs["init"], n_embed)
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
     base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
-    scratch = policy.init(jax.random.fold_in(st.keys["init"], 1), n_embed)
+    scratch = policy.init(jax.random.fold_in(st.rngs["init"], 1), n_embed)
     starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
               "maml": (meta["params"], meta["lr"]), "scratch": (scratch, base_lr)}
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
     scenario_sets = {"unseen_target": (seen_model, unseen_target), "unseen_model": (~seen_model, ~unseen_target),
                      "both_unseen": (~seen_model, unseen_target)}
-    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(st.keys["tasks"], i),
+    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(st.rngs["tasks"], i),
                                           task_weights(st.can_host, m, t), cfg.eval_tasks)
                              for i, (m, t) in enumerate(scenario_sets.values())])  # (scenarios · tasks, 2)
-    ks = jax.random.split(st.keys["adapt"], tasks.shape[0])  # the same episodes for every method
+    ks = jax.random.split(st.rngs["adapt"], tasks.shape[0])  # the same episodes for every method
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(k, loss, sample, p, lr, t), (0, 0, None, None))
     success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
     out = {"params": {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}}

@@ -10,16 +10,19 @@ from jaxnav import nn
 from jaxnav.tasks.keys.env import KeysTask
 
 HIDDEN = 64
-HEAD = nn.mlp((64, 32, 1))       # f1, f2, f3 (parameters: a list of three dense layers)
-HEAD_TAIL = nn.mlp((32, 1))      # f3(f2(·)): applied with the head's last two layers
+HEAD = nn.mlp((64, 32, 1))       # f1, f2, f3 (initialised as one MLP; f1 then stored split, see init)
+HEAD_TAIL = nn.mlp((32, 1))      # f3(f2(·)): params["head"]
 LANDMARK_LOGIT = -100.0
 
 
 def init(key: jax.Array, embed_dim: int) -> dict:
-  """Θ is stored transposed, (64, D): Θᵀ Vᵀ is then one (A·64 × D) · (D × F) matmul over vmapped agents and dΘᵀ
-  comes out in the layout it is stored in — no transposes of Θ in the training step (1.36× faster there)."""
+  """Θ is stored transposed, (64, D): Θᵀ Vᵀ is one (A·64 × D) · (D × F) matmul over vmapped agents, and dΘᵀ
+  comes out in the layout it is stored in (no transposes of Θ in the training step); f1 is stored as its node and
+  target halves, so neither is sliced out of one matrix (and its gradient scattered back) at every step."""
   k_theta, k_head = jax.random.split(key)
-  return {"theta_t": nn.glorot(k_theta, (embed_dim, HIDDEN)).T, "head": HEAD.init(k_head, 2 * HIDDEN)}
+  first, *rest = HEAD.init(k_head, 2 * HIDDEN)
+  f1 = {"w_z": first["w"][:HIDDEN], "w_t": first["w"][HIDDEN:], "b": first["b"]}
+  return {"theta_t": nn.glorot(k_theta, (embed_dim, HIDDEN)).T, "f1": f1, "head": rest}
 
 
 def pose_embeddings(params, task: KeysTask, class_vectors: jax.Array) -> jax.Array:
@@ -42,9 +45,8 @@ def logits(params, task: KeysTask, class_vectors: jax.Array, target_vectors: jax
   """(N,) node logits for this map and target: f3(f2(f1([z_i; z_target]))) on poses, −100 on landmarks."""
   z = pose_embeddings(params, task, class_vectors)  # (P, 64)
   z_target = jax.nn.relu(params["theta_t"] @ target_vectors[task.target])  # (64,)
-  first, *rest = params["head"]
+  f1 = params["f1"]
   # f1([z_i; z_t]) = z_i W_z + (z_t W_t + b): the target half once per map instead of once per node
-  w_z, w_t = first["w"][:HIDDEN], first["w"][HIDDEN:]
-  h = jax.nn.relu(z @ w_z + (z_target @ w_t + first["b"]))  # (P, 64)
-  out = HEAD_TAIL.apply(rest, h)[:, 0]  # (P,)
+  h = jax.nn.relu(z @ f1["w_z"] + (z_target @ f1["w_t"] + f1["b"]))  # (P, 64)
+  out = HEAD_TAIL.apply(params["head"], h)[:, 0]  # (P,)
   return jnp.concatenate([out, jnp.full(task.node_class.shape[0] - task.n_pose, LANDMARK_LOGIT)])

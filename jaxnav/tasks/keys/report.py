@@ -64,5 +64,6 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   print(f"jaxnav.eval: {', '.join(trained)} ({cfg.agents} agents, {cfg.eval_episodes} episodes per split) -> "
         f"{out}", flush=True)
   summary = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out)
-  summary["run"] = {"agents": cfg.agents, "eval_episodes": cfg.eval_episodes, "seed": seed}
+  summary["run"] = {"agents": cfg.agents, "eval_episodes": cfg.eval_episodes, "seed": seed,
+                    "config": dataclasses.asdict(cfg)}
   return summary, ["table.md", "classwise.png"]

@@ -1,4 +1,4 @@
-"""The keys study (Sünderhauf 2019): many GCN agents (placement models × initialisations) trained with REINFORCE in one program.
+"""The keys study (Sünderhauf 2019): many GCN agents (models × initialisations) trained with REINFORCE at once.
 
 `make_train(cfg, spec) -> train(key)` returns every agent's parameters and learning curves (`make_trainer`: the
 same in resumable chunks); `evaluate` scores the GCN, random and oracle policies on the training houses, unseen
@@ -14,7 +14,7 @@ from jaxnav import optim, semantics
 from jaxnav.algos import reinforce
 from jaxnav.layout import sample_layout
 from jaxnav.spec import SceneSpec, random_ruleset
-from jaxnav.tasks.keys import env as keys
+from jaxnav.tasks.keys import env
 from jaxnav.tasks.keys import loss as loss_lib
 from jaxnav.tasks.keys import policy
 from jaxnav.tasks.keys.config import KeysConfig, held_out, placement_models
@@ -102,7 +102,7 @@ def make_trainer(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False) -> 
 
   def house_task(key, houses, rules):
     k_house, k_task = jax.random.split(key)
-    return keys.sample_task(k_task, spec, rules, train_targets, house=pick_house(k_house, houses))
+    return env.sample_task(k_task, spec, rules, train_targets, house=pick_house(k_house, houses))
 
   agent_update = make_agent_update(cfg, spec, house_task)
   proxy_rules = jnp.asarray(random_ruleset(spec, cfg.pretrain_model_seed), jnp.float32)
@@ -110,7 +110,7 @@ def make_trainer(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False) -> 
   def proxy_loss(params, key):
     """Cross-entropy of the policy's pose distribution against 'connected to an instance of the query':
     −log Σ_{connected poses} π(pose). A softmax, as the policy's own, keeps the logits at its scale."""
-    tasks = jax.vmap(lambda k: keys.proxy_task(k, spec, proxy_rules))(jax.random.split(key, cfg.pretrain_batch))
+    tasks = jax.vmap(lambda k: env.proxy_task(k, spec, proxy_rules))(jax.random.split(key, cfg.pretrain_batch))
     logits = jax.vmap(lambda t: policy.logits(params, t, furniture_vec, furniture_vec))(tasks)
     log_p = jax.nn.log_softmax(jnp.where(tasks.pose_mask, logits, -1e9), -1)
     return -jnp.mean(jax.nn.logsumexp(jnp.where(tasks.goal, log_p, -1e9), -1)), ()
@@ -132,7 +132,7 @@ def make_trainer(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False) -> 
     params = policy.init(k_init, furniture_vec.shape[1])
     if pretrained and cfg.pretrain_steps:
       params = pretrain(params, k_pre)
-    return TrainState(params, opt.init(params), jnp.zeros(keys.MAX_PICKS), houses,
+    return TrainState(params, opt.init(params), jnp.zeros(env.MAX_PICKS), houses,
                       jax.random.split(k_train, cfg.updates), jnp.zeros((), jnp.int32))
 
   def init(key):
@@ -179,14 +179,14 @@ def make_evaluate(cfg: KeysConfig, spec: SceneSpec):
   def one(key, trained, houses, rules, split):
     k_house, k_task, k_pick = jax.random.split(key, 3)
     if split == "train_envs":
-      task = keys.sample_task(k_task, spec, rules, ~unseen, house=pick_house(k_house, houses))
+      task = env.sample_task(k_task, spec, rules, ~unseen, house=pick_house(k_house, houses))
     else:
-      task = keys.sample_task(k_task, spec, rules, unseen if split == "unseen_targets" else ~unseen)
-    logits = {"random": keys.random_logits(task), "oracle": keys.oracle_logits(task)}
+      task = env.sample_task(k_task, spec, rules, unseen if split == "unseen_targets" else ~unseen)
+    logits = {"random": env.random_logits(task), "oracle": env.oracle_logits(task)}
     logits.update({name: policy.logits(p, task, furniture_vec, target_vec) for name, p in trained.items()})
     out = {}
     for name, lg in logits.items():
-      _, _, _, success, steps = keys.rollout(k_pick, lg, task)
+      _, _, _, success, steps = env.rollout(k_pick, lg, task)
       out[name] = success, steps, task.target
     return out
 
@@ -215,8 +215,8 @@ def random_expectation(key, cfg: KeysConfig, spec: SceneSpec) -> dict:
   rules = agent_rules(spec, cfg)
   unseen = jnp.asarray(held_out(spec, cfg.splits))
   def expect(k, r, targets):
-    tasks = jax.vmap(lambda kk: keys.sample_task(kk, spec, r, targets))(jax.random.split(k, cfg.eval_episodes))
-    return jax.vmap(keys.random_success_expectation)(tasks).mean()
+    tasks = jax.vmap(lambda kk: env.sample_task(kk, spec, r, targets))(jax.random.split(k, cfg.eval_episodes))
+    return jax.vmap(env.random_success_expectation)(tasks).mean()
   out = {}
   for i, (split, targets) in enumerate((("unseen_envs", ~unseen), ("unseen_targets", unseen))):
     per_agent = jax.jit(jax.vmap(lambda k, r: expect(k, r, targets)))(jax.random.split(jax.random.fold_in(key, i),
