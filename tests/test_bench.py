@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 
 def run(*args):
   return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
@@ -35,3 +37,16 @@ def test_bench_keys_json(tmp_path):
 def test_bench_bad_flags_exit_2_with_one_line():
   res = run("jaxnav.bench", "env", "--batch", "0")
   assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("argv, key", [
+    (("maml-sinusoid", "--iterations", "20", "--eval-tasks", "10"), "maml_mse"),
+    (("maml", "--meta-batches", "1,2", "--trajectories", "2", "--grid-alpha", "0.5", "--grid-beta", "0.001",
+      "--grid-n", "2", "--grid-meta-batch", "2", "--grid-val-tasks", "2", "--repeats", "1"), "grid"),
+    (("devices", "--models", "1", "--inits", "2", "--chunk", "2", "--repeats", "1", "--rounds", "1"), "ratio"),
+])
+def test_every_other_bench_command_runs(argv, key, tmp_path):
+  out = run("jaxnav.bench", *argv, "--json", "--out", str(tmp_path))
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  assert key in result and list(tmp_path.glob("*.json"))

@@ -104,7 +104,7 @@ def run(args) -> dict:
   result = {"benchmark": "maml-sinusoid", "shots": cfg.shots, "inner_steps": 1, "inner_lr": cfg.inner_lr,
             "meta_batch": cfg.meta_batch, "iterations": cfg.iterations, "eval_tasks": cfg.eval_tasks,
             "eval_points": cfg.eval_points}
-  evaluate = jax.jit(evaluate, static_argnums=(2, 3))
+  score = jax.jit(evaluate, static_argnums=(2, 3))
   for name, method, first_order in (("maml", "maml", False), ("fomaml", "maml", True),
                                     ("pretrained", "pretrained", False)):
     t = time.perf_counter()
@@ -115,8 +115,8 @@ def run(args) -> dict:
     train_s = time.perf_counter() - t
     lr = cfg.inner_lr
     if method == "pretrained":  # its fine-tuning step size, tuned on validation tasks (as Finn et al.)
-      lr = min(cfg.finetune_lrs, key=lambda a: float(evaluate(params, k_val, cfg, a).mean()))
-    mse = np.asarray(evaluate(params, k_test, cfg, lr))
+      lr = min(cfg.finetune_lrs, key=lambda a: float(score(params, k_val, cfg, a).mean()))
+    mse = np.asarray(score(params, k_test, cfg, lr))
     result.update({f"{name}_mse": round(float(mse.mean()), 3),
                    f"{name}_mse_ci95": round(float(1.96 * mse.std() / np.sqrt(mse.size)), 3),
                    f"{name}_train_s": round(train_s, 2), f"{name}_compile_s": round(compile_s, 2)})
