@@ -106,10 +106,12 @@ def parse(argv):
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if not 0 <= run.process_id < run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")
+  sharded = ", ".join(f"--task {t}" + (f" --meta {m}" if m != "none" else "") for (t, m), x in TASKS.items()
+                      if x.shards)
   if run.num_processes > 1 and (not run.out or not task.shards):
-    fail("--num-processes > 1 runs sharded studies (--task keys) and needs the same --out on every process")
+    fail(f"--num-processes > 1 runs sharded studies ({sharded}) and needs the same --out on every process")
   if run.devices > 1 and not task.shards:
-    fail(f"--devices shards the agents of a study (--task keys); --task {name} --meta {meta} runs on one device")
+    fail(f"--devices shards the agents of a study ({sharded}); --task {name} --meta {meta} runs on one device")
   if run.tensorboard:
     try:
       import tensorboardX  # noqa: F401

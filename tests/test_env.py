@@ -8,7 +8,9 @@ from gymnasium.utils.env_checker import check_env
 
 import jaxnav  # registers jaxnav/ObjectNav-v0
 from jaxnav import world
-from jaxnav.envs.objnav import DONE, MOVE, STEP_PENALTY, SUCCESS_REWARD
+from jaxnav.envs.objnav import DONE, MOVE, STEP_PENALTY, SUCCESS_REWARD, ObjectNav
+from jaxnav.layout import fixed_generator
+from jaxnav.wrappers.autoreset import AutoReset
 
 
 def test_check_env_passes():
@@ -84,10 +86,6 @@ def test_reset_and_step_compile_once(env):
 def test_autoreset_restarts_finished_episodes_from_the_pool(env):
   """A fixed generator makes every pool task the same house: a Done restarts at t = 0 at its spawn with its first
   observation; an unfinished episode goes on."""
-  from jaxnav.layout import fixed_generator
-  from jaxnav.envs.objnav import ObjectNav
-  from jaxnav.wrappers.autoreset import AutoReset
-
   house = jax.jit(env.generator)(jax.random.key(5))
   auto = AutoReset(ObjectNav(env.spec, generator=fixed_generator(house)))
   obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), 2, 4)
