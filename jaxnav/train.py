@@ -41,19 +41,21 @@ def saved_config(resume: str) -> dict:
 
 
 def choose(argv):
-  """(task, meta, Task) of this command: its flags first, then the recipe's, then a resumed run's config.json."""
+  """(task, meta, Task, --resume DIR, DIR's config.json or {}) of this command: the task from its flags first,
+  then the recipe's, then the resumed run's."""
   pre = ArgumentParser(prog=PROG, add_help=False)
   for name in ("--task", "--meta", "--config", "--resume"):
     pre.add_argument(name)
   known, _ = pre.parse_known_args(argv)
-  saved = read_recipe(known.config, fail) if known.config else saved_config(known.resume) if known.resume else {}
+  resumed = saved_config(known.resume) if known.resume else {}
+  saved = read_recipe(known.config, fail) if known.config else resumed
   task, meta = known.task or saved.get("task") or "keys", known.meta or saved.get("meta") or "none"
   if task not in NAMES:
     fail(f"--task {task!r} is unknown (choose from {', '.join(NAMES)})")
   if (task, meta) not in TASKS:
     metas = ", ".join(m for t, m in TASKS if t == task)
     fail(f"--meta {meta!r} is unknown for --task {task} (choose from {metas})")
-  return task, meta, TASKS[task, meta]
+  return task, meta, TASKS[task, meta], known.resume, resumed
 
 
 def parser(name: str, meta: str, task) -> ArgumentParser:
@@ -72,15 +74,12 @@ def parser(name: str, meta: str, task) -> ArgumentParser:
 
 def parse(argv):
   """(task name, Task, args, task config, RunConfig); exit 2 with one line on bad flags."""
-  name, meta, task = choose(argv)
+  name, meta, task, resume, resumed = choose(argv)
   p = parser(name, meta, task)
   saved = {}
-  pre = ArgumentParser(prog=PROG, add_help=False)
-  pre.add_argument("--resume")
-  resume = pre.parse_known_args(argv)[0].resume
   if resume:  # the run's settings become the defaults; a flag that changes one is refused below
     actions = {a.dest: a for a in p._actions}
-    saved = {k: v for k, v in saved_config(resume).items() if k in actions and k not in RUN_CONTROL}
+    saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
       if (v is None) != (default is None) or default is not None and not isinstance(v, type(default)):
