@@ -52,8 +52,8 @@ class MujocoScene:
       d.ctrl[:] = velocity_command(d.qpos.tolist(), goal, robot)
       mujoco.mj_step(self.model, d)
 
-  def scan(self):
-    """(R,) depth and (R,) class ids, as world.ray_scan."""
+  def scan(self, depth: np.ndarray, cls: np.ndarray):
+    """Writes the (R,) depth and (R,) class ids of world.ray_scan into `depth` and `cls`."""
     x, y, yaw = self.data.qpos.tolist()
     ang = yaw + self._angles
     np.cos(ang, out=self._vec[:, 0])
@@ -63,14 +63,19 @@ class MujocoScene:
     mujoco.mj_multiRay(self.model, self.data, pnt, self._vec.ravel(), self.groups, 1, self.robot_body, self._ids,
                        self._dist, None, len(ang), max_range)
     hit = (self._ids >= 1) & (self._dist >= 0) & (self._dist <= max_range)
-    return np.where(hit, self._dist, max_range), np.where(hit, self.cls[np.maximum(self._ids, 0)], 0)
+    np.copyto(depth, np.where(hit, self._dist, max_range))
+    np.copyto(cls, np.where(hit, self.cls[np.maximum(self._ids, 0)], 0))
 
 
 class MujocoObjectNav(gym.Env):
-  """ObjectNav on one exported scene with MuJoCo C; observation as jaxnav's (depth, classes, views, room)."""
+  """ObjectNav on one exported scene with MuJoCo C; observation as jaxnav's (depth, classes, views, room).
+
+  The observation is written in place into `obs` (arrays shaped as one env's observation; rows of batch arrays
+  in `lean_rollout`); the gymnasium `reset`/`step` return copies of it.
+  """
   metadata = {"render_modes": []}
 
-  def __init__(self, spec: SceneSpec, xml: str, geom_cls, spawn, room_type, target: int):
+  def __init__(self, spec: SceneSpec, xml: str, geom_cls, spawn, room_type, target: int, obs: dict | None = None):
     self.scene = MujocoScene(spec, xml, geom_cls)
     self.spec, self.spawn, self.room_type, self.target = spec, np.asarray(spawn), np.asarray(room_type), target
     self.target_cls = 2 + spec.num_furniture + target
@@ -78,31 +83,32 @@ class MujocoObjectNav(gym.Env):
     self.action_space = gym.spaces.Discrete(len(ACTIONS))
     n = spec.sensor["rays"]
     self._sector = (np.arange(n) * 3) // n
-    self._n_cls = len(spec.class_names)
+    self.obs = obs if obs is not None else {k: np.zeros(sp.shape, sp.dtype)
+                                            for k, sp in self.observation_space.items() if k != "target"}
 
-  def _obs(self):
-    depth, cls = self.scene.scan()
-    views = np.zeros((3, self._n_cls), np.int8)
-    views[self._sector, cls] = 1
-    views[:, 0] = 0
+  def observe(self) -> None:
+    o = self.obs
+    self.scene.scan(o["depth"], o["classes"])
+    o["views"][:] = 0
+    o["views"][self._sector, o["classes"]] = 1
+    o["views"][:, 0] = 0
     q = self.scene.data.qpos
     rows, cols = self.spec.grid
     col = min(max(int(q[0] // self.spec.cell_size), 0), cols - 1)
     row = min(max(int(q[1] // self.spec.cell_size), 0), rows - 1)
-    room = np.zeros(self.spec.num_rooms, np.int8)
+    o["room"][:] = 0
     if self.room_type[row * cols + col] >= 0:
-      room[self.room_type[row * cols + col]] = 1
-    self._visible = bool(((cls == self.target_cls) & (depth <= self.spec.sensor["visible_distance"])).any())
-    return {"depth": depth.astype(np.float32), "classes": cls.astype(np.int32), "views": views, "room": room,
-            "target": self.target}
+      o["room"][self.room_type[row * cols + col]] = 1
+    self._visible = bool(((o["classes"] == self.target_cls) & (o["depth"] <= self.spec.sensor["visible_distance"])).any())
 
-  def reset(self, *, seed=None, options=None):
-    super().reset(seed=seed)
+  def restart(self) -> None:
+    """A new episode in this scene (its spawn pose), observed."""
     self.scene.reset(self.spawn)
     self._t = 0
-    return self._obs(), {}
+    self.observe()
 
-  def step(self, action):
+  def transition(self, action: int) -> tuple[float, bool, bool, bool]:
+    """Acts (the observation is not updated): reward, terminated, truncated, success."""
     a, q = self.spec.actions, self.scene.data.qpos
     move = a["move_distance"] if action == MOVE else 0.0
     turn = math.radians(a["turn_deg"])
@@ -113,5 +119,40 @@ class MujocoObjectNav(gym.Env):
     self._t += 1
     terminated = action == DONE
     truncated = not terminated and self._t >= a["max_steps"]
-    reward = STEP_PENALTY + (SUCCESS_REWARD if success else 0.0)
-    return self._obs(), reward, terminated, truncated, {"success": success}
+    return STEP_PENALTY + (SUCCESS_REWARD if success else 0.0), terminated, truncated, success
+
+  def _copy(self) -> dict:
+    return {**{k: v.copy() for k, v in self.obs.items()}, "target": self.target}
+
+  def reset(self, *, seed=None, options=None):
+    super().reset(seed=seed)
+    self.restart()
+    return self._copy(), {}
+
+  def step(self, action):
+    reward, terminated, truncated, success = self.transition(int(action))
+    self.observe()
+    return self._copy(), reward, terminated, truncated, {"success": success}
+
+
+def batch_observation(spec: SceneSpec, n: int) -> dict:
+  """Preallocated (n, ...) observation arrays, one row per env."""
+  return {k: np.zeros((n,) + sp.shape, sp.dtype) for k, sp in observation_space(spec).items() if k != "target"}
+
+
+def lean_envs(spec: SceneSpec, scenes: list, obs: dict) -> list:
+  """MujocoObjectNav per scene (xml, geom_cls, spawn, room_type, target), observing into row i of `obs`."""
+  return [MujocoObjectNav(spec, *s, obs={k: v[i] for k, v in obs.items()}) for i, s in enumerate(scenes)]
+
+
+def lean_rollout(envs: list, actions: np.ndarray, reward: np.ndarray, done: np.ndarray) -> None:
+  """The plain-C vector step a competent MuJoCo user writes: no gymnasium, observations written in place into
+  preallocated rows, finished episodes restarted in the same step. actions (T, n); reward, done (n,) buffers."""
+  for a in actions.tolist():
+    for i, (env, action) in enumerate(zip(envs, a)):
+      reward[i], terminated, truncated, _ = env.transition(action)
+      done[i] = terminated or truncated
+      if done[i]:
+        env.restart()
+      else:
+        env.observe()

@@ -47,6 +47,8 @@ def main(argv=None) -> int:
   try:
     spec = load_spec(args.spec)
     if args.command == "check":
+      from jaxnav.world import check_contact_proxies
+      check_contact_proxies(spec)
       print(f"{args.spec}: ok ({spec.num_rooms} room types, {spec.num_furniture} furniture classes, "
             f"{spec.num_targets} targets, rule sets: {', '.join(spec.rulesets) or 'none'})")
       return 0

@@ -9,7 +9,7 @@ from jaxnav.mjx import mjx
 
 from jaxnav import struct
 from jaxnav.layout import Layout, SLOTS_PER_ROOM, make_grid
-from jaxnav.spec import SceneSpec
+from jaxnav.spec import SceneSpec, SpecError
 
 WALL_CLASS = 1            # class ids: 0 nothing, 1 wall, 2.. furniture, then targets (SceneSpec.class_names)
 PARKED_Z = -50.0          # unused slots are parked far below the floor: no contact, no ray hit
@@ -144,20 +144,21 @@ def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None, physics_onl
 class World:
   """The fixed parts of the MJX models, shared by every layout.
 
-  `scene` is the exported scene (floor, obstacles, robot); MJX only ray-casts it, so its geoms are static
-  and need no kinematics. `physics` is the robot among contact proxies; it is what mjx.step integrates.
+  `scene` is the exported scene (floor, obstacles, robot), the model MuJoCo C users load; jaxnav only needs its
+  boxes, which `ray_scan` casts against directly. `physics` is the robot among contact proxies; it is what
+  mjx.step integrates.
   """
   scene: mjx.Model
-  scene_data: mjx.Data
   physics: mjx.Model
   physics_data: mjx.Data                          # blank, copied at every reset
   spec: SceneSpec = struct.field(static=True)
 
 
 def make_world(spec: SceneSpec) -> World:
+  check_contact_proxies(spec)
   scene = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec)))
   physics = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec, physics_only=True)))
-  return World(scene=scene, scene_data=mjx.make_data(scene), physics=physics, physics_data=mjx.make_data(physics),
+  return World(scene=scene, physics=physics, physics_data=mjx.make_data(physics),
                spec=spec)
 
 
@@ -204,18 +205,72 @@ def contact_reach(spec: SceneSpec) -> float:
   return spec.robot["radius"] + spec.robot["max_speed"] * p["timestep"] * p["substeps"] + 0.1
 
 
+def _box_gap(xy: np.ndarray, pos: np.ndarray, half: np.ndarray) -> np.ndarray:
+  """(P, B) distance from each point to each axis-aligned box's footprint (0 inside)."""
+  return np.linalg.norm(np.maximum(np.abs(xy[:, None] - pos[None]) - half[None], 0.0), axis=-1)
+
+
+@functools.lru_cache(maxsize=None)
+def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
+  """The most walls and furniture pieces that can lie within `contact_reach` of the robot in any house of `spec`.
+
+  Computed from the geometry, not sampled houses: wall pieces of the densest houses (every cell a room, with a
+  door in every interior wall or in none), and for furniture its corner-slot regions (the square of side
+  `slot_extent` each slot's piece never leaves, whatever its size, turn and slide), counted at every robot
+  position clear of the walls on a `spacing` grid, the reach widened by the grid's half-diagonal.
+  """
+  grid = make_grid(spec)
+  rows, cols = spec.grid
+  reach = contact_reach(spec) + spacing / np.sqrt(2)
+  x, y = np.meshgrid(np.arange(0, cols * spec.cell_size + spacing / 2, spacing),
+                     np.arange(0, rows * spec.cell_size + spacing / 2, spacing))
+  xy = np.stack([x.ravel(), y.ravel()], -1)
+  inner = spec.cell_size / 2 - spec.wall_thickness / 2 - 0.05        # as layout.sample_layout places pieces
+  sign = np.tile(grid.slot_sign, (grid.num_cells, 1))
+  centre = np.repeat(grid.cell_center, SLOTS_PER_ROOM, axis=0)
+  region_pos = centre + sign * (spec.slot_clearance + inner) / 2
+  region_half = np.full_like(region_pos, (inner - spec.slot_clearance) / 2)
+  furniture = (_box_gap(xy, region_pos, region_half) < reach).sum(1)
+  worst = 0
+  for door in (False, True):
+    n_slots, t = grid.num_cells * SLOTS_PER_ROOM, spec.target_slots
+    house = Layout(room_active=jnp.ones(grid.num_cells, bool), room_type=jnp.zeros(grid.num_cells, jnp.int32),
+                   door=jnp.full(grid.num_edges, door), furn_class=jnp.full(n_slots, -1, jnp.int32),
+                   furn_pos=jnp.zeros((n_slots, 2)), furn_half=jnp.zeros((n_slots, 2)),
+                   target_class=jnp.full(t, -1, jnp.int32), target_furn=jnp.zeros(t, jnp.int32),
+                   target_pos=jnp.zeros((t, 2)), spawn=jnp.zeros(3), spawn_cell=jnp.zeros((), jnp.int32),
+                   node_mask=None, node_adj=None, node_dist=None)
+    geoms = jax.tree_util.tree_map(np.asarray, jax.jit(layout_geoms, static_argnums=0)(spec, house))
+    wall = geoms.cls == WALL_CLASS
+    gap = _box_gap(xy, geoms.pos[wall, :2], geoms.size[wall, :2])
+    free = gap.min(1) >= spec.robot["radius"]                        # where the robot's centre can be
+    worst = max(worst, int(((gap < reach).sum(1) + furniture)[free].max()))
+  return worst
+
+
+def check_contact_proxies(spec: SceneSpec) -> None:
+  """Raises SpecError unless `physics.contact_proxies` can carry every contact one env step can make."""
+  need, have = contact_bound(spec), spec.physics["contact_proxies"]
+  if have < need:
+    raise SpecError(f"physics.contact_proxies: {have} cannot carry every contact: in this house geometry up to "
+                    f"{need} walls and furniture pieces lie within the robot's reach of one env step "
+                    f"({contact_reach(spec):.2f} m); set it to at least {need}")
+
+
 def with_contact_proxies(spec: SceneSpec, physics: mjx.Model, geoms: Geoms, xy: jax.Array) -> mjx.Model:
   """The physics model with its proxy boxes copied from the walls and furniture nearest to the robot at `xy`.
 
   MJX on CPU runs narrowphase and the solver on every possible pair, and contacts dominate its step
   (profiled: 10x slower than contact-free with 72 obstacles). A handful of proxies, re-aimed once per env
   step, carry every contact the step can make as long as no more than `contact_proxies` obstacles lie
-  within `contact_reach` of the robot (tests/test_world.py checks this over many houses and poses).
+  within `contact_reach` of the robot: `make_world` refuses a spec where `contact_bound` exceeds them.
   """
   k = spec.physics["contact_proxies"]
   solid = jnp.asarray(solid_mask(spec)) & (geoms.pos[:, 2] > 0)  # parked slots never collide
-  gap = jnp.linalg.norm(jnp.maximum(jnp.abs(xy - geoms.pos[:, :2]) - geoms.size[:, :2], 0.0), axis=-1)
-  _, nearest = jax.lax.top_k(-jnp.where(solid, gap, jnp.inf), k)
+  # Squared footprint gaps, one (G,) array per axis: half the cost of a norm over a trailing axis of 2 on CPU.
+  dx = jnp.maximum(jnp.abs(xy[0] - geoms.pos[:, 0]) - geoms.size[:, 0], 0.0)
+  dy = jnp.maximum(jnp.abs(xy[1] - geoms.pos[:, 1]) - geoms.size[:, 1], 0.0)
+  _, nearest = jax.lax.top_k(-jnp.where(solid, dx * dx + dy * dy, jnp.inf), k)
   size = geoms.size[nearest]
   return physics.replace(geom_pos=physics.geom_pos.at[:k].set(geoms.pos[nearest]),
                          geom_size=physics.geom_size.at[:k].set(size),
@@ -238,22 +293,31 @@ def ray_directions(spec: SceneSpec, yaw) -> jax.Array:
   return jnp.stack([jnp.cos(angles), jnp.sin(angles), jnp.zeros_like(angles)], -1)
 
 
-def ray_scan(world: World, geoms: Geoms, pose: jax.Array):
-  """Egocentric semantic scan with mjx.ray from pose (x, y, yaw): (R,) depth in metres (max_range if nothing)
-  and (R,) class ids."""
-  spec = world.spec
-  model = with_geoms(world.scene, geoms)
-  # Every scene geom is static (the robot is excluded), so its frame is its model placement: no kinematics.
-  data = world.scene_data.replace(geom_xpos=model.geom_pos,
-                                  geom_xmat=jnp.broadcast_to(jnp.eye(3), world.scene_data.geom_xmat.shape))
-  origin = jnp.concatenate([pose[:2], jnp.array([spec.sensor["height"]])])
-  robot_body = model.nbody - 1
-  dist, gid = jax.vmap(lambda v: mjx.ray(model, data, origin, v, RAY_GROUPS, True, robot_body))(
-      ray_directions(spec, pose[2]))
-  hit = (gid >= 1) & (dist <= spec.sensor["max_range"])
-  full_cls = jnp.concatenate([jnp.zeros(1, jnp.int32), geoms.cls, jnp.zeros(1, jnp.int32)])  # floor, obstacles, robot
-  depth = jnp.where(hit, dist, spec.sensor["max_range"])
-  return depth, jnp.where(hit, full_cls[jnp.maximum(gid, 0)], 0)
+def ray_scan(spec: SceneSpec, geoms: Geoms, pose: jax.Array):
+  """Egocentric semantic scan from pose (x, y, yaw): (R,) depth in metres (max_range if nothing) and (R,) class ids.
+
+  A planar caster: the rays are level and every obstacle is an axis-aligned box standing on the floor, so a ray
+  meets the boxes whose height spans the sensor's at the entry of a 2-D slab test. It computes what `mj_multiRay`
+  computes on the exported scene (tests/test_world.py) at a fraction of mjx.ray's cost, which tests every ray
+  against every geom in 3-D.
+  """
+  s = spec.sensor
+  d = ray_directions(spec, pose[2])
+  # Per-axis arrays, not a trailing axis of 2: XLA's CPU loops over (R, G) planes are ~10x faster than (R, G, 2).
+  inv_x = 1.0 / jnp.where(jnp.abs(d[:, 0]) < 1e-9, 1e-9, d[:, 0])[:, None]   # (R, 1); a ray along an axis
+  inv_y = 1.0 / jnp.where(jnp.abs(d[:, 1]) < 1e-9, 1e-9, d[:, 1])[:, None]   # never leaves that slab
+  seen = jnp.abs(s["height"] - geoms.pos[:, 2]) <= geoms.size[:, 2]         # (G,) parked slots lie below the floor
+  cx, cy = geoms.pos[:, 0] - pose[0], geoms.pos[:, 1] - pose[1]              # (G,) box centres from the robot
+  hx, hy = geoms.size[:, 0], geoms.size[:, 1]
+  ax, bx = (cx - hx) * inv_x, (cx + hx) * inv_x                              # (R, G) slab crossings
+  ay, by = (cy - hy) * inv_y, (cy + hy) * inv_y
+  near = jnp.maximum(jnp.minimum(ax, bx), jnp.minimum(ay, by))
+  far = jnp.minimum(jnp.maximum(ax, bx), jnp.maximum(ay, by))
+  dist = jnp.where(seen & (near <= far) & (near >= 0), near, jnp.inf)       # (R, G)
+  depth = dist.min(1)
+  hit = depth <= s["max_range"]
+  cls = jnp.where(dist == depth[:, None], geoms.cls, 0).max(1)               # (no argmin + gather: slower on CPU)
+  return jnp.where(hit, depth, s["max_range"]), jnp.where(hit, cls, 0)
 
 
 def view_classes(cls: jax.Array, num_classes: int) -> jax.Array:

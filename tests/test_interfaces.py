@@ -52,7 +52,7 @@ def test_brax_training_wrappers_drive_env(env):
   for _ in range(3):
     state = step(state, jnp.tile(jnp.array([1.0, 0.0, 0.0, -1.0]), (3, 1)))
   assert state.reward.shape == (3,) and np.allclose(state.reward, -0.01)
-  assert jnp.isfinite(state.obs).all()
+  assert jnp.isfinite(state.obs).all() and set(state.metrics) == {"success"}  # step keeps reset's metric keys
 
 
 def test_train_default_job_small(tmp_path):

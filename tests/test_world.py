@@ -1,5 +1,8 @@
 """MJX against MuJoCo C on the exported MJCF: ray scans and physics, with named tolerances."""
+import dataclasses
 import math
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -7,10 +10,13 @@ import numpy as np
 import pytest
 
 from jaxnav import world
-from jaxnav.mujoco_c import MujocoScene, velocity_command
+from jaxnav.envs.objnav import DONE
+from jaxnav.mujoco_c import MujocoObjectNav, MujocoScene, velocity_command
+from jaxnav.spec import DEFAULT_SPEC_PATH, SpecError
 
 RAY_DEPTH_TOL = 1e-4   # metres; float32 MJX against float64 C at identical poses
 PHYSICS_TOL = 1e-3     # metres / radians after 100 physics steps, contacts included
+EPISODE_DEPTH_TOL = 1e-3  # metres, over a 500-physics-step episode
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +34,7 @@ def scenes(env):
 
 @pytest.fixture(scope="module")
 def mjx_scan(env):
-  return jax.jit(lambda params, pose: world.ray_scan(env.world, params.geoms, pose))
+  return jax.jit(lambda params, pose: world.ray_scan(env.spec, params.geoms, pose))
 
 
 def test_exported_mjcf_matches_mjx_scene(env, scenes):
@@ -58,7 +64,8 @@ def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
       pose = np.array([p[0], p[1], rng.uniform(-math.pi, math.pi)], np.float32)
       depth, cls = map(np.asarray, mjx_scan(params, jnp.asarray(pose)))
       scene.reset(pose.astype(np.float64))
-      c_depth, c_cls = scene.scan()
+      c_depth, c_cls = np.zeros(len(depth)), np.zeros(len(depth), np.int32)
+      scene.scan(c_depth, c_cls)
       np.testing.assert_array_equal(cls, c_cls)
       np.testing.assert_allclose(depth, c_depth, atol=RAY_DEPTH_TOL)
       hits += (cls > 0).sum()
@@ -88,21 +95,64 @@ def test_physics_matches_mujoco_c(env, scenes, house):
   assert max_err < PHYSICS_TOL
 
 
-def test_contact_proxies_cover_every_reachable_obstacle(spec, layouts):
-  """Over 1,024 houses and 64 free poses each, no more obstacles lie within reach than there are proxies."""
-  reach = world.contact_reach(spec)
-  geoms = jax.jit(jax.vmap(lambda l: world.layout_geoms(spec, l)))(layouts)
-  pos, size = np.asarray(geoms.pos), np.asarray(geoms.size)
-  solid = world.solid_mask(spec)[None] & (pos[..., 2] > 0)
-  nodes = world.make_grid(spec).node_pos
-  rng = np.random.default_rng(0)
-  worst = 0
-  for i in range(pos.shape[0]):
-    free = nodes[layouts.node_mask[i]]
-    pts = free[rng.integers(0, len(free), 64)] + rng.uniform(-0.3, 0.3, (64, 2))
-    gap = np.linalg.norm(np.maximum(np.abs(pts[:, None] - pos[i, None, :, :2]) - size[i, None, :, :2], 0), axis=-1)
-    worst = max(worst, ((gap < reach) & solid[i][None]).sum(1).max())
-  assert 2 <= worst <= spec.physics["contact_proxies"]
+def test_contact_bound_is_what_the_default_spec_carries(spec):
+  """4 wall pieces and the 4 corner slots around an interior grid vertex: 8, and the default carries 8."""
+  assert world.contact_bound(spec) == 8 == spec.physics["contact_proxies"]
+
+
+def test_too_few_proxies_are_refused(spec, tmp_path):
+  few = dataclasses.replace(spec, physics={**spec.physics, "contact_proxies": 6})
+  with pytest.raises(SpecError, match=r"physics.contact_proxies: 6 cannot carry .* at least 8"):
+    world.make_world(few)
+  path = tmp_path / "few.toml"
+  path.write_text(DEFAULT_SPEC_PATH.read_text().replace("contact_proxies = 8", "contact_proxies = 6"))
+  out = subprocess.run([sys.executable, "-m", "jaxnav.scenes", "check", str(path)], capture_output=True, text=True)
+  assert out.returncode == 2 and out.stderr.count("\n") == 1 and "contact_proxies: 6" in out.stderr
+
+
+def _tight_spots(spec, layout) -> np.ndarray:
+  """(P, 2) robot positions at the tight spots of one house: every room corner at every grid vertex (touching
+  both walls, and a little off them), and both sides of every door frame."""
+  grid = world.make_grid(spec)
+  rows, cols = spec.grid
+  off = spec.wall_thickness / 2 + spec.robot["radius"] + np.array([0.005, 0.15])
+  vx, vy = np.meshgrid(np.arange(cols + 1) * spec.cell_size, np.arange(rows + 1) * spec.cell_size)
+  vertex = np.stack([vx.ravel(), vy.ravel()], -1)
+  quadrant = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]])
+  corners = (vertex[:, None, None] + quadrant[None, :, None] * off[None, None, :, None]).reshape(-1, 2)
+  doors = []
+  for mid, vertical in zip(grid.edge_mid[layout.door], grid.edge_vertical[layout.door]):
+    for across in (-0.25, 0.0, 0.25):
+      for along in (-0.3, 0.3):  # beside each frame, in the doorway and either side of the wall
+        d = np.array([across, along]) if vertical else np.array([along, across])
+        doors.append(mid + d)
+  return np.concatenate([corners, np.reshape(doors, (-1, 2))])
+
+
+def test_contact_proxies_hold_at_corners_and_door_frames(env, spec, layouts):
+  """At every tight spot of 64 houses, with_contact_proxies itself is called: every wall or piece of furniture
+  within reach of the robot is among its proxies (corners are where most obstacles crowd in)."""
+  reach, k = world.contact_reach(spec), spec.physics["contact_proxies"]
+  proxies = jax.jit(jax.vmap(lambda g, xy: world.with_contact_proxies(spec, env.world.physics, g, xy).geom_pos[:k],
+                             in_axes=(None, 0)))
+  geoms = jax.jit(jax.vmap(lambda l: world.layout_geoms(spec, l)))(jax.tree_util.tree_map(lambda x: x[:64], layouts))
+  geoms = jax.tree_util.tree_map(np.asarray, geoms)
+  solid = world.solid_mask(spec)
+  crowd, checked = 0, 0
+  for i in range(64):
+    layout = jax.tree_util.tree_map(lambda x: x[i], layouts)
+    g = jax.tree_util.tree_map(lambda x: x[i], geoms)
+    on = solid & (g.pos[:, 2] > 0)
+    xy = _tight_spots(spec, layout)
+    gap = world._box_gap(xy, g.pos[on, :2], g.size[on, :2])
+    xy = xy[gap.min(1) >= spec.robot["radius"] - 1e-6]                  # where the robot can stand
+    gap = world._box_gap(xy, g.pos[on, :2], g.size[on, :2])
+    got = np.asarray(proxies(g, jnp.asarray(xy, jnp.float32)))        # (P, k, 3)
+    for p in range(len(xy)):
+      need = g.pos[on][gap[p] < reach]
+      assert all(np.isclose(got[p], n, atol=1e-6).all(-1).any() for n in need), f"house {i}, robot at {xy[p]}"
+      crowd, checked = max(crowd, len(need)), checked + 1
+  assert checked > 64 * 20 and 7 <= crowd <= k
 
 
 def test_controller_reaches_goal(env, scenes):
@@ -124,3 +174,40 @@ def test_batched_model_in_axes(env):
   assert in_axes.geom_size == 0 and in_axes.body_mass is None
   first = jax.vmap(lambda m: m.geom_pos[1:-1], in_axes=(in_axes,))(batched)
   np.testing.assert_array_equal(np.asarray(first), np.asarray(params.geoms.pos))
+
+
+@pytest.fixture(scope="module")
+def episode(env):
+  """jit(params, actions (T,)) -> first observation and per step (obs, reward, done, truncated) of ObjectNav."""
+  def run(params, actions):
+    obs, state = env.reset(jax.random.key(0), params)
+    def body(state, a):
+      obs, state, reward, done, info = env.step(jax.random.key(0), state, a, params)
+      return state, (obs, reward, done, info["truncated"])
+    return obs, jax.lax.scan(body, state, actions)[1]
+  return jax.jit(run)
+
+
+@pytest.mark.parametrize("house", [0, 1, 2])
+def test_mujoco_c_twin_matches_objectnav_over_an_episode(env, scenes, episode, house):
+  """The C peer the env bench races computes what ObjectNav computes: a whole 100-step episode (random moves
+  and turns, Done at the end) gives the same observations, rewards and terminations."""
+  params, _ = scenes[house]
+  h = jax.tree_util.tree_map(np.asarray, params)
+  twin = MujocoObjectNav(env.spec, world.to_mjcf(env.spec, h.geoms, h.layout.spawn), h.geoms.cls, h.layout.spawn,
+                         h.layout.room_type, int(h.target))
+  actions = np.random.default_rng(house).integers(0, DONE, env.spec.actions["max_steps"])
+  actions[-1] = DONE
+  first, (obs, reward, done, truncated) = jax.tree_util.tree_map(np.asarray, episode(params, jnp.asarray(actions)))
+  c_obs, _ = twin.reset()
+  steps = [(c_obs, None)] + [(o, (r, te, tr)) for o, r, te, tr, _ in (twin.step(a) for a in actions)]
+  for t, (c_obs, c_out) in enumerate(steps):
+    o = first if t == 0 else jax.tree_util.tree_map(lambda x: x[t - 1], obs)
+    np.testing.assert_allclose(o["depth"], c_obs["depth"], atol=EPISODE_DEPTH_TOL, err_msg=f"step {t}")
+    for key in ("classes", "views", "room", "target"):
+      np.testing.assert_array_equal(o[key], c_obs[key], err_msg=f"{key}, step {t}")
+    if c_out is not None:
+      c_reward, c_terminated, c_truncated = c_out
+      assert reward[t - 1] == pytest.approx(c_reward, abs=1e-6)
+      assert (done[t - 1] & ~truncated[t - 1], truncated[t - 1]) == (c_terminated, c_truncated), f"step {t}"
+  assert done[-1] and not done[:-1].any()

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from jaxnav.config import ArgumentParser
 
+CORES = os.cpu_count() or 1
 MODULES = {"env": "env", "keys": "keys", "maml": "maml", "maml-sinusoid": "sinusoid", "devices": "devices"}
 
 
@@ -35,7 +36,7 @@ def command(sub, name: str, help: str, flags: list, repeats=5, spec: bool = True
   if spec:
     p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in)")
   p.add_argument("--json", action="store_true", help="print one JSON object")
-  p.add_argument("--out", default="eval/bench", help="directory for the results file ('' to skip)")
+  p.add_argument("--out", default=None, help="directory to write the results file into (default: print only)")
   return p
 
 
@@ -46,10 +47,11 @@ def main(argv=None):
       ("--batch", int, 512, "environments in the jitted batch"),
       ("--steps", int, 40, "env steps per timed call"),
       ("--pool", int, 512, "houses in the auto-reset pool (at least --batch)"),
-      ("--c-envs", int, 16, "MuJoCo C environments in the gymnasium vector env"),
-      ("--c-steps", int, 100, "vector-env steps per timed MuJoCo C run"),
+      ("--c-envs", int, 16, "MuJoCo C environments (gymnasium vector env; split over the lean loop's processes)"),
+      ("--c-steps", int, 200, "vector-env steps per timed MuJoCo C run"),
+      ("--c-processes", int, CORES, "processes of the lean MuJoCo C loop (default: one per core)"),
       ("--rollout-steps", int, 500, "physics steps per mujoco.rollout trajectory"),
-      ("--devices", int, 1, "host CPU devices to shard the batch over")])
+      ("--devices", int, CORES, "host CPU devices to shard the batch over (default: one per core)")])
   command(sub, "keys", "keys-study training (200 GCN agents, REINFORCE) vs PyTorch loop and torch.func", [
       ("--models", int, 20, "placement models"),
       ("--inits", int, 10, "initialisations per model"),
@@ -79,11 +81,13 @@ def main(argv=None):
       ("--rounds", int, 3, "alternating 1-device / N-device worker rounds")], repeats=3)
   d.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)  # internal: one device count's process
   args = parser.parse_args(argv)
-  for name in ("batch", "steps", "pool", "c_envs", "c_steps", "rollout_steps", "repeats", "devices", "models",
+  for name in ("batch", "steps", "pool", "c_envs", "c_steps", "c_processes", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
                "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
+  if args.which == "env" and args.c_envs < args.c_processes:
+    parser.exit(2, f"bench: --c-envs {args.c_envs} leaves some of the {args.c_processes} --c-processes without an env\n")
   if getattr(args, "devices", 1) > 1 and args.which != "devices":  # before jax initialises its backend
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={args.devices}")
@@ -103,7 +107,8 @@ def main(argv=None):
   if args.out:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    suffix = f"_{args.devices}dev" if getattr(args, "devices", 1) > 1 and args.which != "devices" else ""
+    default = sub.choices[args.which].get_default("devices")
+    suffix = f"_{args.devices}dev" if getattr(args, "devices", default) != default and args.which != "devices" else ""
     (out / f"{args.which.replace('-', '_')}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
   print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 

@@ -1,4 +1,5 @@
 """`python -m jaxnav.bench env`: the batched MJX env against MuJoCo C stepping the same exported scenes."""
+import multiprocessing
 import os
 import platform
 import time
@@ -9,71 +10,119 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from jaxnav import devices as devices_lib
 from jaxnav import world as world_lib
-from jaxnav.bench.timing import median_rate
-from jaxnav.envs.objnav import MOVE, RIGHT, ObjectNav
-from jaxnav.mujoco_c import MujocoObjectNav
+from jaxnav.bench.timing import interleaved_rates, median_ratio
+from jaxnav.envs.objnav import MOVE, RIGHT
+from jaxnav.mujoco_c import MujocoObjectNav, batch_observation, lean_envs, lean_rollout
 from jaxnav.spec import load_spec
 from jaxnav.wrappers.autoreset import AutoReset, random_actions
 from jaxnav.wrappers.autoreset import rollout as env_rollout
+from jaxnav.wrappers.gym import ObjectNavVector
+
+MOVES_AND_TURNS = RIGHT - MOVE + 1  # random actions among these: Done would only add resets
+
+
+def _lean_worker(conn, spec, scenes, actions, core):
+  """One process of the plain-C peer: its share of the scenes, stepped by `lean_rollout` on each 'go'."""
+  if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {core})
+  obs = batch_observation(spec, len(scenes))
+  envs = lean_envs(spec, scenes, obs)
+  for env in envs:
+    env.restart()
+  reward, done = np.zeros(len(envs)), np.zeros(len(envs), bool)
+  lean_rollout(envs, actions[:2], reward, done)  # warm-up
+  conn.send("ready")
+  while conn.recv():
+    lean_rollout(envs, actions, reward, done)
+    conn.send("done")
+
+
+class LeanPeer:
+  """`processes` worker processes (spawned: jax's threads must not be forked), one per core, stepping the scenes
+  split between them; `step_all()` runs every worker's share once and returns when the last one is done."""
+
+  def __init__(self, spec, scenes, actions, processes: int):
+    ctx = multiprocessing.get_context("spawn")
+    self.conns, self.procs = [], []
+    for k in range(processes):
+      mine = list(range(k, len(scenes), processes))
+      parent, child = ctx.Pipe()
+      p = ctx.Process(target=_lean_worker, daemon=True,
+                      args=(child, spec, [scenes[i] for i in mine], actions[:, mine], k % (os.cpu_count() or 1)))
+      p.start()
+      self.conns.append(parent)
+      self.procs.append(p)
+    for c in self.conns:
+      c.recv()
+
+  def step_all(self):
+    for c in self.conns:
+      c.send(True)
+    for c in self.conns:
+      c.recv()
+
+  def close(self):
+    for c in self.conns:
+      c.send(False)
+    for p in self.procs:
+      p.join()
 
 
 def run(args) -> dict:
-  """jaxnav's batched MJX env vs MuJoCo C through a gymnasium vector env, on the same exported scenes."""
+  """jaxnav's batched MJX env vs MuJoCo C (gymnasium's SyncVectorEnv, and a lean loop with one process per core)
+  on the same exported scenes, all timed in interleaved rounds."""
   spec = load_spec(args.spec)
-  env = ObjectNav(spec)
   substeps = spec.physics["substeps"]
-  b, n = args.batch, args.steps
-  devices = jax.devices()
-  if b % len(devices):
-    raise SystemExit(f"bench: --batch {b} is not divisible by the {len(devices)} devices")
+  b, n, d = args.batch, args.steps, args.devices
+  try:
+    devices_lib.check(d, b)
+  except ValueError as e:
+    raise SystemExit(f"bench: {e}") from None
+  rng = np.random.default_rng(0)
 
-  # ---------------- jaxnav: the vector env's auto-resetting step (ObjectNavVector's), vmapped, n steps per call.
-  auto = AutoReset(env)
-  obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), b, args.pool)
-  params = vstate.params
-  if len(devices) > 1:  # data parallel: the batch axis split over a 1-D device mesh
-    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
-    shard = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-    obs, vstate = jax.device_put((obs, vstate), shard)
-  act = random_actions(RIGHT - MOVE + 1)  # moves and turns only: Done would just add resets
-
-  def rollout_jax(obs, vstate, key):  # the vector env's step, observation kept
-    return env_rollout(auto, key, obs, vstate, pool, n, act)
-
-  run = jax.jit(rollout_jax)
+  # ---------------- jaxnav as `gym.make_vec` users get it: ObjectNavVector.step from Python, observations to numpy.
+  vec = ObjectNavVector(b, spec, pool_size=args.pool, devices=d)
+  vec.reset(seed=0)
+  actions = rng.integers(0, MOVES_AND_TURNS, (n, b))
   t = time.perf_counter()
-  compiled = run.lower(obs, vstate, jax.random.key(2)).compile()
-  compile_s = time.perf_counter() - t
-  out = compiled(obs, vstate, jax.random.key(2))
-  jax.block_until_ready(out)  # warm-up (timed calls restart from the same state)
-  mjx_rate, mjx_rates = median_rate(lambda: jax.block_until_ready(compiled(obs, vstate, jax.random.key(3))),
-                                     b * n * substeps, args.repeats)
+  vec.step(actions[0])  # compiles
+  first_step_s = time.perf_counter() - t
 
-  # ---------------- MuJoCo C: the same scenes exported, through gymnasium's SyncVectorEnv.
-  host = jax.tree_util.tree_map(np.asarray, params)
+  def run_vec():
+    for a in actions:
+      vec.step(a)
+  run_vec()  # warm-up
+  compile_s = first_step_s - (time.perf_counter() - t - first_step_s) / n
+
+  # ---------------- jaxnav inside a jitted program (what a training loop runs): n steps scanned, no host copies.
+  auto = AutoReset(vec.env)
+  obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), b, args.pool)
+  if d > 1:
+    obs, vstate = jax.device_put((obs, vstate), devices_lib.agent_sharding(d, (obs, vstate)))
+  scan = jax.jit(lambda obs, vstate, key: env_rollout(auto, key, obs, vstate, pool, n,
+                                                      random_actions(MOVES_AND_TURNS)))
+  t = time.perf_counter()
+  scan = scan.lower(obs, vstate, jax.random.key(2)).compile()
+  scan_compile_s = time.perf_counter() - t
+  jax.block_until_ready(scan(obs, vstate, jax.random.key(2)))  # warm-up (timed calls restart from the same state)
+
+  # ---------------- MuJoCo C: the same scenes exported.
+  host = jax.tree_util.tree_map(np.asarray, vstate.params)
   def scene(i):
     xml = world_lib.to_mjcf(spec, jax.tree_util.tree_map(lambda x: x[i], host.geoms), host.layout.spawn[i])
     return xml, host.geoms.cls[i], host.layout.spawn[i], host.layout.room_type[i], int(host.target[i])
   scenes = [scene(i) for i in range(args.c_envs)]
-  rng = np.random.default_rng(0)
-  actions = rng.integers(0, 3, (args.c_steps, args.c_envs))
-  makers = [lambda s=s: MujocoObjectNav(spec, *s) for s in scenes]
-
-  def race(vec) -> tuple[float, list[float]]:
-    vec.reset(seed=0)
-    def run_c():
-      for a in actions:
-        vec.step(a)
-    run_c()  # warm-up
-    out = median_rate(run_c, args.c_envs * args.c_steps * substeps, args.repeats)
-    vec.close()
-    return out
-
-  same_step = gym.vector.AutoresetMode.SAME_STEP
-  c_rate, c_rates = race(gym.vector.SyncVectorEnv(makers, autoreset_mode=same_step))
-  # The same envs, one worker process each (gymnasium's AsyncVectorEnv), so both cores step MuJoCo.
-  async_rate, _ = race(gym.vector.AsyncVectorEnv(makers, autoreset_mode=same_step, context="fork"))
+  c_actions = rng.integers(0, MOVES_AND_TURNS, (args.c_steps, args.c_envs))
+  sync = gym.vector.SyncVectorEnv([lambda s=s: MujocoObjectNav(spec, *s) for s in scenes],
+                                  autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+  sync.reset(seed=0)
+  def run_sync():
+    for a in c_actions:
+      sync.step(a)
+  run_sync()  # warm-up
+  lean = LeanPeer(spec, scenes, c_actions, args.c_processes)
 
   # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
   models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
@@ -83,29 +132,46 @@ def run(args) -> dict:
   datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
   state0 = np.zeros((nb, mujoco.mj_stateSize(models[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)))
   for i, m in enumerate(models):
-    d = mujoco.MjData(m)
-    d.qpos[:] = scenes[i % len(scenes)][2]
-    mujoco.mj_getState(m, d, state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data = mujoco.MjData(m)
+    data.qpos[:] = scenes[i % len(scenes)][2]
+    mujoco.mj_getState(m, data, state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
   ctrl = rng.uniform(-1, 1, (nb, args.rollout_steps, models[0].nu))
   rollout.rollout(models, datas, state0, ctrl)  # warm-up
-  ceiling, _ = median_rate(lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps,
-                            args.repeats)
 
+  c_work = args.c_envs * args.c_steps * substeps
+  rates = interleaved_rates([
+      ("mjx", run_vec, b * n * substeps),
+      ("mjx_scan", lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3))), b * n * substeps),
+      ("c_sync", run_sync, c_work),
+      ("c_best", lean.step_all, c_work),
+      ("c_rollout", lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps),
+  ], args.repeats)
+  lean.close()
+  sync.close()
+  med = {k: float(np.median(v)) for k, v in rates.items()}
   return {
       "benchmark": "env",
-      "mjx_steps_per_s": round(mjx_rate), "mujoco_c_steps_per_s": round(c_rate), "ratio": round(mjx_rate / c_rate, 3),
-      "compile_s": round(compile_s, 2), "batch": b, "devices": len(devices),
-      "mujoco_c_async_steps_per_s": round(async_rate), "ratio_async": round(mjx_rate / async_rate, 3),
-      "async_processes": args.c_envs,
-      "mujoco_c_rollout_steps_per_s": round(ceiling), "rollout_threads": nthread,
+      "mjx_steps_per_s": round(med["mjx"]), "mujoco_c_steps_per_s": round(med["c_sync"]),
+      "mujoco_c_best_steps_per_s": round(med["c_best"]),
+      "ratio": round(median_ratio(rates["mjx"], rates["c_sync"]), 3),
+      "ratio_best": round(median_ratio(rates["mjx"], rates["c_best"]), 3),
+      "compile_s": round(compile_s, 2), "batch": b, "devices": d,
+      "mjx_scan_steps_per_s": round(med["mjx_scan"]),
+      "ratio_best_scan": round(median_ratio(rates["mjx_scan"], rates["c_best"]), 3),
+      "scan_compile_s": round(scan_compile_s, 2),
+      "mujoco_c_best_processes": args.c_processes,
+      "mujoco_c_rollout_steps_per_s": round(med["c_rollout"]), "rollout_threads": nthread,
       "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
               % (substeps, spec.sensor["rays"]),
-      "repeats": args.repeats, "statistic": "median",
-      "mjx_rates": [round(r) for r in mjx_rates], "mujoco_c_rates": [round(r) for r in c_rates],
-      "mujoco_c_envs": args.c_envs, "geoms": int(env.world.scene.ngeom),
+      "sides": {"mjx": "ObjectNavVector.step from Python (gym.make_vec's env), observations copied to numpy",
+                "mjx_scan": "the same auto-resetting step scanned inside one jitted program (a training loop's)",
+                "c_sync": "MujocoObjectNav in gymnasium's SyncVectorEnv, one process",
+                "c_best": "the same envs in a plain loop (mujoco_c.lean_rollout), one process per core",
+                "c_rollout": "mujoco.rollout, physics only, no observation"},
+      "repeats": args.repeats, "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
+      "rates": {k: [round(r) for r in v] for k, v in rates.items()},
+      "mujoco_c_envs": args.c_envs, "geoms": int(vec.env.world.scene.ngeom),
       "contact_proxies": spec.physics["contact_proxies"],
       "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
       "machine": f"{platform.machine()}, {os.cpu_count()} cores",
   }
-
-

@@ -11,6 +11,7 @@ ACTIONS = ("move_ahead", "turn_left", "turn_right", "done")
 MOVE, LEFT, RIGHT, DONE = range(4)
 STEP_PENALTY = -0.01   # SAVN (REFERENCES.md): -0.01 per step, +5 on Done with the target visible
 SUCCESS_REWARD = 5.0
+MAX_HOUSE_DRAWS = 32   # a bound, so a spec whose rules can never place a target still compiles to a finite loop
 
 
 @struct.dataclass
@@ -46,9 +47,16 @@ class ObjectNav:
 
   # ------------------------------------------------------------------ tasks
   def sample_params(self, key: jax.Array) -> EnvParams:
-    """A fresh house and a target class that it contains."""
+    """A fresh house and a target class that it contains; a house with no target at all (no furniture to host
+    one) is drawn again, up to MAX_HOUSE_DRAWS times, so no task asks for a class the house lacks."""
     k_layout, k_target = jax.random.split(key)
-    layout = self.generator(k_layout)
+
+    def redraw(carry):
+      k, tries, _ = carry
+      k, k_house = jax.random.split(k)
+      return k, tries + 1, self.generator(k_house)
+    _, _, layout = jax.lax.while_loop(lambda c: ~c[2].target_mask.any() & (c[1] < MAX_HOUSE_DRAWS), redraw,
+                                      (k_layout, jnp.int32(1), self.generator(k_layout)))
     slot = layout_lib.categorical(k_target, layout.target_mask.astype(jnp.float32))
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
                      target=jnp.maximum(layout.target_class[slot], 0))
@@ -86,7 +94,7 @@ class ObjectNav:
   # ------------------------------------------------------------------ observation
   def observe(self, data, params: EnvParams):
     """Semantic scan -> observation dict, and whether the target is visible within SAVN's distance."""
-    depth, cls = world_lib.ray_scan(self.world, params.geoms, data.qpos[:3])
+    depth, cls = world_lib.ray_scan(self.spec, params.geoms, data.qpos[:3])
     target_cls = 2 + self.spec.num_furniture + params.target
     visible = ((cls == target_cls) & (depth <= self.spec.sensor["visible_distance"])).any()
     obs = {"depth": depth,                                                   # (R,) metres

@@ -51,13 +51,14 @@ class AutoReset:
     return first.obs, VecState(state=first.state, params=first.params), pool
 
   def step(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: Pool):
-    """Steps; where done, the returned observation and state are a fresh pool task's first ones."""
+    """Steps; where done, the returned observation and state are a fresh pool task's first ones, and
+    info["final_obs"] is the finished episode's last observation (unused, jit drops it)."""
     k_step, k_pool = jax.random.split(key)
     obs, state, reward, done, info = self.env.step(k_step, vstate.state, action, vstate.params)
     index = jax.random.randint(k_pool, (), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
     fresh = jax.tree_util.tree_map(lambda x: x[index], pool)
     vstate = _pick(done, VecState(state=fresh.state, params=fresh.params), VecState(state=state, params=vstate.params))
-    return _pick(done, fresh.obs, obs), vstate, reward, done, info
+    return _pick(done, fresh.obs, obs), vstate, reward, done, {**info, "final_obs": obs}
 
 
 def rollout(auto: AutoReset, key: jax.Array, obs, vstate: VecState, pool: Pool, steps: int, act: Callable):

@@ -1,6 +1,7 @@
 """brax `Env` adapter, so brax's training code (wrappers, PPO, SAC) can drive ObjectNav. Imports brax: keep lazy."""
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import Env, State
 
 from jaxnav.envs.objnav import ObjectNav
@@ -12,6 +13,22 @@ def flat_observation(env: ObjectNav, obs: dict) -> jax.Array:
   s = env.spec
   return jnp.concatenate([obs["depth"] / s.sensor["max_range"], obs["views"].reshape(-1).astype(jnp.float32),
                           obs["room"].astype(jnp.float32), jax.nn.one_hot(obs["target"], s.num_targets)])
+
+
+def device_put_replicated(x, devices):
+  """Each leaf stacked len(devices) times on a new leading axis, slice i on devices[i]: the removed jax API."""
+  sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devices), ("devices",)),
+                                        jax.sharding.PartitionSpec("devices"))
+  return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
+
+
+def ensure_brax_compat() -> None:
+  """Puts back into `jax` the functions brax's trainers call that this jax lacks; a no-op where jax has them."""
+  if not hasattr(jax, "device_put_replicated"):  # brax 0.14.2's PPO/SAC/APG call it; jax 0.10 removed it
+    jax.device_put_replicated = device_put_replicated
+
+
+ensure_brax_compat()
 
 
 class BraxObjectNav(Env):
@@ -28,12 +45,13 @@ class BraxObjectNav(Env):
                  reward=zero, done=zero, metrics={"success": zero})
 
   def step(self, state: State, action: jax.Array) -> State:
+    """Keeps the metrics wrappers added at reset (brax's EvalWrapper adds "reward"): scan carries need the same keys."""
     vstate = state.pipeline_state
     discrete = jnp.argmax(action).astype(jnp.int32)
     obs, env_state, reward, done, info = self.env.step(jax.random.key(0), vstate.state, discrete, vstate.params)
     return state.replace(pipeline_state=vstate.replace(state=env_state), obs=flat_observation(self.env, obs),
                          reward=reward, done=done.astype(jnp.float32),
-                         metrics={"success": info["success"].astype(jnp.float32)})
+                         metrics={**state.metrics, "success": info["success"].astype(jnp.float32)})
 
   @property
   def observation_size(self) -> int:

@@ -6,6 +6,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from jaxnav import devices as devices_lib
 from jaxnav.envs.objnav import ObjectNav
 from jaxnav.spec import load_spec
 from jaxnav.wrappers.autoreset import AutoReset
@@ -67,16 +68,19 @@ class ObjectNavGym(gym.Env):
 
 
 class ObjectNavVector(VectorEnv):
-  """`num_envs` episodes stepped by one jitted, vmapped program; finished ones restart in the same step.
+  """`num_envs` episodes stepped by one jitted, vmapped program; finished ones restart in the same step (their
+  last observation and info in `info["final_obs"]`, `info["final_info"]`, as gymnasium's vector envs give them).
 
   New tasks come from a pool of `pool_size` houses sampled at reset (sampling inside every step would cost
-  an all-pairs shortest-path solve per env per step).
+  an all-pairs shortest-path solve per env per step). With `devices` > 1 the envs are split over that many
+  devices (on a CPU: host devices, XLA_FLAGS=--xla_force_host_platform_device_count=N), one core each.
   """
   metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
-  def __init__(self, num_envs: int = 16, spec=None, ruleset="keys", pool_size: int = 1024):
+  def __init__(self, num_envs: int = 16, spec=None, ruleset="keys", pool_size: int = 1024, devices: int = 1):
+    devices_lib.check(devices, num_envs)
     self.env = _make_env(spec, ruleset)
-    self.num_envs = num_envs
+    self.num_envs, self.devices = num_envs, devices
     self.pool_size = max(pool_size, num_envs)
     self.single_observation_space = observation_space(self.env.spec)
     self.single_action_space = gym.spaces.Discrete(self.env.num_actions)
@@ -96,12 +100,26 @@ class ObjectNavVector(VectorEnv):
     key = jax.random.key(int(self.np_random.integers(2**31)))
     self._key, k_reset = jax.random.split(key)
     obs, self._vstate, self._pool = self._reset(k_reset)
+    if self.devices > 1:  # the batch axis split over the devices, the pool and key on all of them
+      self._vstate = jax.device_put(self._vstate, devices_lib.agent_sharding(self.devices, self._vstate))
+      everywhere = jax.sharding.NamedSharding(jax.sharding.Mesh(jax.devices()[:self.devices], ("d",)),
+                                              jax.sharding.PartitionSpec())
+      self._pool, self._key = jax.device_put((self._pool, self._key), everywhere)
+      self._actions = devices_lib.agent_sharding(self.devices, jnp.zeros(self.num_envs))
     return to_numpy(obs), {}
 
   def step(self, actions):
     actions = jnp.asarray(np.asarray(actions), jnp.int32)
+    if self.devices > 1:
+      actions = jax.device_put(actions, self._actions)
     self._key, (obs, self._vstate, reward, done, info) = self._step(self._key, self._vstate, actions, self._pool)
-    done, truncated = np.asarray(done), np.asarray(info["truncated"])
-    return (to_numpy(obs), np.asarray(reward, np.float64), done & ~truncated, truncated,
-            {"success": np.asarray(info["success"])})
-
+    done, truncated, success = np.asarray(done), np.asarray(info["truncated"]), np.asarray(info["success"])
+    everyone = np.ones(self.num_envs, bool)
+    infos = {"success": success, "_success": everyone}
+    if done.any():
+      final = to_numpy(info["final_obs"])
+      infos["final_obs"] = np.array([{k: v[i] for k, v in final.items()} if d else None
+                                     for i, d in enumerate(done)], dtype=object)
+      infos["final_info"] = {"success": success, "_success": done}
+      infos["_final_obs"] = infos["_final_info"] = done
+    return to_numpy(obs), np.asarray(reward, np.float64), done & ~truncated, truncated, infos
