@@ -12,15 +12,18 @@ def run(*args):
 
 
 def test_bench_env_json(tmp_path):
-  out = run("jaxnav.bench", "env", "--json", "--batch", "8", "--steps", "2", "--pool", "8", "--c-envs", "2",
-            "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1", "--out", str(tmp_path))
+  """Every side's rate in the JSON; with no --out nothing is written (committed results are never overwritten)."""
+  out = subprocess.run([sys.executable, "-m", "jaxnav.bench", "env", "--json", "--batch", "8", "--steps", "2",
+                        "--pool", "8", "--c-envs", "2", "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1"],
+                       capture_output=True, text=True, cwd=tmp_path)
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
-  for key in ("mjx_steps_per_s", "mujoco_c_steps_per_s", "ratio", "compile_s", "batch",
-              "mujoco_c_rollout_steps_per_s"):
-    assert key in result
-  assert result["batch"] == 8 and result["mjx_steps_per_s"] > 0 and result["compile_s"] > 0
-  assert json.loads((tmp_path / "env.json").read_text())["ratio"] == result["ratio"]
+  for key in ("mjx_steps_per_s", "mujoco_c_steps_per_s", "mujoco_c_best_steps_per_s", "ratio", "ratio_best",
+              "compile_s", "batch", "mjx_scan_steps_per_s", "mujoco_c_rollout_steps_per_s"):
+    assert result[key] > 0, key
+  assert result["batch"] == 8 and result["devices"] == result["mujoco_c_best_processes"] == 2
+  assert all(len(r) == 1 for r in result["rates"].values())
+  assert list(tmp_path.iterdir()) == []
 
 
 def test_bench_keys_json(tmp_path):

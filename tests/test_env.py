@@ -10,7 +10,7 @@ import jaxnav  # registers jaxnav/ObjectNav-v0
 from jaxnav import world
 from jaxnav.envs.objnav import DONE, MOVE, STEP_PENALTY, SUCCESS_REWARD, ObjectNav
 from jaxnav.layout import fixed_generator
-from jaxnav.wrappers.autoreset import AutoReset
+from jaxnav.wrappers.autoreset import AutoReset, task_params
 
 
 def test_check_env_passes():
@@ -99,3 +99,91 @@ def test_autoreset_restarts_finished_episodes_from_the_pool(env):
   np.testing.assert_array_equal(vstate2.state.data.qpos[1], vstate.state.data.qpos[1])  # back at the spawn
   np.testing.assert_array_equal(obs2["depth"][1], obs["depth"][1])  # the first observation again
   assert not np.array_equal(vstate2.state.data.qpos[0], vstate.state.data.qpos[0])  # episode 0 moved on
+
+
+def test_autoreset_draws_a_new_task(env):
+  """With the real generator: a finished episode restarts at t = 0 in a pool task (its house, target, spawn pose
+  and first observation), and the restarted episodes do not all keep their old house."""
+  auto = AutoReset(env)
+  obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), 4, 8)
+  step = jax.jit(jax.vmap(auto.step, in_axes=(0, 0, 0, None)))
+  obs, vstate, _, _, _ = step(jax.random.split(jax.random.key(1), 4), vstate, jnp.full(4, MOVE), pool)
+  new_obs, new, _, done, info = step(jax.random.split(jax.random.key(2), 4), vstate, jnp.full(4, DONE), pool)
+  assert done.all() and (new.state.t == 0).all() and (info["steps"] == 2).all()
+  last, *_ = jax.jit(jax.vmap(env.step))(jax.random.split(jax.random.key(2), 4), vstate.state, jnp.full(4, DONE),
+                                         task_params(pool, vstate.task))
+  np.testing.assert_array_equal(info["final_obs"]["depth"], last["depth"])  # the finished episode's own last view
+  spawns = np.asarray(pool.params.layout.spawn)
+  for i in range(4):
+    j = int(new.task[i])
+    np.testing.assert_array_equal(new.state.data.qpos[i], spawns[j])
+    np.testing.assert_array_equal(new_obs["depth"][i], pool.obs["depth"][j])
+  changed = int((new.task != vstate.task).sum())
+  assert changed >= 1
+
+
+def _lone_target(env, params, xy, wall_at=None):
+  """params whose only obstacles are the task's target at `xy` and, optionally, a wall piece centred at `wall_at`."""
+  g = params.geoms
+  parked = jnp.array([0.0, 0.0, world.PARKED_Z])
+  pos = jnp.broadcast_to(parked, g.pos.shape)
+  size = jnp.full(g.size.shape, world.PARKED_HALF)
+  cls = jnp.zeros_like(g.cls)
+  h = env.spec.target_half_size
+  pos, size = pos.at[-1].set(jnp.array([xy[0], xy[1], h])), size.at[-1].set(jnp.full(3, h))
+  cls = cls.at[-1].set(2 + env.spec.num_furniture + params.target)
+  if wall_at is not None:
+    pos, size = pos.at[0].set(jnp.array([wall_at[0], wall_at[1], 0.5])), size.at[0].set(jnp.array([0.05, 1.0, 0.5]))
+    cls = cls.at[0].set(world.WALL_CLASS)
+  return params.replace(geoms=world.Geoms(pos=pos, size=size, cls=cls))
+
+
+@pytest.mark.parametrize("case, target_x, wall_x, visible", [
+    ("in front, 1 m", 3.0, None, True),
+    ("beyond the visible distance", 4.0, None, False),
+    ("behind a wall", 3.0, 2.5, False),
+    ("behind the robot", 1.0, None, False)])
+def test_visibility_needs_a_clear_line_within_the_distance(env, case, target_x, wall_x, visible):
+  """The robot at (2, 2) facing +x; the target alone in the house (and a wall, if any)."""
+  params = jax.jit(env.sample_params)(jax.random.key(4))
+  params = _lone_target(env, params, (target_x, 2.0), None if wall_x is None else (wall_x, 2.0))
+  pose = jnp.array([2.0, 2.0, 0.0])
+  obs, seen = jax.jit(env.observe)(world.reset_data(env.world, pose), params)
+  target_cls = 2 + env.spec.num_furniture + int(params.target)
+  in_scan = bool((obs["classes"] == target_cls).any())
+  assert bool(seen) == visible, case
+  assert in_scan == (case in ("in front, 1 m", "beyond the visible distance")), case  # seen, but too far
+
+
+def test_vector_env_gives_final_obs_and_final_info():
+  """Same-step autoreset as gymnasium's own vector envs report it: the finished episodes' last observation and
+  info under final_obs / final_info, masked by _final_obs / _final_info."""
+  vec = gym.make_vec("jaxnav/ObjectNav-v0", num_envs=3, vectorization_mode="vector_entry_point", pool_size=8)
+  vec.reset(seed=0)
+  before, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))
+  after, _, terminated, _, info = vec.step(np.array([MOVE, DONE, MOVE]))
+  assert terminated.tolist() == [False, True, False]
+  assert info["_final_obs"].tolist() == info["_final_info"].tolist() == [False, True, False]
+  assert info["final_obs"][0] is None and info["final_obs"][2] is None
+  last = info["final_obs"][1]
+  assert vec.unwrapped.single_observation_space.contains(last)
+  np.testing.assert_allclose(last["depth"], before["depth"][1], atol=0.1)  # Done only lets the last move settle
+  assert not np.array_equal(last["depth"], after["depth"][1])              # not the new episode's first view
+  assert info["final_info"]["success"][1] == info["success"][1]
+  none, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))[4:]
+  assert "final_obs" not in none
+  vec.close()
+
+
+def test_houses_without_a_target_are_redrawn(env):
+  """A generator that gives a house with no target half of the time: every task still has a target it contains."""
+  good = jax.jit(env.generator)(jax.random.key(5))
+  empty = good.replace(target_class=jnp.full_like(good.target_class, -1))
+  def coin(key):
+    heads = jax.random.bernoulli(key, 0.5)
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(heads, a, b), empty, good)
+  keys = jax.random.split(jax.random.key(0), 64)
+  assert 10 < int(jax.vmap(lambda k: ~coin(jax.random.split(k)[0]).target_mask.any())(keys).sum()) < 54
+  params = jax.jit(jax.vmap(ObjectNav(env.spec, generator=coin).sample_params))(keys)
+  assert params.layout.target_mask.any(-1).all()
+  assert (params.target[:, None] == params.layout.target_class).any(-1).all()

@@ -16,7 +16,7 @@ from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.envs.objnav import MOVE, RIGHT
 from jaxnav.mujoco_c import MujocoObjectNav, batch_observation, lean_envs, lean_rollout
 from jaxnav.spec import load_spec
-from jaxnav.wrappers.autoreset import AutoReset, random_actions
+from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
 from jaxnav.wrappers.autoreset import rollout as env_rollout
 from jaxnav.wrappers.gym import ObjectNavVector
 
@@ -109,7 +109,7 @@ def run(args) -> dict:
   jax.block_until_ready(scan(obs, vstate, jax.random.key(2)))  # warm-up (timed calls restart from the same state)
 
   # ---------------- MuJoCo C: the same scenes exported.
-  host = jax.tree_util.tree_map(np.asarray, vstate.params)
+  host = jax.tree_util.tree_map(np.asarray, task_params(pool, vstate.task))
   def scene(i):
     xml = world_lib.to_mjcf(spec, jax.tree_util.tree_map(lambda x: x[i], host.geoms), host.layout.spawn[i])
     return xml, host.geoms.cls[i], host.layout.spawn[i], host.layout.room_type[i], int(host.target[i])

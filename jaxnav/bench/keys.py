@@ -2,12 +2,17 @@
 
 Every implementation trains `agents` independent keys-study agents (GCN policy, 10 picks without repeats, REINFORCE
 with γ = 0, a moving-average baseline per pick and an entropy bonus, one Adam update per episode) on the same
-pre-sampled maps: each agent draws its episodes from the maps of its placement model. torch is optional.
+pre-sampled maps: each agent draws its episodes from the maps of its placement model. With --devices N jaxnav
+shards the agents over N host devices and each PyTorch peer splits them over N single-threaded processes, one per
+core. torch is optional.
 """
+import functools
 import math
+import multiprocessing
 import os
 import statistics
 import time
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -60,19 +65,36 @@ def make_jax_train(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, episod
 
 
 # ----------------------------------------------------------------------------------------- PyTorch peers
-def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask):
-  """(loop(episodes_per_agent), vmapped(episodes_per_agent)): the same training in PyTorch, written as a PyTorch
-  user would (nn.Module + torch.optim; torch.func for the vectorised one). Modules, optimisers and stacked
-  parameters are made here, once; each call trains on from where the last one stopped."""
+# torch.optim.Adam's implementation for each peer (on CPU its default is the per-tensor for-loop): the fastest on
+# this 2-core machine, the bench's workloads at its default sizes, variants alternated over 5 rounds, medians in
+# episodes/s as for-loop / foreach / fused — 2 threads, 200 agents: loop 546 / 543 / 624, torch.func 4,044 / 4,125 /
+# 5,460; 1 thread, 100 agents (a --devices 2 worker's share): loop 544 / 571 / 649, torch.func 2,326 / 2,275 / 3,180
+TORCH_ADAM = {"loop": "fused", "vmap": "fused"}
+ADAM_FLAGS = {"for-loop": {"foreach": False}, "foreach": {"foreach": True}, "fused": {"fused": True}}
+
+
+class TorchModel(NamedTuple):
+  """The PyTorch peers' pieces, one definition for both peers and for tests/test_keys_peer.py."""
+  policy: type              # GCNPolicy(): the network, an nn.Module
+  episode_loss: Callable    # (logits, pose_mask, goal, uniform, baseline) -> (surrogate, reward, taken)
+  update: Callable          # (net, opt, task, uniform, baseline) -> baseline: one agent's Adam step
+  stacked_update: Callable  # (params, opt, task, uniform, baseline) -> baseline: every stacked agent's step
+
+
+def torch_adam(params, lr: float, variant: str):
+  """torch.optim.Adam in its `variant` implementation (a key of ADAM_FLAGS)."""
+  import torch
+  return torch.optim.Adam(params, lr=lr, **ADAM_FLAGS[variant])
+
+
+def torch_model(cfg: KeysConfig, spec: SceneSpec, n_pose: int) -> TorchModel:
+  """The keys study's network, episode surrogate and Adam steps in PyTorch, written as a PyTorch user would
+  (nn.Module + torch.optim; torch.func for the stacked agents)."""
   import torch
   from torch import nn
-  from torch.func import functional_call, grad, stack_module_state, vmap
+  from torch.func import functional_call, grad, vmap
 
   furniture_vec, target_vec = (torch.from_numpy(np.asarray(v)) for v in semantics.class_vectors(spec))
-  pool = {k: torch.from_numpy(np.array(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal",
-                                                                       "target")}
-  n_maps = pool["target"].shape[1]
-  n_pose = pools.n_pose
   k_picks = env.MAX_PICKS
 
   class GCNPolicy(nn.Module):
@@ -80,8 +102,11 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask):
       super().__init__()
       d, h = furniture_vec.shape[1], policy.HIDDEN
       self.theta = nn.Parameter(torch.empty(d, h))
-      nn.init.xavier_uniform_(self.theta)
       self.head = nn.Sequential(nn.Linear(2 * h, 64), nn.ReLU(), nn.Linear(64, 32), nn.ReLU(), nn.Linear(32, 1))
+      for w in [self.theta] + [layer.weight for layer in self.head[::2]]:  # as policy.init: Glorot, zero biases
+        nn.init.xavier_uniform_(w)
+      for layer in self.head[::2]:
+        nn.init.zeros_(layer.bias)
 
     def forward(self, node_class, adj, target):
       """As policy.logits: pose rows of ReLU(Â Y Θ) only, f1's target half once per map."""
@@ -123,7 +148,48 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask):
     decay = torch.where(taken, cfg.baseline_decay, 1.0)
     return decay * baseline + (1 - decay) * reward
 
-  generator = torch.Generator().manual_seed(0)  # one stream for both peers' maps and pick noise
+  def update(net, opt, task, uniform, baseline):
+    """One episode and one Adam step of one agent; returns its next baseline."""
+    logits = net(task["node_class"], task["adj"], task["target"])
+    loss, reward, taken = episode_loss(logits, task["pose_mask"], task["goal"], uniform, baseline)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    return ema(baseline, reward, taken)
+
+  base = GCNPolicy().to("meta")
+
+  def loss(p, node_class, adj, target, pose_mask, goal, uniform, baseline):
+    logits = functional_call(base, p, (node_class, adj, target))
+    surrogate, reward, taken = episode_loss(logits, pose_mask, goal, uniform, baseline)
+    return surrogate, (reward, taken)
+
+  batched_grad = vmap(grad(loss, has_aux=True))
+
+  def stacked_update(params, opt, task, uniform, baseline):
+    """One episode and one Adam step of every agent of the stacked `params`; returns their next baselines."""
+    grads, (reward, taken) = batched_grad(params, task["node_class"], task["adj"], task["target"],
+                                          task["pose_mask"], task["goal"], uniform, baseline)
+    for k, p in params.items():
+      p.grad = grads[k]
+    opt.step()
+    return ema(baseline, reward, taken)
+  return TorchModel(GCNPolicy, episode_loss, update, stacked_update)
+
+
+def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, agents=None, seed: int = 0):
+  """(loop(episodes_per_agent), vmapped(episodes_per_agent)): the same training in PyTorch, of the agents with
+  ids `agents` (default: all; a worker process trains its share). Modules, optimisers and stacked parameters are
+  made here, once; each call trains on from where the last one stopped."""
+  import torch
+  from torch.func import stack_module_state
+
+  parts = torch_model(cfg, spec, pools.n_pose)
+  agents = list(range(cfg.agents) if agents is None else agents)
+  pool = {k: torch.from_numpy(np.array(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal",
+                                                                       "target")}
+  n_maps = pool["target"].shape[1]
+  generator = torch.Generator().manual_seed(seed)  # one stream for both peers' maps and pick noise
 
   def sample(model):
     """One episode's map (from the agent's model's pool) and uniform noise for its picks."""
@@ -132,52 +198,90 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask):
     return task, torch.rand(task["adj"].shape[0], generator=generator).clamp_min(1e-12)
 
   # every agent's module, optimiser and baseline made once: the timed calls below only train (continuing)
-  agents = [(policy, torch.optim.Adam(policy.parameters(), lr=cfg.lr), torch.zeros(k_picks))
-            for policy in (GCNPolicy() for _ in range(cfg.agents))]
+  nets = {a: parts.policy() for a in agents}
+  trained = {a: (net, torch_adam(net.parameters(), cfg.lr, TORCH_ADAM["loop"]), torch.zeros(env.MAX_PICKS))
+             for a, net in nets.items()}
 
   def loop(episodes: int):
     """The paper's setup: each agent trained on its own, one episode and one Adam step at a time."""
-    for a, (policy, opt, baseline) in enumerate(agents):
+    for a, (net, opt, baseline) in trained.items():
       for _ in range(episodes):
-        task, uniform = sample(a // cfg.inits)
-        logits = policy(task["node_class"], task["adj"], task["target"])
-        loss, reward, taken = episode_loss(logits, task["pose_mask"], task["goal"], uniform, baseline)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        baseline = ema(baseline, reward, taken)
-      agents[a] = (policy, opt, baseline)
+        baseline = parts.update(net, opt, *sample(a // cfg.inits), baseline)
+      trained[a] = (net, opt, baseline)
 
   # all agents at once: stacked parameters, torch.func.vmap of grad of functional_call, one Adam (elementwise,
   # so per agent) over the stacked tensors
-  params, _ = stack_module_state([GCNPolicy() for _ in range(cfg.agents)])
+  params, _ = stack_module_state([parts.policy() for _ in agents])
   params = {k: v.detach().requires_grad_() for k, v in params.items()}
-  stacked_opt = torch.optim.Adam(params.values(), lr=cfg.lr)
-  base = GCNPolicy().to("meta")
-  models = torch.arange(cfg.agents) // cfg.inits
-
-  def loss(p, node_class, adj, target, pose_mask, goal, uniform, baseline):
-    logits = functional_call(base, p, (node_class, adj, target))
-    surrogate, reward, taken = episode_loss(logits, pose_mask, goal, uniform, baseline)
-    return surrogate, (reward, taken)
-
-  batched_grad = vmap(grad(loss, has_aux=True))
-  stacked_baseline = torch.zeros(cfg.agents, k_picks)
+  stacked_opt = torch_adam(params.values(), cfg.lr, TORCH_ADAM["vmap"])
+  models = torch.tensor(agents) // cfg.inits
+  stacked_baseline = torch.zeros(len(agents), env.MAX_PICKS)
 
   def vmapped(episodes: int):
     """`episodes` updates of every agent at once."""
     nonlocal stacked_baseline
     for _ in range(episodes):
-      idx = torch.randint(n_maps, (cfg.agents,), generator=generator)
+      idx = torch.randint(n_maps, (len(agents),), generator=generator)
       task = {k: v[models, idx] for k, v in pool.items()}
       uniform = torch.rand(task["adj"].shape[:2], generator=generator).clamp_min(1e-12)
-      grads, (reward, taken) = batched_grad(params, task["node_class"], task["adj"], task["target"],
-                                            task["pose_mask"], task["goal"], uniform, stacked_baseline)
-      for k, p in params.items():
-        p.grad = grads[k]
-      stacked_opt.step()
-      stacked_baseline = ema(stacked_baseline, reward, taken)
+      stacked_baseline = parts.stacked_update(params, stacked_opt, task, uniform, stacked_baseline)
   return loop, vmapped
+
+
+def _torch_worker(conn, cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, k: int, processes: int):
+  """Worker k of the multi-process PyTorch peers: the agents a ≡ k (mod processes) on one core and one thread;
+  each order ('loop' | 'vmap', episodes) trains them with that peer, None ends it."""
+  if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {k % (os.cpu_count() or 1)})
+  import torch
+  torch.set_num_threads(1)
+  peers = dict(zip(("loop", "vmap"), torch_peers(cfg, spec, pools, range(k, cfg.agents, processes), seed=k)))
+  conn.send("ready")
+  while (order := conn.recv()) is not None:
+    peers[order[0]](order[1])
+    conn.send("done")
+
+
+class TorchProcesses:
+  """The PyTorch peers as `processes` worker processes (spawned: jax's threads must not be forked), one per core,
+  each training its share of the agents; `train` returns when the last worker is done."""
+
+  def __init__(self, cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, processes: int):
+    ctx = multiprocessing.get_context("spawn")
+    host_pools = jax.tree_util.tree_map(np.asarray, pools)  # the very maps jaxnav trains on, not a key to redraw
+    self.conns, self.procs = [], []
+    for k in range(processes):
+      parent, child = ctx.Pipe()
+      p = ctx.Process(target=_torch_worker, daemon=True, args=(child, cfg, spec, host_pools, k, processes))
+      p.start()
+      child.close()  # the worker's end: a worker that dies then fails recv() here instead of hanging it
+      self.conns.append(parent)
+      self.procs.append(p)
+    for c in self.conns:
+      c.recv()
+
+  def train(self, peer: str, episodes: int):
+    for c in self.conns:
+      c.send((peer, episodes))
+    for c in self.conns:
+      c.recv()
+
+  def close(self):
+    for c in self.conns:
+      c.send(None)
+    for p in self.procs:
+      p.join()
+
+
+def torch_calls(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, processes: int):
+  """(loop, vmapped, close, threads per process): the PyTorch peers in this process on every core, or split
+  over `processes` single-threaded worker processes, as jaxnav's agents over host devices."""
+  if processes == 1:
+    import torch
+    torch.set_num_threads(os.cpu_count() or 1)
+    return *torch_peers(cfg, spec, pools), lambda: None, torch.get_num_threads()
+  workers = TorchProcesses(cfg, spec, pools, processes)
+  return functools.partial(workers.train, "loop"), functools.partial(workers.train, "vmap"), workers.close, 1
 
 
 def run(args) -> dict:
@@ -212,14 +316,15 @@ def run(args) -> dict:
     import torch
   except ImportError:
     torch = None
+  close_torch = lambda: None
   if torch is not None:
-    torch.set_num_threads(os.cpu_count() or 1)
-    loop, vmapped = torch_peers(cfg, spec, pools)
+    loop, vmapped, close_torch, torch_threads = torch_calls(cfg, spec, pools, args.devices)
     loop(1)  # warm-up; torch.func reaches its steady rate after some tens of updates
     vmapped(2 * args.torch_vmap_episodes)
     timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
               ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
   rates = interleaved_rates(timed, args.repeats)
+  close_torch()
   median = {name: statistics.median(r) for name, r in rates.items()}
 
   result = {
@@ -246,6 +351,7 @@ def run(args) -> dict:
       "torch_vmap_rates": [round(r, 1) for r in rates["torch_vmap"]],
       "torch_loop_episodes_per_agent": args.torch_loop_episodes,
       "torch_vmap_episodes_per_agent": args.torch_vmap_episodes,
-      "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+      "torch_processes": args.devices, "torch_threads": torch_threads, "torch_adam": TORCH_ADAM,
+      "torch": torch.__version__,
   })
   return result

@@ -21,9 +21,16 @@ class Pool:
 
 @struct.dataclass
 class VecState:
-  """An auto-resetting env's state: the episode state and the task it belongs to."""
+  """An auto-resetting env's state: the episode state and its task's index in the pool (an index, not the task:
+  a task's roadmap and distance tables are ~20 kB an env that the step never reads, and carrying and selecting
+  them cost a quarter of an env step)."""
   state: object
-  params: object
+  task: jax.Array          # () int32
+
+
+def task_params(pool: Pool, task: jax.Array):
+  """The env params of pool task(s) `task` (an index, or (B,) indices for a batch)."""
+  return jax.tree_util.tree_map(lambda x: x[task], pool.params)
 
 
 def _pick(done, new, old):
@@ -48,23 +55,23 @@ class AutoReset:
     pool). Pure, so jit it (batch and pool_size static)."""
     pool = self.make_pool(key, max(pool_size, batch))
     first = jax.tree_util.tree_map(lambda x: x[:batch], pool)
-    return first.obs, VecState(state=first.state, params=first.params), pool
+    return first.obs, VecState(state=first.state, task=jnp.arange(batch, dtype=jnp.int32)), pool
 
   def step(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: Pool):
     """Steps; where done, the returned observation and state are a fresh pool task's first ones, and
     info["final_obs"] is the finished episode's last observation (unused, jit drops it)."""
     k_step, k_pool = jax.random.split(key)
-    obs, state, reward, done, info = self.env.step(k_step, vstate.state, action, vstate.params)
+    obs, state, reward, done, info = self.env.step(k_step, vstate.state, action, task_params(pool, vstate.task))
     index = jax.random.randint(k_pool, (), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
-    fresh = jax.tree_util.tree_map(lambda x: x[index], pool)
-    vstate = _pick(done, VecState(state=fresh.state, params=fresh.params), VecState(state=state, params=vstate.params))
-    return _pick(done, fresh.obs, obs), vstate, reward, done, {**info, "final_obs": obs}
+    fresh_obs, fresh_state = jax.tree_util.tree_map(lambda x: x[index], (pool.obs, pool.state))
+    vstate = VecState(state=_pick(done, fresh_state, state), task=jnp.where(done, index, vstate.task))
+    return _pick(done, fresh_obs, obs), vstate, reward, done, {**info, "final_obs": obs}
 
 
 def rollout(auto: AutoReset, key: jax.Array, obs, vstate: VecState, pool: Pool, steps: int, act: Callable):
   """`steps` batched auto-resetting steps of actions `act(key, obs) -> (B,)`: the final (obs, VecState) and per
   step (T, B) done, success, episode length and reward."""
-  batch = jax.tree_util.tree_leaves(vstate.params)[0].shape[0]
+  batch = vstate.task.shape[0]
   step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
 
   def body(carry, k):

@@ -4,8 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State
 
+from jaxnav import struct
 from jaxnav.envs.objnav import ObjectNav
-from jaxnav.wrappers.autoreset import VecState
 
 
 def flat_observation(env: ObjectNav, obs: dict) -> jax.Array:
@@ -31,6 +31,13 @@ def ensure_brax_compat() -> None:
 ensure_brax_compat()
 
 
+@struct.dataclass
+class Episode:
+  """brax's pipeline_state here: the env state and the task (house and target) it plays."""
+  state: object
+  params: object
+
+
 class BraxObjectNav(Env):
   """Each reset samples a new house and target. Actions are scores, one per discrete action; the largest acts."""
 
@@ -41,7 +48,7 @@ class BraxObjectNav(Env):
     params = self.env.sample_params(rng)
     obs, state = self.env.reset(rng, params)
     zero = jnp.zeros(())
-    return State(pipeline_state=VecState(state=state, params=params), obs=flat_observation(self.env, obs),
+    return State(pipeline_state=Episode(state=state, params=params), obs=flat_observation(self.env, obs),
                  reward=zero, done=zero, metrics={"success": zero})
 
   def step(self, state: State, action: jax.Array) -> State:

@@ -93,7 +93,7 @@ class ObjectNavVector(VectorEnv):
       out = jax.vmap(auto.step, in_axes=(0, 0, 0, None))(jax.random.split(k_step, num_envs), vstate, action, pool)
       return k_next, out
     self._reset = jax.jit(lambda key: auto.init(key, num_envs, self.pool_size))
-    self._step = jax.jit(step)
+    self._step = jax.jit(step, donate_argnums=(0, 1))  # the old key and states are dropped: reuse their buffers
 
   def reset(self, *, seed=None, options=None):
     super().reset(seed=seed)

@@ -8,7 +8,7 @@ from jaxnav.envs.objnav import ObjectNav
 from jaxnav.render import save_map
 from jaxnav.tasks.objnav.config import ObjNavConfig, validate
 from jaxnav.workflow import Job, Task
-from jaxnav.wrappers.autoreset import AutoReset, random_actions, rollout
+from jaxnav.wrappers.autoreset import AutoReset, random_actions, rollout, task_params
 
 
 def run_random(cfg: ObjNavConfig, job: Job):
@@ -18,7 +18,7 @@ def run_random(cfg: ObjNavConfig, job: Job):
   auto = AutoReset(env)
   k_init, key = jax.random.split(jax.random.key(job.run.seed))
   obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(k_init, cfg.envs, cfg.pool)
-  params = vstate.params
+  params = task_params(pool, vstate.task)
   act = random_actions(env.num_actions)
   chunk = jax.jit(lambda obs, vstate, key: rollout(auto, key, obs, vstate, pool, cfg.chunk, act))
 
