@@ -44,9 +44,9 @@ def main(argv=None):
   parser = ArgumentParser(prog="python -m jaxnav.bench", description=__doc__)
   sub = parser.add_subparsers(dest="which", required=True)
   command(sub, "env", "batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)", [
-      ("--batch", int, 512, "environments in the jitted batch"),
+      ("--batch", int, 1024, "environments in the jitted batch"),
       ("--steps", int, 40, "env steps per timed call"),
-      ("--pool", int, 512, "houses in the auto-reset pool (at least --batch)"),
+      ("--pool", int, 1024, "houses in the auto-reset pool (at least --batch)"),
       ("--c-envs", int, 16, "MuJoCo C environments (gymnasium vector env; split over the lean loop's processes)"),
       ("--c-steps", int, 200, "vector-env steps per timed MuJoCo C run"),
       ("--c-processes", int, CORES, "processes of the lean MuJoCo C loop (default: one per core)"),

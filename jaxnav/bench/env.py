@@ -86,15 +86,15 @@ def run(args) -> dict:
   vec = ObjectNavVector(b, spec, pool_size=args.pool, devices=d)
   vec.reset(seed=0)
   actions = rng.integers(0, MOVES_AND_TURNS, (n, b))
-  t = time.perf_counter()
-  vec.step(actions[0])  # compiles
-  first_step_s = time.perf_counter() - t
-
   def run_vec():
     for a in actions:
       vec.step(a)
+  t = time.perf_counter()
+  vec.step(actions[0])  # compiles
+  first_step_s = time.perf_counter() - t
+  t = time.perf_counter()
   run_vec()  # warm-up
-  compile_s = first_step_s - (time.perf_counter() - t - first_step_s) / n
+  compile_s = first_step_s - (time.perf_counter() - t) / n  # the first step's time beyond a steady step's
 
   # ---------------- jaxnav inside a jitted program (what a training loop runs): n steps scanned, no host copies.
   auto = AutoReset(vec.env)

@@ -113,9 +113,9 @@ class ObjectNavVector(VectorEnv):
     if self.devices > 1:
       actions = jax.device_put(actions, self._actions)
     self._key, (obs, self._vstate, reward, done, info) = self._step(self._key, self._vstate, actions, self._pool)
-    done, truncated, success = np.asarray(done), np.asarray(info["truncated"]), np.asarray(info["success"])
-    everyone = np.ones(self.num_envs, bool)
-    infos = {"success": success, "_success": everyone}
+    # one device_get for everything the step hands back: the copies run together, not one after another
+    obs, reward, done, truncated, success = jax.device_get((obs, reward, done, info["truncated"], info["success"]))
+    infos = {"success": success, "_success": np.ones(self.num_envs, bool)}
     if done.any():
       final = to_numpy(info["final_obs"])
       infos["final_obs"] = np.array([{k: v[i] for k, v in final.items()} if d else None
