@@ -8,10 +8,12 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from jaxnav import world as world_lib
 from jaxnav.envs.objnav import ACTIONS, DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD
 from jaxnav.spec import SceneSpec
 from jaxnav.wrappers.gym import observation_space
+
+
+RAY_GROUPS = (1, 0, 0, 0, 0, 0)  # rays see group 0 (walls, furniture, targets); the floor is group 1
 
 
 def velocity_command(pose, goal, robot) -> tuple[float, float, float]:
@@ -34,7 +36,7 @@ class MujocoScene:
     self.data = mujoco.MjData(self.model)
     self.cls = np.concatenate([[0], np.asarray(geom_cls), [0]]).astype(np.int32)  # floor, obstacles, robot
     self.robot_body = self.model.nbody - 1
-    self.groups = np.array(world_lib.RAY_GROUPS, np.uint8)
+    self.groups = np.array(RAY_GROUPS, np.uint8)
     r = spec.sensor["rays"]
     self._ids, self._dist = np.zeros(r, np.int32), np.zeros(r)
     half = math.radians(spec.sensor["fov_deg"]) / 2
@@ -85,6 +87,7 @@ class MujocoObjectNav(gym.Env):
     self._sector = (np.arange(n) * 3) // n
     self.obs = obs if obs is not None else {k: np.zeros(sp.shape, sp.dtype)
                                             for k, sp in self.observation_space.items() if k != "target"}
+    self._t, self._visible = 0, False
 
   def observe(self) -> None:
     o = self.obs

@@ -14,7 +14,6 @@ from jaxnav.spec import SceneSpec, SpecError
 WALL_CLASS = 1            # class ids: 0 nothing, 1 wall, 2.. furniture, then targets (SceneSpec.class_names)
 PARKED_Z = -50.0          # unused slots are parked far below the floor: no contact, no ray hit
 PARKED_HALF = 0.01
-RAY_GROUPS = (1, 0, 0, 0, 0, 0)  # rays see group 0 (walls, furniture, targets); the floor is group 1
 TRACKING_RATE = 12.0      # velocity actuators: kv = rate * inertia, a 1/12 s time constant, stable under Euler
 
 
@@ -142,13 +141,10 @@ def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None, physics_onl
 
 @struct.dataclass
 class World:
-  """The fixed parts of the MJX models, shared by every layout.
-
-  `scene` is the exported scene (floor, obstacles, robot), the model MuJoCo C users load; jaxnav only needs its
-  boxes, which `ray_scan` casts against directly. `physics` is the robot among contact proxies; it is what
-  mjx.step integrates.
+  """The fixed part of MJX's physics model, shared by every layout: the robot among contact proxies, what
+  mjx.step integrates. The scene itself (`to_mjcf`, what MuJoCo C loads) is only ray-cast, box by box
+  (`ray_scan`), so MJX needs no model of it.
   """
-  scene: mjx.Model
   physics: mjx.Model
   physics_data: mjx.Data                          # blank, copied at every reset
   spec: SceneSpec = struct.field(static=True)
@@ -156,30 +152,8 @@ class World:
 
 def make_world(spec: SceneSpec) -> World:
   check_contact_proxies(spec)
-  scene = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec)))
   physics = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec, physics_only=True)))
-  return World(scene=scene, physics=physics, physics_data=mjx.make_data(physics),
-               spec=spec)
-
-
-def with_geoms(model: mjx.Model, geoms: Geoms) -> mjx.Model:
-  """The scene model with one layout's obstacle geoms; under vmap over `geoms` this is the batched model.
-
-  Only array fields change (geom_pos, geom_size, geom_rbound), so one compiled program serves every layout.
-  Obstacles occupy geom ids 1..G; 0 is the floor and the last is the robot.
-  """
-  g = geoms.pos.shape[0]
-  rbound = jnp.linalg.norm(geoms.size, axis=-1)
-  return model.replace(geom_pos=model.geom_pos.at[1:g + 1].set(geoms.pos),
-                       geom_size=model.geom_size.at[1:g + 1].set(geoms.size),
-                       geom_rbound=model.geom_rbound.at[1:g + 1].set(rbound))
-
-
-def batched_model(model: mjx.Model, geoms: Geoms) -> tuple[mjx.Model, mjx.Model]:
-  """A scene model whose layout fields carry a leading batch axis, and the matching `in_axes` for jax.vmap."""
-  batched = jax.vmap(with_geoms, in_axes=(None, 0))(model, geoms)
-  in_axes = jax.tree_util.tree_map(lambda _: None, model).replace(geom_pos=0, geom_size=0, geom_rbound=0)
-  return batched, in_axes
+  return World(physics=physics, physics_data=mjx.make_data(physics), spec=spec)
 
 
 def reset_data(world: World, pose: jax.Array) -> mjx.Data:
@@ -216,8 +190,10 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
 
   Computed from the geometry, not sampled houses: wall pieces of the densest houses (every cell a room, with a
   door in every interior wall or in none), and for furniture its corner-slot regions (the square of side
-  `slot_extent` each slot's piece never leaves, whatever its size, turn and slide), counted at every robot
-  position clear of the walls on a `spacing` grid, the reach widened by the grid's half-diagonal.
+  `slot_extent` each slot's piece never leaves, whatever its size, turn and slide), counted at the points of a
+  `spacing` grid near every robot position clear of the walls, the reach widened by the grid's half-diagonal.
+  Doors are all-or-none: a house mixing them has the same pieces near each vertex and each door frame as one of
+  the two, as long as door frames lie farther than the reach from grid vertices (true of the default spec).
   """
   grid = make_grid(spec)
   rows, cols = spec.grid
@@ -225,15 +201,15 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
   x, y = np.meshgrid(np.arange(0, cols * spec.cell_size + spacing / 2, spacing),
                      np.arange(0, rows * spec.cell_size + spacing / 2, spacing))
   xy = np.stack([x.ravel(), y.ravel()], -1)
-  inner = spec.cell_size / 2 - spec.wall_thickness / 2 - 0.05        # as layout.sample_layout places pieces
+  inner = spec.slot_clearance + spec.slot_extent                     # centre -> a slot's wall-side bound
   sign = np.tile(grid.slot_sign, (grid.num_cells, 1))
   centre = np.repeat(grid.cell_center, SLOTS_PER_ROOM, axis=0)
   region_pos = centre + sign * (spec.slot_clearance + inner) / 2
   region_half = np.full_like(region_pos, (inner - spec.slot_clearance) / 2)
   furniture = (_box_gap(xy, region_pos, region_half) < reach).sum(1)
   worst = 0
+  n_slots, t = grid.num_cells * SLOTS_PER_ROOM, spec.target_slots
   for door in (False, True):
-    n_slots, t = grid.num_cells * SLOTS_PER_ROOM, spec.target_slots
     house = Layout(room_active=jnp.ones(grid.num_cells, bool), room_type=jnp.zeros(grid.num_cells, jnp.int32),
                    door=jnp.full(grid.num_edges, door), furn_class=jnp.full(n_slots, -1, jnp.int32),
                    furn_pos=jnp.zeros((n_slots, 2)), furn_half=jnp.zeros((n_slots, 2)),
@@ -243,7 +219,7 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
     geoms = jax.tree_util.tree_map(np.asarray, jax.jit(layout_geoms, static_argnums=0)(spec, house))
     wall = geoms.cls == WALL_CLASS
     gap = _box_gap(xy, geoms.pos[wall, :2], geoms.size[wall, :2])
-    free = gap.min(1) >= spec.robot["radius"]                        # where the robot's centre can be
+    free = gap.min(1) >= spec.robot["radius"] - spacing / np.sqrt(2)  # near where the robot's centre can be
     worst = max(worst, int(((gap < reach).sum(1) + furniture)[free].max()))
   return worst
 
@@ -313,10 +289,13 @@ def ray_scan(spec: SceneSpec, geoms: Geoms, pose: jax.Array):
   ay, by = (cy - hy) * inv_y, (cy + hy) * inv_y
   near = jnp.maximum(jnp.minimum(ax, bx), jnp.minimum(ay, by))
   far = jnp.minimum(jnp.maximum(ax, bx), jnp.maximum(ay, by))
-  dist = jnp.where(seen & (near <= far) & (near >= 0), near, jnp.inf)       # (R, G)
+  # The entry face; from inside a box (the robot may stand on a target object) its exit face, as mj_multiRay.
+  dist = jnp.where(seen & (near <= far) & (far >= 0), jnp.where(near >= 0, near, far), jnp.inf)  # (R, G)
   depth = dist.min(1)
   hit = depth <= s["max_range"]
-  cls = jnp.where(dist == depth[:, None], geoms.cls, 0).max(1)               # (no argmin + gather: slower on CPU)
+  # Exact ties between classes (never in generated houses: pieces stand 5 cm off walls, targets 3 cm off
+  # furniture) go to the higher class id, where C keeps the lower geom id. No argmin + gather: slower on CPU.
+  cls = jnp.where(dist == depth[:, None], geoms.cls, 0).max(1)
   return jnp.where(hit, depth, s["max_range"]), jnp.where(hit, cls, 0)
 
 

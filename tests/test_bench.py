@@ -14,7 +14,8 @@ def run(*args):
 def test_bench_env_json(tmp_path):
   """Every side's rate in the JSON; with no --out nothing is written (committed results are never overwritten)."""
   out = subprocess.run([sys.executable, "-m", "jaxnav.bench", "env", "--json", "--batch", "8", "--steps", "2",
-                        "--pool", "8", "--c-envs", "2", "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1"],
+                        "--pool", "8", "--c-envs", "2", "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1",
+                        "--devices", "2", "--c-processes", "2"],
                        capture_output=True, text=True, cwd=tmp_path)
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])

@@ -8,9 +8,10 @@ from gymnasium.utils.env_checker import check_env
 
 import jaxnav  # registers jaxnav/ObjectNav-v0
 from jaxnav import world
-from jaxnav.envs.objnav import DONE, MOVE, STEP_PENALTY, SUCCESS_REWARD, ObjectNav
+from jaxnav.envs.objnav import DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD, ObjectNav
 from jaxnav.layout import fixed_generator
 from jaxnav.wrappers.autoreset import AutoReset, task_params
+from jaxnav.wrappers.gym import ObjectNavVector
 
 
 def test_check_env_passes():
@@ -138,21 +139,23 @@ def _lone_target(env, params, xy, wall_at=None):
   return params.replace(geoms=world.Geoms(pos=pos, size=size, cls=cls))
 
 
-@pytest.mark.parametrize("case, target_x, wall_x, visible", [
-    ("in front, 1 m", 3.0, None, True),
-    ("beyond the visible distance", 4.0, None, False),
-    ("behind a wall", 3.0, 2.5, False),
-    ("behind the robot", 1.0, None, False)])
-def test_visibility_needs_a_clear_line_within_the_distance(env, case, target_x, wall_x, visible):
-  """The robot at (2, 2) facing +x; the target alone in the house (and a wall, if any)."""
+@pytest.mark.parametrize("case, target_x, wall_x, in_scan, visible", [
+    ("in front, 1 m", 3.0, None, True, True),
+    ("beyond the visible distance", 4.0, None, True, False),
+    ("behind a wall", 3.0, 2.5, False, False),
+    ("behind the robot", 1.0, None, False, False),
+    ("under the robot", 2.0, None, True, True)])  # targets are not solid: the rays see it from inside
+def test_visibility_needs_a_clear_line_within_the_distance(env, case, target_x, wall_x, in_scan, visible):
+  """The robot at (2, 2) facing +x; the target alone in the house (and a wall, if any). (Not raced against
+  mj_multiRay here: it culls the non-colliding target outside the colliding boxes' bounds, which in a generated
+  house enclose it; tests/test_world.py compares scans there, from inside target boxes too.)"""
   params = jax.jit(env.sample_params)(jax.random.key(4))
   params = _lone_target(env, params, (target_x, 2.0), None if wall_x is None else (wall_x, 2.0))
   pose = jnp.array([2.0, 2.0, 0.0])
   obs, seen = jax.jit(env.observe)(world.reset_data(env.world, pose), params)
   target_cls = 2 + env.spec.num_furniture + int(params.target)
-  in_scan = bool((obs["classes"] == target_cls).any())
+  assert bool((obs["classes"] == target_cls).any()) == in_scan, case
   assert bool(seen) == visible, case
-  assert in_scan == (case in ("in front, 1 m", "beyond the visible distance")), case  # seen, but too far
 
 
 def test_vector_env_gives_final_obs_and_final_info():
@@ -161,7 +164,7 @@ def test_vector_env_gives_final_obs_and_final_info():
   vec = gym.make_vec("jaxnav/ObjectNav-v0", num_envs=3, vectorization_mode="vector_entry_point", pool_size=8)
   vec.reset(seed=0)
   before, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))
-  after, _, terminated, _, info = vec.step(np.array([MOVE, DONE, MOVE]))
+  after, reward, terminated, _, info = vec.step(np.array([MOVE, DONE, MOVE]))
   assert terminated.tolist() == [False, True, False]
   assert info["_final_obs"].tolist() == info["_final_info"].tolist() == [False, True, False]
   assert info["final_obs"][0] is None and info["final_obs"][2] is None
@@ -169,7 +172,7 @@ def test_vector_env_gives_final_obs_and_final_info():
   assert vec.unwrapped.single_observation_space.contains(last)
   np.testing.assert_allclose(last["depth"], before["depth"][1], atol=0.1)  # Done only lets the last move settle
   assert not np.array_equal(last["depth"], after["depth"][1])              # not the new episode's first view
-  assert info["final_info"]["success"][1] == info["success"][1]
+  assert info["final_info"]["success"][1] == (reward[1] > 1)  # +5 exactly when Done succeeded
   none, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))[4:]
   assert "final_obs" not in none
   vec.close()
@@ -187,3 +190,18 @@ def test_houses_without_a_target_are_redrawn(env):
   params = jax.jit(jax.vmap(ObjectNav(env.spec, generator=coin).sample_params))(keys)
   assert params.layout.target_mask.any(-1).all()
   assert (params.target[:, None] == params.layout.target_class).any(-1).all()
+
+
+def test_vector_env_on_two_devices_steps_as_on_one():
+  """devices=2 splits the batch over the two host devices (conftest) and computes the same episodes."""
+  runs = []
+  for devices in (1, 2):
+    vec = ObjectNavVector(num_envs=4, pool_size=8, devices=devices)
+    obs, _ = vec.reset(seed=3)
+    for a in ([MOVE, LEFT, MOVE, DONE], [MOVE, MOVE, RIGHT, MOVE]):
+      obs, reward, *_ = vec.step(np.array(a))
+    runs.append((obs, reward))
+  (obs1, r1), (obs2, r2) = runs
+  np.testing.assert_allclose(obs1["depth"], obs2["depth"], atol=1e-5)
+  np.testing.assert_array_equal(obs1["classes"], obs2["classes"])
+  np.testing.assert_allclose(r1, r2)

@@ -37,12 +37,13 @@ def mjx_scan(env):
   return jax.jit(lambda params, pose: world.ray_scan(env.spec, params.geoms, pose))
 
 
-def test_exported_mjcf_matches_mjx_scene(env, scenes):
+def test_exported_mjcf_matches_the_layout_and_the_physics_model(env, scenes):
+  """The exported scene holds the layout's boxes (floor first, robot last) and MJX's physics parameters."""
   params, scene = scenes[0]
-  mjx_scene = world.with_geoms(env.world.scene, params.geoms)
-  assert scene.model.ngeom == env.world.scene.ngeom
-  np.testing.assert_allclose(scene.model.geom_pos, np.asarray(mjx_scene.geom_pos), atol=1e-6)
-  np.testing.assert_allclose(scene.model.geom_size, np.asarray(mjx_scene.geom_size), atol=1e-6)
+  g = params.geoms
+  assert scene.model.ngeom == g.pos.shape[0] + 2
+  np.testing.assert_allclose(scene.model.geom_pos[1:-1], np.asarray(g.pos), atol=1e-6)
+  np.testing.assert_allclose(scene.model.geom_size[1:-1], np.asarray(g.size), atol=1e-6)
   phys = env.world.physics
   for name in ("opt.timestep", "body_mass", "actuator_gainprm", "dof_armature"):
     obj_c, obj_j = scene.model, phys
@@ -54,12 +55,14 @@ def test_exported_mjcf_matches_mjx_scene(env, scenes):
 
 def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
   rng = np.random.default_rng(0)
-  hits = 0
+  hits = inside = 0
   for params, scene in scenes:
-    # Poses: the spawn, a dozen roadmap nodes (room centres, doors, approach poses), random headings.
     layout = jax.tree_util.tree_map(np.asarray, params.layout)
+    # Poses: the spawn, a dozen roadmap nodes (room centres, doors, approach poses), and inside each target
+    # object (not solid: the robot may stand on one, and both casters then report its exit face).
     nodes = np.asarray(world.make_grid(env.spec).node_pos)[layout.node_mask]
-    xy = np.concatenate([layout.spawn[None, :2], nodes[:: max(1, len(nodes) // 12)]])
+    xy = np.concatenate([layout.spawn[None, :2], nodes[:: max(1, len(nodes) // 12)],
+                         layout.target_pos[layout.target_class >= 0]])
     for p in xy:
       pose = np.array([p[0], p[1], rng.uniform(-math.pi, math.pi)], np.float32)
       depth, cls = map(np.asarray, mjx_scan(params, jnp.asarray(pose)))
@@ -69,7 +72,8 @@ def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
       np.testing.assert_array_equal(cls, c_cls)
       np.testing.assert_allclose(depth, c_depth, atol=RAY_DEPTH_TOL)
       hits += (cls > 0).sum()
-  assert hits > 500  # the scans really hit walls, furniture and objects
+      inside += (cls >= 2 + env.spec.num_furniture).all()  # every ray sees the target it starts in
+  assert hits > 500 and inside >= 3  # the scans really hit walls, furniture and objects
 
 
 @pytest.mark.parametrize("house", [0, 1, 2])
@@ -164,16 +168,6 @@ def test_controller_reaches_goal(env, scenes):
   for _ in range(4):
     data = drive(data)
   np.testing.assert_allclose(np.asarray(data.qpos), np.asarray(goal), atol=0.02)
-
-
-def test_batched_model_in_axes(env):
-  """The explicit brax-style form: batched layout fields plus an in_axes pytree for jax.vmap."""
-  params = jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(3), 4))
-  batched, in_axes = world.batched_model(env.world.scene, params.geoms)
-  assert batched.geom_pos.shape == (4,) + env.world.scene.geom_pos.shape
-  assert in_axes.geom_size == 0 and in_axes.body_mass is None
-  first = jax.vmap(lambda m: m.geom_pos[1:-1], in_axes=(in_axes,))(batched)
-  np.testing.assert_array_equal(np.asarray(first), np.asarray(params.geoms.pos))
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,4 @@
 """`python -m jaxnav.bench env`: the batched MJX env against MuJoCo C stepping the same exported scenes."""
-import multiprocessing
 import os
 import platform
 import time
@@ -13,6 +12,7 @@ from mujoco import rollout
 from jaxnav import devices as devices_lib
 from jaxnav import world as world_lib
 from jaxnav.bench.timing import interleaved_rates, median_ratio
+from jaxnav.bench.workers import Workers, pin
 from jaxnav.envs.objnav import MOVE, RIGHT
 from jaxnav.mujoco_c import MujocoObjectNav, batch_observation, lean_envs, lean_rollout
 from jaxnav.spec import load_spec
@@ -23,51 +23,16 @@ from jaxnav.wrappers.gym import ObjectNavVector
 MOVES_AND_TURNS = RIGHT - MOVE + 1  # random actions among these: Done would only add resets
 
 
-def _lean_worker(conn, spec, scenes, actions, core):
-  """One process of the plain-C peer: its share of the scenes, stepped by `lean_rollout` on each 'go'."""
-  if hasattr(os, "sched_setaffinity"):
-    os.sched_setaffinity(0, {core})
+def _lean_setup(spec, scenes, actions, core):
+  """One process of the plain-C peer: its share of the scenes, stepped by `lean_rollout` on each order."""
+  pin(core)
   obs = batch_observation(spec, len(scenes))
   envs = lean_envs(spec, scenes, obs)
   for env in envs:
     env.restart()
   reward, done = np.zeros(len(envs)), np.zeros(len(envs), bool)
   lean_rollout(envs, actions[:2], reward, done)  # warm-up
-  conn.send("ready")
-  while conn.recv():
-    lean_rollout(envs, actions, reward, done)
-    conn.send("done")
-
-
-class LeanPeer:
-  """`processes` worker processes (spawned: jax's threads must not be forked), one per core, stepping the scenes
-  split between them; `step_all()` runs every worker's share once and returns when the last one is done."""
-
-  def __init__(self, spec, scenes, actions, processes: int):
-    ctx = multiprocessing.get_context("spawn")
-    self.conns, self.procs = [], []
-    for k in range(processes):
-      mine = list(range(k, len(scenes), processes))
-      parent, child = ctx.Pipe()
-      p = ctx.Process(target=_lean_worker, daemon=True,
-                      args=(child, spec, [scenes[i] for i in mine], actions[:, mine], k % (os.cpu_count() or 1)))
-      p.start()
-      self.conns.append(parent)
-      self.procs.append(p)
-    for c in self.conns:
-      c.recv()
-
-  def step_all(self):
-    for c in self.conns:
-      c.send(True)
-    for c in self.conns:
-      c.recv()
-
-  def close(self):
-    for c in self.conns:
-      c.send(False)
-    for p in self.procs:
-      p.join()
+  return lambda order: lean_rollout(envs, actions, reward, done)
 
 
 def run(args) -> dict:
@@ -122,7 +87,9 @@ def run(args) -> dict:
     for a in c_actions:
       sync.step(a)
   run_sync()  # warm-up
-  lean = LeanPeer(spec, scenes, c_actions, args.c_processes)
+  shares = [list(range(k, len(scenes), args.c_processes)) for k in range(args.c_processes)]
+  lean = Workers(_lean_setup, [(spec, [scenes[i] for i in mine], c_actions[:, mine], k)
+                               for k, mine in enumerate(shares)])
 
   # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
   models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
@@ -139,14 +106,14 @@ def run(args) -> dict:
   rollout.rollout(models, datas, state0, ctrl)  # warm-up
 
   c_work = args.c_envs * args.c_steps * substeps
-  rates = interleaved_rates([
-      ("mjx", run_vec, b * n * substeps),
-      ("mjx_scan", lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3))), b * n * substeps),
-      ("c_sync", run_sync, c_work),
-      ("c_best", lean.step_all, c_work),
-      ("c_rollout", lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps),
-  ], args.repeats)
-  lean.close()
+  with lean:
+    rates = interleaved_rates([
+        ("mjx", run_vec, b * n * substeps),
+        ("mjx_scan", lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3))), b * n * substeps),
+        ("c_sync", run_sync, c_work),
+        ("c_best", lambda: lean.run(True), c_work),
+        ("c_rollout", lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps),
+    ], args.repeats)
   sync.close()
   med = {k: float(np.median(v)) for k, v in rates.items()}
   return {
@@ -170,7 +137,7 @@ def run(args) -> dict:
                 "c_rollout": "mujoco.rollout, physics only, no observation"},
       "repeats": args.repeats, "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
       "rates": {k: [round(r) for r in v] for k, v in rates.items()},
-      "mujoco_c_envs": args.c_envs, "geoms": int(vec.env.world.scene.ngeom),
+      "mujoco_c_envs": args.c_envs, "obstacle_geoms": sum(world_lib.geom_counts(spec).values()),
       "contact_proxies": spec.physics["contact_proxies"],
       "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
       "machine": f"{platform.machine()}, {os.cpu_count()} cores",

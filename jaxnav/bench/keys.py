@@ -6,9 +6,7 @@ pre-sampled maps: each agent draws its episodes from the maps of its placement m
 shards the agents over N host devices and each PyTorch peer splits them over N single-threaded processes, one per
 core. torch is optional.
 """
-import functools
 import math
-import multiprocessing
 import os
 import statistics
 import time
@@ -20,6 +18,7 @@ import numpy as np
 
 from jaxnav import optim, semantics
 from jaxnav.bench.timing import interleaved_rates, median_ratio
+from jaxnav.bench.workers import Workers, pin
 from jaxnav.spec import SceneSpec, load_spec
 from jaxnav.tasks.keys import env
 from jaxnav.tasks.keys import policy
@@ -228,49 +227,14 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, agents=No
   return loop, vmapped
 
 
-def _torch_worker(conn, cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, k: int, processes: int):
+def _torch_setup(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, k: int, processes: int):
   """Worker k of the multi-process PyTorch peers: the agents a ≡ k (mod processes) on one core and one thread;
-  each order ('loop' | 'vmap', episodes) trains them with that peer, None ends it."""
-  if hasattr(os, "sched_setaffinity"):
-    os.sched_setaffinity(0, {k % (os.cpu_count() or 1)})
+  each order (peer: 'loop' | 'vmap', episodes) trains them with that peer."""
+  pin(k)
   import torch
   torch.set_num_threads(1)
   peers = dict(zip(("loop", "vmap"), torch_peers(cfg, spec, pools, range(k, cfg.agents, processes), seed=k)))
-  conn.send("ready")
-  while (order := conn.recv()) is not None:
-    peers[order[0]](order[1])
-    conn.send("done")
-
-
-class TorchProcesses:
-  """The PyTorch peers as `processes` worker processes (spawned: jax's threads must not be forked), one per core,
-  each training its share of the agents; `train` returns when the last worker is done."""
-
-  def __init__(self, cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, processes: int):
-    ctx = multiprocessing.get_context("spawn")
-    host_pools = jax.tree_util.tree_map(np.asarray, pools)  # the very maps jaxnav trains on, not a key to redraw
-    self.conns, self.procs = [], []
-    for k in range(processes):
-      parent, child = ctx.Pipe()
-      p = ctx.Process(target=_torch_worker, daemon=True, args=(child, cfg, spec, host_pools, k, processes))
-      p.start()
-      child.close()  # the worker's end: a worker that dies then fails recv() here instead of hanging it
-      self.conns.append(parent)
-      self.procs.append(p)
-    for c in self.conns:
-      c.recv()
-
-  def train(self, peer: str, episodes: int):
-    for c in self.conns:
-      c.send((peer, episodes))
-    for c in self.conns:
-      c.recv()
-
-  def close(self):
-    for c in self.conns:
-      c.send(None)
-    for p in self.procs:
-      p.join()
+  return lambda order: peers[order[0]](order[1])
 
 
 def torch_calls(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, processes: int):
@@ -280,8 +244,9 @@ def torch_calls(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, processes
     import torch
     torch.set_num_threads(os.cpu_count() or 1)
     return *torch_peers(cfg, spec, pools), lambda: None, torch.get_num_threads()
-  workers = TorchProcesses(cfg, spec, pools, processes)
-  return functools.partial(workers.train, "loop"), functools.partial(workers.train, "vmap"), workers.close, 1
+  host_pools = jax.tree_util.tree_map(np.asarray, pools)  # the very maps jaxnav trains on, not a key to redraw
+  workers = Workers(_torch_setup, [(cfg, spec, host_pools, k, processes) for k in range(processes)])
+  return (lambda e: workers.run(("loop", e))), (lambda e: workers.run(("vmap", e))), workers.close, 1
 
 
 def run(args) -> dict:
@@ -317,14 +282,16 @@ def run(args) -> dict:
   except ImportError:
     torch = None
   close_torch = lambda: None
-  if torch is not None:
-    loop, vmapped, close_torch, torch_threads = torch_calls(cfg, spec, pools, args.devices)
-    loop(1)  # warm-up; torch.func reaches its steady rate after some tens of updates
-    vmapped(2 * args.torch_vmap_episodes)
-    timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
-              ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
-  rates = interleaved_rates(timed, args.repeats)
-  close_torch()
+  try:
+    if torch is not None:
+      loop, vmapped, close_torch, torch_threads = torch_calls(cfg, spec, pools, args.devices)
+      loop(1)  # warm-up; torch.func reaches its steady rate after some tens of updates
+      vmapped(2 * args.torch_vmap_episodes)
+      timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
+                ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
+    rates = interleaved_rates(timed, args.repeats)
+  finally:
+    close_torch()
   median = {name: statistics.median(r) for name, r in rates.items()}
 
   result = {

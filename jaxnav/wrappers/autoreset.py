@@ -23,7 +23,7 @@ class Pool:
 class VecState:
   """An auto-resetting env's state: the episode state and its task's index in the pool (an index, not the task:
   a task's roadmap and distance tables are ~20 kB an env that the step never reads, and carrying and selecting
-  them cost a quarter of an env step)."""
+  them cost ≈ 1/6 of the vector env's step)."""
   state: object
   task: jax.Array          # () int32
 
@@ -59,7 +59,8 @@ class AutoReset:
 
   def step(self, key: jax.Array, vstate: VecState, action: jax.Array, pool: Pool):
     """Steps; where done, the returned observation and state are a fresh pool task's first ones, and
-    info["final_obs"] is the finished episode's last observation (unused, jit drops it)."""
+    info["final_obs"] is the finished episode's last observation (the vector env reports it; jit drops it where
+    nothing reads it)."""
     k_step, k_pool = jax.random.split(key)
     obs, state, reward, done, info = self.env.step(k_step, vstate.state, action, task_params(pool, vstate.task))
     index = jax.random.randint(k_pool, (), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])

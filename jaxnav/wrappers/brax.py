@@ -53,10 +53,10 @@ class BraxObjectNav(Env):
 
   def step(self, state: State, action: jax.Array) -> State:
     """Keeps the metrics wrappers added at reset (brax's EvalWrapper adds "reward"): scan carries need the same keys."""
-    vstate = state.pipeline_state
+    episode = state.pipeline_state
     discrete = jnp.argmax(action).astype(jnp.int32)
-    obs, env_state, reward, done, info = self.env.step(jax.random.key(0), vstate.state, discrete, vstate.params)
-    return state.replace(pipeline_state=vstate.replace(state=env_state), obs=flat_observation(self.env, obs),
+    obs, env_state, reward, done, info = self.env.step(jax.random.key(0), episode.state, discrete, episode.params)
+    return state.replace(pipeline_state=episode.replace(state=env_state), obs=flat_observation(self.env, obs),
                          reward=reward, done=done.astype(jnp.float32),
                          metrics={**state.metrics, "success": info["success"].astype(jnp.float32)})
 

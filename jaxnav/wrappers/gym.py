@@ -102,10 +102,9 @@ class ObjectNavVector(VectorEnv):
     obs, self._vstate, self._pool = self._reset(k_reset)
     if self.devices > 1:  # the batch axis split over the devices, the pool and key on all of them
       self._vstate = jax.device_put(self._vstate, devices_lib.agent_sharding(self.devices, self._vstate))
-      everywhere = jax.sharding.NamedSharding(jax.sharding.Mesh(jax.devices()[:self.devices], ("d",)),
-                                              jax.sharding.PartitionSpec())
-      self._pool, self._key = jax.device_put((self._pool, self._key), everywhere)
       self._actions = devices_lib.agent_sharding(self.devices, jnp.zeros(self.num_envs))
+      everywhere = self._actions.update(spec=jax.sharding.PartitionSpec())
+      self._pool, self._key = jax.device_put((self._pool, self._key), everywhere)
     return to_numpy(obs), {}
 
   def step(self, actions):
@@ -113,13 +112,13 @@ class ObjectNavVector(VectorEnv):
     if self.devices > 1:
       actions = jax.device_put(actions, self._actions)
     self._key, (obs, self._vstate, reward, done, info) = self._step(self._key, self._vstate, actions, self._pool)
-    # one device_get for everything the step hands back: the copies run together, not one after another
+    # one device_get for what every step hands back: the copies run together, not one after another
     obs, reward, done, truncated, success = jax.device_get((obs, reward, done, info["truncated"], info["success"]))
     infos = {"success": success, "_success": np.ones(self.num_envs, bool)}
-    if done.any():
+    if done.any():  # only then the finished episodes' last observations
       final = to_numpy(info["final_obs"])
-      infos["final_obs"] = np.array([{k: v[i] for k, v in final.items()} if d else None
-                                     for i, d in enumerate(done)], dtype=object)
+      infos["final_obs"] = np.array([{**{k: v[i] for k, v in final.items()}, "target": int(final["target"][i])}
+                                     if d else None for i, d in enumerate(done)], dtype=object)
       infos["final_info"] = {"success": success, "_success": done}
       infos["_final_obs"] = infos["_final_info"] = done
     return to_numpy(obs), np.asarray(reward, np.float64), done & ~truncated, truncated, infos

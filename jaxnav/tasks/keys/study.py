@@ -229,11 +229,11 @@ def summarise(results) -> dict:
   """summary.json's body: per split and policy, success (its std over episodes and the 95 % half-width of the mean
 over agents) and steps (over successful episodes, as the paper)."""
   summary = {}
-  for (split, policy), (success, steps, _) in results.items():
+  for (split, name), (success, steps, _) in results.items():
     success, steps = np.asarray(success, float), np.asarray(steps, float)  # (A, E)
     found = steps[success > 0]
     per_agent = success.mean(1)  # the agents' spread: how far the mean may move with other agents
-    summary.setdefault(split, {})[policy] = {
+    summary.setdefault(split, {})[name] = {
         "success_mean": float(success.mean()), "success_std": float(success.std()),
         "success_ci95": float(1.96 * per_agent.std(ddof=1) / np.sqrt(per_agent.size)) if per_agent.size > 1 else None,
         "steps_mean": float(found.mean()) if found.size else None,
@@ -246,11 +246,11 @@ def classwise(results, spec: SceneSpec, cfg: KeysConfig) -> dict:
   (each split's own classes: a house that can host none of them keeps another target, and is left out here)."""
   out = {}
   unseen = held_out(spec, cfg.splits)
-  for (split, policy), (success, _, target) in results.items():
+  for (split, name), (success, _, target) in results.items():
     if split == "train_envs":
       continue
     success, target = np.asarray(success, float).ravel(), np.asarray(target).ravel()
     own = unseen if split == "unseen_targets" else ~unseen
-    out.setdefault(split, {})[policy] = {spec.target_names[c]: float(success[target == c].mean())
+    out.setdefault(split, {})[name] = {spec.target_names[c]: float(success[target == c].mean())
                                          for c in np.unique(target) if own[c]}
   return out
