@@ -85,8 +85,7 @@ class MujocoObjectNav(gym.Env):
     self.action_space = gym.spaces.Discrete(len(ACTIONS))
     n = spec.sensor["rays"]
     self._sector = (np.arange(n) * 3) // n
-    self.obs = obs if obs is not None else {k: np.zeros(sp.shape, sp.dtype)
-                                            for k, sp in self.observation_space.items() if k != "target"}
+    self.obs = obs if obs is not None else {k: v[0] for k, v in batch_observation(spec, 1).items()}
     self._t, self._visible = 0, False
 
   def observe(self) -> None:

@@ -209,6 +209,7 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
   furniture = (_box_gap(xy, region_pos, region_half) < reach).sum(1)
   worst = 0
   n_slots, t = grid.num_cells * SLOTS_PER_ROOM, spec.target_slots
+  place = jax.jit(layout_geoms, static_argnums=0)
   for door in (False, True):
     house = Layout(room_active=jnp.ones(grid.num_cells, bool), room_type=jnp.zeros(grid.num_cells, jnp.int32),
                    door=jnp.full(grid.num_edges, door), furn_class=jnp.full(n_slots, -1, jnp.int32),
@@ -216,7 +217,7 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
                    target_class=jnp.full(t, -1, jnp.int32), target_furn=jnp.zeros(t, jnp.int32),
                    target_pos=jnp.zeros((t, 2)), spawn=jnp.zeros(3), spawn_cell=jnp.zeros((), jnp.int32),
                    node_mask=None, node_adj=None, node_dist=None)
-    geoms = jax.tree_util.tree_map(np.asarray, jax.jit(layout_geoms, static_argnums=0)(spec, house))
+    geoms = jax.tree_util.tree_map(np.asarray, place(spec, house))
     wall = geoms.cls == WALL_CLASS
     gap = _box_gap(xy, geoms.pos[wall, :2], geoms.size[wall, :2])
     free = gap.min(1) >= spec.robot["radius"] - spacing / np.sqrt(2)  # near where the robot's centre can be
