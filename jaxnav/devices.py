@@ -6,14 +6,14 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 AXIS = "agents"
 
 
-def check(devices: int, batch: int) -> None:
-  """Raises ValueError (one line) unless `batch` agents split evenly over `devices` available devices."""
+def check(devices: int, batch: int, what: str = "agents") -> None:
+  """Raises ValueError (one line) unless `batch` (agents, or envs) split evenly over `devices` available devices."""
   have = jax.device_count()
   if devices > have:
     hint = " (on CPU: XLA_FLAGS=--xla_force_host_platform_device_count=N)" if jax.default_backend() == "cpu" else ""
     raise ValueError(f"--devices {devices}: only {have} device{'s' * (have > 1)} available{hint}")
   if batch % devices:
-    raise ValueError(f"--devices {devices}: the batch of {batch} agents does not divide evenly over {devices} "
+    raise ValueError(f"--devices {devices}: the batch of {batch} {what} does not divide evenly over {devices} "
                      "devices")
 
 
@@ -23,6 +23,20 @@ def agent_sharding(devices: int, like):
   mesh = Mesh(jax.devices()[:devices], (AXIS,))
   return jax.tree_util.tree_map(
       lambda x: NamedSharding(mesh, PartitionSpec(AXIS) if x.ndim else PartitionSpec()), like)
+
+
+def batch_sharding(devices: int, like, axis: int):
+  """A pytree like `like` of NamedShardings splitting each leaf's `axis` over `devices` devices (leaves with
+  fewer axes replicated): a batch of envs inside per-seed states."""
+  mesh = Mesh(jax.devices()[:devices], (AXIS,))
+  split = PartitionSpec(*([None] * axis), AXIS)
+  return jax.tree_util.tree_map(lambda x: NamedSharding(mesh, split if x.ndim > axis else PartitionSpec()), like)
+
+
+def replicated(sharding_tree, like):
+  """A pytree like `like` of shardings that replicate over the mesh of (any leaf of) `sharding_tree`."""
+  mesh = jax.tree_util.tree_leaves(sharding_tree)[0].mesh
+  return jax.tree_util.tree_map(lambda _: NamedSharding(mesh, PartitionSpec()), like)
 
 
 def initialize_distributed(coordinator, num_processes: int, process_id: int) -> None:

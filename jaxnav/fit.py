@@ -56,15 +56,16 @@ def _all_finite(tree) -> jax.Array:
 
 
 def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: int, save, log, sharding=None,
-        stop=(), programs=None):
-  """Runs `run(state, n) -> (state, {name: (A, n)})` from `state.update` to `total` in chunks of `chunk` updates.
+        stop=(), programs=None, args=()):
+  """Runs `run(state, n, *args) -> (state, {name: (A, n)})` from `state.update` to `total` in chunks of `chunk`
+  updates; `args` (e.g. a task pool) are inputs every chunk reads and none changes, so no checkpoint holds them.
 
   `curves` ({name: (A, total)} numpy, NaN where not run yet) is filled in place.
   `save(state, curves, timing)` writes a resumable checkpoint: every `checkpoint_every` updates (at a chunk's
   end), at the end, when `stop` (the list `stop_signals` yields) holds a signal (then Stopped, exit 128 + the
   signal) and, when a chunk's curves or `state.params` are not finite, for the state before that chunk (then
   Stopped, NONFINITE_EXIT). `log(update, metrics, updates_per_s)` gets each chunk's means. `sharding` (a pytree
-  like `state`) pins the state's placement. `programs` ({n: compiled chunk}) shares compiled chunks between calls
+  like `state`) pins the state's placement (`args` are replicated). `programs` ({n: compiled chunk}) shares compiled chunks between calls
   with states of one shape. Returns (state, {"compile_s", "train_s"}).
   """
   compiled, timing = {} if programs is None else programs, {"compile_s": 0.0, "train_s": 0.0}
@@ -73,11 +74,12 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
     n = min(chunk, total - done)  # a shorter last chunk compiles once more
     if n not in compiled:
       t0 = time.perf_counter()
-      pinned = {} if sharding is None else {"in_shardings": (sharding,), "out_shardings": (sharding, None)}
-      compiled[n] = jax.jit(lambda s, n=n: run(s, n), **pinned).lower(state).compile()
+      pinned = {} if sharding is None else {"in_shardings": (sharding, *devices.replicated(sharding, args)),
+                                            "out_shardings": (sharding, None)}
+      compiled[n] = jax.jit(lambda s, *a, n=n: run(s, n, *a), **pinned).lower(state, *args).compile()
       timing["compile_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
-    new, part = compiled[n](state)
+    new, part = compiled[n](state, *args)
     part = devices.to_host(part)  # (on several hosts: every host's agents)
     finite = bool(_all_finite(new.params))
     seconds = time.perf_counter() - t0

@@ -5,9 +5,11 @@ The reference that MJX is checked against, and the peer the env benchmark races 
 import math
 
 import gymnasium as gym
+import jax
 import mujoco
 import numpy as np
 
+from jaxnav import world as world_lib
 from jaxnav.envs.objnav import ACTIONS, DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD
 from jaxnav.spec import SceneSpec
 from jaxnav.wrappers.gym import observation_space
@@ -135,6 +137,15 @@ class MujocoObjectNav(gym.Env):
     reward, terminated, truncated, success = self.transition(int(action))
     self.observe()
     return self._copy(), reward, terminated, truncated, {"success": success}
+
+
+def export_scene(spec: SceneSpec, params, i: int) -> tuple:
+  """MujocoObjectNav's scene arguments (xml, geom_cls, spawn, room_type, target) of task i of host (numpy)
+  EnvParams with a leading batch axis."""
+  geoms = jax.tree_util.tree_map(lambda x: x[i], params.geoms)
+  spawn = params.layout.spawn[i]
+  return (world_lib.to_mjcf(spec, geoms, spawn), params.geoms.cls[i], spawn, params.layout.room_type[i],
+          int(params.target[i]))
 
 
 def batch_observation(spec: SceneSpec, n: int) -> dict:

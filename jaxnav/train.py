@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -110,7 +111,10 @@ def parse(argv):
   if run.num_processes > 1 and (not run.out or not task.shards):
     fail(f"--num-processes > 1 runs sharded studies ({sharded}) and needs the same --out on every process")
   if run.devices > 1 and not task.shards:
-    fail(f"--devices shards the agents of a study ({sharded}); --task {name} --meta {meta} runs on one device")
+    fail(f"--devices shards a study's batch ({sharded}); --task {name} --meta {meta} runs on one device")
+  if run.devices > 1 and "host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    # on a CPU, --devices N needs N host devices; set before jax starts its backend (a no-op for accelerators)
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={run.devices}"
   if run.tensorboard:
     try:
       import tensorboardX  # noqa: F401
@@ -128,7 +132,7 @@ def main(argv=None) -> int:
     spec = load_spec(run.spec)
     task.validate(cfg, spec)
     if task.shards:
-      devices.check(run.devices, task.shards(cfg))
+      devices.check(run.devices, *task.shards(cfg))
     out = run_dir(run.out, f"{name}-{args.agent}", run.overwrite, devices.is_primary())
     if run.resume:
       check_resume(name, task, cfg, run, out)

@@ -50,7 +50,7 @@ class Task(NamedTuple):
   run: Callable                # (cfg, Job) -> (summary, [output files]); (None, []) on a worker process
   agents: tuple = ()           # --agent choices, the first the default
   resumable: bool = False      # trains in checkpointed chunks: --resume, --log-every, NaN guard
-  shards: Callable = None      # (cfg) -> the agents that --devices and the multi-host flags shard; None: one device
+  shards: Callable = None      # (cfg) -> (count, noun): the batch --devices and the multi-host flags shard; None: one device
   checkpoints: Callable = None  # (cfg) -> [(name, cfg)]: its resumable checkpoints, for --resume's checks
   load: Callable = None        # (path, spec) -> trained, for jaxnav.eval (CheckpointError if foreign)
   evaluate: Callable = None    # (trained, spec, episodes | None, seed | None, out) -> (summary, files)
@@ -114,11 +114,11 @@ def _differences(have: dict, want: dict) -> list:
 
 
 def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int, total: int, sharding=None,
-              what: str = "", programs=None):
-  """Trains `name` in jitted chunks — from DIR/resume/<name>.npz when there is one, else from `init(key)` — to
-  `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n)` is one chunk (jaxnav.fit);
-  `programs` (a dict) keeps the compiled init and chunks for another call with the same shapes."""
-  like = jax.eval_shape(init, key)
+              what: str = "", programs=None, args=()):
+  """Trains `name` in jitted chunks — from DIR/resume/<name>.npz when there is one, else from `init(key, *args)` —
+  to `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n, *args)` is one chunk
+  (jaxnav.fit); `programs` (a dict) keeps the compiled init and chunks for another call with the same shapes."""
+  like = jax.eval_shape(init, key, *args)
   programs = {} if programs is None else programs
   path = job.out / "resume" / f"{name}.npz"
   timing = {"compile_s": 0.0, "train_wall_s": 0.0}
@@ -136,10 +136,10 @@ def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int,
             f"{f' on {job.run.devices} devices' if sharding is not None else ''} ...", flush=True)
     if "init" not in programs:
       programs["init"] = jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(
-          key).compile()
+          key, *args).compile()
     timing["compile_s"] += time.perf_counter() - t0
     t1 = time.perf_counter()
-    state = jax.block_until_ready(programs["init"](key))
+    state = jax.block_until_ready(programs["init"](key, *args))
     timing["train_wall_s"] += time.perf_counter() - t1
     curves = {k: np.full((batch, total), np.nan, np.float32) for k in curve_names}
 
@@ -156,7 +156,7 @@ def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int,
   log = (lambda u, m, rate: job.log.log(name, u, total, m, rate)) if job.log is not None else (lambda *a: None)
   state, chunks = fit(run, state, curves, total=total, chunk=job.run.log_every,
                       checkpoint_every=job.run.checkpoint_every, save=save, sharding=sharding, stop=job.stop,
-                      log=log, programs=programs.setdefault("chunks", {}))
+                      log=log, programs=programs.setdefault("chunks", {}), args=args)
   timing["compile_s"] += chunks["compile_s"]
   timing["train_wall_s"] += chunks["train_s"]
   return state, curves, timing

@@ -55,18 +55,6 @@ def test_brax_training_wrappers_drive_env(env):
   assert jnp.isfinite(state.obs).all() and set(state.metrics) == {"success"}  # step keeps reset's metric keys
 
 
-def test_train_default_job_small(tmp_path):
-  out = tmp_path / "run"
-  res = run("jaxnav.train", "--task", "objnav", "--envs", "8", "--episodes", "8", "--chunk", "10", "--maps", "1",
-            "--out", str(out))
-  assert res.returncode == 0, res.stderr
-  summary = json.loads((out / "summary.json").read_text())
-  assert summary["episodes"] == 8 and 0.0 <= summary["success_mean"] <= 1.0 and summary["steps_mean"] >= 1
-  assert (out / "house_0.png").exists() and str(out) in res.stdout
-  again = run("jaxnav.train", "--task", "objnav", "--envs", "8", "--out", str(out))  # never clobbers a run
-  assert again.returncode == 2 and "exists" in again.stderr and again.stderr.count("\n") == 1
-
-
 def test_bad_flags_exit_2_with_one_line():
   """In real processes (the train CLI's other cases run in-process: tests/test_workflow.py)."""
   for args in (("jaxnav.train", "--bogus"), ("jaxnav.scenes", "render")):

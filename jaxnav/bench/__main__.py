@@ -1,5 +1,5 @@
-"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,maml,maml-sinusoid,
-devices}` (one module each; results to --out, the command beside them)."""
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,objnav,maml,
+maml-sinusoid,devices}` (one module each; results to --out, the command beside them)."""
 import argparse
 import importlib
 import json
@@ -10,7 +10,8 @@ from pathlib import Path
 from jaxnav.config import ArgumentParser
 
 CORES = os.cpu_count() or 1
-MODULES = {"env": "env", "keys": "keys", "maml": "maml", "maml-sinusoid": "sinusoid", "devices": "devices"}
+MODULES = {"env": "env", "keys": "keys", "objnav": "objnav", "maml": "maml", "maml-sinusoid": "sinusoid",
+           "devices": "devices"}
 
 
 def _numbers(kind):
@@ -60,6 +61,16 @@ def main(argv=None):
       ("--torch-loop-episodes", int, 3, "PyTorch loop: episodes per agent per timed run"),
       ("--torch-vmap-episodes", int, 20, "torch.func: episodes per agent per timed run"),
       ("--devices", int, 1, "host CPU devices to shard the agents over")])
+  command(sub, "objnav", "PPO training in env steps/s: jaxnav's trainer vs its env alone, brax's PPO and PyTorch", [
+      ("--batch", int, 256, "envs per PPO update (jaxnav, brax; split over the PyTorch processes)"),
+      ("--rollout", int, 20, "env steps per rollout (T)"),
+      ("--updates", int, 5, "jaxnav: PPO updates per timed jitted chunk (brax: training steps per timed epoch)"),
+      ("--torch-updates", int, 1, "PyTorch: PPO updates per process per timed round"),
+      ("--torch-processes", int, CORES, "PyTorch: single-threaded processes, each its own agent (default: one per "
+                                        "core)"),
+      ("--rounds", int, 3, "interleaved timing rounds (and brax's timed epochs)"),
+      ("--pool", int, 256, "jaxnav's training tasks (houses the auto-reset draws from)"),
+      ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)")], repeats=0)
   command(sub, "maml-sinusoid", "Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP", [
       ("--iterations", int, 70000, "outer steps (MAML) and pre-training steps"),
       ("--eval-tasks", int, 600, "test tasks"),
@@ -83,7 +94,8 @@ def main(argv=None):
   args = parser.parse_args(argv)
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "c_processes", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
-               "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds"):
+               "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds", "rollout", "updates",
+               "torch_updates", "torch_processes"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
   if args.which == "env" and args.c_envs < args.c_processes:

@@ -14,7 +14,7 @@ from jaxnav import world as world_lib
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.envs.objnav import MOVE, RIGHT
-from jaxnav.mujoco_c import MujocoObjectNav, batch_observation, lean_envs, lean_rollout
+from jaxnav.mujoco_c import MujocoObjectNav, batch_observation, export_scene, lean_envs, lean_rollout
 from jaxnav.spec import load_spec
 from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
 from jaxnav.wrappers.autoreset import rollout as env_rollout
@@ -75,10 +75,7 @@ def run(args) -> dict:
 
   # ---------------- MuJoCo C: the same scenes exported.
   host = jax.tree_util.tree_map(np.asarray, task_params(pool, vstate.task))
-  def scene(i):
-    xml = world_lib.to_mjcf(spec, jax.tree_util.tree_map(lambda x: x[i], host.geoms), host.layout.spawn[i])
-    return xml, host.geoms.cls[i], host.layout.spawn[i], host.layout.room_type[i], int(host.target[i])
-  scenes = [scene(i) for i in range(args.c_envs)]
+  scenes = [export_scene(spec, host, i) for i in range(args.c_envs)]
   c_actions = rng.integers(0, MOVES_AND_TURNS, (args.c_steps, args.c_envs))
   sync = gym.vector.SyncVectorEnv([lambda s=s: MujocoObjectNav(spec, *s) for s in scenes],
                                   autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)

@@ -46,18 +46,23 @@ class ObjectNav:
     self.num_actions = len(ACTIONS)
 
   # ------------------------------------------------------------------ tasks
-  def sample_params(self, key: jax.Array) -> EnvParams:
-    """A fresh house and a target class that it contains; a house with no target at all (no furniture to host
-    one) is drawn again, up to MAX_HOUSE_DRAWS times (a spec whose rules never place one keeps the last)."""
+  def sample_params(self, key: jax.Array, allowed: jax.Array | None = None) -> EnvParams:
+    """A fresh house and a target class that it contains, among the `allowed` classes ((T,) bool; None: all); a
+    house with no such target is drawn again, up to MAX_HOUSE_DRAWS times (a spec whose rules never place one
+    keeps the last)."""
     k_first, k_redraw, k_target = jax.random.split(key, 3)
+    allowed = jnp.ones(self.spec.num_targets, bool) if allowed is None else jnp.asarray(allowed, bool)
+
+    def candidates(layout):
+      return layout.target_mask & allowed[jnp.maximum(layout.target_class, 0)]
 
     def redraw(carry):
       k, tries, _ = carry
       k, k_house = jax.random.split(k)
       return k, tries + 1, self.generator(k_house)
-    _, _, layout = jax.lax.while_loop(lambda c: ~c[2].target_mask.any() & (c[1] < MAX_HOUSE_DRAWS), redraw,
+    _, _, layout = jax.lax.while_loop(lambda c: ~candidates(c[2]).any() & (c[1] < MAX_HOUSE_DRAWS), redraw,
                                       (k_redraw, jnp.int32(1), self.generator(k_first)))
-    slot = layout_lib.categorical(k_target, layout.target_mask.astype(jnp.float32))
+    slot = layout_lib.categorical(k_target, candidates(layout).astype(jnp.float32))
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
                      target=jnp.maximum(layout.target_class[slot], 0))
 

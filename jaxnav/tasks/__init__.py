@@ -1,10 +1,10 @@
 """The registry of tasks the CLIs run: (task, meta-learning) -> its Task record. A new task is a package + a line."""
 from jaxnav.tasks.keys.run import MAML as KEYS_MAML
 from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
-from jaxnav.tasks.objnav.run import RANDOM as OBJNAV_RANDOM
+from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
 
 TASKS = {
     ("keys", "none"): KEYS_STUDY,
     ("keys", "maml"): KEYS_MAML,
-    ("objnav", "none"): OBJNAV_RANDOM,
+    ("objnav", "none"): OBJNAV_STUDY,
 }

@@ -46,8 +46,13 @@ class AutoReset:
 
   def make_pool(self, key: jax.Array, size: int) -> Pool:
     k_params, k_reset = jax.random.split(key)
-    params = jax.vmap(self.env.sample_params)(jax.random.split(k_params, size))
-    obs, state = jax.vmap(self.env.reset)(jax.random.split(k_reset, size), params)
+    return self.pool_of(jax.vmap(self.env.sample_params)(jax.random.split(k_params, size)), k_reset)
+
+  def pool_of(self, params, key: jax.Array | None = None) -> Pool:
+    """The pool of the given (P,) tasks, each reset once (with `key`'s split; default key 0)."""
+    n = jax.tree_util.tree_leaves(params)[0].shape[0]
+    key = jax.random.key(0) if key is None else key
+    obs, state = jax.vmap(self.env.reset)(jax.random.split(key, n), params)
     return Pool(params=params, obs=obs, state=state)
 
   def init(self, key: jax.Array, batch: int, pool_size: int):

@@ -142,6 +142,6 @@ def run_maml(cfg: MamlConfig, job: Job):
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 
 
-STUDY = Task(KeysConfig, validate_keys, run_study, agents=("gcn",), resumable=True, shards=lambda cfg: cfg.agents,
+STUDY = Task(KeysConfig, validate_keys, run_study, agents=("gcn",), resumable=True, shards=lambda cfg: (cfg.agents, "agents"),
              checkpoints=study_checkpoints, load=report.load, evaluate=report.evaluate)
 MAML = Task(MamlConfig, validate_maml, run_maml, agents=("gcn",), resumable=True, checkpoints=maml_checkpoints)

@@ -1,1 +1,1 @@
-"""The embodied object-goal navigation task in the batched MJX houses (today: its random-agent baseline)."""
+"""The embodied object-goal navigation task: actor-critic agents (A2C, PPO) that learn in the batched MJX houses."""

@@ -1,18 +1,85 @@
-"""The objnav task's config: the random-agent baseline in the batched MJX env."""
+"""The objnav study's config: actor-critic agents (A2C, PPO) trained in the batched MJX houses, and their evaluation."""
 import dataclasses
 
 from jaxnav.config import option
+from jaxnav.nn.actor_critic import CORES
+from jaxnav.spec import SceneSpec, SpecError
+from jaxnav.tasks.objnav.splits import held_out
+
+ALGOS = ("a2c", "ppo")
+
+
+@dataclasses.dataclass(frozen=True)
+class Learning:
+  """The actor-critic update shared by A2C and PPO (SAVN's A3C: γ 0.99, τ 1.0, entropy 0.01, value weight 0.5)."""
+  lr: float = option(5e-4, "Adam learning rate")
+  gamma: float = option(0.99, "discount")
+  gae_lambda: float = option(1.0, "GAE λ (SAVN's τ = 1: n-step returns)")
+  entropy: float = option(0.01, "entropy bonus weight")
+  value_coef: float = option(0.5, "value-loss weight")
+  max_grad_norm: float = option(0.5, "global-norm gradient clipping")
+  epochs: int = option(4, "PPO: epochs over each rollout", min=1)
+  minibatches: int = option(4, "PPO: minibatches per epoch (they split the envs, keeping sequences whole)", min=1)
+  clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
+
+
+@dataclasses.dataclass(frozen=True)
+class Network:
+  core: str = option("lstm", "actor-critic core", choices=CORES)
+  hidden: int = option(64, "width of the encoder, the core and the heads", min=1)
+  class_dim: int = option(16, "learned projection of the word vectors", min=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenes:
+  # 1,024 tasks are learnt by heart (success 0.14 on them, 0.08 on unseen houses after 5M steps): more generalise
+  pool: int = option(8192, "training tasks (layout seeds 0 .. pool−1, trained targets)", min=1)
+  held_out_targets: tuple = option(("spoon", "juice", "socks", "keys"),
+                                   "comma-separated target classes kept for the unseen_targets split")
+  unseen_seed: int = option(1_000_000, "first layout seed of the unseen splits (must exceed pool)", min=1)
+  ruleset: str = option("keys", "placement rule set of the spec")
+  # The default houses' optimal paths: median 35 moves, 95th percentile 68, 99th 84 (eval/objnav/README.md):
+  # 100 steps lets training reach nearly every target; evaluation allows 200 (SAVN: 30 training, 100 evaluating).
+  train_horizon: int = option(100, "episode limit in training (env steps)", min=1)
+  eval_horizon: int = option(200, "episode limit in evaluation (env steps)", min=1)
 
 
 @dataclasses.dataclass(frozen=True)
 class ObjNavConfig:
-  envs: int = option(256, "environments stepped together in one jitted batch", min=1)
-  episodes: int = option(512, "episodes to finish before stopping", min=1)
-  chunk: int = option(25, "env steps per jitted call (progress is reported between)", min=1)
-  pool: int = option(1024, "houses in the auto-reset pool", min=1)
-  ruleset: str = option("keys", "placement rule set of the spec")
-  maps: int = option(3, "top-down maps of the first houses to draw", min=0)
+  """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three splits."""
+  algo: tuple = option(("a2c",), "algorithms to train, comma-separated: a2c, ppo")
+  seeds: int = option(1, "independent agents per algorithm, trained in one vmapped program", min=1)
+  envs: int = option(128, "auto-resetting envs per seed (the batch --devices shards)", min=1)
+  rollout: int = option(20, "env steps per rollout (A3C's t_max)", min=1)
+  env_steps: int = option(5_000_000, "training env steps per seed", min=1)
+  learning: Learning = option(factory=Learning)
+  network: Network = option(factory=Network)
+  scenes: Scenes = option(factory=Scenes)
+  eval_episodes: int = option(500, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
+                              min=0)
+  c_twin_episodes: int = option(100, "unseen_scenes episodes per seed replayed on the MuJoCo C twin (0: skip)",
+                                min=0)
+  trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
+
+  @property
+  def updates(self) -> int:
+    return max(1, self.env_steps // (self.envs * self.rollout))
 
 
-def validate(cfg: ObjNavConfig, spec) -> None:
-  spec.ruleset(cfg.ruleset)  # SpecError naming an unknown rule set
+def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
+  """SpecError (one line) naming the first impossible setting."""
+  bad = [a for a in cfg.algo if a not in ALGOS]
+  if bad or not cfg.algo:
+    raise SpecError(f"--algo {(bad or [''])[0]!r} is unknown (choose from {', '.join(ALGOS)})")
+  if cfg.envs % cfg.learning.minibatches and "ppo" in cfg.algo:
+    raise SpecError(f"--minibatches {cfg.learning.minibatches} does not divide --envs {cfg.envs}")
+  if cfg.scenes.unseen_seed < cfg.scenes.pool:
+    raise SpecError(f"--unseen-seed {cfg.scenes.unseen_seed} must be at least --pool {cfg.scenes.pool}: the "
+                    "unseen splits would share training houses")
+  L = cfg.learning
+  if not (L.lr > 0 and 0 <= L.gamma <= 1 and 0 <= L.gae_lambda <= 1 and L.entropy >= 0 and L.value_coef >= 0 and
+          L.max_grad_norm > 0 and L.clip > 0):
+    raise SpecError("--lr must be positive, --gamma and --gae-lambda within [0, 1], --entropy and --value-coef >= 0, "
+                    "--max-grad-norm and --clip positive")
+  spec.ruleset(cfg.scenes.ruleset)
+  held_out(spec, cfg.scenes.held_out_targets)

@@ -1,4 +1,4 @@
-"""Layers as pure `(init, apply)` pairs over pytrees (jax.example_libraries.stax style): dense, MLP, GCN."""
+"""Layers as pure `(init, apply)` pairs over pytrees (jax.example_libraries.stax style): dense, MLP, GCN, LSTM."""
 from typing import Callable, NamedTuple
 
 import jax
@@ -70,4 +70,20 @@ def gcn(out_dim: int, activation=jax.nn.relu) -> Layer:
     w = params["w"]
     y = adj_norm @ (x @ w) if w.shape[1] <= w.shape[0] else (adj_norm @ x) @ w
     return activation(y) if activation is not None else y
+  return Layer(init, apply)
+
+
+def lstm(hidden: int) -> Layer:
+  """An LSTM cell (PyTorch's gate order i, f, g, o; the forget gate's bias starts at 1 so memory is kept early).
+  apply(params, (h, c), x) -> (h, c); h, c: (..., hidden), x: (..., in)."""
+  def init(key, in_dim):
+    k_x, k_h = jax.random.split(key)
+    return {"wx": glorot(k_x, (in_dim, 4 * hidden)), "wh": glorot(k_h, (hidden, 4 * hidden)),
+            "b": jnp.zeros(4 * hidden).at[hidden:2 * hidden].set(1.0)}
+
+  def apply(params, carry, x):
+    h, c = carry
+    i, f, g, o = jnp.split(x @ params["wx"] + h @ params["wh"] + params["b"], 4, axis=-1)
+    c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
+    return jax.nn.sigmoid(o) * jnp.tanh(c), c
   return Layer(init, apply)

@@ -1,0 +1,305 @@
+"""`python -m jaxnav.bench objnav`: PPO training in env steps/s, jaxnav's trainer vs brax's PPO and PyTorch on MuJoCo C.
+
+Every side trains the objnav actor-critic task with PPO on B envs, T-step rollouts and jaxnav's PPO settings
+(ObjNavConfig().learning): jaxnav's trainer (network core "ff", hidden 64) in jitted chunks of updates; the same env
+stepped with random actions only (what training costs beyond the env); brax's own `ppo.train` on BraxObjectNav with
+a categorical head on brax's MLPs (64, 64); and a PyTorch PPO in cleanrl's shape, a port of jaxnav's network, on
+MuJoCo C twins of the same tasks, one single-threaded process per core each training its own agent.
+"""
+import dataclasses
+import multiprocessing
+import os
+import platform
+import statistics
+import time
+
+import brax
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.training import distribution, networks, types
+from brax.training.agents.ppo import networks as ppo_networks
+
+from jaxnav import devices as devices_lib
+from jaxnav.bench.timing import interleaved_rates, median_ratio
+from jaxnav.bench.workers import Workers, pin
+from jaxnav.mujoco_c import export_scene
+from jaxnav.spec import SpecError, load_spec
+from jaxnav.tasks.objnav.config import ObjNavConfig
+from jaxnav.tasks.objnav.trainer import make_trainer
+from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
+from jaxnav.wrappers.autoreset import rollout as env_rollout
+from jaxnav.wrappers.brax import BraxObjectNav
+
+HIDDEN = 64  # every side's width: jaxnav's encoder and heads, brax's two hidden layers per network
+# brax compiles its training epoch twice: the first call's state comes from device_put_replicated (jaxnav's shim,
+# NamedSharding), later calls' from the pmapped epoch's outputs
+WARMUP_EPOCHS = 2
+
+
+def bench_config(envs: int, rollout: int, pool: int) -> ObjNavConfig:
+  """The trainer's config for the bench: PPO, one seed, a feed-forward core of width HIDDEN."""
+  cfg = ObjNavConfig()
+  return dataclasses.replace(cfg, algo=("ppo",), seeds=1, envs=envs, rollout=rollout,
+                             network=dataclasses.replace(cfg.network, core="ff", hidden=HIDDEN),
+                             scenes=dataclasses.replace(cfg.scenes, pool=pool))
+
+
+# ----------------------------------------------------------------------------------------- brax's PPO, categorical
+class _OneHotCategorical:
+  """softmax(logits) over the last axis with one-hot float samples. brax's PPO loss logs the mean, min and max of
+  any distribution's `loc` and `scale`: here the logits and the probabilities."""
+
+  def __init__(self, logits):
+    self.logits = logits
+    self.log_p = jax.nn.log_softmax(logits)
+    self.loc, self.scale = logits, jnp.exp(self.log_p)
+
+  def sample(self, seed):
+    return jax.nn.one_hot(jax.random.categorical(seed, self.logits), self.logits.shape[-1])
+
+  def mode(self):
+    return jax.nn.one_hot(jnp.argmax(self.logits, -1), self.logits.shape[-1])
+
+  def log_prob(self, x):
+    return jnp.sum(x * self.log_p, -1)
+
+  def entropy(self):
+    return -jnp.sum(self.scale * self.log_p, -1)
+
+
+class Categorical(distribution.ParametricDistribution):
+  """A categorical action distribution for brax's PPO (brax ships continuous ones only): parameters are `size`
+  logits, an action is the one-hot vector of the sampled choice (BraxObjectNav acts on its argmax)."""
+
+  def __init__(self, size: int):
+    super().__init__(param_size=size, postprocessor=distribution.IdentityPostprocessor(), event_ndims=0,
+                     reparametrizable=False)
+
+  def create_dist(self, parameters):
+    return _OneHotCategorical(parameters)
+
+  def log_prob(self, parameters, actions):
+    return self.create_dist(parameters).log_prob(actions)
+
+  def entropy(self, parameters, seed):
+    del seed  # exact, not sampled
+    return self.create_dist(parameters).entropy()
+
+
+def categorical_networks(observation_size, action_size: int,
+                         preprocess_observations_fn=types.identity_observation_preprocessor):
+  """brax's network_factory for discrete actions: policy and value MLPs (HIDDEN, HIDDEN), ReLU, and Categorical."""
+  policy = networks.make_policy_network(action_size, observation_size,
+                                        preprocess_observations_fn=preprocess_observations_fn,
+                                        hidden_layer_sizes=(HIDDEN, HIDDEN))
+  value = networks.make_value_network(observation_size, preprocess_observations_fn=preprocess_observations_fn,
+                                      hidden_layer_sizes=(HIDDEN, HIDDEN))
+  return ppo_networks.PPONetworks(policy_network=policy, value_network=value,
+                                  parametric_action_distribution=Categorical(action_size))
+
+
+def brax_ppo(env, cfg: ObjNavConfig, updates: int, rounds: int) -> dict:
+  """brax's ppo.train on BraxObjectNav(env) with jaxnav's PPO settings: WARMUP_EPOCHS epochs, then `rounds` timed
+  epochs of `updates` training steps, each one T-step unroll of every env and epochs × minibatches SGD steps.
+  Returns brax's own training/sps of each timed epoch, the compile time and the time to the first epoch's end."""
+  from brax.training.agents.ppo import train as ppo
+  L, b, t = cfg.learning, cfg.envs, cfg.rollout
+  progress = []  # (wall time, training/sps) at the end of each epoch
+  start = time.perf_counter()
+  epochs = WARMUP_EPOCHS + rounds
+  # run_evals=False: no evaluator, so each progress call follows exactly one training epoch
+  ppo.train(BraxObjectNav(env), num_timesteps=epochs * updates * b * t, num_evals=epochs + 1, run_evals=False,
+            num_eval_envs=8, num_envs=b, episode_length=env.spec.actions["max_steps"], unroll_length=t,
+            batch_size=b // L.minibatches, num_minibatches=L.minibatches, num_updates_per_batch=L.epochs,
+            learning_rate=L.lr, entropy_cost=L.entropy, discounting=L.gamma, gae_lambda=L.gae_lambda,
+            clipping_epsilon=L.clip, clipping_epsilon_value=L.clip, vf_loss_coefficient=L.value_coef,
+            max_grad_norm=L.max_grad_norm, normalize_advantage=True, network_factory=categorical_networks, seed=0,
+            progress_fn=lambda step, m: progress.append((time.perf_counter(), float(m["training/sps"]))))
+  work = updates * b * t
+  rates = [sps for _, sps in progress[WARMUP_EPOCHS:]]
+  warmup_s = sum(work / sps for _, sps in progress[:WARMUP_EPOCHS])
+  return {"rates": rates, "compile_s": warmup_s - WARMUP_EPOCHS * work / statistics.median(rates),
+          "first_epoch_done_s": progress[0][0] - start}
+
+
+# ----------------------------------------------------------------------------------------- the PyTorch peer
+def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
+  """Worker k of the PyTorch peer: one agent on its scenes, one core, one thread; an order of n trains n updates,
+  then `times` holds (env stepping s, whole updates s) since the warm-up."""
+  pin(k)
+  import torch
+  torch.set_num_threads(1)
+  from jaxnav.bench.torch_ppo import PPO
+  agent = PPO(spec, scenes, learning, rollout, network.hidden, network.class_dim, seed=k)
+  agent.update()  # warm-up
+  agent.env_s = agent.total_s = 0.0
+
+  def work(updates: int):
+    for _ in range(updates):
+      agent.update()
+    times[:] = agent.env_s, agent.total_s
+  return work
+
+
+def jaxnav_calls(cfg: ObjNavConfig, spec, updates: int, d: int):
+  """jaxnav's sides compiled and warmed up on `d` devices: ({name: call timing one chunk's worth of env steps},
+  {name: compile s}, the training env, the trainer's first B tasks as host EnvParams). Every call restarts from
+  the same state."""
+  b, n, t = cfg.envs, updates, cfg.rollout
+  trainer = make_trainer(cfg, spec, "ppo")
+  env, auto = trainer.env, AutoReset(trainer.env)
+  tasks = jax.jit(trainer.tasks)()
+  state = jax.jit(trainer.init)(jax.random.key(0), tasks)
+  # env-only and the rollout profile start from the trainer's first envs (seed 0) and its parameters
+  obs, vstate, prev = jax.tree_util.tree_map(lambda x: x[0], (state.env.obs, state.env.vstate, state.env.prev_action))
+  params = jax.tree_util.tree_map(lambda x: x[0], state.params)
+  pinned = {}
+  if d > 1:  # as tasks/objnav/run.py's state_sharding: the env batch split, the rest replicated
+    split = devices_lib.batch_sharding(d, state.env, axis=1)
+    sharding = devices_lib.replicated(split, state)._replace(env=split)
+    whole = devices_lib.replicated(split, tasks)
+    pinned = {"in_shardings": (sharding, whole), "out_shardings": (sharding, None)}
+    state, tasks = jax.device_put((state, tasks), (sharding, whole))
+    obs, vstate, prev = jax.device_put((obs, vstate, prev), devices_lib.agent_sharding(d, (obs, vstate, prev)))
+    params = jax.device_put(params, devices_lib.replicated(split, params))
+
+  # ---------------- jaxnav: n PPO updates (rollout, GAE, epochs × minibatches) in one jitted chunk
+  t0 = time.perf_counter()
+  chunk = jax.jit(lambda s, k: trainer.run(s, n, k), **pinned).lower(state, tasks).compile()
+  compile_s = time.perf_counter() - t0
+  jax.block_until_ready(chunk(state, tasks))  # warm-up
+
+  # ---------------- env only: the same envs, n·T auto-resetting steps of uniform actions (the first policy is
+  # near-uniform over all actions, so as many episodes end by Done), scanned in one jitted call
+  scan = jax.jit(lambda o, v, pool, k: env_rollout(auto, k, o, v, pool, n * t, random_actions(env.num_actions)))
+  t0 = time.perf_counter()
+  scan = scan.lower(obs, vstate, tasks.pool, jax.random.key(1)).compile()
+  env_compile_s = time.perf_counter() - t0
+  jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(1)))
+
+  # ---------------- profile: the rollouts alone (policy forward, sampling, env step; no trajectory kept for an
+  # update), so that a chunk's time splits into rollout and update
+  num_actions = env.num_actions
+
+  def policy_rollout(params, obs, vstate, prev, pool, key):
+    step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
+
+    def body(c, k):
+      obs, vstate, prev = c
+      k_act, k_env = jax.random.split(k)
+      _, logits, value = trainer.net.apply(params, (), obs, prev)
+      action = jax.random.categorical(k_act, logits)
+      obs, vstate, reward, done, _ = step(jax.random.split(k_env, b), vstate, action, pool)
+      return (obs, vstate, jnp.where(done, num_actions, action)), (value, reward)
+    return jax.lax.scan(body, (obs, vstate, prev), jax.random.split(key, n * t))
+  t0 = time.perf_counter()
+  roll = jax.jit(policy_rollout).lower(params, obs, vstate, prev, tasks.pool, jax.random.key(2)).compile()
+  roll_compile_s = time.perf_counter() - t0
+  jax.block_until_ready(roll(params, obs, vstate, prev, tasks.pool, jax.random.key(2)))
+
+  host = jax.tree_util.tree_map(np.asarray, task_params(tasks.pool, np.asarray(state.env.vstate.task[0])))
+  calls = {"jaxnav": lambda: jax.block_until_ready(chunk(state, tasks)),
+           "env_only": lambda: jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(3))),
+           "jaxnav_rollout": lambda: jax.block_until_ready(roll(params, obs, vstate, prev, tasks.pool,
+                                                                jax.random.key(4)))}
+  return calls, {"jaxnav": compile_s, "env_only": env_compile_s, "jaxnav_rollout": roll_compile_s}, env, host
+
+
+def run(args) -> dict:
+  spec = load_spec(args.spec)
+  b, t, n, d, p, rounds = args.batch, args.rollout, args.updates, args.devices, args.torch_processes, args.rounds
+  cfg = bench_config(b, t, args.pool)
+  m = cfg.learning.minibatches
+  # bad sizes are SpecErrors: __main__ exits 2 with the one line
+  try:
+    import torch
+  except ImportError:
+    raise SpecError("objnav's PyTorch side needs torch (pip install torch, the bench extra)") from None
+  try:
+    devices_lib.check(d, b)
+  except ValueError as e:
+    raise SpecError(str(e)) from None
+  if b % p:
+    raise SpecError(f"--batch {b} does not split evenly over {p} --torch-processes")
+  for parts, what in ((1, "the batch"), (d, "each device's share (brax splits minibatches per device)"),
+                      (p, "each torch process's share")):
+    if (b // parts) % m:
+      raise SpecError(f"{what} of --batch {b} ({b // parts} envs) does not split into {m} PPO minibatches")
+
+  calls, compiled, env, host = jaxnav_calls(cfg, spec, n, d)
+
+  # ---------------- PyTorch on MuJoCo C: the trainer's first tasks exported, split over the processes
+  scenes = [export_scene(env.spec, host, i) for i in range(b)]
+  share = b // p
+  ctx = multiprocessing.get_context("spawn")  # as Workers': shared memory handed over at the workers' spawn
+  times = [ctx.RawArray("d", 2) for _ in range(p)]
+  workers = Workers(_torch_setup, [(env.spec, scenes[k * share:(k + 1) * share], cfg.learning, cfg.network, t, k,
+                                    times[k]) for k in range(p)])
+
+  work, torch_work = n * b * t, args.torch_updates * b * t
+  with workers:
+    rates = interleaved_rates([(name, call, work) for name, call in calls.items()] +
+                              [("torch", lambda: workers.run(args.torch_updates), torch_work)], rounds)
+  env_s, torch_total_s = (sum(x[i] for x in times) for i in (0, 1))
+
+  # ---------------- brax's PPO, in its own call after the rounds (its epochs are its rounds)
+  brax_run = brax_ppo(env, cfg, n, rounds)
+
+  med = {k: statistics.median(v) for k, v in rates.items()}
+  brax_median = statistics.median(brax_run["rates"])
+  seconds = lambda name: work / med[name]  # noqa: E731 - a chunk's worth of steps, at that side's median rate
+  return {
+      "benchmark": "objnav",
+      "jaxnav_steps_per_s": round(med["jaxnav"]), "env_only_steps_per_s": round(med["env_only"]),
+      "train_over_env": round(median_ratio(rates["jaxnav"], rates["env_only"]), 3),
+      "brax_ppo_steps_per_s": round(brax_median), "torch_steps_per_s": round(med["torch"]),
+      "ratio_brax": round(med["jaxnav"] / brax_median, 3),
+      "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
+      "jaxnav_compile_s": round(compiled["jaxnav"], 2), "env_only_compile_s": round(compiled["env_only"], 2),
+      "jaxnav_rollout_compile_s": round(compiled["jaxnav_rollout"], 2),
+      "brax_compile_s": round(brax_run["compile_s"], 2),
+      "brax_first_epoch_done_s": round(brax_run["first_epoch_done_s"], 2),
+      "profile": {
+          "jaxnav_chunk_s": round(seconds("jaxnav"), 3),
+          "jaxnav_rollout_s": round(seconds("jaxnav_rollout"), 3),
+          "jaxnav_update_s": round(seconds("jaxnav") - seconds("jaxnav_rollout"), 3),
+          "jaxnav_env_s": round(seconds("env_only"), 3),
+          "jaxnav_rollout_fraction": round(med["jaxnav"] / med["jaxnav_rollout"], 3),
+          "torch_env_fraction": round(env_s / torch_total_s, 3),
+          "torch_compute_fraction": round(1 - env_s / torch_total_s, 3),
+      },
+      "unit": "env steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
+              % (spec.physics["substeps"], spec.sensor["rays"]),
+      "batch": b, "rollout": t, "updates": n, "torch_updates": args.torch_updates, "torch_processes": p,
+      "devices": d, "pool": args.pool, "rounds": rounds,
+      "ppo": {"epochs": cfg.learning.epochs, "minibatches": m, "hidden": HIDDEN, "episode_steps":
+              env.spec.actions["max_steps"]},
+      "sides": {
+          "jaxnav": "make_trainer(cfg, spec, 'ppo').run: `updates` PPO updates in one jitted chunk (core ff)",
+          "env_only": "the trainer's env and envs, uniform random actions, autoreset.rollout scanned in one call",
+          "brax": "brax.training.agents.ppo.train on BraxObjectNav(trainer.env), Categorical head, MLPs (64, 64)",
+          "torch": "cleanrl-shaped PPO, a port of jaxnav's network, on MuJoCo C twins of the trainer's tasks; one "
+                   "single-threaded process per core, each its own agent on batch/processes envs",
+      },
+      "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
+      "notes": [
+          f"brax's rates are its own training/sps of the epochs after {WARMUP_EPOCHS} warm-up (compiling) epochs, "
+          "in its own call after the interleaved rounds: ratio_brax is a median over a median, not a median of "
+          "per-round ratios",
+          "brax_compile_s: its warm-up epochs' time beyond as many steady epochs'; brax_first_epoch_done_s: from "
+          "the call to the end of its first epoch (env reset and init included)",
+          "brax's AutoResetWrapper restarts each env in the house it reset to; jaxnav draws a pool task per "
+          "episode; the MuJoCo C envs restart in their own scene",
+          "torch rate: the processes' summed env steps over the wall time of the slowest; torch fractions: "
+          "the workers' own timers (env: transition + observe/restart; compute: the rest of update())",
+          "jaxnav_rollout_s: a jitted scan of the trainer's rollout step (policy forward, sampling, env step) "
+          "without its SPL bookkeeping or a kept trajectory; jaxnav_update_s = chunk − rollout (GAE + PPO epochs)",
+      ],
+      "rates": {k: [round(r) for r in v] for k, v in rates.items()},
+      "brax_rates": [round(r) for r in brax_run["rates"]],
+      "versions": {"jax": jax.__version__, "brax": brax.__version__, "torch": torch.__version__,
+                   "mujoco": mujoco.__version__, "python": platform.python_version()},
+      "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+  }

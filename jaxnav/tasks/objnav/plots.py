@@ -1,0 +1,113 @@
+"""The objnav study's figures and table: learning curves over seeds, top-down trajectories, results beside the papers'."""
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from jaxnav.render import draw_layout
+from jaxnav.tasks.objnav.splits import SPLITS
+
+# The papers' A3C baselines, for reference only: other simulators (AI2-THOR), other houses, other horizons.
+PAPERS = [
+    ("distil-adapt Table 1 (AI2-THOR)", "A3C-GCN", {"success": 35.13, "spl": 15.47}),
+    ("distil-adapt Table 1 (AI2-THOR)", "SAVN", {"success": 40.86, "spl": 16.15}),
+    ("MGRL Table 1, test 1 (seen kitchens)", "random / A2C", {"success": "50.4 / 59.9"}),
+    ("MGRL Table 1, test 2 (new bedrooms)", "random / A2C", {"success": "36.4 / 58.8"}),
+    ("MGRL Table 1, test 3 (4 scene types)", "random / A2C", {"success": "55.67 / 58.89"}),
+]
+FIELDS = ("success", "spl", "success_l5", "spl_l5")
+
+
+def _window(values: np.ndarray, weights: np.ndarray, window: int):
+  """Episode-weighted moving averages of per-update rates (S, U): Σ rate·episodes / Σ episodes over the window."""
+  window = max(1, min(window, values.shape[1]))
+  kernel = np.ones(window)
+  num = np.stack([np.convolve(v * w, kernel, mode="valid") for v, w in zip(values, weights)])
+  den = np.stack([np.convolve(w, kernel, mode="valid") for w in weights])
+  return num / np.maximum(den, 1), window
+
+
+def curves_plot(curves: dict, steps_per_update: int, path, random: dict | None = None) -> None:
+  """Success, SPL and return vs env steps per seed, the mean over seeds and a min–max band; `random` ({field:
+  value}) draws the random policy's training-split level."""
+  fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+  for algo, c in curves.items():
+    episodes = np.asarray(c["episodes"], float)
+    for ax, name in zip(axes, ("success", "spl", "return")):
+      values, window = _window(np.asarray(c[name], float), episodes, max(1, episodes.shape[1] // 50))
+      steps = (np.arange(values.shape[1]) + window) * steps_per_update
+      line, = ax.plot(steps, values.mean(0), label=f"{algo} (mean of {values.shape[0]} seeds)")
+      if values.shape[0] > 1:
+        ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
+  for ax, name in zip(axes, ("success", "spl", "return")):
+    if random and name in random:
+      ax.axhline(random[name], color="gray", ls="--", label="random (seen_scenes)")
+    ax.set_xlabel("env steps per seed")
+    ax.set_title(f"training episodes' {name}")
+    ax.grid(alpha=0.3)
+  axes[0].legend(loc="upper left", fontsize=8)
+  fig.suptitle("objnav: actor-critic in the batched MJX houses (band: min–max over seeds)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def trajectories_plot(spec, tasks, episodes, facts, picks, path, title: str) -> None:
+  """Top-down maps of the chosen episodes (indices into the tasks) of seed 0: the path, the target, where Done
+  was called; successes and failures titled as such."""
+  import jax
+  cols = min(3, len(picks))
+  rows = -(-len(picks) // cols)
+  fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.2 * rows), squeeze=False)
+  for ax, i in zip(axes.ravel(), picks):
+    one = jax.tree_util.tree_map(lambda x: np.asarray(x[i]), tasks)
+    draw_layout(spec, one.layout, one.geoms, ax)
+    start = one.layout.spawn[:2]
+    path_xy = np.concatenate([start[None], np.asarray(episodes.path[0, :, i])])
+    path_xy = path_xy[~np.isnan(path_xy[:, 0])]
+    ax.plot(*path_xy.T, color="#d500f9", lw=1.6, zorder=9, label="path")
+    slot = int(np.argmax(one.layout.target_class == one.target))
+    ax.plot(*one.layout.target_pos[slot], "*", ms=18, color="gold", mec="k", zorder=10, label="target")
+    done = np.asarray(episodes.done_at[0, i])
+    if not np.isnan(done[0]):
+      ax.plot(*done, "X", ms=12, color="k", zorder=11, label="Done called")
+    ok = bool(episodes.success[0, i])
+    ax.set_title(f"{'success' if ok else 'failure'}: find the {spec.target_names[int(one.target)]} "
+                 f"({int(episodes.steps[0, i])} steps, optimal ≈ {int(facts['optimal_steps'][i])} moves)",
+                 fontsize=9, color="#1b5e20" if ok else "#b71c1c")
+    ax.legend(loc="upper right", fontsize=6)
+  for ax in axes.ravel()[len(picks):]:
+    ax.axis("off")
+  fig.suptitle(title)
+  fig.tight_layout()
+  fig.savefig(path, dpi=80)
+  plt.close(fig)
+
+
+def _cell(row: dict, field: str) -> str:
+  value, ci = row.get(field), row.get(f"{field}_ci")
+  if value is None or value != value:
+    return "–"
+  return f"{100 * value:.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
+
+
+def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None) -> str:
+  """table.md: success and SPL (%) per split and agent with 95 % half-widths, the papers' figures beside."""
+  agents = list(summary)
+  lines = [f"# objnav: success and SPL (%), {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
+           f"half-width ({'Student t over seeds' if seeds > 1 else 'over episodes'})", ""]
+  for split in SPLITS:
+    lines += [f"## {split}", "", "| agent | success | SPL | success (L≥5) | SPL (L≥5) |", "|---|---|---|---|---|"]
+    lines += [f"| {a} | " + " | ".join(_cell(summary[a][split], f) for f in FIELDS) + " |" for a in agents]
+    lines.append("")
+  if c_twin:
+    lines += ["## MuJoCo C twin (greedy policies, the same unseen_scenes episodes)", "",
+              "| agent | MJX success | C success | same outcome |", "|---|---|---|---|"]
+    lines += [f"| {a} | {_cell(t, 'mjx_success')} | {_cell(t, 'c_success')} | {100 * t['same_outcome']:.1f} % |"
+              for a, t in c_twin.items()]
+    lines.append("")
+  lines += ["## The papers' figures, for reference (other simulators and houses: not comparable one to one)", "",
+            "| source | agent | success | SPL |", "|---|---|---|---|"]
+  lines += [f"| {src} | {agent} | {v.get('success', '–')} | {v.get('spl', '–')} |" for src, agent, v in PAPERS]
+  return "\n".join(lines) + "\n"
