@@ -25,7 +25,7 @@ from jaxnav import devices as devices_lib
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.mujoco_c import export_scene
-from jaxnav.spec import SpecError, load_spec
+from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
 from jaxnav.tasks.objnav.trainer import make_trainer
 from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
@@ -33,8 +33,8 @@ from jaxnav.wrappers.autoreset import rollout as env_rollout
 from jaxnav.wrappers.brax import BraxObjectNav
 
 HIDDEN = 64  # every side's width: jaxnav's encoder and heads, brax's two hidden layers per network
-# brax compiles its training epoch twice: the first call's state comes from device_put_replicated (jaxnav's shim,
-# NamedSharding), later calls' from the pmapped epoch's outputs
+# brax compiles its training epoch twice here (JAX_LOG_COMPILES shows it): its first call's inputs are placed unlike
+# the pmapped epoch's outputs that later calls get (they come from jaxnav's device_put_replicated shim)
 WARMUP_EPOCHS = 2
 
 
@@ -143,7 +143,7 @@ def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
   return work
 
 
-def jaxnav_calls(cfg: ObjNavConfig, spec, updates: int, d: int):
+def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   """jaxnav's sides compiled and warmed up on `d` devices: ({name: call timing one chunk's worth of env steps},
   {name: compile s}, the training env, the trainer's first B tasks as host EnvParams). Every call restarts from
   the same state."""
