@@ -1,5 +1,4 @@
 """CLIs, the brax adapter, and what `import jaxnav` pulls in."""
-import json
 import subprocess
 import sys
 

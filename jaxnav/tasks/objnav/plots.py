@@ -92,14 +92,24 @@ def _cell(row: dict, field: str) -> str:
   return f"{100 * value:.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
 
 
-def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None) -> str:
-  """table.md: success and SPL (%) per split and agent with 95 % half-widths, the papers' figures beside."""
+def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None, rooms: dict | None = None) -> str:
+  """table.md: success and SPL (%) per split and agent with 95 % half-widths, success by the target's room type
+  (distil-adapt Table 4), the C twin's agreement, the papers' figures beside."""
   agents = list(summary)
   lines = [f"# objnav: success and SPL (%), {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
            f"half-width ({'Student t over seeds' if seeds > 1 else 'over episodes'})", ""]
   for split in SPLITS:
     lines += [f"## {split}", "", "| agent | success | SPL | success (L≥5) | SPL (L≥5) |", "|---|---|---|---|---|"]
     lines += [f"| {a} | " + " | ".join(_cell(summary[a][split], f) for f in FIELDS) + " |" for a in agents]
+    lines.append("")
+  if rooms:
+    names = sorted({r for a in rooms.values() for r in a.get("unseen_scenes", {})})
+    lines += ["## unseen_scenes success (%) by the room type holding the target (episodes in brackets)", "",
+              "| agent | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for agent, by_split in rooms.items():
+      row = by_split.get("unseen_scenes", {})
+      lines.append(f"| {agent} | " + " | ".join(
+          f"{100 * row[r]['success']:.1f} ({row[r]['episodes']})" if r in row else "–" for r in names) + " |")
     lines.append("")
   if c_twin:
     lines += ["## MuJoCo C twin (greedy policies, the same unseen_scenes episodes)", "",

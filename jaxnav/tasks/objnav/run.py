@@ -113,7 +113,7 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path):
         c_twin[algo]["c_success"], c_twin[algo]["c_success_ci"] = ev.mean_ci(c.success)
         print(f"[c twin] {algo}: MJX {c_twin[algo]['mjx_success']:.3f}, C {c_twin[algo]['c_success']:.3f}, same "
               f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}", flush=True)
-  text = plots.table(summary, seeds, n, c_twin)
+  text = plots.table(summary, seeds, n, c_twin, rooms)
   (out / "table.md").write_text(text)
   print(text)
   summary = {**summary, "by_target_room": rooms, "c_twin": c_twin, "eval_s": round(time.perf_counter() - t0, 1)}
