@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from jaxnav.config import from_dict
+from jaxnav.config import flat_fields, from_dict
 from jaxnav.tasks import TASKS
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig
 from jaxnav.train import parse, parser
@@ -65,8 +65,8 @@ def test_help_lists_every_flag_of_the_task_with_its_default_and_help(name, meta,
     p.parse_args(["--help"])
   text = " ".join(capsys.readouterr().out.split())  # unwrap the lines
   flags = [a for a in p._actions if a.dest not in ("help",) and a.help != argparse.SUPPRESS]
-  fields = {f.name for f in dataclasses.fields(task.config)}
-  assert e.value.code == 0 and fields - {"splits"} <= {a.dest for a in flags}
+  fields = {f.name for f, _ in flat_fields(task.config)}  # nested configs (splits, learning, ...) flattened
+  assert e.value.code == 0 and fields <= {a.dest for a in flags}
   for action in flags:
     assert action.help and action.option_strings[0] in text, action.dest
   assert text.count("(default: ") == len(flags)
