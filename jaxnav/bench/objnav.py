@@ -147,14 +147,13 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   """jaxnav's sides compiled and warmed up on `d` devices: ({name: call timing one chunk's worth of env steps},
   {name: compile s}, the training env, the trainer's first B tasks as host EnvParams). Every call restarts from
   the same state."""
-  b, n, t = cfg.envs, updates, cfg.rollout
+  n, t = updates, cfg.rollout
   trainer = make_trainer(cfg, spec, "ppo")
   env, auto = trainer.env, AutoReset(trainer.env)
   tasks = jax.jit(trainer.tasks)()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   # env-only and the rollout profile start from the trainer's first envs (seed 0) and its parameters
-  obs, vstate, prev = jax.tree_util.tree_map(lambda x: x[0], (state.env.obs, state.env.vstate, state.env.prev_action))
-  params = jax.tree_util.tree_map(lambda x: x[0], state.params)
+  params, carry = jax.tree_util.tree_map(lambda x: x[0], (state.params, state.env))
   pinned = {}
   if d > 1:  # as tasks/objnav/run.py's state_sharding: the env batch split, the rest replicated
     split = devices_lib.batch_sharding(d, state.env, axis=1)
@@ -162,8 +161,9 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
     whole = devices_lib.replicated(split, tasks)
     pinned = {"in_shardings": (sharding, whole), "out_shardings": (sharding, None)}
     state, tasks = jax.device_put((state, tasks), (sharding, whole))
-    obs, vstate, prev = jax.device_put((obs, vstate, prev), devices_lib.agent_sharding(d, (obs, vstate, prev)))
+    carry = jax.device_put(carry, devices_lib.agent_sharding(d, carry))
     params = jax.device_put(params, devices_lib.replicated(split, params))
+  obs, vstate = carry.obs, carry.vstate
 
   # ---------------- jaxnav: n PPO updates (rollout, GAE, epochs × minibatches) in one jitted chunk
   t0 = time.perf_counter()
@@ -179,31 +179,22 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   env_compile_s = time.perf_counter() - t0
   jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(1)))
 
-  # ---------------- profile: the rollouts alone (policy forward, sampling, env step; no trajectory kept for an
-  # update), so that a chunk's time splits into rollout and update
-  num_actions = env.num_actions
-
-  def policy_rollout(params, obs, vstate, prev, pool, key):
-    step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
-
+  # ---------------- profile: the trainer's own rollouts alone (policy forward, sampling, env step, SPL bookkeeping,
+  # the kept trajectory), n of them as in a chunk, so that a chunk's time splits into rollout and update
+  def rollouts(params, carry, tasks, key):
     def body(c, k):
-      obs, vstate, prev = c
-      k_act, k_env = jax.random.split(k)
-      _, logits, value = trainer.net.apply(params, (), obs, prev)
-      action = jax.random.categorical(k_act, logits)
-      obs, vstate, reward, done, _ = step(jax.random.split(k_env, b), vstate, action, pool)
-      return (obs, vstate, jnp.where(done, num_actions, action)), (value, reward)
-    return jax.lax.scan(body, (obs, vstate, prev), jax.random.split(key, n * t))
+      c, _, last_value = trainer.rollout(params, c, k, tasks.pool, tasks.optimal)
+      return c, last_value
+    return jax.lax.scan(body, carry, jax.random.split(key, n))
   t0 = time.perf_counter()
-  roll = jax.jit(policy_rollout).lower(params, obs, vstate, prev, tasks.pool, jax.random.key(2)).compile()
+  roll = jax.jit(rollouts).lower(params, carry, tasks, jax.random.key(2)).compile()
   roll_compile_s = time.perf_counter() - t0
-  jax.block_until_ready(roll(params, obs, vstate, prev, tasks.pool, jax.random.key(2)))
+  jax.block_until_ready(roll(params, carry, tasks, jax.random.key(2)))
 
   host = jax.tree_util.tree_map(np.asarray, task_params(tasks.pool, np.asarray(state.env.vstate.task[0])))
   calls = {"jaxnav": lambda: jax.block_until_ready(chunk(state, tasks)),
            "env_only": lambda: jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(3))),
-           "jaxnav_rollout": lambda: jax.block_until_ready(roll(params, obs, vstate, prev, tasks.pool,
-                                                                jax.random.key(4)))}
+           "jaxnav_rollout": lambda: jax.block_until_ready(roll(params, carry, tasks, jax.random.key(4)))}
   return calls, {"jaxnav": compile_s, "env_only": env_compile_s, "jaxnav_rollout": roll_compile_s}, env, host
 
 
@@ -294,8 +285,8 @@ def run(args) -> dict:
           "episode; the MuJoCo C envs restart in their own scene",
           "torch rate: the processes' summed env steps over the wall time of the slowest; torch fractions: "
           "the workers' own timers (env: transition + observe/restart; compute: the rest of update())",
-          "jaxnav_rollout_s: a jitted scan of the trainer's rollout step (policy forward, sampling, env step) "
-          "without its SPL bookkeeping or a kept trajectory; jaxnav_update_s = chunk − rollout (GAE + PPO epochs)",
+          "jaxnav_rollout_s: the trainer's own rollouts (Trainer.rollout, `updates` of them scanned) without the "
+          "updates; jaxnav_update_s = chunk − rollout (GAE + PPO epochs)",
       ],
       "rates": {k: [round(r) for r in v] for k, v in rates.items()},
       "brax_rates": [round(r) for r in brax_run["rates"]],

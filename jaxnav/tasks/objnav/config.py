@@ -65,6 +65,11 @@ class ObjNavConfig:
   def updates(self) -> int:
     return max(1, self.env_steps // (self.envs * self.rollout))
 
+  @property
+  def steps_per_seed(self) -> int:
+    """Env steps each seed trains for: whole updates of envs × rollout."""
+    return self.updates * self.envs * self.rollout
+
 
 def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   """SpecError (one line) naming the first impossible setting."""

@@ -36,7 +36,7 @@ def train_algo(cfg: ObjNavConfig, job: Job, algo: str, key, tasks):
   trainer = make_trainer(cfg, job.spec, algo)
   sharding = state_sharding(job, jax.eval_shape(trainer.init, key, tasks))
   what = (f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "
-          f"({cfg.updates * cfg.envs * cfg.rollout:,} env steps per seed)")
+          f"({cfg.steps_per_seed:,} env steps per seed)")
   state, curves, timing = resumable(job, algo, cfg, trainer.init, trainer.run, key, CURVES, cfg.seeds, cfg.updates,
                                     sharding, what, args=(tasks,))
   return devices.to_host(state.params), curves, {k: round(v, 2) for k, v in timing.items()}
@@ -56,8 +56,7 @@ def run_study(cfg: ObjNavConfig, job: Job):
     params, curves[algo], t = train_algo(cfg, job, algo, k_train, tasks)
     if not devices.is_primary():
       continue
-    steps_total = cfg.seeds * cfg.updates * cfg.envs * cfg.rollout
-    rate = steps_total / max(t["train_wall_s"], 1e-9)
+    rate = cfg.seeds * cfg.steps_per_seed / max(t["train_wall_s"], 1e-9)
     print(f"[{algo}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
           f"({rate:,.0f} env steps/s)", flush=True)
     checkpoint.save(job.out / "checkpoints" / f"{algo}.npz", params,
@@ -70,7 +69,7 @@ def run_study(cfg: ObjNavConfig, job: Job):
   summary, files = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
   plots.curves_plot(curves, cfg.envs * cfg.rollout, job.out / "curves.png",
                     summary.get("random", {}).get("seen_scenes"))
-  summary["run"] = {"seeds": cfg.seeds, "env_steps_per_seed": cfg.updates * cfg.envs * cfg.rollout, **timing}
+  summary["run"] = {"seeds": cfg.seeds, "env_steps_per_seed": cfg.steps_per_seed, **timing}
   return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
 
 
@@ -82,14 +81,14 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path):
   unseen = held_out(spec, cfg.scenes.held_out_targets)
   seeds, n = cfg.seeds, cfg.eval_episodes
   play = ev.make_play(env, net)
-  first = next(iter(trained.values())) if trained else jax.vmap(net.init)(jax.random.split(key, seeds))
+  first = next(iter(trained.values()))  # the random policy runs the same program; its parameters go unread
   summary, rooms, c_twin = {}, {}, {}
   t0 = time.perf_counter()
   for i, split in enumerate(SPLITS):
     tasks = jax.jit(lambda: split_tasks(env, split, n, unseen, cfg.scenes.unseen_seed))()
     facts = ev.episode_facts(env, tasks)
     keys = jax.random.split(jax.random.fold_in(key, i), seeds)
-    outcomes = {"random": play(first, tasks, keys, ev.MODES.index("random"))}  # the parameters are not read
+    outcomes = {"random": play(first, tasks, keys, ev.MODES.index("random"))}
     for algo, params in trained.items():
       outcomes[algo] = play(params, tasks, keys, ev.MODES.index("greedy"))
       outcomes[f"{algo}_sampled"] = play(params, tasks, keys, ev.MODES.index("sampled"))

@@ -72,10 +72,12 @@ class Tasks(NamedTuple):
 
 class Trainer(NamedTuple):
   """tasks() -> Tasks; init(key, tasks) -> TrainState; run(state, n, tasks) -> (state, curves {name: (S, n)}) with
-  n static. `env` and `net` are the training env and the actor-critic."""
+  n static; rollout(params, carry, key, pool, optimal) -> (carry, Transition (T, B), last value (B,)), one seed's
+  T steps without the update (the bench profiles it). `env` and `net` are the training env and the actor-critic."""
   tasks: Callable
   init: Callable
   run: Callable
+  rollout: Callable
   env: ObjectNav
   net: object
 
@@ -207,7 +209,7 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
     state, curves = jax.vmap(seed, (AXES,), (AXES, 0))(state)
     return state._replace(update=state.update + n), curves
 
-  return Trainer(tasks, init, run, env, net)
+  return Trainer(tasks, init, run, rollout, env, net)
 
 
 def make_train(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c"):
@@ -219,9 +221,4 @@ def make_train(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c"):
     state, curves = trainer.run(trainer.init(key, tasks), cfg.updates, tasks)
     return state.params, curves
   return train
-
-
-def env_steps(cfg: ObjNavConfig, updates: int) -> int:
-  """Env steps per seed after `updates` updates."""
-  return updates * cfg.envs * cfg.rollout
 
