@@ -15,7 +15,7 @@ from jaxnav.fit import fit
 from jaxnav.spec import DEFAULT_SPEC_PATH, parse_spec
 from jaxnav.tasks.objnav.config import Learning, Network, ObjNavConfig, Scenes
 from jaxnav.tasks.objnav.splits import SPLITS
-from jaxnav.tasks.objnav.trainer import make_trainer
+from jaxnav.tasks.objnav.trainer import make_trainer, shard_local_minibatches
 from jaxnav.train import main as train_main
 
 
@@ -72,6 +72,19 @@ def test_a2c_loss_on_a_hand_computed_case():
   assert m["policy_loss"] == pytest.approx(policy, abs=1e-6)
   assert m["value_loss"] == pytest.approx(0.5 * (1.0 + 0.0) / 2, abs=1e-6)
   assert loss == pytest.approx(policy + 0.5 * 0.25, abs=1e-6)
+
+
+def test_ppo_minibatches_shuffle_within_each_device_block():
+  """Every env once per epoch; each minibatch takes an equal share of every device's block of envs."""
+  T, B, M, shards = 3, 16, 4, 2
+  envs = jnp.broadcast_to(jnp.arange(B), (T, B))
+  (mb,) = shard_local_minibatches(jax.random.key(0), (envs,), B, M, shards)   # (M, T, B/M)
+  mb = np.asarray(mb)
+  assert mb.shape == (M, T, B // M) and (mb == mb[:, :1]).all()           # whole sequences move together
+  assert sorted(mb[:, 0].ravel()) == list(range(B))
+  blocks = mb[:, 0] // (B // shards)                                       # (M, B/M) the block of each env
+  assert (blocks.reshape(M, shards, -1) == np.arange(shards)[None, :, None]).all()
+  assert not (mb[:, 0].ravel() == np.arange(B)).all()                      # shuffled
 
 
 def tiny_toml() -> str:

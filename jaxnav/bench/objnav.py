@@ -148,7 +148,7 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   {name: compile s}, the training env, the trainer's first B tasks as host EnvParams). Every call restarts from
   the same state."""
   n, t = updates, cfg.rollout
-  trainer = make_trainer(cfg, spec, "ppo")
+  trainer = make_trainer(cfg, spec, "ppo", shards=d)
   env, auto = trainer.env, AutoReset(trainer.env)
   tasks = jax.jit(trainer.tasks)()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)

@@ -7,11 +7,11 @@ from torch import nn
 from torch.nn import functional as F
 
 from jaxnav.mujoco_c import batch_observation, lean_envs
-from jaxnav.nn.actor_critic import class_tables
+from jaxnav.nn.actor_critic import RAY_FEATURES, class_tables
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav.config import Learning
 
-LAYERS = ("project", "target_project", "rays", "mix", "policy", "value")  # jaxnav's parameter names, in order
+LAYERS = ("project", "target_project", "ray_unit", "rays", "mix", "policy", "value")  # jaxnav's parameter names, in order
 
 
 class ActorCritic(nn.Module):
@@ -29,7 +29,8 @@ class ActorCritic(nn.Module):
     num_classes = classes.shape[0]
     self.project = nn.Linear(classes.shape[1], class_dim, bias=False)
     self.target_project = nn.Linear(target_words.shape[1], class_dim, bias=False)
-    self.rays = nn.Linear(spec.sensor["rays"] * (class_dim + 2), hidden)
+    self.ray_unit = nn.Linear(class_dim + 2, RAY_FEATURES)
+    self.rays = nn.Linear(spec.sensor["rays"] * RAY_FEATURES, hidden)
     self.mix = nn.Linear(hidden + 3 * num_classes + 3 + spec.num_rooms + class_dim + num_actions + 1, hidden)
     self.policy = nn.Linear(hidden, num_actions)
     self.value = nn.Linear(hidden, 1)
@@ -47,11 +48,11 @@ class ActorCritic(nn.Module):
     cls = obs["classes"].long()                                        # (..., R)
     ray = torch.cat([self.project(self.classes)[cls], (obs["depth"] / self.max_range)[..., None],
                      sim.gather(-1, cls)[..., None]], -1)              # (..., R, e + 2)
-    ray = F.relu(self.rays(ray.flatten(-2)))
+    ray = F.relu(self.rays(F.relu(self.ray_unit(ray)).flatten(-2)))
     views = obs["views"].float()                                       # (..., 3, C)
     view_sim = (views * sim[..., None, :] - (1 - views)).amax(-1)      # (..., 3): −1 where a view sees nothing
     x = torch.cat([ray, views.flatten(-2), view_sim, obs["room"].float(),
-                   self.target_project(self.target_words[target]),
+                   self.target_project(self.target_words)[target],
                    F.one_hot(prev_action, self.num_actions + 1).float()], -1)
     x = F.relu(self.mix(x))
     return self.policy(x), self.value(x).squeeze(-1)

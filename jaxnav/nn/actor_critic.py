@@ -11,6 +11,7 @@ from jaxnav.nn.layers import dense, lstm
 from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
+RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
 
 
 class ActorCritic(NamedTuple):
@@ -46,16 +47,17 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
   rays, max_range = spec.sensor["rays"], spec.sensor["max_range"]
   num_classes = classes.shape[0]
   project, target_project = dense(class_dim, bias=False), dense(class_dim, bias=False)
-  ray_layer, mix = dense(hidden), dense(hidden)
+  ray_unit, ray_layer, mix = dense(RAY_FEATURES), dense(hidden), dense(hidden)
   cell = lstm(hidden)
   policy_head, value_head = dense(num_actions), dense(1)
   mix_in = hidden + 3 * num_classes + 3 + spec.num_rooms + class_dim + num_actions + 1
 
   def init(key):
-    ks = jax.random.split(key, 7)
+    ks = jax.random.split(key, 8)
     params = {"project": project.init(ks[0], classes.shape[1]),
               "target_project": target_project.init(ks[1], target_words.shape[1]),
-              "rays": ray_layer.init(ks[2], rays * (class_dim + 2)), "mix": mix.init(ks[3], mix_in),
+              "ray_unit": ray_unit.init(ks[7], class_dim + 2), "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
+              "mix": mix.init(ks[3], mix_in),
               "policy": policy_head.init(ks[5], hidden), "value": value_head.init(ks[6], hidden)}
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
@@ -63,19 +65,21 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
     return params
 
   def apply(params, carry, obs, prev_action):
+    # projections of the class tables once per call, not per env: (C, e) and (T, e)
+    embedded = project.apply(params["project"], classes)
+    targets = target_project.apply(params["target_project"], target_words)
     target = obs["target"]                                           # (...)
-    sim = cosine[:, target]                                          # (C, ...)
-    sim = jnp.moveaxis(sim, 0, -1)                                   # (..., C)
-    embedded = project.apply(params["project"], classes)             # (C, e)
+    sim = cosine.T[target]                                           # (..., C)
     cls = obs["classes"].astype(jnp.int32)                           # (..., R)
     ray = jnp.concatenate([embedded[cls], (obs["depth"] / max_range)[..., None],
                            jnp.take_along_axis(sim, cls, -1)[..., None]], -1)  # (..., R, e + 2)
+    ray = jax.nn.relu(ray_unit.apply(params["ray_unit"], ray))       # (..., R, RAY_FEATURES)
     ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
     views = obs["views"].astype(jnp.float32)                         # (..., 3, C)
     view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
     x = jnp.concatenate([ray, views.reshape(views.shape[:-2] + (-1,)), view_sim,
                          obs["room"].astype(jnp.float32),
-                         target_project.apply(params["target_project"], target_words[target]),
+                         targets[target],
                          jax.nn.one_hot(prev_action, num_actions + 1)], -1)
     x = jax.nn.relu(mix.apply(params["mix"], x))
     if core == "lstm":

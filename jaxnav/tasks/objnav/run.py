@@ -33,7 +33,7 @@ def state_sharding(job: Job, like):
 
 def train_algo(cfg: ObjNavConfig, job: Job, algo: str, key, tasks):
   """Trains every seed of one algorithm, resumably: (params (S, ...), curves, timing)."""
-  trainer = make_trainer(cfg, job.spec, algo)
+  trainer = make_trainer(cfg, job.spec, algo, shards=job.run.devices)
   sharding = state_sharding(job, jax.eval_shape(trainer.init, key, tasks))
   what = (f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "
           f"({cfg.steps_per_seed:,} env steps per seed)")
@@ -156,4 +156,5 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
 
 
 STUDY = Task(ObjNavConfig, validate, run_study, agents=("actor_critic",), resumable=True,
-             shards=lambda cfg: (cfg.envs, "envs per seed"), checkpoints=checkpoints, load=load, evaluate=evaluate)
+             shards=lambda cfg: (cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch") if "ppo" in cfg.algo
+             else (cfg.envs, "envs per seed"), checkpoints=checkpoints, load=load, evaluate=evaluate)

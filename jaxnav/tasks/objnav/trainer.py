@@ -112,8 +112,25 @@ def replay(net, params, core, obs, prev_action, start):
   return logits, values
 
 
-def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: ObjectNav | None = None) -> Trainer:
-  """The trainer of one algorithm; `env` replaces the default training env (tests: a tiny fixed house)."""
+def shard_local_minibatches(key, xs, batch: int, minibatches: int, shards: int):
+  """PPO's shuffled minibatches of whole env sequences: xs (pytree of (T, B, ...)) -> (M, T, B/M, ...). Each shard
+  of the env batch (--devices splits it in `shards` blocks) is permuted within itself and every minibatch takes an
+  equal share of each block, so the shuffle moves no data between devices (a global permutation gathers it all)."""
+  per = batch // shards
+
+  def split(x):  # (T, B, ...) -> (M, T, shards · per/M, ...), each shard's envs permuted within it
+    blocks = x.reshape(x.shape[:1] + (shards, per) + x.shape[2:])
+    perms = jax.vmap(lambda k: jax.random.permutation(k, per))(jax.random.split(key, shards))  # (shards, per)
+    blocks = jax.vmap(lambda b, i: b[:, i], (1, 0), 1)(blocks, perms)                         # (T, shards, per)
+    blocks = blocks.reshape(x.shape[:1] + (shards, minibatches, per // minibatches) + x.shape[2:])
+    return jnp.moveaxis(blocks, 2, 0).reshape((minibatches, x.shape[0], batch // minibatches) + x.shape[2:])
+  return jax.tree_util.tree_map(split, xs)
+
+
+def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: ObjectNav | None = None,
+                 shards: int = 1) -> Trainer:
+  """The trainer of one algorithm; `env` replaces the default training env (tests: a tiny fixed house); `shards`:
+  the devices the env batch is split over (PPO shuffles within each one's envs)."""
   env = env if env is not None else make_env(cfg, spec, cfg.scenes.train_horizon)
   auto, L = AutoReset(env), cfg.learning
   net = make_net(cfg, env.spec, env.num_actions)
@@ -168,13 +185,12 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
     return params, opt_state, metrics
 
   def ppo(params, opt_state, core, traj: Transition, adv, ret, key):
-    def minibatch(c, idx):
+    def minibatch(c, sub):
       params, opt_state = c
-      sub = jax.tree_util.tree_map(lambda x: x[:, idx], (traj, adv, ret))
-      sub_core = jax.tree_util.tree_map(lambda x: x[idx], core)
 
       def loss(p):
-        (t, a, r) = sub
+        t, a, r, sub_core = sub
+        sub_core = jax.tree_util.tree_map(lambda x: x[0], sub_core)  # the core at the rollout's start
         logits, values = replay(net, p, sub_core, t.obs, t.prev_action, t.start)
         return ac.ppo_loss(logits, values, t.action, t.log_prob, t.value, a, r, L.clip, L.value_coef, L.entropy)
       grads, metrics = jax.grad(loss, has_aux=True)(params)
@@ -182,7 +198,9 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
       return (params, opt_state), metrics
 
     def epoch(c, k):
-      return jax.lax.scan(minibatch, c, jax.random.permutation(k, B).reshape(L.minibatches, -1))
+      first_core = jax.tree_util.tree_map(lambda x: x[None], core)  # (1, B, h): shuffled along with the steps
+      return jax.lax.scan(minibatch, c, shard_local_minibatches(k, (traj, adv, ret, first_core), B, L.minibatches,
+                                                                shards))
     (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, L.epochs))
     return params, opt_state, {k: v.mean() for k, v in metrics.items() if k != "clip_fraction"}
 
