@@ -146,6 +146,22 @@ def test_chunks_compile_once_per_size(tiny):
   assert np.isfinite(curves["success"]).all()
 
 
+def test_resumed_from_a_checkpoint_equals_uninterrupted(tiny, tmp_path):
+  """The objnav state (LSTM carries, typed keys, the env batch) round-trips through a resumable checkpoint, and
+  the chunks after it end bitwise where the uninterrupted run does (the pool is rebuilt, not saved)."""
+  spec, cfg, trainer, tasks = tiny
+  chunk = jax.jit(lambda s, t: trainer.run(s, 2, t))
+  state = jax.jit(trainer.init)(jax.random.key(2), tasks)
+  half, _ = chunk(state, tasks)
+  straight, _ = chunk(half, tasks)
+  path = checkpoint.save(tmp_path / "a2c.npz", {"state": jax.device_get(half)}, {"task": "objnav"})
+  loaded, _ = checkpoint.load(path, {"state": jax.eval_shape(trainer.init, jax.random.key(2), tasks)})
+  resumed, _ = chunk(jax.device_put(loaded["state"]), jax.jit(trainer.tasks)())
+  for a, b in zip(jax.tree_util.tree_leaves(straight.params), jax.tree_util.tree_leaves(resumed.params)):
+    np.testing.assert_array_equal(a, b)
+  assert int(resumed.update) == 4
+
+
 def test_train_then_eval_a_tiny_run(tmp_path):
   """The CLIs end to end on the tiny house: a2c and ppo, every summary field, the plots, the C twin, and
   jaxnav.eval reproducing the run's scores from its checkpoints."""
