@@ -79,3 +79,32 @@ def _host(tree):
   return jax.tree_util.tree_map(np.asarray, tree)
 
 
+
+
+def draw_graph(spec, adj, ax, grown: dict | None = None, title: str | None = None):
+  """An object graph (N, N) on a circle, furniture then targets; `grown` {label: (N, N)} draws the edges each adds
+  beyond `adj` in a colour of its own. Returns the axes."""
+  adj = np.asarray(adj) > 0
+  names = list(spec.furniture_names) + list(spec.target_names)
+  angle = 2 * np.pi * np.arange(len(names)) / len(names)
+  xy = np.stack([np.cos(angle), np.sin(angle)], 1)
+  for (i, j) in zip(*np.nonzero(np.triu(adj))):
+    ax.plot(*xy[[i, j]].T, color="#9e9e9e", lw=0.8, zorder=1)
+  for k, (label, more) in enumerate((grown or {}).items()):
+    new = np.triu((np.asarray(more) > 0) & ~adj)
+    for n, (i, j) in enumerate(zip(*np.nonzero(new))):
+      ax.plot(*xy[[i, j]].T, color=f"C{k + 1}", lw=0.8, alpha=0.7, zorder=2,
+              label=f"{label}: +{int(new.sum())} edges" if n == 0 else None)
+  furniture = np.arange(len(names)) < spec.num_furniture
+  ax.scatter(*xy[furniture].T, s=60, color="#5d4037", zorder=3, label="furniture")
+  ax.scatter(*xy[~furniture].T, s=60, color="#1e88e5", zorder=3, label="targets")
+  for (x, y), a, name in zip(xy, angle, names):
+    ax.text(1.08 * x, 1.08 * y, name, rotation=np.rad2deg(a) - (180 if np.cos(a) < 0 else 0), fontsize=8,
+            ha="left" if np.cos(a) >= 0 else "right", va="center", rotation_mode="anchor")
+  ax.set_aspect("equal")
+  ax.set_xlim(-1.5, 1.5)
+  ax.set_ylim(-1.5, 1.5)
+  ax.axis("off")
+  ax.legend(loc="lower right", fontsize=8)
+  ax.set_title(title or f"object prior: {int(np.triu(adj).sum())} edges (same room or near, training houses)")
+  return ax

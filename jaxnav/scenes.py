@@ -1,4 +1,6 @@
-"""Scenes CLI: `python -m jaxnav.scenes render|export|check` — look at, export and validate generated houses."""
+"""Scenes CLI: `python -m jaxnav.scenes render|export|check|graph` — look at, export and validate generated houses,
+and draw the prior knowledge graph counted in them."""
+import argparse
 import sys
 from pathlib import Path
 
@@ -41,6 +43,14 @@ def main(argv=None) -> int:
                    help="use the K-th random placement model instead of a named rule set")
   p = sub.add_parser("check", help="validate a scene spec file")
   p.add_argument("spec", help="scene spec TOML")
+  p = sub.add_parser("graph", help="draw the prior object graph counted in the objnav study's training houses (PNG)")
+  p.add_argument("--out", required=True, help="output file")
+  p.add_argument("--spec", default=None, help="scene spec TOML (default: built-in scenes/default.toml)")
+  p.add_argument("--ruleset", default="keys", help="placement rule set from the spec")
+  p.add_argument("--random-model", type=int, default=None, metavar="K", help=argparse.SUPPRESS)
+  p.add_argument("--houses", type=int, default=1024, help="training houses counted (layout seeds 0 .. N-1)")
+  p.add_argument("--room-threshold", type=float, default=0.5, help="share of the rarer object's rooms for an edge")
+  p.add_argument("--near-threshold", type=float, default=0.2, help="share of a target's placements for an edge")
   args = parser.parse_args(argv)
 
   from jaxnav.spec import SpecError, load_spec
@@ -54,12 +64,17 @@ def main(argv=None) -> int:
       return 0
     out = _writable(Path(args.out))
     rules = _rules(spec, args)
+    if args.command == "graph" and not (args.houses >= 1 and 0 < args.room_threshold <= 1
+                                        and 0 < args.near_threshold <= 1):
+      raise SpecError("--houses must be positive, --room-threshold and --near-threshold within (0, 1]")
   except (SpecError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
 
   import numpy as np
   import jax
+  if args.command == "graph":
+    return _graph(spec, rules, args, out)
   env, params = scene_for_seed(spec, rules, args.seed)
   if args.command == "render":
     from jaxnav.render import save_map
@@ -69,6 +84,26 @@ def main(argv=None) -> int:
     from jaxnav.world import to_mjcf
     host = jax.tree_util.tree_map(np.asarray, params)
     out.write_text(to_mjcf(spec, host.geoms, host.layout.spawn))
+  print(f"wrote {out}")
+  return 0
+
+
+def _graph(spec, rules, args, out: Path) -> int:
+  import jax
+  import matplotlib.pyplot as plt
+  from jaxnav import priors
+  from jaxnav.envs.objnav import ObjectNav
+  from jaxnav.render import draw_graph
+  from jaxnav.tasks.objnav.splits import layout_keys
+  env = ObjectNav(spec, rules)
+  layouts = jax.jit(jax.vmap(lambda k: env.sample_params(k).layout))(layout_keys(0, args.houses))
+  graphs = priors.build(priors.count(spec, layouts), args.room_threshold, args.near_threshold)
+  fig, ax = plt.subplots(figsize=(10, 10))
+  draw_graph(spec, graphs.objects, ax, title=f"{spec.name}: object prior from {args.houses} training houses "
+             f"({int(graphs.objects.sum()) // 2} edges)")
+  fig.tight_layout()
+  fig.savefig(out, dpi=100)
+  plt.close(fig)
   print(f"wrote {out}")
   return 0
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from jaxnav import devices
 from jaxnav.checkpoint import CheckpointError
 from jaxnav.config import (ArgumentParser, add_compile_cache_flags, add_flags, build, check_minimums,
-                           enable_compile_cache, flag, read_recipe)
+                           enable_compile_cache, flag, flat_fields, read_recipe)
 from jaxnav.fit import NONFINITE_EXIT, Stopped, stop_signals
 from jaxnav.progress import RunLog
 from jaxnav.spec import SpecError, load_spec
@@ -59,13 +59,19 @@ def choose(argv):
   return task, meta, TASKS[task, meta], known.resume, resumed
 
 
+def owns_agent(task) -> bool:
+  """Whether the task's config has its own --agent (a list of agents to train) instead of the one-agent flag."""
+  return any(f.name == "agent" for f, _ in flat_fields(task.config))
+
+
 def parser(name: str, meta: str, task) -> ArgumentParser:
   """Every flag of `python -m jaxnav.train --task name --meta meta`, with its default and help text."""
   p = ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default=name, help=f"task, one of {', '.join(NAMES)} (with --help: its flags)")
   p.add_argument("--meta", default=meta, help="meta-learning: none, or " + ", ".join(
       f"{m} (--task {t})" for t, m in TASKS if m != "none"))
-  p.add_argument("--agent", default=task.agents[0], help=f"agent, one of {', '.join(task.agents)}")
+  if not owns_agent(task):
+    p.add_argument("--agent", default=task.agents[0], help=f"agent, one of {', '.join(task.agents)}")
   p.add_argument("--config", default=None, help="TOML recipe (train/*.toml); flags given here override it")
   add_flags(p, task.config, f"--task {name}" + (f" --meta {meta}" if meta != "none" else "") + " settings")
   add_flags(p, RunConfig, "run control")
@@ -102,7 +108,7 @@ def parse(argv):
     check_minimums(run)
   except ValueError as e:
     fail(str(e))
-  if args.agent not in task.agents:
+  if not owns_agent(task) and args.agent not in task.agents:
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if not 0 <= run.process_id < run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")
@@ -133,7 +139,7 @@ def main(argv=None) -> int:
     task.validate(cfg, spec)
     if task.shards:
       devices.check(run.devices, *task.shards(cfg))
-    out = run_dir(run.out, f"{name}-{args.agent}", run.overwrite, devices.is_primary())
+    out = run_dir(run.out, f"{name}-{args.agent.replace(',', '+')}", run.overwrite, devices.is_primary())
     if run.resume:
       check_resume(name, task, cfg, run, out)
   except (SpecError, CheckpointError, OSError, ValueError, RuntimeError) as e:
@@ -144,7 +150,7 @@ def main(argv=None) -> int:
     if not run.resume:  # a resumed run keeps the config.json it was started with
       (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2)
                                        + "\n")
-    print(f"jaxnav.train: {name} with the {args.agent} agent{f' ({args.meta})' if args.meta != 'none' else ''} "
+    print(f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} "
           f"-> {out}", flush=True)
   log = RunLog(out, run.tensorboard) if task.resumable and primary else None
   try:  # a resumable task checkpoints on SIGINT/SIGTERM; any other stops at once

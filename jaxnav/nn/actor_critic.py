@@ -1,26 +1,40 @@
 """The navigation actor-critic (SAVN's shape): a ray-scan encoder with the target's word vector, an LSTM (or
-feed-forward) core, policy and value heads. Batch dimensions are free: obs leaves are (..., per-env shape)."""
+feed-forward) core, policy and value heads; the graph-prior agents add a graph network over the object prior
+(`AGENTS`). Batch dimensions are free: obs leaves are (..., per-env shape)."""
 from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import semantics
-from jaxnav.nn.layers import dense, lstm
+from jaxnav import priors, semantics
+from jaxnav.nn import graph
+from jaxnav.nn.layers import dense, gcn_norm, glorot, lstm
 from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
+# agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
+# only (distil-adapt's V = W1·G + W2·f) or the policy only; "a2c" has no graph.
+AGENTS = {"a2c": (None, None), "gcn_input": ("gcn", "input"), "gtn_critic": ("gtn", "critic"),
+          "gtn_input": ("gtn", "input"), "gtn_policy": ("gtn", "policy"), "mgrl": ("mgrl", "input"),
+          "mgrl_graph_only": ("mgrl", "alone")}
+GCN_WIDTHS = (16, 8)   # scene-prior GCN's hidden node widths, then 1 per node (savn's 1024, 1024, 1 made small)
+GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH = 2, 1, 16  # distil-adapt: a two-edge meta-path; the GTN's 2 channels
+MGRL_HIDDEN, MGRL_DIM = 32, 16
 
 
 class ActorCritic(NamedTuple):
   """init(key) -> params; apply(params, carry, obs, prev_action) -> (carry, logits (..., A), value (...));
-  initial_carry(batch_shape) -> zeros; reset(carry, done (...)) -> carry zeroed where an episode begins."""
+  initial_carry(batch_shape) -> zeros; reset(carry, done (...)) -> carry zeroed where an episode begins;
+  with_prior(params, priors.Graphs) -> params holding the agent's prior graph (a leaf no gradient reaches);
+  learn_structure(params, obs (T, B, ...), start (T, B)) -> params after MGRL's structure update (others: as is)."""
   init: Callable
   apply: Callable
   initial_carry: Callable
   reset: Callable
+  with_prior: Callable
+  learn_structure: Callable
 
 
 def class_tables(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -36,56 +50,133 @@ def class_tables(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core: str = "lstm",
-                      class_dim: int = 16) -> ActorCritic:
+                      class_dim: int = 16, agent: str = "a2c") -> ActorCritic:
   """Inputs: per ray its depth, a learned projection of its class's word vector and that word's cosine with
   the target's (what lets held-out targets be tried at all); MGRL's left/front/right class bits and the best
   target cosine in each view; BRM's room bits; the target's projected word vector; the previous action (one-hot,
-  with an extra 'none' at an episode's start)."""
+  with an extra 'none' at an episode's start). A graph agent adds its graph features (`AGENTS`):
+
+  - gcn: Yang et al.'s scene prior: a GCN over the object graph, node features the node's observation score (how
+    near a ray sees it) and its projected word vector, one output per node, a dense layer of those;
+  - gtn: distil-adapt: the GTN's meta-path adjacencies over the room-type channels, a GCN on each with the same
+    node features, one output per node and channel, a dense layer of those;
+  - mgrl: MGRL: node embeddings by its 2-layer GCN over word vectors, the distances 1 − cos to the target of the
+    nearest object seen in each of the left, front and right views; "alone" (graph-only MGRL) feeds the core
+    those three distances and the previous action only.
+  """
   if core not in CORES:
     raise ValueError(f"core {core!r} is unknown (choose from {', '.join(CORES)})")
+  if agent not in AGENTS:
+    raise ValueError(f"agent {agent!r} is unknown (choose from {', '.join(AGENTS)})")
+  family, place = AGENTS[agent]
   classes, target_words, cosine = map(jnp.asarray, class_tables(spec))
   rays, max_range = spec.sensor["rays"], spec.sensor["max_range"]
-  num_classes = classes.shape[0]
+  num_classes, nodes = classes.shape[0], priors.num_nodes(spec)
+  target_node = spec.num_furniture + jnp.arange(spec.num_targets)                 # (T,) node of each target
+  node_words = classes[priors.FIRST_OBJECT_CLASS:, 2:]                             # (N, D) word vectors
   project, target_project = dense(class_dim, bias=False), dense(class_dim, bias=False)
   ray_unit, ray_layer, mix = dense(RAY_FEATURES), dense(hidden), dense(hidden)
   cell = lstm(hidden)
   policy_head, value_head = dense(num_actions), dense(1)
-  mix_in = hidden + 3 * num_classes + 3 + spec.num_rooms + class_dim + num_actions + 1
+  graph_out = {"gcn": hidden, "gtn": hidden, "mgrl": 3, None: 0}[family]
+  if place == "alone":
+    mix_in = graph_out + num_actions + 1
+  else:
+    mix_in = (hidden + 3 * num_classes + 3 + spec.num_rooms + class_dim + num_actions + 1
+              + (graph_out if place == "input" else 0))
+  head_in = lambda where: hidden + (graph_out if place == where else 0)  # noqa: E731
+  meta_paths = graph.gtn_meta_paths(GTN_CHANNELS, GTN_LAYERS)
+  mgrl_net = graph.mgrl_gcn(MGRL_HIDDEN, MGRL_DIM)
+  readout = dense(graph_out)
+  prior_shape = {"gcn": (nodes, nodes), "mgrl": (nodes, nodes), "gtn": (spec.num_rooms + 1, nodes, nodes)}
+
+  def init_graph(key):
+    ks = jax.random.split(key, 6)
+    p = {"adj": jnp.zeros(prior_shape[family])}
+    if family == "gcn":
+      widths = (class_dim,) + GCN_WIDTHS
+      p["score"] = glorot(ks[0], (1, GCN_WIDTHS[0]))[0]
+      p["layers"] = [glorot(k, (a, b)) for k, a, b in zip(ks[1:], widths, widths[1:] + (1,))]
+      p["readout"] = readout.init(ks[4], nodes)
+    elif family == "gtn":
+      p["meta"] = meta_paths.init(ks[0], spec.num_rooms + 1)
+      p["score"] = glorot(ks[1], (1, GTN_WIDTH))[0]
+      p["w"] = glorot(ks[2], (class_dim, GTN_WIDTH))
+      p["node_out"] = glorot(ks[3], (GTN_WIDTH, 1))[:, 0]
+      p["readout"] = readout.init(ks[4], GTN_CHANNELS * nodes)
+    else:
+      p["gcn"] = mgrl_net.init(ks[0], target_words.shape[1])
+    return p
 
   def init(key):
-    ks = jax.random.split(key, 8)
+    ks = jax.random.split(key, 9)
     params = {"project": project.init(ks[0], classes.shape[1]),
               "target_project": target_project.init(ks[1], target_words.shape[1]),
               "ray_unit": ray_unit.init(ks[7], class_dim + 2), "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
               "mix": mix.init(ks[3], mix_in),
-              "policy": policy_head.init(ks[5], hidden), "value": value_head.init(ks[6], hidden)}
+              "policy": policy_head.init(ks[5], head_in("policy")), "value": value_head.init(ks[6], head_in("critic"))}
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
       params["core"] = cell.init(ks[4], hidden)
+    if family is not None:
+      params["graph"] = init_graph(ks[8])
     return params
+
+  def node_scores(obs):
+    """(..., N): how near a ray sees each object (1 at the robot, 0 unseen or beyond range)."""
+    node = obs["classes"].astype(jnp.int32) - priors.FIRST_OBJECT_CLASS              # (..., R)
+    near = 1.0 - obs["depth"] / max_range
+    return jnp.max(jnp.where(node[..., None] == jnp.arange(nodes), near[..., None], 0.0), -2)
+
+  def graph_features(p, obs, words):
+    """(..., graph_out) for a batch of observations; words: (N, class_dim) projected word vectors."""
+    adj = jax.lax.stop_gradient(p["adj"])  # the prior is counted (and MGRL's grown), not learnt by gradient
+    if family == "mgrl":
+      distance = graph.target_distances(mgrl_net.apply(p["gcn"], node_words, adj))[target_node]  # (T, N)
+      return graph.view_distances(obs["views"][..., priors.FIRST_OBJECT_CLASS:], distance[obs["target"]])
+    score = node_scores(obs)                                                           # (..., N)
+    if family == "gcn":
+      # layer 1 is linear in the score, so Â meets the (..., N) scores and the shared (N, f) words apart
+      a_hat = gcn_norm(adj)
+      h = jax.nn.relu((score @ a_hat.T)[..., None] * p["score"] + a_hat @ (words @ p["layers"][0]))
+      for w in p["layers"][1:-1]:
+        h = jax.nn.relu(a_hat @ (h @ w))
+      out = (h @ p["layers"][-1])[..., 0] @ a_hat.T                                   # (..., N)
+    else:
+      adj_c = graph.gcn_adjacency(meta_paths.apply(p["meta"], adj))                   # (C, N, N), once per call
+      shared = adj_c @ (words @ p["w"])                                                # (C, N, f)
+      h = jax.nn.relu(jnp.einsum("...m,cnm->...cn", score, adj_c)[..., None] * p["score"] + shared)
+      out = (h @ p["node_out"]).reshape(score.shape[:-1] + (-1,))                      # (..., C·N)
+    return jax.nn.relu(readout.apply(p["readout"], out))
 
   def apply(params, carry, obs, prev_action):
     # projections of the class tables once per call, not per env: (C, e) and (T, e)
     embedded = project.apply(params["project"], classes)
-    targets = target_project.apply(params["target_project"], target_words)
-    target = obs["target"]                                           # (...)
-    sim = cosine.T[target]                                           # (..., C)
-    cls = obs["classes"].astype(jnp.int32)                           # (..., R)
-    ray = jnp.concatenate([embedded[cls], (obs["depth"] / max_range)[..., None],
-                           jnp.take_along_axis(sim, cls, -1)[..., None]], -1)  # (..., R, e + 2)
-    ray = jax.nn.relu(ray_unit.apply(params["ray_unit"], ray))       # (..., R, RAY_FEATURES)
-    ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
-    views = obs["views"].astype(jnp.float32)                         # (..., 3, C)
-    view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
-    x = jnp.concatenate([ray, views.reshape(views.shape[:-2] + (-1,)), view_sim,
-                         obs["room"].astype(jnp.float32),
-                         targets[target],
-                         jax.nn.one_hot(prev_action, num_actions + 1)], -1)
+    g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS:])
+    previous = jax.nn.one_hot(prev_action, num_actions + 1)
+    if place == "alone":
+      x = jnp.concatenate([g, previous], -1)
+    else:
+      targets = target_project.apply(params["target_project"], target_words)
+      target = obs["target"]                                           # (...)
+      sim = cosine.T[target]                                           # (..., C)
+      cls = obs["classes"].astype(jnp.int32)                           # (..., R)
+      ray = jnp.concatenate([embedded[cls], (obs["depth"] / max_range)[..., None],
+                             jnp.take_along_axis(sim, cls, -1)[..., None]], -1)  # (..., R, e + 2)
+      ray = jax.nn.relu(ray_unit.apply(params["ray_unit"], ray))       # (..., R, RAY_FEATURES)
+      ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
+      views = obs["views"].astype(jnp.float32)                         # (..., 3, C)
+      view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
+      x = jnp.concatenate([ray, views.reshape(views.shape[:-2] + (-1,)), view_sim,
+                           obs["room"].astype(jnp.float32), targets[target], previous]
+                          + ([g] if place == "input" else []), -1)
     x = jax.nn.relu(mix.apply(params["mix"], x))
     if core == "lstm":
       carry = cell.apply(params["core"], carry, x)
       x = carry[0]
-    return carry, policy_head.apply(params["policy"], x), value_head.apply(params["value"], x)[..., 0]
+    head = lambda where: jnp.concatenate([x, g], -1) if place == where else x  # noqa: E731
+    return (carry, policy_head.apply(params["policy"], head("policy")),
+            value_head.apply(params["value"], head("critic"))[..., 0])
 
   def initial_carry(shape):
     return (jnp.zeros(shape + (hidden,)),) * 2 if core == "lstm" else ()
@@ -93,4 +184,17 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
   def reset(carry, done):
     return jax.tree_util.tree_map(lambda c: jnp.where(done[..., None], 0.0, c), carry)
 
-  return ActorCritic(init, apply, initial_carry, reset)
+  def with_prior(params, graphs: priors.Graphs):
+    if family is None:
+      return params
+    adj = graphs.rooms if family == "gtn" else graphs.objects
+    return {**params, "graph": {**params["graph"], "adj": jnp.asarray(adj, jnp.float32)}}
+
+  def learn_structure(params, obs, start):
+    if family != "mgrl":
+      return params
+    close = priors.close_objects(spec, obs["classes"], obs["depth"], spec.sensor["visible_distance"])
+    adj = priors.structure_update(params["graph"]["adj"], close, start)
+    return {**params, "graph": {**params["graph"], "adj": adj}}
+
+  return ActorCritic(init, apply, initial_carry, reset, with_prior, learn_structure)

@@ -2,7 +2,7 @@
 import dataclasses
 
 from jaxnav.config import option
-from jaxnav.nn.actor_critic import CORES
+from jaxnav.nn.actor_critic import AGENTS, CORES
 from jaxnav.spec import SceneSpec, SpecError
 from jaxnav.tasks.objnav.splits import held_out
 
@@ -45,9 +45,20 @@ class Scenes:
 
 
 @dataclasses.dataclass(frozen=True)
+class Priors:
+  """The knowledge graphs of the graph agents, counted in the first training houses (jaxnav.priors)."""
+  prior_houses: int = option(1024, "training houses the prior graphs are counted in (the pool's first; at most the pool)", min=1)
+  room_threshold: float = option(0.5, "an edge where two objects share this fraction of the rarer one's rooms")
+  near_threshold: float = option(0.2, "an edge where a target sits beside a furniture class this often")
+  min_share_of_houses: float = option(0.01, "pairs met in fewer houses than this fraction get no edge")
+
+
+@dataclasses.dataclass(frozen=True)
 class ObjNavConfig:
   """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three splits."""
   algo: tuple = option(("a2c",), "algorithms to train, comma-separated: a2c, ppo")
+  agent: tuple = option(("a2c",), f"agents to train with each algorithm, comma-separated: {', '.join(AGENTS)} "
+                                  "(a2c: no graph)")
   seeds: int = option(1, "independent agents per algorithm, trained in one vmapped program", min=1)
   envs: int = option(128, "auto-resetting envs per seed (the batch --devices shards)", min=1)
   rollout: int = option(20, "env steps per rollout (A3C's t_max)", min=1)
@@ -55,6 +66,7 @@ class ObjNavConfig:
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
   scenes: Scenes = option(factory=Scenes)
+  priors: Priors = option(factory=Priors)
   eval_episodes: int = option(500, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
                               min=0)
   c_twin_episodes: int = option(100, "unseen_scenes episodes per seed replayed on the MuJoCo C twin (0: skip)",
@@ -76,6 +88,12 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   bad = [a for a in cfg.algo if a not in ALGOS]
   if bad or not cfg.algo:
     raise SpecError(f"--algo {(bad or [''])[0]!r} is unknown (choose from {', '.join(ALGOS)})")
+  bad = [a for a in cfg.agent if a not in AGENTS]
+  if bad or not cfg.agent:
+    raise SpecError(f"--agent {(bad or [''])[0]!r} is unknown (choose from {', '.join(AGENTS)})")
+  P = cfg.priors
+  if not (0 < P.room_threshold <= 1 and 0 < P.near_threshold <= 1 and 0 <= P.min_share_of_houses < 1):
+    raise SpecError("--room-threshold and --near-threshold must lie in (0, 1], --min-share-of-houses in [0, 1)")
   if cfg.envs % cfg.learning.minibatches and "ppo" in cfg.algo:
     raise SpecError(f"--minibatches {cfg.learning.minibatches} does not divide --envs {cfg.envs}")
   if cfg.scenes.unseen_seed < cfg.scenes.pool:

@@ -85,6 +85,22 @@ def trajectories_plot(spec, tasks, episodes, facts, picks, path, title: str) -> 
   plt.close(fig)
 
 
+def graph_plot(spec, graphs, grown: dict, path) -> None:
+  """The prior object graph on a circle (furniture then targets; grey: counted in training houses, coloured: the
+  edges MGRL's structure update added, seed 0 of each run) and the edges of each room-type channel."""
+  from jaxnav.render import draw_graph
+  fig, (ax, bars) = plt.subplots(1, 2, figsize=(16, 8), gridspec_kw={"width_ratios": [2, 1]})
+  draw_graph(spec, graphs.objects, ax, grown)
+  channels = np.asarray(graphs.rooms)[:-1].sum((1, 2)) / 2
+  bars.barh([n.replace("_", " ") for n in spec.room_names], channels, color=spec.room_colors)
+  bars.invert_yaxis()
+  bars.set_xlabel("edges")
+  bars.set_title("distil-adapt's channels: co-occurrence per room type (+ identity)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
 def _cell(row: dict, field: str) -> str:
   value, ci = row.get(field), row.get(f"{field}_ci")
   if value is None or value != value:

@@ -1,5 +1,6 @@
-"""`python -m jaxnav.train --task objnav`: actor-critic agents trained in the batched MJX houses as resumable runs,
-then scored on the three splits beside the random policy and on the MuJoCo C twin; and loading them for jaxnav.eval."""
+"""`python -m jaxnav.train --task objnav`: actor-critic agents (plain and graph-prior, under A2C or PPO) trained in
+the batched MJX houses as resumable runs, then scored on the three splits beside the random policy and on the
+MuJoCo C twin, the papers' orderings tested; and loading them for jaxnav.eval."""
 import dataclasses
 import time
 from pathlib import Path
@@ -10,16 +11,24 @@ import numpy as np
 from jaxnav import checkpoint, devices
 from jaxnav.config import from_dict
 from jaxnav.spec import SceneSpec
+from jaxnav.envs.objnav import ACTIONS
+from jaxnav.nn.actor_critic import AGENTS
+from jaxnav.tasks.objnav import compare
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav import plots
 from jaxnav.tasks.objnav.config import ObjNavConfig, validate
 from jaxnav.tasks.objnav.splits import SPLITS, held_out, optimal_steps, split_tasks
-from jaxnav.tasks.objnav.trainer import CURVES, make_env, make_net, make_trainer
+from jaxnav.tasks.objnav.trainer import CURVES, make_env, make_net, make_trainer, run_name
 from jaxnav.workflow import Job, Task, resumable
 
 
+def runs(cfg: ObjNavConfig) -> list:
+  """[(name, algo, agent)]: every agent under every algorithm, in the order they train."""
+  return [(run_name(algo, agent), algo, agent) for algo in cfg.algo for agent in cfg.agent]
+
+
 def checkpoints(cfg: ObjNavConfig) -> list:
-  return [(algo, cfg) for algo in cfg.algo]
+  return [(name, cfg) for name, _, _ in runs(cfg)]
 
 
 def state_sharding(job: Job, like):
@@ -31,42 +40,50 @@ def state_sharding(job: Job, like):
   return whole._replace(env=split)
 
 
-def train_algo(cfg: ObjNavConfig, job: Job, algo: str, key, tasks):
-  """Trains every seed of one algorithm, resumably: (params (S, ...), curves, timing)."""
-  trainer = make_trainer(cfg, job.spec, algo, shards=job.run.devices)
+def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key, tasks):
+  """Trains every seed of one agent under one algorithm, resumably: (params (S, ...), curves, timing)."""
+  trainer = make_trainer(cfg, job.spec, algo, shards=job.run.devices, agent=agent)
   sharding = state_sharding(job, jax.eval_shape(trainer.init, key, tasks))
   what = (f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "
           f"({cfg.steps_per_seed:,} env steps per seed)")
-  state, curves, timing = resumable(job, algo, cfg, trainer.init, trainer.run, key, CURVES, cfg.seeds, cfg.updates,
+  state, curves, timing = resumable(job, name, cfg, trainer.init, trainer.run, key, CURVES, cfg.seeds, cfg.updates,
                                     sharding, what, args=(tasks,))
   return devices.to_host(state.params), curves, {k: round(v, 2) for k, v in timing.items()}
 
 
 def run_study(cfg: ObjNavConfig, job: Job):
-  """Trains each algorithm (the same houses and seed keys), saves, evaluates, plots: (summary, files)."""
+  """Trains each agent under each algorithm (the same houses and seed keys), saves, evaluates, plots: (summary,
+  files)."""
   k_train, k_eval = jax.random.split(jax.random.key(job.run.seed))
   trainer = make_trainer(cfg, job.spec, cfg.algo[0])
-  tasks = jax.jit(trainer.tasks)()  # the training pool and its optimal path lengths, shared by the algorithms
+  tasks = jax.jit(trainer.tasks)()  # the training pool, its optimal path lengths and the priors, shared by all
   steps = optimal_steps(job.spec, np.asarray(tasks.optimal))
   print(f"training tasks: {cfg.scenes.pool} houses; optimal path {np.median(steps):.0f} moves median, "
         f"{np.percentile(steps, 95):.0f} at the 95th percentile (horizon {cfg.scenes.train_horizon})", flush=True)
   trained, curves, timing = {}, {}, {}
   (job.out / "checkpoints").mkdir(exist_ok=True)
-  for algo in cfg.algo:
-    params, curves[algo], t = train_algo(cfg, job, algo, k_train, tasks)
+  for name, algo, agent in runs(cfg):
+    params, curves[name], t = train_one(cfg, job, name, algo, agent, k_train, tasks)
     if not devices.is_primary():
       continue
     rate = cfg.seeds * cfg.steps_per_seed / max(t["train_wall_s"], 1e-9)
-    print(f"[{algo}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
+    print(f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
           f"({rate:,.0f} env steps/s)", flush=True)
-    checkpoint.save(job.out / "checkpoints" / f"{algo}.npz", params,
-                    {"task": "objnav", "policy": algo, "seed": job.run.seed, "config": dataclasses.asdict(cfg)})
-    trained[algo] = params
-    timing[algo] = {**t, "env_steps_per_s": round(rate)}
+    checkpoint.save(job.out / "checkpoints" / f"{name}.npz", params,
+                    {"task": "objnav", "policy": name, "algo": algo, "agent": agent, "seed": job.run.seed,
+                     "config": dataclasses.asdict(cfg)})
+    trained[name] = (agent, params)
+    timing[name] = {**t, "env_steps_per_s": round(rate)}
   if not devices.is_primary():
     return None, []
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
-  summary, files = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
+  files = []
+  if any(agent != "a2c" for agent in cfg.agent):
+    grown = {n: p["graph"]["adj"][0] for n, (agent, p) in trained.items() if agent.startswith("mgrl")}
+    plots.graph_plot(job.spec, jax.tree_util.tree_map(np.asarray, tasks.graphs), grown, job.out / "graph.png")
+    files.append("graph.png")
+  summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
+  files += more
   plots.curves_plot(curves, cfg.envs * cfg.rollout, job.out / "curves.png",
                     summary.get("random", {}).get("seen_scenes"))
   summary["run"] = {"seeds": cfg.seeds, "env_steps_per_seed": cfg.steps_per_seed, **timing}
@@ -74,27 +91,30 @@ def run_study(cfg: ObjNavConfig, job: Job):
 
 
 def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path):
-  """Scores {algo: params (S, ...)} and the random policy on the same episodes of every split; writes table.md and
-  trajectories.png; returns (summary, files). summary[agent][split][field]; also per room type and the C twin."""
+  """Scores {name: (agent, params (S, ...))} and the random policy on the same episodes of every split; tests the
+  papers' orderings; writes table.md and trajectories.png; returns (summary, files). summary[agent][split][field];
+  also per room type, the C twin and the claims."""
   env = make_env(cfg, spec, cfg.scenes.eval_horizon)
-  net = make_net(cfg, spec, env.num_actions)
+  nets = {agent: make_net(cfg, spec, env.num_actions, agent) for agent, _ in trained.values()}
+  plays = {agent: ev.make_play(env, net) for agent, net in nets.items()}
   unseen = held_out(spec, cfg.scenes.held_out_targets)
   seeds, n = cfg.seeds, cfg.eval_episodes
-  play = ev.make_play(env, net)
-  first = next(iter(trained.values()))  # the random policy runs the same program; its parameters go unread
-  summary, rooms, c_twin = {}, {}, {}
+  first_agent, first = next(iter(trained.values()))  # the random policy runs its program; its parameters go unread
+  summary, rooms, c_twin, paired = {}, {}, {}, {}
   t0 = time.perf_counter()
   for i, split in enumerate(SPLITS):
     tasks = jax.jit(lambda: split_tasks(env, split, n, unseen, cfg.scenes.unseen_seed))()
     facts = ev.episode_facts(env, tasks)
     keys = jax.random.split(jax.random.fold_in(key, i), seeds)
-    outcomes = {"random": play(first, tasks, keys, ev.MODES.index("random"))}
-    for algo, params in trained.items():
-      outcomes[algo] = play(params, tasks, keys, ev.MODES.index("greedy"))
-      outcomes[f"{algo}_sampled"] = play(params, tasks, keys, ev.MODES.index("sampled"))
+    outcomes = {"random": plays[first_agent](first, tasks, keys, ev.MODES.index("random"))}
+    for name, (agent, params) in trained.items():
+      outcomes[name] = plays[agent](params, tasks, keys, ev.MODES.index("greedy"))
+      outcomes[f"{name}_sampled"] = plays[agent](params, tasks, keys, ev.MODES.index("sampled"))
     for agent, episodes in outcomes.items():
       summary.setdefault(agent, {})[split] = ev.score(episodes, facts)
       rooms.setdefault(agent, {})[split] = ev.by_room(episodes, facts, spec.room_names)
+    paired[split] = {a: {"success": np.asarray(e.success), "spl": ev.spl(e, facts["optimal_metres"])}
+                     for a, e in outcomes.items()}
     print(f"[eval] {split}: " + ", ".join(f"{a} {summary[a][split]['success']:.3f}" for a in outcomes), flush=True)
     if split == "unseen_scenes" and trained and cfg.trajectories:
       best = next(iter(trained))
@@ -104,23 +124,27 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path):
                               out / "trajectories.png", f"{best}, greedy, unseen_scenes (seed 0)")
     if split == "unseen_scenes" and cfg.c_twin_episodes:
       few = jax.tree_util.tree_map(lambda x: x[:cfg.c_twin_episodes], tasks)
-      for algo, params in trained.items():
-        c = ev.c_twin(env, net, params, few)
+      for algo, (agent, params) in trained.items():
+        c = ev.c_twin(env, nets[agent], params, few)
         mjx_ok = np.asarray(outcomes[algo].success)[:, :cfg.c_twin_episodes]
         c_twin[algo] = {"episodes": int(mjx_ok.size), "same_outcome": float((mjx_ok == c.success).mean())}
         c_twin[algo]["mjx_success"], c_twin[algo]["mjx_success_ci"] = ev.mean_ci(mjx_ok)
         c_twin[algo]["c_success"], c_twin[algo]["c_success_ci"] = ev.mean_ci(c.success)
         print(f"[c twin] {algo}: MJX {c_twin[algo]['mjx_success']:.3f}, C {c_twin[algo]['c_success']:.3f}, same "
               f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}", flush=True)
-  text = plots.table(summary, seeds, n, c_twin, rooms)
+  verdicts = compare.claims(paired)
+  text = (plots.table(summary, seeds, n, c_twin, rooms) + "\n" + compare.paper_tables(summary)
+          + (compare.claims_table(verdicts) if verdicts else ""))
   (out / "table.md").write_text(text)
   print(text)
-  summary = {**summary, "by_target_room": rooms, "c_twin": c_twin, "eval_s": round(time.perf_counter() - t0, 1)}
+  summary = {**summary, "by_target_room": rooms, "c_twin": c_twin, "claims": verdicts,
+             "eval_s": round(time.perf_counter() - t0, 1)}
   return summary, ["table.md"] + (["trajectories.png"] if trained and cfg.trajectories else [])
 
 
 def load(path: Path, spec: SceneSpec):
-  """(ObjNavConfig, {algo: params}, seed) from a run directory or one checkpoint file; CheckpointError if foreign."""
+  """(ObjNavConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint file; CheckpointError if
+  foreign."""
   files = sorted((path / "checkpoints").glob("*.npz")) if path.is_dir() else [path]
   if not files:
     raise checkpoint.CheckpointError(f"{path}: no checkpoints/*.npz in this run directory")
@@ -136,9 +160,12 @@ def load(path: Path, spec: SceneSpec):
     if cfg is not None and c != cfg:
       raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
     cfg, seed = c, meta.get("seed")
-    trainer = make_trainer(c, spec, meta.get("policy", "a2c"))
-    like = jax.eval_shape(lambda k: jax.vmap(trainer.net.init)(jax.random.split(k, c.seeds)), jax.random.key(0))
-    trained[meta.get("policy", f.stem)], _ = checkpoint.load(f, like)
+    agent = meta.get("agent", "a2c")
+    if agent not in AGENTS:
+      raise checkpoint.CheckpointError(f"{f}: agent {agent!r} is unknown to this version of jaxnav")
+    net = make_net(c, spec, len(ACTIONS), agent)
+    like = jax.eval_shape(lambda k: jax.vmap(net.init)(jax.random.split(k, c.seeds)), jax.random.key(0))
+    trained[meta.get("policy", f.stem)] = (agent, checkpoint.load(f, like)[0])
   return cfg, trained, seed
 
 
@@ -155,6 +182,6 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   return summary, files
 
 
-STUDY = Task(ObjNavConfig, validate, run_study, agents=("actor_critic",), resumable=True,
+STUDY = Task(ObjNavConfig, validate, run_study, agents=tuple(AGENTS), resumable=True,
              shards=lambda cfg: (cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch") if "ppo" in cfg.algo
              else (cfg.envs, "envs per seed"), checkpoints=checkpoints, load=load, evaluate=evaluate)

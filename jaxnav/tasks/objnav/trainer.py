@@ -14,7 +14,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav import optim
+from jaxnav import optim, priors
 from jaxnav.algos import actor_critic as ac
 from jaxnav.envs.objnav import STEP_PENALTY, SUCCESS_REWARD, ObjectNav
 from jaxnav.nn.actor_critic import make_actor_critic
@@ -65,9 +65,11 @@ AXES = TrainState(0, 0, 0, 0, None)
 
 
 class Tasks(NamedTuple):
-  """The training tasks: the auto-reset pool and each task's optimal path (P,) metres, for SPL."""
+  """The training tasks: the auto-reset pool, each task's optimal path (P,) metres (for SPL), and the prior
+  graphs counted in the first training houses."""
   pool: Pool
   optimal: jax.Array
+  graphs: priors.Graphs
 
 
 class Trainer(NamedTuple):
@@ -92,9 +94,17 @@ def make_env(cfg: ObjNavConfig, spec: SceneSpec, horizon: int) -> ObjectNav:
   return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
 
 
-def make_net(cfg: ObjNavConfig, spec: SceneSpec, num_actions: int):
+def make_net(cfg: ObjNavConfig, spec: SceneSpec, num_actions: int, agent: str = "a2c"):
   n = cfg.network
-  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim)
+  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent)
+
+
+def run_name(algo: str, agent: str) -> str:
+  """How a trained (algorithm, agent) pair is named in summaries and checkpoints: the graph agent's name under
+  A2C (the papers' algorithm), the algorithm's for the plain network, both joined otherwise."""
+  if agent == "a2c":
+    return algo
+  return agent if algo == "a2c" else f"{agent}_{algo}"
 
 
 def replay(net, params, core, obs, prev_action, start):
@@ -128,25 +138,27 @@ def shard_local_minibatches(key, xs, batch: int, minibatches: int, shards: int):
 
 
 def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: ObjectNav | None = None,
-                 shards: int = 1) -> Trainer:
-  """The trainer of one algorithm; `env` replaces the default training env (tests: a tiny fixed house); `shards`:
-  the devices the env batch is split over (PPO shuffles within each one's envs)."""
+                 shards: int = 1, agent: str = "a2c") -> Trainer:
+  """The trainer of one algorithm and agent; `env` replaces the default training env (tests: a tiny fixed
+  house); `shards`: the devices the env batch is split over (PPO shuffles within each one's envs)."""
   env = env if env is not None else make_env(cfg, spec, cfg.scenes.train_horizon)
-  auto, L = AutoReset(env), cfg.learning
-  net = make_net(cfg, env.spec, env.num_actions)
+  auto, L, P = AutoReset(env), cfg.learning, cfg.priors
+  net = make_net(cfg, env.spec, env.num_actions, agent)
   opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
   B, T, A = cfg.envs, cfg.rollout, env.num_actions
   vstep = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
 
   def tasks():
-    """The training pool (layout seeds 0 .. pool−1, trained targets) and each task's optimal metres."""
+    """The training pool (layout seeds 0 .. pool−1, trained targets), each task's optimal metres, the priors."""
     params = jax.vmap(lambda k: env.sample_params(k, ~held_out(spec, cfg.scenes.held_out_targets)))(
         layout_keys(0, cfg.scenes.pool))
-    return Tasks(auto.pool_of(params), jax.vmap(lambda p: optimal_distance(env.spec, p))(params))
+    first = jax.tree_util.tree_map(lambda x: x[:P.prior_houses], params.layout)
+    graphs = priors.build(priors.count(env.spec, first), P.room_threshold, P.near_threshold, P.min_share_of_houses)
+    return Tasks(auto.pool_of(params), jax.vmap(lambda p: optimal_distance(env.spec, p))(params), graphs)
 
-  def init_seed(key, pool: Pool):
+  def init_seed(key, pool: Pool, graphs: priors.Graphs):
     k_params, k_tasks, k_run = jax.random.split(key, 3)
-    params = net.init(k_params)
+    params = net.with_prior(net.init(k_params), graphs)
     task = jax.random.randint(k_tasks, (B,), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
     obs, state = jax.tree_util.tree_map(lambda x: x[task], (pool.obs, pool.state))
     carry = Carry(obs, VecState(state, task), net.initial_carry((B,)), jnp.full(B, A), jnp.ones(B, bool),
@@ -154,7 +166,7 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
     return TrainState(params, opt.init(params), carry, k_run, jnp.zeros((), jnp.int32))
 
   def init(key, tasks: Tasks):
-    return jax.vmap(init_seed, (0, None), AXES)(jax.random.split(key, cfg.seeds), tasks.pool)
+    return jax.vmap(init_seed, (0, None, None), AXES)(jax.random.split(key, cfg.seeds), tasks.pool, tasks.graphs)
 
   def rollout(params, carry: Carry, key, pool: Pool, optimal):
     def step(c: Carry, k):
@@ -211,6 +223,7 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
     env_out, traj, last_value = rollout(state.params, state.env, k_roll, tasks.pool, tasks.optimal)
     adv, ret = ac.gae(traj.reward, traj.value, traj.done, last_value, L.gamma, L.gae_lambda)
     params, opt_state, losses = learn(state.params, state.opt_state, state.env.core, traj, adv, ret, k_learn)
+    params = net.learn_structure(params, traj.obs, traj.start)  # MGRL's graph grows with what it saw
     done = traj.done
     ended = jnp.maximum(done.sum(), 1)
     per_episode = lambda x: jnp.sum(jnp.where(done, x, 0.0)) / ended  # noqa: E731
@@ -230,9 +243,9 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
   return Trainer(tasks, init, run, rollout, env, net)
 
 
-def make_train(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c"):
+def make_train(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", agent: str = "a2c"):
   """train(key) -> (params (S, ...), curves {name: (S, updates)}): the whole training in one program."""
-  trainer = make_trainer(cfg, spec, algo)
+  trainer = make_trainer(cfg, spec, algo, agent=agent)
 
   def train(key):
     tasks = trainer.tasks()

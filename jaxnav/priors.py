@@ -1,0 +1,98 @@
+"""Knowledge graphs of object relations counted in training houses (jaxnav's stand-in for Visual Genome): the
+object graph (same room or near), distil-adapt's multi-channel graph (one channel per room type plus identity),
+and MGRL's structure update (objects seen close in adjacent steps become neighbours).
+
+Nodes are the object classes: the spec's furniture then its targets (N = F + T), node n being scan class n + 2
+(the scan's 0 and 1 are nothing and wall). All functions are pure; `cooccurrence` counts one house (vmap and
+sum for many, `count`).
+"""
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxnav.layout import SLOTS_PER_ROOM, Layout
+from jaxnav.spec import SceneSpec
+
+FIRST_OBJECT_CLASS = 2  # scan class of node 0
+
+
+class Counts(NamedTuple):
+  """Co-occurrence counts over houses. Diagonals count the rooms (or targets) an object appears in."""
+  houses: jax.Array     # () houses counted
+  same_room: jax.Array  # (K, N, N) rooms of type k holding both objects (diagonal: rooms holding the object)
+  near: jax.Array       # (N, N) target instances beside a piece of furniture, symmetric
+
+
+class Graphs(NamedTuple):
+  """The prior graphs an agent starts from (0/1 float32)."""
+  objects: jax.Array    # (N, N) same room or near, no self-loops (GCN-input's and MGRL's prior)
+  rooms: jax.Array      # (K + 1, N, N) co-occurrence per room type, then identity (distil-adapt's channels)
+
+
+def num_nodes(spec: SceneSpec) -> int:
+  return spec.num_furniture + spec.num_targets
+
+
+def cooccurrence(spec: SceneSpec, layout: Layout) -> Counts:
+  """The counts of one house: which objects share each room, which target sits beside which furniture."""
+  n, f, k = num_nodes(spec), spec.num_furniture, spec.num_rooms
+  cells = layout.room_active.shape[0]
+  furn_cell = jnp.arange(layout.furn_class.shape[0]) // SLOTS_PER_ROOM                   # (S,)
+  target_cell = furn_cell[layout.target_furn]                                            # (T,)
+  node_of = lambda cls, offset: jnp.where(cls >= 0, cls + offset, n)  # noqa: E731  # n: a dropped row
+  present = jnp.zeros((cells, n + 1), jnp.float32)
+  present = present.at[furn_cell, node_of(layout.furn_class, 0)].max(1.0)
+  present = present.at[target_cell, node_of(layout.target_class, f)].max(1.0)[:, :n]     # (C, N) 0/1
+  room_type = jax.nn.one_hot(jnp.where(layout.room_active, layout.room_type, -1), k)    # (C, K), inactive: 0
+  same_room = jnp.einsum("ck,cn,cm->knm", room_type, present, present)
+  furn_node = layout.furn_class[layout.target_furn]                                      # (T,)
+  near = jnp.zeros((n + 1, n + 1)).at[node_of(furn_node, 0), node_of(layout.target_class, f)].add(
+      layout.target_mask & (furn_node >= 0))[:n, :n]
+  return Counts(jnp.ones(()), same_room, near + near.T)
+
+
+def count(spec: SceneSpec, layouts: Layout) -> Counts:
+  """The counts summed over a batch of houses (leading axis H)."""
+  return jax.tree_util.tree_map(lambda x: x.sum(0), jax.vmap(lambda l: cooccurrence(spec, l))(layouts))
+
+
+def share(pair: jax.Array, single: jax.Array) -> jax.Array:
+  """pair_ij / min(single_i, single_j): the share of the rarer object's appearances it makes with the other
+  (0 where either never appears). pair: (..., N, N), single: (..., N)."""
+  rarer = jnp.minimum(single[..., :, None], single[..., None, :])
+  return jnp.where(rarer > 0, pair / jnp.maximum(rarer, 1), 0.0)
+
+
+def build(counts: Counts, room_threshold: float = 0.5, near_threshold: float = 0.2,
+          min_houses: float = 0.01) -> Graphs:
+  """Edges where two objects share at least `room_threshold` of the rarer one's rooms (a room-type channel: of
+  its rooms of that type), or a target sits beside a furniture class in `near_threshold` of the target's
+  placements; a pair met in fewer than `min_houses` of the houses is noise and gets no edge."""
+  n = counts.near.shape[0]
+  enough = lambda c: c >= min_houses * counts.houses  # noqa: E731
+  per_type = jnp.diagonal(counts.same_room, axis1=1, axis2=2)                      # (K, N)
+  rooms = (share(counts.same_room, per_type) >= room_threshold) & enough(counts.same_room)
+  total = counts.same_room.sum(0)
+  same = (share(total, jnp.diagonal(total)) >= room_threshold) & enough(total)
+  near = (share(counts.near, counts.near.sum(0)) >= near_threshold) & enough(counts.near)
+  off = ~jnp.eye(n, dtype=bool)
+  objects = (same | near) & off
+  rooms = jnp.concatenate([rooms & off, jnp.eye(n, dtype=bool)[None]])
+  return Graphs(objects.astype(jnp.float32), rooms.astype(jnp.float32))
+
+
+def close_objects(spec: SceneSpec, classes: jax.Array, depth: jax.Array, distance: float) -> jax.Array:
+  """(..., N) bool: the objects some ray hits within `distance` metres. classes, depth: (..., R)."""
+  node = classes.astype(jnp.int32) - FIRST_OBJECT_CLASS
+  hit = (node[..., None] == jnp.arange(num_nodes(spec))) & (depth <= distance)[..., None]   # (..., R, N)
+  return hit.any(-2)
+
+
+def structure_update(adj: jax.Array, close: jax.Array, start: jax.Array) -> jax.Array:
+  """MGRL's online structure update: objects close at consecutive steps of one episode become neighbours.
+  adj: (N, N) 0/1; close: (T, B, N) bool; start: (T, B) bool, an episode begins at step t."""
+  prev, now = close[:-1], close[1:] & ~start[1:, :, None]                          # pairs (t − 1, t)
+  seen = jnp.einsum("tbn,tbm->nm", prev.astype(jnp.float32), now.astype(jnp.float32)) > 0
+  seen = (seen | seen.T) & ~jnp.eye(adj.shape[0], dtype=bool)
+  return jnp.maximum(adj, seen.astype(adj.dtype))

@@ -1,0 +1,103 @@
+"""The papers' orderings of graph-prior agents tested on jaxnav's houses: paired differences over the same episodes
+and seeds, their 95 % intervals and a verdict in words; the tables in distil-adapt's and MGRL's layouts."""
+import numpy as np
+
+from jaxnav.tasks.objnav import evaluate as ev
+from jaxnav.tasks.objnav.splits import SPLITS
+
+# (paper, better, worse, what the paper reports). distil-adapt's numbers survive for Table 1 only (its Tables 2 and
+# 4 lost theirs in the text copy); its "A3C" row has no numbers, the ordering is its text's.
+CLAIMS = [
+    ("distil-adapt", "gtn_critic", "gcn_input", "Table 1: 43.8 vs 35.13 success, 17.27 vs 15.47 SPL"),
+    ("distil-adapt", "gcn_input", "a2c", "Table 1 / text: the scene-prior GCN above plain A3C"),
+    ("distil-adapt", "gtn_critic", "gtn_input", "Table 2: the graph in the critic above the graph as input"),
+    ("distil-adapt", "gtn_input", "gtn_policy", "Table 2 / text: input above the policy"),
+    ("MGRL", "mgrl", "a2c", "Table 1: 61.4 / 64.4 / 61.22 vs 59.9 / 58.8 / 58.89 success"),
+    ("MGRL", "a2c", "random", "Table 1: 59.9 / 58.8 / 58.89 vs 50.4 / 36.4 / 55.67"),
+    ("MGRL", "mgrl", "mgrl_graph_only", "Table 3: 73.2 vs 71.0 on seen scenes (60.12 vs 63.12 on new ones)"),
+    ("MGRL", "mgrl", "gcn_input", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
+]
+
+# The papers' own figures beside ours (their simulators, houses and horizons: a reference, not a match).
+PAPER_TABLES = {
+    "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
+        "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
+        "savn": "40.86 / 16.15, 28.70 / 13.91 (SAVN)"},
+    "MGRL Table 1 (AI2-THOR success, test 1 / 2 / 3)": {
+        "random": "50.4 / 36.4 / 55.67", "a2c": "59.9 / 58.8 / 58.89", "mgrl": "61.4 / 64.4 / 61.22"},
+    "MGRL Table 2 (success, new scenes)": {"gcn_input": "56.9 (Yang et al.)", "mgrl": "60.12"},
+    "MGRL Table 3 (success, seen / new scenes)": {"mgrl": "73.2 / 60.12", "mgrl_graph_only": "71.0 / 63.12"},
+}
+LAYOUTS = {  # our rows in each paper's layout
+    "distil-adapt": ("random", "a2c", "gcn_input", "gtn_policy", "gtn_input", "gtn_critic"),
+    "MGRL": ("random", "a2c", "gcn_input", "mgrl_graph_only", "mgrl"),
+}
+
+
+def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
+  """(mean, 95 % half-width) of better − worse, paired on the same (S, E) episodes: over the seeds' mean
+  differences (Student t) when S > 1, else over episodes."""
+  return ev.mean_ci(np.asarray(better, float) - np.asarray(worse, float))
+
+
+def verdict(mean: float, half: float | None) -> str:
+  if half is None:
+    return "within noise"
+  return "holds" if mean - half > 0 else "reversed" if mean + half < 0 else "within noise"
+
+
+def claims(outcomes: dict) -> list[dict]:
+  """The claims whose two agents were run: outcomes {split: {agent: {"success": (S, E), "spl": (S, E)}}} ->
+  [{paper, claim, reported, split: {metric: {diff, ci, verdict}}}]."""
+  out = []
+  for paper, better, worse, reported in CLAIMS:
+    if not all(a in outcomes[SPLITS[0]] for a in (better, worse)):
+      continue
+    row = {"paper": paper, "claim": f"{better} > {worse}", "reported": reported}
+    for split in SPLITS:
+      a, b = outcomes[split][better], outcomes[split][worse]
+      row[split] = {}
+      for metric in ("success", "spl"):
+        mean, half = paired(a[metric], b[metric])
+        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half)}
+    out.append(row)
+  return out
+
+
+def _pct(x, ci=None) -> str:
+  return f"{100 * x:+.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
+
+
+def claims_table(rows: list[dict]) -> str:
+  """Markdown: each claim, the paired success and SPL differences (points) per split and the verdicts."""
+  lines = ["## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width,"
+           " points)", "", "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | the paper |",
+           "|---|---|---|---|---|---|---|"]
+  for r in rows:
+    for split in SPLITS:
+      s, p = r[split]["success"], r[split]["spl"]
+      lines.append(f"| {r['paper']} | {r['claim']} | {split} | {_pct(s['diff'], s['ci'])} | "
+                   f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {r['reported']} |")
+  return "\n".join(lines) + "\n"
+
+
+def paper_tables(summary: dict) -> str:
+  """Markdown: our agents in each paper's layout (success / SPL %, all and L≥5, per split), the paper's own
+  figures beside."""
+  lines = []
+  for paper, agents in LAYOUTS.items():
+    present = [a for a in agents if a in summary]
+    if len(present) < 2:
+      continue
+    lines += [f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits", "",
+              "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper |",
+              "|---" * (len(SPLITS) + 3) + "|"]
+    for a in present:
+      cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in SPLITS]
+      u = summary[a]["unseen_scenes"]
+      theirs = "; ".join(f"{v}" for name, table in PAPER_TABLES.items() if name.startswith(paper)
+                         for k, v in table.items() if k == a)
+      lines.append(f"| {a} | " + " | ".join(cells) + f" | {100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f} | "
+                   f"{theirs or '–'} |")
+    lines.append("")
+  return "\n".join(lines)
