@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxnav import priors, semantics
 from jaxnav.nn import graph
-from jaxnav.nn.layers import dense, gcn_norm, glorot, lstm
+from jaxnav.nn.layers import dense, lstm
 from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
@@ -19,8 +19,11 @@ RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one laye
 AGENTS = {"a2c": (None, None), "gcn_input": ("gcn", "input"), "gtn_critic": ("gtn", "critic"),
           "gtn_input": ("gtn", "input"), "gtn_policy": ("gtn", "policy"), "mgrl": ("mgrl", "input"),
           "mgrl_graph_only": ("mgrl", "alone")}
-GCN_WIDTHS = (16, 8)   # scene-prior GCN's hidden node widths, then 1 per node (savn's 1024, 1024, 1 made small)
-GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH = 2, 1, 16  # distil-adapt: a two-edge meta-path; the GTN's 2 channels
+# Graph widths. The papers' 512- and 1024-wide node features are made narrow: per sample, every node carries its
+# own hidden units, and those (not the matmuls) are what a CPU pays for (16 wide: a graph agent trained at 0.68x
+# a2c's env steps/s; these widths: eval/bench/graph_agents.json).
+GCN_WIDTHS = (8, 4)  # scene-prior GCN: hidden node widths, then 1 per node (savn's models/gcn.py: 1024, 1024, 1)
+GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH = 2, 1, 4  # the GTN's 2 channels; a two-edge meta-path (distil-adapt)
 MGRL_HIDDEN, MGRL_DIM = 32, 16
 
 
@@ -85,27 +88,21 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
     mix_in = (hidden + 3 * num_classes + 3 + spec.num_rooms + class_dim + num_actions + 1
               + (graph_out if place == "input" else 0))
   head_in = lambda where: hidden + (graph_out if place == where else 0)  # noqa: E731
-  meta_paths = graph.gtn_meta_paths(GTN_CHANNELS, GTN_LAYERS)
-  mgrl_net = graph.mgrl_gcn(MGRL_HIDDEN, MGRL_DIM)
+  graph_net = {"gcn": graph.scene_prior_gcn(GCN_WIDTHS), "gtn": graph.gtn(GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH),
+               "mgrl": graph.mgrl_gcn(MGRL_HIDDEN, MGRL_DIM), None: None}[family]
   readout = dense(graph_out)
   prior_shape = {"gcn": (nodes, nodes), "mgrl": (nodes, nodes), "gtn": (spec.num_rooms + 1, nodes, nodes)}
 
   def init_graph(key):
-    ks = jax.random.split(key, 6)
+    k_net, k_out = jax.random.split(key)
     p = {"adj": jnp.zeros(prior_shape[family])}
     if family == "gcn":
-      widths = (class_dim,) + GCN_WIDTHS
-      p["score"] = glorot(ks[0], (1, GCN_WIDTHS[0]))[0]
-      p["layers"] = [glorot(k, (a, b)) for k, a, b in zip(ks[1:], widths, widths[1:] + (1,))]
-      p["readout"] = readout.init(ks[4], nodes)
+      p["net"], p["readout"] = graph_net.init(k_net, class_dim), readout.init(k_out, nodes)
     elif family == "gtn":
-      p["meta"] = meta_paths.init(ks[0], spec.num_rooms + 1)
-      p["score"] = glorot(ks[1], (1, GTN_WIDTH))[0]
-      p["w"] = glorot(ks[2], (class_dim, GTN_WIDTH))
-      p["node_out"] = glorot(ks[3], (GTN_WIDTH, 1))[:, 0]
-      p["readout"] = readout.init(ks[4], GTN_CHANNELS * nodes)
+      p["net"] = graph_net.init(k_net, spec.num_rooms + 1, class_dim)
+      p["readout"] = readout.init(k_out, GTN_CHANNELS * nodes)
     else:
-      p["gcn"] = mgrl_net.init(ks[0], target_words.shape[1])
+      p["net"] = graph_net.init(k_net, node_words.shape[1])
     return p
 
   def init(key):
@@ -122,32 +119,14 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
       params["graph"] = init_graph(ks[8])
     return params
 
-  def node_scores(obs):
-    """(..., N): how near a ray sees each object (1 at the robot, 0 unseen or beyond range)."""
-    node = obs["classes"].astype(jnp.int32) - priors.FIRST_OBJECT_CLASS              # (..., R)
-    near = 1.0 - obs["depth"] / max_range
-    return jnp.max(jnp.where(node[..., None] == jnp.arange(nodes), near[..., None], 0.0), -2)
-
   def graph_features(p, obs, words):
     """(..., graph_out) for a batch of observations; words: (N, class_dim) projected word vectors."""
     adj = jax.lax.stop_gradient(p["adj"])  # the prior is counted (and MGRL's grown), not learnt by gradient
     if family == "mgrl":
-      distance = graph.target_distances(mgrl_net.apply(p["gcn"], node_words, adj))[target_node]  # (T, N)
+      distance = graph.target_distances(graph_net.apply(p["net"], node_words, adj))[target_node]  # (T, N)
       return graph.view_distances(obs["views"][..., priors.FIRST_OBJECT_CLASS:], distance[obs["target"]])
-    score = node_scores(obs)                                                           # (..., N)
-    if family == "gcn":
-      # layer 1 is linear in the score, so Â meets the (..., N) scores and the shared (N, f) words apart
-      a_hat = gcn_norm(adj)
-      h = jax.nn.relu((score @ a_hat.T)[..., None] * p["score"] + a_hat @ (words @ p["layers"][0]))
-      for w in p["layers"][1:-1]:
-        h = jax.nn.relu(a_hat @ (h @ w))
-      out = (h @ p["layers"][-1])[..., 0] @ a_hat.T                                   # (..., N)
-    else:
-      adj_c = graph.gcn_adjacency(meta_paths.apply(p["meta"], adj))                   # (C, N, N), once per call
-      shared = adj_c @ (words @ p["w"])                                                # (C, N, f)
-      h = jax.nn.relu(jnp.einsum("...m,cnm->...cn", score, adj_c)[..., None] * p["score"] + shared)
-      out = (h @ p["node_out"]).reshape(score.shape[:-1] + (-1,))                      # (..., C·N)
-    return jax.nn.relu(readout.apply(p["readout"], out))
+    score = graph.node_scores(obs["classes"], obs["depth"], nodes, max_range)          # (..., N)
+    return jax.nn.relu(readout.apply(p["readout"], graph_net.apply(p["net"], adj, score, words)))
 
   def apply(params, carry, obs, prev_action):
     # projections of the class tables once per call, not per env: (C, e) and (T, e)

@@ -9,14 +9,16 @@ from jaxnav.nn.layers import Layer, gcn_norm, glorot
 GTN_INIT = 0.1  # seongjunyun/Graph_Transformer_Networks: constant, so every edge type starts equally weighted
 
 
-def row_normalise(adj: jax.Array) -> jax.Array:
-  """D^-1 A, rows of no degree left zero (the GTN's `norm`: inf -> 0). adj: (..., N, N)."""
-  degree = adj.sum(-1, keepdims=True)
-  return jnp.where(degree > 0, adj / jnp.where(degree > 0, degree, 1.0), 0.0)
-
-
 def without_self_loops(adj: jax.Array) -> jax.Array:
   return adj * (1.0 - jnp.eye(adj.shape[-1], dtype=adj.dtype))
+
+
+def gtn_norm(adj: jax.Array, self_loops: bool = False) -> jax.Array:
+  """The reference's `norm`: self-loops dropped (or made exactly I), each column divided by its sum, a zero
+  sum giving zeros (its inf -> 0). adj: (..., N, N)."""
+  adj = without_self_loops(adj) + (jnp.eye(adj.shape[-1], dtype=adj.dtype) if self_loops else 0.0)
+  degree = adj.sum(-2, keepdims=True)
+  return jnp.where(degree > 0, adj / jnp.where(degree > 0, degree, 1.0), 0.0)
 
 
 def gt_conv(out_channels: int) -> Layer:
@@ -32,8 +34,7 @@ def gt_conv(out_channels: int) -> Layer:
 
 def gtn_meta_paths(out_channels: int, layers: int) -> Layer:
   """The GTN's learnt meta-path adjacency: (K, N, N) -> (C_out, N, N). The first layer multiplies two soft
-  selections, each later one multiplies by another (paths of `layers` + 1 edges); between layers the product is
-  row-normalised without self-loops, as the reference does."""
+  selections, each later one multiplies the normalised product by another (paths of `layers` + 1 edges)."""
   convs = [gt_conv(out_channels) for _ in range(layers + 1)]
 
   def init(key, edge_types):
@@ -42,14 +43,68 @@ def gtn_meta_paths(out_channels: int, layers: int) -> Layer:
   def apply(params, adj):
     h = convs[0].apply(params[0], adj) @ convs[1].apply(params[1], adj)
     for conv, p in zip(convs[2:], params[2:]):
-      h = row_normalise(without_self_loops(h)) @ conv.apply(p, adj)
-    return row_normalise(without_self_loops(h))
+      h = gtn_norm(h) @ conv.apply(p, adj)
+    return h
   return Layer(init, apply)
 
 
 def gcn_adjacency(meta: jax.Array) -> jax.Array:
-  """Before the per-channel GCN: self-loops added back, then D^-1 (the reference's GCN input). (..., N, N)."""
-  return row_normalise(without_self_loops(meta) + jnp.eye(meta.shape[-1], dtype=meta.dtype))
+  """The aggregation of the GTN's per-channel GCN, `norm(H, add=True).t()` in the reference: self-loops made I,
+  then D^-1 H̃ᵀ. (..., N, N)."""
+  return jnp.swapaxes(gtn_norm(meta, self_loops=True), -1, -2)
+
+
+def node_scores(classes: jax.Array, depth: jax.Array, nodes: int, max_range: float) -> jax.Array:
+  """(..., N) the observation score of each object node: how near a ray sees it (1 at the robot, 0 unseen).
+  classes, depth: (..., R); node n is scan class n + 2. A scatter-max per scan: 5x faster on a CPU than
+  comparing every ray with every node."""
+  node = classes.astype(jnp.int32) - 2
+  node = jnp.where(node >= 0, node, nodes)                                  # nothing and wall: a dropped slot
+  near = 1.0 - depth / max_range
+  scan = lambda n, v: jnp.zeros(nodes + 1, v.dtype).at[n].max(v)[:nodes]  # noqa: E731
+  for _ in range(node.ndim - 1):
+    scan = jax.vmap(scan)
+  return scan(node, near)
+
+
+def scene_prior_gcn(widths: tuple[int, ...]) -> Layer:
+  """Yang et al.'s scene-prior GCN (savn's models/gcn.py made small): GCN layers of `widths` then 1 per node over
+  Â of the object graph, node features the node's score ⊕ its projected word vector; ReLU between, no bias.
+  apply(params, adj (N, N), score (..., N), words (N, e)) -> (..., N). The first layer is linear in the score, so
+  Â meets the (..., N) scores and the shared (N, f) words apart (no (..., N, e) tensor is built)."""
+  def init(key, word_dim):
+    ks = jax.random.split(key, len(widths) + 2)
+    sizes = (word_dim,) + tuple(widths)
+    return {"score": glorot(ks[0], (1, widths[0]))[0],
+            "layers": [glorot(k, (a, b)) for k, a, b in zip(ks[1:], sizes, sizes[1:] + (1,))]}
+
+  def apply(params, adj, score, words):
+    a_hat = gcn_norm(adj)
+    h = jax.nn.relu((score @ a_hat.T)[..., None] * params["score"] + a_hat @ (words @ params["layers"][0]))
+    for w in params["layers"][1:-1]:  # Â unbatched against (..., N, f): one matmul, not one per sample
+      h = jax.nn.relu(jnp.einsum("nm,...mf->...nf", a_hat, h @ w))
+    return (h @ params["layers"][-1])[..., 0] @ a_hat.T
+  return Layer(init, apply)
+
+
+def gtn(channels: int, layers: int, width: int) -> Layer:
+  """Distil-adapt's GTN: meta-path adjacencies learnt over the K edge types, a GCN of shared weight on each
+  channel (node features: the score ⊕ the projected word vector), ReLU, one output per node and channel.
+  apply(params, adj (K, N, N), score (..., N), words (N, e)) -> (..., C·N). The adjacencies depend on the
+  parameters only: computed once per call, not per sample."""
+  meta_paths = gtn_meta_paths(channels, layers)
+
+  def init(key, edge_types, word_dim):
+    ks = jax.random.split(key, 4)
+    return {"meta": meta_paths.init(ks[0], edge_types), "score": glorot(ks[1], (1, width))[0],
+            "w": glorot(ks[2], (word_dim, width)), "node_out": glorot(ks[3], (width, 1))[:, 0]}
+
+  def apply(params, adj, score, words):
+    adj_c = gcn_adjacency(meta_paths.apply(params["meta"], adj))                     # (C, N, N)
+    shared = adj_c @ (words @ params["w"])                                           # (C, N, f)
+    h = jax.nn.relu(jnp.einsum("...m,cnm->...cn", score, adj_c)[..., None] * params["score"] + shared)
+    return (h @ params["node_out"]).reshape(score.shape[:-1] + (-1,))
+  return Layer(init, apply)
 
 
 def mgrl_gcn(hidden: int, out_dim: int) -> Layer:

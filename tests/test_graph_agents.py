@@ -1,0 +1,194 @@
+"""The graph-prior agents: prior graphs against co-occurrences counted by hand in a tiny spec's houses, MGRL's
+structure update and distance features on hand-worked cases, the GTN's channel softmax and meta-path product
+against numpy, and every agent trained and scored from the CLI on a tiny run."""
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_objnav import tiny_spec, tiny_toml
+
+from jaxnav import priors
+from jaxnav.envs.objnav import ObjectNav
+from jaxnav.eval import main as eval_main
+from jaxnav.layout import SLOTS_PER_ROOM
+from jaxnav.nn import graph
+from jaxnav.nn.actor_critic import AGENTS
+from jaxnav.spec import default_spec
+from jaxnav.tasks.objnav.config import ObjNavConfig, Scenes
+from jaxnav.tasks.objnav.run import load
+from jaxnav.tasks.objnav.trainer import make_trainer
+from jaxnav.tasks.objnav.splits import SPLITS, layout_keys
+from jaxnav.train import main as train_main
+
+
+def counted_by_hand(spec, layouts):
+  """Loops over houses, rooms, furniture slots and target slots: (same_room (K, N, N), near (N, N))."""
+  n, f = priors.num_nodes(spec), spec.num_furniture
+  same, near = np.zeros((spec.num_rooms, n, n)), np.zeros((n, n))
+  for h in range(layouts.room_active.shape[0]):
+    lay = jax.tree_util.tree_map(lambda x: np.asarray(x[h]), layouts)
+    for cell in np.flatnonzero(lay.room_active):
+      here = {int(c) for s, c in enumerate(lay.furn_class) if s // SLOTS_PER_ROOM == cell and c >= 0}
+      here |= {f + int(c) for c, s in zip(lay.target_class, lay.target_furn)
+               if c >= 0 and s // SLOTS_PER_ROOM == cell}
+      for i in here:
+        for j in here:
+          same[lay.room_type[cell], i, j] += 1
+    for c, s in zip(lay.target_class, lay.target_furn):
+      if c >= 0 and lay.furn_class[s] >= 0:
+        near[lay.furn_class[s], f + c] += 1
+        near[f + c, lay.furn_class[s]] += 1
+  return same, near
+
+
+def test_prior_graphs_match_counted_cooccurrences():
+  spec = tiny_spec()
+  env = ObjectNav(spec)
+  layouts = jax.jit(jax.vmap(lambda k: env.sample_params(k).layout))(layout_keys(0, 24))
+  counts = priors.count(spec, layouts)
+  same, near = counted_by_hand(spec, layouts)
+  assert float(counts.houses) == 24 and same.sum() > 0 and near.sum() > 0
+  np.testing.assert_array_equal(counts.same_room, same)
+  np.testing.assert_array_equal(counts.near, near)
+  # the thresholds, by hand: the share of the rarer object's rooms (or placements), and enough houses
+  graphs = priors.build(counts, 0.5, 0.2, 0.1)
+  total = same.sum(0)
+  rooms_of = np.diag(total)
+  rarer = np.minimum(rooms_of[:, None], rooms_of[None])
+  edge = (total / np.maximum(rarer, 1) >= 0.5) & (rarer > 0) & (total >= 2.4)
+  placed = near.sum(0)
+  rarer = np.minimum(placed[:, None], placed[None])
+  edge |= (near / np.maximum(rarer, 1) >= 0.2) & (rarer > 0) & (near >= 2.4)
+  np.fill_diagonal(edge, False)
+  np.testing.assert_array_equal(np.asarray(graphs.objects), edge.astype(np.float32))
+  assert graphs.rooms.shape == (spec.num_rooms + 1,) + edge.shape
+  np.testing.assert_array_equal(graphs.rooms[-1], np.eye(len(edge)))            # the identity channel
+
+
+def test_structure_update_joins_objects_close_at_consecutive_steps():
+  adj = jnp.zeros((4, 4)).at[0, 1].set(1.0).at[1, 0].set(1.0)
+  close = np.zeros((3, 2, 4), bool)
+  close[0, 0, 2], close[1, 0, 3] = True, True      # env 0: object 2 then 3 in one episode -> edge 2-3
+  close[1, 1, 0], close[2, 1, 1] = True, True      # env 1: 0 then 1, but an episode begins at step 2 -> no edge
+  close[2, 0, 3] = True                            # 3 then 3: no self-loop
+  start = np.zeros((3, 2), bool)
+  start[2, 1] = True
+  new = np.asarray(priors.structure_update(adj, jnp.asarray(close), jnp.asarray(start)))
+  expected = np.asarray(adj).copy()
+  expected[2, 3] = expected[3, 2] = 1.0
+  np.testing.assert_array_equal(new, expected)
+
+
+def test_close_objects_reads_the_scan():
+  spec = tiny_spec()
+  classes = jnp.array([0, 1, 2, 2 + spec.num_furniture, 3])   # nothing, wall, furniture 0, target 0, furniture 1
+  depth = jnp.array([1.0, 1.0, 1.0, 1.4, 2.0])
+  close = np.asarray(priors.close_objects(spec, classes, depth, 1.5))
+  assert set(np.flatnonzero(close)) == {0, spec.num_furniture}                # furniture 1 is too far
+
+
+def test_training_grows_only_mgrls_graph():
+  """One update in the default houses: MGRL's graph gains the pairs its envs saw close at consecutive steps; the
+  scene-prior GCN's stays the counted prior (no gradient reaches it either)."""
+  cfg = ObjNavConfig(envs=16, rollout=20, seeds=1, scenes=Scenes(pool=64))
+  spec = default_spec()
+  for agent, grows in (("mgrl", True), ("gcn_input", False)):
+    trainer = make_trainer(cfg, spec, "a2c", agent=agent)
+    tasks = jax.jit(trainer.tasks)()
+    state = jax.jit(trainer.init)(jax.random.key(0), tasks)
+    after, _ = jax.jit(lambda s, t: trainer.run(s, 1, t))(state, tasks)
+    before, now = np.asarray(state.params["graph"]["adj"]), np.asarray(after.params["graph"]["adj"])
+    np.testing.assert_array_equal(before[0], tasks.graphs.objects)
+    assert (now >= before).all() and (now.sum() > before.sum()) == grows, agent
+
+
+def reference_norm(h, add=False):
+  """seongjunyun/Graph_Transformer_Networks' `norm`, transcribed: transpose, drop (or set) the diagonal, D^-1 on
+  the left with inf -> 0, transpose back."""
+  h = h.T * (1 - np.eye(len(h))) + (np.eye(len(h)) if add else 0)
+  deg = h.sum(1)
+  inv = np.where(deg > 0, 1 / np.where(deg > 0, deg, 1), 0.0)
+  return (np.diag(inv) @ h).T
+
+
+def numpy_gtn(ws, adj):
+  """The reference GTN's adjacency path: softmax channel selections, H = Q1 Q2, then H = norm(H) Q_l per later
+  layer; and each channel's GCN aggregation norm(H, add=True).t()."""
+  select = [np.einsum("ck,knm->cnm", np.exp(w) / np.exp(w).sum(1, keepdims=True), adj) for w in ws]
+  h = select[0] @ select[1]
+  for q in select[2:]:
+    h = np.stack([reference_norm(c) for c in h]) @ q
+  return h, np.stack([reference_norm(c, add=True).T for c in h])
+
+
+def test_gtn_channel_softmax_and_meta_path_match_numpy():
+  rng = np.random.default_rng(0)
+  adj = (rng.random((5, 6, 6)) < 0.3).astype(np.float32)
+  adj[:, :, 2] = 0.0                                                           # no edges into node 2: inf -> 0
+  layer = graph.gtn_meta_paths(out_channels=2, layers=2)
+  assert all(np.allclose(p["w"], 0.1) for p in layer.init(jax.random.key(0), 5))  # the reference's constant
+  params = [{"w": jnp.asarray(rng.normal(size=(2, 5)), jnp.float32)} for _ in range(3)]
+  meta, aggregate = numpy_gtn([np.asarray(p["w"]) for p in params], adj)
+  out = layer.apply(params, jnp.asarray(adj))
+  np.testing.assert_allclose(out, meta, rtol=1e-5, atol=1e-6)
+  np.testing.assert_allclose(graph.gcn_adjacency(out), aggregate, rtol=1e-5, atol=1e-6)
+  soft = np.asarray(graph.gt_conv(2).apply(params[0], jnp.asarray(adj)))
+  s = np.exp(params[0]["w"]) / np.exp(params[0]["w"]).sum(1, keepdims=True)
+  np.testing.assert_allclose(soft[1], sum(s[1, k] * adj[k] for k in range(5)), rtol=1e-5, atol=1e-6)
+
+
+def test_mgrl_distance_features_on_a_hand_computed_case():
+  h = jnp.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])                           # cos(0,1) 0, cos(0,2) = cos(1,2) = 1/√2
+  d = np.asarray(graph.target_distances(h))
+  np.testing.assert_allclose(d, [[0, 1, 1 - 2 ** -0.5], [1, 0, 1 - 2 ** -0.5], [1 - 2 ** -0.5] * 2 + [0]], atol=1e-6)
+  visible = jnp.array([[True, True, False], [False, False, False], [False, True, True]])  # left, front, right
+  to_target = jnp.asarray(d[2])                                                 # the target is node 2
+  np.testing.assert_allclose(graph.view_distances(visible, to_target), [1 - 2 ** -0.5, 1.0, 0.0], atol=1e-6)
+  emb = graph.mgrl_gcn(8, 4)
+  x = jax.random.normal(jax.random.key(1), (3, 5))
+  out = emb.apply(emb.init(jax.random.key(2), 5), x, jnp.asarray([[0, 1, 0], [1, 0, 0], [0, 0, 0.0]]))
+  np.testing.assert_allclose(out.sum(-1), 1.0, rtol=1e-5)                       # softmax rows: cosines in [0, 1]
+  assert (np.asarray(graph.target_distances(out)) <= 1 + 1e-6).all()
+
+
+def test_every_agent_trains_and_is_scored_from_the_cli(tmp_path):
+  """Each graph agent (and a2c) through `python -m jaxnav.train --task objnav --agent ...` on the tiny house:
+  summary[agent][split] for all, the claims, graph.png, MGRL's graph grown by what it saw, and jaxnav.eval
+  reproducing the scores from the checkpoints."""
+  spec = tmp_path / "tiny.toml"
+  spec.write_text(tiny_toml())
+  out = tmp_path / "run"
+  assert train_main(["--task", "objnav", "--spec", str(spec), "--agent", ",".join(AGENTS), "--envs", "8",
+                     "--rollout", "5", "--env-steps", "120", "--pool", "8", "--eval-episodes", "4",
+                     "--c-twin-episodes", "0", "--trajectories", "0", "--eval-horizon", "15", "--hidden", "16",
+                     "--log-every", "3", "--out", str(out)]) == 0
+  summary = json.loads((out / "summary.json").read_text())
+  for agent in list(AGENTS) + ["random"]:
+    for split in SPLITS:
+      row = summary[agent][split]
+      assert all(0 <= row[f] <= 1 for f in ("success", "spl", "success_l5", "spl_l5")), (agent, split)
+  claims = {c["claim"] for c in summary["claims"]}
+  assert {"gtn_critic > gcn_input", "mgrl > a2c", "a2c > random", "mgrl > mgrl_graph_only"} <= claims
+  assert all(c[s]["success"]["verdict"] in ("holds", "within noise", "reversed") for c in summary["claims"]
+             for s in SPLITS)
+  assert (out / "graph.png").exists() and "distil-adapt's layout" in (out / "table.md").read_text()
+  _, trained, _ = load(out, tiny_spec())
+  prior = np.asarray(trained["gcn_input"][1]["graph"]["adj"][0])               # the counted prior, unchanged
+  assert prior.sum() > 0 and (np.asarray(trained["mgrl"][1]["graph"]["adj"][0]) >= prior).all()
+  assert eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out",
+                    str(tmp_path / "eval")]) == 0
+  again = json.loads((tmp_path / "eval" / "summary.json").read_text())
+  assert again["gtn_critic"] == summary["gtn_critic"] and again["mgrl"] == summary["mgrl"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--agent", "a2c,gcn"], "--agent 'gcn' is unknown"),
+    (["--room-threshold", "0"], "--room-threshold and --near-threshold must lie in (0, 1]"),
+])
+def test_bad_graph_settings_exit_2(tmp_path, capsys, argv, message):
+  out = tmp_path / "never"
+  assert train_main(["--task", "objnav"] + argv + ["--out", str(out)]) == 2
+  err = capsys.readouterr().err
+  assert message in err and err.count("\n") == 1 and not out.exists()
