@@ -21,7 +21,7 @@ class Counts(NamedTuple):
   """Co-occurrence counts over houses. Diagonals count the rooms (or targets) an object appears in."""
   houses: jax.Array     # () houses counted
   same_room: jax.Array  # (K, N, N) rooms of type k holding both objects (diagonal: rooms holding the object)
-  near: jax.Array       # (N, N) target instances beside a piece of furniture, symmetric
+  near: jax.Array       # (N, N) [furniture node, target node]: target instances placed beside that furniture
 
 
 class Graphs(NamedTuple):
@@ -49,12 +49,12 @@ def cooccurrence(spec: SceneSpec, layout: Layout) -> Counts:
   furn_node = layout.furn_class[layout.target_furn]                                      # (T,)
   near = jnp.zeros((n + 1, n + 1)).at[node_of(furn_node, 0), node_of(layout.target_class, f)].add(
       layout.target_mask & (furn_node >= 0))[:n, :n]
-  return Counts(jnp.ones(()), same_room, near + near.T)
+  return Counts(jnp.ones(()), same_room, near)
 
 
 def count(spec: SceneSpec, layouts: Layout) -> Counts:
   """The counts summed over a batch of houses (leading axis H)."""
-  return jax.tree_util.tree_map(lambda x: x.sum(0), jax.vmap(lambda l: cooccurrence(spec, l))(layouts))
+  return jax.tree_util.tree_map(lambda x: x.sum(0), jax.vmap(lambda one: cooccurrence(spec, one))(layouts))
 
 
 def share(pair: jax.Array, single: jax.Array) -> jax.Array:
@@ -65,33 +65,44 @@ def share(pair: jax.Array, single: jax.Array) -> jax.Array:
 
 
 def build(counts: Counts, room_threshold: float = 0.5, near_threshold: float = 0.2,
-          min_houses: float = 0.01) -> Graphs:
+          min_share_of_houses: float = 0.01) -> Graphs:
   """Edges where two objects share at least `room_threshold` of the rarer one's rooms (a room-type channel: of
   its rooms of that type), or a target sits beside a furniture class in `near_threshold` of the target's
-  placements; a pair met in fewer than `min_houses` of the houses is noise and gets no edge."""
+  placements; a pair counted fewer times than `min_share_of_houses` × houses is noise and gets no edge."""
   n = counts.near.shape[0]
-  enough = lambda c: c >= min_houses * counts.houses  # noqa: E731
+  enough = lambda c: c >= min_share_of_houses * counts.houses  # noqa: E731
   per_type = jnp.diagonal(counts.same_room, axis1=1, axis2=2)                      # (K, N)
   rooms = (share(counts.same_room, per_type) >= room_threshold) & enough(counts.same_room)
   total = counts.same_room.sum(0)
   same = (share(total, jnp.diagonal(total)) >= room_threshold) & enough(total)
-  near = (share(counts.near, counts.near.sum(0)) >= near_threshold) & enough(counts.near)
+  placements = counts.near.sum(0)                                                  # (N,) per target node
+  near = (counts.near >= near_threshold * placements) & (placements > 0) & enough(counts.near)
   off = ~jnp.eye(n, dtype=bool)
-  objects = (same | near) & off
+  objects = (same | near | near.T) & off
   rooms = jnp.concatenate([rooms & off, jnp.eye(n, dtype=bool)[None]])
   return Graphs(objects.astype(jnp.float32), rooms.astype(jnp.float32))
 
 
+def nearest_depth(classes: jax.Array, depth: jax.Array, nodes: int) -> jax.Array:
+  """(..., N) the depth of the nearest ray hitting each object (inf where none does); classes, depth: (..., R).
+  A scatter-min per scan: 5x faster on a CPU than comparing every ray with every node."""
+  node = classes.astype(jnp.int32) - FIRST_OBJECT_CLASS
+  node = jnp.where(node >= 0, node, nodes)                                  # nothing and wall: a dropped slot
+  scan = lambda n, d: jnp.full(nodes + 1, jnp.inf, d.dtype).at[n].min(d)[:nodes]  # noqa: E731
+  for _ in range(node.ndim - 1):
+    scan = jax.vmap(scan)
+  return scan(node, depth)
+
+
 def close_objects(spec: SceneSpec, classes: jax.Array, depth: jax.Array, distance: float) -> jax.Array:
   """(..., N) bool: the objects some ray hits within `distance` metres. classes, depth: (..., R)."""
-  node = classes.astype(jnp.int32) - FIRST_OBJECT_CLASS
-  hit = (node[..., None] == jnp.arange(num_nodes(spec))) & (depth <= distance)[..., None]   # (..., R, N)
-  return hit.any(-2)
+  return nearest_depth(classes, depth, num_nodes(spec)) <= distance
 
 
 def structure_update(adj: jax.Array, close: jax.Array, start: jax.Array) -> jax.Array:
-  """MGRL's online structure update: objects close at consecutive steps of one episode become neighbours.
-  adj: (N, N) 0/1; close: (T, B, N) bool; start: (T, B) bool, an episode begins at step t."""
+  """MGRL's online structure update: objects close at consecutive steps of one episode become neighbours (as the
+  paper states it: no count or distance threshold beyond 'close', so the graph only grows; it is frozen at
+  evaluation). adj: (N, N) 0/1; close: (T, B, N) bool; start: (T, B) bool, an episode begins at step t."""
   prev, now = close[:-1], close[1:] & ~start[1:, :, None]                          # pairs (t − 1, t)
   seen = jnp.einsum("tbn,tbm->nm", prev.astype(jnp.float32), now.astype(jnp.float32)) > 0
   seen = (seen | seen.T) & ~jnp.eye(adj.shape[0], dtype=bool)

@@ -79,8 +79,6 @@ def _host(tree):
   return jax.tree_util.tree_map(np.asarray, tree)
 
 
-
-
 def draw_graph(spec, adj, ax, grown: dict | None = None, title: str | None = None):
   """An object graph (N, N) on a circle, furniture then targets; `grown` {label: (N, N)} draws the edges each adds
   beyond `adj` in a colour of its own. Returns the axes."""

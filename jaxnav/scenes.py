@@ -49,8 +49,8 @@ def main(argv=None) -> int:
   p.add_argument("--ruleset", default="keys", help="placement rule set from the spec")
   p.add_argument("--random-model", type=int, default=None, metavar="K", help=argparse.SUPPRESS)
   p.add_argument("--houses", type=int, default=1024, help="training houses counted (layout seeds 0 .. N-1)")
-  p.add_argument("--room-threshold", type=float, default=0.5, help="share of the rarer object's rooms for an edge")
-  p.add_argument("--near-threshold", type=float, default=0.2, help="share of a target's placements for an edge")
+  p.add_argument("--room-threshold", type=float, default=0.5, help="--task objnav's --room-threshold")
+  p.add_argument("--near-threshold", type=float, default=0.2, help="--task objnav's --near-threshold")
   args = parser.parse_args(argv)
 
   from jaxnav.spec import SpecError, load_spec
@@ -89,15 +89,20 @@ def main(argv=None) -> int:
 
 
 def _graph(spec, rules, args, out: Path) -> int:
+  """The prior object graph exactly as `--task objnav` counts it (its default held-out targets and settings)."""
+  import dataclasses
+
   import jax
   import matplotlib.pyplot as plt
-  from jaxnav import priors
   from jaxnav.envs.objnav import ObjectNav
   from jaxnav.render import draw_graph
-  from jaxnav.tasks.objnav.splits import layout_keys
+  from jaxnav.tasks.objnav.config import ObjNavConfig
+  from jaxnav.tasks.objnav.trainer import prior_graphs, training_params
+  cfg = ObjNavConfig()
+  cfg = dataclasses.replace(cfg, priors=dataclasses.replace(
+      cfg.priors, prior_houses=args.houses, room_threshold=args.room_threshold, near_threshold=args.near_threshold))
   env = ObjectNav(spec, rules)
-  layouts = jax.jit(jax.vmap(lambda k: env.sample_params(k).layout))(layout_keys(0, args.houses))
-  graphs = priors.build(priors.count(spec, layouts), args.room_threshold, args.near_threshold)
+  graphs = jax.jit(lambda: prior_graphs(cfg, spec, training_params(env, cfg, args.houses).layout))()
   fig, ax = plt.subplots(figsize=(10, 10))
   draw_graph(spec, graphs.objects, ax, title=f"{spec.name}: object prior from {args.houses} training houses "
              f"({int(graphs.objects.sum()) // 2} edges)")

@@ -87,6 +87,8 @@ def parse(argv):
   if resume:  # the run's settings become the defaults; a flag that changes one is refused below
     actions = {a.dest: a for a in p._actions}
     saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
+    if owns_agent(task) and saved.get("agent") == "actor_critic":
+      saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
       if (v is None) != (default is None) or default is not None and not isinstance(v, type(default)):

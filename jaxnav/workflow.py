@@ -48,7 +48,7 @@ class Task(NamedTuple):
   config: type                 # frozen dataclass: its fields are the task's flags and recipe keys
   validate: Callable           # (cfg, spec) -> None, SpecError naming the first impossible setting
   run: Callable                # (cfg, Job) -> (summary, [output files]); (None, []) on a worker process
-  agents: tuple = ()           # --agent choices, the first the default
+  agents: tuple = ()           # --agent choices, the first the default (a config with an `agent` field owns the flag)
   resumable: bool = False      # trains in checkpointed chunks: --resume, --log-every, NaN guard
   shards: Callable = None      # (cfg) -> (count, noun): the batch --devices and the multi-host flags shard; None: one device
   checkpoints: Callable = None  # (cfg) -> [(name, cfg)]: its resumable checkpoints, for --resume's checks

@@ -54,3 +54,18 @@ def test_every_other_bench_command_runs(argv, key, tmp_path):
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
   assert key in result and list(tmp_path.glob("*.json"))
+
+
+def test_bench_graph_agents_json(tmp_path):
+  """Each agent's rate and overhead, the GTN layer's rate (and the PyTorch GTN's where torch is installed)."""
+  out = run("jaxnav.bench", "graph-agents", "--json", "--agents", "a2c,mgrl_graph_only", "--batch", "4",
+            "--rollout", "2", "--updates", "1", "--seeds", "1", "--rounds", "1", "--gtn-repeats", "1", "--pool", "4",
+            "--devices", "1", "--out", str(tmp_path))
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  assert result["steps_per_s"]["a2c"] > 0 and result["overhead_mgrl_graph_only"] > 0
+  assert result["gtn_samples"] == 8 and result["gtn_jaxnav_samples_per_s"] > 0
+  assert result.get("ratio_gtn_torch", 0) > 0 or "not installed" in result["torch"]
+  assert (tmp_path / "graph_agents_1dev.json").exists()
+  bad = run("jaxnav.bench", "graph-agents", "--agents", "gcn_input")
+  assert bad.returncode == 2 and "--agents must name a2c" in bad.stderr

@@ -39,7 +39,6 @@ def counted_by_hand(spec, layouts):
     for c, s in zip(lay.target_class, lay.target_furn):
       if c >= 0 and lay.furn_class[s] >= 0:
         near[lay.furn_class[s], f + c] += 1
-        near[f + c, lay.furn_class[s]] += 1
   return same, near
 
 
@@ -52,16 +51,19 @@ def test_prior_graphs_match_counted_cooccurrences():
   assert float(counts.houses) == 24 and same.sum() > 0 and near.sum() > 0
   np.testing.assert_array_equal(counts.same_room, same)
   np.testing.assert_array_equal(counts.near, near)
-  # the thresholds, by hand: the share of the rarer object's rooms (or placements), and enough houses
+  # the thresholds, by hand: same room in half the rarer object's rooms, or beside a furniture class in a fifth of
+  # the target's placements; either counted at least 0.1 × 24 times
   graphs = priors.build(counts, 0.5, 0.2, 0.1)
   total = same.sum(0)
-  rooms_of = np.diag(total)
-  rarer = np.minimum(rooms_of[:, None], rooms_of[None])
-  edge = (total / np.maximum(rarer, 1) >= 0.5) & (rarer > 0) & (total >= 2.4)
-  placed = near.sum(0)
-  rarer = np.minimum(placed[:, None], placed[None])
-  edge |= (near / np.maximum(rarer, 1) >= 0.2) & (rarer > 0) & (near >= 2.4)
-  np.fill_diagonal(edge, False)
+  edge = np.zeros(total.shape, bool)
+  for i in range(len(total)):
+    for j in range(len(total)):
+      rarer = min(total[i, i], total[j, j])
+      edge[i, j] = i != j and rarer > 0 and total[i, j] >= 0.5 * rarer and total[i, j] >= 2.4
+  for t in range(spec.num_furniture, len(total)):
+    for furniture in range(spec.num_furniture):
+      if near[furniture, t] >= max(0.2 * near[:, t].sum(), 2.4) and near[:, t].sum() > 0:
+        edge[furniture, t] = edge[t, furniture] = True
   np.testing.assert_array_equal(np.asarray(graphs.objects), edge.astype(np.float32))
   assert graphs.rooms.shape == (spec.num_rooms + 1,) + edge.shape
   np.testing.assert_array_equal(graphs.rooms[-1], np.eye(len(edge)))            # the identity channel
@@ -102,6 +104,13 @@ def test_training_grows_only_mgrls_graph():
     before, now = np.asarray(state.params["graph"]["adj"]), np.asarray(after.params["graph"]["adj"])
     np.testing.assert_array_equal(before[0], tasks.graphs.objects)
     assert (now >= before).all() and (now.sum() > before.sum()) == grows, agent
+
+
+def test_node_scores_keep_each_objects_nearest_ray():
+  classes = jnp.array([[0, 1, 2, 2, 4], [3, 3, 3, 1, 0]])                      # two scans of 5 rays
+  depth = jnp.array([[1.0, 2.0, 6.0, 2.0, 8.0], [4.0, 0.0, 7.0, 1.0, 8.0]])
+  score = np.asarray(graph.node_scores(classes, depth, 3, 8.0))                 # nodes 0, 1, 2 = classes 2, 3, 4
+  np.testing.assert_allclose(score, [[0.75, 0.0, 0.0], [0.0, 1.0, 0.0]])        # node 2 seen at the range: 0
 
 
 def reference_norm(h, add=False):
@@ -171,8 +180,8 @@ def test_every_agent_trains_and_is_scored_from_the_cli(tmp_path):
       assert all(0 <= row[f] <= 1 for f in ("success", "spl", "success_l5", "spl_l5")), (agent, split)
   claims = {c["claim"] for c in summary["claims"]}
   assert {"gtn_critic > gcn_input", "mgrl > a2c", "a2c > random", "mgrl > mgrl_graph_only"} <= claims
-  assert all(c[s]["success"]["verdict"] in ("holds", "within noise", "reversed") for c in summary["claims"]
-             for s in SPLITS)
+  assert all(c[s]["success"]["verdict"] in ("holds (1 seed)", "within noise (1 seed)", "reversed (1 seed)")
+             for c in summary["claims"] for s in SPLITS)
   assert (out / "graph.png").exists() and "distil-adapt's layout" in (out / "table.md").read_text()
   _, trained, _ = load(out, tiny_spec())
   prior = np.asarray(trained["gcn_input"][1]["graph"]["adj"][0])               # the counted prior, unchanged

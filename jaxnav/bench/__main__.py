@@ -1,5 +1,5 @@
-"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,objnav,maml,
-maml-sinusoid,devices}` (one module each; results to --out, the command beside them)."""
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,objnav,graph-agents,
+maml,maml-sinusoid,devices}` (one module each; results to --out, the command beside them)."""
 import argparse
 import importlib
 import json
@@ -10,21 +10,21 @@ from pathlib import Path
 from jaxnav.config import ArgumentParser
 
 CORES = os.cpu_count() or 1
-MODULES = {"env": "env", "keys": "keys", "objnav": "objnav", "maml": "maml", "maml-sinusoid": "sinusoid",
-           "devices": "devices"}
+MODULES = {"env": "env", "keys": "keys", "objnav": "objnav", "graph-agents": "graph_agents", "maml": "maml",
+           "maml-sinusoid": "sinusoid", "devices": "devices"}
 
 
 def _numbers(kind):
   def parse(text: str) -> tuple:
     try:
-      return tuple(kind(x) for x in text.split(",") if x.strip())
+      return tuple(kind(x.strip()) for x in text.split(",") if x.strip())
     except ValueError:
       raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of {kind.__name__}s") from None
   parse.__name__ = f"{kind.__name__} list"
   return parse
 
 
-_ints, _floats = _numbers(int), _numbers(float)
+_ints, _floats, _names = _numbers(int), _numbers(float), _numbers(str)
 
 
 def command(sub, name: str, help: str, flags: list, repeats=5, spec: bool = True):
@@ -71,6 +71,18 @@ def main(argv=None):
       ("--rounds", int, 3, "interleaved timing rounds (and brax's timed epochs)"),
       ("--pool", int, 256, "jaxnav's training tasks (houses the auto-reset draws from)"),
       ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)")], repeats=0)
+  command(sub, "graph-agents", "A2C training env steps/s of each graph agent vs a2c; the GTN layer vs PyTorch", [
+      ("--agents", _names, ("a2c", "gcn_input", "gtn_critic", "gtn_input", "gtn_policy", "mgrl", "mgrl_graph_only"),
+       "agents to time, comma-separated (a2c among them: the reference)"),
+      ("--batch", int, 128, "envs per seed (the recipe's)"),
+      ("--rollout", int, 20, "env steps per rollout (T)"),
+      ("--seeds", int, 3, "seeds trained together (the recipe's)"),
+      ("--updates", int, 5, "A2C updates per timed jitted chunk"),
+      ("--rounds", int, 3, "interleaved timing rounds"),
+      ("--gtn-repeats", int, 10, "interleaved rounds of the GTN layer's timing"),
+      ("--pool", int, 256, "training tasks (houses the auto-reset draws from)"),
+      ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)")],
+      repeats=0)
   command(sub, "maml-sinusoid", "Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP", [
       ("--iterations", int, 70000, "outer steps (MAML) and pre-training steps"),
       ("--eval-tasks", int, 600, "test tasks"),
@@ -95,7 +107,7 @@ def main(argv=None):
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "c_processes", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
                "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds", "rollout", "updates",
-               "torch_updates", "torch_processes"):
+               "torch_updates", "torch_processes", "seeds", "gtn_repeats"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
   if args.which == "env" and args.c_envs < args.c_processes:

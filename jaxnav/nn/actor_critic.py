@@ -107,11 +107,13 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
 
   def init(key):
     ks = jax.random.split(key, 9)
-    params = {"project": project.init(ks[0], classes.shape[1]),
-              "target_project": target_project.init(ks[1], target_words.shape[1]),
-              "ray_unit": ray_unit.init(ks[7], class_dim + 2), "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
-              "mix": mix.init(ks[3], mix_in),
-              "policy": policy_head.init(ks[5], head_in("policy")), "value": value_head.init(ks[6], head_in("critic"))}
+    params = {"mix": mix.init(ks[3], mix_in), "policy": policy_head.init(ks[5], head_in("policy")),
+              "value": value_head.init(ks[6], head_in("critic"))}
+    if place != "alone":  # graph-only MGRL sees no scan: it has no encoder
+      params.update({"project": project.init(ks[0], classes.shape[1]),
+                     "target_project": target_project.init(ks[1], target_words.shape[1]),
+                     "ray_unit": ray_unit.init(ks[7], class_dim + 2),
+                     "rays": ray_layer.init(ks[2], rays * RAY_FEATURES)})
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
       params["core"] = cell.init(ks[4], hidden)
@@ -129,13 +131,14 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
     return jax.nn.relu(readout.apply(p["readout"], graph_net.apply(p["net"], adj, score, words)))
 
   def apply(params, carry, obs, prev_action):
-    # projections of the class tables once per call, not per env: (C, e) and (T, e)
-    embedded = project.apply(params["project"], classes)
-    g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS:])
     previous = jax.nn.one_hot(prev_action, num_actions + 1)
     if place == "alone":
+      g = graph_features(params["graph"], obs, None)
       x = jnp.concatenate([g, previous], -1)
     else:
+      # projections of the class tables once per call, not per env: (C, e) and (T, e)
+      embedded = project.apply(params["project"], classes)
+      g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS:])
       targets = target_project.apply(params["target_project"], target_words)
       target = obs["target"]                                           # (...)
       sim = cosine.T[target]                                           # (..., C)

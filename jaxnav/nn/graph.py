@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxnav.nn.layers import Layer, gcn_norm, glorot
+from jaxnav.priors import nearest_depth
 
 GTN_INIT = 0.1  # seongjunyun/Graph_Transformer_Networks: constant, so every edge type starts equally weighted
 
@@ -56,15 +57,8 @@ def gcn_adjacency(meta: jax.Array) -> jax.Array:
 
 def node_scores(classes: jax.Array, depth: jax.Array, nodes: int, max_range: float) -> jax.Array:
   """(..., N) the observation score of each object node: how near a ray sees it (1 at the robot, 0 unseen).
-  classes, depth: (..., R); node n is scan class n + 2. A scatter-max per scan: 5x faster on a CPU than
-  comparing every ray with every node."""
-  node = classes.astype(jnp.int32) - 2
-  node = jnp.where(node >= 0, node, nodes)                                  # nothing and wall: a dropped slot
-  near = 1.0 - depth / max_range
-  scan = lambda n, v: jnp.zeros(nodes + 1, v.dtype).at[n].max(v)[:nodes]  # noqa: E731
-  for _ in range(node.ndim - 1):
-    scan = jax.vmap(scan)
-  return scan(node, near)
+  classes, depth: (..., R); node n is scan class n + 2."""
+  return jnp.maximum(1.0 - nearest_depth(classes, depth, nodes) / max_range, 0.0)
 
 
 def scene_prior_gcn(widths: tuple[int, ...]) -> Layer:

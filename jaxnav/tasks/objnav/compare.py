@@ -22,7 +22,7 @@ CLAIMS = [
 PAPER_TABLES = {
     "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
         "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
-        "savn": "40.86 / 16.15, 28.70 / 13.91 (SAVN)"},
+        "SAVN (a later issue)": "40.86 / 16.15, 28.70 / 13.91 (SAVN)"},
     "MGRL Table 1 (AI2-THOR success, test 1 / 2 / 3)": {
         "random": "50.4 / 36.4 / 55.67", "a2c": "59.9 / 58.8 / 58.89", "mgrl": "61.4 / 64.4 / 61.22"},
     "MGRL Table 2 (success, new scenes)": {"gcn_input": "56.9 (Yang et al.)", "mgrl": "60.12"},
@@ -40,10 +40,13 @@ def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
   return ev.mean_ci(np.asarray(better, float) - np.asarray(worse, float))
 
 
-def verdict(mean: float, half: float | None) -> str:
+def verdict(mean: float, half: float | None, seeds: int) -> str:
+  """holds / reversed where the interval excludes 0, else within noise; one seed's interval (over episodes)
+  leaves out the spread between training seeds, and says so."""
   if half is None:
     return "within noise"
-  return "holds" if mean - half > 0 else "reversed" if mean + half < 0 else "within noise"
+  word = "holds" if mean - half > 0 else "reversed" if mean + half < 0 else "within noise"
+  return word if seeds > 1 else f"{word} (1 seed)"
 
 
 def claims(outcomes: dict) -> list[dict]:
@@ -59,7 +62,7 @@ def claims(outcomes: dict) -> list[dict]:
       row[split] = {}
       for metric in ("success", "spl"):
         mean, half = paired(a[metric], b[metric])
-        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half)}
+        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a[metric].shape[0])}
     out.append(row)
   return out
 
@@ -82,22 +85,17 @@ def claims_table(rows: list[dict]) -> str:
 
 
 def paper_tables(summary: dict) -> str:
-  """Markdown: our agents in each paper's layout (success / SPL %, all and L≥5, per split), the paper's own
-  figures beside."""
+  """Markdown: our agents in each paper's layout (success / SPL %, per split, and L≥5 on unseen_scenes)."""
   lines = []
   for paper, agents in LAYOUTS.items():
     present = [a for a in agents if a in summary]
     if len(present) < 2:
       continue
     lines += [f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits", "",
-              "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper |",
-              "|---" * (len(SPLITS) + 3) + "|"]
+              "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) |", "|---" * (len(SPLITS) + 2) + "|"]
     for a in present:
       cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in SPLITS]
       u = summary[a]["unseen_scenes"]
-      theirs = "; ".join(f"{v}" for name, table in PAPER_TABLES.items() if name.startswith(paper)
-                         for k, v in table.items() if k == a)
-      lines.append(f"| {a} | " + " | ".join(cells) + f" | {100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f} | "
-                   f"{theirs or '–'} |")
+      lines.append(f"| {a} | " + " | ".join(cells) + f" | {100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f} |")
     lines.append("")
   return "\n".join(lines)

@@ -91,6 +91,9 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   bad = [a for a in cfg.agent if a not in AGENTS]
   if bad or not cfg.agent:
     raise SpecError(f"--agent {(bad or [''])[0]!r} is unknown (choose from {', '.join(AGENTS)})")
+  for flag, names in (("--algo", cfg.algo), ("--agent", cfg.agent)):
+    if len(set(names)) < len(names):
+      raise SpecError(f"{flag} names {next(n for n in names if names.count(n) > 1)!r} twice")
   P = cfg.priors
   if not (0 < P.room_threshold <= 1 and 0 < P.near_threshold <= 1 and 0 <= P.min_share_of_houses < 1):
     raise SpecError("--room-threshold and --near-threshold must lie in (0, 1], --min-share-of-houses in [0, 1)")

@@ -6,16 +6,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from jaxnav.render import draw_layout
+from jaxnav.tasks.objnav.compare import PAPER_TABLES
 from jaxnav.tasks.objnav.splits import SPLITS
 
-# The papers' A3C baselines, for reference only: other simulators (AI2-THOR), other houses, other horizons.
-PAPERS = [
-    ("distil-adapt Table 1 (AI2-THOR)", "A3C-GCN", {"success": 35.13, "spl": 15.47}),
-    ("distil-adapt Table 1 (AI2-THOR)", "SAVN", {"success": 40.86, "spl": 16.15}),
-    ("MGRL Table 1, test 1 (seen kitchens)", "random / A2C", {"success": "50.4 / 59.9"}),
-    ("MGRL Table 1, test 2 (new bedrooms)", "random / A2C", {"success": "36.4 / 58.8"}),
-    ("MGRL Table 1, test 3 (4 scene types)", "random / A2C", {"success": "55.67 / 58.89"}),
-]
 FIELDS = ("success", "spl", "success_l5", "spl_l5")
 
 
@@ -134,6 +127,7 @@ def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None, 
               for a, t in c_twin.items()]
     lines.append("")
   lines += ["## The papers' figures, for reference (other simulators and houses: not comparable one to one)", "",
-            "| source | agent | success | SPL |", "|---|---|---|---|"]
-  lines += [f"| {src} | {agent} | {v.get('success', '–')} | {v.get('spl', '–')} |" for src, agent, v in PAPERS]
+            "| source | agent (ours that plays its part) | figures |", "|---|---|---|"]
+  lines += [f"| {source} | {agent} | {figures} |" for source, rows in PAPER_TABLES.items()
+            for agent, figures in rows.items()]
   return "\n".join(lines) + "\n"

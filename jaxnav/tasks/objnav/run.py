@@ -31,11 +31,11 @@ def checkpoints(cfg: ObjNavConfig) -> list:
   return [(name, cfg) for name, _, _ in runs(cfg)]
 
 
-def state_sharding(job: Job, like):
-  """The env batch (axis 1 of the per-seed env state) split over --devices; parameters replicated."""
-  if job.run.devices == 1:
+def state_sharding(d: int, like):
+  """The env batch (axis 1 of the per-seed env state) split over `d` devices; parameters replicated."""
+  if d == 1:
     return None
-  split = devices.batch_sharding(job.run.devices, like.env, axis=1)
+  split = devices.batch_sharding(d, like.env, axis=1)
   whole = devices.replicated(split, like)
   return whole._replace(env=split)
 
@@ -43,7 +43,7 @@ def state_sharding(job: Job, like):
 def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key, tasks):
   """Trains every seed of one agent under one algorithm, resumably: (params (S, ...), curves, timing)."""
   trainer = make_trainer(cfg, job.spec, algo, shards=job.run.devices, agent=agent)
-  sharding = state_sharding(job, jax.eval_shape(trainer.init, key, tasks))
+  sharding = state_sharding(job.run.devices, jax.eval_shape(trainer.init, key, tasks))
   what = (f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "
           f"({cfg.steps_per_seed:,} env steps per seed)")
   state, curves, timing = resumable(job, name, cfg, trainer.init, trainer.run, key, CURVES, cfg.seeds, cfg.updates,
@@ -78,12 +78,18 @@ def run_study(cfg: ObjNavConfig, job: Job):
     return None, []
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
   files = []
+  graphs = {}
   if any(agent != "a2c" for agent in cfg.agent):
-    grown = {n: p["graph"]["adj"][0] for n, (agent, p) in trained.items() if agent.startswith("mgrl")}
+    grown = {n: np.asarray(p["graph"]["adj"][0]) for n, (agent, p) in trained.items() if agent.startswith("mgrl")}
     plots.graph_plot(job.spec, jax.tree_util.tree_map(np.asarray, tasks.graphs), grown, job.out / "graph.png")
     files.append("graph.png")
+    graphs = {"prior_edges": int(tasks.graphs.objects.sum()) // 2,
+              "room_channel_edges": [int(c.sum()) // 2 for c in np.asarray(tasks.graphs.rooms)[:-1]],
+              **{f"{n}_edges_seed0": int(g.sum()) // 2 for n, g in grown.items()}}
   summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
   files += more
+  if graphs:
+    summary["graphs"] = graphs
   plots.curves_plot(curves, cfg.envs * cfg.rollout, job.out / "curves.png",
                     summary.get("random", {}).get("seen_scenes"))
   summary["run"] = {"seeds": cfg.seeds, "env_steps_per_seed": cfg.steps_per_seed, **timing}
@@ -149,7 +155,7 @@ def load(path: Path, spec: SceneSpec):
   if not files:
     raise checkpoint.CheckpointError(f"{path}: no checkpoints/*.npz in this run directory")
   trained, cfg, seed = {}, None, None
-  for f in files:
+  for f in files:  # sorted by name; put back in training order below
     meta = checkpoint.read_meta(f)
     if meta.get("task") != "objnav":
       raise checkpoint.CheckpointError(f"{f}: a checkpoint of task {meta.get('task')!r}, not objnav")
@@ -166,6 +172,8 @@ def load(path: Path, spec: SceneSpec):
     net = make_net(c, spec, len(ACTIONS), agent)
     like = jax.eval_shape(lambda k: jax.vmap(net.init)(jax.random.split(k, c.seeds)), jax.random.key(0))
     trained[meta.get("policy", f.stem)] = (agent, checkpoint.load(f, like)[0])
+  order = [name for name, _, _ in runs(cfg)]
+  trained = dict(sorted(trained.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
   return cfg, trained, seed
 
 

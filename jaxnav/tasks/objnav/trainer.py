@@ -99,6 +99,19 @@ def make_net(cfg: ObjNavConfig, spec: SceneSpec, num_actions: int, agent: str = 
   return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent)
 
 
+def training_params(env: ObjectNav, cfg: ObjNavConfig, n: int):
+  """The first n training tasks (layout seeds 0 .. n−1, trained targets): EnvParams (n, ...)."""
+  allowed = ~held_out(env.spec, cfg.scenes.held_out_targets)
+  return jax.vmap(lambda k: env.sample_params(k, allowed))(layout_keys(0, n))
+
+
+def prior_graphs(cfg: ObjNavConfig, spec: SceneSpec, layouts) -> priors.Graphs:
+  """The graph agents' priors, counted in the first `prior_houses` of the training layouts (H, ...)."""
+  P = cfg.priors
+  first = jax.tree_util.tree_map(lambda x: x[:P.prior_houses], layouts)
+  return priors.build(priors.count(spec, first), P.room_threshold, P.near_threshold, P.min_share_of_houses)
+
+
 def run_name(algo: str, agent: str) -> str:
   """How a trained (algorithm, agent) pair is named in summaries and checkpoints: the graph agent's name under
   A2C (the papers' algorithm), the algorithm's for the plain network, both joined otherwise."""
@@ -142,7 +155,7 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
   """The trainer of one algorithm and agent; `env` replaces the default training env (tests: a tiny fixed
   house); `shards`: the devices the env batch is split over (PPO shuffles within each one's envs)."""
   env = env if env is not None else make_env(cfg, spec, cfg.scenes.train_horizon)
-  auto, L, P = AutoReset(env), cfg.learning, cfg.priors
+  auto, L = AutoReset(env), cfg.learning
   net = make_net(cfg, env.spec, env.num_actions, agent)
   opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
   B, T, A = cfg.envs, cfg.rollout, env.num_actions
@@ -150,11 +163,9 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
 
   def tasks():
     """The training pool (layout seeds 0 .. pool−1, trained targets), each task's optimal metres, the priors."""
-    params = jax.vmap(lambda k: env.sample_params(k, ~held_out(spec, cfg.scenes.held_out_targets)))(
-        layout_keys(0, cfg.scenes.pool))
-    first = jax.tree_util.tree_map(lambda x: x[:P.prior_houses], params.layout)
-    graphs = priors.build(priors.count(env.spec, first), P.room_threshold, P.near_threshold, P.min_share_of_houses)
-    return Tasks(auto.pool_of(params), jax.vmap(lambda p: optimal_distance(env.spec, p))(params), graphs)
+    params = training_params(env, cfg, cfg.scenes.pool)
+    return Tasks(auto.pool_of(params), jax.vmap(lambda p: optimal_distance(env.spec, p))(params),
+                 prior_graphs(cfg, env.spec, params.layout))
 
   def init_seed(key, pool: Pool, graphs: priors.Graphs):
     k_params, k_tasks, k_run = jax.random.split(key, 3)
