@@ -71,6 +71,6 @@ def load_jax_params(model: GTN, params) -> None:
   convs = [model.layers[0].conv1, model.layers[0].conv2] + [layer.conv1 for layer in model.layers[1:]]
   with torch.no_grad():
     for conv, p in zip(convs, params["meta"]):
-      conv.weight.copy_(torch.from_numpy(np.asarray(p["w"])))
+      conv.weight.copy_(torch.from_numpy(np.array(p["w"])))
     model.weight.copy_(torch.from_numpy(np.concatenate([np.asarray(params["score"])[None], np.asarray(params["w"])])))
     model.node_out.copy_(torch.from_numpy(np.asarray(params["node_out"])))

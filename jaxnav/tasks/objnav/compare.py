@@ -16,6 +16,7 @@ CLAIMS = [
     ("MGRL", "a2c", "random", "Table 1: 59.9 / 58.8 / 58.89 vs 50.4 / 36.4 / 55.67"),
     ("MGRL", "mgrl", "mgrl_graph_only", "Table 3: 73.2 vs 71.0 on seen scenes (60.12 vs 63.12 on new ones)"),
     ("MGRL", "mgrl", "gcn_input", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
+    ("MGRL", "mgrl_graph_only", "random", "Tables 1 and 3: graph-only 71.0 / 63.12 vs random 50.4 / 55.67"),
 ]
 
 # The papers' own figures beside ours (their simulators, houses and horizons: a reference, not a match).
@@ -98,4 +99,4 @@ def paper_tables(summary: dict) -> str:
       u = summary[a]["unseen_scenes"]
       lines.append(f"| {a} | " + " | ".join(cells) + f" | {100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f} |")
     lines.append("")
-  return "\n".join(lines)
+  return "\n".join(lines) + ("\n" if lines else "")
