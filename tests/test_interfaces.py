@@ -36,6 +36,14 @@ def test_scenes_render_and_export(tmp_path):
   assert np.isfinite(data.qpos).all() and model.ngeom > 50
 
 
+def test_scenes_graph_draws_the_prior(tmp_path):
+  png = tmp_path / "graph.png"
+  out = run("jaxnav.scenes", "graph", "--houses", "32", "--out", str(png))
+  assert out.returncode == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", out.stderr
+  bad = run("jaxnav.scenes", "graph", "--houses", "0", "--out", str(png))
+  assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--houses must be positive" in bad.stderr
+
+
 def test_unwritable_output_exits_2(tmp_path):
   out = run("jaxnav.scenes", "render", "--out", str(tmp_path / "missing" / "map.png"))
   assert out.returncode == 2 and out.stderr.count("\n") == 1 and "does not exist" in out.stderr
