@@ -22,8 +22,7 @@ CLAIMS = [
 # The papers' own figures beside ours (their simulators, houses and horizons: a reference, not a match).
 PAPER_TABLES = {
     "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
-        "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
-        "SAVN (a later issue)": "40.86 / 16.15, 28.70 / 13.91 (SAVN)"},
+        "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)"},
     "MGRL Table 1 (AI2-THOR success, test 1 / 2 / 3)": {
         "random": "50.4 / 36.4 / 55.67", "a2c": "59.9 / 58.8 / 58.89", "mgrl": "61.4 / 64.4 / 61.22"},
     "MGRL Table 2 (success, new scenes)": {"gcn_input": "56.9 (Yang et al.)", "mgrl": "60.12"},
@@ -86,17 +85,22 @@ def claims_table(rows: list[dict]) -> str:
 
 
 def paper_tables(summary: dict) -> str:
-  """Markdown: our agents in each paper's layout (success / SPL %, per split, and L≥5 on unseen_scenes)."""
+  """Markdown: each paper's rows (success / SPL %, per split, and L≥5 on unseen_scenes) with the paper's own
+  figures beside ours ('not run' where this run has no such agent)."""
   lines = []
   for paper, agents in LAYOUTS.items():
-    present = [a for a in agents if a in summary]
-    if len(present) < 2:
-      continue
-    lines += [f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits", "",
-              "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) |", "|---" * (len(SPLITS) + 2) + "|"]
-    for a in present:
-      cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in SPLITS]
-      u = summary[a]["unseen_scenes"]
-      lines.append(f"| {a} | " + " | ".join(cells) + f" | {100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f} |")
+    lines += [f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits, the paper's figures beside", "",
+              "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
+              "|---" * (len(SPLITS) + 3) + "|"]
+    for a in agents:
+      theirs = "; ".join(f"{table[a]} ({name.split(' (')[0]})" for name, table in PAPER_TABLES.items()
+                         if name.startswith(paper) and a in table) or "–"
+      if a in summary:
+        cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in SPLITS]
+        u = summary[a]["unseen_scenes"]
+        cells.append(f"{100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f}")
+      else:
+        cells = ["not run"] * (len(SPLITS) + 1)
+      lines.append(f"| {a} | " + " | ".join(cells) + f" | {theirs} |")
     lines.append("")
-  return "\n".join(lines) + ("\n" if lines else "")
+  return "\n".join(lines) + "\n"

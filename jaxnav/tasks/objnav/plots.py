@@ -6,7 +6,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from jaxnav.render import draw_layout
-from jaxnav.tasks.objnav.compare import PAPER_TABLES
 from jaxnav.tasks.objnav.splits import SPLITS
 
 FIELDS = ("success", "spl", "success_l5", "spl_l5")
@@ -126,8 +125,4 @@ def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None, 
     lines += [f"| {a} | {_cell(t, 'mjx_success')} | {_cell(t, 'c_success')} | {100 * t['same_outcome']:.1f} % |"
               for a, t in c_twin.items()]
     lines.append("")
-  lines += ["## The papers' figures, for reference (other simulators and houses: not comparable one to one)", "",
-            "| source | agent (ours that plays its part) | figures |", "|---|---|---|"]
-  lines += [f"| {source} | {agent} | {figures} |" for source, rows in PAPER_TABLES.items()
-            for agent, figures in rows.items()]
   return "\n".join(lines) + "\n"
