@@ -102,7 +102,7 @@ def _cell(row: dict, field: str) -> str:
 
 def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None, rooms: dict | None = None) -> str:
   """table.md: success and SPL (%) per split and agent with 95 % half-widths, success by the target's room type
-  (distil-adapt Table 4), the C twin's agreement, the papers' figures beside."""
+  (distil-adapt Table 4), the C twin's agreement (the papers' layouts and figures: compare.paper_tables)."""
   agents = list(summary)
   lines = [f"# objnav: success and SPL (%), {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
            f"half-width ({'Student t over seeds' if seeds > 1 else 'over episodes'})", ""]
