@@ -1,4 +1,4 @@
-"""Evaluation CLI: `python -m jaxnav.eval --task T --checkpoint RUN_DIR_OR_FILE` re-scores trained agents.
+"""Evaluation CLI: `python -m jaxnav.eval --task T [--meta M] --checkpoint RUN_DIR_OR_FILE` re-scores trained agents.
 
 Writes DIR/summary.json, the task's tables and plots (keys: table.md beside the paper's tables, classwise.png),
 and DIR/config.json; the same report as at the end of `jaxnav.train`.
@@ -14,13 +14,15 @@ from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
 from jaxnav.workflow import run_dir
 
-SCORED = sorted(name for (name, meta), task in TASKS.items() if meta == "none" and task.evaluate is not None)
+SCORED = sorted({name for (name, meta), task in TASKS.items() if task.evaluate is not None})
 
 
 def parse(argv):
   p = ArgumentParser(prog="python -m jaxnav.eval", description=__doc__,
                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default="keys", help=f"task, one of: {', '.join(SCORED)}")
+  p.add_argument("--meta", default="none", help="the meta-learning the run used: none, or " + ", ".join(
+      sorted({m for (_, m), t in TASKS.items() if m != "none" and t.evaluate is not None})))
   p.add_argument("--checkpoint", required=True, help="a run directory of jaxnav.train, or one checkpoint .npz")
   p.add_argument("--eval-episodes", type=int, default=None, help="episodes per agent, split and policy "
                  "(default: the training run's)")
@@ -32,6 +34,10 @@ def parse(argv):
   args = p.parse_args(argv)
   if args.task not in SCORED:
     p.exit(2, f"error: --task {args.task!r} has no evaluation yet (choose from {', '.join(SCORED)})\n")
+  task = TASKS.get((args.task, args.meta))
+  if task is None or task.evaluate is None:
+    metas = ", ".join(m for (t, m), x in TASKS.items() if t == args.task and x.evaluate is not None)
+    p.exit(2, f"error: --meta {args.meta!r} has no evaluation for --task {args.task} (choose from {metas})\n")
   if args.eval_episodes is not None and args.eval_episodes < 1:
     p.exit(2, f"error: --eval-episodes must be at least 1, got {args.eval_episodes}\n")
   return args
@@ -40,7 +46,7 @@ def parse(argv):
 def main(argv=None) -> int:
   args = parse(argv)
   enable_compile_cache(args)
-  task = TASKS[args.task, "none"]
+  task = TASKS[args.task, args.meta]
   try:
     spec = load_spec(args.spec)
     trained = task.load(Path(args.checkpoint), spec)

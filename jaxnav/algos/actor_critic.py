@@ -31,12 +31,18 @@ def log_prob(logits, actions):
   return jnp.take_along_axis(jax.nn.log_softmax(logits), actions[..., None], -1)[..., 0]
 
 
-def a2c_loss(logits, values, actions, advantages, returns, value_coef: float, entropy_coef: float):
+def a2c_loss(logits, values, actions, advantages, returns, value_coef: float, entropy_coef: float, mask=None):
   """A3C's objective on a batch of steps (any shape, logits (..., A)): −log π(a) Â − β H(π) + c (R − V)² / 2.
-  Â and R are constants (computed from the rollout's values). Returns (loss, metrics)."""
-  policy = -jnp.mean(log_prob(logits, actions) * advantages)
-  value = 0.5 * jnp.mean(jnp.square(returns - values))
-  ent = jnp.mean(entropy(logits))
+  Â and R are constants (computed from the rollout's values); `mask` (bool, like actions) keeps only its steps in
+  the means (episodes of unequal length in a fixed-length batch). Returns (loss, metrics)."""
+  if mask is None:
+    mean = jnp.mean
+  else:
+    weights = mask.astype(values.dtype)
+    mean = lambda x: jnp.sum(weights * x) / jnp.maximum(jnp.sum(weights), 1.0)  # noqa: E731
+  policy = -mean(log_prob(logits, actions) * advantages)
+  value = 0.5 * mean(jnp.square(returns - values))
+  ent = mean(entropy(logits))
   return policy + value_coef * value - entropy_coef * ent, {"policy_loss": policy, "value_loss": value,
                                                             "entropy": ent}
 

@@ -31,23 +31,27 @@ def _per_leaf(lr, params):
   return lr if jax.tree_util.tree_structure(lr) == jax.tree_util.tree_structure(params) else tmap(lambda _: lr, params)
 
 
+def sgd_step(loss: Callable, params, lr, batch, *, first_order: bool = False, mask=None):
+  """One inner SGD step θ ← θ − α ⊙ ∇loss(θ, batch): (θ', {"loss", **metrics} measured before it). `lr` is α (a
+  scalar or a pytree like params); `first_order` makes the gradient a constant to an outer derivative; `mask`
+  (a pytree of Python bools like params) keeps the leaves marked False."""
+  (value, metrics), grads = jax.value_and_grad(loss, has_aux=True)(params, batch)
+  if first_order:
+    grads = jax.lax.stop_gradient(grads)
+  adapts = tmap(lambda _: True, params) if mask is None else mask
+  params = tmap(lambda x, g, a, m: x - a * g if m else x, params, grads, _per_leaf(lr, params), adapts)
+  return params, {"loss": value, **metrics}
+
+
 def adapt(loss: Callable, params, lr, batches, *, first_order: bool = False, mask=None):
-  """k inner SGD steps θ ← θ − α ⊙ ∇loss(θ, batch_i), one per entry of `batches` (leading axis k).
+  """k inner SGD steps (`sgd_step`), one per entry of `batches` (leading axis k).
 
   `first_order` drops the second-order terms (FOMAML: the inner gradients are constants to the outer step).
   `mask` is a pytree of Python bools like params: leaves marked False are not adapted. Returns the adapted
   parameters and the (k, ...) metrics of each step, measured before it.
   """
-  adapts = tmap(lambda _: True, params) if mask is None else mask
-  lrs = _per_leaf(lr, params)
-
-  def step(p, batch):
-    (value, metrics), grads = jax.value_and_grad(loss, has_aux=True)(p, batch)
-    if first_order:
-      grads = jax.lax.stop_gradient(grads)
-    p = tmap(lambda x, g, a, m: x - a * g if m else x, p, grads, lrs, adapts)
-    return p, {"loss": value, **metrics}
-  return jax.lax.scan(step, params, batches)
+  return jax.lax.scan(lambda p, batch: sgd_step(loss, p, lr, batch, first_order=first_order, mask=mask), params,
+                      batches)
 
 
 def task_loss(loss: Callable, meta_params, train_batches, val_batch, *, first_order: bool = False, mask=None):

@@ -2,9 +2,11 @@
 from jaxnav.tasks.keys.run import MAML as KEYS_MAML
 from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
 from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
+from jaxnav.tasks.objnav.savn_run import SAVN as OBJNAV_SAVN
 
 TASKS = {
     ("keys", "none"): KEYS_STUDY,
     ("keys", "maml"): KEYS_MAML,
     ("objnav", "none"): OBJNAV_STUDY,
+    ("objnav", "savn"): OBJNAV_SAVN,
 }

@@ -17,12 +17,18 @@ CLAIMS = [
     ("MGRL", "mgrl", "mgrl_graph_only", "Table 3: 73.2 vs 71.0 on seen scenes (60.12 vs 63.12 on new ones)"),
     ("MGRL", "mgrl", "gcn_input", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
     ("MGRL", "mgrl_graph_only", "random", "Tables 1 and 3: graph-only 71.0 / 63.12 vs random 50.4 / 55.67"),
+    ("distil-adapt", "gtn_critic_savn", "savn", "Table 1: 43.8 vs 40.86 success, 17.27 vs 16.15 SPL"),
+    ("distil-adapt", "savn", "gcn_input", "Table 1: 40.86 vs 35.13 success, 16.15 vs 15.47 SPL"),
+    ("distil-adapt", "gtn_critic_savn", "gtn_critic", "text: the test-time gradients add to the graph critic, most "
+                                                       "on L≥5 (33.68 vs SAVN's 28.70)"),
+    ("SAVN", "savn", "a2c", "SAVN Table 1 / distil-adapt text: adapting above the same network without"),
 ]
 
 # The papers' own figures beside ours (their simulators, houses and horizons: a reference, not a match).
 PAPER_TABLES = {
     "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
-        "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)"},
+        "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
+        "savn": "40.86 / 16.15, 28.70 / 13.91 (SAVN)", "gtn_critic_savn": "43.8 / 17.27, 33.68 / 15.39 (ours)"},
     "MGRL Table 1 (AI2-THOR success, test 1 / 2 / 3)": {
         "random": "50.4 / 36.4 / 55.67", "a2c": "59.9 / 58.8 / 58.89", "mgrl": "61.4 / 64.4 / 61.22"},
     "MGRL Table 2 (success, new scenes)": {"gcn_input": "56.9 (Yang et al.)", "mgrl": "60.12"},
@@ -32,6 +38,7 @@ LAYOUTS = {  # our rows in each paper's layout
     "distil-adapt": ("random", "a2c", "gcn_input", "gtn_policy", "gtn_input", "gtn_critic"),
     "MGRL": ("random", "a2c", "gcn_input", "mgrl_graph_only", "mgrl"),
 }
+SAVN_LAYOUTS = {"distil-adapt": ("random", "a2c", "gcn_input", "savn", "gtn_critic", "gtn_critic_savn")}
 
 
 def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
@@ -84,11 +91,11 @@ def claims_table(rows: list[dict]) -> str:
   return "\n".join(lines) + "\n"
 
 
-def paper_tables(summary: dict) -> str:
+def paper_tables(summary: dict, layouts: dict = LAYOUTS) -> str:
   """Markdown: each paper's rows (success / SPL %, per split, and L≥5 on unseen_scenes) with the paper's own
   figures beside ours ('not run' where this run has no such agent)."""
   lines = []
-  for paper, agents in LAYOUTS.items():
+  for paper, agents in layouts.items():
     lines += [f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits, the paper's figures beside", "",
               "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
               "|---" * (len(SPLITS) + 3) + "|"]

@@ -109,3 +109,67 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
                     "--max-grad-norm and --clip positive")
   spec.ruleset(cfg.scenes.ruleset)
   held_out(spec, cfg.scenes.held_out_targets)
+
+
+def savn_methods(names) -> list:
+  """[(name, agent, adapts)] of SAVN run names: an agent of AGENTS (episodic A2C, no adaptation), the same with
+  `_savn` (it adapts while it navigates), or `savn` (the plain network adapting: SAVN itself); ValueError if
+  unknown."""
+  out = []
+  for name in names:
+    agent, adapts = ("a2c", True) if name == "savn" else (name[:-5], True) if name.endswith("_savn") else (name, False)
+    if agent not in AGENTS:
+      raise ValueError(name)
+    out.append((name, agent, adapts))
+  return out
+
+
+SAVN_METHODS = ("gcn_input", "savn", "gtn_critic", "gtn_critic_savn")  # distil-adapt's Table 1
+
+
+@dataclasses.dataclass(frozen=True)
+class SavnConfig:
+  """SAVN and distil-adapt on objnav: episodic A2C agents, some adapting every few steps with SAVN's learned loss,
+  meta-trained in the batched MJX houses and scored on the three splits adapting as they go."""
+  agent: tuple = option(SAVN_METHODS, "runs, comma-separated: an agent (" + ", ".join(AGENTS) + "), the same with "
+                                      "_savn (it adapts), or savn (the plain network adapting)")
+  seeds: int = option(1, "independent agents per run, trained in one vmapped program", min=1)
+  envs: int = option(64, "episodes per meta-update, each adapting its own copy of the parameters", min=1)
+  episodes: int = option(16_384, "meta-training episodes per seed", min=1)
+  adapt_every: int = option(6, "env steps between inner steps (SAVN: 6)", min=1)
+  adaptations: int = option(4, "inner steps per episode at most (distil-adapt: 4)", min=0)
+  inner_lr: float = option(0.01, "inner SGD step size α (distil-adapt: 0.01)")
+  first_order: bool = option(False, "drop the second-order terms of the meta-gradient (SAVN keeps them)")
+  learning: Learning = option(factory=Learning)
+  network: Network = option(factory=Network)
+  scenes: Scenes = option(factory=lambda: Scenes(train_horizon=60))
+  priors: Priors = option(factory=Priors)
+  eval_episodes: int = option(300, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
+                              min=0)
+  trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
+
+  @property
+  def updates(self) -> int:
+    return max(1, self.episodes // self.envs)
+
+
+def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
+  """SpecError (one line) naming the first impossible setting."""
+  try:
+    savn_methods(cfg.agent)
+  except ValueError as e:
+    raise SpecError(f"--agent {str(e)!r} is unknown (choose from {', '.join(AGENTS)}, each optionally with _savn, "
+                    "or savn)") from None
+  if not cfg.agent or len(set(cfg.agent)) < len(cfg.agent):
+    raise SpecError("--agent must name each run once")
+  if cfg.network.core != "lstm":
+    raise SpecError("--core ff: SAVN's learned loss reads the LSTM's hidden state (use --core lstm)")
+  if not cfg.inner_lr > 0:
+    raise SpecError("--inner-lr must be positive")
+  need = cfg.adapt_every * cfg.adaptations
+  for flag, horizon in (("--train-horizon", cfg.scenes.train_horizon), ("--eval-horizon", cfg.scenes.eval_horizon)):
+    if horizon < need:
+      raise SpecError(f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every "
+                      f"{cfg.adapt_every} steps")
+  validate(dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes,
+                               priors=cfg.priors), spec)

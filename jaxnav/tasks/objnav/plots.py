@@ -20,9 +20,10 @@ def _window(values: np.ndarray, weights: np.ndarray, window: int):
   return num / np.maximum(den, 1), window
 
 
-def curves_plot(curves: dict, steps_per_update: int, path, random: dict | None = None) -> None:
-  """Success, SPL and return vs env steps per seed, the mean over seeds and a min–max band; `random` ({field:
-  value}) draws the random policy's training-split level."""
+def curves_plot(curves: dict, steps_per_update: int, path, random: dict | None = None,
+                xlabel: str = "env steps per seed") -> None:
+  """Success, SPL and return vs env steps (`xlabel`'s unit, `steps_per_update` an update) per seed, the mean over
+  seeds and a min–max band; `random` ({field: value}) draws the random policy's training-split level."""
   fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
   for algo, c in curves.items():
     episodes = np.asarray(c["episodes"], float)
@@ -35,7 +36,7 @@ def curves_plot(curves: dict, steps_per_update: int, path, random: dict | None =
   for ax, name in zip(axes, ("success", "spl", "return")):
     if random and name in random:
       ax.axhline(random[name], color="gray", ls="--", label="random (seen_scenes)")
-    ax.set_xlabel("env steps per seed")
+    ax.set_xlabel(xlabel)
     ax.set_title(f"training episodes' {name}")
     ax.grid(alpha=0.3)
   axes[0].legend(loc="upper left", fontsize=8)

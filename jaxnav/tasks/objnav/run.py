@@ -96,26 +96,30 @@ def run_study(cfg: ObjNavConfig, job: Job):
   return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
 
 
-def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path):
+def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, player=None,
+           layouts=compare.LAYOUTS):
   """Scores {name: (agent, params (S, ...))} and the random policy on the same episodes of every split; tests the
-  papers' orderings; writes table.md and trajectories.png; returns (summary, files). summary[agent][split][field];
-  also per room type, the C twin and the claims."""
+  papers' orderings; writes table.md (the papers' `layouts`) and trajectories.png; returns (summary, files).
+  summary[name][split][field]; also per room type, the C twin and the claims. `player(env, name, agent)` makes a
+  run's evaluate.make_play-shaped player (default: the agent playing without adapting)."""
   env = make_env(cfg, spec, cfg.scenes.eval_horizon)
   nets = {agent: make_net(cfg, spec, env.num_actions, agent) for agent, _ in trained.values()}
-  plays = {agent: ev.make_play(env, net) for agent, net in nets.items()}
+  player = player or (lambda env, name, agent: ev.make_play(env, nets[agent]))
+  plays = {name: player(env, name, agent) for name, (agent, _) in trained.items()}
+  twin_episodes = getattr(cfg, "c_twin_episodes", 0)  # the C twin replays plain policies only
   unseen = held_out(spec, cfg.scenes.held_out_targets)
   seeds, n = cfg.seeds, cfg.eval_episodes
-  first_agent, first = next(iter(trained.values()))  # the random policy runs its program; its parameters go unread
+  first_name, (_, first) = next(iter(trained.items()))  # the random policy runs its program; its parameters go unread
   summary, rooms, c_twin, paired = {}, {}, {}, {}
   t0 = time.perf_counter()
   for i, split in enumerate(SPLITS):
     tasks = jax.jit(lambda: split_tasks(env, split, n, unseen, cfg.scenes.unseen_seed))()
     facts = ev.episode_facts(env, tasks)
     keys = jax.random.split(jax.random.fold_in(key, i), seeds)
-    outcomes = {"random": plays[first_agent](first, tasks, keys, ev.MODES.index("random"))}
+    outcomes = {"random": plays[first_name](first, tasks, keys, ev.MODES.index("random"))}
     for name, (agent, params) in trained.items():
-      outcomes[name] = plays[agent](params, tasks, keys, ev.MODES.index("greedy"))
-      outcomes[f"{name}_sampled"] = plays[agent](params, tasks, keys, ev.MODES.index("sampled"))
+      outcomes[name] = plays[name](params, tasks, keys, ev.MODES.index("greedy"))
+      outcomes[f"{name}_sampled"] = plays[name](params, tasks, keys, ev.MODES.index("sampled"))
     for agent, episodes in outcomes.items():
       summary.setdefault(agent, {})[split] = ev.score(episodes, facts)
       rooms.setdefault(agent, {})[split] = ev.by_room(episodes, facts, spec.room_names)
@@ -128,18 +132,18 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path):
       picks = list(np.flatnonzero(ok)[:(cfg.trajectories + 1) // 2]) + list(np.flatnonzero(~ok)[:cfg.trajectories // 2])
       plots.trajectories_plot(env.spec, tasks, jax.tree_util.tree_map(np.asarray, outcomes[best]), facts, picks,
                               out / "trajectories.png", f"{best}, greedy, unseen_scenes (seed 0)")
-    if split == "unseen_scenes" and cfg.c_twin_episodes:
-      few = jax.tree_util.tree_map(lambda x: x[:cfg.c_twin_episodes], tasks)
+    if split == "unseen_scenes" and twin_episodes:
+      few = jax.tree_util.tree_map(lambda x: x[:twin_episodes], tasks)
       for algo, (agent, params) in trained.items():
         c = ev.c_twin(env, nets[agent], params, few)
-        mjx_ok = np.asarray(outcomes[algo].success)[:, :cfg.c_twin_episodes]
+        mjx_ok = np.asarray(outcomes[algo].success)[:, :twin_episodes]
         c_twin[algo] = {"episodes": int(mjx_ok.size), "same_outcome": float((mjx_ok == c.success).mean())}
         c_twin[algo]["mjx_success"], c_twin[algo]["mjx_success_ci"] = ev.mean_ci(mjx_ok)
         c_twin[algo]["c_success"], c_twin[algo]["c_success_ci"] = ev.mean_ci(c.success)
         print(f"[c twin] {algo}: MJX {c_twin[algo]['mjx_success']:.3f}, C {c_twin[algo]['c_success']:.3f}, same "
               f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}", flush=True)
   verdicts = compare.claims(paired)
-  text = (plots.table(summary, seeds, n, c_twin, rooms) + "\n" + compare.paper_tables(summary)
+  text = (plots.table(summary, seeds, n, c_twin, rooms) + "\n" + compare.paper_tables(summary, layouts)
           + (compare.claims_table(verdicts) if verdicts else ""))
   (out / "table.md").write_text(text)
   print(text)

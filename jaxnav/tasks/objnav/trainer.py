@@ -112,6 +112,13 @@ def prior_graphs(cfg: ObjNavConfig, spec: SceneSpec, layouts) -> priors.Graphs:
   return priors.build(priors.count(spec, first), P.room_threshold, P.near_threshold, P.min_share_of_houses)
 
 
+def training_tasks(env: ObjectNav, cfg) -> Tasks:
+  """The training pool (layout seeds 0 .. pool−1, trained targets), each task's optimal metres, the priors."""
+  params = training_params(env, cfg, cfg.scenes.pool)
+  return Tasks(AutoReset(env).pool_of(params), jax.vmap(lambda p: optimal_distance(env.spec, p))(params),
+               prior_graphs(cfg, env.spec, params.layout))
+
+
 def run_name(algo: str, agent: str) -> str:
   """How a trained (algorithm, agent) pair is named in summaries and checkpoints: the graph agent's name under
   A2C (the papers' algorithm), the algorithm's for the plain network, both joined otherwise."""
@@ -160,12 +167,6 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
   opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
   B, T, A = cfg.envs, cfg.rollout, env.num_actions
   vstep = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
-
-  def tasks():
-    """The training pool (layout seeds 0 .. pool−1, trained targets), each task's optimal metres, the priors."""
-    params = training_params(env, cfg, cfg.scenes.pool)
-    return Tasks(auto.pool_of(params), jax.vmap(lambda p: optimal_distance(env.spec, p))(params),
-                 prior_graphs(cfg, env.spec, params.layout))
 
   def init_seed(key, pool: Pool, graphs: priors.Graphs):
     k_params, k_tasks, k_run = jax.random.split(key, 3)
@@ -251,7 +252,7 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
     state, curves = jax.vmap(seed, (AXES,), (AXES, 0))(state)
     return state._replace(update=state.update + n), curves
 
-  return Trainer(tasks, init, run, rollout, env, net)
+  return Trainer(lambda: training_tasks(env, cfg), init, run, rollout, env, net)
 
 
 def make_train(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", agent: str = "a2c"):

@@ -1,0 +1,241 @@
+"""SAVN (Wortsman et al. 2019) in the MJX houses: episodes that adapt their own copy of the navigator while they
+run, and the meta-training of its start θ₀ and of the learned interaction loss φ.
+
+An episode of H steps runs `adaptations` segments of `adapt_every` steps; after each one it is still alive, it takes
+one SGD step θ ← θ − α ∇_θ L_φ(θ; the segment), L_φ the learned loss of the segment's LSTM hidden states ⊕ action
+probabilities (no reward: it also runs at test time); the rest of the episode runs with the last θ. The episodes of a
+batch are one `jax.vmap`, so each carries its own adapted parameters inside one XLA program. The meta-objective is
+the A2C loss of the whole episode (GAE γ, τ; no bootstrap past its end), differentiated back to θ₀ and φ through the
+inner steps (second order unless `first_order`), by replaying the recorded episode: its observations and actions
+are constants, the network and the adaptations are recomputed under the gradient. An episode without adaptations
+(`adaptations` 0) is plain episodic A2C, the baselines of distil-adapt's Table 1.
+"""
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxnav import optim
+from jaxnav.algos import actor_critic as ac
+from jaxnav.algos import maml
+from jaxnav.envs.objnav import DONE, ObjectNav
+from jaxnav.nn.learned_loss import learned_loss
+from jaxnav.tasks.objnav.evaluate import Episodes
+from jaxnav.wrappers.autoreset import Pool, task_params
+
+
+class Adaptation(NamedTuple):
+  """How an episode adapts: every `every` steps, at most `times` SGD steps of size `lr`."""
+  every: int = 6             # SAVN and distil-adapt: a gradient every six steps
+  times: int = 4             # at most four (distil-adapt Table 5: more hurts)
+  lr: float = 0.01           # distil-adapt's α
+  first_order: bool = False  # SAVN differentiates through the inner gradient (create_graph=True)
+
+
+class Step(NamedTuple):
+  """One env step of an episode ((H,) leaves per episode; obs (H, ...)): what the replay and the scores need."""
+  obs: dict
+  prev_action: jax.Array     # int32, num_actions at the first step
+  action: jax.Array
+  reward: jax.Array
+  alive: jax.Array           # bool: the episode was running before this step
+  done: jax.Array            # bool: it ended at this step
+  success: jax.Array         # bool: it ended here with the target in view
+  pose: jax.Array            # (2,) where the robot stood before the step
+  here: jax.Array            # (2,) where it stands after
+
+
+class Episodic(NamedTuple):
+  """play(θ₀, φ, task, obs, state, key, mode, horizon) -> (Step (H, ...), adapted θ): one episode (vmap over tasks
+  and keys; mode an index into evaluate.MODES); replay(θ₀, φ, steps) -> (logits (H, A), values (H,)), the episode's
+  network outputs as a differentiable function of θ₀ and φ; loss: the learned loss Layer."""
+  play: Callable
+  replay: Callable
+  loss: object
+
+
+def make_episodic(env: ObjectNav, net, adaptation: Adaptation) -> Episodic:
+  k, times, num_actions = adaptation.every, adaptation.times, env.num_actions
+  interaction = learned_loss(k)
+
+  def run_steps(theta, core, obs, prev):
+    """The network over recorded steps from recurrent state `core` (one episode, no resets): (core, logits (n, A),
+    values (n,), the learned loss's input (n, hidden + A))."""
+    def f(core, x):
+      o, p = x
+      core, logits, value = net.apply(theta, core, o, p)
+      return core, (logits, value, jnp.concatenate([core[0], jax.nn.softmax(logits)], -1))
+    core, (logits, values, features) = jax.lax.scan(f, core, (obs, prev))
+    return core, logits, values, features
+
+  def inner_loss(phi):
+    """maml's loss(θ, batch) for one segment: L_φ of the segment replayed with θ from its start; metrics keep the
+    replay's outputs (so a segment is computed once for both)."""
+    def loss(theta, batch):
+      core, seg = batch
+      core, logits, values, features = run_steps(theta, core, seg.obs, seg.prev_action)
+      return interaction.apply(phi, features), {"core": core, "logits": logits, "values": values}
+    return loss
+
+  def adapt(theta, phi, core, seg: Step, alive):
+    """One inner step on a finished segment; an episode that has ended keeps its θ (lr 0)."""
+    theta, m = maml.sgd_step(inner_loss(phi), theta, adaptation.lr * alive, (core, seg),
+                             first_order=adaptation.first_order)
+    return theta, m
+
+  def play(theta, phi, task, obs, state, key, mode, horizon: int):
+    if horizon < k * times:
+      raise ValueError(f"an episode of {horizon} steps is shorter than {times} adaptations every {k} steps")
+
+    def step(theta):
+      def f(c, key):
+        obs, state, core, prev, alive, pose = c
+        k_act, k_env = jax.random.split(key)
+        core, logits, _ = net.apply(theta, core, obs, prev)
+        logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
+        action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
+        obs2, state, reward, done, info = env.step(k_env, state, action, task)
+        here = info["pose"][:2]
+        out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
+        return (obs2, state, core, action, alive & ~done, here), out
+      return f
+
+    def segment(c, key):
+      env_c, theta = c
+      core = env_c[2]
+      env_c, seg = jax.lax.scan(step(theta), env_c, jax.random.split(key, k))
+      theta, _ = adapt(theta, phi, core, seg, env_c[4])
+      return (env_c, theta), seg
+
+    k_seg, k_tail = jax.random.split(key)
+    c0 = (obs, state, net.initial_carry(()), jnp.int32(num_actions), jnp.bool_(True), task.layout.spawn[:2])
+    (env_c, theta), segs = jax.lax.scan(segment, (c0, theta), jax.random.split(k_seg, times))
+    _, tail = jax.lax.scan(step(theta), env_c, jax.random.split(k_tail, horizon - k * times))
+    flat = jax.tree_util.tree_map(lambda s: s.reshape((-1,) + s.shape[2:]), segs)
+    return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), flat, tail), theta
+
+  def replay(theta, phi, steps: Step):
+    split = k * times
+    segs = jax.tree_util.tree_map(lambda s: s[:split].reshape((times, k) + s.shape[1:]), steps)
+    tail = jax.tree_util.tree_map(lambda s: s[split:], steps)
+
+    def segment(c, seg):
+      theta, core = c
+      theta, m = adapt(theta, phi, core, seg, seg.alive[-1] & ~seg.done[-1])  # adapted while still running
+      return (theta, m["core"]), (m["logits"], m["values"])
+    (theta, core), (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry(())), segs)
+    _, tail_logits, tail_values, _ = run_steps(theta, core, tail.obs, tail.prev_action)
+    return (jnp.concatenate([logits.reshape((split, num_actions)), tail_logits]),
+            jnp.concatenate([values.reshape(split), tail_values]))
+
+  return Episodic(play, replay, interaction)
+
+
+def episodes_of(steps: Step) -> Episodes:
+  """evaluate.Episodes of E played episodes (steps: (E, H) leaves) for the objnav scores and plots."""
+  alive = steps.alive
+  done_step = alive & (steps.action == DONE)
+  called = done_step.any(1)
+  done_at = jnp.where(called[:, None], steps.pose[jnp.arange(alive.shape[0]), jnp.argmax(done_step, 1)], jnp.nan)
+  metres = jnp.sum(jnp.where(alive, jnp.linalg.norm(steps.here - steps.pose, axis=-1), 0.0), 1)
+  path = jnp.where(alive[..., None], steps.here, jnp.nan).swapaxes(0, 1)
+  return Episodes(steps.success.any(1), alive.sum(1).astype(jnp.int32), metres, done_at, path)
+
+
+def make_play(env: ObjectNav, episodic: Episodic):
+  """jit(play_all(params (S, ...) {"net", "loss"}, tasks (E,), keys (S,), mode)) -> Episodes (S, ...): every seed
+  plays each task once from its spawn for the env's horizon, adapting as it goes (evaluate.make_play's shape)."""
+  horizon = env.spec.actions["max_steps"]
+
+  def play_all(params, tasks, keys, mode):
+    n = jax.tree_util.tree_leaves(tasks)[0].shape[0]
+
+    def seed(p, key):
+      k_reset, k_play = jax.random.split(key)
+      obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, n), tasks)
+      steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
+          p["net"], p["loss"], tasks, obs, state, jax.random.split(k_play, n), mode, horizon)
+      return episodes_of(steps)
+    return jax.vmap(seed)(params, keys)
+  return jax.jit(play_all)
+
+
+class MetaState(NamedTuple):
+  """Every seed's meta-training state (leading axis S): what a resumable checkpoint holds."""
+  params: dict               # {"net": θ₀, "loss": φ}
+  opt_state: dict
+  key: jax.Array
+  update: jax.Array          # () int32, shared by the seeds
+
+
+AXES = MetaState(0, 0, 0, None)
+
+
+class MetaTrainer(NamedTuple):
+  """init(key, tasks) -> MetaState; run(state, n, tasks) -> (state, curves {name: (S, n)}); update(state, tasks)
+  -> (state, curves) one seed's step (the bench times it); `episodic`, `env` and `net` are its parts."""
+  init: Callable
+  run: Callable
+  update: Callable
+  episodic: Episodic
+  env: ObjectNav
+  net: object
+
+
+def meta_loss(episodic: Episodic, params, steps: Step, learning, critic=None):
+  """The A2C loss of B recorded episodes (steps: (B, H) leaves) replayed from θ₀ with their adaptations, and the
+  metrics: GAE over each episode, no bootstrap past its end (SAVN's R = 0 at the last step). The advantages and
+  returns are constants computed from `critic` (B, H) values (None: the replay's own)."""
+  logits, values = jax.vmap(episodic.replay, (None, None, 0))(params["net"], params["loss"], steps)
+  tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  (B, H, ...) -> (H, B, ...)
+  alive = tm(steps.alive)
+  ends = alive & ~jnp.concatenate([alive[1:], jnp.zeros_like(alive[:1])])  # the last step of each episode
+  rewards = jnp.where(alive, tm(steps.reward), 0.0)
+  critic = jax.lax.stop_gradient(values if critic is None else critic)
+  adv, ret = ac.gae(rewards, tm(critic), ends, jnp.zeros(alive.shape[1], values.dtype), learning.gamma,
+                    learning.gae_lambda)
+  return ac.a2c_loss(tm(logits), tm(values), tm(steps.action), adv, ret, learning.value_coef, learning.entropy,
+                     mask=alive)
+
+
+def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaTrainer:
+  """SAVN's meta-training (adaptation.times 0: episodic A2C) of `cfg.seeds` seeds vmapped, B = cfg.envs episodes an
+  update drawn from the training pool, with the project's clipped Adam on θ₀ and φ together."""
+  L = cfg.learning
+  episodic = make_episodic(env, net, adaptation)
+  opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
+  B, horizon = cfg.envs, env.spec.actions["max_steps"]
+
+  def init_seed(key, tasks):
+    k_net, k_loss, k_run = jax.random.split(key, 3)
+    params = {"net": net.with_prior(net.init(k_net), tasks.graphs), "loss": episodic.loss.init(k_loss)}
+    return MetaState(params, opt.init(params), k_run, jnp.zeros((), jnp.int32))
+
+  def init(key, tasks):
+    return jax.vmap(init_seed, (0, None), AXES)(jax.random.split(key, cfg.seeds), tasks)
+
+  def update(state: MetaState, tasks):
+    k_task, k_play, key = jax.random.split(state.key, 3)
+    pool: Pool = tasks.pool
+    idx = jax.random.randint(k_task, (B,), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
+    obs, env_state = jax.tree_util.tree_map(lambda x: x[idx], (pool.obs, pool.state))
+    steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
+        state.params["net"], state.params["loss"], task_params(pool, idx), obs, env_state,
+        jax.random.split(k_play, B), 1, horizon)  # mode 1: actions sampled from π
+    grads, losses = jax.grad(lambda p: meta_loss(episodic, p, steps, L), has_aux=True)(state.params)
+    params, opt_state = opt.update(grads, state.opt_state, state.params)
+    played = episodes_of(steps)
+    best = tasks.optimal[idx]
+    spl = jnp.where(played.success, best / jnp.maximum(jnp.maximum(best, played.metres), 1e-6), 0.0)
+    curves = {"episodes": jnp.float32(B), "success": played.success.mean(), "spl": spl.mean(),
+              "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
+              "length": played.steps.mean(), **losses}
+    return state._replace(params=params, opt_state=opt_state, key=key), curves
+
+  def run(state: MetaState, n: int, tasks):
+    def seed(s):
+      return jax.lax.scan(lambda st, _: update(st, tasks), s, None, length=n)
+    state, curves = jax.vmap(seed, (AXES,), (AXES, 0))(state)
+    return state._replace(update=state.update + n), curves
+
+  return MetaTrainer(init, run, update, episodic, env, net)

@@ -1,0 +1,118 @@
+"""`python -m jaxnav.train --task objnav --meta savn`: distil-adapt's Table 1 in the MJX houses — episodic A2C
+agents with and without SAVN's test-time adaptation (`--agent gcn_input,savn,gtn_critic,gtn_critic_savn`),
+meta-trained as resumable runs, then scored on the three splits adapting as they go, beside the random policy,
+with the papers' orderings tested; and loading them for jaxnav.eval."""
+import dataclasses
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxnav import checkpoint
+from jaxnav.config import from_dict
+from jaxnav.envs.objnav import ACTIONS
+from jaxnav.spec import SceneSpec
+from jaxnav.tasks.objnav import compare, plots, savn
+from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, validate_savn
+from jaxnav.tasks.objnav.run import report
+from jaxnav.tasks.objnav.trainer import CURVES, make_env, make_net, training_tasks
+from jaxnav.workflow import Job, Task, resumable
+
+
+def adaptation(cfg: SavnConfig, adapts: bool) -> savn.Adaptation:
+  return savn.Adaptation(cfg.adapt_every, cfg.adaptations if adapts else 0, cfg.inner_lr, cfg.first_order)
+
+
+def checkpoints(cfg: SavnConfig) -> list:
+  return [(name, cfg) for name in cfg.agent]
+
+
+def player(cfg: SavnConfig):
+  """report's player: each run plays its episodes with its own adaptation (none for the plain agents)."""
+  adapts = {name: a for name, _, a in savn_methods(cfg.agent)}
+
+  def make(env, name, agent):
+    net = make_net(cfg, env.spec, env.num_actions, agent)
+    return savn.make_play(env, savn.make_episodic(env, net, adaptation(cfg, adapts[name])))
+  return make
+
+
+def run_savn(cfg: SavnConfig, job: Job):
+  """Meta-trains every run (the same houses and seed keys), saves, evaluates with adaptation, plots."""
+  k_train, k_eval = jax.random.split(jax.random.key(job.run.seed))
+  env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
+  tasks = jax.jit(lambda: training_tasks(env, cfg))()
+  trained, curves, timing = {}, {}, {}
+  (job.out / "checkpoints").mkdir(exist_ok=True)
+  for name, agent, adapts in savn_methods(cfg.agent):
+    net = make_net(cfg, job.spec, env.num_actions, agent)
+    trainer = savn.make_meta_trainer(cfg, env, net, adaptation(cfg, adapts))
+    what = (f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
+            f"steps" + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else
+                        ", no adaptation"))
+    state, curves[name], t = resumable(job, name, cfg, trainer.init, trainer.run, k_train, CURVES, cfg.seeds,
+                                       cfg.updates, None, what, args=(tasks,))
+    params = jax.tree_util.tree_map(np.asarray, state.params)
+    episodes = cfg.seeds * cfg.updates * cfg.envs
+    print(f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
+          f"({episodes / max(t['train_wall_s'], 1e-9):,.1f} episodes/s)", flush=True)
+    checkpoint.save(job.out / "checkpoints" / f"{name}.npz", params,
+                    {"task": "objnav", "meta": "savn", "policy": name, "agent": agent, "adapts": adapts,
+                     "seed": job.run.seed, "config": dataclasses.asdict(cfg)})
+    trained[name] = (agent, params)
+    timing[name] = {**{k: round(v, 2) for k, v in t.items()},
+                    "episodes_per_s": round(episodes / max(t["train_wall_s"], 1e-9), 1)}
+  np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
+  summary, files = (report(cfg, job.spec, trained, k_eval, job.out, player(cfg), compare.SAVN_LAYOUTS)
+                    if cfg.eval_episodes else ({}, []))
+  plots.curves_plot(curves, cfg.envs, job.out / "curves.png", summary.get("random", {}).get("seen_scenes"),
+                    xlabel="meta-training episodes per seed")
+  summary["run"] = {"seeds": cfg.seeds, "episodes_per_seed": cfg.updates * cfg.envs, **timing}
+  return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
+
+
+def load(path: Path, spec: SceneSpec):
+  """(SavnConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint; CheckpointError if foreign."""
+  files = sorted((path / "checkpoints").glob("*.npz")) if path.is_dir() else [path]
+  if not files:
+    raise checkpoint.CheckpointError(f"{path}: no checkpoints/*.npz in this run directory")
+  trained, cfg, seed = {}, None, None
+  for f in files:
+    meta = checkpoint.read_meta(f)
+    if meta.get("task") != "objnav" or meta.get("meta") != "savn":
+      raise checkpoint.CheckpointError(f"{f}: a checkpoint of {meta.get('task')!r} --meta {meta.get('meta')!r}, "
+                                       "not objnav --meta savn")
+    try:
+      c = from_dict(SavnConfig, meta["config"])
+      agent = savn_methods([meta["policy"]])[0][1]
+    except (KeyError, TypeError, ValueError) as e:
+      raise checkpoint.CheckpointError(f"{f}: it does not fit this version of jaxnav ({e})") from None
+    if cfg is not None and c != cfg:
+      raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
+    cfg, seed = c, meta.get("seed")
+    env = make_env(c, spec, c.scenes.train_horizon)
+    net = make_net(c, spec, len(ACTIONS), agent)
+    episodic = savn.make_episodic(env, net, adaptation(c, True))
+    like = jax.eval_shape(lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": episodic.loss.init(kk)})(
+        jax.random.split(k, c.seeds)), jax.random.key(0))
+    trained[meta["policy"]] = (agent, checkpoint.load(f, like)[0])
+  order = list(cfg.agent)
+  return cfg, dict(sorted(trained.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order))), seed
+
+
+def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
+  """jaxnav.eval's step: re-scores loaded checkpoints, adapting as they were trained to -> (summary, files)."""
+  cfg, trained, run_seed = loaded
+  cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or SavnConfig().eval_episodes)
+  seed = seed if seed is not None else (run_seed or 0)
+  print(f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
+        flush=True)
+  summary, files = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out, player(cfg),
+                          compare.SAVN_LAYOUTS)
+  summary["run"] = {"seeds": cfg.seeds, "eval_episodes": cfg.eval_episodes, "seed": seed,
+                    "config": dataclasses.asdict(cfg)}
+  return summary, files
+
+
+SAVN = Task(SavnConfig, validate_savn, run_savn, agents=SavnConfig().agent, resumable=True, checkpoints=checkpoints,
+            load=load, evaluate=evaluate)

@@ -1,0 +1,113 @@
+"""SAVN in the MJX houses: the learned loss against a loop convolution, the meta-gradient of the inner loop against
+finite differences (float64), the per-episode adaptation, and the CLI on a tiny run."""
+import dataclasses
+import sys
+from pathlib import Path
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.nn.learned_loss import learned_loss
+from jaxnav.tasks.objnav import savn
+from jaxnav.tasks.objnav.config import Network
+from jaxnav.tasks.objnav.trainer import make_env, make_net, training_tasks
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_objnav import tiny_config, tiny_spec  # noqa: E402
+
+
+def conv1d_loop(x, w, b, dilation):
+  """PyTorch's Conv1d(in, out, 2, dilation) by loops: x (in, F), w (2, out, in) -> (out, F − dilation)."""
+  out = np.zeros((w.shape[1], x.shape[1] - dilation))
+  for o in range(w.shape[1]):
+    for i in range(out.shape[1]):
+      out[o, i] = b[o] + sum(w[0, o, c] * x[c, i] + w[1, o, c] * x[c, i + dilation] for c in range(x.shape[0]))
+  return out
+
+
+def test_learned_loss_is_savns_temporal_convolution():
+  layer = learned_loss(6)
+  params = jax.tree_util.tree_map(np.asarray, layer.init(jax.random.key(0)))
+  x = np.random.default_rng(0).normal(size=(6, 11))
+  y = conv1d_loop(x, params["conv1"]["w"], params["conv1"]["b"], 1)
+  y = np.where(y > 0, y, 0.01 * y)
+  y = conv1d_loop(y, params["conv2"]["w"], params["conv2"]["b"], 2)
+  assert y.shape == (1, 8)
+  np.testing.assert_allclose(layer.apply(params, jnp.asarray(x, jnp.float32)), np.linalg.norm(y), rtol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def tiny_savn():
+  spec = tiny_spec()
+  cfg = dataclasses.replace(tiny_config(), network=Network(hidden=4, class_dim=2))
+  env = make_env(cfg, spec, 30)
+  net = make_net(cfg, spec, env.num_actions, "a2c")
+  tasks = jax.jit(lambda: training_tasks(env, cfg))()
+  return spec, cfg, env, net, tasks
+
+
+def played(env, net, tasks, adaptation, mode=1, n=3, key=0):
+  """n episodes of the first pool tasks played with fresh parameters: (params, steps (n, H), adapted θ (n, ...))."""
+  episodic = savn.make_episodic(env, net, adaptation)
+  params = {"net": net.init(jax.random.key(1)), "loss": episodic.loss.init(jax.random.key(2))}
+  pick = lambda x: x[:n]  # noqa: E731
+  steps, theta = jax.jit(jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None)), static_argnums=7)(
+      params["net"], params["loss"], jax.tree_util.tree_map(pick, tasks.pool.params),
+      jax.tree_util.tree_map(pick, tasks.pool.obs), jax.tree_util.tree_map(pick, tasks.pool.state),
+      jax.random.split(jax.random.key(key), n), mode, 30)
+  return episodic, params, steps, theta
+
+
+def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
+  """d(A2C loss of the adapted episode)/d(θ₀, φ) through four second-order inner steps, float64, along random
+  directions; the first-order gradient differs (the second-order terms matter)."""
+  spec, cfg, env, net, tasks = tiny_savn
+  adaptation = savn.Adaptation(lr=0.5)
+  episodic, params, steps, _ = played(env, net, tasks, adaptation)
+  # every episode runs the whole horizon, so all four inner steps take part
+  steps = steps._replace(alive=jnp.ones_like(steps.alive), done=jnp.zeros_like(steps.done).at[:, -1].set(True))
+  with jax.enable_x64(True):
+    to64 = lambda t: jax.tree_util.tree_map(  # noqa: E731
+        lambda x: jnp.asarray(x, jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x, t)
+    p64, s64 = to64(params), to64(steps)
+    # the advantages are constants of the A2C loss: hold them at θ₀'s for the finite differences too
+    critic = jax.vmap(episodic.replay, (None, None, 0))(p64["net"], p64["loss"], s64)[1]
+    f = jax.jit(lambda p: savn.meta_loss(episodic, p, s64, cfg.learning, critic)[0])
+    grad = jax.grad(f)(p64)
+    flat, unravel = jax.flatten_util.ravel_pytree(p64)
+    g_flat = jax.flatten_util.ravel_pytree(grad)[0]
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+      d = rng.normal(size=flat.size)
+      d /= np.linalg.norm(d)
+      eps = 1e-5
+      numeric = (f(unravel(flat + eps * d)) - f(unravel(flat - eps * d))) / (2 * eps)
+      np.testing.assert_allclose(float(g_flat @ d), float(numeric), rtol=1e-5, atol=1e-9)
+    loss_grad = jax.flatten_util.ravel_pytree(grad["loss"])[0]
+    assert float(jnp.abs(loss_grad).max()) > 1e-6  # φ is learnt through the adaptation
+    first = savn.make_episodic(env, net, adaptation._replace(first_order=True))
+    g1 = jax.flatten_util.ravel_pytree(jax.grad(lambda p: savn.meta_loss(first, p, s64, cfg.learning, critic)[0])(p64))[0]
+    assert float(jnp.abs(g1 - g_flat).max()) > 1e-4
+
+
+def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
+  """Each episode's θ moves by its own inner steps (different episodes, different θ); an episode without
+  adaptations, or one that ended before its first segment did, keeps θ₀; the replay recomputes the played logits."""
+  spec, cfg, env, net, tasks = tiny_savn
+  episodic, params, steps, theta = played(env, net, tasks, savn.Adaptation(lr=0.5), mode=0)
+  w0, w = params["net"]["mix"]["w"], np.asarray(theta["mix"]["w"])         # (in, h), (n, in, h)
+  first_segment_alive = np.asarray(steps.alive[:, 5] & ~steps.done[:, 5])
+  moved = np.abs(w - w0[None]).max((1, 2)) > 0
+  np.testing.assert_array_equal(moved, first_segment_alive)
+  if first_segment_alive.sum() >= 2:
+    i, j = np.flatnonzero(first_segment_alive)[:2]
+    assert np.abs(w[i] - w[j]).max() > 0
+  _, _, _, same = played(env, net, tasks, savn.Adaptation(times=0))
+  np.testing.assert_array_equal(np.asarray(same["mix"]["w"]), np.broadcast_to(w0, w.shape))
+  logits, _ = jax.vmap(episodic.replay, (None, None, 0))(params["net"], params["loss"], steps)
+  greedy = np.asarray(jnp.argmax(logits, -1))
+  alive = np.asarray(steps.alive)
+  np.testing.assert_array_equal(greedy[alive], np.asarray(steps.action)[alive])
