@@ -2,6 +2,7 @@
 from jaxnav.tasks.keys.run import MAML as KEYS_MAML
 from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
 from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
+from jaxnav.tasks.objnav.maml_run import MAML as OBJNAV_MAML
 from jaxnav.tasks.objnav.savn_run import SAVN as OBJNAV_SAVN
 
 TASKS = {
@@ -9,4 +10,5 @@ TASKS = {
     ("keys", "maml"): KEYS_MAML,
     ("objnav", "none"): OBJNAV_STUDY,
     ("objnav", "savn"): OBJNAV_SAVN,
+    ("objnav", "maml"): OBJNAV_MAML,
 }

@@ -135,7 +135,7 @@ class SavnConfig:
                                       "_savn (it adapts), or savn (the plain network adapting)")
   seeds: int = option(1, "independent agents per run, trained in one vmapped program", min=1)
   envs: int = option(64, "episodes per meta-update, each adapting its own copy of the parameters", min=1)
-  episodes: int = option(16_384, "meta-training episodes per seed", min=1)
+  episodes: int = option(8192, "meta-training episodes per seed", min=1)
   adapt_every: int = option(6, "env steps between inner steps (SAVN: 6)", min=1)
   adaptations: int = option(4, "inner steps per episode at most (distil-adapt: 4)", min=0)
   inner_lr: float = option(0.01, "inner SGD step size α (distil-adapt: 0.01)")
@@ -144,7 +144,7 @@ class SavnConfig:
   network: Network = option(factory=Network)
   scenes: Scenes = option(factory=lambda: Scenes(train_horizon=60))
   priors: Priors = option(factory=Priors)
-  eval_episodes: int = option(300, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
+  eval_episodes: int = option(200, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
                               min=0)
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
 
@@ -171,5 +171,67 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
     if horizon < need:
       raise SpecError(f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every "
                       f"{cfg.adapt_every} steps")
+  validate(dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes,
+                               priors=cfg.priors), spec)
+
+
+@dataclasses.dataclass(frozen=True)
+class MetaConfig:
+  """text-MAML on objnav: tasks (scene type, target), Algorithm 1's meta-training and Algorithm 2's adaptation."""
+  seeds: int = option(1, "independent repetitions of the whole study (one vmap)", min=1)
+  train_models: int = option(4, "scene types (placement models) of meta-training", min=1)
+  unseen_models: int = option(2, "new scene types of the unseen_scene_type and both_unseen scenarios", min=1)
+  model_seed: int = option(0, "scene type k's placement model is random_ruleset(spec, seed + k)", min=0)
+  unseen_model_seed: int = option(500, "unseen scene type k's is random_ruleset(spec, seed + k)", min=0)
+  model_support: str = option("keys", "rule set whose target-landmark pairs the placement models keep ('' = any)")
+  houses: int = option(64, "houses per scene type (training; the test and validation houses are as many new ones)",
+                       min=1)
+  iterations: int = option(60, "N: outer (meta) updates (text-MAML: 500)", min=1)
+  meta_batch: int = option(8, "tasks per outer update (text-MAML: 5 per scene type)", min=1)
+  trajectories: int = option(8, "K: episodes per inner step, per outer loss and per adaptation update "
+                                "(text-MAML: 20)", min=1)
+  inner_steps: int = option(1, "inner SGD steps per task", min=1)
+  inner_lr: float = option(0.05, "alpha: inner and adaptation SGD step")
+  outer_lr: float = option(5e-4, "beta: outer Adam learning rate (also the plain agent's)")
+  learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array (distil-adapt's α per parameter set)")
+  first_order: bool = option(False, "first-order MAML (no second derivatives)")
+  adapt_updates: int = option(3, "Algorithm 2 updates per test task", min=0)
+  eval_tasks: int = option(8, "test tasks per scenario (and validation tasks of the grid)", min=1)
+  task_episodes: int = option(16, "greedy evaluation episodes per test task, before and after each update", min=1)
+  grid_inner_lr: tuple = option((), "the grid search's alphas, comma-separated (empty: no grid)")
+  grid_outer_lr: tuple = option((), "the grid search's betas, comma-separated")
+  grid_iterations: tuple = option((), "the grid search's N: meta-updates at which each (alpha, beta) is scored")
+  learning: Learning = option(factory=Learning)
+  network: Network = option(factory=Network)
+  scenes: Scenes = option(factory=lambda: Scenes(pool=1, train_horizon=60))
+  priors: Priors = option(factory=lambda: Priors(prior_houses=1))
+
+  @property
+  def episodes_per_update(self) -> int:
+    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
+
+
+def grid_points(cfg: MetaConfig) -> tuple[list, list, list]:
+  """The grid's (alphas, betas, Ns) as numbers; ValueError naming a malformed entry."""
+  return ([float(a) for a in cfg.grid_inner_lr], [float(b) for b in cfg.grid_outer_lr],
+          sorted(int(n) for n in cfg.grid_iterations))
+
+
+def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
+  """SpecError (one line) naming the first impossible setting."""
+  if not (cfg.inner_lr > 0 and cfg.outer_lr > 0):
+    raise SpecError("--inner-lr and --outer-lr must be positive")
+  try:
+    alphas, betas, ns = grid_points(cfg)
+  except ValueError as e:
+    raise SpecError(f"--grid-inner-lr, --grid-outer-lr and --grid-iterations take numbers ({e})") from None
+  if bool(alphas) + bool(betas) + bool(ns) not in (0, 3):
+    raise SpecError("--grid-inner-lr, --grid-outer-lr and --grid-iterations come together (or none)")
+  if any(a <= 0 for a in alphas + betas) or any(n < 1 for n in ns):
+    raise SpecError("the grid's learning rates must be positive and its N at least 1")
+  if cfg.model_support:
+    spec.ruleset(cfg.model_support)
+  if cfg.network.core != "lstm":
+    raise SpecError("--core ff is not supported by the episodic trainers (use --core lstm)")
   validate(dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes,
                                priors=cfg.priors), spec)

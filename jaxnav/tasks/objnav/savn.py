@@ -108,13 +108,17 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation) -> Episodic:
       return (env_c, theta), seg
 
     k_seg, k_tail = jax.random.split(key)
-    c0 = (obs, state, net.initial_carry(()), jnp.int32(num_actions), jnp.bool_(True), task.layout.spawn[:2])
-    (env_c, theta), segs = jax.lax.scan(segment, (c0, theta), jax.random.split(k_seg, times))
+    env_c = (obs, state, net.initial_carry(()), jnp.int32(num_actions), jnp.bool_(True), task.layout.spawn[:2])
+    if not times:  # no inner step: θ stays shared by the batch (one matmul for all episodes, not one each)
+      return jax.lax.scan(step(theta), env_c, jax.random.split(k_tail, horizon))[1], theta
+    (env_c, theta), segs = jax.lax.scan(segment, (env_c, theta), jax.random.split(k_seg, times))
     _, tail = jax.lax.scan(step(theta), env_c, jax.random.split(k_tail, horizon - k * times))
     flat = jax.tree_util.tree_map(lambda s: s.reshape((-1,) + s.shape[2:]), segs)
     return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), flat, tail), theta
 
   def replay(theta, phi, steps: Step):
+    if not times:
+      return run_steps(theta, net.initial_carry(()), steps.obs, steps.prev_action)[1:3]
     split = k * times
     segs = jax.tree_util.tree_map(lambda s: s[:split].reshape((times, k) + s.shape[1:]), steps)
     tail = jax.tree_util.tree_map(lambda s: s[split:], steps)

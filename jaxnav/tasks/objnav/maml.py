@@ -1,0 +1,209 @@
+"""text-MAML in the MJX houses: meta-train a word-vector-targeted navigator over tasks (Algorithm 1), adapt it to
+unfamiliar tasks with a few policy-gradient steps (Algorithm 2), and the vmapped (N, α, β) grid of its §IV.
+
+A task is (scene type, target): a scene type is a placement model (where targets lie), its episodes are houses of
+that model holding the target. Meta-training draws tasks from the training models × trained targets; the three
+scenarios then adapt to held-out targets in seen scene types (`unseen_target`), trained targets under new placement
+models (`unseen_scene_type`) or both (`both_unseen`), in houses no method trained in, against the episodic A2C
+agent without adaptation (`no_adapt`), the same agent fine-tuned with the same budget (`finetune`) and a blank
+network trained on the task alone (`scratch`). The inner loss is the episodic A2C loss of K fresh episodes played
+by the parameters being adapted (jaxnav.algos.maml samples inside the loss); every episode of a batch is one vmap.
+"""
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav import optim, world as world_lib
+from jaxnav.algos import maml
+from jaxnav.envs.objnav import EnvParams, ObjectNav
+from jaxnav.layout import categorical, sample_layout
+from jaxnav.spec import random_ruleset
+from jaxnav.tasks.objnav import savn
+from jaxnav.tasks.objnav.splits import held_out, optimal_distance
+
+SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
+METHODS = ("no_adapt", "finetune", "maml", "scratch")
+
+
+def placement_models(spec, cfg) -> np.ndarray:
+  """(M, T, F): the training scene types' placement models, then the unseen ones (random_ruleset of their seeds,
+  keeping `model_support`'s target–landmark pairs)."""
+  support = spec.ruleset(cfg.model_support) > 0 if cfg.model_support else None
+  seeds = [cfg.model_seed + k for k in range(cfg.train_models)]
+  seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
+  return np.stack([random_ruleset(spec, s, support=support) for s in seeds]).astype(np.float32)
+
+
+class Houses(NamedTuple):
+  """H houses of each of M scene types: layouts and geoms (M, H, ...), and which targets each holds (M, H, T)."""
+  layout: object
+  geoms: object
+  hosts: jax.Array
+
+
+class MetaState(NamedTuple):
+  """One seed's state between chunks of meta-training (what a resumable checkpoint holds)."""
+  params: dict               # {"maml": {"params": θ, "lr": α}, "plain": the episodic A2C agent's}
+  opt_state: dict
+  key: jax.Array
+  update: jax.Array          # () int32, shared by the seeds and the grid
+
+
+AXES = MetaState(0, 0, 0, None)
+
+
+class Study(NamedTuple):
+  """The parts of the study (one seed; vmap over seeds and grid points): see make_study."""
+  houses: Callable           # (key) -> Houses of every scene type
+  init: Callable             # (key, alpha, beta) -> MetaState
+  advance: Callable          # (state, n, houses, beta) -> (state, curves (n,))
+  evaluate: Callable         # (params, key, houses, init_key) -> {scenario: {method: results}}
+  validate: Callable         # (meta, key, houses) -> () post-adaptation success on seen-type validation tasks
+  loss: Callable             # (params, (key, task), houses) -> (A2C loss, metrics): the inner loss
+  seen_model: np.ndarray     # (M,) bool
+  unseen_target: np.ndarray  # (T,) bool
+
+
+def make_study(cfg, env: ObjectNav, net) -> Study:
+  spec = env.spec
+  rules = jnp.asarray(placement_models(spec, cfg))                            # (M, T, F)
+  n_models = rules.shape[0]
+  seen_model = np.arange(n_models) < cfg.train_models
+  unseen_target = held_out(spec, cfg.scenes.held_out_targets)
+  episodic = savn.make_episodic(env, net, savn.Adaptation(times=0))
+  horizon, L = env.spec.actions["max_steps"], cfg.learning
+
+  def houses(key):
+    def one(k, r):
+      layout = sample_layout(k, spec, r)
+      hosts = jnp.any(layout.target_mask[:, None] & (layout.target_class[:, None] == jnp.arange(spec.num_targets)), 0)
+      return layout, world_lib.layout_geoms(spec, layout), hosts
+    per_model = lambda k, r: jax.vmap(lambda kk: one(kk, r))(jax.random.split(k, cfg.houses))  # noqa: E731
+    return Houses(*jax.vmap(per_model)(jax.random.split(key, n_models), rules))
+
+  def task_weights(h: Houses, models, targets):
+    """(M, T) weights of the tasks of a scenario that some house holds."""
+    return (jnp.asarray(models)[:, None] & jnp.asarray(targets)[None, :] & h.hosts.any(1)).astype(jnp.float32)
+
+  def sample_tasks(key, weights, n: int):
+    flat = jax.vmap(lambda k: categorical(k, weights.reshape(-1)))(jax.random.split(key, n))
+    return jnp.stack([flat // spec.num_targets, flat % spec.num_targets], -1).astype(jnp.int32)
+
+  def play(theta, key, task, h: Houses, n: int, mode: int):
+    """n episodes of task (model, target) in houses of that model holding it: (Step (n, H), optimal metres (n,))."""
+    m, t = task[0], task[1]
+    k_house, k_play = jax.random.split(key)
+    pick = jax.vmap(lambda k: categorical(k, h.hosts[m, :, t].astype(jnp.float32)))(jax.random.split(k_house, n))
+    params = EnvParams(layout=jax.tree_util.tree_map(lambda x: x[m, pick], h.layout),
+                       geoms=jax.tree_util.tree_map(lambda x: x[m, pick], h.geoms), target=jnp.full(n, t))
+    obs, state = jax.vmap(env.reset)(jax.random.split(k_play, n), params)
+    steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
+        theta, None, params, obs, state, jax.random.split(k_play, n), mode, horizon)
+    return steps, jax.vmap(lambda p: optimal_distance(spec, p))(params)
+
+  def outcome(steps, optimal):
+    played = savn.episodes_of(steps)
+    spl = jnp.where(played.success, optimal / jnp.maximum(jnp.maximum(optimal, played.metres), 1e-6), 0.0)
+    return played.success.astype(jnp.float32).mean(), spl.mean()
+
+  def loss(theta, batch, h: Houses):
+    """The inner (and outer) loss: K episodes sampled from stop_gradient(θ), their A2C loss replayed with θ."""
+    key, task = batch
+    steps, optimal = play(jax.lax.stop_gradient(theta), key, task, h, cfg.trajectories, 1)
+    value, metrics = savn.meta_loss(episodic, {"net": theta, "loss": None}, steps, L)
+    success, spl = outcome(steps, optimal)
+    return value, {**metrics, "success": success, "spl": spl}
+
+  def init(key, alpha, beta):
+    k_net, k_run = jax.random.split(key)
+    theta = net.init(k_net)
+    meta = {"params": theta, "lr": maml.inner_lr(theta, 1.0, per="leaf")}
+    meta["lr"] = jax.tree_util.tree_map(lambda a: a * alpha, meta["lr"])
+    opt = optim.adam(beta)
+    return MetaState({"maml": meta, "plain": theta}, {"maml": opt.init(meta), "plain": opt.init(theta)}, k_run,
+                     jnp.zeros((), jnp.int32))
+
+  def advance(state: MetaState, n: int, h: Houses, beta):
+    """The next n meta-updates (Algorithm 1) and n updates of the plain agent on as many episodes of the same
+    kind of tasks (n static); β may be traced (a vmapped grid)."""
+    loss_h = lambda p, b: loss(p, b, h)  # noqa: E731
+    opt = optim.clipped(optim.adam(beta), L.max_grad_norm)
+    meta_update = maml.make_meta_update(loss_h, opt, first_order=cfg.first_order, learn_lr=cfg.learn_inner_lr)
+    weights = task_weights(h, seen_model, ~unseen_target)
+    B, k = cfg.meta_batch, cfg.inner_steps
+
+    def plain_loss(p, batches):
+      values, metrics = jax.vmap(lambda b: loss_h(p, b))(batches)
+      return values.mean(), metrics
+
+    def step(carry, key):
+      (meta, meta_opt), (plain, plain_opt) = carry
+      k_task, k_in, k_out, k_plain = jax.random.split(key, 4)
+      tasks = sample_tasks(k_task, weights, B)
+      inner = (jax.random.split(k_in, (B, k)), jnp.repeat(tasks[:, None], k, 1))
+      meta, meta_opt, m = meta_update(meta, meta_opt, inner, (jax.random.split(k_out, B), tasks))
+      every = (jax.random.split(k_plain, B * (k + 1)), jnp.repeat(tasks, k + 1, 0))  # as many episodes
+      plain, plain_opt, pm = optim.step(plain_loss, opt)(plain, plain_opt, every)
+      return ((meta, meta_opt), (plain, plain_opt)), {"inner_success": m["inner"]["success"][:, 0].mean(),
+                                                      "outer_success": m["outer"]["success"].mean(),
+                                                      "plain_success": pm["success"].mean()}
+    keys = jax.vmap(lambda u: jax.random.fold_in(state.key, u))(state.update + jnp.arange(n))
+    carry = ((state.params["maml"], state.opt_state["maml"]), (state.params["plain"], state.opt_state["plain"]))
+    ((meta, meta_opt), (plain, plain_opt)), curves = jax.lax.scan(step, carry, keys)
+    return state._replace(params={"maml": meta, "plain": plain}, opt_state={"maml": meta_opt, "plain": plain_opt},
+                          update=state.update + n), curves
+
+  def adapt_and_score(key, theta, lr, task, h: Houses):
+    """Algorithm 2 on one task: `adapt_updates` SGD steps of K sampled episodes each; the greedy policy's success
+    and SPL on `task_episodes` fresh episodes before each step and after the last: (success, spl) (U + 1,)."""
+    loss_h = lambda p, b: loss(p, b, h)  # noqa: E731
+    k_adapt, k_eval = jax.random.split(key)
+
+    def score(p):
+      return outcome(*play(p, k_eval, task, h, cfg.task_episodes, 0))  # the same episodes at every point
+
+    def step(p, k):
+      now = score(p)
+      p, _ = maml.sgd_step(loss_h, p, lr, (k, task))
+      return p, now
+    theta, (success, spl) = jax.lax.scan(step, theta, jax.random.split(k_adapt, cfg.adapt_updates))
+    last = score(theta)
+    return jnp.append(success, last[0]), jnp.append(spl, last[1])
+
+  def scenario_sets():
+    return {"unseen_target": (seen_model, unseen_target), "unseen_scene_type": (~seen_model, ~unseen_target),
+            "both_unseen": (~seen_model, unseen_target)}
+
+  def evaluate(params, key, h: Houses, init_key):
+    """Every method on each scenario's test tasks (the same tasks and episodes for every method):
+    {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
+    meta, plain = params["maml"], params["plain"]
+    base_lr = maml.inner_lr(plain, cfg.inner_lr, per="leaf")
+    starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
+              "maml": (meta["params"], meta["lr"]), "scratch": (net.init(init_key), base_lr)}
+    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
+    k_tasks, k_adapt = jax.random.split(key)
+    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(k_tasks, i), task_weights(h, mo, ta), cfg.eval_tasks)
+                             for i, (mo, ta) in enumerate(scenario_sets().values())])
+    ks = jax.random.split(k_adapt, tasks.shape[0])
+    per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(k, p, lr, t, h), (0, 0, None, None))
+    success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)        # (methods, S · tasks, U + 1)
+    out = {}
+    for i, scenario in enumerate(SCENARIOS):
+      rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
+      out[scenario] = {m: {"success": success[j, rows], "spl": spl[j, rows]} for j, m in enumerate(METHODS)}
+      out[scenario]["tasks"] = tasks[rows]
+    return out
+
+  def validate(meta, key, h: Houses):
+    """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types
+    and targets, in validation houses)."""
+    k_tasks, k_adapt = jax.random.split(key)
+    tasks = sample_tasks(k_tasks, task_weights(h, seen_model, ~unseen_target), cfg.eval_tasks)
+    success, _ = jax.vmap(lambda k, t: adapt_and_score(k, meta["params"], meta["lr"], t, h))(
+        jax.random.split(k_adapt, cfg.eval_tasks), tasks)
+    return success[:, -1].mean()
+
+  return Study(houses, init, advance, evaluate, validate, loss, seen_model, unseen_target)

@@ -1,0 +1,182 @@
+"""`python -m jaxnav.train --task objnav --meta maml`: text-MAML in the MJX houses for `seeds` seeds vmapped, as a
+resumable run; the three scenarios × four methods adapted and scored, the paired verdicts, the adaptation curves,
+and (with --grid-*) the vmapped (N, α, β) grid search."""
+import dataclasses
+import itertools
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav import checkpoint
+from jaxnav.tasks.objnav import compare
+from jaxnav.tasks.objnav import evaluate as ev
+from jaxnav.tasks.objnav import maml as om
+from jaxnav.tasks.objnav.config import MetaConfig, grid_points, validate_meta
+from jaxnav.tasks.objnav.trainer import make_env, make_net
+from jaxnav.workflow import Job, Task, resumable
+
+CURVES = ("inner_success", "outer_success", "plain_success")
+# text-MAML Table 1 (Matterport3D), its global model Ours(glo), mean of the four scene types: success / SPL (%)
+PAPER = {"unseen_target": "25.4 / 14.5", "unseen_scene_type": "28.2 / 13.5", "both_unseen": "26.5 / 11.9"}
+RIVALS = ("no_adapt", "finetune", "scratch")
+
+
+def checkpoints(cfg: MetaConfig) -> list:
+  return [("maml", cfg)]
+
+
+def summarise(results: dict) -> dict:
+  """summary[method][scenario]: success and SPL after adaptation (greedy, mean over seeds × tasks × episodes, ± 95 %
+  over seeds, or over tasks for one seed), after one update, and the curve; summary["claims"]: MAML's paired gaps."""
+  summary = {m: {} for m in om.METHODS}
+  for scenario in om.SCENARIOS:
+    for method in om.METHODS:
+      r = {k: np.asarray(v, float) for k, v in results[scenario][method].items()}   # (S, tasks, U + 1)
+      row = {}
+      for field in ("success", "spl"):
+        row[field], row[f"{field}_ci"] = ev.mean_ci(r[field][..., -1])
+        row[f"{field}_after_one_update"] = float(r[field][..., min(1, r[field].shape[-1] - 1)].mean())
+        row[f"{field}_curve"] = [float(x) for x in r[field].mean((0, 1))]
+      summary[method][scenario] = row
+  claims = []
+  for other in RIVALS:
+    row = {"paper": "text-MAML", "claim": f"maml > {other}", "reported": "Table 1 / §IV: adapting beats not"
+           if other == "no_adapt" else "MAML (Finn et al.): a meta-learnt start adapts faster"}
+    for scenario in om.SCENARIOS:
+      row[scenario] = {}
+      for field in ("success", "spl"):
+        a = np.asarray(results[scenario]["maml"][field], float)[..., -1]
+        b = np.asarray(results[scenario][other][field], float)[..., -1]
+        mean, half = compare.paired(a, b)
+        row[scenario][field] = {"diff": mean, "ci": half, "verdict": compare.verdict(mean, half, a.shape[0])}
+    claims.append(row)
+  summary["claims"] = claims
+  return summary
+
+
+def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
+  """table.md: success / SPL (%) after adaptation per scenario and method, the paper's beside, and the verdicts."""
+  lines = [f"# objnav text-MAML: success / SPL (%) after {cfg.adapt_updates} adaptation updates of "
+           f"{cfg.trajectories} episodes (no_adapt: none), greedy, {cfg.eval_tasks} tasks × {cfg.task_episodes} "
+           f"episodes per scenario, {seeds} seed(s) (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'})", "",
+           "| scenario | " + " | ".join(om.METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
+           "|---" * (len(om.METHODS) + 2) + "|"]
+  for scenario in om.SCENARIOS:
+    cells = []
+    for m in om.METHODS:
+      r = summary[m][scenario]
+      ci = f" ± {100 * r['success_ci']:.1f}" if r["success_ci"] is not None else ""
+      cells.append(f"{100 * r['success']:.1f}{ci} / {100 * r['spl']:.1f}")
+    lines.append(f"| {scenario} | " + " | ".join(cells) + f" | {PAPER[scenario]} |")
+  lines += ["", "## MAML against each other method (paired over the same tasks and episodes; points)", "",
+            "| claim | scenario | Δ success | Δ SPL | verdict (success / SPL) | source |", "|---|---|---|---|---|---|"]
+  for row in summary["claims"]:
+    for scenario in om.SCENARIOS:
+      s, p = row[scenario]["success"], row[scenario]["spl"]
+      fmt = lambda d: f"{100 * d['diff']:+.1f}" + (f" ± {100 * d['ci']:.1f}" if d["ci"] is not None else "")  # noqa: E731
+      lines.append(f"| {row['claim']} | {scenario} | {fmt(s)} | {fmt(p)} | {s['verdict']} / {p['verdict']} | "
+                   f"{row['reported']} |")
+  return "\n".join(lines) + "\n"
+
+
+def grid_search(cfg: MetaConfig, study: om.Study, key, houses, val_houses) -> dict:
+  """text-MAML §IV: every (α, β) meta-trained in one vmapped program from the same start, scored at each N by the
+  success after adaptation on validation tasks: {"alpha", "beta", "N", "success" (N, points), "best"}."""
+  alphas, betas, ns = grid_points(cfg)
+  points = list(itertools.product(alphas, betas))
+  a, b = (jnp.asarray([p[i] for p in points], jnp.float32) for i in (0, 1))
+  k_init, k_val = jax.random.split(key)
+  state = jax.jit(jax.vmap(study.init, (None, 0, 0), om.AXES))(k_init, a, b)
+  advance = jax.jit(lambda st, n, h: jax.vmap(lambda s, beta: study.advance(s, n, h, beta), (om.AXES, 0),
+                                              (om.AXES, 0))(st, b), static_argnums=1)
+  score = jax.jit(jax.vmap(lambda meta, h: study.validate(meta, k_val, h), (0, None)))
+  success, done = [], 0
+  for n in ns:
+    state, _ = advance(state, n - done, houses)
+    done = n
+    success.append([float(s) for s in score(state.params["maml"], val_houses)])
+    print(f"[grid] N = {n}: " + ", ".join(f"α {p[0]:g} β {p[1]:g}: {s:.3f}" for p, s in zip(points, success[-1])),
+          flush=True)
+  best = np.unravel_index(int(np.argmax(success)), (len(ns), len(points)))
+  return {"points": [{"alpha": p[0], "beta": p[1]} for p in points], "N": ns, "success": success,
+          "best": {"N": ns[best[0]], "alpha": points[best[1]][0], "beta": points[best[1]][1],
+                   "success": success[best[0]][best[1]]}}
+
+
+def grid_table(grid: dict) -> str:
+  head = [f"α {p['alpha']:g}, β {p['beta']:g}" for p in grid["points"]]
+  lines = ["## text-MAML §IV grid search: success after adaptation on validation tasks (seen scene types and "
+           "targets, new houses; seed 0)", "", "| N | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
+  lines += [f"| {n} | " + " | ".join(f"{100 * s:.1f}" for s in row) + " |" for n, row in zip(grid["N"], grid["success"])]
+  b = grid["best"]
+  return "\n".join(lines) + f"\n\nbest: N = {b['N']}, α = {b['alpha']:g}, β = {b['beta']:g} ({100 * b['success']:.1f} %)\n"
+
+
+def adaptation_plot(summary: dict, path) -> None:
+  """Success during adaptation per scenario and method (text-MAML Fig. 5's question: how fast does it adapt)."""
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  fig, axes = plt.subplots(1, len(om.SCENARIOS), figsize=(5 * len(om.SCENARIOS), 4), sharey=True)
+  for ax, scenario in zip(axes, om.SCENARIOS):
+    for method in om.METHODS:
+      curve = summary[method][scenario]["success_curve"]
+      ax.plot(range(len(curve)), curve, marker="o", label=method)
+    ax.set_title(scenario)
+    ax.set_xlabel("adaptation updates")
+    ax.grid(alpha=0.3)
+  axes[0].set_ylabel("greedy success")
+  axes[0].legend(loc="upper left")
+  fig.suptitle("objnav text-MAML: success vs adaptation updates (mean over seeds × tasks)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def run_maml(cfg: MetaConfig, job: Job):
+  """Meta-trains (and trains the plain agent) resumably, adapts every method on the scenarios, writes the tables,
+  the adaptation and training curves, the grid and the parameters."""
+  env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
+  study = om.make_study(cfg, env, make_net(cfg, job.spec, env.num_actions, "a2c"))
+  k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
+  houses, test_houses, val_houses = (jax.jit(study.houses)(k) for k in (k_houses, k_test, k_val))
+  init = lambda keys, h: jax.vmap(study.init, (0, None, None), om.AXES)(keys, cfg.inner_lr, cfg.outer_lr)  # noqa: E731
+  run = lambda st, n, h: jax.vmap(lambda s: study.advance(s, n, h, cfg.outer_lr), (om.AXES,), (om.AXES, 0))(st)  # noqa: E731
+  what = (f"{cfg.seeds} seed(s) x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks x {cfg.trajectories} "
+          f"episodes x {cfg.inner_steps + 1} (inner + outer), the plain agent on as many")
+  state, curves, timing = resumable(job, "maml", cfg, init, run, jax.random.split(k_train, cfg.seeds), CURVES,
+                                    cfg.seeds, cfg.iterations, None, what, args=(houses,))
+  print(f"[maml] adapting {len(om.METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks ...",
+        flush=True)
+  t0 = time.perf_counter()
+  seeds = jax.random.split(k_eval, cfg.seeds)
+  results = jax.jit(jax.vmap(lambda p, k: study.evaluate(p, k, test_houses, jax.random.fold_in(k, 1))))(
+      state.params, seeds)
+  results = jax.tree_util.tree_map(np.asarray, results)
+  timing["eval_s"] = time.perf_counter() - t0
+  summary = summarise(results)
+  text = table(summary, cfg, cfg.seeds)
+  if cfg.grid_inner_lr:
+    t0 = time.perf_counter()
+    summary["grid"] = grid_search(cfg, study, k_grid, houses, val_houses)
+    timing["grid_s"] = time.perf_counter() - t0
+    text += "\n" + grid_table(summary["grid"])
+  (job.out / "table.md").write_text(text)
+  print(text)
+  adaptation_plot(summary, job.out / "adaptation.png")
+  np.savez_compressed(job.out / "curves.npz", **{k: v for k, v in curves.items()},
+                      **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in om.METHODS
+                         for f in ("success", "spl")})
+  (job.out / "checkpoints").mkdir(exist_ok=True)
+  checkpoint.save(job.out / "checkpoints" / "maml.npz", jax.tree_util.tree_map(np.asarray, state.params),
+                  {"task": "objnav", "meta": "maml", "seed": job.run.seed, "config": dataclasses.asdict(cfg)})
+  episodes = cfg.seeds * cfg.iterations * cfg.episodes_per_update
+  summary["run"] = {"seeds": cfg.seeds, "meta_training_episodes_per_seed": cfg.iterations * cfg.episodes_per_update,
+                    "episodes_per_s": round(episodes / max(timing["train_wall_s"], 1e-9), 1),
+                    **{k: round(v, 2) for k, v in timing.items()}}
+  return summary, ["table.md", "adaptation.png", "curves.npz", "checkpoints/maml.npz"]
+
+
+MAML = Task(MetaConfig, validate_meta, run_maml, agents=("a2c",), resumable=True, checkpoints=checkpoints)
