@@ -111,3 +111,59 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
   greedy = np.asarray(jnp.argmax(logits, -1))
   alive = np.asarray(steps.alive)
   np.testing.assert_array_equal(greedy[alive], np.asarray(steps.action)[alive])
+
+
+def test_savn_cli_trains_scores_and_reevaluates(tmp_path):
+  """`--meta savn` end to end on the tiny house: a plain and an adapting run, summary[run][split] with success,
+  SPL and their intervals, the plots; jaxnav.eval --meta savn reproduces the scores from the checkpoints."""
+  from jaxnav.eval import main as eval_main
+  from jaxnav.tasks.objnav.splits import SPLITS
+  from jaxnav.train import main as train_main
+  import json
+  from test_objnav import tiny_toml
+  spec = tmp_path / "tiny.toml"
+  spec.write_text(tiny_toml())
+  out = tmp_path / "run"
+  assert train_main(["--task", "objnav", "--meta", "savn", "--spec", str(spec), "--agent", "gcn_input,savn",
+                     "--envs", "4", "--episodes", "8", "--pool", "8", "--eval-episodes", "4", "--trajectories", "2",
+                     "--train-horizon", "24", "--eval-horizon", "24", "--hidden", "8", "--log-every", "1",
+                     "--out", str(out)]) == 0
+  summary = json.loads((out / "summary.json").read_text())
+  for name in ("gcn_input", "savn", "random"):
+    for split in SPLITS:
+      row = summary[name][split]
+      assert all(0 <= row[f] <= 1 and f"{f}_ci" in row for f in ("success", "spl"))
+  assert {c["claim"] for c in summary["claims"]} == {"savn > gcn_input"}
+  for f in ("table.md", "curves.png", "trajectories.png", "checkpoints/savn.npz", "checkpoints/gcn_input.npz"):
+    assert (out / f).exists(), f
+  assert "distil-adapt" in (out / "table.md").read_text()
+  assert eval_main(["--task", "objnav", "--meta", "savn", "--checkpoint", str(out), "--spec", str(spec), "--out",
+                    str(tmp_path / "eval")]) == 0
+  again = json.loads((tmp_path / "eval" / "summary.json").read_text())
+  assert again["savn"] == summary["savn"] and again["gcn_input"] == summary["gcn_input"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--agent", "gtn_savnx"], "--agent 'gtn_savnx' is unknown"),
+    (["--agent", "savn,savn"], "each run once"),
+    (["--core", "ff"], "reads the LSTM's hidden state"),
+    (["--train-horizon", "10"], "--train-horizon 10 is shorter than --adaptations 4 x --adapt-every 6"),
+    (["--inner-lr", "0"], "--inner-lr must be positive"),
+    (["--episodes", "0"], "--episodes must be at least 1"),
+])
+def test_savn_bad_settings_exit_2(argv, message, capsys, tmp_path):
+  from jaxnav.train import main as train_main
+  out = tmp_path / "never"
+  with pytest.raises(SystemExit) as e:
+    raise SystemExit(train_main(["--task", "objnav", "--meta", "savn", *argv, "--out", str(out)]))
+  err = capsys.readouterr().err
+  assert e.value.code == 2 and message in err and err.count("\n") == 1, err
+  assert not out.exists()
+
+
+def test_eval_refuses_a_foreign_checkpoint(tmp_path, capsys):
+  from jaxnav import checkpoint
+  from jaxnav.eval import main as eval_main
+  path = checkpoint.save(tmp_path / "a2c.npz", {"w": np.zeros(3)}, {"task": "objnav"})
+  assert eval_main(["--task", "objnav", "--meta", "savn", "--checkpoint", str(path), "--out", str(tmp_path / "e")]) == 2
+  assert "not objnav --meta savn" in capsys.readouterr().err

@@ -1,5 +1,5 @@
 """Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,objnav,graph-agents,
-maml,maml-sinusoid,devices}` (one module each; results to --out, the command beside them)."""
+maml,maml-sinusoid,savn,devices}` (one module each; results to --out, the command beside them)."""
 import argparse
 import importlib
 import json
@@ -11,6 +11,7 @@ from jaxnav.config import ArgumentParser
 
 CORES = os.cpu_count() or 1
 MODULES = {"env": "env", "keys": "keys", "objnav": "objnav", "graph-agents": "graph_agents", "maml": "maml",
+           "savn": "savn",
            "maml-sinusoid": "sinusoid", "devices": "devices"}
 
 
@@ -83,6 +84,15 @@ def main(argv=None):
       ("--pool", int, 256, "training tasks (houses the auto-reset draws from)"),
       ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)")],
       repeats=0)
+  command(sub, "savn", "SAVN meta-training episodes/s: jaxnav vs allenai/savn's PyTorch loop and torch.func", [
+      ("--batch", int, 64, "episodes per meta-update (jaxnav, torch.func; split over the PyTorch processes)"),
+      ("--horizon", int, 60, "steps per episode"),
+      ("--updates", int, 2, "jaxnav: meta-updates per timed jitted chunk"),
+      ("--torch-loop-episodes", int, 4, "PyTorch loop: episodes per process per timed round"),
+      ("--torch-vmap-updates", int, 1, "torch.func: batched updates per process per timed round"),
+      ("--torch-processes", int, CORES, "PyTorch: single-threaded processes (default: one per core)"),
+      ("--rounds", int, 3, "interleaved timing rounds"),
+      ("--pool", int, 256, "training tasks (houses the episodes start in)")], repeats=0)
   command(sub, "maml-sinusoid", "Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP", [
       ("--iterations", int, 70000, "outer steps (MAML) and pre-training steps"),
       ("--eval-tasks", int, 600, "test tasks"),
@@ -107,7 +117,7 @@ def main(argv=None):
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "c_processes", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
                "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds", "rollout", "updates",
-               "torch_updates", "torch_processes", "seeds", "gtn_repeats"):
+               "torch_updates", "torch_processes", "seeds", "gtn_repeats", "horizon", "torch_vmap_updates"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
   if args.which == "env" and args.c_envs < args.c_processes:

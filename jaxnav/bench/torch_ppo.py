@@ -43,6 +43,11 @@ class ActorCritic(nn.Module):
       self.policy.weight.mul_(0.01)  # a near-uniform first policy, as jaxnav's init
 
   def forward(self, obs: dict, prev_action: torch.Tensor):
+    x = self.features(obs, prev_action)
+    return self.policy(x), self.value(x).squeeze(-1)
+
+  def features(self, obs: dict, prev_action: torch.Tensor):
+    """The encoder's output (..., hidden): the core's input."""
     target = obs["target"]
     sim = self.target_cosine[target]                                   # (..., C)
     cls = obs["classes"].long()                                        # (..., R)
@@ -54,8 +59,7 @@ class ActorCritic(nn.Module):
     x = torch.cat([ray, views.flatten(-2), view_sim, obs["room"].float(),
                    self.target_project(self.target_words)[target],
                    F.one_hot(prev_action, self.num_actions + 1).float()], -1)
-    x = F.relu(self.mix(x))
-    return self.policy(x), self.value(x).squeeze(-1)
+    return F.relu(self.mix(x))
 
 
 def state_dict_of(params: dict) -> dict:

@@ -135,7 +135,7 @@ class SavnConfig:
                                       "_savn (it adapts), or savn (the plain network adapting)")
   seeds: int = option(1, "independent agents per run, trained in one vmapped program", min=1)
   envs: int = option(64, "episodes per meta-update, each adapting its own copy of the parameters", min=1)
-  episodes: int = option(8192, "meta-training episodes per seed", min=1)
+  episodes: int = option(4096, "meta-training episodes per seed", min=1)
   adapt_every: int = option(6, "env steps between inner steps (SAVN: 6)", min=1)
   adaptations: int = option(4, "inner steps per episode at most (distil-adapt: 4)", min=0)
   inner_lr: float = option(0.01, "inner SGD step size α (distil-adapt: 0.01)")

@@ -164,6 +164,14 @@ def make_play(env: ObjectNav, episodic: Episodic):
   return jax.jit(play_all)
 
 
+def inner_steps(steps: Step, adaptation: Adaptation) -> jax.Array:
+  """() the mean number of inner steps the episodes (steps: (B, H) leaves) took: one per segment they outlived."""
+  if not adaptation.times:
+    return jnp.float32(0.0)
+  ends = jnp.arange(1, adaptation.times + 1) * adaptation.every - 1
+  return jnp.sum(steps.alive[:, ends] & ~steps.done[:, ends], 1).mean()
+
+
 class MetaState(NamedTuple):
   """Every seed's meta-training state (leading axis S): what a resumable checkpoint holds."""
   params: dict               # {"net": θ₀, "loss": φ}
@@ -233,7 +241,7 @@ def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaT
     spl = jnp.where(played.success, best / jnp.maximum(jnp.maximum(best, played.metres), 1e-6), 0.0)
     curves = {"episodes": jnp.float32(B), "success": played.success.mean(), "spl": spl.mean(),
               "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
-              "length": played.steps.mean(), **losses}
+              "length": played.steps.mean(), "inner_steps": inner_steps(steps, adaptation), **losses}
     return state._replace(params=params, opt_state=opt_state, key=key), curves
 
   def run(state: MetaState, n: int, tasks):

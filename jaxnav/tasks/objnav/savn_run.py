@@ -18,6 +18,8 @@ from jaxnav.tasks.objnav.run import report
 from jaxnav.tasks.objnav.trainer import CURVES, make_env, make_net, training_tasks
 from jaxnav.workflow import Job, Task, resumable
 
+SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
+
 
 def adaptation(cfg: SavnConfig, adapts: bool) -> savn.Adaptation:
   return savn.Adaptation(cfg.adapt_every, cfg.adaptations if adapts else 0, cfg.inner_lr, cfg.first_order)
@@ -50,7 +52,7 @@ def run_savn(cfg: SavnConfig, job: Job):
     what = (f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
             f"steps" + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else
                         ", no adaptation"))
-    state, curves[name], t = resumable(job, name, cfg, trainer.init, trainer.run, k_train, CURVES, cfg.seeds,
+    state, curves[name], t = resumable(job, name, cfg, trainer.init, trainer.run, k_train, SAVN_CURVES, cfg.seeds,
                                        cfg.updates, None, what, args=(tasks,))
     params = jax.tree_util.tree_map(np.asarray, state.params)
     episodes = cfg.seeds * cfg.updates * cfg.envs
