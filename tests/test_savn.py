@@ -54,10 +54,10 @@ def played(env, net, tasks, adaptation, mode=1, n=3, key=0):
   episodic = savn.make_episodic(env, net, adaptation)
   params = {"net": net.init(jax.random.key(1)), "loss": episodic.loss.init(jax.random.key(2))}
   pick = lambda x: x[:n]  # noqa: E731
-  steps, theta = jax.jit(jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None)), static_argnums=7)(
+  steps, theta = jax.jit(episodic.play, static_argnums=7)(
       params["net"], params["loss"], jax.tree_util.tree_map(pick, tasks.pool.params),
       jax.tree_util.tree_map(pick, tasks.pool.obs), jax.tree_util.tree_map(pick, tasks.pool.state),
-      jax.random.split(jax.random.key(key), n), mode, 30)
+      jax.random.key(key), mode, 30)
   return episodic, params, steps, theta
 
 
@@ -74,7 +74,7 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
         lambda x: jnp.asarray(x, jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x, t)
     p64, s64 = to64(params), to64(steps)
     # the advantages are constants of the A2C loss: hold them at θ₀'s for the finite differences too
-    critic = jax.vmap(episodic.replay, (None, None, 0))(p64["net"], p64["loss"], s64)[1]
+    critic = episodic.replay(p64["net"], p64["loss"], s64)[1]
     f = jax.jit(lambda p: savn.meta_loss(episodic, p, s64, cfg.learning, critic)[0])
     grad = jax.grad(f)(p64)
     flat, unravel = jax.flatten_util.ravel_pytree(p64)
@@ -94,8 +94,9 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
 
 
 def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
-  """Each episode's θ moves by its own inner steps (different episodes, different θ); an episode without
-  adaptations, or one that ended before its first segment did, keeps θ₀; the replay recomputes the played logits."""
+  """Each episode's θ moves by its own inner steps (different episodes, different θ); an episode that ended before
+  its first segment did keeps θ₀, and without adaptations θ₀ stays one for the batch; the replay recomputes the
+  played logits."""
   spec, cfg, env, net, tasks = tiny_savn
   episodic, params, steps, theta = played(env, net, tasks, savn.Adaptation(lr=0.5), mode=0)
   w0, w = params["net"]["mix"]["w"], np.asarray(theta["mix"]["w"])         # (in, h), (n, in, h)
@@ -106,8 +107,8 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
     i, j = np.flatnonzero(first_segment_alive)[:2]
     assert np.abs(w[i] - w[j]).max() > 0
   _, _, _, same = played(env, net, tasks, savn.Adaptation(times=0))
-  np.testing.assert_array_equal(np.asarray(same["mix"]["w"]), np.broadcast_to(w0, w.shape))
-  logits, _ = jax.vmap(episodic.replay, (None, None, 0))(params["net"], params["loss"], steps)
+  np.testing.assert_array_equal(np.asarray(same["mix"]["w"]), w0)  # one θ, shared by the batch
+  logits, _ = episodic.replay(params["net"], params["loss"], steps)
   greedy = np.asarray(jnp.argmax(logits, -1))
   alive = np.asarray(steps.alive)
   np.testing.assert_array_equal(greedy[alive], np.asarray(steps.action)[alive])

@@ -31,10 +31,10 @@ def test_torch_savn_matches_jaxnav_on_recorded_episodes():
   params = {"net": net.init(jax.random.key(1)), "loss": episodic.loss.init(jax.random.key(2))}
   n = 6
   pick = lambda x: x[:n]  # noqa: E731
-  steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
+  steps, _ = episodic.play(
       params["net"], params["loss"], jax.tree_util.tree_map(pick, tasks.pool.params),
       jax.tree_util.tree_map(pick, tasks.pool.obs), jax.tree_util.tree_map(pick, tasks.pool.state),
-      jax.random.split(jax.random.key(3), n), 1, 30)
+      jax.random.key(3), 1, 30)
   # long episodes, so that every inner step takes part; one ends early, so masking does too
   alive = np.ones(steps.alive.shape, bool)
   alive[0, 20:] = False

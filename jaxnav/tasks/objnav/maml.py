@@ -99,8 +99,7 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     params = EnvParams(layout=jax.tree_util.tree_map(lambda x: x[m, pick], h.layout),
                        geoms=jax.tree_util.tree_map(lambda x: x[m, pick], h.geoms), target=jnp.full(n, t))
     obs, state = jax.vmap(env.reset)(jax.random.split(k_play, n), params)
-    steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
-        theta, None, params, obs, state, jax.random.split(k_play, n), mode, horizon)
+    steps, _ = episodic.play(theta, None, params, obs, state, k_play, mode, horizon)
     return steps, jax.vmap(lambda p: optimal_distance(spec, p))(params)
 
   def outcome(steps, optimal):

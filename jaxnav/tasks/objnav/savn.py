@@ -46,17 +46,29 @@ class Step(NamedTuple):
 
 
 class Episodic(NamedTuple):
-  """play(θ₀, φ, task, obs, state, key, mode, horizon) -> (Step (H, ...), adapted θ): one episode (vmap over tasks
-  and keys; mode an index into evaluate.MODES); replay(θ₀, φ, steps) -> (logits (H, A), values (H,)), the episode's
+  """play(θ₀, φ, tasks, obs, state, key, mode, horizon) -> (Step (B, H'), θ (B, ...)): a batch of B episodes
+  (tasks, obs, state: (B, ...) leaves; mode an index into evaluate.MODES; H' the horizon rounded up to whole
+  segments, the steps past it dead); replay(θ₀, φ, steps) -> (logits (B, H', A), values (B, H')), the episodes'
   network outputs as a differentiable function of θ₀ and φ; loss: the learned loss Layer."""
   play: Callable
   replay: Callable
   loss: object
 
 
-def make_episodic(env: ObjectNav, net, adaptation: Adaptation) -> Episodic:
+def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = ()) -> Episodic:
+  """Episodes run in segments of `every` steps; a segment no episode of the batch is alive in is skipped (a
+  `lax.cond` on the whole batch), so a batch costs what its longest episode needs, not the horizon. Under a vmap
+  (over seeds, say) the condition would be batched and both branches run: name the vmapped axes in `pooled` and
+  the condition is pooled over them (any episode of any seed alive), so the skip survives the vmap."""
   k, times, num_actions = adaptation.every, adaptation.times, env.num_actions
+
+  def any_alive(alive):
+    live = jnp.any(alive).astype(jnp.int32)
+    for name in pooled:
+      live = jax.lax.psum(live, name)
+    return live > 0
   interaction = learned_loss(k)
+  per_episode = 0 if times else None  # vmap axis of θ: each episode's own copy, or one shared by all
 
   def run_steps(theta, core, obs, prev):
     """The network over recorded steps from recurrent state `core` (one episode, no resets): (core, logits (n, A),
@@ -78,59 +90,85 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation) -> Episodic:
     return loss
 
   def adapt(theta, phi, core, seg: Step, alive):
-    """One inner step on a finished segment; an episode that has ended keeps its θ (lr 0)."""
-    theta, m = maml.sgd_step(inner_loss(phi), theta, adaptation.lr * alive, (core, seg),
-                             first_order=adaptation.first_order)
-    return theta, m
+    """One episode's inner step on a finished segment; an episode that has ended keeps its θ (lr 0)."""
+    return maml.sgd_step(inner_loss(phi), theta, adaptation.lr * alive, (core, seg),
+                         first_order=adaptation.first_order)
 
-  def play(theta, phi, task, obs, state, key, mode, horizon: int):
+  def segments(horizon: int) -> int:
     if horizon < k * times:
       raise ValueError(f"an episode of {horizon} steps is shorter than {times} adaptations every {k} steps")
+    return -(-horizon // k)
 
-    def step(theta):
-      def f(c, key):
-        obs, state, core, prev, alive, pose = c
-        k_act, k_env = jax.random.split(key)
-        core, logits, _ = net.apply(theta, core, obs, prev)
-        logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
-        action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
-        obs2, state, reward, done, info = env.step(k_env, state, action, task)
-        here = info["pose"][:2]
-        out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
-        return (obs2, state, core, action, alive & ~done, here), out
-      return f
+  def play(theta, phi, tasks, obs, state, key, mode, horizon: int):
+    n = jax.tree_util.tree_leaves(obs)[0].shape[0]
 
-    def segment(c, key):
+    def step_one(theta, c, key, task):
+      obs, state, core, prev, alive, pose = c
+      k_act, k_env = jax.random.split(key)
+      core, logits, _ = net.apply(theta, core, obs, prev)
+      logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
+      action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
+      obs2, state, reward, done, info = env.step(k_env, state, action, task)
+      here = info["pose"][:2]
+      out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
+      return (obs2, state, core, action, alive & ~done, here), out
+    step = jax.vmap(step_one, (per_episode, 0, 0, 0))
+
+    def live(c, key, j):
       env_c, theta = c
       core = env_c[2]
-      env_c, seg = jax.lax.scan(step(theta), env_c, jax.random.split(key, k))
-      theta, _ = adapt(theta, phi, core, seg, env_c[4])
+      env_c, seg = jax.lax.scan(lambda e, kk: step(theta, e, jax.random.split(kk, n), tasks), env_c,
+                                jax.random.split(key, k))
+      seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)                 # (B, k, ...)
+      if times:
+        theta = jax.lax.cond(j < times, lambda th: jax.vmap(lambda *a: adapt(*a)[0], (0, None, 0, 0, 0))(
+            th, phi, core, seg, env_c[4]), lambda th: th, theta)
       return (env_c, theta), seg
 
-    k_seg, k_tail = jax.random.split(key)
-    env_c = (obs, state, net.initial_carry(()), jnp.int32(num_actions), jnp.bool_(True), task.layout.spawn[:2])
-    if not times:  # no inner step: θ stays shared by the batch (one matmul for all episodes, not one each)
-      return jax.lax.scan(step(theta), env_c, jax.random.split(k_tail, horizon))[1], theta
-    (env_c, theta), segs = jax.lax.scan(segment, (env_c, theta), jax.random.split(k_seg, times))
-    _, tail = jax.lax.scan(step(theta), env_c, jax.random.split(k_tail, horizon - k * times))
-    flat = jax.tree_util.tree_map(lambda s: s.reshape((-1,) + s.shape[2:]), segs)
-    return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), flat, tail), theta
+    def segment(c, x):
+      key, j = x
+      blank = jax.eval_shape(lambda: live(c, key, j)[1])
+      dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
+      return jax.lax.cond(any_alive(c[0][4]), lambda c: live(c, key, j), dead, c)
+
+    start = (obs, state, net.initial_carry((n,)), jnp.full(n, num_actions), jnp.ones(n, bool),
+             tasks.layout.spawn[:, :2])
+    if times:
+      theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+    m = segments(horizon)
+    (_, theta), segs = jax.lax.scan(segment, (start, theta), (jax.random.split(key, m), jnp.arange(m)))
+    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1).reshape((n, m * k) + x.shape[3:]), segs), theta
 
   def replay(theta, phi, steps: Step):
-    if not times:
-      return run_steps(theta, net.initial_carry(()), steps.obs, steps.prev_action)[1:3]
-    split = k * times
-    segs = jax.tree_util.tree_map(lambda s: s[:split].reshape((times, k) + s.shape[1:]), steps)
-    tail = jax.tree_util.tree_map(lambda s: s[split:], steps)
+    n, length = steps.action.shape
+    m = length // k
+    segs = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x.reshape((n, m, k) + x.shape[2:]), 0, 1), steps)
 
-    def segment(c, seg):
+    def live(c, seg, j):
       theta, core = c
-      theta, m = adapt(theta, phi, core, seg, seg.alive[-1] & ~seg.done[-1])  # adapted while still running
-      return (theta, m["core"]), (m["logits"], m["values"])
-    (theta, core), (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry(())), segs)
-    _, tail_logits, tail_values, _ = run_steps(theta, core, tail.obs, tail.prev_action)
-    return (jnp.concatenate([logits.reshape((split, num_actions)), tail_logits]),
-            jnp.concatenate([values.reshape(split), tail_values]))
+      if times:
+        def inner(th):
+          return jax.vmap(lambda *a: adapt(*a), (0, None, 0, 0, 0))(th, phi, core, seg, seg.alive[:, -1] & ~seg.done[:, -1])
+
+        def outer(th):  # past the last inner step: the segment replayed with the last θ
+          out = jax.vmap(run_steps, (0, 0, 0, 0))(th, core, seg.obs, seg.prev_action)
+          return th, {"loss": jnp.zeros(n), "core": out[0], "logits": out[1], "values": out[2]}
+        theta, out = jax.lax.cond(j < times, inner, outer, theta)
+        return (theta, out["core"]), (out["logits"], out["values"])
+      core, logits, values, _ = jax.vmap(run_steps, (None, 0, 0, 0))(theta, core, seg.obs, seg.prev_action)
+      return (theta, core), (logits, values)
+
+    def segment(c, x):
+      seg, j = x
+      blank = jax.eval_shape(lambda: live(c, seg, j)[1])
+      dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
+      return jax.lax.cond(any_alive(seg.alive), lambda c: live(c, seg, j), dead, c)
+
+    if times:
+      theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+    _, (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry((n,))), (segs, jnp.arange(m)))
+    return (jnp.swapaxes(logits, 0, 1).reshape((n, length, num_actions)),
+            jnp.swapaxes(values, 0, 1).reshape((n, length)))
 
   return Episodic(play, replay, interaction)
 
@@ -146,10 +184,11 @@ def episodes_of(steps: Step) -> Episodes:
   return Episodes(steps.success.any(1), alive.sum(1).astype(jnp.int32), metres, done_at, path)
 
 
-def make_play(env: ObjectNav, episodic: Episodic):
+def make_play(env: ObjectNav, net, adaptation: Adaptation):
   """jit(play_all(params (S, ...) {"net", "loss"}, tasks (E,), keys (S,), mode)) -> Episodes (S, ...): every seed
   plays each task once from its spawn for the env's horizon, adapting as it goes (evaluate.make_play's shape)."""
   horizon = env.spec.actions["max_steps"]
+  episodic = make_episodic(env, net, adaptation, pooled=("seeds",))
 
   def play_all(params, tasks, keys, mode):
     n = jax.tree_util.tree_leaves(tasks)[0].shape[0]
@@ -157,10 +196,9 @@ def make_play(env: ObjectNav, episodic: Episodic):
     def seed(p, key):
       k_reset, k_play = jax.random.split(key)
       obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, n), tasks)
-      steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
-          p["net"], p["loss"], tasks, obs, state, jax.random.split(k_play, n), mode, horizon)
+      steps, _ = episodic.play(p["net"], p["loss"], tasks, obs, state, k_play, mode, horizon)
       return episodes_of(steps)
-    return jax.vmap(seed)(params, keys)
+    return jax.vmap(seed, axis_name="seeds")(params, keys)
   return jax.jit(play_all)
 
 
@@ -185,7 +223,7 @@ AXES = MetaState(0, 0, 0, None)
 
 class MetaTrainer(NamedTuple):
   """init(key, tasks) -> MetaState; run(state, n, tasks) -> (state, curves {name: (S, n)}); update(state, tasks)
-  -> (state, curves) one seed's step (the bench times it); `episodic`, `env` and `net` are its parts."""
+  -> (state, curves) one seed's step (under a vmap named "seeds"); `episodic`, `env` and `net` are its parts."""
   init: Callable
   run: Callable
   update: Callable
@@ -198,7 +236,7 @@ def meta_loss(episodic: Episodic, params, steps: Step, learning, critic=None):
   """The A2C loss of B recorded episodes (steps: (B, H) leaves) replayed from θ₀ with their adaptations, and the
   metrics: GAE over each episode, no bootstrap past its end (SAVN's R = 0 at the last step). The advantages and
   returns are constants computed from `critic` (B, H) values (None: the replay's own)."""
-  logits, values = jax.vmap(episodic.replay, (None, None, 0))(params["net"], params["loss"], steps)
+  logits, values = episodic.replay(params["net"], params["loss"], steps)
   tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  (B, H, ...) -> (H, B, ...)
   alive = tm(steps.alive)
   ends = alive & ~jnp.concatenate([alive[1:], jnp.zeros_like(alive[:1])])  # the last step of each episode
@@ -214,7 +252,7 @@ def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaT
   """SAVN's meta-training (adaptation.times 0: episodic A2C) of `cfg.seeds` seeds vmapped, B = cfg.envs episodes an
   update drawn from the training pool, with the project's clipped Adam on θ₀ and φ together."""
   L = cfg.learning
-  episodic = make_episodic(env, net, adaptation)
+  episodic = make_episodic(env, net, adaptation, pooled=("seeds",))  # run() vmaps over seeds
   opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
   B, horizon = cfg.envs, env.spec.actions["max_steps"]
 
@@ -231,9 +269,8 @@ def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaT
     pool: Pool = tasks.pool
     idx = jax.random.randint(k_task, (B,), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
     obs, env_state = jax.tree_util.tree_map(lambda x: x[idx], (pool.obs, pool.state))
-    steps, _ = jax.vmap(episodic.play, (None, None, 0, 0, 0, 0, None, None))(
-        state.params["net"], state.params["loss"], task_params(pool, idx), obs, env_state,
-        jax.random.split(k_play, B), 1, horizon)  # mode 1: actions sampled from π
+    steps, _ = episodic.play(state.params["net"], state.params["loss"], task_params(pool, idx), obs, env_state,
+                             k_play, 1, horizon)  # mode 1: actions sampled from π
     grads, losses = jax.grad(lambda p: meta_loss(episodic, p, steps, L), has_aux=True)(state.params)
     params, opt_state = opt.update(grads, state.opt_state, state.params)
     played = episodes_of(steps)
@@ -247,7 +284,7 @@ def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaT
   def run(state: MetaState, n: int, tasks):
     def seed(s):
       return jax.lax.scan(lambda st, _: update(st, tasks), s, None, length=n)
-    state, curves = jax.vmap(seed, (AXES,), (AXES, 0))(state)
+    state, curves = jax.vmap(seed, (AXES,), (AXES, 0), axis_name="seeds")(state)
     return state._replace(update=state.update + n), curves
 
   return MetaTrainer(init, run, update, episodic, env, net)

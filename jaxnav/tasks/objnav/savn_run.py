@@ -35,7 +35,7 @@ def player(cfg: SavnConfig):
 
   def make(env, name, agent):
     net = make_net(cfg, env.spec, env.num_actions, agent)
-    return savn.make_play(env, savn.make_episodic(env, net, adaptation(cfg, adapts[name])))
+    return savn.make_play(env, net, adaptation(cfg, adapts[name]))
   return make
 
 
