@@ -69,3 +69,16 @@ def test_bench_graph_agents_json(tmp_path):
   assert (tmp_path / "graph_agents_1dev.json").exists()
   bad = run("jaxnav.bench", "graph-agents", "--agents", "gcn_input")
   assert bad.returncode == 2 and "--agents must name a2c" in bad.stderr
+
+
+def test_bench_savn_json(tmp_path):
+  """jaxnav's meta-training episodes/s, and the two PyTorch peers' where torch is installed; bad batch split."""
+  out = run("jaxnav.bench", "savn", "--json", "--batch", "2", "--horizon", "24", "--updates", "1", "--rounds", "1",
+            "--torch-loop-episodes", "1", "--torch-processes", "2", "--pool", "4", "--out", str(tmp_path))
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  assert result["jaxnav_episodes_per_s"] > 0 and result["adaptations"] == 4
+  assert (result.get("ratio_loop", 0) > 0 and result.get("ratio_vmap", 0) > 0) or "not installed" in result["torch"]
+  assert (tmp_path / "savn.json").exists()
+  bad = run("jaxnav.bench", "savn", "--batch", "3", "--torch-processes", "2")
+  assert bad.returncode == 2 and "does not split evenly" in bad.stderr

@@ -33,7 +33,7 @@ def test_maml_cli_adapts_every_method_on_every_scenario(tmp_path):
   assert all(len(set(summary["no_adapt"][s]["success_curve"])) == 1 for s in om.SCENARIOS)
   assert [c["claim"] for c in summary["claims"]] == ["maml > no_adapt", "maml > finetune", "maml > scratch"]
   assert summary["grid"]["N"] == [1] and len(summary["grid"]["success"][0]) == 1
-  for f in ("table.md", "adaptation.png", "curves.npz", "checkpoints/maml.npz"):
+  for f in ("table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"):
     assert (out / f).exists(), f
   curves = np.load(out / "curves.npz")
   assert curves["outer_success"].shape == (1, 2)

@@ -135,6 +135,27 @@ def adaptation_plot(summary: dict, path) -> None:
   plt.close(fig)
 
 
+def training_plot(curves: dict, path) -> None:
+  """Meta-training: the sampled episodes' success before and after the inner step, and the plain agent's."""
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  fig, ax = plt.subplots(figsize=(7, 4.5))
+  for name, label in (("inner_success", "MAML, before the inner step"), ("outer_success", "MAML, after it"),
+                      ("plain_success", "episodic A2C (no_adapt's agent)")):
+    c = np.asarray(curves[name], float)  # (seeds, N)
+    w = max(1, c.shape[1] // 20)
+    smooth = np.stack([np.convolve(x, np.ones(w) / w, "valid") for x in c])
+    ax.plot(np.arange(smooth.shape[1]) + w, smooth.mean(0), label=label)
+  ax.set_xlabel("meta-updates")
+  ax.set_ylabel("success of the sampled episodes")
+  ax.grid(alpha=0.3)
+  ax.legend()
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
 def run_maml(cfg: MetaConfig, job: Job):
   """Meta-trains (and trains the plain agent) resumably, adapts every method on the scenarios, writes the tables,
   the adaptation and training curves, the grid and the parameters."""
@@ -166,6 +187,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   (job.out / "table.md").write_text(text)
   print(text)
   adaptation_plot(summary, job.out / "adaptation.png")
+  training_plot(curves, job.out / "meta_training.png")
   np.savez_compressed(job.out / "curves.npz", **{k: v for k, v in curves.items()},
                       **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in om.METHODS
                          for f in ("success", "spl")})
@@ -176,7 +198,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   summary["run"] = {"seeds": cfg.seeds, "meta_training_episodes_per_seed": cfg.iterations * cfg.episodes_per_update,
                     "episodes_per_s": round(episodes / max(timing["train_wall_s"], 1e-9), 1),
                     **{k: round(v, 2) for k, v in timing.items()}}
-  return summary, ["table.md", "adaptation.png", "curves.npz", "checkpoints/maml.npz"]
+  return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 
 
 MAML = Task(MetaConfig, validate_meta, run_maml, agents=("a2c",), resumable=True, checkpoints=checkpoints)
