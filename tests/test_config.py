@@ -71,7 +71,8 @@ def test_help_lists_every_flag_of_the_task_with_its_default_and_help(name, meta,
     assert action.help and action.option_strings[0] in text, action.dest
   assert text.count("(default: ") == len(flags)
   # each task shows its own flags only
-  assert ("--inits" in text) == ((name, meta) == ("keys", "none")) and ("--envs" in text) == (name == "objnav")
+  assert ("--inits" in text) == ((name, meta) == ("keys", "none"))
+  assert ("--envs" in text) == (name == "objnav" and meta != "maml")  # text-MAML's batches are tasks × episodes
   assert ("--iterations" in text) == (meta == "maml")
 
 

@@ -100,7 +100,7 @@ def test_onehot_targets_carry_no_word_similarity(spec):
 
 
 def test_bad_maml_flags_exit_2_with_one_line(capsys, tmp_path):
-  for args in (("--meta", "reptile"), ("--task", "objnav", "--meta", "maml"), ("--meta", "maml", "--iterations", "0"),
+  for args in (("--meta", "reptile"), ("--task", "objnav", "--meta", "reptile"), ("--meta", "maml", "--iterations", "0"),
                ("--meta", "maml", "--held-out-targets", "unicorn"), ("--meta", "maml", "--inner-lr", "-1"),
                ("--meta", "maml", "--target-encoding", "bits")):
     try:  # in-process: argparse exits, a bad config returns 2
