@@ -18,6 +18,7 @@ from jaxnav.bench.workers import Workers, pin
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks.objnav import savn
 from jaxnav.tasks.objnav.config import SavnConfig
+from jaxnav.tasks.objnav.savn_run import adaptation
 from jaxnav.tasks.objnav.trainer import make_env, make_net, training_tasks
 
 
@@ -35,7 +36,7 @@ def _loop_setup(spec, scenes, cfg: SavnConfig, k: int):
   torch.set_num_threads(1)
   from jaxnav.bench.torch_savn import LoopTrainer
   envs = [mujoco_c.MujocoObjectNav(spec, *s) for s in scenes]
-  trainer = LoopTrainer(spec, adaptation(cfg), cfg.learning, cfg.scenes.train_horizon, cfg.network.hidden,
+  trainer = LoopTrainer(spec, adaptation(cfg, True), cfg.learning, cfg.scenes.train_horizon, cfg.network.hidden,
                         cfg.network.class_dim, seed=k)
   done = [0]
 
@@ -53,7 +54,7 @@ def _vmap_setup(spec, scenes, cfg: SavnConfig, k: int):
   import torch
   torch.set_num_threads(1)
   from jaxnav.bench.torch_savn import VmapTrainer
-  trainer = VmapTrainer(spec, scenes, adaptation(cfg), cfg.learning, cfg.scenes.train_horizon, cfg.network.hidden,
+  trainer = VmapTrainer(spec, scenes, adaptation(cfg, True), cfg.learning, cfg.scenes.train_horizon, cfg.network.hidden,
                         cfg.network.class_dim, seed=k)
 
   def work(updates: int):
@@ -63,10 +64,6 @@ def _vmap_setup(spec, scenes, cfg: SavnConfig, k: int):
   return work
 
 
-def adaptation(cfg: SavnConfig) -> savn.Adaptation:
-  return savn.Adaptation(cfg.adapt_every, cfg.adaptations, cfg.inner_lr, cfg.first_order)
-
-
 def run(args) -> dict:
   spec = load_spec(args.spec)
   b, n, procs, rounds = args.batch, args.updates, args.torch_processes, args.rounds
@@ -74,7 +71,7 @@ def run(args) -> dict:
     raise SpecError(f"--batch {b} does not split evenly over --torch-processes {procs}")
   cfg = bench_config(b, args.horizon, args.pool)
   env = make_env(cfg, spec, cfg.scenes.train_horizon)
-  trainer = savn.make_meta_trainer(cfg, env, make_net(cfg, spec, env.num_actions, "a2c"), adaptation(cfg))
+  trainer = savn.make_meta_trainer(cfg, env, make_net(cfg, spec, env.num_actions, "a2c"), adaptation(cfg, True))
   tasks = jax.jit(lambda: training_tasks(env, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   t0 = time.perf_counter()

@@ -19,7 +19,7 @@ from jaxnav import optim, world as world_lib
 from jaxnav.algos import maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.layout import categorical, sample_layout
-from jaxnav.spec import random_ruleset
+from jaxnav.tasks.keys.config import placement_models
 from jaxnav.tasks.objnav import savn
 from jaxnav.tasks.objnav.splits import held_out, optimal_distance
 
@@ -27,13 +27,11 @@ SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
 
 
-def placement_models(spec, cfg) -> np.ndarray:
-  """(M, T, F): the training scene types' placement models, then the unseen ones (random_ruleset of their seeds,
-  keeping `model_support`'s target–landmark pairs)."""
-  support = spec.ruleset(cfg.model_support) > 0 if cfg.model_support else None
+def scene_types(spec, cfg) -> np.ndarray:
+  """(M, T, F): the training scene types' placement models, then the unseen ones (the keys study's models)."""
   seeds = [cfg.model_seed + k for k in range(cfg.train_models)]
   seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
-  return np.stack([random_ruleset(spec, s, support=support) for s in seeds]).astype(np.float32)
+  return placement_models(spec, seeds, cfg.model_support).astype(np.float32)
 
 
 class Houses(NamedTuple):
@@ -68,7 +66,7 @@ class Study(NamedTuple):
 
 def make_study(cfg, env: ObjectNav, net) -> Study:
   spec = env.spec
-  rules = jnp.asarray(placement_models(spec, cfg))                            # (M, T, F)
+  rules = jnp.asarray(scene_types(spec, cfg))                            # (M, T, F)
   n_models = rules.shape[0]
   seen_model = np.arange(n_models) < cfg.train_models
   unseen_target = held_out(spec, cfg.scenes.held_out_targets)
@@ -104,8 +102,7 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
 
   def outcome(steps, optimal):
     played = savn.episodes_of(steps)
-    spl = jnp.where(played.success, optimal / jnp.maximum(jnp.maximum(optimal, played.metres), 1e-6), 0.0)
-    return played.success.astype(jnp.float32).mean(), spl.mean()
+    return played.success.astype(jnp.float32).mean(), savn.spl(played, optimal).mean()
 
   def loss(theta, batch, h: Houses):
     """The inner (and outer) loss: K episodes sampled from stop_gradient(θ), their A2C loss replayed with θ."""
@@ -118,8 +115,7 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
   def init(key, alpha, beta):
     k_net, k_run = jax.random.split(key)
     theta = net.init(k_net)
-    meta = {"params": theta, "lr": maml.inner_lr(theta, 1.0, per="leaf")}
-    meta["lr"] = jax.tree_util.tree_map(lambda a: a * alpha, meta["lr"])
+    meta = {"params": theta, "lr": maml.inner_lr(theta, alpha, per="leaf")}  # α may be traced (the grid)
     opt = optim.adam(beta)
     return MetaState({"maml": meta, "plain": theta}, {"maml": opt.init(meta), "plain": opt.init(theta)}, k_run,
                      jnp.zeros((), jnp.int32))

@@ -148,7 +148,8 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
       theta, core = c
       if times:
         def inner(th):
-          return jax.vmap(lambda *a: adapt(*a), (0, None, 0, 0, 0))(th, phi, core, seg, seg.alive[:, -1] & ~seg.done[:, -1])
+          going = seg.alive[:, -1] & ~seg.done[:, -1]  # adapted while still running
+          return jax.vmap(adapt, (0, None, 0, 0, 0))(th, phi, core, seg, going)
 
         def outer(th):  # past the last inner step: the segment replayed with the last θ
           out = jax.vmap(run_steps, (0, 0, 0, 0))(th, core, seg.obs, seg.prev_action)
@@ -182,6 +183,11 @@ def episodes_of(steps: Step) -> Episodes:
   metres = jnp.sum(jnp.where(alive, jnp.linalg.norm(steps.here - steps.pose, axis=-1), 0.0), 1)
   path = jnp.where(alive[..., None], steps.here, jnp.nan).swapaxes(0, 1)
   return Episodes(steps.success.any(1), alive.sum(1).astype(jnp.int32), metres, done_at, path)
+
+
+def spl(played: Episodes, optimal) -> jax.Array:
+  """(E,) success weighted by optimal / max(optimal, driven) metres (evaluate.spl, in the program)."""
+  return jnp.where(played.success, optimal / jnp.maximum(jnp.maximum(optimal, played.metres), 1e-6), 0.0)
 
 
 def make_play(env: ObjectNav, net, adaptation: Adaptation):
@@ -274,9 +280,8 @@ def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaT
     grads, losses = jax.grad(lambda p: meta_loss(episodic, p, steps, L), has_aux=True)(state.params)
     params, opt_state = opt.update(grads, state.opt_state, state.params)
     played = episodes_of(steps)
-    best = tasks.optimal[idx]
-    spl = jnp.where(played.success, best / jnp.maximum(jnp.maximum(best, played.metres), 1e-6), 0.0)
-    curves = {"episodes": jnp.float32(B), "success": played.success.mean(), "spl": spl.mean(),
+    curves = {"episodes": jnp.float32(B), "success": played.success.mean(),
+              "spl": spl(played, tasks.optimal[idx]).mean(),
               "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
               "length": played.steps.mean(), "inner_steps": inner_steps(steps, adaptation), **losses}
     return state._replace(params=params, opt_state=opt_state, key=key), curves

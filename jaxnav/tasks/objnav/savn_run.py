@@ -11,6 +11,7 @@ import numpy as np
 from jaxnav import checkpoint
 from jaxnav.config import from_dict
 from jaxnav.envs.objnav import ACTIONS
+from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import compare, plots, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, validate_savn
@@ -92,10 +93,8 @@ def load(path: Path, spec: SceneSpec):
     if cfg is not None and c != cfg:
       raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
     cfg, seed = c, meta.get("seed")
-    env = make_env(c, spec, c.scenes.train_horizon)
-    net = make_net(c, spec, len(ACTIONS), agent)
-    episodic = savn.make_episodic(env, net, adaptation(c, True))
-    like = jax.eval_shape(lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": episodic.loss.init(kk)})(
+    net, loss = make_net(c, spec, len(ACTIONS), agent), learned_loss(c.adapt_every)
+    like = jax.eval_shape(lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": loss.init(kk)})(
         jax.random.split(k, c.seeds)), jax.random.key(0))
     trained[meta["policy"]] = (agent, checkpoint.load(f, like)[0])
   order = list(cfg.agent)
