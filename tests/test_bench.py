@@ -48,6 +48,8 @@ def test_bench_bad_flags_exit_2_with_one_line():
     (("maml", "--meta-batches", "1,2", "--trajectories", "2", "--grid-alpha", "0.5", "--grid-beta", "0.001",
       "--grid-n", "2", "--grid-meta-batch", "2", "--grid-val-tasks", "2", "--repeats", "1"), "grid"),
     (("devices", "--models", "1", "--inits", "2", "--chunk", "2", "--repeats", "1", "--rounds", "1"), "ratio"),
+    (("roomnav", "--episodes", "64", "--numpy-episodes", "8", "--processes", "2", "--horizon", "300",
+      "--rounds", "1"), "ratio"),
 ])
 def test_every_other_bench_command_runs(argv, key, tmp_path):
   out = run("jaxnav.bench", *argv, "--json", "--out", str(tmp_path))

@@ -72,7 +72,7 @@ def test_help_lists_every_flag_of_the_task_with_its_default_and_help(name, meta,
   assert text.count("(default: ") == len(flags)
   # each task shows its own flags only
   assert ("--inits" in text) == ((name, meta) == ("keys", "none"))
-  assert ("--envs" in text) == (name == "objnav" and meta != "maml")  # text-MAML's batches are tasks × episodes
+  assert ("--envs" in text) == (name in ("objnav", "roomnav") and meta != "maml")  # text-MAML's: tasks × episodes
   assert ("--iterations" in text) == (meta == "maml")
 
 

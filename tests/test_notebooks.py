@@ -18,5 +18,5 @@ def test_notebook_executes(path, monkeypatch):
   assert any("image/png" in o.get("data", {}) for o in outputs)  # every notebook draws something
 
 
-def test_there_are_four_notebooks():
-  assert [p.stem for p in NOTEBOOKS] == ["01_scenes_tour", "02_keys_study", "03_maml_adaptation", "04_objnav"]
+def test_there_are_five_notebooks():
+  assert [p.stem for p in NOTEBOOKS] == ["01_scenes_tour", "02_keys_study", "03_maml_adaptation", "04_objnav", "05_roomnav"]

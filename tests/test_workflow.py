@@ -206,7 +206,7 @@ def test_checkpoint_survives_a_kill_while_saving(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--task", "roomnav"], "--task 'roomnav' is unknown"),
+    (["--task", "pointnav"], "--task 'pointnav' is unknown"),
     (["--agent", "ppo"], "--agent 'ppo' is unknown"),
     (["--lr-schedule", "cosine"], "unrecognized arguments"),
     (["--models", "-1"], "--models must be at least 1"),

@@ -1,5 +1,5 @@
 """Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,objnav,graph-agents,
-maml,maml-sinusoid,savn,devices}` (one module each; results to --out, the command beside them)."""
+maml,maml-sinusoid,savn,roomnav,devices}` (one module each; results to --out, the command beside them)."""
 import argparse
 import importlib
 import json
@@ -11,7 +11,7 @@ from jaxnav.config import ArgumentParser
 
 CORES = os.cpu_count() or 1
 MODULES = {"env": "env", "keys": "keys", "objnav": "objnav", "graph-agents": "graph_agents", "maml": "maml",
-           "savn": "savn",
+           "savn": "savn", "roomnav": "roomnav",
            "maml-sinusoid": "sinusoid", "devices": "devices"}
 
 
@@ -93,6 +93,13 @@ def main(argv=None):
       ("--torch-processes", int, CORES, "PyTorch: single-threaded processes (default: one per core)"),
       ("--rounds", int, 3, "interleaved timing rounds"),
       ("--pool", int, 256, "training tasks (houses the episodes start in)")], repeats=0)
+  command(sub, "roomnav", "BRM-guided RoomNav episodes/s at the graph level: jaxnav vmapped vs numpy per episode", [
+      ("--episodes", int, 8192, "jaxnav: episodes per timed call"),
+      ("--numpy-episodes", int, 200, "numpy: episodes per process per timed round"),
+      ("--processes", int, CORES, "numpy: processes, one per core"),
+      ("--horizon", int, 1000, "H: env steps per episode"),
+      ("--exploration-steps", int, 30, "N: steps per sub-task"),
+      ("--rounds", int, 5, "interleaved timing rounds")], repeats=0)
   command(sub, "maml-sinusoid", "Finn et al.'s 10-shot sinusoid regression: MAML vs a pre-trained MLP", [
       ("--iterations", int, 70000, "outer steps (MAML) and pre-training steps"),
       ("--eval-tasks", int, 600, "test tasks"),
@@ -117,7 +124,8 @@ def main(argv=None):
   for name in ("batch", "steps", "pool", "c_envs", "c_steps", "c_processes", "rollout_steps", "repeats", "devices", "models",
                "inits", "episodes", "maps", "torch_loop_episodes", "torch_vmap_episodes", "iterations", "eval_tasks",
                "trajectories", "grid_meta_batch", "grid_val_tasks", "chunk", "rounds", "rollout", "updates",
-               "torch_updates", "torch_processes", "seeds", "gtn_repeats", "horizon", "torch_vmap_updates"):
+               "torch_updates", "torch_processes", "seeds", "gtn_repeats", "horizon", "torch_vmap_updates",
+               "numpy_episodes", "processes", "exploration_steps"):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
   if args.which == "env" and args.c_envs < args.c_processes:
@@ -125,6 +133,8 @@ def main(argv=None):
   if getattr(args, "devices", 1) > 1 and args.which != "devices":  # before jax initialises its backend
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={args.devices}")
+  if args.which == "roomnav" and args.numpy_episodes * args.processes > args.episodes:
+    parser.exit(2, "bench: --numpy-episodes x --processes must not exceed --episodes (the peer plays jaxnav's)\n")
   if args.which == "maml" and (list(args.grid_n) != sorted(set(args.grid_n)) or
                               min(args.meta_batches + args.grid_n) < 1):
     parser.exit(2, "bench: --grid-n must be increasing positive counts and --meta-batches positive\n")

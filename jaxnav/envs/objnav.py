@@ -44,6 +44,7 @@ class ObjectNav:
     self.world = world_lib.make_world(self.spec)
     self.num_classes = len(self.spec.class_names)
     self.num_actions = len(ACTIONS)
+    self.target_names = self.spec.target_names  # what params.target indexes (RoomNav: room types)
 
   # ------------------------------------------------------------------ tasks
   def sample_params(self, key: jax.Array, allowed: jax.Array | None = None) -> EnvParams:

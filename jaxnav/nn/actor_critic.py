@@ -40,12 +40,14 @@ class ActorCritic(NamedTuple):
   learn_structure: Callable
 
 
-def class_tables(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def class_tables(spec: SceneSpec, targets=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   """(class features (C, 2 + D), target word vectors (T, D), cosine of each class's word with each target's
-  (C, T)). Class ids as the scan reports them: 0 nothing, 1 wall, then furniture, then targets; nothing and wall
-  are one-hot bits without a word."""
-  furniture, targets = semantics.class_vectors(spec)
-  words = np.concatenate([np.zeros((2, targets.shape[1])), furniture, targets]).astype(np.float32)
+  (C, T)). Class ids as the scan reports them: 0 nothing, 1 wall, then furniture, then target objects; nothing
+  and wall are one-hot bits without a word. `targets`: the names a task's target indexes (default the spec's
+  target objects; RoomNav: its room types)."""
+  furniture, objects = semantics.class_vectors(spec)
+  words = np.concatenate([np.zeros((2, objects.shape[1])), furniture, objects]).astype(np.float32)
+  targets = objects if targets is None else semantics.vectors(targets)
   bits = np.zeros((len(words), 2), np.float32)
   bits[0, 0] = bits[1, 1] = 1.0
   unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-8)  # noqa: E731
@@ -53,7 +55,7 @@ def class_tables(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core: str = "lstm",
-                      class_dim: int = 16, agent: str = "a2c") -> ActorCritic:
+                      class_dim: int = 16, agent: str = "a2c", targets=None) -> ActorCritic:
   """Inputs: per ray its depth, a learned projection of its class's word vector and that word's cosine with
   the target's (what lets held-out targets be tried at all); MGRL's left/front/right class bits and the best
   target cosine in each view; BRM's room bits; the target's projected word vector; the previous action (one-hot,
@@ -72,7 +74,7 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
   if agent not in AGENTS:
     raise ValueError(f"agent {agent!r} is unknown (choose from {', '.join(AGENTS)})")
   family, place = AGENTS[agent]
-  classes, target_words, cosine = map(jnp.asarray, class_tables(spec))
+  classes, target_words, cosine = map(jnp.asarray, class_tables(spec, targets))
   rays, max_range = spec.sensor["rays"], spec.sensor["max_range"]
   num_classes, nodes = classes.shape[0], priors.num_nodes(spec)
   target_node = spec.num_furniture + jnp.arange(spec.num_targets)                 # (T,) node of each target

@@ -4,6 +4,7 @@ from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
 from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
 from jaxnav.tasks.objnav.maml_run import MAML as OBJNAV_MAML
 from jaxnav.tasks.objnav.savn_run import SAVN as OBJNAV_SAVN
+from jaxnav.tasks.roomnav.run import ROOMNAV
 
 TASKS = {
     ("keys", "none"): KEYS_STUDY,
@@ -11,4 +12,5 @@ TASKS = {
     ("objnav", "none"): OBJNAV_STUDY,
     ("objnav", "savn"): OBJNAV_SAVN,
     ("objnav", "maml"): OBJNAV_MAML,
+    ("roomnav", "none"): ROOMNAV,
 }

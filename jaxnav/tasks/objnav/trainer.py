@@ -94,9 +94,9 @@ def make_env(cfg: ObjNavConfig, spec: SceneSpec, horizon: int) -> ObjectNav:
   return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
 
 
-def make_net(cfg: ObjNavConfig, spec: SceneSpec, num_actions: int, agent: str = "a2c"):
+def make_net(cfg: ObjNavConfig, spec: SceneSpec, num_actions: int, agent: str = "a2c", targets=None):
   n = cfg.network
-  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent)
+  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent, targets)
 
 
 def training_params(env: ObjectNav, cfg: ObjNavConfig, n: int):
@@ -163,7 +163,7 @@ def make_trainer(cfg: ObjNavConfig, spec: SceneSpec, algo: str = "a2c", env: Obj
   house); `shards`: the devices the env batch is split over (PPO shuffles within each one's envs)."""
   env = env if env is not None else make_env(cfg, spec, cfg.scenes.train_horizon)
   auto, L = AutoReset(env), cfg.learning
-  net = make_net(cfg, env.spec, env.num_actions, agent)
+  net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
   opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
   B, T, A = cfg.envs, cfg.rollout, env.num_actions
   vstep = jax.vmap(auto.step, in_axes=(0, 0, 0, None))

@@ -1,0 +1,218 @@
+"""RoomNav and BRM: the posterior and planner against hand-computed cases, the prior against the spec's hidden one, the
+env's targets and reward, the graph level against the numpy peer, and the CLI end to end."""
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav.bench import numpy_brm
+from jaxnav.envs.roomnav import RoomNav, room_distance
+from jaxnav.layout import make_grid
+from jaxnav.tasks.roomnav import brm, guided, roadmap, study
+from jaxnav.tasks.roomnav.config import RoomNavConfig
+
+PSI0, PSI1 = 0.001, 0.15
+
+
+@pytest.fixture(scope="module")
+def spec():
+  return jaxnav.default_spec()
+
+
+@pytest.fixture(scope="module")
+def houses(spec):
+  """200 RoomNav tasks of training layout seeds (BRM's 200 training houses) and 64 of test seeds."""
+  env = RoomNav(spec)
+  return (jax.jit(lambda: study.split_tasks(env, 0, 200))(), jax.jit(lambda: study.split_tasks(env, 10**6, 64))())
+
+
+def model_of(rooms, psi0=PSI0, psi1=PSI1):
+  rooms = np.asarray(rooms, np.float32)
+  return brm.Model(jnp.asarray(rooms), jnp.zeros((len(rooms), 1)), jnp.float32(psi0), jnp.float32(psi1))
+
+
+def test_observe_counts_pairs_both_seen_as_positive_and_one_seen_as_negative():
+  c = brm.observe(brm.no_counts(3), jnp.array([True, True, False]))
+  np.testing.assert_array_equal(c.pos, [[0, 1, 0], [1, 0, 0], [0, 0, 0]])
+  np.testing.assert_array_equal(c.neg, [[0, 0, 1], [0, 0, 1], [1, 1, 0]])
+  c = brm.observe(c, jnp.array([True, True, False]))
+  assert float(c.pos[0, 1]) == 2 and float(c.neg[1, 2]) == 2
+
+
+def test_posterior_matches_bayes_rule_by_hand():
+  prior = np.full((3, 3), 0.5)
+  prior[0, 2] = prior[2, 0] = 0.2
+  m = model_of(prior)
+  counts = brm.Counts(jnp.array([[0, 1, 0], [1, 0, 2], [0, 2, 0]], jnp.float32),
+                      jnp.array([[0, 0, 1], [0, 0, 1], [1, 1, 0]], jnp.float32))
+  post = np.exp(np.asarray(brm.log_posterior(m, counts)))
+  # (0,1): one positive, prior .5: (1 − ψ1) / ((1 − ψ1) + ψ0)
+  assert post[0, 1] == pytest.approx(0.85 / (0.85 + 0.001), rel=1e-5)
+  # (0,2): one negative, prior .2: .2 ψ1 / (.2 ψ1 + .8 (1 − ψ0))
+  assert post[0, 2] == pytest.approx(0.2 * 0.15 / (0.2 * 0.15 + 0.8 * 0.999), rel=1e-5)
+  # (1,2): two positives and one negative: W1 = .5 · .15 · .85², W0 = .5 · .999 · .001²
+  w1, w0 = 0.5 * 0.15 * 0.85 ** 2, 0.5 * 0.999 * 0.001 ** 2
+  assert post[1, 2] == pytest.approx(min(w1 / (w1 + w0), 1 - brm.EPS), rel=1e-5)
+  # no observation: the prior
+  assert post[0, 0] == pytest.approx(0.5, rel=1e-5)
+
+
+def test_planner_takes_the_most_likely_path_by_hand():
+  p = np.full((4, 4), 1e-4)
+  for (i, j), v in {(0, 1): 0.9, (1, 3): 0.9, (0, 3): 0.5, (0, 2): 0.8, (2, 3): 0.7}.items():
+    p[i, j] = p[j, i] = v
+  log_p = jnp.log(jnp.asarray(p, jnp.float32))
+  here = lambda *t: jnp.isin(jnp.arange(4), jnp.array(t))  # noqa: E731
+  sub, logp = brm.plan(log_p, here(0), 3)          # 0-1-3: .81 beats 0-3: .5 and 0-2-3: .56
+  assert int(sub) == 1 and float(logp) == pytest.approx(np.log(0.81), rel=1e-5)
+  p[0, 3] = p[3, 0] = 0.85                         # now the direct edge wins
+  sub, _ = brm.plan(jnp.log(jnp.asarray(p, jnp.float32)), here(0), 3)
+  assert int(sub) == 3
+  assert int(brm.plan(log_p, here(3), 3)[0]) == 3   # inside the goal: the goal
+  assert int(brm.plan(log_p, here(0, 2), 3)[0]) in (1, 3)  # from either current type, never a current one
+  np.testing.assert_allclose(brm.path_costs(log_p, 3), -np.log([0.81, 0.9, 0.7, 1.0]), rtol=1e-5)
+  # the numpy peer plans the same
+  assert numpy_brm.plan(np.asarray(log_p), 0, 3) == 1
+
+
+def test_object_goal_picks_the_room_most_likely_reached_and_holding_it():
+  p = np.full((3, 3), 1e-4)
+  p[0, 1] = p[1, 0] = 0.9
+  p[0, 2] = p[2, 0] = 0.3
+  objects = jnp.array([[0.1], [0.5], [0.9]])        # P(room type holds the object)
+  # reach·hold: type 1: .9 · .5 = .45, type 2: .3 · .9 = .27, type 0 (here): 1 · .1
+  assert int(brm.object_room(jnp.log(jnp.asarray(p, jnp.float32)), objects, jnp.array([True, False, False]), 0)) == 1
+
+
+def test_mle_prior_counts_doors_between_types_where_both_occur(spec, houses):
+  train, _ = houses
+  L = jax.tree_util.tree_map(np.asarray, train.layout)
+  K, grid = spec.num_rooms, make_grid(spec)
+  pos, cnt = np.zeros((K, K)), np.zeros((K, K))
+  for h in range(len(L.room_type)):
+    types = L.room_type[h]
+    count = np.bincount(types[types >= 0], minlength=K)
+    joined = np.zeros((K, K), bool)
+    for e in np.flatnonzero(L.door[h]):
+      a, b = types[grid.edge_cells[e]]
+      joined[a, b] = joined[b, a] = True
+    both = np.outer(count > 0, count > 0) & ~(np.eye(K, dtype=bool) & (count < 2)[:, None])
+    pos += joined & both
+    cnt += both
+  expect = np.where(cnt > 0, np.clip(pos / np.maximum(cnt, 1), brm.EPS, 1 - brm.EPS), brm.EPS)
+  got = np.asarray(brm.mle_prior(spec, train.layout).rooms)
+  np.testing.assert_allclose(got, expect, rtol=1e-5)
+
+
+def test_learned_prior_recovers_the_hidden_room_prior(spec, houses):
+  """The acceptance figure: Spearman ρ ≥ 0.8 with the spec's affinity over 200 training houses (the MLE prior; the
+  random-walk estimate, which also counts rooms two doors apart, ranks the pairs less sharply)."""
+  train, _ = houses
+  cfg = RoomNavConfig()
+  rho = {}
+  for prior in ("mle", "explore"):
+    model = study.learn_prior(RoomNavConfig(prior=prior), spec, train.layout, jax.random.key(0))
+    agreement = study.prior_agreement(spec, np.asarray(model.rooms))
+    rho[prior] = agreement["spearman"]
+  assert rho["mle"] >= 0.8 and rho["explore"] >= 0.7, rho
+  agreement = study.prior_agreement(spec, np.asarray(brm.mle_prior(spec, train.layout).rooms))
+  assert agreement["neighbours"]["kitchen"]["learned_most"] == "dining_room" == \
+      agreement["neighbours"]["kitchen"]["hidden_most"]
+  assert cfg.prior_houses == 200
+
+
+def test_roomnav_targets_and_distances(spec, houses):
+  _, test = houses
+  L = jax.tree_util.tree_map(np.asarray, test.layout)
+  targets = np.asarray(test.target)
+  for i in range(len(targets)):
+    assert targets[i] in L.room_type[i] and targets[i] != L.room_type[i][L.spawn_cell[i]]
+  metres = np.asarray(guided.spawn_metres(spec, test))
+  assert np.isfinite(metres).all() and (metres > 0).all()
+  # inside a room of the target type the distance is 0; one door away it is the way to that door
+  i = 0
+  target_cell = int(np.flatnonzero(L.room_type[i] == targets[i])[0])
+  centre = make_grid(spec).cell_center[target_cell]
+  one = jax.tree_util.tree_map(lambda x: x[i], test.layout)
+  assert float(room_distance(spec, one, targets[i], jnp.asarray(centre, jnp.float32))) == 0.0
+
+
+def test_env_rewards_progress_and_ends_on_arrival(spec):
+  env = RoomNav(spec)
+  params = jax.jit(env.sample_params)(jax.random.key(3))
+  obs, state = env.reset(jax.random.key(0), params)
+  assert not bool(obs["room"][params.target])
+  d0 = float(room_distance(spec, params.layout, params.target, state.data.qpos[:2]))
+  step = jax.jit(env.step)
+  _, state2, reward, done, info = step(jax.random.key(0), state, jnp.int32(0), params)
+  d1 = float(room_distance(spec, params.layout, params.target, state2.data.qpos[:2]))
+  assert float(reward) == pytest.approx(-0.01 + 0.1 * (d0 - d1), abs=1e-4)
+  assert not bool(done) and env.num_actions == 3
+
+
+def test_graph_level_numpy_peer_gives_the_same_outcomes(spec, houses):
+  train, test = houses
+  model = brm.mle_prior(spec, train.layout)
+  horizon = 500
+  crossings = roadmap.crossings_for(spec, horizon)
+  eps = jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings))(test, jax.random.split(jax.random.key(1), 64))
+  play = jax.jit(roadmap.make_play(horizon, spec.num_rooms))
+  from jaxnav.bench.roomnav import numpy_episodes
+  for policy in (roadmap.RANDOM, roadmap.PURE, roadmap.BRM):
+    ours = np.stack([np.asarray(x) for x in play(model, eps, policy, 30)], 1)
+    theirs = numpy_episodes(model, eps, policy, 30, horizon)
+    np.testing.assert_array_equal(ours, theirs)
+  assert ours[:, 0].mean() > 0.5   # BRM with the roadmap controller reaches most targets in 500 steps
+
+
+def test_controller_returns_are_discounted_per_decision():
+  from jaxnav.tasks.roomnav.controller import returns
+  decided = jnp.array([[1], [0], [1], [0], [0]], bool)
+  success = jnp.array([[0], [0], [0], [0], [1]], bool)
+  steps = guided.Step(jnp.ones((5, 1), bool), decided, jnp.zeros((5, 1, 4)), jnp.zeros((5, 1), jnp.int32),
+                      jnp.zeros((5, 1, 2)), success)
+  g = np.asarray(returns(steps, 0.1, 2.0, 0.9))[:, 0]
+  assert g[2] == pytest.approx(-0.1 + 2.0)                 # the last proposal and the success after it
+  assert g[0] == pytest.approx(-0.1 + 0.9 * (-0.1 + 2.0))  # one proposal earlier: discounted once
+
+
+def test_bad_roomnav_flags_are_one_line_and_exit_2(tmp_path):
+  for flags in (["--exploration-steps", "abc"], ["--psi0", "2"], ["--distance-bins", "5,3"],
+                ["--prior-houses", "9999"]):
+    r = subprocess.run([sys.executable, "-m", "jaxnav.train", "--task", "roomnav", *flags, "--out",
+                        str(tmp_path / "x")], capture_output=True, text=True)
+    assert r.returncode == 2, (flags, r.stderr)
+    assert r.stderr.strip().count("\n") == 0 and r.stderr.startswith("error:"), r.stderr
+    assert not (tmp_path / "x" / "summary.json").exists()
+
+
+TINY = ["--core", "ff", "--algo", "a2c", "--env-steps", "5120", "--envs", "16", "--rollout", "20", "--pool", "64",
+        "--prior-houses", "32", "--validation-episodes", "8", "--psi-search-rounds", "1", "--controller-updates", "2",
+        "--controller-envs", "4", "--controller-horizon", "60", "--horizons", "60,120", "--exploration-steps", "30",
+        "--eval-episodes", "8", "--log-every", "2"]
+
+
+def test_cli_runs_the_whole_study_end_to_end(tmp_path):
+  out = tmp_path / "run"
+  r = subprocess.run([sys.executable, "-m", "jaxnav.train", "--task", "roomnav", *TINY, "--out", str(out)],
+                     capture_output=True, text=True)
+  assert r.returncode == 0, r.stderr[-2000:]
+  summary = json.loads((out / "summary.json").read_text())
+  for policy in guided.POLICIES:
+    for h in ("H60", "H120"):
+      assert 0 <= summary[policy][h]["success"] <= 1 and "success_ci" in summary[policy][h]
+    assert len(summary[policy]["by_distance"]["H120"]) == 5
+  assert summary["parameters"]["brm"] == 38 and summary["parameters"]["lstm_controller"] > 10_000
+  assert -1 <= summary["prior"]["spearman"] <= 1
+  for f in ("table.md", "success_vs_distance.png", "controller_vs_brm.png", "prior.png", "roadmap.png"):
+    assert (out / f).exists(), f
+  r = subprocess.run([sys.executable, "-m", "jaxnav.eval", "--task", "roomnav", "--checkpoint", str(out),
+                      "--eval-episodes", "4", "--out", str(tmp_path / "eval")], capture_output=True, text=True)
+  assert r.returncode == 0, r.stderr[-2000:]
+  again = json.loads((tmp_path / "eval" / "summary.json").read_text())
+  assert set(guided.POLICIES) <= set(again)
