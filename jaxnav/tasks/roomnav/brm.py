@@ -132,26 +132,37 @@ def log_posterior(model: Model, counts: Counts) -> jax.Array:
 # ---------------------------------------------------------------------------------------------- the planner
 def path_costs(log_p: jax.Array, goal) -> jax.Array:
   """(K,) −log of the most likely path's probability from every type to `goal` (0 at the goal): Bellman-Ford on
-  edge costs −log p, K − 1 rounds (the most a simple path over K types needs)."""
+  edge costs −log p, K − 1 rounds (the most a simple path over K types needs). The min over next types is
+  unrolled into elementwise minimums: on XLA's CPU a reduction over a short minor axis, vmapped over thousands of
+  episodes, cost 15x the whole rest of a guided episode (eval/bench/README.md)."""
   K = log_p.shape[-1]
   cost = -log_p
   d = jnp.where(jnp.arange(K) == goal, 0.0, jnp.inf)
   for _ in range(K - 1):
-    d = jnp.minimum(d, jnp.min(cost + d[None, :], -1))
+    best = d
+    for j in range(K):
+      best = jnp.minimum(best, cost[:, j] + d[j])
+    d = best
   return d
 
 
 def plan(log_p: jax.Array, current: jax.Array, goal) -> tuple[jax.Array, jax.Array]:
   """BRM's Eq. 3: (the first sub-target of the most likely path from the room types in `current` ((K,) bool,
   s_s) to `goal`, that path's log-probability). Staying is no step: the next type differs from the current
-  ones; inside the goal the sub-target is the goal."""
+  ones; inside the goal the sub-target is the goal. Ties go to the lowest type index."""
   K = log_p.shape[-1]
   d = path_costs(log_p, goal)                                                        # (K,)
-  via = -log_p + d[None, :]                                                          # (K from, K next)
-  via = jnp.where(current[:, None] & ~current[None, :], via, jnp.inf)
-  best = jnp.argmin(via.min(0))
+  cost = -log_p
+  first = jnp.full(K, jnp.inf)                                                       # cheapest edge from a current type
+  for i in range(K):
+    first = jnp.where(current[i], jnp.minimum(first, cost[i]), first)
+  via = jnp.where(current, jnp.inf, first + d)                                       # (K,) by next type
+  best, value = jnp.int32(0), via[0]
+  for j in range(1, K):
+    better = via[j] < value
+    best, value = jnp.where(better, j, best), jnp.where(better, via[j], value)
   at_goal = current[goal]
-  return jnp.where(at_goal, goal, best).astype(jnp.int32), jnp.where(at_goal, 0.0, -via.min())
+  return jnp.where(at_goal, goal, best).astype(jnp.int32), jnp.where(at_goal, 0.0, -value)
 
 
 def object_room(log_p: jax.Array, objects: jax.Array, current: jax.Array, target_object) -> jax.Array:
