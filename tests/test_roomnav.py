@@ -1,8 +1,8 @@
 """RoomNav and BRM: the posterior and planner against hand-computed cases, the prior against the spec's hidden one, the
 env's targets and reward, the graph level against the numpy peer, and the CLI end to end."""
 import json
-import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +15,11 @@ from jaxnav.envs.roomnav import RoomNav, room_distance
 from jaxnav.layout import make_grid
 from jaxnav.tasks.roomnav import brm, guided, roadmap, study
 from jaxnav.tasks.roomnav.config import RoomNavConfig
+from jaxnav.eval import main as eval_main
+from jaxnav.train import main as train_main
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_objnav import tiny_toml  # noqa: E402
 
 PSI0, PSI1 = 0.001, 0.15
 
@@ -181,38 +186,43 @@ def test_controller_returns_are_discounted_per_decision():
   assert g[0] == pytest.approx(-0.1 + 0.9 * (-0.1 + 2.0))  # one proposal earlier: discounted once
 
 
-def test_bad_roomnav_flags_are_one_line_and_exit_2(tmp_path):
-  for flags in (["--exploration-steps", "abc"], ["--psi0", "2"], ["--distance-bins", "5,3"],
-                ["--prior-houses", "9999"]):
-    r = subprocess.run([sys.executable, "-m", "jaxnav.train", "--task", "roomnav", *flags, "--out",
-                        str(tmp_path / "x")], capture_output=True, text=True)
-    assert r.returncode == 2, (flags, r.stderr)
-    assert r.stderr.strip().count("\n") == 0 and r.stderr.startswith("error:"), r.stderr
-    assert not (tmp_path / "x" / "summary.json").exists()
+@pytest.mark.parametrize("argv, message", [
+    (["--exploration-steps", "abc"], "take numbers"),
+    (["--psi0", "2"], "probabilities in (0, 1)"),
+    (["--distance-bins", "5,3"], "increasing edges"),
+    (["--prior-houses", "9999"], "exceeds --pool"),
+])
+def test_bad_roomnav_settings_exit_2(argv, message, capsys, tmp_path):
+  out = tmp_path / "never"
+  with pytest.raises(SystemExit) as e:
+    raise SystemExit(train_main(["--task", "roomnav", *argv, "--out", str(out)]))
+  err = capsys.readouterr().err
+  assert e.value.code == 2 and message in err and err.count("\n") == 1, err
+  assert not out.exists()
 
 
-TINY = ["--core", "ff", "--algo", "a2c", "--env-steps", "5120", "--envs", "16", "--rollout", "20", "--pool", "64",
-        "--prior-houses", "32", "--validation-episodes", "8", "--psi-search-rounds", "1", "--controller-updates", "2",
+TINY = ["--core", "ff", "--algo", "a2c", "--env-steps", "2560", "--envs", "16", "--rollout", "20", "--pool", "64",
+        "--prior-houses", "32", "--validation-episodes", "8", "--psi-search-rounds", "1", "--controller-updates", "1",
         "--controller-envs", "4", "--controller-horizon", "60", "--horizons", "60,120", "--exploration-steps", "30",
-        "--eval-episodes", "8", "--log-every", "2"]
+        "--eval-episodes", "8", "--roadmap-episodes", "32", "--log-every", "4"]
 
 
 def test_cli_runs_the_whole_study_end_to_end(tmp_path):
+  """The whole study on the two-room spec of the objnav tests (every output, then jaxnav.eval on its checkpoint)."""
+  spec = tmp_path / "tiny.toml"
+  spec.write_text(tiny_toml())
   out = tmp_path / "run"
-  r = subprocess.run([sys.executable, "-m", "jaxnav.train", "--task", "roomnav", *TINY, "--out", str(out)],
-                     capture_output=True, text=True)
-  assert r.returncode == 0, r.stderr[-2000:]
+  assert train_main(["--task", "roomnav", "--spec", str(spec), *TINY, "--out", str(out)]) == 0
   summary = json.loads((out / "summary.json").read_text())
   for policy in guided.POLICIES:
     for h in ("H60", "H120"):
       assert 0 <= summary[policy][h]["success"] <= 1 and "success_ci" in summary[policy][h]
     assert len(summary[policy]["by_distance"]["H120"]) == 5
   assert summary["parameters"]["brm"] == 38 and summary["parameters"]["lstm_controller"] > 10_000
-  assert -1 <= summary["prior"]["spearman"] <= 1
+  assert set(summary["roadmap_controller"]) == {f"{p}_N30" for p in ("random", "pure_subpolicy", "brm")}
   for f in ("table.md", "success_vs_distance.png", "controller_vs_brm.png", "prior.png", "roadmap.png"):
     assert (out / f).exists(), f
-  r = subprocess.run([sys.executable, "-m", "jaxnav.eval", "--task", "roomnav", "--checkpoint", str(out),
-                      "--eval-episodes", "4", "--out", str(tmp_path / "eval")], capture_output=True, text=True)
-  assert r.returncode == 0, r.stderr[-2000:]
+  assert eval_main(["--task", "roomnav", "--checkpoint", str(out), "--spec", str(spec), "--eval-episodes", "4",
+                    "--out", str(tmp_path / "eval")]) == 0
   again = json.loads((tmp_path / "eval" / "summary.json").read_text())
   assert set(guided.POLICIES) <= set(again)

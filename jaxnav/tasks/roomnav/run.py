@@ -241,8 +241,7 @@ def load(path: Path, spec: SceneSpec):
   seeds = lambda init: jax.eval_shape(lambda k: jax.vmap(init)(jax.random.split(k, cfg.seeds)), jax.random.key(0))  # noqa: E731
   like = {"subpolicy": seeds(sub_net.init), "controller": seeds(ctrl_net.init),
           "model": {k: jax.ShapeDtypeStruct((cfg.seeds,) + v.shape, v.dtype) for k, v in jax.eval_shape(
-              lambda: brm.mle_prior(spec, jax.tree_util.tree_map(lambda x: x[None], study.split_tasks(
-                  env, 0, 1).layout)))._asdict().items()}}
+              lambda: brm.mle_prior(spec, study.split_tasks(env, 0, 1).layout))._asdict().items()}}
   return cfg, checkpoint.load(f, like)[0], meta.get("seed")
 
 
