@@ -3,7 +3,6 @@ hidden one, ψ_y's local search, and scoring guided episodes by horizon and dist
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.stats import spearmanr
 
 from jaxnav.envs.roomnav import RoomNav
 from jaxnav.tasks.objnav.evaluate import mean_ci
@@ -41,6 +40,7 @@ def prior_agreement(spec, rooms: np.ndarray) -> dict:
   """Spearman's rank correlation between the learned P(z_ij) and the spec's hidden affinity over the pairs of
   distinct types (a type with itself is never a step of a plan), with each type's most and least likely
   neighbours under both."""
+  from scipy.stats import spearmanr  # here, not at import: `import jaxnav.tasks` stays light
   K = spec.num_rooms
   iu = np.triu_indices(K, 1)
   rho = float(spearmanr(rooms[iu], spec.room_affinity[iu])[0])
