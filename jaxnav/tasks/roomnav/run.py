@@ -90,8 +90,8 @@ def run_roomnav(cfg: RoomNavConfig, job: Job):
   train_env = study.make_env(cfg, spec, cfg.controller.controller_horizon)
   sub_net, ctrl_net = nets(cfg, train_env)
   blank = jax.vmap(ctrl_net.init)(jax.random.split(k_ctrl, cfg.seeds))   # read by no policy but the controller
-  val_play = guided.make_play(study.make_env(cfg, spec, min(cfg.h_values)), sub_net, ctrl_net)
-  psi, psi_log = search_psi(cfg, study.make_env(cfg, spec, min(cfg.h_values)), val_play, sub_params, blank, prior,
+  val_env = study.make_env(cfg, spec, min(cfg.h_values))
+  psi, psi_log = search_psi(cfg, val_env, guided.make_play(val_env, sub_net, ctrl_net), sub_params, blank, prior,
                             k_psi)
   models = jax.vmap(study.with_psi, (None, 0))(prior, jnp.asarray(psi, jnp.float32))
 
