@@ -8,8 +8,11 @@ import tempfile
 # The CLIs' persistent compilation cache goes to a fresh folder for the session, not the user's ~/.cache.
 os.environ.setdefault("JAXNAV_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxnav-test-xla-"))
 # Two host CPU devices, so the sharded runs can be checked against single-device ones in the same process
-# (everything else runs on device 0 as usual).
-os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+# (everything else runs on device 0 as usual). The tests' programs are small and most of their time is XLA
+# compiling them: LLVM's optimisation level 0 compiles in ~0.6x the time (the subprocesses and notebook kernels
+# inherit it).
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+                           " --xla_backend_optimization_level=0")
 
 import jax  # noqa: E402
 import numpy as np

@@ -1,6 +1,6 @@
 """The graph-prior agents: prior graphs against co-occurrences counted by hand in a tiny spec's houses, MGRL's
 structure update and distance features on hand-worked cases, the GTN's channel softmax and meta-path product
-against numpy, and every agent trained and scored from the CLI on a tiny run."""
+against numpy, where each agent's graph enters, and one agent per graph family trained and scored from the CLI."""
 import json
 
 import jax
@@ -10,11 +10,11 @@ import pytest
 from test_objnav import tiny_spec, tiny_toml
 
 from jaxnav import priors
-from jaxnav.envs.objnav import ObjectNav
+from jaxnav.envs.objnav import ACTIONS, ObjectNav
 from jaxnav.eval import main as eval_main
 from jaxnav.layout import SLOTS_PER_ROOM
 from jaxnav.nn import graph
-from jaxnav.nn.actor_critic import AGENTS
+from jaxnav.nn.actor_critic import AGENTS, class_tables, make_actor_critic
 from jaxnav.spec import default_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig, Scenes
 from jaxnav.tasks.objnav.run import load
@@ -91,19 +91,17 @@ def test_close_objects_reads_the_scan():
   assert set(np.flatnonzero(close)) == {0, spec.num_furniture}                # furniture 1 is too far
 
 
-def test_training_grows_only_mgrls_graph():
-  """One update in the default houses: MGRL's graph gains the pairs its envs saw close at consecutive steps; the
-  scene-prior GCN's stays the counted prior (no gradient reaches it either)."""
+def test_training_grows_mgrls_graph():
+  """One update in the default houses: MGRL's graph starts as the counted prior and gains the pairs its envs saw
+  close at consecutive steps (the other agents' graphs get no gradient: see the test above)."""
   cfg = ObjNavConfig(envs=16, rollout=20, seeds=1, scenes=Scenes(pool=64))
-  spec = default_spec()
-  for agent, grows in (("mgrl", True), ("gcn_input", False)):
-    trainer = make_trainer(cfg, spec, "a2c", agent=agent)
-    tasks = jax.jit(trainer.tasks)()
-    state = jax.jit(trainer.init)(jax.random.key(0), tasks)
-    after, _ = jax.jit(lambda s, t: trainer.run(s, 1, t))(state, tasks)
-    before, now = np.asarray(state.params["graph"]["adj"]), np.asarray(after.params["graph"]["adj"])
-    np.testing.assert_array_equal(before[0], tasks.graphs.objects)
-    assert (now >= before).all() and (now.sum() > before.sum()) == grows, agent
+  trainer = make_trainer(cfg, default_spec(), "a2c", agent="mgrl")
+  tasks = jax.jit(trainer.tasks)()
+  state = jax.jit(trainer.init)(jax.random.key(0), tasks)
+  after, _ = jax.jit(lambda s, t: trainer.run(s, 1, t))(state, tasks)
+  before, now = np.asarray(state.params["graph"]["adj"]), np.asarray(after.params["graph"]["adj"])
+  np.testing.assert_array_equal(before[0], tasks.graphs.objects)
+  assert (now >= before).all() and now.sum() > before.sum()
 
 
 def test_node_scores_keep_each_objects_nearest_ray():
@@ -162,30 +160,63 @@ def test_mgrl_distance_features_on_a_hand_computed_case():
   assert (np.asarray(graph.target_distances(out)) <= 1 + 1e-6).all()
 
 
-def test_every_agent_trains_and_is_scored_from_the_cli(tmp_path):
-  """Each graph agent (and a2c) through `python -m jaxnav.train --task objnav --agent ...` on the tiny house:
-  summary[agent][split] for all, the claims, graph.png, MGRL's graph grown by what it saw, and jaxnav.eval
-  reproducing the scores from the checkpoints."""
+@pytest.mark.parametrize("agent", AGENTS)
+def test_every_agent_feeds_its_graph_where_it_says(agent):
+  """The graph features reach the policy, the critic or both as AGENTS places them (gradients of the logits and
+  the value with respect to the graph network's parameters, on random observations of the default spec)."""
+  spec = default_spec()
+  net = make_actor_critic(spec, len(ACTIONS), hidden=16, agent=agent)
+  num_classes, rays, n = class_tables(spec)[0].shape[0], spec.sensor["rays"], 4
+  ks = jax.random.split(jax.random.key(0), 6)
+  obs = {"classes": jax.random.randint(ks[0], (n, rays), 0, num_classes),
+         "views": jax.random.bernoulli(ks[1], 0.5, (n, 3, num_classes)),
+         "depth": jax.random.uniform(ks[2], (n, rays), maxval=spec.sensor["max_range"]),
+         "room": jax.nn.one_hot(jax.random.randint(ks[3], (n,), 0, spec.num_rooms), spec.num_rooms) > 0,
+         "target": jax.random.randint(ks[4], (n,), 0, spec.num_targets)}
+  params = net.init(ks[5])
+  family, place = AGENTS[agent]
+  if family is None:
+    assert "graph" not in params
+    return
+  adj = params["graph"]["adj"]
+  params["graph"]["adj"] = jax.random.bernoulli(jax.random.key(1), 0.3, adj.shape).astype(adj.dtype)
+
+  def reach(output):  # |∂ output / ∂ graph parameters|, the prior adjacency aside (it is not learnt)
+    def f(g):
+      return net.apply({**params, "graph": g}, net.initial_carry((n,)), obs, jnp.zeros(n, jnp.int32))[output].sum()
+    grads = jax.grad(f)(params["graph"])
+    assert not np.abs(grads["adj"]).any()  # the prior is counted (and MGRL's grown), never moved by a gradient
+    return sum(float(jnp.abs(x).sum()) for k, v in grads.items() if k != "adj" for x in jax.tree_util.tree_leaves(v))
+  policy, value = reach(1), reach(2)
+  assert (policy > 0) == (place in ("input", "policy", "alone")), (policy, value)
+  assert (value > 0) == (place in ("input", "critic", "alone")), (policy, value)
+
+
+def test_graph_agents_train_and_are_scored_from_the_cli(tmp_path):
+  """One agent of each graph family through `python -m jaxnav.train --task objnav --agent ...` on the tiny house
+  (where the graph enters is checked above, for every agent): summary[agent][split], the claims, graph.png, MGRL's
+  graph grown by what it saw, and jaxnav.eval reproducing the scores from the checkpoints."""
   spec = tmp_path / "tiny.toml"
   spec.write_text(tiny_toml())
   out = tmp_path / "run"
-  assert train_main(["--task", "objnav", "--spec", str(spec), "--agent", ",".join(AGENTS), "--envs", "8",
+  agents = ("gcn_input", "gtn_critic", "mgrl")
+  assert train_main(["--task", "objnav", "--spec", str(spec), "--agent", ",".join(agents), "--envs", "8",
                      "--rollout", "5", "--env-steps", "120", "--pool", "8", "--eval-episodes", "4",
                      "--c-twin-episodes", "0", "--trajectories", "0", "--eval-horizon", "15", "--hidden", "16",
                      "--log-every", "3", "--out", str(out)]) == 0
   summary = json.loads((out / "summary.json").read_text())
-  for agent in list(AGENTS) + ["random"]:
+  for agent in agents + ("random",):
     for split in SPLITS:
       row = summary[agent][split]
       assert all(0 <= row[f] <= 1 for f in ("success", "spl", "success_l5", "spl_l5")), (agent, split)
   claims = {c["claim"] for c in summary["claims"]}
-  assert {"gtn_critic > gcn_input", "mgrl > a2c", "a2c > random", "mgrl > mgrl_graph_only"} <= claims
+  assert {"gtn_critic > gcn_input", "mgrl > gcn_input"} <= claims
   assert all(c[s]["success"]["verdict"] in ("holds (1 seed)", "within noise (1 seed)", "reversed (1 seed)")
              for c in summary["claims"] for s in SPLITS)
   assert (out / "graph.png").exists() and "distil-adapt's layout" in (out / "table.md").read_text()
   _, trained, _ = load(out, tiny_spec())
   prior = np.asarray(trained["gcn_input"][1]["graph"]["adj"][0])               # the counted prior, unchanged
-  assert prior.sum() > 0 and (np.asarray(trained["mgrl"][1]["graph"]["adj"][0]) >= prior).all()
+  assert prior.sum() > 0 and (np.asarray(trained["mgrl"][1]["graph"]["adj"][0]) >= prior).all()  # only grows
   assert eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out",
                     str(tmp_path / "eval")]) == 0
   again = json.loads((tmp_path / "eval" / "summary.json").read_text())

@@ -80,16 +80,19 @@ class ObjectNav:
     obs, visible = self.observe(data, params)
     return obs, state.replace(data=data, visible=visible), reward, done, info
 
-  def _transition(self, params: EnvParams, state: EnvState, action):
-    spec = self.spec
-    pose = state.data.qpos[:3]
-    a = spec.actions
+  def _drive(self, params: EnvParams, state: EnvState, action):
+    """The world after a move ahead or a turn (any other action stays put), from the pose (3,) before it."""
+    a, pose = self.spec.actions, state.data.qpos[:3]
     turn = jnp.deg2rad(a["turn_deg"])
     heading = jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])
     move = jnp.where(action == MOVE, a["move_distance"], 0.0)
     yaw = pose[2] + jnp.where(action == LEFT, turn, 0.0) - jnp.where(action == RIGHT, turn, 0.0)
     goal = jnp.concatenate([pose[:2] + move * heading, yaw[None]])
-    data = world_lib.drive(self.world, params.geoms, state.data, goal)
+    return world_lib.drive(self.world, params.geoms, state.data, goal)
+
+  def _transition(self, params: EnvParams, state: EnvState, action):
+    a = self.spec.actions
+    data = self._drive(params, state, action)
     t = state.t + 1
     success = (action == DONE) & state.visible
     reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, 0.0)

@@ -65,11 +65,7 @@ class RoomNav(ObjectNav):
   def _transition(self, params: EnvParams, state, action):
     spec, a = self.spec, self.spec.actions
     pose = state.data.qpos[:3]
-    turn = jnp.deg2rad(a["turn_deg"])
-    heading = jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])
-    move = jnp.where(action == 0, a["move_distance"], 0.0)
-    yaw = pose[2] + jnp.where(action == 1, turn, 0.0) - jnp.where(action == 2, turn, 0.0)
-    data = world_lib.drive(self.world, params.geoms, state.data, jnp.concatenate([pose[:2] + move * heading, yaw[None]]))
+    data = self._drive(params, state, action)  # RoomNav's actions are ObjectNav's first three
     t = state.t + 1
     success = world_lib.room_bits(spec, params.layout, data.qpos[:2])[params.target]
     before = room_distance(spec, params.layout, params.target, pose[:2])
