@@ -14,7 +14,7 @@ from jaxnav.envs.objnav import ACTIONS, ObjectNav
 from jaxnav.eval import main as eval_main
 from jaxnav.layout import SLOTS_PER_ROOM
 from jaxnav.nn import graph
-from jaxnav.nn.actor_critic import AGENTS, class_tables, make_actor_critic
+from jaxnav.nn.actor_critic import AGENTS, make_actor_critic
 from jaxnav.spec import default_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig, Scenes
 from jaxnav.tasks.objnav.run import load
@@ -166,7 +166,7 @@ def test_every_agent_feeds_its_graph_where_it_says(agent):
   the value with respect to the graph network's parameters, on random observations of the default spec)."""
   spec = default_spec()
   net = make_actor_critic(spec, len(ACTIONS), hidden=16, agent=agent)
-  num_classes, rays, n = class_tables(spec)[0].shape[0], spec.sensor["rays"], 4
+  num_classes, rays, n = len(spec.class_names), spec.sensor["rays"], 4
   ks = jax.random.split(jax.random.key(0), 6)
   obs = {"classes": jax.random.randint(ks[0], (n, rays), 0, num_classes),
          "views": jax.random.bernoulli(ks[1], 0.5, (n, 3, num_classes)),

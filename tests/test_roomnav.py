@@ -1,13 +1,12 @@
 """RoomNav and BRM: the posterior and planner against hand-computed cases, the prior against the spec's hidden one, the
 env's targets and reward, the graph level against the numpy peer, and the CLI end to end."""
 import json
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_objnav import tiny_toml
 
 import jaxnav
 from jaxnav.bench import numpy_brm
@@ -17,9 +16,6 @@ from jaxnav.tasks.roomnav import brm, guided, roadmap, study
 from jaxnav.tasks.roomnav.config import RoomNavConfig
 from jaxnav.eval import main as eval_main
 from jaxnav.train import main as train_main
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_objnav import tiny_toml  # noqa: E402
 
 PSI0, PSI1 = 0.001, 0.15
 
