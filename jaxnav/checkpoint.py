@@ -4,6 +4,7 @@
 `load` needs a template of the tree (e.g. from `jax.eval_shape`): the file must match it leaf for leaf, and
 any object (pickled) array is refused. Typed PRNG keys are stored as their raw key data and re-wrapped on load.
 """
+
 import json
 import os
 import zipfile
@@ -32,8 +33,12 @@ def save(path, tree, meta: dict) -> Path:
   path = Path(path)
   leaves = jax.tree_util.tree_leaves(tree)
   arrays = {f"leaf_{i}": np.asarray(jax.random.key_data(x) if _is_key(x) else x) for i, x in enumerate(leaves)}
-  header = {"format": FORMAT, "leaves": _names(tree), "meta": meta,
-            "keys": {str(i): [str(x.dtype), str(jax.random.key_impl(x))] for i, x in enumerate(leaves) if _is_key(x)}}
+  header = {
+    "format": FORMAT,
+    "leaves": _names(tree),
+    "meta": meta,
+    "keys": {str(i): [str(x.dtype), str(jax.random.key_impl(x))] for i, x in enumerate(leaves) if _is_key(x)},
+  }
   arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
   tmp = path.with_name(path.name + ".tmp")
   with open(tmp, "wb") as f:
@@ -67,8 +72,9 @@ def load(path, like):
       raise CheckpointError(f"{path}: {name} is {key_dtype or got.dtype}, this config needs {want.dtype}")
     raw = jax.eval_shape(jax.random.key_data, want) if is_key else want
     if got.shape != tuple(raw.shape) or got.dtype != np.dtype(raw.dtype):
-      raise CheckpointError(f"{path}: {name} is {got.dtype}{list(got.shape)}, this config needs "
-                            f"{np.dtype(raw.dtype)}{list(raw.shape)}")
+      raise CheckpointError(
+        f"{path}: {name} is {got.dtype}{list(got.shape)}, this config needs " f"{np.dtype(raw.dtype)}{list(raw.shape)}"
+      )
     leaves.append(jax.random.wrap_key_data(got, impl=impl) if is_key else got)
   return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves), header["meta"]
 
@@ -100,6 +106,9 @@ def _header(data, path) -> dict:
   except (UnicodeDecodeError, json.JSONDecodeError):
     raise CheckpointError(f"{path}: corrupt header") from None
   if not isinstance(header, dict) or header.get("format") != FORMAT:
-    raise CheckpointError(f"{path}: not a jaxnav checkpoint (format {header.get('format')!r})"
-                          if isinstance(header, dict) else f"{path}: corrupt header")
+    raise CheckpointError(
+      f"{path}: not a jaxnav checkpoint (format {header.get('format')!r})"
+      if isinstance(header, dict)
+      else f"{path}: corrupt header"
+    )
   return header

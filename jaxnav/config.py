@@ -5,6 +5,7 @@ Why argparse generated from `dataclasses.fields` rather than tyro: no new depend
 flag names, and nested configs (shared parts such as a task's splits) flatten into plain flags without prefixes,
 so every flag and recipe key of earlier versions keeps its name.
 """
+
 import argparse
 import dataclasses
 import os
@@ -98,8 +99,11 @@ def check_minimums(cfg) -> None:
 
 
 def add_compile_cache_flags(parser: argparse.ArgumentParser) -> None:
-  parser.add_argument("--compile-cache", default=str(COMPILE_CACHE),
-                      help="directory of XLA's persistent compilation cache (env JAXNAV_COMPILE_CACHE)")
+  parser.add_argument(
+    "--compile-cache",
+    default=str(COMPILE_CACHE),
+    help="directory of XLA's persistent compilation cache (env JAXNAV_COMPILE_CACHE)",
+  )
   parser.add_argument("--no-compile-cache", action="store_true", help="compile everything afresh")
 
 
@@ -109,6 +113,7 @@ def enable_compile_cache(args) -> None:
   if args.no_compile_cache:
     return
   import jax
+
   jax.config.update("jax_compilation_cache_dir", args.compile_cache)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 

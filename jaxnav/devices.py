@@ -1,4 +1,5 @@
 """Scale-out with JAX's own runtime: agents sharded over a 1-D device mesh; multi-host via jax.distributed."""
+
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -13,16 +14,16 @@ def check(devices: int, batch: int, what: str = "agents") -> None:
     hint = " (on CPU: XLA_FLAGS=--xla_force_host_platform_device_count=N)" if jax.default_backend() == "cpu" else ""
     raise ValueError(f"--devices {devices}: only {have} device{'s' * (have > 1)} available{hint}")
   if batch % devices:
-    raise ValueError(f"--devices {devices}: the batch of {batch} {what} does not divide evenly over {devices} "
-                     "devices")
+    raise ValueError(
+      f"--devices {devices}: the batch of {batch} {what} does not divide evenly over {devices} " "devices"
+    )
 
 
 def agent_sharding(devices: int, like):
   """A pytree like `like` of NamedShardings: leading (agent) axis split over `devices` devices, scalars
   replicated. Over processes, the mesh spans every process's devices (jax.devices() is global)."""
   mesh = Mesh(jax.devices()[:devices], (AXIS,))
-  return jax.tree_util.tree_map(
-      lambda x: NamedSharding(mesh, PartitionSpec(AXIS) if x.ndim else PartitionSpec()), like)
+  return jax.tree_util.tree_map(lambda x: NamedSharding(mesh, PartitionSpec(AXIS) if x.ndim else PartitionSpec()), like)
 
 
 def batch_sharding(devices: int, like, axis: int):
@@ -57,6 +58,7 @@ def to_host(tree):
       impl = jax.random.key_impl(x)
       return jax.random.wrap_key_data(multihost_utils.process_allgather(jax.random.key_data(x), tiled=True), impl=impl)
     return multihost_utils.process_allgather(x, tiled=True)
+
   return jax.tree_util.tree_map(gather, tree)
 
 
@@ -70,4 +72,5 @@ def any_process(flag: bool) -> bool:
   if jax.process_count() == 1:
     return flag
   from jax.experimental import multihost_utils
+
   return bool(multihost_utils.process_allgather(np.array(flag)).any())

@@ -3,6 +3,7 @@
 Writes DIR/summary.json, the task's tables and plots (keys: table.md beside the paper's tables, classwise.png),
 and DIR/config.json; the same report as at the end of `jaxnav.train`.
 """
+
 import argparse
 import json
 import sys
@@ -18,14 +19,23 @@ SCORED = sorted({name for (name, meta), task in TASKS.items() if task.evaluate i
 
 
 def parse(argv):
-  p = ArgumentParser(prog="python -m jaxnav.eval", description=__doc__,
-                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+  p = ArgumentParser(
+    prog="python -m jaxnav.eval", description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+  )
   p.add_argument("--task", default="keys", help=f"task, one of: {', '.join(SCORED)}")
-  p.add_argument("--meta", default="none", help="the meta-learning the run used: none, or " + ", ".join(
-      sorted({m for (_, m), t in TASKS.items() if m != "none" and t.evaluate is not None})))
+  p.add_argument(
+    "--meta",
+    default="none",
+    help="the meta-learning the run used: none, or "
+    + ", ".join(sorted({m for (_, m), t in TASKS.items() if m != "none" and t.evaluate is not None})),
+  )
   p.add_argument("--checkpoint", required=True, help="a run directory of jaxnav.train, or one checkpoint .npz")
-  p.add_argument("--eval-episodes", type=int, default=None, help="episodes per agent, split and policy "
-                 "(default: the training run's)")
+  p.add_argument(
+    "--eval-episodes",
+    type=int,
+    default=None,
+    help="episodes per agent, split and policy " "(default: the training run's)",
+  )
   p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the training run's)")
   p.add_argument("--spec", default=None, help="scene spec TOML the agents were trained on (default: built-in)")
   p.add_argument("--out", default=None, help="output directory (default: runs/eval-<task>-<time>)")
@@ -57,8 +67,9 @@ def main(argv=None) -> int:
   summary, files = task.evaluate(trained, spec, args.eval_episodes, args.seed, out)
   summary["run"]["checkpoint"] = str(args.checkpoint)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-  (out / "config.json").write_text(json.dumps({**vars(args), "resolved": summary["run"].get("config")}, indent=2)
-                                   + "\n")
+  (out / "config.json").write_text(
+    json.dumps({**vars(args), "resolved": summary["run"].get("config")}, indent=2) + "\n"
+  )
   print(f"outputs in {out}/: summary.json, {', '.join(files)}, config.json")
   return 0
 

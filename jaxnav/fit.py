@@ -4,6 +4,7 @@ and on SIGINT/SIGTERM, and a NaN/inf guard.
 An interrupted and resumed run executes the same chunks (the same compiled programs on the same states) as an
 uninterrupted one, so it ends bitwise identical.
 """
+
 import contextlib
 import signal
 import time
@@ -35,8 +36,10 @@ def stop_signals():
     if stop:
       raise KeyboardInterrupt
     stop.append(signum)
-    print(f"\n{signal.Signals(signum).name}: checkpointing at the end of this chunk (again to stop at once)",
-          flush=True)
+    print(
+      f"\n{signal.Signals(signum).name}: checkpointing at the end of this chunk (again to stop at once)", flush=True
+    )
+
   try:
     for sig in (signal.SIGINT, signal.SIGTERM):
       previous[sig] = signal.signal(sig, handler)
@@ -55,8 +58,21 @@ def _all_finite(tree) -> jax.Array:
   return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
-def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: int, save, log, sharding=None,
-        stop=(), programs=None, args=()):
+def fit(
+  run,
+  state,
+  curves: dict,
+  *,
+  total: int,
+  chunk: int,
+  checkpoint_every: int,
+  save,
+  log,
+  sharding=None,
+  stop=(),
+  programs=None,
+  args=(),
+):
   """Runs `run(state, n, *args) -> (state, {name: (A, n)})` from `state.update` to `total` in chunks of `chunk`
   updates; `args` (e.g. a task pool) are inputs every chunk reads and none changes, so no checkpoint holds them.
 
@@ -65,8 +81,8 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
   end), at the end, when `stop` (the list `stop_signals` yields) holds a signal (then Stopped, exit 128 + the
   signal) and, when a chunk's curves or `state.params` are not finite, for the state before that chunk (then
   Stopped, NONFINITE_EXIT). `log(update, metrics, updates_per_s)` gets each chunk's means. `sharding` (a pytree
-  like `state`) pins the state's placement (`args` are replicated). `programs` ({n: compiled chunk}) shares compiled chunks between calls
-  with states of one shape. Returns (state, {"compile_s", "train_s"}).
+  like `state`) pins the state's placement (`args` are replicated). `programs` ({n: compiled chunk}) shares
+  compiled chunks between calls with states of one shape. Returns (state, {"compile_s", "train_s"}).
   """
   compiled, timing = {} if programs is None else programs, {"compile_s": 0.0, "train_s": 0.0}
   done = saved = int(state.update)
@@ -74,8 +90,11 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
     n = min(chunk, total - done)  # a shorter last chunk compiles once more
     if n not in compiled:
       t0 = time.perf_counter()
-      pinned = {} if sharding is None else {"in_shardings": (sharding, *devices.replicated(sharding, args)),
-                                            "out_shardings": (sharding, None)}
+      pinned = (
+        {}
+        if sharding is None
+        else {"in_shardings": (sharding, *devices.replicated(sharding, args)), "out_shardings": (sharding, None)}
+      )
       compiled[n] = jax.jit(lambda s, *a, n=n: run(s, n, *a), **pinned).lower(state, *args).compile()
       timing["compile_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -90,7 +109,7 @@ def fit(run, state, curves: dict, *, total: int, chunk: int, checkpoint_every: i
       where = f"{first[1]} at update {done + first[0] + 1}" if first else f"parameters after update {done + n}"
       raise Stopped(f"non-finite {where} of {total}; the last good checkpoint is at update {done}", NONFINITE_EXIT)
     for name, values in part.items():
-      curves[name][:, done:done + n] = values
+      curves[name][:, done : done + n] = values
     state, done = new, done + n
     timing["train_s"] += seconds
     log(done, {name: np.nanmean(values) for name, values in part.items()}, n / seconds)

@@ -1,4 +1,5 @@
 """Pure-JAX house sampler: rooms on a grid joined by doors, furniture by room type, targets by a hidden rule set."""
+
 import dataclasses
 
 import jax
@@ -15,27 +16,31 @@ APPROACH_MARGIN = 0.25  # approach poses sit this far inside the free cross from
 @dataclasses.dataclass(frozen=True, eq=False)
 class Grid:
   """Static geometry of the cell grid, derived once from a spec (numpy)."""
-  cell_center: np.ndarray    # (C, 2)
-  edge_cells: np.ndarray     # (E, 2) cells on either side of each interior wall
+
+  cell_center: np.ndarray  # (C, 2)
+  edge_cells: np.ndarray  # (E, 2) cells on either side of each interior wall
   edge_vertical: np.ndarray  # (E,) True: wall runs along y (cells side by side in x)
-  edge_mid: np.ndarray       # (E, 2) wall midpoint = door position
-  ext_cell: np.ndarray       # (X,) cell owning each exterior wall
-  ext_mid: np.ndarray        # (X, 2)
-  ext_vertical: np.ndarray   # (X,)
-  slot_sign: np.ndarray      # (4, 2) corner direction of each slot from the cell centre
-  node_pos: np.ndarray       # (N, 2) roadmap nodes: C centres, E doors, 4C approach poses
-  node_edges: np.ndarray     # (M, 2) candidate roadmap edges
+  edge_mid: np.ndarray  # (E, 2) wall midpoint = door position
+  ext_cell: np.ndarray  # (X,) cell owning each exterior wall
+  ext_mid: np.ndarray  # (X, 2)
+  ext_vertical: np.ndarray  # (X,)
+  slot_sign: np.ndarray  # (4, 2) corner direction of each slot from the cell centre
+  node_pos: np.ndarray  # (N, 2) roadmap nodes: C centres, E doors, 4C approach poses
+  node_edges: np.ndarray  # (M, 2) candidate roadmap edges
   node_edge_gate: np.ndarray  # (M,) which interior edge gates this roadmap edge (-1: the cell's activity)
   node_edge_cell: np.ndarray  # (M,) cell whose activity the roadmap edge needs
 
   @property
-  def num_cells(self): return len(self.cell_center)
+  def num_cells(self):
+    return len(self.cell_center)
 
   @property
-  def num_edges(self): return len(self.edge_cells)
+  def num_edges(self):
+    return len(self.edge_cells)
 
   @property
-  def num_nodes(self): return len(self.node_pos)
+  def num_nodes(self):
+    return len(self.node_pos)
 
 
 def make_grid(spec: SceneSpec) -> Grid:
@@ -47,31 +52,56 @@ def make_grid(spec: SceneSpec) -> Grid:
     for c in range(cols):
       i = r * cols + c
       if c + 1 < cols:
-        edges.append((i, i + 1)); vertical.append(True); mid.append(((c + 1) * s, (r + 0.5) * s))
+        edges.append((i, i + 1))
+        vertical.append(True)
+        mid.append(((c + 1) * s, (r + 0.5) * s))
       if r + 1 < rows:
-        edges.append((i, i + cols)); vertical.append(False); mid.append(((c + 0.5) * s, (r + 1) * s))
+        edges.append((i, i + cols))
+        vertical.append(False)
+        mid.append(((c + 0.5) * s, (r + 1) * s))
   ext_cell, ext_mid, ext_vertical = [], [], []
   for r in range(rows):
     for c in range(cols):
       i = r * cols + c
-      for cond, m, v in ((c == 0, (c * s, (r + 0.5) * s), True), (c == cols - 1, ((c + 1) * s, (r + 0.5) * s), True),
-                         (r == 0, ((c + 0.5) * s, r * s), False), (r == rows - 1, ((c + 0.5) * s, (r + 1) * s), False)):
+      for cond, m, v in (
+        (c == 0, (c * s, (r + 0.5) * s), True),
+        (c == cols - 1, ((c + 1) * s, (r + 0.5) * s), True),
+        (r == 0, ((c + 0.5) * s, r * s), False),
+        (r == rows - 1, ((c + 0.5) * s, (r + 1) * s), False),
+      ):
         if cond:
-          ext_cell.append(i); ext_mid.append(m); ext_vertical.append(v)
+          ext_cell.append(i)
+          ext_mid.append(m)
+          ext_vertical.append(v)
   sign = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]], float)
   approach = spec.slot_clearance - APPROACH_MARGIN
   n_c, n_e = len(center), len(edges)
-  node_pos = np.concatenate([center, np.array(mid),
-                             (center[:, None, :] + approach * sign[None]).reshape(-1, 2)])
+  node_pos = np.concatenate([center, np.array(mid), (center[:, None, :] + approach * sign[None]).reshape(-1, 2)])
   node_edges, gate, cell = [], [], []
   for e, (a, b) in enumerate(edges):  # centre -- door -- centre, open only through a door
     for x in (a, b):
-      node_edges.append((x, n_c + e)); gate.append(e); cell.append(x)
+      node_edges.append((x, n_c + e))
+      gate.append(e)
+      cell.append(x)
   for x in range(n_c):  # centre -- approach pose, straight through the free square
     for k in range(SLOTS_PER_ROOM):
-      node_edges.append((x, n_c + n_e + x * SLOTS_PER_ROOM + k)); gate.append(-1); cell.append(x)
-  return Grid(center, np.array(edges), np.array(vertical), np.array(mid), np.array(ext_cell), np.array(ext_mid),
-              np.array(ext_vertical), sign, node_pos, np.array(node_edges), np.array(gate), np.array(cell))
+      node_edges.append((x, n_c + n_e + x * SLOTS_PER_ROOM + k))
+      gate.append(-1)
+      cell.append(x)
+  return Grid(
+    center,
+    np.array(edges),
+    np.array(vertical),
+    np.array(mid),
+    np.array(ext_cell),
+    np.array(ext_mid),
+    np.array(ext_vertical),
+    sign,
+    node_pos,
+    np.array(node_edges),
+    np.array(gate),
+    np.array(cell),
+  )
 
 
 @struct.dataclass
@@ -80,26 +110,29 @@ class Layout:
 
   Graph views (room_adjacency, room_furniture, furniture_target) are for one layout; vmap them over batches.
   """
-  room_active: jax.Array    # (C,) bool
-  room_type: jax.Array      # (C,) int32, -1 where inactive
-  door: jax.Array           # (E,) bool, a door in interior wall e
-  furn_class: jax.Array     # (S,) int32, -1 for an empty slot
-  furn_pos: jax.Array       # (S, 2) footprint centre
-  furn_half: jax.Array      # (S, 2) footprint half-extents (after rotation)
-  target_class: jax.Array   # (T,) int32, -1 for an unused slot
-  target_furn: jax.Array    # (T,) int32 furniture slot the target sits next to
-  target_pos: jax.Array     # (T, 2)
-  spawn: jax.Array          # (3,) x, y, yaw
-  spawn_cell: jax.Array     # () int32
-  node_mask: jax.Array      # (N,) bool
-  node_adj: jax.Array       # (N, N) bool roadmap edges
-  node_dist: jax.Array      # (N, N) geodesic distance along the roadmap, inf if unreachable
+
+  room_active: jax.Array  # (C,) bool
+  room_type: jax.Array  # (C,) int32, -1 where inactive
+  door: jax.Array  # (E,) bool, a door in interior wall e
+  furn_class: jax.Array  # (S,) int32, -1 for an empty slot
+  furn_pos: jax.Array  # (S, 2) footprint centre
+  furn_half: jax.Array  # (S, 2) footprint half-extents (after rotation)
+  target_class: jax.Array  # (T,) int32, -1 for an unused slot
+  target_furn: jax.Array  # (T,) int32 furniture slot the target sits next to
+  target_pos: jax.Array  # (T, 2)
+  spawn: jax.Array  # (3,) x, y, yaw
+  spawn_cell: jax.Array  # () int32
+  node_mask: jax.Array  # (N,) bool
+  node_adj: jax.Array  # (N, N) bool roadmap edges
+  node_dist: jax.Array  # (N, N) geodesic distance along the roadmap, inf if unreachable
 
   @property
-  def furn_mask(self): return self.furn_class >= 0
+  def furn_mask(self):
+    return self.furn_class >= 0
 
   @property
-  def target_mask(self): return self.target_class >= 0
+  def target_mask(self):
+    return self.target_class >= 0
 
   def room_adjacency(self, grid: Grid) -> jax.Array:
     """(C, C) bool: rooms joined by a door."""
@@ -128,8 +161,9 @@ def categorical(key, weights):
   return jax.random.categorical(key, logits)
 
 
-def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: bool = True,
-                  first_targets: jax.Array | None = None) -> Layout:
+def sample_layout(
+  key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: bool = True, first_targets: jax.Array | None = None
+) -> Layout:
   """Samples one house. `rules` (T, F): P(landmark class | target), the hidden placement model.
 
   Pure and jittable; vmap over keys (and over rules, for several placement models) for batches.
@@ -197,8 +231,7 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: b
   gate = jnp.asarray(grid.node_edge_gate)
   edge_on = active[jnp.asarray(grid.node_edge_cell)] & jnp.where(gate >= 0, door[jnp.maximum(gate, 0)], True)
   n_nodes = grid.num_nodes
-  node_adj = (jnp.zeros((n_nodes, n_nodes), bool).at[ne[:, 0], ne[:, 1]].set(edge_on)
-              .at[ne[:, 1], ne[:, 0]].set(edge_on))
+  node_adj = jnp.zeros((n_nodes, n_nodes), bool).at[ne[:, 0], ne[:, 1]].set(edge_on).at[ne[:, 1], ne[:, 0]].set(edge_on)
   node_mask = jnp.concatenate([active, door, jnp.repeat(active, SLOTS_PER_ROOM)])
   length = jnp.linalg.norm(node_pos[:, None] - node_pos[None], axis=-1)
   dist = jnp.where(node_adj, length, jnp.inf).at[jnp.arange(n_nodes), jnp.arange(n_nodes)].set(0.0)
@@ -206,15 +239,28 @@ def sample_layout(key: jax.Array, spec: SceneSpec, rules: jax.Array, geodesic: b
     dist = jax.lax.fori_loop(0, n_nodes, lambda k, d: jnp.minimum(d, d[:, k, None] + d[None, k, :]), dist)
 
   empty_targets = jnp.full(spec.target_slots, -1, jnp.int32)
-  house = Layout(room_active=active, room_type=room_type, door=door, furn_class=furn_class, furn_pos=furn_pos,
-                 furn_half=furn_half, target_class=empty_targets, target_furn=jnp.zeros_like(empty_targets),
-                 target_pos=jnp.zeros((spec.target_slots, 2)), spawn=jnp.zeros(3), spawn_cell=jnp.zeros((), jnp.int32),
-                 node_mask=node_mask, node_adj=node_adj, node_dist=dist)
+  house = Layout(
+    room_active=active,
+    room_type=room_type,
+    door=door,
+    furn_class=furn_class,
+    furn_pos=furn_pos,
+    furn_half=furn_half,
+    target_class=empty_targets,
+    target_furn=jnp.zeros_like(empty_targets),
+    target_pos=jnp.zeros((spec.target_slots, 2)),
+    spawn=jnp.zeros(3),
+    spawn_cell=jnp.zeros((), jnp.int32),
+    node_mask=node_mask,
+    node_adj=node_adj,
+    node_dist=dist,
+  )
   return place_objects(k_objects, spec, house, rules, first_targets)
 
 
-def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Array,
-                  first_targets: jax.Array | None = None) -> Layout:
+def place_objects(
+  key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Array, first_targets: jax.Array | None = None
+) -> Layout:
   """(Re-)places the target objects and the robot's spawn in a house: the same map, new object positions.
 
   Targets are distinct classes among those the house can host, each next to a landmark instance drawn with
@@ -241,8 +287,9 @@ def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Arr
     ok = feasible.any()
     return taken.at[cls].set(taken[cls] | ok), (jnp.where(ok, cls, -1), inst)
 
-  _, (target_class, target_furn) = jax.lax.scan(place, jnp.zeros(n_targets, bool),
-                                                 jax.random.split(k_tgt, spec.target_slots))
+  _, (target_class, target_furn) = jax.lax.scan(
+    place, jnp.zeros(n_targets, bool), jax.random.split(k_tgt, spec.target_slots)
+  )
   target_class = target_class.astype(jnp.int32)
   target_furn = target_furn.astype(jnp.int32)
   # On the floor at the furniture's corner facing the room centre; several targets line up along its front.
@@ -255,12 +302,14 @@ def place_objects(key: jax.Array, spec: SceneSpec, house: Layout, rules: jax.Arr
   k_cell, k_xy, k_yaw = jax.random.split(k_spawn, 3)
   spawn_cell = categorical(k_cell, active.astype(jnp.float32)).astype(jnp.int32)
   reach = spec.slot_clearance - spec.robot["radius"] - 0.05
-  xy = jnp.asarray(grid.cell_center, jnp.float32)[spawn_cell] + jax.random.uniform(k_xy, (2,), minval=-reach,
-                                                                                    maxval=reach)
+  xy = jnp.asarray(grid.cell_center, jnp.float32)[spawn_cell] + jax.random.uniform(
+    k_xy, (2,), minval=-reach, maxval=reach
+  )
   spawn = jnp.concatenate([xy, jax.random.uniform(k_yaw, (1,), minval=-jnp.pi, maxval=jnp.pi)])
 
-  return house.replace(target_class=target_class, target_furn=target_furn, target_pos=target_pos, spawn=spawn,
-                       spawn_cell=spawn_cell)
+  return house.replace(
+    target_class=target_class, target_furn=target_furn, target_pos=target_pos, spawn=spawn, spawn_cell=spawn_cell
+  )
 
 
 def make_generator(spec: SceneSpec, rules):

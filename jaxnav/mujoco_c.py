@@ -2,6 +2,7 @@
 
 The reference that MJX is checked against, and the peer the env benchmark races (through gymnasium).
 """
+
 import math
 
 import gymnasium as gym
@@ -13,7 +14,6 @@ from jaxnav import world as world_lib
 from jaxnav.envs.objnav import ACTIONS, DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD
 from jaxnav.spec import SceneSpec
 from jaxnav.wrappers.gym import observation_space
-
 
 RAY_GROUPS = (1, 0, 0, 0, 0, 0)  # rays see group 0 (walls, furniture, targets); the floor is group 1
 
@@ -64,8 +64,20 @@ class MujocoScene:
     np.sin(ang, out=self._vec[:, 1])
     pnt = np.array([x, y, self.spec.sensor["height"]])
     max_range = self.spec.sensor["max_range"]
-    mujoco.mj_multiRay(self.model, self.data, pnt, self._vec.ravel(), self.groups, 1, self.robot_body, self._ids,
-                       self._dist, None, len(ang), max_range)
+    mujoco.mj_multiRay(
+      self.model,
+      self.data,
+      pnt,
+      self._vec.ravel(),
+      self.groups,
+      1,
+      self.robot_body,
+      self._ids,
+      self._dist,
+      None,
+      len(ang),
+      max_range,
+    )
     hit = (self._ids >= 1) & (self._dist >= 0) & (self._dist <= max_range)
     np.copyto(depth, np.where(hit, self._dist, max_range))
     np.copyto(cls, np.where(hit, self.cls[np.maximum(self._ids, 0)], 0))
@@ -77,6 +89,7 @@ class MujocoObjectNav(gym.Env):
   The observation is written in place into `obs` (arrays shaped as one env's observation; rows of batch arrays
   in `lean_rollout`); the gymnasium `reset`/`step` return copies of it.
   """
+
   metadata = {"render_modes": []}
 
   def __init__(self, spec: SceneSpec, xml: str, geom_cls, spawn, room_type, target: int, obs: dict | None = None):
@@ -103,7 +116,9 @@ class MujocoObjectNav(gym.Env):
     o["room"][:] = 0
     if self.room_type[row * cols + col] >= 0:
       o["room"][self.room_type[row * cols + col]] = 1
-    self._visible = bool(((o["classes"] == self.target_cls) & (o["depth"] <= self.spec.sensor["visible_distance"])).any())
+    self._visible = bool(
+      ((o["classes"] == self.target_cls) & (o["depth"] <= self.spec.sensor["visible_distance"])).any()
+    )
 
   def restart(self) -> None:
     """A new episode in this scene (its spawn pose), observed."""
@@ -144,8 +159,13 @@ def export_scene(spec: SceneSpec, params, i: int) -> tuple:
   EnvParams with a leading batch axis."""
   geoms = jax.tree_util.tree_map(lambda x: x[i], params.geoms)
   spawn = params.layout.spawn[i]
-  return (world_lib.to_mjcf(spec, geoms, spawn), params.geoms.cls[i], spawn, params.layout.room_type[i],
-          int(params.target[i]))
+  return (
+    world_lib.to_mjcf(spec, geoms, spawn),
+    params.geoms.cls[i],
+    spawn,
+    params.layout.room_type[i],
+    int(params.target[i]),
+  )
 
 
 def batch_observation(spec: SceneSpec, n: int) -> dict:

@@ -3,6 +3,7 @@
 `update(grads, state, params) -> (new_params, new_state)`. Hyper-parameters may be traced arrays, so a grid of
 learning rates is one `jax.vmap` over the function that builds the optimizer.
 """
+
 from typing import Callable, NamedTuple
 
 import jax
@@ -12,8 +13,8 @@ tmap = jax.tree_util.tree_map
 
 
 class Optimizer(NamedTuple):
-  init: Callable     # init(params) -> state
-  update: Callable   # update(grads, state, params) -> (params, state)
+  init: Callable  # init(params) -> state
+  update: Callable  # update(grads, state, params) -> (params, state)
 
 
 def global_norm(tree) -> jax.Array:
@@ -29,17 +30,20 @@ def clip_by_global_norm(grads, max_norm: float):
 
 def sgd(lr, momentum: float = 0.0) -> Optimizer:
   """θ ← θ − lr·v, v ← momentum·v + g (PyTorch's convention; momentum 0 is plain SGD)."""
+
   def init(params):
     return {"velocity": tmap(jnp.zeros_like, params)}
 
   def update(grads, state, params):
     velocity = tmap(lambda v, g: momentum * v + g, state["velocity"], grads)
     return tmap(lambda p, v: p - lr * v, params, velocity), {"velocity": velocity}
+
   return Optimizer(init, update)
 
 
 def adam(lr, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8, amsgrad: bool = False) -> Optimizer:
   """Adam (Kingma & Ba 2015) with bias correction; `amsgrad` keeps the running maximum of v (SAVN uses it)."""
+
   def init(params):
     zeros = tmap(jnp.zeros_like, params)
     state = {"count": jnp.zeros((), jnp.int32), "m": zeros, "v": zeros}
@@ -53,35 +57,41 @@ def adam(lr, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8, amsgrad: boo
     if amsgrad:
       new["v_max"] = tmap(jnp.maximum, state["v_max"], v)
     t = count.astype(jnp.float32)
-    m_scale, v_scale = 1 / (1 - b1 ** t), 1 / (1 - b2 ** t)
+    m_scale, v_scale = 1 / (1 - b1**t), 1 / (1 - b2**t)
     second = new["v_max"] if amsgrad else v
     params = tmap(lambda p, m, v: p - lr * (m * m_scale) / (jnp.sqrt(v * v_scale) + eps), params, m, second)
     return params, new
+
   return Optimizer(init, update)
 
 
 def rmsprop(lr, decay: float = 0.99, eps: float = 1e-8) -> Optimizer:
   """θ ← θ − lr·g / (sqrt(s) + eps), s ← decay·s + (1 − decay)·g² (PyTorch's defaults)."""
+
   def init(params):
     return {"square": tmap(jnp.zeros_like, params)}
 
   def update(grads, state, params):
     square = tmap(lambda s, g: decay * s + (1 - decay) * g * g, state["square"], grads)
     return tmap(lambda p, g, s: p - lr * g / (jnp.sqrt(s) + eps), params, grads, square), {"square": square}
+
   return Optimizer(init, update)
 
 
 def clipped(opt: Optimizer, max_norm: float) -> Optimizer:
   """`opt` applied to gradients clipped to a global norm of max_norm."""
-  return Optimizer(opt.init, lambda grads, state, params: opt.update(clip_by_global_norm(grads, max_norm),
-                                                                     state, params))
+  return Optimizer(
+    opt.init, lambda grads, state, params: opt.update(clip_by_global_norm(grads, max_norm), state, params)
+  )
 
 
 def step(loss: Callable, opt: Optimizer) -> Callable:
   """One gradient step: step(params, state, *batch) -> (params, state, aux) for `loss(params, *batch) -> (value,
   aux)`. The one update every trainer (REINFORCE, MAML's plain agent, pre-training, regression) is built from."""
+
   def update(params, state, *batch):
     grads, aux = jax.grad(loss, has_aux=True)(params, *batch)
     params, state = opt.update(grads, state, params)
     return params, state, aux
+
   return update

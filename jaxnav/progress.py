@@ -1,4 +1,5 @@
 """Live progress of chunked training: a progress bar on stderr, DIR/metrics.jsonl, and TensorBoard events."""
+
 import json
 import sys
 import time
@@ -14,13 +15,19 @@ class RunLog:
     self.writer = None
     if tensorboard:
       from tensorboardX import SummaryWriter
+
       self.writer = SummaryWriter(str(out / "tensorboard"))
 
   def log(self, name: str, update: int, total: int, metrics: dict, updates_per_s: float) -> None:
     """Records the mean metrics of the chunk that ended at `update` (of `total`) for run `name`."""
     values = {k: float(v) for k, v in metrics.items()}
-    record = {"run": name, "update": update, **values, "updates_per_s": round(updates_per_s, 2),
-              "time": round(time.time(), 3)}
+    record = {
+      "run": name,
+      "update": update,
+      **values,
+      "updates_per_s": round(updates_per_s, 2),
+      "time": round(time.time(), 3),
+    }
     self.metrics.write(json.dumps(record) + "\n")
     self.metrics.flush()
     if self.writer is not None:

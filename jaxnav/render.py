@@ -1,4 +1,5 @@
 """Top-down map of a layout with matplotlib: rooms, walls, doors, furniture, targets, room graph and roadmap."""
+
 import matplotlib
 
 matplotlib.use("Agg")  # files only; no display is needed or assumed
@@ -22,8 +23,16 @@ def draw_layout(spec, layout, geoms, ax=None, title: str | None = None):
     color = spec.room_colors[layout.room_type[c]] if active else "#eeeeee"
     ax.add_patch(Rectangle((cx - s / 2, cy - s / 2), s, s, color=color, zorder=0))
     if active:
-      ax.text(cx, cy + s * 0.08, spec.room_names[layout.room_type[c]].replace("_", " "), ha="center",
-              va="center", fontsize=10, weight="bold", zorder=5)
+      ax.text(
+        cx,
+        cy + s * 0.08,
+        spec.room_names[layout.room_type[c]].replace("_", " "),
+        ha="center",
+        va="center",
+        fontsize=10,
+        weight="bold",
+        zorder=5,
+      )
   on = geoms.pos[:, 2] > 0
   for p, h, cls, visible in zip(geoms.pos, geoms.size, geoms.cls, on):
     if visible and cls == 1:
@@ -31,10 +40,28 @@ def draw_layout(spec, layout, geoms, ax=None, title: str | None = None):
   for slot in np.flatnonzero(layout.furn_class >= 0):
     (x, y), (hx, hy) = layout.furn_pos[slot], layout.furn_half[slot]
     k = layout.furn_class[slot]
-    ax.add_patch(Rectangle((x - hx, y - hy), 2 * hx, 2 * hy, facecolor=spec.furniture_colors[k], edgecolor="k",
-                           lw=0.6, alpha=0.85, zorder=3))
-    ax.text(x, y, spec.furniture_names[k], ha="center", va="center", fontsize=6, zorder=6,
-            bbox=dict(boxstyle="round,pad=0.1", fc="white", alpha=0.6, lw=0))
+    ax.add_patch(
+      Rectangle(
+        (x - hx, y - hy),
+        2 * hx,
+        2 * hy,
+        facecolor=spec.furniture_colors[k],
+        edgecolor="k",
+        lw=0.6,
+        alpha=0.85,
+        zorder=3,
+      )
+    )
+    ax.text(
+      x,
+      y,
+      spec.furniture_names[k],
+      ha="center",
+      va="center",
+      fontsize=6,
+      zorder=6,
+      bbox=dict(boxstyle="round,pad=0.1", fc="white", alpha=0.6, lw=0),
+    )
   for e in np.flatnonzero(layout.door):
     ax.plot(*grid.edge_mid[e], marker="s", ms=5, color="#ff9800", zorder=4)
   # Roadmap (thin) and room graph (thick, centre to centre through doors).
@@ -49,8 +76,15 @@ def draw_layout(spec, layout, geoms, ax=None, title: str | None = None):
   for t in np.flatnonzero(layout.target_class >= 0):
     x, y = layout.target_pos[t]
     ax.plot(x, y, "o", color=spec.target_color, ms=5, zorder=7)
-    ax.annotate(spec.target_names[layout.target_class[t]], (x, y), fontsize=7, color="#b71c1c", zorder=7,
-                xytext=(3, 3), textcoords="offset points")
+    ax.annotate(
+      spec.target_names[layout.target_class[t]],
+      (x, y),
+      fontsize=7,
+      color="#b71c1c",
+      zorder=7,
+      xytext=(3, 3),
+      textcoords="offset points",
+    )
   x, y, yaw = layout.spawn
   ax.add_patch(FancyArrow(x, y, 0.5 * np.cos(yaw), 0.5 * np.sin(yaw), width=0.08, color="#d500f9", zorder=8))
   ax.plot(x, y, "o", ms=9, color="#d500f9", zorder=8, label="robot spawn")
@@ -76,6 +110,7 @@ def save_map(spec, layout, geoms, path, title=None):
 
 def _host(tree):
   import jax
+
   return jax.tree_util.tree_map(np.asarray, tree)
 
 
@@ -86,19 +121,33 @@ def draw_graph(spec, adj, ax, grown: dict | None = None, title: str | None = Non
   names = list(spec.furniture_names) + list(spec.target_names)
   angle = 2 * np.pi * np.arange(len(names)) / len(names)
   xy = np.stack([np.cos(angle), np.sin(angle)], 1)
-  for (i, j) in zip(*np.nonzero(np.triu(adj))):
+  for i, j in zip(*np.nonzero(np.triu(adj))):
     ax.plot(*xy[[i, j]].T, color="#9e9e9e", lw=0.8, zorder=1)
   for k, (label, more) in enumerate((grown or {}).items()):
     new = np.triu((np.asarray(more) > 0) & ~adj)
     for n, (i, j) in enumerate(zip(*np.nonzero(new))):
-      ax.plot(*xy[[i, j]].T, color=f"C{k + 1}", lw=0.8, alpha=0.7, zorder=2,
-              label=f"{label}: +{int(new.sum())} edges" if n == 0 else None)
+      ax.plot(
+        *xy[[i, j]].T,
+        color=f"C{k + 1}",
+        lw=0.8,
+        alpha=0.7,
+        zorder=2,
+        label=f"{label}: +{int(new.sum())} edges" if n == 0 else None,
+      )
   furniture = np.arange(len(names)) < spec.num_furniture
   ax.scatter(*xy[furniture].T, s=60, color="#5d4037", zorder=3, label="furniture")
   ax.scatter(*xy[~furniture].T, s=60, color="#1e88e5", zorder=3, label="targets")
   for (x, y), a, name in zip(xy, angle, names):
-    ax.text(1.08 * x, 1.08 * y, name, rotation=np.rad2deg(a) - (180 if np.cos(a) < 0 else 0), fontsize=8,
-            ha="left" if np.cos(a) >= 0 else "right", va="center", rotation_mode="anchor")
+    ax.text(
+      1.08 * x,
+      1.08 * y,
+      name,
+      rotation=np.rad2deg(a) - (180 if np.cos(a) < 0 else 0),
+      fontsize=8,
+      ha="left" if np.cos(a) >= 0 else "right",
+      va="center",
+      rotation_mode="anchor",
+    )
   ax.set_aspect("equal")
   ax.set_xlim(-1.5, 1.5)
   ax.set_ylim(-1.5, 1.5)

@@ -1,4 +1,5 @@
 """Word vectors for class names: the table in scenes/embeddings.npz (made by scenes/make_embeddings.py)."""
+
 import functools
 from pathlib import Path
 

@@ -1,4 +1,5 @@
 """Scene specification: vocabularies, house geometry and placement rules, loaded from TOML and validated."""
+
 import dataclasses
 import tomllib
 from pathlib import Path
@@ -15,8 +16,9 @@ class SpecError(ValueError):
 @dataclasses.dataclass(frozen=True, eq=False)
 class SceneSpec:
   """Everything static about a family of houses. Arrays are numpy (structure, not data)."""
+
   name: str
-  grid: tuple[int, int]            # (rows, cols) of room cells
+  grid: tuple[int, int]  # (rows, cols) of room cells
   cell_size: float
   wall_thickness: float
   wall_height: float
@@ -27,24 +29,24 @@ class SceneSpec:
   extra_door_prob: float
   repeat_penalty: float
   target_slots: int
-  robot: dict                      # radius, mass, max_speed, max_turn_rate, gain
-  physics: dict                    # timestep, substeps, iterations, ls_iterations, max_contact_points, contact_proxies
-  sensor: dict                     # rays, fov_deg, max_range, height, visible_distance
-  actions: dict                    # move_distance, turn_deg, max_steps
+  robot: dict  # radius, mass, max_speed, max_turn_rate, gain
+  physics: dict  # timestep, substeps, iterations, ls_iterations, max_contact_points, contact_proxies
+  sensor: dict  # rays, fov_deg, max_range, height, visible_distance
+  actions: dict  # move_distance, turn_deg, max_steps
   room_names: tuple[str, ...]
   room_colors: tuple[str, ...]
-  room_weight: np.ndarray          # (K,) base frequency of each room type
-  room_affinity: np.ndarray        # (K, K) symmetric weight for two types sharing a wall
-  empty_weight: np.ndarray         # (K,) weight of leaving a furniture slot empty
+  room_weight: np.ndarray  # (K,) base frequency of each room type
+  room_affinity: np.ndarray  # (K, K) symmetric weight for two types sharing a wall
+  empty_weight: np.ndarray  # (K,) weight of leaving a furniture slot empty
   furniture_names: tuple[str, ...]
   furniture_colors: tuple[str, ...]
-  furniture_size: np.ndarray       # (F, 2) full footprint in metres
-  furniture_height: np.ndarray     # (F,)
-  furniture_weight: np.ndarray     # (K, F) weight of each class per room type
+  furniture_size: np.ndarray  # (F, 2) full footprint in metres
+  furniture_height: np.ndarray  # (F,)
+  furniture_weight: np.ndarray  # (K, F) weight of each class per room type
   target_names: tuple[str, ...]
   target_half_size: float
   target_color: str
-  rulesets: dict                   # name -> (T, F) rows: P(landmark class | target), rows sum to 1
+  rulesets: dict  # name -> (T, F) rows: P(landmark class | target), rows sum to 1
 
   @property
   def num_rooms(self) -> int:
@@ -76,6 +78,17 @@ class SceneSpec:
     if name not in self.rulesets:
       raise SpecError(f"unknown rule set {name!r}; this spec has {sorted(self.rulesets)}")
     return self.rulesets[name]
+
+
+def with_horizon(spec: SceneSpec, steps: int) -> SceneSpec:
+  """The spec with episodes cut at `steps` env steps."""
+  return dataclasses.replace(spec, actions={**spec.actions, "max_steps": steps})
+
+
+def placement_models(spec: SceneSpec, seeds, support: str) -> np.ndarray:
+  """(M, T, F): random_ruleset of each seed, keeping rule set `support`'s target→landmark pairs ('' = random)."""
+  mask = spec.ruleset(support) > 0 if support else None
+  return np.stack([random_ruleset(spec, s, support=mask) for s in seeds])
 
 
 def random_ruleset(spec: SceneSpec, seed: int, max_landmarks: int = 4, support: np.ndarray | None = None) -> np.ndarray:
@@ -122,9 +135,13 @@ def _number(table: dict, key: str, path: str, lo=None, hi=None, integer=False):
 
 def _color(table: dict, key: str, path: str) -> str:
   value = table.get(key)
-  if not (isinstance(value, str) and len(value) == 7 and value[0] == "#"
-          and all(c in "0123456789abcdefABCDEF" for c in value[1:])):
-    raise SpecError(f"{path}{key}: expected a colour like \"#a1b2c3\", got {value!r}")
+  if not (
+    isinstance(value, str)
+    and len(value) == 7
+    and value[0] == "#"
+    and all(c in "0123456789abcdefABCDEF" for c in value[1:])
+  ):
+    raise SpecError(f'{path}{key}: expected a colour like "#a1b2c3", got {value!r}')
   return value
 
 
@@ -139,19 +156,53 @@ def _weights(table: dict, key: str, path: str, names: tuple[str, ...]) -> dict:
   return value
 
 
-HOUSE_KEYS = {"grid", "cell_size", "wall_thickness", "wall_height", "door_width", "slot_clearance", "min_rooms",
-              "max_rooms", "extra_door_prob", "repeat_penalty", "target_slots"}
-SECTIONS = {
-    "robot": {"radius": (0.05, 1.0), "mass": (0.1, 1e3), "max_speed": (0.01, 10.0), "max_turn_rate": (0.01, 20.0),
-              "gain": (0.1, 100.0)},
-    "physics": {"timestep": (1e-4, 0.1), "substeps": (1, 100), "iterations": (1, 100), "ls_iterations": (1, 100),
-                "max_contact_points": (1, 64), "contact_proxies": (1, 64)},
-    "sensor": {"rays": (3, 1024), "fov_deg": (1.0, 360.0), "max_range": (0.1, 100.0), "height": (0.01, 2.0),
-               "visible_distance": (0.1, 100.0)},
-    "actions": {"move_distance": (0.01, 2.0), "turn_deg": (1.0, 180.0), "max_steps": (1, 100_000)},
+HOUSE_KEYS = {
+  "grid",
+  "cell_size",
+  "wall_thickness",
+  "wall_height",
+  "door_width",
+  "slot_clearance",
+  "min_rooms",
+  "max_rooms",
+  "extra_door_prob",
+  "repeat_penalty",
+  "target_slots",
 }
-INTEGER_FIELDS = {"substeps", "iterations", "ls_iterations", "max_contact_points", "contact_proxies", "rays",
-                  "max_steps"}
+SECTIONS = {
+  "robot": {
+    "radius": (0.05, 1.0),
+    "mass": (0.1, 1e3),
+    "max_speed": (0.01, 10.0),
+    "max_turn_rate": (0.01, 20.0),
+    "gain": (0.1, 100.0),
+  },
+  "physics": {
+    "timestep": (1e-4, 0.1),
+    "substeps": (1, 100),
+    "iterations": (1, 100),
+    "ls_iterations": (1, 100),
+    "max_contact_points": (1, 64),
+    "contact_proxies": (1, 64),
+  },
+  "sensor": {
+    "rays": (3, 1024),
+    "fov_deg": (1.0, 360.0),
+    "max_range": (0.1, 100.0),
+    "height": (0.01, 2.0),
+    "visible_distance": (0.1, 100.0),
+  },
+  "actions": {"move_distance": (0.01, 2.0), "turn_deg": (1.0, 180.0), "max_steps": (1, 100_000)},
+}
+INTEGER_FIELDS = {
+  "substeps",
+  "iterations",
+  "ls_iterations",
+  "max_contact_points",
+  "contact_proxies",
+  "rays",
+  "max_steps",
+}
 
 
 def parse_spec(raw: dict) -> SceneSpec:
@@ -172,16 +223,18 @@ def parse_spec(raw: dict) -> SceneSpec:
   if cells < 2:
     raise SpecError("house.grid: a house needs at least two cells")
   h = "house."
-  geo = dict(cell_size=_number(house, "cell_size", h, 1.0, 50.0),
-             wall_thickness=_number(house, "wall_thickness", h, 0.01, 1.0),
-             wall_height=_number(house, "wall_height", h, 0.1, 10.0),
-             door_width=_number(house, "door_width", h, 0.3, 10.0),
-             slot_clearance=_number(house, "slot_clearance", h, 0.1, 10.0),
-             min_rooms=_number(house, "min_rooms", h, 2, cells, integer=True),
-             max_rooms=_number(house, "max_rooms", h, 2, cells, integer=True),
-             extra_door_prob=_number(house, "extra_door_prob", h, 0.0, 1.0),
-             repeat_penalty=_number(house, "repeat_penalty", h, 0.0, 1.0),
-             target_slots=_number(house, "target_slots", h, 1, 64, integer=True))
+  geo = dict(
+    cell_size=_number(house, "cell_size", h, 1.0, 50.0),
+    wall_thickness=_number(house, "wall_thickness", h, 0.01, 1.0),
+    wall_height=_number(house, "wall_height", h, 0.1, 10.0),
+    door_width=_number(house, "door_width", h, 0.3, 10.0),
+    slot_clearance=_number(house, "slot_clearance", h, 0.1, 10.0),
+    min_rooms=_number(house, "min_rooms", h, 2, cells, integer=True),
+    max_rooms=_number(house, "max_rooms", h, 2, cells, integer=True),
+    extra_door_prob=_number(house, "extra_door_prob", h, 0.0, 1.0),
+    repeat_penalty=_number(house, "repeat_penalty", h, 0.0, 1.0),
+    target_slots=_number(house, "target_slots", h, 1, 64, integer=True),
+  )
   if geo["min_rooms"] > geo["max_rooms"]:
     raise SpecError(f"house.min_rooms: {geo['min_rooms']} exceeds house.max_rooms {geo['max_rooms']}")
   if geo["door_width"] > 2 * geo["slot_clearance"]:
@@ -190,8 +243,9 @@ def parse_spec(raw: dict) -> SceneSpec:
   sections = {}
   for sec, fields in SECTIONS.items():
     table = _section(raw, sec, "", set(fields))
-    sections[sec] = {k: _number(table, k, f"{sec}.", lo, hi, integer=k in INTEGER_FIELDS)
-                     for k, (lo, hi) in fields.items()}
+    sections[sec] = {
+      k: _number(table, k, f"{sec}.", lo, hi, integer=k in INTEGER_FIELDS) for k, (lo, hi) in fields.items()
+    }
   if sections["robot"]["radius"] >= geo["slot_clearance"]:
     raise SpecError("robot.radius: must be smaller than house.slot_clearance so the robot fits the free cross")
 
@@ -247,7 +301,9 @@ def parse_spec(raw: dict) -> SceneSpec:
     raise SpecError("targets.names: duplicate target names")
   clash = set(target_names) & set(furniture_names)
   if clash:
-    raise SpecError(f"targets.names: {sorted(clash)[0]!r} is also a furniture class (map and target classes are disjoint)")
+    raise SpecError(
+      f"targets.names: {sorted(clash)[0]!r} is also a furniture class (map and target classes are disjoint)"
+    )
   target_names = tuple(target_names)
   target_half = _number(targets, "half_size", "targets.", 0.01, 0.5)
   target_color = _color(targets, "color", "targets.")
@@ -272,12 +328,26 @@ def parse_spec(raw: dict) -> SceneSpec:
     totals = matrix.sum(1, keepdims=True)
     rulesets[rs_name] = np.divide(matrix, totals, out=np.zeros_like(matrix), where=totals > 0)
 
-  return SceneSpec(name=name, grid=tuple(grid), **geo, **sections, room_names=room_names,
-                   room_colors=tuple(room_colors), room_weight=np.array(room_weight), room_affinity=affinity,
-                   empty_weight=empty_weight, furniture_names=furniture_names, furniture_colors=tuple(f_colors),
-                   furniture_size=np.array(f_size, float), furniture_height=np.array(f_height),
-                   furniture_weight=f_weight, target_names=target_names, target_half_size=target_half,
-                   target_color=target_color, rulesets=rulesets)
+  return SceneSpec(
+    name=name,
+    grid=tuple(grid),
+    **geo,
+    **sections,
+    room_names=room_names,
+    room_colors=tuple(room_colors),
+    room_weight=np.array(room_weight),
+    room_affinity=affinity,
+    empty_weight=empty_weight,
+    furniture_names=furniture_names,
+    furniture_colors=tuple(f_colors),
+    furniture_size=np.array(f_size, float),
+    furniture_height=np.array(f_height),
+    furniture_weight=f_weight,
+    target_names=target_names,
+    target_half_size=target_half,
+    target_color=target_color,
+    rulesets=rulesets,
+  )
 
 
 def load_spec(path: str | Path | None = None) -> SceneSpec:

@@ -1,4 +1,5 @@
 """Flax-free pytree dataclasses: array fields are leaves, `static=True` fields are treedef."""
+
 import dataclasses
 from typing import Any
 

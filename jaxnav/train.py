@@ -3,6 +3,7 @@
 With no flags: a small version of the keys study (8 GCN agents, a few minutes). Every run writes DIR/config.json
 and DIR/summary.json (plus the task's plots and tables) and says where they went.
 """
+
 import argparse
 import contextlib
 import dataclasses
@@ -13,8 +14,17 @@ from pathlib import Path
 
 from jaxnav import devices
 from jaxnav.checkpoint import CheckpointError
-from jaxnav.config import (ArgumentParser, add_compile_cache_flags, add_flags, build, check_minimums,
-                           enable_compile_cache, flag, flat_fields, read_recipe)
+from jaxnav.config import (
+  ArgumentParser,
+  add_compile_cache_flags,
+  add_flags,
+  build,
+  check_minimums,
+  enable_compile_cache,
+  flag,
+  flat_fields,
+  read_recipe,
+)
 from jaxnav.fit import NONFINITE_EXIT, Stopped, stop_signals
 from jaxnav.progress import RunLog
 from jaxnav.spec import SpecError, load_spec
@@ -68,8 +78,11 @@ def parser(name: str, meta: str, task) -> ArgumentParser:
   """Every flag of `python -m jaxnav.train --task name --meta meta`, with its default and help text."""
   p = ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
   p.add_argument("--task", default=name, help=f"task, one of {', '.join(NAMES)} (with --help: its flags)")
-  p.add_argument("--meta", default=meta, help="meta-learning: none, or " + ", ".join(
-      f"{m} (--task {t})" for t, m in TASKS if m != "none"))
+  p.add_argument(
+    "--meta",
+    default=meta,
+    help="meta-learning: none, or " + ", ".join(f"{m} (--task {t})" for t, m in TASKS if m != "none"),
+  )
   if not owns_agent(task):
     p.add_argument("--agent", default=task.agents[0], help=f"agent, one of {', '.join(task.agents)}")
   p.add_argument("--config", default=None, help="TOML recipe (train/*.toml); flags given here override it")
@@ -114,8 +127,9 @@ def parse(argv):
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if not 0 <= run.process_id < run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")
-  sharded = ", ".join(f"--task {t}" + (f" --meta {m}" if m != "none" else "") for (t, m), x in TASKS.items()
-                      if x.shards)
+  sharded = ", ".join(
+    f"--task {t}" + (f" --meta {m}" if m != "none" else "") for (t, m), x in TASKS.items() if x.shards
+  )
   if run.num_processes > 1 and (not run.out or not task.shards):
     fail(f"--num-processes > 1 runs sharded studies ({sharded}) and needs the same --out on every process")
   if run.devices > 1 and not task.shards:
@@ -150,10 +164,11 @@ def main(argv=None) -> int:
   primary = devices.is_primary()
   if primary:
     if not run.resume:  # a resumed run keeps the config.json it was started with
-      (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2)
-                                       + "\n")
-    print(f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} "
-          f"-> {out}", flush=True)
+      (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2) + "\n")
+    print(
+      f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} " f"-> {out}",
+      flush=True,
+    )
   log = RunLog(out, run.tensorboard) if task.resumable and primary else None
   try:  # a resumable task checkpoints on SIGINT/SIGTERM; any other stops at once
     with stop_signals() if task.resumable else contextlib.nullcontext([]) as stop:
@@ -169,8 +184,12 @@ def main(argv=None) -> int:
     print(f"process {run.process_id}: training done; process 0 writes {out}")
     return 0
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-  files = ["summary.json", *files] + (["metrics.jsonl", "resume/"] if task.resumable else []) + ["config.json"] + (
-      ["tensorboard/"] if run.tensorboard else [])
+  files = (
+    ["summary.json", *files]
+    + (["metrics.jsonl", "resume/"] if task.resumable else [])
+    + ["config.json"]
+    + (["tensorboard/"] if run.tensorboard else [])
+  )
   print(f"outputs in {out}/: {', '.join(files)}")
   return 0
 

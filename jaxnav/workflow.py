@@ -1,5 +1,6 @@
 """The research workflow every task shares: run-control settings, the task record the CLIs dispatch on, the run
 directory, and the resume driver (train in checkpointed chunks from where an interrupted run stopped)."""
+
 import dataclasses
 import json
 import time
@@ -19,51 +20,58 @@ from jaxnav.spec import SceneSpec
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
   """How a run is driven (not what it computes): a resumed run may change these."""
+
   seed: int = option(0, "random seed")
   spec: str = option(None, "scene spec TOML (None: the built-in one)")
   out: str = option(None, "run directory (None: runs/<task>-<agent>-<time>)")
   overwrite: bool = option(False, "allow writing into an existing non-empty run directory")
-  log_every: int = option(25, "updates per jitted chunk; progress, metrics.jsonl and TensorBoard between chunks",
-                          min=1)
-  checkpoint_every: int = option(100, "updates between resumable checkpoints (DIR/resume/*.npz; also at the end "
-                                      "and on SIGINT/SIGTERM)", min=1)
-  resume: str = option(None, "continue the interrupted run in this directory with its saved config (bitwise as "
-                             "if uninterrupted)")
+  log_every: int = option(25, "updates per jitted chunk; progress, metrics.jsonl and TensorBoard between chunks", min=1)
+  checkpoint_every: int = option(
+    100, "updates between resumable checkpoints (DIR/resume/*.npz; also at the end " "and on SIGINT/SIGTERM)", min=1
+  )
+  resume: str = option(
+    None, "continue the interrupted run in this directory with its saved config (bitwise as " "if uninterrupted)"
+  )
   tensorboard: bool = option(False, "also write TensorBoard events to DIR/tensorboard")
   devices: int = option(1, "shard the agents over this many devices", min=1)
-  coordinator: str = option(None, "multi-host: jax.distributed coordinator address HOST:PORT (with "
-                                  "--num-processes, --process-id)")
+  coordinator: str = option(
+    None, "multi-host: jax.distributed coordinator address HOST:PORT (with " "--num-processes, --process-id)"
+  )
   num_processes: int = option(1, "multi-host: processes in the job", min=1)
   process_id: int = option(0, "multi-host: this process's index")
 
 
 # settings a resumed run may change; it keeps the rest (seed, spec and chunking decide what it computes)
-RUN_CONTROL = tuple(f.name for f in dataclasses.fields(RunConfig)
-                    if f.name not in ("seed", "spec", "log_every", "checkpoint_every")) + (
-    "config", "compile_cache", "no_compile_cache")
+RUN_CONTROL = tuple(
+  f.name for f in dataclasses.fields(RunConfig) if f.name not in ("seed", "spec", "log_every", "checkpoint_every")
+) + ("config", "compile_cache", "no_compile_cache")
 
 
 class Task(NamedTuple):
   """What the CLIs need of a task (one registry entry): its config class, how to check, run and score it."""
-  config: type                 # frozen dataclass: its fields are the task's flags and recipe keys
-  validate: Callable           # (cfg, spec) -> None, SpecError naming the first impossible setting
-  run: Callable                # (cfg, Job) -> (summary, [output files]); (None, []) on a worker process
-  agents: tuple = ()           # --agent choices, the first the default (a config with an `agent` field owns the flag)
-  resumable: bool = False      # trains in checkpointed chunks: --resume, --log-every, NaN guard
-  shards: Callable = None      # (cfg) -> (count, noun): the batch --devices and the multi-host flags shard; None: one device
+
+  config: type  # frozen dataclass: its fields are the task's flags and recipe keys
+  validate: Callable  # (cfg, spec) -> None, SpecError naming the first impossible setting
+  run: Callable  # (cfg, Job) -> (summary, [output files]); (None, []) on a worker process
+  agents: tuple = ()  # --agent choices, the first the default (a config with an `agent` field owns the flag)
+  resumable: bool = False  # trains in checkpointed chunks: --resume, --log-every, NaN guard
+  shards: Callable = (
+    None  # (cfg) -> (count, noun): the batch --devices and the multi-host flags shard; None: one device
+  )
   checkpoints: Callable = None  # (cfg) -> [(name, cfg)]: its resumable checkpoints, for --resume's checks
-  load: Callable = None        # (path, spec) -> trained, for jaxnav.eval (CheckpointError if foreign)
-  evaluate: Callable = None    # (trained, spec, episodes | None, seed | None, out) -> (summary, files)
+  load: Callable = None  # (path, spec) -> trained, for jaxnav.eval (CheckpointError if foreign)
+  evaluate: Callable = None  # (trained, spec, episodes | None, seed | None, out) -> (summary, files)
 
 
 class Job(NamedTuple):
   """What a task's run gets besides its own config."""
+
   task: str
   run: RunConfig
   spec: SceneSpec
   out: Path
   log: RunLog | None
-  stop: list                   # the signals caught so far (jaxnav.fit.stop_signals)
+  stop: list  # the signals caught so far (jaxnav.fit.stop_signals)
 
 
 def run_dir(out: str | None, default_name: str, overwrite: bool, primary: bool = True) -> Path:
@@ -83,8 +91,17 @@ def run_dir(out: str | None, default_name: str, overwrite: bool, primary: bool =
 
 def resume_meta(job_task: str, run: RunConfig, name: str, cfg) -> dict:
   """What a resumable checkpoint of `name` must carry to continue this run (JSON round-tripped)."""
-  return json.loads(json.dumps({"task": job_task, "policy": name, "seed": run.seed, "log_every": run.log_every,
-                                "config": dataclasses.asdict(cfg)}))
+  return json.loads(
+    json.dumps(
+      {
+        "task": job_task,
+        "policy": name,
+        "seed": run.seed,
+        "log_every": run.log_every,
+        "config": dataclasses.asdict(cfg),
+      }
+    )
+  )
 
 
 def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> None:
@@ -98,8 +115,9 @@ def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> 
     if have != want:
       diff = sorted(_differences(have.get("config") or {}, want["config"]))
       diff += [k for k in want if k != "config" and have[k] != want[k]]
-      raise checkpoint.CheckpointError(f"{path}: written by a different run (differs in {', '.join(diff)}); "
-                                       "it cannot continue this one")
+      raise checkpoint.CheckpointError(
+        f"{path}: written by a different run (differs in {', '.join(diff)}); " "it cannot continue this one"
+      )
 
 
 def _differences(have: dict, want: dict) -> list:
@@ -113,8 +131,21 @@ def _differences(have: dict, want: dict) -> list:
   return out
 
 
-def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int, total: int, sharding=None,
-              what: str = "", programs=None, args=()):
+def resumable(
+  job: Job,
+  name: str,
+  cfg,
+  init,
+  run,
+  key,
+  curve_names,
+  batch: int,
+  total: int,
+  sharding=None,
+  what: str = "",
+  programs=None,
+  args=(),
+):
   """Trains `name` in jitted chunks — from DIR/resume/<name>.npz when there is one, else from `init(key, *args)` —
   to `total` updates: (state, curves {name: (batch, total)}, timing). `run(state, n, *args)` is one chunk
   (jaxnav.fit); `programs` (a dict) keeps the compiled init and chunks for another call with the same shapes."""
@@ -132,11 +163,15 @@ def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int,
     print(f"[{name}] resuming at update {int(state.update)} of {total} from {path}", flush=True)
   else:
     if job.log is not None:
-      print(f"[{name}] {what}, {job.run.log_every} updates per jitted chunk"
-            f"{f' on {job.run.devices} devices' if sharding is not None else ''} ...", flush=True)
+      print(
+        f"[{name}] {what}, {job.run.log_every} updates per jitted chunk"
+        f"{f' on {job.run.devices} devices' if sharding is not None else ''} ...",
+        flush=True,
+      )
     if "init" not in programs:
-      programs["init"] = jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(
-          key, *args).compile()
+      programs["init"] = (
+        jax.jit(init, **({} if sharding is None else {"out_shardings": sharding})).lower(key, *args).compile()
+      )
     timing["compile_s"] += time.perf_counter() - t0
     t1 = time.perf_counter()
     state = jax.block_until_ready(programs["init"](key, *args))
@@ -148,15 +183,31 @@ def resumable(job: Job, name: str, cfg, init, run, key, curve_names, batch: int,
     if not devices.is_primary():
       return
     path.parent.mkdir(exist_ok=True)
-    so_far = {"compile_s": timing["compile_s"] + chunks["compile_s"],
-              "train_wall_s": timing["train_wall_s"] + chunks["train_s"]}
-    checkpoint.save(path, {"state": state, "curves": curves},
-                    {**resume_meta(job.task, job.run, name, cfg), "update": int(state.update), "timing": so_far})
+    so_far = {
+      "compile_s": timing["compile_s"] + chunks["compile_s"],
+      "train_wall_s": timing["train_wall_s"] + chunks["train_s"],
+    }
+    checkpoint.save(
+      path,
+      {"state": state, "curves": curves},
+      {**resume_meta(job.task, job.run, name, cfg), "update": int(state.update), "timing": so_far},
+    )
 
   log = (lambda u, m, rate: job.log.log(name, u, total, m, rate)) if job.log is not None else (lambda *a: None)
-  state, chunks = fit(run, state, curves, total=total, chunk=job.run.log_every,
-                      checkpoint_every=job.run.checkpoint_every, save=save, sharding=sharding, stop=job.stop,
-                      log=log, programs=programs.setdefault("chunks", {}), args=args)
+  state, chunks = fit(
+    run,
+    state,
+    curves,
+    total=total,
+    chunk=job.run.log_every,
+    checkpoint_every=job.run.checkpoint_every,
+    save=save,
+    sharding=sharding,
+    stop=job.stop,
+    log=log,
+    programs=programs.setdefault("chunks", {}),
+    args=args,
+  )
   timing["compile_s"] += chunks["compile_s"]
   timing["train_wall_s"] += chunks["train_s"]
   return state, curves, timing

@@ -1,36 +1,42 @@
 """MJX world: one fixed-capacity MJCF per spec, per-layout geom arrays, the robot's controller and its ray scan."""
+
 import functools
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from jaxnav.mjx import mjx
 
 from jaxnav import struct
-from jaxnav.layout import Layout, SLOTS_PER_ROOM, make_grid
+from jaxnav.layout import SLOTS_PER_ROOM, Layout, make_grid
+from jaxnav.mjx import mjx
 from jaxnav.spec import SceneSpec, SpecError
 
-WALL_CLASS = 1            # class ids: 0 nothing, 1 wall, 2.. furniture, then targets (SceneSpec.class_names)
-PARKED_Z = -50.0          # unused slots are parked far below the floor: no contact, no ray hit
+WALL_CLASS = 1  # class ids: 0 nothing, 1 wall, 2.. furniture, then targets (SceneSpec.class_names)
+PARKED_Z = -50.0  # unused slots are parked far below the floor: no contact, no ray hit
 PARKED_HALF = 0.01
-TRACKING_RATE = 12.0      # velocity actuators: kv = rate * inertia, a 1/12 s time constant, stable under Euler
+TRACKING_RATE = 12.0  # velocity actuators: kv = rate * inertia, a 1/12 s time constant, stable under Euler
 
 
 @struct.dataclass
 class Geoms:
   """Per-layout values of the obstacle geoms (every geom but the floor and the robot). G obstacles."""
-  pos: jax.Array     # (G, 3)
-  size: jax.Array    # (G, 3) box half-extents
-  cls: jax.Array     # (G,) semantic class id, 0 where parked
+
+  pos: jax.Array  # (G, 3)
+  size: jax.Array  # (G, 3) box half-extents
+  cls: jax.Array  # (G,) semantic class id, 0 where parked
 
 
 @functools.lru_cache(maxsize=None)
 def geom_counts(spec: SceneSpec) -> dict:
   """Obstacle geoms per kind, in model order (geom 0 is the floor; they start at 1)."""
   grid = make_grid(spec)
-  return dict(exterior=len(grid.ext_cell), interior=2 * grid.num_edges,
-              furniture=grid.num_cells * SLOTS_PER_ROOM, targets=spec.target_slots)
+  return dict(
+    exterior=len(grid.ext_cell),
+    interior=2 * grid.num_edges,
+    furniture=grid.num_cells * SLOTS_PER_ROOM,
+    targets=spec.target_slots,
+  )
 
 
 def solid_mask(spec: SceneSpec) -> np.ndarray:
@@ -48,29 +54,37 @@ def layout_geoms(spec: SceneSpec, layout: Layout) -> Geoms:
     """Box for a wall piece centred `offset` along the wall from `mid`."""
     along = jnp.where(vertical[:, None], jnp.array([0.0, 1.0]), jnp.array([1.0, 0.0]))
     xy = jnp.asarray(mid, jnp.float32) + offset[:, None] * along
-    half = jnp.where(vertical[:, None], jnp.stack([jnp.full_like(half_len, t / 2), half_len], -1),
-                     jnp.stack([half_len, jnp.full_like(half_len, t / 2)], -1))
+    half = jnp.where(
+      vertical[:, None],
+      jnp.stack([jnp.full_like(half_len, t / 2), half_len], -1),
+      jnp.stack([half_len, jnp.full_like(half_len, t / 2)], -1),
+    )
     return _place(xy, half, jnp.full(xy.shape[0], h / 2), on, WALL_CLASS)
 
   n_x = len(grid.ext_cell)
-  ext = wall(grid.ext_mid, jnp.asarray(grid.ext_vertical), jnp.zeros(n_x), jnp.full(n_x, s / 2 + t / 2),
-             active[grid.ext_cell])
+  ext = wall(
+    grid.ext_mid, jnp.asarray(grid.ext_vertical), jnp.zeros(n_x), jnp.full(n_x, s / 2 + t / 2), active[grid.ext_cell]
+  )
   # Interior wall e: one full-length piece, or two pieces either side of a centred door.
   ea, eb = grid.edge_cells.T
   walled = active[ea] | active[eb]
   vertical = jnp.asarray(grid.edge_vertical)
   piece = (s - spec.door_width) / 4 + t / 4  # half-length of a piece beside a door, sealing the far corner
   piece_off = (s + spec.door_width) / 4 + t / 4
-  first = wall(grid.edge_mid, vertical, jnp.where(door, -piece_off, 0.0), jnp.where(door, piece, s / 2 + t / 2),
-               walled)
-  second = wall(grid.edge_mid, vertical, jnp.full(door.shape, piece_off), jnp.full(door.shape, piece),
-                walled & door)
+  first = wall(grid.edge_mid, vertical, jnp.where(door, -piece_off, 0.0), jnp.where(door, piece, s / 2 + t / 2), walled)
+  second = wall(grid.edge_mid, vertical, jnp.full(door.shape, piece_off), jnp.full(door.shape, piece), walled & door)
   f_height = jnp.asarray(spec.furniture_height, jnp.float32)[jnp.maximum(layout.furn_class, 0)]
-  furn = _place(layout.furn_pos, layout.furn_half, f_height / 2, layout.furn_mask,
-                2 + jnp.maximum(layout.furn_class, 0))
+  furn = _place(
+    layout.furn_pos, layout.furn_half, f_height / 2, layout.furn_mask, 2 + jnp.maximum(layout.furn_class, 0)
+  )
   hs = spec.target_half_size
-  tgt = _place(layout.target_pos, jnp.full(layout.target_pos.shape, hs), jnp.full(spec.target_slots, hs),
-               layout.target_mask, 2 + spec.num_furniture + jnp.maximum(layout.target_class, 0))
+  tgt = _place(
+    layout.target_pos,
+    jnp.full(layout.target_pos.shape, hs),
+    jnp.full(spec.target_slots, hs),
+    layout.target_mask,
+    2 + spec.num_furniture + jnp.maximum(layout.target_class, 0),
+  )
   parts = (ext, first, second, furn, tgt)
   return Geoms(*(jnp.concatenate([getattr(p, f) for p in parts]) for f in ("pos", "size", "cls")))
 
@@ -80,8 +94,11 @@ def _place(xy, half_xy, half_z, on, cls) -> Geoms:
   pos = jnp.concatenate([xy, half_z[:, None]], -1)
   size = jnp.concatenate([half_xy, half_z[:, None]], -1)
   parked = jnp.array([0.0, 0.0, PARKED_Z])
-  return Geoms(pos=jnp.where(on[:, None], pos, parked), size=jnp.where(on[:, None], size, PARKED_HALF),
-               cls=jnp.where(on, jnp.broadcast_to(cls, on.shape), 0).astype(jnp.int32))
+  return Geoms(
+    pos=jnp.where(on[:, None], pos, parked),
+    size=jnp.where(on[:, None], size, PARKED_HALF),
+    cls=jnp.where(on, jnp.broadcast_to(cls, on.shape), 0).astype(jnp.int32),
+  )
 
 
 # --------------------------------------------------------------------------------------------- MJCF
@@ -105,37 +122,47 @@ def to_mjcf(spec: SceneSpec, geoms: Geoms | None = None, spawn=None, physics_onl
   r, phys = spec.robot, spec.physics
   rows, cols = spec.grid
   inertia = 0.4 * r["mass"] * r["radius"] ** 2
-  lines = [f'<mujoco model="jaxnav-{spec.name}{"-physics" if physics_only else ""}">',
-           f'  <option timestep="{phys["timestep"]}" integrator="Euler" iterations="{phys["iterations"]}" '
-           f'ls_iterations="{phys["ls_iterations"]}" gravity="0 0 0"><flag eulerdamp="disable"/></option>',
-           f'  <custom><numeric name="max_contact_points" data="{phys["max_contact_points"]}"/></custom>',
-           '  <asset><material name="matte" rgba="1 1 1 1"/></asset>',
-           '  <default><geom type="box" material="matte" contype="0" conaffinity="1" condim="1"/></default>',
-           '  <worldbody>']
+  lines = [
+    f'<mujoco model="jaxnav-{spec.name}{"-physics" if physics_only else ""}">',
+    f'  <option timestep="{phys["timestep"]}" integrator="Euler" iterations="{phys["iterations"]}" '
+    f'ls_iterations="{phys["ls_iterations"]}" gravity="0 0 0"><flag eulerdamp="disable"/></option>',
+    f'  <custom><numeric name="max_contact_points" data="{phys["max_contact_points"]}"/></custom>',
+    '  <asset><material name="matte" rgba="1 1 1 1"/></asset>',
+    '  <default><geom type="box" material="matte" contype="0" conaffinity="1" condim="1"/></default>',
+    "  <worldbody>",
+  ]
   if physics_only:
-    lines += [f'    <geom name="proxy{i}" pos="0 0 {PARKED_Z}" size="{_fmt([PARKED_HALF] * 3)}"/>'
-              for i in range(phys["contact_proxies"])]
+    lines += [
+      f'    <geom name="proxy{i}" pos="0 0 {PARKED_Z}" size="{_fmt([PARKED_HALF] * 3)}"/>'
+      for i in range(phys["contact_proxies"])
+    ]
   else:
-    lines.append(f'    <geom name="floor" type="plane" size="{cols * spec.cell_size} {rows * spec.cell_size} 0.1" '
-                 f'pos="{cols * spec.cell_size / 2} {rows * spec.cell_size / 2} 0" group="1" conaffinity="0"/>')
+    lines.append(
+      f'    <geom name="floor" type="plane" size="{cols * spec.cell_size} {rows * spec.cell_size} 0.1" '
+      f'pos="{cols * spec.cell_size / 2} {rows * spec.cell_size / 2} 0" group="1" conaffinity="0"/>'
+    )
     names = [f"{kind}{i}" for kind, k in counts.items() for i in range(k)]
     for i, name in enumerate(names):
       seen_only = ' conaffinity="0"' if i >= n - counts["targets"] else ""  # targets are never bumped into
       lines.append(f'    <geom name="{name}" pos="{_fmt(pos[i])}" size="{_fmt(size[i])}"{seen_only}/>')
   spawn = np.zeros(3) if spawn is None else np.asarray(spawn, np.float64)
-  lines += [f'    <body name="robot" pos="0 0 {r["radius"]}">',
-            '      <joint name="x" type="slide" axis="1 0 0"/>',
-            '      <joint name="y" type="slide" axis="0 1 0"/>',
-            '      <joint name="yaw" type="hinge" axis="0 0 1"/>',
-            f'      <geom name="robot" type="sphere" size="{r["radius"]}" mass="{r["mass"]}" contype="1" '
-            f'conaffinity="0" group="1"/>',
-            '    </body>', '  </worldbody>', '  <actuator>',
-            f'    <velocity joint="x" kv="{TRACKING_RATE * r["mass"]}"/>',
-            f'    <velocity joint="y" kv="{TRACKING_RATE * r["mass"]}"/>',
-            f'    <velocity joint="yaw" kv="{TRACKING_RATE * inertia:.9g}"/>',
-            '  </actuator>',
-            f'  <keyframe><key name="spawn" qpos="{_fmt(spawn)}"/></keyframe>',
-            '</mujoco>']
+  lines += [
+    f'    <body name="robot" pos="0 0 {r["radius"]}">',
+    '      <joint name="x" type="slide" axis="1 0 0"/>',
+    '      <joint name="y" type="slide" axis="0 1 0"/>',
+    '      <joint name="yaw" type="hinge" axis="0 0 1"/>',
+    f'      <geom name="robot" type="sphere" size="{r["radius"]}" mass="{r["mass"]}" contype="1" '
+    f'conaffinity="0" group="1"/>',
+    "    </body>",
+    "  </worldbody>",
+    "  <actuator>",
+    f'    <velocity joint="x" kv="{TRACKING_RATE * r["mass"]}"/>',
+    f'    <velocity joint="y" kv="{TRACKING_RATE * r["mass"]}"/>',
+    f'    <velocity joint="yaw" kv="{TRACKING_RATE * inertia:.9g}"/>',
+    "  </actuator>",
+    f'  <keyframe><key name="spawn" qpos="{_fmt(spawn)}"/></keyframe>',
+    "</mujoco>",
+  ]
   return "\n".join(lines) + "\n"
 
 
@@ -145,8 +172,9 @@ class World:
   mjx.step integrates. The scene itself (`to_mjcf`, what MuJoCo C loads) is only ray-cast, box by box
   (`ray_scan`), so MJX needs no model of it.
   """
+
   physics: mjx.Model
-  physics_data: mjx.Data                          # blank, copied at every reset
+  physics_data: mjx.Data  # blank, copied at every reset
   spec: SceneSpec = struct.field(static=True)
 
 
@@ -198,10 +226,12 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
   grid = make_grid(spec)
   rows, cols = spec.grid
   reach = contact_reach(spec) + spacing / np.sqrt(2)
-  x, y = np.meshgrid(np.arange(0, cols * spec.cell_size + spacing / 2, spacing),
-                     np.arange(0, rows * spec.cell_size + spacing / 2, spacing))
+  x, y = np.meshgrid(
+    np.arange(0, cols * spec.cell_size + spacing / 2, spacing),
+    np.arange(0, rows * spec.cell_size + spacing / 2, spacing),
+  )
   xy = np.stack([x.ravel(), y.ravel()], -1)
-  inner = spec.slot_clearance + spec.slot_extent                     # centre -> a slot's wall-side bound
+  inner = spec.slot_clearance + spec.slot_extent  # centre -> a slot's wall-side bound
   sign = np.tile(grid.slot_sign, (grid.num_cells, 1))
   centre = np.repeat(grid.cell_center, SLOTS_PER_ROOM, axis=0)
   region_pos = centre + sign * (spec.slot_clearance + inner) / 2
@@ -211,12 +241,22 @@ def contact_bound(spec: SceneSpec, spacing: float = 0.05) -> int:
   n_slots, t = grid.num_cells * SLOTS_PER_ROOM, spec.target_slots
   place = jax.jit(layout_geoms, static_argnums=0)
   for door in (False, True):
-    house = Layout(room_active=jnp.ones(grid.num_cells, bool), room_type=jnp.zeros(grid.num_cells, jnp.int32),
-                   door=jnp.full(grid.num_edges, door), furn_class=jnp.full(n_slots, -1, jnp.int32),
-                   furn_pos=jnp.zeros((n_slots, 2)), furn_half=jnp.zeros((n_slots, 2)),
-                   target_class=jnp.full(t, -1, jnp.int32), target_furn=jnp.zeros(t, jnp.int32),
-                   target_pos=jnp.zeros((t, 2)), spawn=jnp.zeros(3), spawn_cell=jnp.zeros((), jnp.int32),
-                   node_mask=None, node_adj=None, node_dist=None)
+    house = Layout(
+      room_active=jnp.ones(grid.num_cells, bool),
+      room_type=jnp.zeros(grid.num_cells, jnp.int32),
+      door=jnp.full(grid.num_edges, door),
+      furn_class=jnp.full(n_slots, -1, jnp.int32),
+      furn_pos=jnp.zeros((n_slots, 2)),
+      furn_half=jnp.zeros((n_slots, 2)),
+      target_class=jnp.full(t, -1, jnp.int32),
+      target_furn=jnp.zeros(t, jnp.int32),
+      target_pos=jnp.zeros((t, 2)),
+      spawn=jnp.zeros(3),
+      spawn_cell=jnp.zeros((), jnp.int32),
+      node_mask=None,
+      node_adj=None,
+      node_dist=None,
+    )
     geoms = jax.tree_util.tree_map(np.asarray, place(spec, house))
     wall = geoms.cls == WALL_CLASS
     gap = _box_gap(xy, geoms.pos[wall, :2], geoms.size[wall, :2])
@@ -229,9 +269,11 @@ def check_contact_proxies(spec: SceneSpec) -> None:
   """Raises SpecError unless `physics.contact_proxies` can carry every contact one env step can make."""
   need, have = contact_bound(spec), spec.physics["contact_proxies"]
   if have < need:
-    raise SpecError(f"physics.contact_proxies: {have} cannot carry every contact: in this house geometry up to "
-                    f"{need} walls and furniture pieces lie within the robot's reach of one env step "
-                    f"({contact_reach(spec):.2f} m); set it to at least {need}")
+    raise SpecError(
+      f"physics.contact_proxies: {have} cannot carry every contact: in this house geometry up to "
+      f"{need} walls and furniture pieces lie within the robot's reach of one env step "
+      f"({contact_reach(spec):.2f} m); set it to at least {need}"
+    )
 
 
 def with_contact_proxies(spec: SceneSpec, physics: mjx.Model, geoms: Geoms, xy: jax.Array) -> mjx.Model:
@@ -249,16 +291,20 @@ def with_contact_proxies(spec: SceneSpec, physics: mjx.Model, geoms: Geoms, xy: 
   dy = jnp.maximum(jnp.abs(xy[1] - geoms.pos[:, 1]) - geoms.size[:, 1], 0.0)
   _, nearest = jax.lax.top_k(-jnp.where(solid, dx * dx + dy * dy, jnp.inf), k)
   size = geoms.size[nearest]
-  return physics.replace(geom_pos=physics.geom_pos.at[:k].set(geoms.pos[nearest]),
-                         geom_size=physics.geom_size.at[:k].set(size),
-                         geom_rbound=physics.geom_rbound.at[:k].set(jnp.linalg.norm(size, axis=-1)))
+  return physics.replace(
+    geom_pos=physics.geom_pos.at[:k].set(geoms.pos[nearest]),
+    geom_size=physics.geom_size.at[:k].set(size),
+    geom_rbound=physics.geom_rbound.at[:k].set(jnp.linalg.norm(size, axis=-1)),
+  )
 
 
 def drive(world: World, geoms: Geoms, data: mjx.Data, goal: jax.Array) -> mjx.Data:
   """Runs `substeps` physics steps among one layout's obstacles, re-evaluating the go-to-pose controller at each."""
   model = with_contact_proxies(world.spec, world.physics, geoms, data.qpos[:2])
+
   def substep(_, d):
     return mjx.step(model, d.replace(ctrl=velocity_command(d.qpos, goal, world.spec.robot)))
+
   return jax.lax.fori_loop(0, world.spec.physics["substeps"], substep, data)
 
 
@@ -281,12 +327,12 @@ def ray_scan(spec: SceneSpec, geoms: Geoms, pose: jax.Array):
   s = spec.sensor
   d = ray_directions(spec, pose[2])
   # Per-axis arrays, not a trailing axis of 2: XLA's CPU loops over (R, G) planes are ~10x faster than (R, G, 2).
-  inv_x = 1.0 / jnp.where(jnp.abs(d[:, 0]) < 1e-9, 1e-9, d[:, 0])[:, None]   # (R, 1); a ray along an axis
-  inv_y = 1.0 / jnp.where(jnp.abs(d[:, 1]) < 1e-9, 1e-9, d[:, 1])[:, None]   # never leaves that slab
-  seen = jnp.abs(s["height"] - geoms.pos[:, 2]) <= geoms.size[:, 2]         # (G,) parked slots lie below the floor
-  cx, cy = geoms.pos[:, 0] - pose[0], geoms.pos[:, 1] - pose[1]              # (G,) box centres from the robot
+  inv_x = 1.0 / jnp.where(jnp.abs(d[:, 0]) < 1e-9, 1e-9, d[:, 0])[:, None]  # (R, 1); a ray along an axis
+  inv_y = 1.0 / jnp.where(jnp.abs(d[:, 1]) < 1e-9, 1e-9, d[:, 1])[:, None]  # never leaves that slab
+  seen = jnp.abs(s["height"] - geoms.pos[:, 2]) <= geoms.size[:, 2]  # (G,) parked slots lie below the floor
+  cx, cy = geoms.pos[:, 0] - pose[0], geoms.pos[:, 1] - pose[1]  # (G,) box centres from the robot
   hx, hy = geoms.size[:, 0], geoms.size[:, 1]
-  ax, bx = (cx - hx) * inv_x, (cx + hx) * inv_x                              # (R, G) slab crossings
+  ax, bx = (cx - hx) * inv_x, (cx + hx) * inv_x  # (R, G) slab crossings
   ay, by = (cy - hy) * inv_y, (cy + hy) * inv_y
   near = jnp.maximum(jnp.minimum(ax, bx), jnp.minimum(ay, by))
   far = jnp.minimum(jnp.maximum(ax, bx), jnp.maximum(ay, by))

@@ -1,4 +1,5 @@
 """Shared fixtures: the default spec, env, 1,024 layouts compiled once; a SIGINT-on-cue runner for the train CLI."""
+
 import os
 import signal
 import subprocess
@@ -11,8 +12,9 @@ os.environ.setdefault("JAXNAV_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxnav-te
 # (everything else runs on device 0 as usual). The tests' programs are small and most of their time is XLA
 # compiling them: LLVM's optimisation level 0 compiles in ~0.6x the time (the subprocesses and notebook kernels
 # inherit it).
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
-                           " --xla_backend_optimization_level=0")
+os.environ["XLA_FLAGS"] = (
+  os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2" " --xla_backend_optimization_level=0"
+)
 
 import jax  # noqa: E402
 import numpy as np
@@ -50,13 +52,16 @@ def layouts(sample_batch):
 def interrupted():
   """run(argv, prefix) -> (exit status, stderr) of `python -m jaxnav.train argv`, sent SIGINT as soon as it prints
   a line starting with `prefix` (its signal handlers are in place by then)."""
+
   def run(argv, prefix):
-    child = subprocess.Popen([sys.executable, "-m", "jaxnav.train", *argv], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+      [sys.executable, "-m", "jaxnav.train", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     for line in child.stdout:
       if line.startswith(prefix):
         child.send_signal(signal.SIGINT)
         break
     _, err = child.communicate(timeout=600)
     return child.returncode, err
+
   return run

@@ -1,5 +1,6 @@
 """The benchmark commands run on tiny budgets and write their JSON (timings are measured by the benches, never
 asserted here)."""
+
 import json
 import subprocess
 import sys
@@ -13,14 +14,49 @@ def run(*args):
 
 def test_bench_env_json(tmp_path):
   """Every side's rate in the JSON; with no --out nothing is written (committed results are never overwritten)."""
-  out = subprocess.run([sys.executable, "-m", "jaxnav.bench", "env", "--json", "--batch", "8", "--steps", "2",
-                        "--pool", "8", "--c-envs", "2", "--c-steps", "3", "--rollout-steps", "5", "--repeats", "1",
-                        "--devices", "2", "--c-processes", "2"],
-                       capture_output=True, text=True, cwd=tmp_path)
+  out = subprocess.run(
+    [
+      sys.executable,
+      "-m",
+      "jaxnav.bench",
+      "env",
+      "--json",
+      "--batch",
+      "8",
+      "--steps",
+      "2",
+      "--pool",
+      "8",
+      "--c-envs",
+      "2",
+      "--c-steps",
+      "3",
+      "--rollout-steps",
+      "5",
+      "--repeats",
+      "1",
+      "--devices",
+      "2",
+      "--c-processes",
+      "2",
+    ],
+    capture_output=True,
+    text=True,
+    cwd=tmp_path,
+  )
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
-  for key in ("mjx_steps_per_s", "mujoco_c_steps_per_s", "mujoco_c_best_steps_per_s", "ratio", "ratio_best",
-              "compile_s", "batch", "mjx_scan_steps_per_s", "mujoco_c_rollout_steps_per_s"):
+  for key in (
+    "mjx_steps_per_s",
+    "mujoco_c_steps_per_s",
+    "mujoco_c_best_steps_per_s",
+    "ratio",
+    "ratio_best",
+    "compile_s",
+    "batch",
+    "mjx_scan_steps_per_s",
+    "mujoco_c_rollout_steps_per_s",
+  ):
     assert result[key] > 0, key
   assert result["batch"] == 8 and result["devices"] == result["mujoco_c_best_processes"] == 2
   assert all(len(r) == 1 for r in result["rates"].values())
@@ -28,8 +64,27 @@ def test_bench_env_json(tmp_path):
 
 
 def test_bench_keys_json(tmp_path):
-  out = run("jaxnav.bench", "keys", "--json", "--models", "1", "--inits", "2", "--episodes", "3", "--maps", "2",
-            "--torch-loop-episodes", "1", "--torch-vmap-episodes", "1", "--repeats", "1", "--out", str(tmp_path))
+  out = run(
+    "jaxnav.bench",
+    "keys",
+    "--json",
+    "--models",
+    "1",
+    "--inits",
+    "2",
+    "--episodes",
+    "3",
+    "--maps",
+    "2",
+    "--torch-loop-episodes",
+    "1",
+    "--torch-vmap-episodes",
+    "1",
+    "--repeats",
+    "1",
+    "--out",
+    str(tmp_path),
+  )
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
   assert result["agents"] == 2 and result["jaxnav_episodes_per_s"] > 0 and 0 < result["matmul_peak_fraction"]
@@ -43,14 +98,39 @@ def test_bench_bad_flags_exit_2_with_one_line():
   assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
 
 
-@pytest.mark.parametrize("argv, key", [
+@pytest.mark.parametrize(
+  "argv, key",
+  [
     (("maml-sinusoid", "--iterations", "20", "--eval-tasks", "10"), "maml_mse"),
-    (("maml", "--meta-batches", "1,2", "--trajectories", "2", "--grid-alpha", "0.5", "--grid-beta", "0.001",
-      "--grid-n", "2", "--grid-meta-batch", "2", "--grid-val-tasks", "2", "--repeats", "1"), "grid"),
+    (
+      (
+        "maml",
+        "--meta-batches",
+        "1,2",
+        "--trajectories",
+        "2",
+        "--grid-alpha",
+        "0.5",
+        "--grid-beta",
+        "0.001",
+        "--grid-n",
+        "2",
+        "--grid-meta-batch",
+        "2",
+        "--grid-val-tasks",
+        "2",
+        "--repeats",
+        "1",
+      ),
+      "grid",
+    ),
     (("devices", "--models", "1", "--inits", "2", "--chunk", "2", "--repeats", "1", "--rounds", "1"), "ratio"),
-    (("roomnav", "--episodes", "64", "--numpy-episodes", "8", "--processes", "2", "--horizon", "300",
-      "--rounds", "1"), "ratio"),
-])
+    (
+      ("roomnav", "--episodes", "64", "--numpy-episodes", "8", "--processes", "2", "--horizon", "300", "--rounds", "1"),
+      "ratio",
+    ),
+  ],
+)
 def test_every_other_bench_command_runs(argv, key, tmp_path):
   out = run("jaxnav.bench", *argv, "--json", "--out", str(tmp_path))
   assert out.returncode == 0, out.stderr
@@ -60,12 +140,34 @@ def test_every_other_bench_command_runs(argv, key, tmp_path):
 
 def test_bench_graph_agents_json(tmp_path):
   """Each agent's rate and overhead, the GTN layer's rate (and the PyTorch GTN's where torch is installed)."""
-  out = run("jaxnav.bench", "graph-agents", "--json", "--agents", "a2c,mgrl_graph_only", "--batch", "4",
-            "--rollout", "2", "--updates", "1", "--seeds", "1", "--rounds", "1", "--gtn-repeats", "1", "--pool", "4",
-            "--devices", "1", "--out", str(tmp_path))
+  out = run(
+    "jaxnav.bench",
+    "graph-agents",
+    "--json",
+    "--agents",
+    "a2c,mgrl_graph_only",
+    "--batch",
+    "4",
+    "--rollout",
+    "2",
+    "--updates",
+    "1",
+    "--seeds",
+    "1",
+    "--rounds",
+    "1",
+    "--gtn-repeats",
+    "1",
+    "--pool",
+    "4",
+    "--devices",
+    "1",
+    "--out",
+    str(tmp_path),
+  )
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
-  assert result["steps_per_s"]["a2c"] > 0 and result["overhead_mgrl_graph_only"] > 0
+  assert result["steps_per_s"]["plain"] > 0 and result["overhead_mgrl_graph_only"] > 0
   assert result["gtn_samples"] == 8 and result["gtn_jaxnav_samples_per_s"] > 0
   assert result.get("ratio_gtn_torch", 0) > 0 or "not installed" in result["torch"]
   assert (tmp_path / "graph_agents_1dev.json").exists()
@@ -75,8 +177,27 @@ def test_bench_graph_agents_json(tmp_path):
 
 def test_bench_savn_json(tmp_path):
   """jaxnav's meta-training episodes/s, and the two PyTorch peers' where torch is installed; bad batch split."""
-  out = run("jaxnav.bench", "savn", "--json", "--batch", "2", "--horizon", "24", "--updates", "1", "--rounds", "1",
-            "--torch-loop-episodes", "1", "--torch-processes", "2", "--pool", "4", "--out", str(tmp_path))
+  out = run(
+    "jaxnav.bench",
+    "savn",
+    "--json",
+    "--batch",
+    "2",
+    "--horizon",
+    "24",
+    "--updates",
+    "1",
+    "--rounds",
+    "1",
+    "--torch-loop-episodes",
+    "1",
+    "--torch-processes",
+    "2",
+    "--pool",
+    "4",
+    "--out",
+    str(tmp_path),
+  )
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
   assert result["jaxnav_episodes_per_s"] > 0 and result["adaptations"] == 4

@@ -1,4 +1,5 @@
 """brax's own PPO trainer on the brax adapter: a few updates on a tiny setting (compilation dominates its time)."""
+
 import dataclasses
 import functools
 
@@ -18,16 +19,29 @@ def small_env() -> ObjectNav:
 def test_brax_ppo_trains_on_objnav():
   from brax.training.agents.ppo import networks as ppo_networks
   from brax.training.agents.ppo import train as ppo
+
   from jaxnav.wrappers.brax import BraxObjectNav
+
   calls = []
   # One training step (4 envs x 2 minibatches x 5 unroll = 40 env steps, 2 epochs: 4 PPO updates) on both host
-  # devices (conftest), with an eval before and after it: brax's device_put_replicated, pmap and EvalWrapper paths all run.
+  # devices (conftest), with an eval before and after it: brax's device_put_replicated, pmap and EvalWrapper paths
+  # all run.
   _, params, metrics = ppo.train(
-      BraxObjectNav(small_env()), num_timesteps=40, num_envs=4, episode_length=10, unroll_length=5, batch_size=4,
-      num_minibatches=2, num_updates_per_batch=2, num_evals=2, num_eval_envs=2,
-      network_factory=functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=(8,),
-                                        value_hidden_layer_sizes=(8,)),
-      progress_fn=lambda step, m: calls.append((step, m)))
+    BraxObjectNav(small_env()),
+    num_timesteps=40,
+    num_envs=4,
+    episode_length=10,
+    unroll_length=5,
+    batch_size=4,
+    num_minibatches=2,
+    num_updates_per_batch=2,
+    num_evals=2,
+    num_eval_envs=2,
+    network_factory=functools.partial(
+      ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=(8,), value_hidden_layer_sizes=(8,)
+    ),
+    progress_fn=lambda step, m: calls.append((step, m)),
+  )
   assert all(np.isfinite(leaf).all() for leaf in jax.tree_util.tree_leaves(params))
   assert np.isfinite(metrics["eval/episode_reward"])
   assert "eval/episode_success" in metrics  # the adapter's own metric survives the wrappers

@@ -1,4 +1,5 @@
 """Checkpoints: round trip, atomic replacement, refusal of foreign, corrupt and pickled files."""
+
 import numpy as np
 import pytest
 

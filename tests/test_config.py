@@ -1,5 +1,6 @@
 """Configs as flags: dataclass fields become per-task flags, TOML recipes set them and flags override; bad recipes
 are one line and exit 2; a config survives its JSON round trip."""
+
 import argparse
 import dataclasses
 import json
@@ -28,14 +29,17 @@ def test_recipe_sets_defaults_and_flags_override(tmp_path):
   assert parse([])[3].models == 4  # a recipe changes nothing beyond its own parse
 
 
-@pytest.mark.parametrize("text, message", [
+@pytest.mark.parametrize(
+  "text, message",
+  [
     ("modles = 3\n", "unknown setting 'modles'"),
     ("models = 2.5\n", "should be int"),
     ("lr = 'fast'\n", "should be float"),
     ("overwrite = 1\n", "should be true/false"),
     ("models = \n", "not valid TOML"),
     ("envs = 8\n", "unknown setting 'envs'"),  # an objnav setting in a keys recipe
-])
+  ],
+)
 def test_bad_recipes_exit_2_with_one_line(tmp_path, capsys, text, message):
   with pytest.raises(SystemExit) as e:
     parse(["--config", write(tmp_path, text)])
@@ -54,7 +58,12 @@ def test_shipped_recipes_parse():
   assert (name, type(cfg), cfg.models, cfg.inits, cfg.train_episodes, run.seed) == ("keys", KeysConfig, 20, 10, 1000, 0)
   _, task, args, cfg, _ = parse(["--config", str(RECIPES / "keys_maml.toml")])
   assert (args.meta, type(cfg), cfg.seeds, cfg.onehot_ablation, cfg.splits.model_support) == (
-      "maml", MamlConfig, 3, True, "")
+    "maml",
+    MamlConfig,
+    3,
+    True,
+    "",
+  )
 
 
 @pytest.mark.parametrize("name, meta", list(TASKS))

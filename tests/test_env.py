@@ -1,4 +1,5 @@
 """ObjectNav: gymnasium conformance, the vector env, rewards, and compile-once reset/step."""
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -111,8 +112,9 @@ def test_autoreset_draws_a_new_task(env):
   obs, vstate, _, _, _ = step(jax.random.split(jax.random.key(1), 4), vstate, jnp.full(4, MOVE), pool)
   new_obs, new, _, done, info = step(jax.random.split(jax.random.key(2), 4), vstate, jnp.full(4, DONE), pool)
   assert done.all() and (new.state.t == 0).all() and (info["steps"] == 2).all()
-  last, *_ = jax.jit(jax.vmap(env.step))(jax.random.split(jax.random.key(2), 4), vstate.state, jnp.full(4, DONE),
-                                         task_params(pool, vstate.task))
+  last, *_ = jax.jit(jax.vmap(env.step))(
+    jax.random.split(jax.random.key(2), 4), vstate.state, jnp.full(4, DONE), task_params(pool, vstate.task)
+  )
   np.testing.assert_array_equal(info["final_obs"]["depth"], last["depth"])  # the finished episode's own last view
   spawns = np.asarray(pool.params.layout.spawn)
   for i in range(4):
@@ -139,12 +141,16 @@ def _lone_target(env, params, xy, wall_at=None):
   return params.replace(geoms=world.Geoms(pos=pos, size=size, cls=cls))
 
 
-@pytest.mark.parametrize("case, target_x, wall_x, in_scan, visible", [
+@pytest.mark.parametrize(
+  "case, target_x, wall_x, in_scan, visible",
+  [
     ("in front, 1 m", 3.0, None, True, True),
     ("beyond the visible distance", 4.0, None, True, False),
     ("behind a wall", 3.0, 2.5, False, False),
     ("behind the robot", 1.0, None, False, False),
-    ("under the robot", 2.0, None, True, True)])  # targets are not solid: the rays see it from inside
+    ("under the robot", 2.0, None, True, True),
+  ],
+)  # targets are not solid: the rays see it from inside
 def test_visibility_needs_a_clear_line_within_the_distance(env, case, target_x, wall_x, in_scan, visible):
   """The robot at (2, 2) facing +x; the target alone in the house (and a wall, if any). (Not raced against
   mj_multiRay here: it culls the non-colliding target outside the colliding boxes' bounds, which in a generated
@@ -171,7 +177,7 @@ def test_vector_env_gives_final_obs_and_final_info():
   last = info["final_obs"][1]
   assert vec.unwrapped.single_observation_space.contains(last)
   np.testing.assert_allclose(last["depth"], before["depth"][1], atol=0.1)  # Done only lets the last move settle
-  assert not np.array_equal(last["depth"], after["depth"][1])              # not the new episode's first view
+  assert not np.array_equal(last["depth"], after["depth"][1])  # not the new episode's first view
   assert info["final_info"]["success"][1] == (reward[1] > 1)  # +5 exactly when Done succeeded
   none, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))[4:]
   assert "final_obs" not in none
@@ -182,9 +188,11 @@ def test_houses_without_a_target_are_redrawn(env):
   """A generator that gives a house with no target half of the time: every task still has a target it contains."""
   good = jax.jit(env.generator)(jax.random.key(5))
   empty = good.replace(target_class=jnp.full_like(good.target_class, -1))
+
   def coin(key):
     heads = jax.random.bernoulli(key, 0.5)
     return jax.tree_util.tree_map(lambda a, b: jnp.where(heads, a, b), empty, good)
+
   keys = jax.random.split(jax.random.key(0), 64)
   assert 10 < int(jax.vmap(lambda k: ~coin(jax.random.split(k)[0]).target_mask.any())(keys).sum()) < 54
   params = jax.jit(jax.vmap(ObjectNav(env.spec, generator=coin).sample_params))(keys)

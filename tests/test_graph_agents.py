@@ -1,13 +1,14 @@
 """The graph-prior agents: prior graphs against co-occurrences counted by hand in a tiny spec's houses, MGRL's
 structure update and distance features on hand-worked cases, the GTN's channel softmax and meta-path product
 against numpy, where each agent's graph enters, and one agent per graph family trained and scored from the CLI."""
+
 import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_objnav import tiny_spec, tiny_toml
+from tiny import tiny_spec, tiny_toml
 
 from jaxnav import priors
 from jaxnav.envs.objnav import ACTIONS, ObjectNav
@@ -16,10 +17,10 @@ from jaxnav.layout import SLOTS_PER_ROOM
 from jaxnav.nn import graph
 from jaxnav.nn.actor_critic import AGENTS, make_actor_critic
 from jaxnav.spec import default_spec
+from jaxnav.splits import SPLITS, layout_keys
 from jaxnav.tasks.objnav.config import ObjNavConfig, Scenes
 from jaxnav.tasks.objnav.run import load
-from jaxnav.tasks.objnav.trainer import make_trainer
-from jaxnav.tasks.objnav.splits import SPLITS, layout_keys
+from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 from jaxnav.train import main as train_main
 
 
@@ -31,8 +32,7 @@ def counted_by_hand(spec, layouts):
     lay = jax.tree_util.tree_map(lambda x: np.asarray(x[h]), layouts)
     for cell in np.flatnonzero(lay.room_active):
       here = {int(c) for s, c in enumerate(lay.furn_class) if s // SLOTS_PER_ROOM == cell and c >= 0}
-      here |= {f + int(c) for c, s in zip(lay.target_class, lay.target_furn)
-               if c >= 0 and s // SLOTS_PER_ROOM == cell}
+      here |= {f + int(c) for c, s in zip(lay.target_class, lay.target_furn) if c >= 0 and s // SLOTS_PER_ROOM == cell}
       for i in here:
         for j in here:
           same[lay.room_type[cell], i, j] += 1
@@ -66,15 +66,15 @@ def test_prior_graphs_match_counted_cooccurrences():
         edge[furniture, t] = edge[t, furniture] = True
   np.testing.assert_array_equal(np.asarray(graphs.objects), edge.astype(np.float32))
   assert graphs.rooms.shape == (spec.num_rooms + 1,) + edge.shape
-  np.testing.assert_array_equal(graphs.rooms[-1], np.eye(len(edge)))            # the identity channel
+  np.testing.assert_array_equal(graphs.rooms[-1], np.eye(len(edge)))  # the identity channel
 
 
 def test_structure_update_joins_objects_close_at_consecutive_steps():
   adj = jnp.zeros((4, 4)).at[0, 1].set(1.0).at[1, 0].set(1.0)
   close = np.zeros((3, 2, 4), bool)
-  close[0, 0, 2], close[1, 0, 3] = True, True      # env 0: object 2 then 3 in one episode -> edge 2-3
-  close[1, 1, 0], close[2, 1, 1] = True, True      # env 1: 0 then 1, but an episode begins at step 2 -> no edge
-  close[2, 0, 3] = True                            # 3 then 3: no self-loop
+  close[0, 0, 2], close[1, 0, 3] = True, True  # env 0: object 2 then 3 in one episode -> edge 2-3
+  close[1, 1, 0], close[2, 1, 1] = True, True  # env 1: 0 then 1, but an episode begins at step 2 -> no edge
+  close[2, 0, 3] = True  # 3 then 3: no self-loop
   start = np.zeros((3, 2), bool)
   start[2, 1] = True
   new = np.asarray(priors.structure_update(adj, jnp.asarray(close), jnp.asarray(start)))
@@ -85,10 +85,10 @@ def test_structure_update_joins_objects_close_at_consecutive_steps():
 
 def test_close_objects_reads_the_scan():
   spec = tiny_spec()
-  classes = jnp.array([0, 1, 2, 2 + spec.num_furniture, 3])   # nothing, wall, furniture 0, target 0, furniture 1
+  classes = jnp.array([0, 1, 2, 2 + spec.num_furniture, 3])  # nothing, wall, furniture 0, target 0, furniture 1
   depth = jnp.array([1.0, 1.0, 1.0, 1.4, 2.0])
   close = np.asarray(priors.close_objects(spec, classes, depth, 1.5))
-  assert set(np.flatnonzero(close)) == {0, spec.num_furniture}                # furniture 1 is too far
+  assert set(np.flatnonzero(close)) == {0, spec.num_furniture}  # furniture 1 is too far
 
 
 def test_training_grows_mgrls_graph():
@@ -96,19 +96,19 @@ def test_training_grows_mgrls_graph():
   close at consecutive steps (the other agents' graphs get no gradient: see the test above)."""
   cfg = ObjNavConfig(envs=16, rollout=20, seeds=1, scenes=Scenes(pool=64))
   trainer = make_trainer(cfg, default_spec(), "a2c", agent="mgrl")
-  tasks = jax.jit(trainer.tasks)()
+  tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   after, _ = jax.jit(lambda s, t: trainer.run(s, 1, t))(state, tasks)
   before, now = np.asarray(state.params["graph"]["adj"]), np.asarray(after.params["graph"]["adj"])
-  np.testing.assert_array_equal(before[0], tasks.graphs.objects)
+  np.testing.assert_array_equal(before[0], tasks.prior.objects)
   assert (now >= before).all() and now.sum() > before.sum()
 
 
 def test_node_scores_keep_each_objects_nearest_ray():
-  classes = jnp.array([[0, 1, 2, 2, 4], [3, 3, 3, 1, 0]])                      # two scans of 5 rays
+  classes = jnp.array([[0, 1, 2, 2, 4], [3, 3, 3, 1, 0]])  # two scans of 5 rays
   depth = jnp.array([[1.0, 2.0, 6.0, 2.0, 8.0], [4.0, 0.0, 7.0, 1.0, 8.0]])
-  score = np.asarray(graph.node_scores(classes, depth, 3, 8.0))                 # nodes 0, 1, 2 = classes 2, 3, 4
-  np.testing.assert_allclose(score, [[0.75, 0.0, 0.0], [0.0, 1.0, 0.0]])        # node 2 seen at the range: 0
+  score = np.asarray(graph.node_scores(classes, depth, 3, 8.0))  # nodes 0, 1, 2 = classes 2, 3, 4
+  np.testing.assert_allclose(score, [[0.75, 0.0, 0.0], [0.0, 1.0, 0.0]])  # node 2 seen at the range: 0
 
 
 def reference_norm(h, add=False):
@@ -133,7 +133,7 @@ def numpy_gtn(ws, adj):
 def test_gtn_channel_softmax_and_meta_path_match_numpy():
   rng = np.random.default_rng(0)
   adj = (rng.random((5, 6, 6)) < 0.3).astype(np.float32)
-  adj[:, :, 2] = 0.0                                                           # no edges into node 2: inf -> 0
+  adj[:, :, 2] = 0.0  # no edges into node 2: inf -> 0
   layer = graph.gtn_meta_paths(out_channels=2, layers=2)
   assert all(np.allclose(p["w"], 0.1) for p in layer.init(jax.random.key(0), 5))  # the reference's constant
   params = [{"w": jnp.asarray(rng.normal(size=(2, 5)), jnp.float32)} for _ in range(3)]
@@ -147,16 +147,16 @@ def test_gtn_channel_softmax_and_meta_path_match_numpy():
 
 
 def test_mgrl_distance_features_on_a_hand_computed_case():
-  h = jnp.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])                           # cos(0,1) 0, cos(0,2) = cos(1,2) = 1/√2
+  h = jnp.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])  # cos(0,1) 0, cos(0,2) = cos(1,2) = 1/√2
   d = np.asarray(graph.target_distances(h))
-  np.testing.assert_allclose(d, [[0, 1, 1 - 2 ** -0.5], [1, 0, 1 - 2 ** -0.5], [1 - 2 ** -0.5] * 2 + [0]], atol=1e-6)
+  np.testing.assert_allclose(d, [[0, 1, 1 - 2**-0.5], [1, 0, 1 - 2**-0.5], [1 - 2**-0.5] * 2 + [0]], atol=1e-6)
   visible = jnp.array([[True, True, False], [False, False, False], [False, True, True]])  # left, front, right
-  to_target = jnp.asarray(d[2])                                                 # the target is node 2
-  np.testing.assert_allclose(graph.view_distances(visible, to_target), [1 - 2 ** -0.5, 1.0, 0.0], atol=1e-6)
+  to_target = jnp.asarray(d[2])  # the target is node 2
+  np.testing.assert_allclose(graph.view_distances(visible, to_target), [1 - 2**-0.5, 1.0, 0.0], atol=1e-6)
   emb = graph.mgrl_gcn(8, 4)
   x = jax.random.normal(jax.random.key(1), (3, 5))
   out = emb.apply(emb.init(jax.random.key(2), 5), x, jnp.asarray([[0, 1, 0], [1, 0, 0], [0, 0, 0.0]]))
-  np.testing.assert_allclose(out.sum(-1), 1.0, rtol=1e-5)                       # softmax rows: cosines in [0, 1]
+  np.testing.assert_allclose(out.sum(-1), 1.0, rtol=1e-5)  # softmax rows: cosines in [0, 1]
   assert (np.asarray(graph.target_distances(out)) <= 1 + 1e-6).all()
 
 
@@ -168,11 +168,13 @@ def test_every_agent_feeds_its_graph_where_it_says(agent):
   net = make_actor_critic(spec, len(ACTIONS), hidden=16, agent=agent)
   num_classes, rays, n = len(spec.class_names), spec.sensor["rays"], 4
   ks = jax.random.split(jax.random.key(0), 6)
-  obs = {"classes": jax.random.randint(ks[0], (n, rays), 0, num_classes),
-         "views": jax.random.bernoulli(ks[1], 0.5, (n, 3, num_classes)),
-         "depth": jax.random.uniform(ks[2], (n, rays), maxval=spec.sensor["max_range"]),
-         "room": jax.nn.one_hot(jax.random.randint(ks[3], (n,), 0, spec.num_rooms), spec.num_rooms) > 0,
-         "target": jax.random.randint(ks[4], (n,), 0, spec.num_targets)}
+  obs = {
+    "classes": jax.random.randint(ks[0], (n, rays), 0, num_classes),
+    "views": jax.random.bernoulli(ks[1], 0.5, (n, 3, num_classes)),
+    "depth": jax.random.uniform(ks[2], (n, rays), maxval=spec.sensor["max_range"]),
+    "room": jax.nn.one_hot(jax.random.randint(ks[3], (n,), 0, spec.num_rooms), spec.num_rooms) > 0,
+    "target": jax.random.randint(ks[4], (n,), 0, spec.num_targets),
+  }
   params = net.init(ks[5])
   family, place = AGENTS[agent]
   if family is None:
@@ -184,9 +186,11 @@ def test_every_agent_feeds_its_graph_where_it_says(agent):
   def reach(output):  # |∂ output / ∂ graph parameters|, the prior adjacency aside (it is not learnt)
     def f(g):
       return net.apply({**params, "graph": g}, net.initial_carry((n,)), obs, jnp.zeros(n, jnp.int32))[output].sum()
+
     grads = jax.grad(f)(params["graph"])
     assert not np.abs(grads["adj"]).any()  # the prior is counted (and MGRL's grown), never moved by a gradient
     return sum(float(jnp.abs(x).sum()) for k, v in grads.items() if k != "adj" for x in jax.tree_util.tree_leaves(v))
+
   policy, value = reach(1), reach(2)
   assert (policy > 0) == (place in ("input", "policy", "alone")), (policy, value)
   assert (value > 0) == (place in ("input", "critic", "alone")), (policy, value)
@@ -200,10 +204,41 @@ def test_graph_agents_train_and_are_scored_from_the_cli(tmp_path):
   spec.write_text(tiny_toml())
   out = tmp_path / "run"
   agents = ("gcn_input", "gtn_critic", "mgrl")
-  assert train_main(["--task", "objnav", "--spec", str(spec), "--agent", ",".join(agents), "--envs", "8",
-                     "--rollout", "5", "--env-steps", "120", "--pool", "8", "--eval-episodes", "4",
-                     "--c-twin-episodes", "0", "--trajectories", "0", "--eval-horizon", "15", "--hidden", "16",
-                     "--log-every", "3", "--out", str(out)]) == 0
+  assert (
+    train_main(
+      [
+        "--task",
+        "objnav",
+        "--spec",
+        str(spec),
+        "--agent",
+        ",".join(agents),
+        "--envs",
+        "8",
+        "--rollout",
+        "5",
+        "--env-steps",
+        "120",
+        "--pool",
+        "8",
+        "--eval-episodes",
+        "4",
+        "--c-twin-episodes",
+        "0",
+        "--trajectories",
+        "0",
+        "--eval-horizon",
+        "15",
+        "--hidden",
+        "16",
+        "--log-every",
+        "3",
+        "--out",
+        str(out),
+      ]
+    )
+    == 0
+  )
   summary = json.loads((out / "summary.json").read_text())
   for agent in agents + ("random",):
     for split in SPLITS:
@@ -211,22 +246,29 @@ def test_graph_agents_train_and_are_scored_from_the_cli(tmp_path):
       assert all(0 <= row[f] <= 1 for f in ("success", "spl", "success_l5", "spl_l5")), (agent, split)
   claims = {c["claim"] for c in summary["claims"]}
   assert {"gtn_critic > gcn_input", "mgrl > gcn_input"} <= claims
-  assert all(c[s]["success"]["verdict"] in ("holds (1 seed)", "within noise (1 seed)", "reversed (1 seed)")
-             for c in summary["claims"] for s in SPLITS)
+  assert all(
+    c[s]["success"]["verdict"] in ("holds (1 seed)", "within noise (1 seed)", "reversed (1 seed)")
+    for c in summary["claims"]
+    for s in SPLITS
+  )
   assert (out / "graph.png").exists() and "distil-adapt's layout" in (out / "table.md").read_text()
   _, trained, _ = load(out, tiny_spec())
-  prior = np.asarray(trained["gcn_input"][1]["graph"]["adj"][0])               # the counted prior, unchanged
+  prior = np.asarray(trained["gcn_input"][1]["graph"]["adj"][0])  # the counted prior, unchanged
   assert prior.sum() > 0 and (np.asarray(trained["mgrl"][1]["graph"]["adj"][0]) >= prior).all()  # only grows
-  assert eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out",
-                    str(tmp_path / "eval")]) == 0
+  assert (
+    eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out", str(tmp_path / "eval")]) == 0
+  )
   again = json.loads((tmp_path / "eval" / "summary.json").read_text())
   assert again["gtn_critic"] == summary["gtn_critic"] and again["mgrl"] == summary["mgrl"]
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize(
+  "argv, message",
+  [
     (["--agent", "a2c,gcn"], "--agent 'gcn' is unknown"),
     (["--room-threshold", "0"], "--room-threshold and --near-threshold must lie in (0, 1]"),
-])
+  ],
+)
 def test_bad_graph_settings_exit_2(tmp_path, capsys, argv, message):
   out = tmp_path / "never"
   assert train_main(["--task", "objnav"] + argv + ["--out", str(out)]) == 2

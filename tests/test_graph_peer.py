@@ -1,5 +1,6 @@
 """The graph-agents bench's PyTorch GTN computes what jaxnav's does: from the same parameters and inputs, the same
 outputs and the same gradients of every parameter."""
+
 import numpy as np
 import pytest
 

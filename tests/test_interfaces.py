@@ -1,4 +1,5 @@
 """CLIs, the brax adapter, and what `import jaxnav` pulls in."""
+
 import subprocess
 import sys
 
@@ -19,7 +20,10 @@ def test_clis_start_quietly():
 
 
 def test_import_does_not_pull_flax_optax_brax():
-  code = "import sys, jaxnav, jaxnav.envs, jaxnav.world; print(sorted(m for m in ('flax', 'optax', 'brax') if m in sys.modules))"
+  code = (
+    "import sys, jaxnav, jaxnav.envs, jaxnav.world; "
+    "print(sorted(m for m in ('flax', 'optax', 'brax') if m in sys.modules))"
+  )
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
   assert out.returncode == 0 and out.stdout.strip().splitlines()[-1] == "[]"  # mujoco may print notes first
 
@@ -51,7 +55,9 @@ def test_unwritable_output_exits_2(tmp_path):
 
 def test_brax_training_wrappers_drive_env(env):
   from brax.envs.wrappers import training
+
   from jaxnav.wrappers.brax import BraxObjectNav
+
   benv = training.wrap(BraxObjectNav(env), episode_length=10, action_repeat=1)
   state = jax.jit(benv.reset)(jax.random.split(jax.random.PRNGKey(0), 3))  # brax expects raw uint32 keys
   assert state.obs.shape == (3, BraxObjectNav(env).observation_size)

@@ -1,4 +1,5 @@
 """The embodied check: the MJX robot drives the picked poses; path lengths and SPL behave as they must."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,12 +15,16 @@ EPISODES = 12
 def runs(spec):
   rules = jnp.asarray(spec.ruleset("keys"), jnp.float32)
   targets = jnp.ones(spec.num_targets, bool)
+
   def logits_fn(policy, task):
     return jnp.where(policy == 1, env.oracle_logits(task), env.random_logits(task))
+
   embodied = jax.jit(jax.vmap(keys_embodied.make_embodied(spec, logits_fn), in_axes=(0, None, None, None)))
   ks = jax.random.split(jax.random.key(0), EPISODES)
-  return {name: jax.tree_util.tree_map(np.asarray, embodied(ks, jnp.int32(i), rules, targets))
-          for i, name in enumerate(("random", "oracle"))}
+  return {
+    name: jax.tree_util.tree_map(np.asarray, embodied(ks, jnp.int32(i), rules, targets))
+    for i, name in enumerate(("random", "oracle"))
+  }
 
 
 def test_robot_reaches_every_pick_and_paths_are_physical(runs):

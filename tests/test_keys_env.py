@@ -1,4 +1,5 @@
 """The keys paper's graph-level task: map structure, sampling without repeats, baselines, policy and REINFORCE."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -6,8 +7,7 @@ import pytest
 
 from jaxnav import semantics
 from jaxnav.algos import reinforce
-from jaxnav.tasks.keys import env
-from jaxnav.tasks.keys import policy
+from jaxnav.tasks.keys import env, policy
 
 N_TASKS = 2000
 
@@ -20,7 +20,8 @@ def tasks(spec):
 
 def evaluate(tasks, logits_fn, seed=1):
   out = jax.jit(jax.vmap(lambda k, t: env.rollout(k, logits_fn(t), t)))(
-      jax.random.split(jax.random.key(seed), N_TASKS), tasks)
+    jax.random.split(jax.random.key(seed), N_TASKS), tasks
+  )
   return np.asarray(out[3]), np.asarray(out[4]), out
 
 
@@ -127,5 +128,6 @@ def test_policy_is_the_keys_papers_gcn_formula(spec, tasks):
       h = h @ np.asarray(layer["w"]) + np.asarray(layer["b"])
       h = h if last else np.maximum(h, 0)
     expected = np.where(np.arange(len(adj)) >= t.n_pose, policy.LANDMARK_LOGIT, h[:, 0])
-    np.testing.assert_allclose(np.asarray(policy.logits(params, t, jnp.asarray(fv), jnp.asarray(tv))), expected,
-                               rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(
+      np.asarray(policy.logits(params, t, jnp.asarray(fv), jnp.asarray(tv))), expected, rtol=1e-4, atol=1e-5
+    )

@@ -1,5 +1,6 @@
 """text-MAML's study on the keys task: the CLI's outputs on a tiny budget, chunks vs one program, interrupt +
 resume (bitwise), task sampling, bad input."""
+
 import json
 import signal
 
@@ -13,9 +14,33 @@ from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
 from jaxnav.train import main
 
-TINY = ["--meta", "maml", "--seeds", "2", "--iterations", "4", "--meta-batch", "2", "--trajectories", "4",
-        "--houses", "4", "--train-models", "2", "--unseen-models", "2", "--eval-tasks", "2", "--task-episodes", "8",
-        "--adapt-updates", "2", "--onehot-ablation", "--log-every", "2"]
+TINY = [
+  "--meta",
+  "maml",
+  "--seeds",
+  "2",
+  "--iterations",
+  "4",
+  "--meta-batch",
+  "2",
+  "--trajectories",
+  "4",
+  "--houses",
+  "4",
+  "--train-models",
+  "2",
+  "--unseen-models",
+  "2",
+  "--eval-tasks",
+  "2",
+  "--task-episodes",
+  "8",
+  "--adapt-updates",
+  "2",
+  "--onehot-ablation",
+  "--log-every",
+  "2",
+]
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +80,17 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
 def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   """Study.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
   out, _ = study_run
-  cfg = MamlConfig(train_models=2, unseen_models=2, splits=Splits(houses=4, model_support=""), iterations=4,
-                   meta_batch=2, trajectories=4, eval_tasks=2, task_episodes=8, adapt_updates=2)  # TINY's
+  cfg = MamlConfig(
+    train_models=2,
+    unseen_models=2,
+    splits=Splits(houses=4, model_support=""),
+    iterations=4,
+    meta_batch=2,
+    trajectories=4,
+    eval_tasks=2,
+    task_episodes=8,
+    adapt_updates=2,
+  )  # TINY's
   seed_keys = jax.random.split(jax.random.key(0), 2)
   results = jax.jit(jax.vmap(km.make_study(cfg, spec).run))(seed_keys)
   curves = np.load(out / "curves.npz")
@@ -100,9 +134,14 @@ def test_onehot_targets_carry_no_word_similarity(spec):
 
 
 def test_bad_maml_flags_exit_2_with_one_line(capsys, tmp_path):
-  for args in (("--meta", "reptile"), ("--task", "objnav", "--meta", "reptile"), ("--meta", "maml", "--iterations", "0"),
-               ("--meta", "maml", "--held-out-targets", "unicorn"), ("--meta", "maml", "--inner-lr", "-1"),
-               ("--meta", "maml", "--target-encoding", "bits")):
+  for args in (
+    ("--meta", "reptile"),
+    ("--task", "objnav", "--meta", "reptile"),
+    ("--meta", "maml", "--iterations", "0"),
+    ("--meta", "maml", "--held-out-targets", "unicorn"),
+    ("--meta", "maml", "--inner-lr", "-1"),
+    ("--meta", "maml", "--target-encoding", "bits"),
+  ):
     try:  # in-process: argparse exits, a bad config returns 2
       code = main(list(args) + ["--out", str(tmp_path / "never")])
     except SystemExit as e:

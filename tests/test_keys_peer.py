@@ -4,6 +4,7 @@ next baseline, in both peers; and their Adam takes optim.adam's steps.
 
 Parameters after Adam steps on real episodes are not compared: the gradient of f3's bias (a shift of every pose
 logit, which the softmax ignores) is 0 up to float noise, and Adam scales noise to steps of ±lr."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -37,10 +38,12 @@ def study():
 def jax_episode(cfg: KeysConfig, vectors):
   """value_and_grad of make_agent_update's per-episode loss (policy.logits, loss.play, loss.surrogate), with the
   logits and the played episode as aux."""
+
   def episode(params, task, key, baseline):
     logits = policy.logits(params, task, *vectors)
     played = loss_lib.play(key, logits, task)
     return loss_lib.surrogate(logits, task, played, baseline, gamma=cfg.gamma, entropy=cfg.entropy), (logits, played)
+
   return jax.jit(jax.value_and_grad(episode, has_aux=True))
 
 
@@ -56,9 +59,15 @@ def torch_layout(tree) -> dict:
   """jaxnav's parameters (or gradients) as GCNPolicy's named parameters: Θ from Θᵀ, f1's halves joined, and
   nn.Linear's (out, in) weights."""
   f1, (f2, f3) = tree["f1"], tree["head"]
-  arrays = {"theta": tree["theta_t"].T, "head.0.weight": jnp.concatenate([f1["w_z"], f1["w_t"]]).T,
-            "head.0.bias": f1["b"], "head.2.weight": f2["w"].T, "head.2.bias": f2["b"],
-            "head.4.weight": f3["w"].T, "head.4.bias": f3["b"]}
+  arrays = {
+    "theta": tree["theta_t"].T,
+    "head.0.weight": jnp.concatenate([f1["w_z"], f1["w_t"]]).T,
+    "head.0.bias": f1["b"],
+    "head.2.weight": f2["w"].T,
+    "head.2.bias": f2["b"],
+    "head.4.weight": f3["w"].T,
+    "head.4.bias": f3["b"],
+  }
   return {k: torch.from_numpy(np.array(v)) for k, v in arrays.items()}
 
 
@@ -86,14 +95,16 @@ def test_logits_surrogate_and_gradients_match_jaxnav(study):
   outcomes = set()
   for case, key in enumerate(jax.random.split(jax.random.key(2), 8)):
     params, task = agents[case % 2], pool_task(pools, case // 2 % 2)
-    baseline = jnp.zeros(env.MAX_PICKS) if case < 4 else jax.random.uniform(jax.random.fold_in(key, 1),
-                                                                           (env.MAX_PICKS,))
+    baseline = (
+      jnp.zeros(env.MAX_PICKS) if case < 4 else jax.random.uniform(jax.random.fold_in(key, 1), (env.MAX_PICKS,))
+    )
     (value, (logits, played)), grads = episode(params, task, key, baseline)
 
     net, t = torch_net(model, params), torch_task(task)
     t_logits = net(t["node_class"], t["adj"], t["target"])
-    t_value, reward, taken = model.episode_loss(t_logits, t["pose_mask"], t["goal"], pick_uniform(key, len(t_logits)),
-                                                torch.from_numpy(np.array(baseline)))
+    t_value, reward, taken = model.episode_loss(
+      t_logits, t["pose_mask"], t["goal"], pick_uniform(key, len(t_logits)), torch.from_numpy(np.array(baseline))
+    )
     t_value.backward()
     assert_close(t_logits, logits)
     np.testing.assert_array_equal(taken.numpy(), np.asarray(played.taken))  # the same picks, the same outcome
@@ -116,8 +127,7 @@ def test_both_peers_update_steps_match_the_study(study):
   for params, i, key, baseline in zip(agents, maps, keys, baselines):
     (_, (_, played)), grads = episode(params, pool_task(pools, i), key, baseline)
     returns = reinforce.returns(played.reward, played.taken, cfg.gamma)  # as make_agent_update, one episode
-    expected_baselines.append(loss_lib.moving_baseline(baseline, returns[None], played.taken[None],
-                                                       cfg.baseline_decay))
+    expected_baselines.append(loss_lib.moving_baseline(baseline, returns[None], played.taken[None], cfg.baseline_decay))
     expected_grads.append(torch_layout(grads))
 
   tasks = [torch_task(pool_task(pools, i)) for i in maps]
@@ -125,9 +135,13 @@ def test_both_peers_update_steps_match_the_study(study):
   torch_baselines = torch.from_numpy(np.array(baselines))
   layouts = [torch_layout(p) for p in agents]
   stacked = {k: torch.stack([layout[k] for layout in layouts]).requires_grad_() for k in layouts[0]}
-  stacked_baseline = model.stacked_update(stacked, bench.torch_adam(stacked.values(), cfg.lr, bench.TORCH_ADAM["vmap"]),
-                                          {k: torch.stack([t[k] for t in tasks]) for k in TASK_FIELDS}, uniform,
-                                          torch_baselines)
+  stacked_baseline = model.stacked_update(
+    stacked,
+    bench.torch_adam(stacked.values(), cfg.lr, bench.TORCH_ADAM["vmap"]),
+    {k: torch.stack([t[k] for t in tasks]) for k in TASK_FIELDS},
+    uniform,
+    torch_baselines,
+  )
   for a, params in enumerate(agents):
     net = torch_net(model, params)
     opt = bench.torch_adam(net.parameters(), cfg.lr, bench.TORCH_ADAM["loop"])

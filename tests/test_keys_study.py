@@ -1,4 +1,5 @@
 """The keys study on a small budget: agents learn far beyond random (the CLI and pre-training: test_workflow.py)."""
+
 import jax
 import numpy as np
 import pytest

@@ -1,8 +1,10 @@
 """Properties of the house sampler over thousands of layouts (hypothesis draws the seeds)."""
+
 import jax
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from jaxnav import world
 from jaxnav.layout import SLOTS_PER_ROOM, make_grid, spawn_distance
@@ -90,10 +92,17 @@ def test_1024_distinct_valid_layouts(spec, layouts, geoms_of, spawn_dist):
   dist = np.asarray(spawn_dist(layouts))
   grid = make_grid(spec)
   for i in range(n):
-    check_layout(spec, grid, jax.tree_util.tree_map(lambda x: x[i], layouts),
-                 jax.tree_util.tree_map(lambda x: x[i], geoms), dist[i])
-  keys = {np.concatenate([layouts.room_type[i], layouts.furn_class[i], layouts.door[i],
-                          layouts.spawn[i].round(4)]).tobytes() for i in range(n)}
+    check_layout(
+      spec,
+      grid,
+      jax.tree_util.tree_map(lambda x: x[i], layouts),
+      jax.tree_util.tree_map(lambda x: x[i], geoms),
+      dist[i],
+    )
+  keys = {
+    np.concatenate([layouts.room_type[i], layouts.furn_class[i], layouts.door[i], layouts.spawn[i].round(4)]).tobytes()
+    for i in range(n)
+  }
   assert len(keys) == n
   sizes = layouts.room_active.sum(1)
   assert sizes.min() >= spec.min_rooms and sizes.max() <= spec.max_rooms
@@ -140,11 +149,13 @@ def test_room_adjacency_follows_prior(spec, layouts):
       counts[b, a] += 1
   occurs = np.array([(layouts.room_type == r).sum() for r in range(len(names))], float)
   rate = counts / np.outer(occurs, occurs)  # doors per pair of rooms of those types
-  k, d, g, o, bath, bed = (names.index(n) for n in ("kitchen", "dining_room", "garage", "outdoor", "bathroom",
-                                                     "bedroom"))
+  k, d, g, o, bath, bed = (
+    names.index(n) for n in ("kitchen", "dining_room", "garage", "outdoor", "bathroom", "bedroom")
+  )
   assert rate[k, d] > 2 * rate[k, bath]
   assert rate[g, o] > 2 * rate[g, bed]
   assert rate[bed, bath] > 2 * rate[k, bath]
+
 
 def test_graph_views(spec, layouts, sample_batch):
   batch = sample_batch(jax.random.split(jax.random.key(5), 4))

@@ -1,4 +1,5 @@
 """The package's shape: no import cycles between jaxnav's modules, thin CLIs, tasks in packages of their own."""
+
 import ast
 from pathlib import Path
 
@@ -19,8 +20,7 @@ def imports(path: Path, modules: set) -> set:
       names = [a.name for a in node.names]
     elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
       # `from pkg import mod` imports the module pkg.mod; `from mod import name` the module mod
-      names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
-               for a in node.names]
+      names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module for a in node.names]
     out |= {n for n in names if n in modules}
   return out
 
@@ -36,6 +36,7 @@ def test_no_module_imports_one_that_imports_it_back():
       if nxt == goal or reaches(nxt, goal, seen):
         return True
     return False
+
   cycles = sorted(m for m in graph if reaches(m, m))
   assert not cycles, f"modules on an import cycle: {cycles}"
   assert graph["jaxnav.train"] and "jaxnav.tasks" in graph["jaxnav.train"]
@@ -46,3 +47,25 @@ def test_clis_are_thin_and_task_free():
     text = (ROOT / cli).read_text()
     assert len(text.splitlines()) <= 200, cli
     assert "jaxnav.tasks." not in text, cli  # they know the registry, not any task's modules
+
+
+def task_of(module: str) -> str | None:
+  """'objnav' for jaxnav.tasks.objnav and its modules; None outside the task packages (the registry included)."""
+  parts = module.split(".")
+  return parts[2] if len(parts) > 2 and parts[1] == "tasks" else None
+
+
+def test_no_task_imports_another_and_no_cli_or_shared_module_imports_a_task():
+  """A task package uses the shared layers only; the CLIs (scenes included) and the shared layers know no task:
+  only the registry (jaxnav.tasks) and the bench, which races the tasks' own programs, may import them."""
+  files = {module_name(p): p for p in ROOT.rglob("*.py")}
+  crossing, shared = [], []
+  for m, p in files.items():
+    for dep in imports(p, set(files)):
+      mine, theirs = task_of(m), task_of(dep)
+      if theirs and mine and mine != theirs:
+        crossing.append(f"{m} -> {dep}")
+      if theirs and not mine and m != "jaxnav.tasks" and not m.startswith("jaxnav.bench"):
+        shared.append(f"{m} -> {dep}")
+  assert not crossing, f"a task importing another: {crossing}"
+  assert not shared, f"a CLI or shared module importing a task: {shared}"

@@ -1,12 +1,13 @@
 """MAML: meta-gradients against finite differences (second and first order), masks, learned α, the sinusoid check."""
+
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import nn
-from jaxnav.bench import sinusoid
 from jaxnav.algos import maml
+from jaxnav.bench import sinusoid
 
 NET = nn.mlp((5, 1), activation=jnp.tanh)  # smooth, so second-order terms are non-zero and finite differences clean
 
@@ -21,7 +22,7 @@ def _problem(dtype=jnp.float64):
   params = jax.tree_util.tree_map(lambda p: jnp.asarray(p, dtype), NET.init(jax.random.key(0), 2))
   x = rng.normal(size=(2, 3, 6, 2))  # (tasks, inner steps + 1, points, features)
   batches = (jnp.asarray(x, dtype), jnp.asarray(np.sin(x.sum(-1, keepdims=True)), dtype))
-  train = jax.tree_util.tree_map(lambda b: b[:, :2], batches)   # two inner steps
+  train = jax.tree_util.tree_map(lambda b: b[:, :2], batches)  # two inner steps
   val = jax.tree_util.tree_map(lambda b: b[:, 2], batches)
   return params, train, val
 
@@ -48,8 +49,10 @@ def test_second_order_meta_gradient_matches_finite_differences():
       np.testing.assert_allclose(a, n, rtol=1e-5, atol=1e-8)
     # the second-order terms matter here: the first-order gradient differs
     first = jax.grad(lambda mp: maml.meta_loss(_loss, mp, train, val, first_order=True)[0])(meta)
-    gap = max(float(jnp.abs(a - b).max()) for a, b in zip(jax.tree_util.tree_leaves(first["params"]),
-                                                          jax.tree_util.tree_leaves(analytic["params"])))
+    gap = max(
+      float(jnp.abs(a - b).max())
+      for a, b in zip(jax.tree_util.tree_leaves(first["params"]), jax.tree_util.tree_leaves(analytic["params"]))
+    )
     assert gap > 1e-3
 
 

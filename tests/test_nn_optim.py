@@ -1,4 +1,5 @@
 """Layers and optimizers against independent numpy formulas."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -70,7 +71,7 @@ def test_adam_and_rmsprop_match_numpy():
   for t, g in enumerate(gs, 1):
     m = b1 * m + (1 - b1) * g
     v = b2 * v + (1 - b2) * g * g
-    p = p - lr * (m / (1 - b1 ** t)) / (np.sqrt(v / (1 - b2 ** t)) + eps)
+    p = p - lr * (m / (1 - b1**t)) / (np.sqrt(v / (1 - b2**t)) + eps)
   out = run(optim.adam(lr), [jnp.asarray(g, jnp.float32) for g in gs], jnp.asarray(p0, jnp.float32))
   np.testing.assert_allclose(out, p, rtol=1e-5)
   p, s = p0.copy(), np.zeros(3)
@@ -105,10 +106,12 @@ def test_adam_learns_a_regression_and_lr_grid_vmaps():
     params = net.init(jax.random.key(0), 1)
     opt = optim.adam(lr)
     loss = lambda p: jnp.mean((net.apply(p, x) - y) ** 2)
+
     def step(carry, _):
       p, s = carry
       p, s = opt.update(jax.grad(loss)(p), s, p)
       return (p, s), None
+
     (params, _), _ = jax.lax.scan(step, (params, opt.init(params)), None, length=300)
     return loss(params)
 

@@ -1,4 +1,5 @@
 """The notebooks execute top to bottom on a small budget (JAXNAV_SMALL=1) and draw their figures."""
+
 from pathlib import Path
 
 import nbformat
@@ -19,4 +20,10 @@ def test_notebook_executes(path, monkeypatch):
 
 
 def test_there_are_five_notebooks():
-  assert [p.stem for p in NOTEBOOKS] == ["01_scenes_tour", "02_keys_study", "03_maml_adaptation", "04_objnav", "05_roomnav"]
+  assert [p.stem for p in NOTEBOOKS] == [
+    "01_scenes_tour",
+    "02_keys_study",
+    "03_maml_adaptation",
+    "04_objnav",
+    "05_roomnav",
+  ]

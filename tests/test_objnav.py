@@ -1,21 +1,21 @@
 """The objnav study: GAE and the PPO/A2C losses against hand computations, a tiny house learnt end to end, one
 compilation per chunk size, the CLIs on a tiny run (train, eval, bad input)."""
+
 import json
-import tomllib
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny import tiny_config, tiny_spec, tiny_toml
 
 from jaxnav import checkpoint
-from jaxnav.algos import actor_critic as ac
+from jaxnav.algos import a2c_ppo as ac
+from jaxnav.algos.on_policy import shard_local_minibatches
 from jaxnav.eval import main as eval_main
 from jaxnav.fit import fit
-from jaxnav.spec import DEFAULT_SPEC_PATH, parse_spec
-from jaxnav.tasks.objnav.config import Learning, Network, ObjNavConfig, Scenes
-from jaxnav.tasks.objnav.splits import SPLITS
-from jaxnav.tasks.objnav.trainer import make_trainer, shard_local_minibatches
+from jaxnav.splits import SPLITS
+from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 from jaxnav.train import main as train_main
 
 
@@ -47,13 +47,14 @@ def test_gae_matches_a_numpy_reference():
 
 def test_ppo_loss_on_a_hand_computed_case():
   """Two steps, two actions: ratios 2 and 0.5 hit both clips; values inside and outside the value clip."""
-  logits = jnp.log(jnp.array([[0.8, 0.2], [0.2, 0.8]]))           # π(a=0) = 0.8, π(a=0) = 0.2
+  logits = jnp.log(jnp.array([[0.8, 0.2], [0.2, 0.8]]))  # π(a=0) = 0.8, π(a=0) = 0.2
   actions = jnp.array([0, 0])
-  old = jnp.log(jnp.array([0.4, 0.4]))                            # ratios 2.0 and 0.5
+  old = jnp.log(jnp.array([0.4, 0.4]))  # ratios 2.0 and 0.5
   adv = jnp.array([1.0, -1.0])
   values, old_values, returns = jnp.array([1.0, 0.0]), jnp.array([0.5, 0.1]), jnp.array([2.0, 1.0])
-  loss, m = ac.ppo_loss(logits, values, actions, old, old_values, adv, returns, clip=0.2, value_coef=0.5,
-                        entropy_coef=0.1, normalise=False)
+  loss, m = ac.ppo_loss(
+    logits, values, actions, old, old_values, adv, returns, clip=0.2, value_coef=0.5, entropy_coef=0.1, normalise=False
+  )
   # policy: step 1 min(2·1, 1.2·1) = 1.2; step 2 min(0.5·−1, 0.8·−1) = −0.8; −mean = −0.2
   assert m["policy_loss"] == pytest.approx(-0.2, abs=1e-6)
   # value: step 1 max((1−2)², (0.5+0.2−2)²) = max(1, 1.69) = 1.69; step 2 max((0−1)², (0.1−0.1−1)²) = 1; ½·mean
@@ -66,8 +67,15 @@ def test_ppo_loss_on_a_hand_computed_case():
 
 def test_a2c_loss_on_a_hand_computed_case():
   logits = jnp.log(jnp.array([[0.5, 0.5], [0.25, 0.75]]))
-  loss, m = ac.a2c_loss(logits, jnp.array([1.0, 2.0]), jnp.array([1, 1]), jnp.array([2.0, -1.0]),
-                        jnp.array([0.0, 2.0]), value_coef=0.5, entropy_coef=0.0)
+  loss, m = ac.a2c_loss(
+    logits,
+    jnp.array([1.0, 2.0]),
+    jnp.array([1, 1]),
+    jnp.array([2.0, -1.0]),
+    jnp.array([0.0, 2.0]),
+    value_coef=0.5,
+    entropy_coef=0.0,
+  )
   policy = -(np.log(0.5) * 2.0 + np.log(0.75) * -1.0) / 2
   assert m["policy_loss"] == pytest.approx(policy, abs=1e-6)
   assert m["value_loss"] == pytest.approx(0.5 * (1.0 + 0.0) / 2, abs=1e-6)
@@ -78,41 +86,20 @@ def test_ppo_minibatches_shuffle_within_each_device_block():
   """Every env once per epoch; each minibatch takes an equal share of every device's block of envs."""
   T, B, M, shards = 3, 16, 4, 2
   envs = jnp.broadcast_to(jnp.arange(B), (T, B))
-  (mb,) = shard_local_minibatches(jax.random.key(0), (envs,), B, M, shards)   # (M, T, B/M)
+  (mb,) = shard_local_minibatches(jax.random.key(0), (envs,), B, M, shards)  # (M, T, B/M)
   mb = np.asarray(mb)
-  assert mb.shape == (M, T, B // M) and (mb == mb[:, :1]).all()           # whole sequences move together
+  assert mb.shape == (M, T, B // M) and (mb == mb[:, :1]).all()  # whole sequences move together
   assert sorted(mb[:, 0].ravel()) == list(range(B))
-  blocks = mb[:, 0] // (B // shards)                                       # (M, B/M) the block of each env
+  blocks = mb[:, 0] // (B // shards)  # (M, B/M) the block of each env
   assert (blocks.reshape(M, shards, -1) == np.arange(shards)[None, :, None]).all()
-  assert not (mb[:, 0].ravel() == np.arange(B)).all()                      # shuffled
-
-
-def tiny_toml() -> str:
-  """Two rooms, 9 rays, 30-step episodes: a house small enough to learn in seconds (the default spec edited)."""
-  text = DEFAULT_SPEC_PATH.read_text()
-  for old, new in (("grid = [3, 3]", "grid = [1, 2]"),
-                   ("min_rooms = 5", "min_rooms = 2"), ("max_rooms = 8", "max_rooms = 2"), ("rays = 33", "rays = 9"),
-                   ("max_steps = 100", "max_steps = 30")):
-    assert old in text, old
-    text = text.replace(old, new)
-  return text
-
-
-def tiny_spec():
-  return parse_spec(tomllib.loads(tiny_toml()))
-
-
-def tiny_config(**kw) -> ObjNavConfig:
-  return ObjNavConfig(envs=32, rollout=10, seeds=2, env_steps=32 * 10 * 120,
-                      learning=Learning(lr=3e-3, entropy=0.01), network=Network(hidden=32),
-                      scenes=Scenes(pool=32, train_horizon=30, eval_horizon=30), **kw)
+  assert not (mb[:, 0].ravel() == np.arange(B)).all()  # shuffled
 
 
 @pytest.fixture(scope="module")
 def tiny():
   spec, cfg = tiny_spec(), tiny_config()
   trainer = make_trainer(cfg, spec, "a2c")
-  tasks = jax.jit(trainer.tasks)()
+  tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   return spec, cfg, trainer, tasks
 
 
@@ -122,7 +109,7 @@ def test_a_tiny_house_is_learnt_end_to_end(tiny):
   spec, cfg, trainer, tasks = tiny
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   _, curves = jax.jit(lambda s, t: trainer.run(s, cfg.updates, t))(state, tasks)
-  success = np.asarray(curves["success"])                       # (S, U)
+  success = np.asarray(curves["success"])  # (S, U)
   first, last = success[:, :10].mean(1), success[:, -10:].mean(1)
   assert (last > 0.12).all() and (last > 2 * first).all(), (first, last)  # here: 0.05 -> 0.16 for both seeds
 
@@ -135,13 +122,25 @@ def test_chunks_compile_once_per_size(tiny):
   def run(state, n, tasks):
     traces.append(n)
     return trainer.run(state, n, tasks)
+
   state = jax.jit(trainer.init)(jax.random.key(1), tasks)
   curves = {k: np.full((cfg.seeds, 7), np.nan, np.float32) for k in ("success", "episodes")}
+
   def chunk(s, n, t):
     s, c = run(s, n, t)
     return s, {k: c[k] for k in curves}
-  state, _ = fit(chunk, state, curves, total=7, chunk=2, checkpoint_every=100, save=lambda *a: None,
-                 log=lambda *a: None, args=(tasks,))
+
+  state, _ = fit(
+    chunk,
+    state,
+    curves,
+    total=7,
+    chunk=2,
+    checkpoint_every=100,
+    save=lambda *a: None,
+    log=lambda *a: None,
+    args=(tasks,),
+  )
   assert traces == [2, 1] and int(state.update) == 7  # chunks 2, 2, 2 and a last 1
   assert np.isfinite(curves["success"]).all()
 
@@ -156,7 +155,7 @@ def test_resumed_from_a_checkpoint_equals_uninterrupted(tiny, tmp_path):
   straight, _ = chunk(half, tasks)
   path = checkpoint.save(tmp_path / "a2c.npz", {"state": jax.device_get(half)}, {"task": "objnav"})
   loaded, _ = checkpoint.load(path, {"state": jax.eval_shape(trainer.init, jax.random.key(2), tasks)})
-  resumed, _ = chunk(jax.device_put(loaded["state"]), jax.jit(trainer.tasks)())
+  resumed, _ = chunk(jax.device_put(loaded["state"]), jax.jit(lambda: training_tasks(trainer, cfg))())
   for a, b in zip(jax.tree_util.tree_leaves(straight.params), jax.tree_util.tree_leaves(resumed.params)):
     np.testing.assert_array_equal(a, b)
   assert int(resumed.update) == 4
@@ -168,10 +167,45 @@ def test_train_then_eval_a_tiny_run(tmp_path):
   spec = tmp_path / "tiny.toml"
   spec.write_text(tiny_toml())
   out = tmp_path / "run"
-  assert train_main(["--task", "objnav", "--spec", str(spec), "--algo", "a2c,ppo", "--envs", "8", "--rollout", "5",
-                     "--env-steps", "200", "--pool", "8", "--eval-episodes", "8", "--c-twin-episodes", "2",
-                     "--trajectories", "2", "--eval-horizon", "20", "--hidden", "16", "--minibatches", "2",
-                     "--epochs", "1", "--log-every", "5", "--out", str(out)]) == 0
+  assert (
+    train_main(
+      [
+        "--task",
+        "objnav",
+        "--spec",
+        str(spec),
+        "--algo",
+        "a2c,ppo",
+        "--envs",
+        "8",
+        "--rollout",
+        "5",
+        "--env-steps",
+        "200",
+        "--pool",
+        "8",
+        "--eval-episodes",
+        "8",
+        "--c-twin-episodes",
+        "2",
+        "--trajectories",
+        "2",
+        "--eval-horizon",
+        "20",
+        "--hidden",
+        "16",
+        "--minibatches",
+        "2",
+        "--epochs",
+        "1",
+        "--log-every",
+        "5",
+        "--out",
+        str(out),
+      ]
+    )
+    == 0
+  )
   summary = json.loads((out / "summary.json").read_text())
   for agent in ("a2c", "ppo", "random", "a2c_sampled"):
     for split in SPLITS:
@@ -181,8 +215,9 @@ def test_train_then_eval_a_tiny_run(tmp_path):
   assert set(summary["c_twin"]) == {"a2c", "ppo"} and summary["c_twin"]["a2c"]["episodes"] == 2
   for f in ("table.md", "curves.png", "trajectories.png", "curves.npz", "checkpoints/a2c.npz", "checkpoints/ppo.npz"):
     assert (out / f).exists(), f
-  assert eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out",
-                    str(tmp_path / "eval")]) == 0
+  assert (
+    eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out", str(tmp_path / "eval")]) == 0
+  )
   again = json.loads((tmp_path / "eval" / "summary.json").read_text())
   assert again["a2c"] == summary["a2c"] and again["random"] == summary["random"]
 
@@ -191,15 +226,16 @@ def test_bad_input_exits_2(tmp_path, capsys):
   keys_ckpt = tmp_path / "keys.npz"
   checkpoint.save(keys_ckpt, {"w": np.zeros(3)}, {"task": "keys"})
   for argv, message in (
-      (["--task", "objnav", "--algo", "sarsa"], "--algo 'sarsa' is unknown"),
-      (["--task", "objnav", "--agent", "gtn"], "--agent 'gtn' is unknown"),
-      (["--task", "objnav", "--envs", "3", "--devices", "2"], "3 envs per seed does not divide evenly over 2"),
-      (["--task", "objnav", "--envs", "0"], "--envs must be at least 1"),
-      (["--task", "objnav", "--rollout", "-2"], "--rollout must be at least 1"),
-      (["--task", "objnav", "--algo", "ppo", "--envs", "6", "--minibatches", "4"], "does not divide --envs 6"),
-      (["--task", "objnav", "--pool", "2000000"], "must be at least --pool"),
-      (["--task", "objnav", "--held-out-targets", "unicorn"], "'unicorn' is not a target"),
-      (["--task", "objnav", "--lr", "0"], "--lr must be positive")):
+    (["--task", "objnav", "--algo", "sarsa"], "--algo 'sarsa' is unknown"),
+    (["--task", "objnav", "--agent", "gtn"], "--agent 'gtn' is unknown"),
+    (["--task", "objnav", "--envs", "3", "--devices", "2"], "3 envs per seed does not divide evenly over 2"),
+    (["--task", "objnav", "--envs", "0"], "--envs must be at least 1"),
+    (["--task", "objnav", "--rollout", "-2"], "--rollout must be at least 1"),
+    (["--task", "objnav", "--algo", "ppo", "--envs", "6", "--minibatches", "4"], "does not divide --envs 6"),
+    (["--task", "objnav", "--pool", "2000000"], "must be at least --pool"),
+    (["--task", "objnav", "--held-out-targets", "unicorn"], "'unicorn' is not a target"),
+    (["--task", "objnav", "--lr", "0"], "--lr must be positive"),
+  ):
     out = tmp_path / "never"
     with pytest.raises(SystemExit) as e:
       code = train_main(argv + ["--out", str(out)])

@@ -1,28 +1,61 @@
 """text-MAML in the MJX houses: the study's tasks and scenarios, and `--meta maml` end to end on a tiny house
 (summary[method][scenario], the grid, the plots), and bad settings."""
+
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny import tiny_toml
 
 from jaxnav.tasks.objnav import maml as om
 from jaxnav.train import main as train_main
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_objnav import tiny_toml  # noqa: E402
 
 
 def test_maml_cli_adapts_every_method_on_every_scenario(tmp_path):
   spec = tmp_path / "tiny.toml"
   spec.write_text(tiny_toml())
   out = tmp_path / "run"
-  assert train_main(["--task", "objnav", "--meta", "maml", "--spec", str(spec), "--iterations", "2",
-                     "--meta-batch", "2", "--trajectories", "2", "--houses", "4", "--eval-tasks", "2",
-                     "--task-episodes", "2", "--adapt-updates", "2", "--train-horizon", "12", "--hidden", "8",
-                     "--log-every", "1", "--grid-inner-lr", "0.05", "--grid-outer-lr", "1e-3",
-                     "--grid-iterations", "1", "--out", str(out)]) == 0
+  assert (
+    train_main(
+      [
+        "--task",
+        "objnav",
+        "--meta",
+        "maml",
+        "--spec",
+        str(spec),
+        "--iterations",
+        "2",
+        "--meta-batch",
+        "2",
+        "--trajectories",
+        "2",
+        "--houses",
+        "4",
+        "--eval-tasks",
+        "2",
+        "--task-episodes",
+        "2",
+        "--adapt-updates",
+        "2",
+        "--train-horizon",
+        "12",
+        "--hidden",
+        "8",
+        "--log-every",
+        "1",
+        "--grid-inner-lr",
+        "0.05",
+        "--grid-outer-lr",
+        "1e-3",
+        "--grid-iterations",
+        "1",
+        "--out",
+        str(out),
+      ]
+    )
+    == 0
+  )
   summary = json.loads((out / "summary.json").read_text())
   for method in om.METHODS:
     for scenario in om.SCENARIOS:
@@ -39,13 +72,16 @@ def test_maml_cli_adapts_every_method_on_every_scenario(tmp_path):
   assert curves["outer_success"].shape == (1, 2)
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize(
+  "argv, message",
+  [
     (["--grid-inner-lr", "0.1"], "come together"),
     (["--grid-inner-lr", "x", "--grid-outer-lr", "1", "--grid-iterations", "2"], "take numbers"),
     (["--outer-lr", "-1"], "--outer-lr must be positive"),
     (["--model-support", "nope"], "unknown rule set"),
     (["--iterations", "0"], "--iterations must be at least 1"),
-])
+  ],
+)
 def test_maml_bad_settings_exit_2(argv, message, capsys, tmp_path):
   out = tmp_path / "never"
   with pytest.raises(SystemExit) as e:

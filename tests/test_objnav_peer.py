@@ -1,14 +1,15 @@
 """The objnav bench's PyTorch peer computes what jaxnav's PPO trainer computes: from the same parameters and the
 same MuJoCo C observations, the same logits and values as the "ff" actor-critic; the same GAE and PPO loss."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.algos import actor_critic as ac
+from jaxnav.algos import a2c_ppo as ac
+from jaxnav.algos.on_policy import Learning
 from jaxnav.mujoco_c import batch_observation, export_scene, lean_envs
 from jaxnav.nn.actor_critic import make_actor_critic
-from jaxnav.tasks.objnav.config import Learning
 
 torch = pytest.importorskip("torch")  # a bench-only extra
 from jaxnav.bench import torch_ppo  # noqa: E402 - imports torch
@@ -23,8 +24,9 @@ def observed(spec, env):
   """(jax obs, torch obs, prev actions) of ENVS MuJoCo C envs on 4 sampled tasks after STEPS random steps each:
   the observations the torch peer feeds its network, varied past the spawn pose, and previous actions 1 .. 4
   ('none', an episode's start, among them)."""
-  params = jax.tree_util.tree_map(np.asarray, jax.jit(jax.vmap(env.sample_params))(
-      jax.random.split(jax.random.key(0), ENVS)))
+  params = jax.tree_util.tree_map(
+    np.asarray, jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.key(0), ENVS))
+  )
   obs = batch_observation(spec, ENVS)
   envs = lean_envs(spec, [export_scene(spec, params, i) for i in range(ENVS)], obs)
   rng = np.random.default_rng(0)
@@ -82,12 +84,22 @@ def test_gae_and_ppo_loss_match_jaxnav():
   new_values = values + 0.1
 
   def loss(logits, values):
-    return ac.ppo_loss(logits, values, actions, old_log_probs, old_values, adv, ret, L.clip, L.value_coef,
-                       L.entropy)[0]
+    return ac.ppo_loss(logits, values, actions, old_log_probs, old_values, adv, ret, L.clip, L.value_coef, L.entropy)[0]
+
   value, (g_logits, g_values) = jax.value_and_grad(loss, (0, 1))(logits, new_values)
   t_logits, t_values = t(logits).requires_grad_(), t(new_values).requires_grad_()
-  t_loss = torch_ppo.ppo_loss(t_logits, t_values, t(actions).long(), t(old_log_probs), t(old_values), t(adv), t(ret),
-                              L.clip, L.value_coef, L.entropy)
+  t_loss = torch_ppo.ppo_loss(
+    t_logits,
+    t_values,
+    t(actions).long(),
+    t(old_log_probs),
+    t(old_values),
+    t(adv),
+    t(ret),
+    L.clip,
+    L.value_coef,
+    L.entropy,
+  )
   t_loss.backward()
   np.testing.assert_allclose(t_loss.item(), float(value), **TOL)
   np.testing.assert_allclose(t_logits.grad.numpy(), np.asarray(g_logits), **TOL)

@@ -1,20 +1,21 @@
 """RoomNav and BRM: the posterior and planner against hand-computed cases, the prior against the spec's hidden one, the
 env's targets and reward, the graph level against the numpy peer, and the CLI end to end."""
+
 import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_objnav import tiny_toml
+from tiny import tiny_toml
 
 import jaxnav
 from jaxnav.bench import numpy_brm
 from jaxnav.envs.roomnav import RoomNav, room_distance
+from jaxnav.eval import main as eval_main
 from jaxnav.layout import make_grid
 from jaxnav.tasks.roomnav import brm, guided, roadmap, study
 from jaxnav.tasks.roomnav.config import RoomNavConfig
-from jaxnav.eval import main as eval_main
 from jaxnav.train import main as train_main
 
 PSI0, PSI1 = 0.001, 0.15
@@ -49,15 +50,16 @@ def test_posterior_matches_bayes_rule_by_hand():
   prior = np.full((3, 3), 0.5)
   prior[0, 2] = prior[2, 0] = 0.2
   m = model_of(prior)
-  counts = brm.Counts(jnp.array([[0, 1, 0], [1, 0, 2], [0, 2, 0]], jnp.float32),
-                      jnp.array([[0, 0, 1], [0, 0, 1], [1, 1, 0]], jnp.float32))
+  counts = brm.Counts(
+    jnp.array([[0, 1, 0], [1, 0, 2], [0, 2, 0]], jnp.float32), jnp.array([[0, 0, 1], [0, 0, 1], [1, 1, 0]], jnp.float32)
+  )
   post = np.exp(np.asarray(brm.log_posterior(m, counts)))
   # (0,1): one positive, prior .5: (1 − ψ1) / ((1 − ψ1) + ψ0)
   assert post[0, 1] == pytest.approx(0.85 / (0.85 + 0.001), rel=1e-5)
   # (0,2): one negative, prior .2: .2 ψ1 / (.2 ψ1 + .8 (1 − ψ0))
   assert post[0, 2] == pytest.approx(0.2 * 0.15 / (0.2 * 0.15 + 0.8 * 0.999), rel=1e-5)
   # (1,2): two positives and one negative: W1 = .5 · .15 · .85², W0 = .5 · .999 · .001²
-  w1, w0 = 0.5 * 0.15 * 0.85 ** 2, 0.5 * 0.999 * 0.001 ** 2
+  w1, w0 = 0.5 * 0.15 * 0.85**2, 0.5 * 0.999 * 0.001**2
   assert post[1, 2] == pytest.approx(min(w1 / (w1 + w0), 1 - brm.EPS), rel=1e-5)
   # no observation: the prior
   assert post[0, 0] == pytest.approx(0.5, rel=1e-5)
@@ -69,12 +71,12 @@ def test_planner_takes_the_most_likely_path_by_hand():
     p[i, j] = p[j, i] = v
   log_p = jnp.log(jnp.asarray(p, jnp.float32))
   here = lambda *t: jnp.isin(jnp.arange(4), jnp.array(t))  # noqa: E731
-  sub, logp = brm.plan(log_p, here(0), 3)          # 0-1-3: .81 beats 0-3: .5 and 0-2-3: .56
+  sub, logp = brm.plan(log_p, here(0), 3)  # 0-1-3: .81 beats 0-3: .5 and 0-2-3: .56
   assert int(sub) == 1 and float(logp) == pytest.approx(np.log(0.81), rel=1e-5)
-  p[0, 3] = p[3, 0] = 0.85                         # now the direct edge wins
+  p[0, 3] = p[3, 0] = 0.85  # now the direct edge wins
   sub, _ = brm.plan(jnp.log(jnp.asarray(p, jnp.float32)), here(0), 3)
   assert int(sub) == 3
-  assert int(brm.plan(log_p, here(3), 3)[0]) == 3   # inside the goal: the goal
+  assert int(brm.plan(log_p, here(3), 3)[0]) == 3  # inside the goal: the goal
   assert int(brm.plan(log_p, here(0, 2), 3)[0]) in (1, 3)  # from either current type, never a current one
   np.testing.assert_allclose(brm.path_costs(log_p, 3), -np.log([0.81, 0.9, 0.7, 1.0]), rtol=1e-5)
   # the numpy peer plans the same
@@ -85,7 +87,7 @@ def test_object_goal_picks_the_room_most_likely_reached_and_holding_it():
   p = np.full((3, 3), 1e-4)
   p[0, 1] = p[1, 0] = 0.9
   p[0, 2] = p[2, 0] = 0.3
-  objects = jnp.array([[0.1], [0.5], [0.9]])        # P(room type holds the object)
+  objects = jnp.array([[0.1], [0.5], [0.9]])  # P(room type holds the object)
   # reach·hold: type 1: .9 · .5 = .45, type 2: .3 · .9 = .27, type 0 (here): 1 · .1
   assert int(brm.object_room(jnp.log(jnp.asarray(p, jnp.float32)), objects, jnp.array([True, False, False]), 0)) == 1
 
@@ -122,8 +124,11 @@ def test_learned_prior_recovers_the_hidden_room_prior(spec, houses):
     rho[prior] = agreement["spearman"]
   assert rho["mle"] >= 0.8 and rho["explore"] >= 0.7, rho
   agreement = study.prior_agreement(spec, np.asarray(brm.mle_prior(spec, train.layout).rooms))
-  assert agreement["neighbours"]["kitchen"]["learned_most"] == "dining_room" == \
-      agreement["neighbours"]["kitchen"]["hidden_most"]
+  assert (
+    agreement["neighbours"]["kitchen"]["learned_most"]
+    == "dining_room"
+    == agreement["neighbours"]["kitchen"]["hidden_most"]
+  )
   assert cfg.prior_houses == 200
 
 
@@ -164,30 +169,36 @@ def test_graph_level_numpy_peer_gives_the_same_outcomes(spec, houses):
   eps = jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings))(test, jax.random.split(jax.random.key(1), 64))
   play = jax.jit(roadmap.make_play(horizon, spec.num_rooms))
   from jaxnav.bench.roomnav import numpy_episodes
+
   for policy in (roadmap.RANDOM, roadmap.PURE, roadmap.BRM):
     ours = np.stack([np.asarray(x) for x in play(model, eps, policy, 30)], 1)
     theirs = numpy_episodes(model, eps, policy, 30, horizon)
     np.testing.assert_array_equal(ours, theirs)
-  assert ours[:, 0].mean() > 0.5   # BRM with the roadmap controller reaches most targets in 500 steps
+  assert ours[:, 0].mean() > 0.5  # BRM with the roadmap controller reaches most targets in 500 steps
 
 
 def test_controller_returns_are_discounted_per_decision():
   from jaxnav.tasks.roomnav.controller import returns
+
   decided = jnp.array([[1], [0], [1], [0], [0]], bool)
   success = jnp.array([[0], [0], [0], [0], [1]], bool)
-  steps = guided.Step(jnp.ones((5, 1), bool), decided, jnp.zeros((5, 1, 4)), jnp.zeros((5, 1), jnp.int32),
-                      jnp.zeros((5, 1, 2)), success)
+  steps = guided.Step(
+    jnp.ones((5, 1), bool), decided, jnp.zeros((5, 1, 4)), jnp.zeros((5, 1), jnp.int32), jnp.zeros((5, 1, 2)), success
+  )
   g = np.asarray(returns(steps, 0.1, 2.0, 0.9))[:, 0]
-  assert g[2] == pytest.approx(-0.1 + 2.0)                 # the last proposal and the success after it
+  assert g[2] == pytest.approx(-0.1 + 2.0)  # the last proposal and the success after it
   assert g[0] == pytest.approx(-0.1 + 0.9 * (-0.1 + 2.0))  # one proposal earlier: discounted once
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize(
+  "argv, message",
+  [
     (["--exploration-steps", "abc"], "take numbers"),
     (["--psi0", "2"], "probabilities in (0, 1)"),
     (["--distance-bins", "5,3"], "increasing edges"),
     (["--prior-houses", "9999"], "exceeds --pool"),
-])
+  ],
+)
 def test_bad_roomnav_settings_exit_2(argv, message, capsys, tmp_path):
   out = tmp_path / "never"
   with pytest.raises(SystemExit) as e:
@@ -197,10 +208,42 @@ def test_bad_roomnav_settings_exit_2(argv, message, capsys, tmp_path):
   assert not out.exists()
 
 
-TINY = ["--core", "ff", "--algo", "a2c", "--env-steps", "2560", "--envs", "16", "--rollout", "20", "--pool", "64",
-        "--prior-houses", "32", "--validation-episodes", "8", "--psi-search-rounds", "1", "--controller-updates", "1",
-        "--controller-envs", "4", "--controller-horizon", "60", "--horizons", "60,120", "--exploration-steps", "30",
-        "--eval-episodes", "8", "--roadmap-episodes", "32", "--log-every", "4"]
+TINY = [
+  "--core",
+  "ff",
+  "--algo",
+  "a2c",
+  "--env-steps",
+  "2560",
+  "--envs",
+  "16",
+  "--rollout",
+  "20",
+  "--pool",
+  "64",
+  "--prior-houses",
+  "32",
+  "--validation-episodes",
+  "8",
+  "--psi-search-rounds",
+  "1",
+  "--controller-updates",
+  "1",
+  "--controller-envs",
+  "4",
+  "--controller-horizon",
+  "60",
+  "--horizons",
+  "60,120",
+  "--exploration-steps",
+  "30",
+  "--eval-episodes",
+  "8",
+  "--roadmap-episodes",
+  "32",
+  "--log-every",
+  "4",
+]
 
 
 def test_cli_runs_the_whole_study_end_to_end(tmp_path):
@@ -218,7 +261,22 @@ def test_cli_runs_the_whole_study_end_to_end(tmp_path):
   assert set(summary["roadmap_controller"]) == {f"{p}_N30" for p in ("random", "pure_subpolicy", "brm")}
   for f in ("table.md", "success_vs_distance.png", "controller_vs_brm.png", "prior.png", "roadmap.png"):
     assert (out / f).exists(), f
-  assert eval_main(["--task", "roomnav", "--checkpoint", str(out), "--spec", str(spec), "--eval-episodes", "4",
-                    "--out", str(tmp_path / "eval")]) == 0
+  assert (
+    eval_main(
+      [
+        "--task",
+        "roomnav",
+        "--checkpoint",
+        str(out),
+        "--spec",
+        str(spec),
+        "--eval-episodes",
+        "4",
+        "--out",
+        str(tmp_path / "eval"),
+      ]
+    )
+    == 0
+  )
   again = json.loads((tmp_path / "eval" / "summary.json").read_text())
   assert set(guided.POLICIES) <= set(again)

@@ -1,22 +1,19 @@
 """SAVN in the MJX houses: the learned loss against a loop convolution, the meta-gradient of the inner loop against
 finite differences (float64), the per-episode adaptation, and the CLI on a tiny run."""
+
 import dataclasses
-import sys
-from pathlib import Path
 
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny import tiny_config, tiny_spec
 
+from jaxnav.nn.actor_critic import Network
 from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.tasks.objnav import savn
-from jaxnav.tasks.objnav.config import Network
-from jaxnav.tasks.objnav.trainer import make_env, make_net, training_tasks
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_objnav import tiny_config, tiny_spec  # noqa: E402
+from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 
 
 def conv1d_loop(x, w, b, dilation):
@@ -44,8 +41,8 @@ def tiny_savn():
   spec = tiny_spec()
   cfg = dataclasses.replace(tiny_config(), network=Network(hidden=4, class_dim=2))
   env = make_env(cfg, spec, 30)
-  net = make_net(cfg, spec, env.num_actions, "a2c")
-  tasks = jax.jit(lambda: training_tasks(env, cfg))()
+  net = make_net(cfg, spec, env.num_actions, "plain")
+  tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   return spec, cfg, env, net, tasks
 
 
@@ -55,9 +52,15 @@ def played(env, net, tasks, adaptation, mode=1, n=3, key=0):
   params = {"net": net.init(jax.random.key(1)), "loss": episodic.loss.init(jax.random.key(2))}
   pick = lambda x: x[:n]  # noqa: E731
   steps, theta = jax.jit(episodic.play, static_argnums=7)(
-      params["net"], params["loss"], jax.tree_util.tree_map(pick, tasks.pool.params),
-      jax.tree_util.tree_map(pick, tasks.pool.obs), jax.tree_util.tree_map(pick, tasks.pool.state),
-      jax.random.key(key), mode, 30)
+    params["net"],
+    params["loss"],
+    jax.tree_util.tree_map(pick, tasks.pool.params),
+    jax.tree_util.tree_map(pick, tasks.pool.obs),
+    jax.tree_util.tree_map(pick, tasks.pool.state),
+    jax.random.key(key),
+    mode,
+    30,
+  )
   return episodic, params, steps, theta
 
 
@@ -71,7 +74,8 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
   steps = steps._replace(alive=jnp.ones_like(steps.alive), done=jnp.zeros_like(steps.done).at[:, -1].set(True))
   with jax.enable_x64(True):
     to64 = lambda t: jax.tree_util.tree_map(  # noqa: E731
-        lambda x: jnp.asarray(x, jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x, t)
+      lambda x: jnp.asarray(x, jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x, t
+    )
     p64, s64 = to64(params), to64(steps)
     # the advantages are constants of the A2C loss: hold them at θ₀'s for the finite differences too
     critic = episodic.replay(p64["net"], p64["loss"], s64)[1]
@@ -89,7 +93,9 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
     loss_grad = jax.flatten_util.ravel_pytree(grad["loss"])[0]
     assert float(jnp.abs(loss_grad).max()) > 1e-6  # φ is learnt through the adaptation
     first = savn.make_episodic(env, net, adaptation._replace(first_order=True))
-    g1 = jax.flatten_util.ravel_pytree(jax.grad(lambda p: savn.meta_loss(first, p, s64, cfg.learning, critic)[0])(p64))[0]
+    g1 = jax.flatten_util.ravel_pytree(jax.grad(lambda p: savn.meta_loss(first, p, s64, cfg.learning, critic)[0])(p64))[
+      0
+    ]
     assert float(jnp.abs(g1 - g_flat).max()) > 1e-4
 
 
@@ -99,7 +105,7 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
   played logits."""
   spec, cfg, env, net, tasks = tiny_savn
   episodic, params, steps, theta = played(env, net, tasks, savn.Adaptation(lr=0.5), mode=0)
-  w0, w = params["net"]["mix"]["w"], np.asarray(theta["mix"]["w"])         # (in, h), (n, in, h)
+  w0, w = params["net"]["mix"]["w"], np.asarray(theta["mix"]["w"])  # (in, h), (n, in, h)
   first_segment_alive = np.asarray(steps.alive[:, 5] & ~steps.done[:, 5])
   moved = np.abs(w - w0[None]).max((1, 2)) > 0
   np.testing.assert_array_equal(moved, first_segment_alive)
@@ -117,18 +123,52 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
 def test_savn_cli_trains_scores_and_reevaluates(tmp_path):
   """`--meta savn` end to end on the tiny house: a plain and an adapting run, summary[run][split] with success,
   SPL and their intervals, the plots; jaxnav.eval --meta savn reproduces the scores from the checkpoints."""
-  from jaxnav.eval import main as eval_main
-  from jaxnav.tasks.objnav.splits import SPLITS
-  from jaxnav.train import main as train_main
   import json
-  from test_objnav import tiny_toml
+
+  from tiny import tiny_toml
+
+  from jaxnav.eval import main as eval_main
+  from jaxnav.splits import SPLITS
+  from jaxnav.train import main as train_main
+
   spec = tmp_path / "tiny.toml"
   spec.write_text(tiny_toml())
   out = tmp_path / "run"
-  assert train_main(["--task", "objnav", "--meta", "savn", "--spec", str(spec), "--agent", "gcn_input,savn",
-                     "--envs", "4", "--episodes", "8", "--pool", "8", "--eval-episodes", "4", "--trajectories", "2",
-                     "--train-horizon", "24", "--eval-horizon", "24", "--hidden", "8", "--log-every", "1",
-                     "--out", str(out)]) == 0
+  assert (
+    train_main(
+      [
+        "--task",
+        "objnav",
+        "--meta",
+        "savn",
+        "--spec",
+        str(spec),
+        "--agent",
+        "gcn_input,savn",
+        "--envs",
+        "4",
+        "--episodes",
+        "8",
+        "--pool",
+        "8",
+        "--eval-episodes",
+        "4",
+        "--trajectories",
+        "2",
+        "--train-horizon",
+        "24",
+        "--eval-horizon",
+        "24",
+        "--hidden",
+        "8",
+        "--log-every",
+        "1",
+        "--out",
+        str(out),
+      ]
+    )
+    == 0
+  )
   summary = json.loads((out / "summary.json").read_text())
   for name in ("gcn_input", "savn", "random"):
     for split in SPLITS:
@@ -138,22 +178,41 @@ def test_savn_cli_trains_scores_and_reevaluates(tmp_path):
   for f in ("table.md", "curves.png", "trajectories.png", "checkpoints/savn.npz", "checkpoints/gcn_input.npz"):
     assert (out / f).exists(), f
   assert "distil-adapt" in (out / "table.md").read_text()
-  assert eval_main(["--task", "objnav", "--meta", "savn", "--checkpoint", str(out), "--spec", str(spec), "--out",
-                    str(tmp_path / "eval")]) == 0
+  assert (
+    eval_main(
+      [
+        "--task",
+        "objnav",
+        "--meta",
+        "savn",
+        "--checkpoint",
+        str(out),
+        "--spec",
+        str(spec),
+        "--out",
+        str(tmp_path / "eval"),
+      ]
+    )
+    == 0
+  )
   again = json.loads((tmp_path / "eval" / "summary.json").read_text())
   assert again["savn"] == summary["savn"] and again["gcn_input"] == summary["gcn_input"]
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize(
+  "argv, message",
+  [
     (["--agent", "gtn_savnx"], "--agent 'gtn_savnx' is unknown"),
     (["--agent", "savn,savn"], "each run once"),
     (["--core", "ff"], "reads the LSTM's hidden state"),
     (["--train-horizon", "10"], "--train-horizon 10 is shorter than --adaptations 4 x --adapt-every 6"),
     (["--inner-lr", "0"], "--inner-lr must be positive"),
     (["--episodes", "0"], "--episodes must be at least 1"),
-])
+  ],
+)
 def test_savn_bad_settings_exit_2(argv, message, capsys, tmp_path):
   from jaxnav.train import main as train_main
+
   out = tmp_path / "never"
   with pytest.raises(SystemExit) as e:
     raise SystemExit(train_main(["--task", "objnav", "--meta", "savn", *argv, "--out", str(out)]))
@@ -165,6 +224,7 @@ def test_savn_bad_settings_exit_2(argv, message, capsys, tmp_path):
 def test_eval_refuses_a_foreign_checkpoint(tmp_path, capsys):
   from jaxnav import checkpoint
   from jaxnav.eval import main as eval_main
+
   path = checkpoint.save(tmp_path / "a2c.npz", {"w": np.zeros(3)}, {"task": "objnav"})
   assert eval_main(["--task", "objnav", "--meta", "savn", "--checkpoint", str(path), "--out", str(tmp_path / "e")]) == 2
   assert "not objnav --meta savn" in capsys.readouterr().err

@@ -1,4 +1,5 @@
 """The committed word-vector table carries real semantic structure."""
+
 import numpy as np
 import pytest
 
@@ -13,8 +14,10 @@ def test_table_covers_spec_and_is_normalised(spec):
   assert "MiniLM" in load_embeddings()[1]
 
 
-@pytest.mark.parametrize("a, near, far", [("cup", "glass", "sofa"), ("pants", "t-shirt", "milk"),
-                                          ("fork", "knife", "bed"), ("milk", "juice", "socks")])
+@pytest.mark.parametrize(
+  "a, near, far",
+  [("cup", "glass", "sofa"), ("pants", "t-shirt", "milk"), ("fork", "knife", "bed"), ("milk", "juice", "socks")],
+)
 def test_semantic_neighbours(a, near, far):
   va, vn, vf = vectors([a, near, far])
   assert cosine(va, vn) > cosine(va, vf)

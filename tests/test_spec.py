@@ -1,4 +1,5 @@
 """Scene specs: the default loads; malformed files fail with one line naming the field and exit code 2."""
+
 import subprocess
 import sys
 import tomllib
@@ -14,8 +15,16 @@ def raw_default():
 
 
 def test_default_spec_has_seed_vocabularies(spec):
-  assert set(spec.room_names) == {"kitchen", "living_room", "dining_room", "bedroom", "bathroom", "office",
-                                  "garage", "outdoor"}
+  assert set(spec.room_names) == {
+    "kitchen",
+    "living_room",
+    "dining_room",
+    "bedroom",
+    "bathroom",
+    "office",
+    "garage",
+    "outdoor",
+  }
   keys = spec.ruleset("keys")
   assert keys.shape == (20, spec.num_furniture)
   np.testing.assert_allclose(keys.sum(1), 1.0)
@@ -33,7 +42,9 @@ def test_random_rulesets_are_seeded_and_distinct(spec):
   assert ((a > 0).sum(1) <= 4).all()
 
 
-@pytest.mark.parametrize("edit, field", [
+@pytest.mark.parametrize(
+  "edit, field",
+  [
     (lambda r: r["house"].update(cell_size="big"), "house.cell_size"),
     (lambda r: r["house"].update(grid=[3]), "house.grid"),
     (lambda r: r["house"].update(min_rooms=9, max_rooms=6), "house.min_rooms"),
@@ -43,7 +54,8 @@ def test_random_rulesets_are_seeded_and_distinct(spec):
     (lambda r: r["sensor"].update(rays=-3), "sensor.rays"),
     (lambda r: r["rooms"]["kitchen"].update(colour="#ffffff"), "rooms.kitchen.colour"),
     (lambda r: r.update(roof=1), "roof"),
-])
+  ],
+)
 def test_bad_fields_are_named(edit, field):
   raw = raw_default()
   edit(raw)
@@ -61,6 +73,9 @@ def test_malformed_spec_file_exits_2_with_one_line(tmp_path):
   assert len(lines) == 1 and "house.door_width" in lines[0] and "Traceback" not in out.stderr
   broken = tmp_path / "broken.toml"
   broken.write_text("[house\ngrid = ")
-  out = subprocess.run([sys.executable, "-m", "jaxnav.scenes", "render", "--spec", str(broken), "--out",
-                        str(tmp_path / "m.png")], capture_output=True, text=True)
+  out = subprocess.run(
+    [sys.executable, "-m", "jaxnav.scenes", "render", "--spec", str(broken), "--out", str(tmp_path / "m.png")],
+    capture_output=True,
+    text=True,
+  )
   assert out.returncode == 2 and "not valid TOML" in out.stderr and not (tmp_path / "m.png").exists()

@@ -1,4 +1,5 @@
 """The flax-free pytree dataclass."""
+
 import jax
 import jax.numpy as jnp
 import pytest

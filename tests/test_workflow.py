@@ -1,5 +1,6 @@
 """The research loop on a tiny keys study: outputs and logs, evaluation of a run, interrupt + resume (bitwise),
 the NaN guard, sharded == single-device, atomic checkpoints under a kill, and the exit-2 error cases."""
+
 import json
 import os
 import shutil
@@ -22,8 +23,22 @@ from jaxnav.tasks.keys.run import train_variant
 from jaxnav.train import main
 from jaxnav.workflow import Job, RunConfig
 
-TINY = ["--models", "2", "--inits", "2", "--train-episodes", "60", "--eval-episodes", "8", "--houses", "16",
-        "--log-every", "5", "--checkpoint-every", "10"]
+TINY = [
+  "--models",
+  "2",
+  "--inits",
+  "2",
+  "--train-episodes",
+  "60",
+  "--eval-episodes",
+  "8",
+  "--houses",
+  "16",
+  "--log-every",
+  "5",
+  "--checkpoint-every",
+  "10",
+]
 FULL = TINY + ["--pretrain-steps", "100", "--embodied-episodes", "2"]
 
 
@@ -49,8 +64,7 @@ def assert_losses_agree(a, b):
 def metrics(run):
   """{(run name, update): record without its timing} of DIR/metrics.jsonl."""
   records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
-  return {(r["run"], r["update"]): {k: v for k, v in r.items() if k not in ("time", "updates_per_s")}
-          for r in records}
+  return {(r["run"], r["update"]): {k: v for k, v in r.items() if k not in ("time", "updates_per_s")} for r in records}
 
 
 def exit_code(argv, capsys) -> tuple[int, str]:
@@ -102,8 +116,12 @@ def test_eval_of_a_run_reproduces_its_summary(run, tmp_path, capsys):
   checkpoint.save(tmp_path / "objnav.npz", {"w": np.zeros(3)}, {"task": "objnav"})
   (tmp_path / "empty").mkdir()
   (tmp_path / "corrupt.npz").write_bytes((run / "checkpoints" / "gcn.npz").read_bytes()[:2000])
-  for bad, message in ((tmp_path / "objnav.npz", "not the keys study"), (tmp_path / "empty", "no checkpoints"),
-                       (tmp_path / "missing", "no such checkpoint"), (tmp_path / "corrupt.npz", "not a readable")):
+  for bad, message in (
+    (tmp_path / "objnav.npz", "not the keys study"),
+    (tmp_path / "empty", "no checkpoints"),
+    (tmp_path / "missing", "no such checkpoint"),
+    (tmp_path / "corrupt.npz", "not a readable"),
+  ):
     code = jaxnav_eval.main(["--checkpoint", str(bad), "--out", str(tmp_path / "never")])
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1, err
@@ -123,7 +141,7 @@ def test_interrupted_then_resumed_run_is_bitwise_identical(run, tmp_path, interr
   for name in ("gcn", "gcn_pretrained"):
     assert same_arrays(run / "checkpoints" / f"{name}.npz", part / "checkpoints" / f"{name}.npz")
   assert same_arrays(run / "curves.npz", part / "curves.npz")
-  drop_run = (lambda d: {k: v for k, v in json.loads((d / "summary.json").read_text()).items() if k != "run"})
+  drop_run = lambda d: {k: v for k, v in json.loads((d / "summary.json").read_text()).items() if k != "run"}
   assert drop_run(run) == drop_run(part)
   assert metrics(run) == metrics(part)  # update 5 from the first process, the rest after resuming
 
@@ -144,8 +162,9 @@ def test_resume_refuses_another_config(run, tmp_path, capsys):
 
 def test_nan_guard_stops_with_the_update_and_keeps_the_last_good_checkpoint(tmp_path, capsys):
   out = tmp_path / "diverged"
-  code, err = exit_code(TINY + ["--pretrain-steps", "0", "--embodied-episodes", "0", "--lr", "1e30",
-                                "--out", str(out)], capsys)
+  code, err = exit_code(
+    TINY + ["--pretrain-steps", "0", "--embodied-episodes", "0", "--lr", "1e30", "--out", str(out)], capsys
+  )
   assert code == 3 and "non-finite loss at update 2 of 30" in err and err.count("\n") == 1, err
   meta = checkpoint.read_meta(out / "resume" / "gcn.npz")
   assert meta["update"] == 0 and not (out / "summary.json").exists()
@@ -179,12 +198,32 @@ def test_two_processes_train_like_one(run, tmp_path):
   with socket.socket() as s:
     s.bind(("localhost", 0))
     port = s.getsockname()[1]
-  cmd = [sys.executable, "-m", "jaxnav.train", *TINY, "--pretrain-steps", "0", "--eval-episodes", "0",
-         "--devices", "2", "--coordinator", f"localhost:{port}", "--num-processes", "2", "--out", str(out)]
+  cmd = [
+    sys.executable,
+    "-m",
+    "jaxnav.train",
+    *TINY,
+    "--pretrain-steps",
+    "0",
+    "--eval-episodes",
+    "0",
+    "--devices",
+    "2",
+    "--coordinator",
+    f"localhost:{port}",
+    "--num-processes",
+    "2",
+    "--out",
+    str(out),
+  ]
   flags = os.environ["XLA_FLAGS"].replace("device_count=2", "device_count=1")  # one device each, same flags
   env = {**os.environ, "XLA_FLAGS": flags}
-  procs = [subprocess.Popen(cmd + ["--process-id", str(i)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True) for i in (0, 1)]
+  procs = [
+    subprocess.Popen(
+      cmd + ["--process-id", str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    for i in (0, 1)
+  ]
   logs = [p.communicate(timeout=600)[0] for p in procs]
   assert [p.returncode for p in procs] == [0, 0], logs
   assert "process 1: training done" in logs[1]
@@ -200,8 +239,10 @@ def test_checkpoint_survives_a_kill_while_saving(tmp_path):
   path = tmp_path / "c.npz"
   old = {"w": np.arange(10, dtype=np.float32)}
   checkpoint.save(path, old, {"n": 1})
-  code = (f"import numpy as np; from jaxnav import checkpoint\n"
-          f"checkpoint.save({str(path)!r}, {{'w': np.ones(100_000_000, np.float32)}}, {{'n': 2}})\n")
+  code = (
+    f"import numpy as np; from jaxnav import checkpoint\n"
+    f"checkpoint.save({str(path)!r}, {{'w': np.ones(100_000_000, np.float32)}}, {{'n': 2}})\n"
+  )
   child = subprocess.Popen([sys.executable, "-c", code])
   tmp = path.with_name(path.name + ".tmp")
   deadline = time.time() + 60
@@ -215,7 +256,9 @@ def test_checkpoint_survives_a_kill_while_saving(tmp_path):
   assert meta == {"n": 1}
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize(
+  "argv, message",
+  [
     (["--task", "pointnav"], "--task 'pointnav' is unknown"),
     (["--agent", "ppo"], "--agent 'ppo' is unknown"),
     (["--lr-schedule", "cosine"], "unrecognized arguments"),
@@ -234,7 +277,8 @@ def test_checkpoint_survives_a_kill_while_saving(tmp_path):
     (["--config", "{tmp}/bad.toml"], "not valid TOML"),
     (["--out", "{tmp}/file/run"], "Not a directory"),
     (["--out", "{tmp}/busy"], "exists and is not empty"),
-])
+  ],
+)
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
   (tmp_path / "bad.toml").write_text("models = \n")
   (tmp_path / "file").write_text("")

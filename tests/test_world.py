@@ -1,4 +1,5 @@
 """MJX against MuJoCo C on the exported MJCF: ray scans and physics, with named tolerances."""
+
 import dataclasses
 import math
 import subprocess
@@ -14,8 +15,8 @@ from jaxnav.envs.objnav import DONE
 from jaxnav.mujoco_c import MujocoObjectNav, MujocoScene, velocity_command
 from jaxnav.spec import DEFAULT_SPEC_PATH, SpecError
 
-RAY_DEPTH_TOL = 1e-4   # metres; float32 MJX against float64 C at identical poses
-PHYSICS_TOL = 1e-3     # metres / radians after 100 physics steps, contacts included
+RAY_DEPTH_TOL = 1e-4  # metres; float32 MJX against float64 C at identical poses
+PHYSICS_TOL = 1e-3  # metres / radians after 100 physics steps, contacts included
 EPISODE_DEPTH_TOL = 1e-3  # metres, over a 500-physics-step episode
 
 
@@ -49,8 +50,11 @@ def test_exported_mjcf_matches_the_layout_and_the_physics_model(env, scenes):
     obj_c, obj_j = scene.model, phys
     for part in name.split("."):
       obj_c, obj_j = getattr(obj_c, part), getattr(obj_j, part)
-    np.testing.assert_allclose(np.asarray(obj_c)[-1:] if name == "body_mass" else obj_c,
-                               np.asarray(obj_j)[-1:] if name == "body_mass" else obj_j, rtol=1e-6)
+    np.testing.assert_allclose(
+      np.asarray(obj_c)[-1:] if name == "body_mass" else obj_c,
+      np.asarray(obj_j)[-1:] if name == "body_mass" else obj_j,
+      rtol=1e-6,
+    )
 
 
 def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
@@ -61,8 +65,9 @@ def test_ray_scan_matches_mujoco_c(env, scenes, mjx_scan):
     # Poses: the spawn, a dozen roadmap nodes (room centres, doors, approach poses), and inside each target
     # object (not solid: the robot may stand on one, and both casters then report its exit face).
     nodes = np.asarray(world.make_grid(env.spec).node_pos)[layout.node_mask]
-    xy = np.concatenate([layout.spawn[None, :2], nodes[:: max(1, len(nodes) // 12)],
-                         layout.target_pos[layout.target_class >= 0]])
+    xy = np.concatenate(
+      [layout.spawn[None, :2], nodes[:: max(1, len(nodes) // 12)], layout.target_pos[layout.target_class >= 0]]
+    )
     for p in xy:
       pose = np.array([p[0], p[1], rng.uniform(-math.pi, math.pi)], np.float32)
       depth, cls = map(np.asarray, mjx_scan(params, jnp.asarray(pose)))
@@ -137,8 +142,9 @@ def test_contact_proxies_hold_at_corners_and_door_frames(env, spec, layouts):
   """At every tight spot of 64 houses, with_contact_proxies itself is called: every wall or piece of furniture
   within reach of the robot is among its proxies (corners are where most obstacles crowd in)."""
   reach, k = world.contact_reach(spec), spec.physics["contact_proxies"]
-  proxies = jax.jit(jax.vmap(lambda g, xy: world.with_contact_proxies(spec, env.world.physics, g, xy).geom_pos[:k],
-                             in_axes=(None, 0)))
+  proxies = jax.jit(
+    jax.vmap(lambda g, xy: world.with_contact_proxies(spec, env.world.physics, g, xy).geom_pos[:k], in_axes=(None, 0))
+  )
   geoms = jax.jit(jax.vmap(lambda l: world.layout_geoms(spec, l)))(jax.tree_util.tree_map(lambda x: x[:64], layouts))
   geoms = jax.tree_util.tree_map(np.asarray, geoms)
   solid = world.solid_mask(spec)
@@ -149,9 +155,9 @@ def test_contact_proxies_hold_at_corners_and_door_frames(env, spec, layouts):
     on = solid & (g.pos[:, 2] > 0)
     xy = _tight_spots(spec, layout)
     gap = world._box_gap(xy, g.pos[on, :2], g.size[on, :2])
-    xy = xy[gap.min(1) >= spec.robot["radius"] - 1e-6]                  # where the robot can stand
+    xy = xy[gap.min(1) >= spec.robot["radius"] - 1e-6]  # where the robot can stand
     gap = world._box_gap(xy, g.pos[on, :2], g.size[on, :2])
-    got = np.asarray(proxies(g, jnp.asarray(xy, jnp.float32)))        # (P, k, 3)
+    got = np.asarray(proxies(g, jnp.asarray(xy, jnp.float32)))  # (P, k, 3)
     for p in range(len(xy)):
       need = g.pos[on][gap[p] < reach]
       assert all(np.isclose(got[p], n, atol=1e-6).all(-1).any() for n in need), f"house {i}, robot at {xy[p]}"
@@ -173,12 +179,16 @@ def test_controller_reaches_goal(env, scenes):
 @pytest.fixture(scope="module")
 def episode(env):
   """jit(params, actions (T,)) -> first observation and per step (obs, reward, done, truncated) of ObjectNav."""
+
   def run(params, actions):
     obs, state = env.reset(jax.random.key(0), params)
+
     def body(state, a):
       obs, state, reward, done, info = env.step(jax.random.key(0), state, a, params)
       return state, (obs, reward, done, info["truncated"])
+
     return obs, jax.lax.scan(body, state, actions)[1]
+
   return jax.jit(run)
 
 
@@ -188,8 +198,14 @@ def test_mujoco_c_twin_matches_objectnav_over_an_episode(env, scenes, episode, h
   and turns, Done at the end) gives the same observations, rewards and terminations."""
   params, _ = scenes[house]
   h = jax.tree_util.tree_map(np.asarray, params)
-  twin = MujocoObjectNav(env.spec, world.to_mjcf(env.spec, h.geoms, h.layout.spawn), h.geoms.cls, h.layout.spawn,
-                         h.layout.room_type, int(h.target))
+  twin = MujocoObjectNav(
+    env.spec,
+    world.to_mjcf(env.spec, h.geoms, h.layout.spawn),
+    h.geoms.cls,
+    h.layout.spawn,
+    h.layout.room_type,
+    int(h.target),
+  )
   actions = np.random.default_rng(house).integers(0, DONE, env.spec.actions["max_steps"])
   actions[-1] = DONE
   first, (obs, reward, done, truncated) = jax.tree_util.tree_map(np.asarray, episode(params, jnp.asarray(actions)))

@@ -6,6 +6,7 @@ RL inner loops sample inside the loop with the adapted parameters. Meta-paramete
 α a scalar, one per leaf (distil-adapt's α per parameter set) or one per element (Meta-SGD) — see `inner_lr`.
 Everything is a pure function; a meta-batch of tasks is one `jax.vmap`, a grid of hyper-parameters another.
 """
+
 from typing import Callable
 
 import jax
@@ -50,34 +51,49 @@ def adapt(loss: Callable, params, lr, batches, *, first_order: bool = False, mas
   `mask` is a pytree of Python bools like params: leaves marked False are not adapted. Returns the adapted
   parameters and the (k, ...) metrics of each step, measured before it.
   """
-  return jax.lax.scan(lambda p, batch: sgd_step(loss, p, lr, batch, first_order=first_order, mask=mask), params,
-                      batches)
+  return jax.lax.scan(
+    lambda p, batch: sgd_step(loss, p, lr, batch, first_order=first_order, mask=mask), params, batches
+  )
 
 
 def task_loss(loss: Callable, meta_params, train_batches, val_batch, *, first_order: bool = False, mask=None):
   """One task's MAML objective: loss(adapt(θ, α, train_batches), val_batch), with inner and outer metrics."""
-  adapted, inner = adapt(loss, meta_params["params"], meta_params["lr"], train_batches,
-                         first_order=first_order, mask=mask)
+  adapted, inner = adapt(
+    loss, meta_params["params"], meta_params["lr"], train_batches, first_order=first_order, mask=mask
+  )
   value, outer = loss(adapted, val_batch)
   return value, {"inner": inner, "outer": {"loss": value, **outer}}
 
 
-def meta_loss(loss: Callable, meta_params, train_batches, val_batches, *, first_order: bool = False, mask=None,
-              learn_lr: bool = False):
+def meta_loss(
+  loss: Callable,
+  meta_params,
+  train_batches,
+  val_batches,
+  *,
+  first_order: bool = False,
+  mask=None,
+  learn_lr: bool = False,
+):
   """The mean of task_loss over a meta-batch (leading axis B of train_batches (B, k, ...) and val_batches (B, ...))."""
   if not learn_lr:
     meta_params = {**meta_params, "lr": jax.lax.stop_gradient(meta_params["lr"])}
   values, metrics = jax.vmap(lambda t, v: task_loss(loss, meta_params, t, v, first_order=first_order, mask=mask))(
-      train_batches, val_batches)
+    train_batches, val_batches
+  )
   return values.mean(), metrics
 
 
 def make_meta_update(loss: Callable, opt, *, first_order: bool = False, mask=None, learn_lr: bool = False):
   """update(meta_params, opt_state, train_batches, val_batches) -> (meta_params, opt_state, metrics): one outer step
   of `opt` (an optim.Optimizer over the meta-parameters) on the meta-batch's mean post-adaptation loss."""
+
   def update(meta_params, opt_state, train_batches, val_batches):
-    grads, metrics = jax.grad(lambda mp: meta_loss(loss, mp, train_batches, val_batches, first_order=first_order,
-                                                   mask=mask, learn_lr=learn_lr), has_aux=True)(meta_params)
+    grads, metrics = jax.grad(
+      lambda mp: meta_loss(loss, mp, train_batches, val_batches, first_order=first_order, mask=mask, learn_lr=learn_lr),
+      has_aux=True,
+    )(meta_params)
     meta_params, opt_state = opt.update(grads, opt_state, meta_params)
     return meta_params, opt_state, metrics
+
   return update

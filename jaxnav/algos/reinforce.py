@@ -1,14 +1,17 @@
 """REINFORCE (Williams 1992): ∇J = E[Σ_t ∇log π(a_t|s_t) v_t] with v_t the return from step t."""
+
 import jax
 import jax.numpy as jnp
 
 
 def returns(rewards: jax.Array, mask: jax.Array, gamma: float) -> jax.Array:
   """(T,) discounted returns-to-go over the masked steps (one episode; vmap for batches)."""
+
   def back(carry, x):
     r, m = x
     g = jnp.where(m, r + gamma * carry, 0.0)
     return g, g
+
   _, out = jax.lax.scan(back, jnp.zeros(()), (rewards, mask), reverse=True)
   return out
 

@@ -4,6 +4,7 @@ A process's device count is fixed when jax starts, so each count runs in its own
 command with `--worker N`), alternately, `--rounds` times; each worker reports the median of `--repeats` timed
 chunks after compiling, and the ratio is taken between the medians.
 """
+
 import json
 import os
 import statistics
@@ -15,6 +16,7 @@ import time
 def worker(args) -> dict:
   """In a process started with N host devices: compile a chunk of the study's training, time it."""
   import jax  # here, in a worker process started with its own XLA_FLAGS
+
   from jaxnav import devices
   from jaxnav.spec import load_spec
   from jaxnav.tasks.keys.config import KeysConfig
@@ -49,9 +51,25 @@ def compare(args) -> dict:
   rates, compile_s = {n: [] for n in counts}, {n: [] for n in counts}
   for _ in range(args.rounds):
     for n in counts:
-      cmd = [sys.executable, "-m", "jaxnav.bench", "devices", "--worker", str(n), "--models", str(args.models),
-             "--inits", str(args.inits), "--chunk", str(args.chunk), "--repeats", str(args.repeats), "--out", "",
-             "--json"]
+      cmd = [
+        sys.executable,
+        "-m",
+        "jaxnav.bench",
+        "devices",
+        "--worker",
+        str(n),
+        "--models",
+        str(args.models),
+        "--inits",
+        str(args.inits),
+        "--chunk",
+        str(args.chunk),
+        "--repeats",
+        str(args.repeats),
+        "--out",
+        "",
+        "--json",
+      ]
       if args.spec:
         cmd += ["--spec", args.spec]
       env = {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n}"}
@@ -62,9 +80,13 @@ def compare(args) -> dict:
       rates[n] += out["episodes_per_s"]
       compile_s[n].append(out["compile_s"])
   median = {n: statistics.median(r) for n, r in rates.items()}
-  return {"benchmark": "devices", "agents": args.models * args.inits, "updates_per_chunk": args.chunk,
-          "episodes_per_s": {str(n): round(m) for n, m in median.items()},
-          "ratio": round(median[args.devices] / median[1], 3),
-          "compile_s": {str(n): statistics.median(c) for n, c in compile_s.items()},
-          "samples": {str(n): [round(r) for r in rs] for n, rs in rates.items()},
-          "note": f"median of {args.rounds} alternating rounds x {args.repeats} timed chunks per device count"}
+  return {
+    "benchmark": "devices",
+    "agents": args.models * args.inits,
+    "updates_per_chunk": args.chunk,
+    "episodes_per_s": {str(n): round(m) for n, m in median.items()},
+    "ratio": round(median[args.devices] / median[1], 3),
+    "compile_s": {str(n): statistics.median(c) for n, c in compile_s.items()},
+    "samples": {str(n): [round(r) for r in rs] for n, rs in rates.items()},
+    "note": f"median of {args.rounds} alternating rounds x {args.repeats} timed chunks per device count",
+  }

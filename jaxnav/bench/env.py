@@ -1,4 +1,5 @@
 """`python -m jaxnav.bench env`: the batched MJX env against MuJoCo C stepping the same exported scenes."""
+
 import os
 import platform
 import time
@@ -51,9 +52,11 @@ def run(args) -> dict:
   vec = ObjectNavVector(b, spec, pool_size=args.pool, devices=d)
   vec.reset(seed=0)
   actions = rng.integers(0, MOVES_AND_TURNS, (n, b))
+
   def run_vec():
     for a in actions:
       vec.step(a)
+
   t = time.perf_counter()
   vec.step(actions[0])  # compiles
   first_step_s = time.perf_counter() - t
@@ -66,8 +69,7 @@ def run(args) -> dict:
   obs, vstate, pool = jax.jit(auto.init, static_argnums=(1, 2))(jax.random.key(0), b, args.pool)
   if d > 1:
     obs, vstate = jax.device_put((obs, vstate), devices_lib.agent_sharding(d, (obs, vstate)))
-  scan = jax.jit(lambda obs, vstate, key: env_rollout(auto, key, obs, vstate, pool, n,
-                                                      random_actions(MOVES_AND_TURNS)))
+  scan = jax.jit(lambda obs, vstate, key: env_rollout(auto, key, obs, vstate, pool, n, random_actions(MOVES_AND_TURNS)))
   t = time.perf_counter()
   scan = scan.lower(obs, vstate, jax.random.key(2)).compile()
   scan_compile_s = time.perf_counter() - t
@@ -77,16 +79,20 @@ def run(args) -> dict:
   host = jax.tree_util.tree_map(np.asarray, task_params(pool, vstate.task))
   scenes = [export_scene(spec, host, i) for i in range(args.c_envs)]
   c_actions = rng.integers(0, MOVES_AND_TURNS, (args.c_steps, args.c_envs))
-  sync = gym.vector.SyncVectorEnv([lambda s=s: MujocoObjectNav(spec, *s) for s in scenes],
-                                  autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+  sync = gym.vector.SyncVectorEnv(
+    [lambda s=s: MujocoObjectNav(spec, *s) for s in scenes], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+  )
   sync.reset(seed=0)
+
   def run_sync():
     for a in c_actions:
       sync.step(a)
+
   run_sync()  # warm-up
   shares = [list(range(k, len(scenes), args.c_processes)) for k in range(args.c_processes)]
-  lean = Workers(_lean_setup, [(spec, [scenes[i] for i in mine], c_actions[:, mine], k)
-                               for k, mine in enumerate(shares)])
+  lean = Workers(
+    _lean_setup, [(spec, [scenes[i] for i in mine], c_actions[:, mine], k) for k, mine in enumerate(shares)]
+  )
 
   # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
   models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
@@ -104,38 +110,49 @@ def run(args) -> dict:
 
   c_work = args.c_envs * args.c_steps * substeps
   with lean:
-    rates = interleaved_rates([
+    rates = interleaved_rates(
+      [
         ("mjx", run_vec, b * n * substeps),
         ("mjx_scan", lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3))), b * n * substeps),
         ("c_sync", run_sync, c_work),
         ("c_best", lambda: lean.run(True), c_work),
         ("c_rollout", lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps),
-    ], args.repeats)
+      ],
+      args.repeats,
+    )
   sync.close()
   med = {k: float(np.median(v)) for k, v in rates.items()}
   return {
-      "benchmark": "env",
-      "mjx_steps_per_s": round(med["mjx"]), "mujoco_c_steps_per_s": round(med["c_sync"]),
-      "mujoco_c_best_steps_per_s": round(med["c_best"]),
-      "ratio": round(median_ratio(rates["mjx"], rates["c_sync"]), 3),
-      "ratio_best": round(median_ratio(rates["mjx"], rates["c_best"]), 3),
-      "compile_s": round(compile_s, 2), "batch": b, "devices": d,
-      "mjx_scan_steps_per_s": round(med["mjx_scan"]),
-      "ratio_best_scan": round(median_ratio(rates["mjx_scan"], rates["c_best"]), 3),
-      "scan_compile_s": round(scan_compile_s, 2),
-      "mujoco_c_best_processes": args.c_processes,
-      "mujoco_c_rollout_steps_per_s": round(med["c_rollout"]), "rollout_threads": nthread,
-      "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
-              % (substeps, spec.sensor["rays"]),
-      "sides": {"mjx": "ObjectNavVector.step from Python (gym.make_vec's env), observations copied to numpy",
-                "mjx_scan": "the same auto-resetting step scanned inside one jitted program (a training loop's)",
-                "c_sync": "MujocoObjectNav in gymnasium's SyncVectorEnv, one process",
-                "c_best": "the same envs in a plain loop (mujoco_c.lean_rollout), one process per core",
-                "c_rollout": "mujoco.rollout, physics only, no observation"},
-      "repeats": args.repeats, "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
-      "rates": {k: [round(r) for r in v] for k, v in rates.items()},
-      "mujoco_c_envs": args.c_envs, "obstacle_geoms": sum(world_lib.geom_counts(spec).values()),
-      "contact_proxies": spec.physics["contact_proxies"],
-      "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
-      "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+    "benchmark": "env",
+    "mjx_steps_per_s": round(med["mjx"]),
+    "mujoco_c_steps_per_s": round(med["c_sync"]),
+    "mujoco_c_best_steps_per_s": round(med["c_best"]),
+    "ratio": round(median_ratio(rates["mjx"], rates["c_sync"]), 3),
+    "ratio_best": round(median_ratio(rates["mjx"], rates["c_best"]), 3),
+    "compile_s": round(compile_s, 2),
+    "batch": b,
+    "devices": d,
+    "mjx_scan_steps_per_s": round(med["mjx_scan"]),
+    "ratio_best_scan": round(median_ratio(rates["mjx_scan"], rates["c_best"]), 3),
+    "scan_compile_s": round(scan_compile_s, 2),
+    "mujoco_c_best_processes": args.c_processes,
+    "mujoco_c_rollout_steps_per_s": round(med["c_rollout"]),
+    "rollout_threads": nthread,
+    "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
+    % (substeps, spec.sensor["rays"]),
+    "sides": {
+      "mjx": "ObjectNavVector.step from Python (gym.make_vec's env), observations copied to numpy",
+      "mjx_scan": "the same auto-resetting step scanned inside one jitted program (a training loop's)",
+      "c_sync": "MujocoObjectNav in gymnasium's SyncVectorEnv, one process",
+      "c_best": "the same envs in a plain loop (mujoco_c.lean_rollout), one process per core",
+      "c_rollout": "mujoco.rollout, physics only, no observation",
+    },
+    "repeats": args.repeats,
+    "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
+    "rates": {k: [round(r) for r in v] for k, v in rates.items()},
+    "mujoco_c_envs": args.c_envs,
+    "obstacle_geoms": sum(world_lib.geom_counts(spec).values()),
+    "contact_proxies": spec.physics["contact_proxies"],
+    "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()},
+    "machine": f"{platform.machine()}, {os.cpu_count()} cores",
   }

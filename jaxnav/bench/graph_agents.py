@@ -1,11 +1,12 @@
 """`python -m jaxnav.bench graph-agents`: what a graph prior costs in training, and distil-adapt's GTN layer vs PyTorch.
 
 1. Training env steps/s of every agent (jaxnav's A2C trainer, the recipe's LSTM network) in interleaved rounds
-   of jitted chunks on the same envs, each relative to `a2c` (no graph): `overhead_<agent>`.
+   of jitted chunks on the same envs, each relative to `plain` (no graph): `overhead_<agent>`.
 2. The GTN layer (meta-path adjacencies, the per-channel GCN, one output per node) forward + backward on one
    training batch (envs × rollout samples): jaxnav's `nn.graph.gtn` under jit vs a PyTorch GTN written as the
    reference implementation writes it, with every core's threads (`ratio_gtn_torch`).
 """
+
 import dataclasses
 import os
 import statistics
@@ -18,24 +19,25 @@ import numpy as np
 from jaxnav import devices as devices_lib
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.nn import graph
-from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH
+from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH, canonical_agent
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
 from jaxnav.tasks.objnav.run import state_sharding
-from jaxnav.tasks.objnav.trainer import make_trainer
+from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 
 
 def bench_config(envs: int, rollout: int, pool: int, seeds: int) -> ObjNavConfig:
   """The recipe's training (A2C, the default LSTM network) on a smaller pool."""
   cfg = ObjNavConfig()
-  return dataclasses.replace(cfg, algo=("a2c",), seeds=seeds, envs=envs, rollout=rollout,
-                             scenes=dataclasses.replace(cfg.scenes, pool=pool))
+  return dataclasses.replace(
+    cfg, algo=("a2c",), seeds=seeds, envs=envs, rollout=rollout, scenes=dataclasses.replace(cfg.scenes, pool=pool)
+  )
 
 
 def training_call(cfg: ObjNavConfig, spec: SceneSpec, agent: str, updates: int, d: int):
   """(call running `updates` A2C updates of every seed from the same state, compile s, the training Tasks)."""
   trainer = make_trainer(cfg, spec, "a2c", shards=d, agent=agent)
-  tasks = jax.jit(trainer.tasks)()
+  tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   pinned = {}
   sharding = state_sharding(d, jax.eval_shape(lambda: state))
@@ -58,8 +60,9 @@ def gtn_inputs(adj: np.ndarray, samples: int, class_dim: int, seed: int = 0):
   k = jax.random.split(jax.random.key(seed), 6)
   layer = graph.gtn(GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH)
   params = layer.init(k[0], adj.shape[0], class_dim)
-  params["meta"] = [{"w": jax.random.normal(kk, p["w"].shape)} for kk, p in zip(jax.random.split(k[1], 9),
-                                                                                 params["meta"])]
+  params["meta"] = [
+    {"w": jax.random.normal(kk, p["w"].shape)} for kk, p in zip(jax.random.split(k[1], 9), params["meta"])
+  ]
   seen = jax.random.uniform(k[2], (samples, n)) < 0.1
   scores = jnp.where(seen, jax.random.uniform(k[3], (samples, n)), 0.0)
   words = jax.random.normal(k[4], (n, class_dim))
@@ -69,9 +72,11 @@ def gtn_inputs(adj: np.ndarray, samples: int, class_dim: int, seed: int = 0):
 
 def jax_gtn_step(layer, params, adj, scores, words, cotangent):
   """jit(params -> (out, grads of Σ out · cotangent)): the layer's forward and backward."""
+
   def loss(p):
     out = layer.apply(p, adj, scores, words)
     return jnp.sum(out * cotangent), out
+
   return jax.jit(lambda p: jax.grad(loss, has_aux=True)(p)[::-1])
 
 
@@ -80,6 +85,7 @@ def torch_gtn_step(layer_params, adj, scores, words, cotangent, threads: int):
   import torch
 
   from jaxnav.bench import torch_gtn
+
   torch.set_num_threads(threads)
   model = torch_gtn.GTN(np.asarray(adj), words.shape[1], GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH)
   torch_gtn.load_jax_params(model, layer_params)
@@ -90,17 +96,20 @@ def torch_gtn_step(layer_params, adj, scores, words, cotangent, threads: int):
     out = model(s, w)
     (out * c).sum().backward()
     return out
+
   return step, model
 
 
 def run(args) -> dict:
   spec = load_spec(args.spec)
   b, t, n, d, rounds = args.batch, args.rollout, args.updates, args.devices, args.rounds
-  agents = args.agents
+  agents = [canonical_agent(a) for a in args.agents]
   unknown = [a for a in agents if a not in AGENTS]
-  if unknown or "a2c" not in agents:
-    raise SpecError(f"--agents must name a2c and known agents (unknown: {', '.join(unknown) or 'none'}; choose from "
-                    f"{', '.join(AGENTS)})")
+  if unknown or "plain" not in agents:
+    raise SpecError(
+      f"--agents must name plain and known agents (unknown: {', '.join(unknown) or 'none'}; choose from "
+      f"{', '.join(AGENTS)})"
+    )
   try:
     devices_lib.check(d, b)
   except ValueError as e:
@@ -117,8 +126,9 @@ def run(args) -> dict:
 
   # ---------------- 2. the GTN layer, forward + backward on one training batch
   samples = b * t
-  layer, params, adj, scores, words, cotangent = gtn_inputs(np.asarray(tasks.graphs.rooms), samples,
-                                                            cfg.network.class_dim)
+  layer, params, adj, scores, words, cotangent = gtn_inputs(
+    np.asarray(tasks.prior.rooms), samples, cfg.network.class_dim
+  )
   ours = jax_gtn_step(layer, params, adj, scores, words, cotangent)
   t0 = time.perf_counter()
   jax.block_until_ready(ours(params))
@@ -127,6 +137,7 @@ def run(args) -> dict:
   result_torch = {}
   try:
     import torch  # noqa: F401 - the bench extra
+
     step, _ = torch_gtn_step(params, adj, scores, words, cotangent, os.cpu_count() or 1)
     step()
     timed.append(("torch", step, samples))
@@ -134,21 +145,28 @@ def run(args) -> dict:
     result_torch = {"torch": "not installed (pip install torch): no ratio_gtn_torch"}
   gtn_rates = interleaved_rates(timed, max(rounds, args.gtn_repeats))
   out = {
-      "benchmark": "graph-agents",
-      "agents": list(agents), "envs": b, "rollout": t, "seeds": args.seeds, "updates_per_chunk": n, "devices": d,
-      "rounds": rounds,
-      "steps_per_s": {a: round(m) for a, m in med.items()},
-      **{f"overhead_{a}": round(median_ratio(rates[a], rates["a2c"]), 3) for a in agents if a != "a2c"},
-      "compile_s": {a: round(c, 2) for a, c in compiled.items()},
-      "gtn_samples": samples, "gtn_jaxnav_samples_per_s": round(statistics.median(gtn_rates["jaxnav"])),
-      "gtn_jaxnav_compile_s": round(gtn_compile_s, 2),
-      "rates": {a: [round(r) for r in v] for a, v in {**rates, **{f"gtn_{k}": v for k, v in gtn_rates.items()}}.items()},
-      "note": "overheads: medians of each round's ratio to a2c (env steps/s, the same envs and chunk); the GTN: "
-              "forward + backward samples/s, medians over interleaved rounds; a shared, noisy host",
-      "host": {"cpus": os.cpu_count(), "jax": jax.__version__},
+    "benchmark": "graph-agents",
+    "agents": list(agents),
+    "envs": b,
+    "rollout": t,
+    "seeds": args.seeds,
+    "updates_per_chunk": n,
+    "devices": d,
+    "rounds": rounds,
+    "steps_per_s": {a: round(m) for a, m in med.items()},
+    **{f"overhead_{a}": round(median_ratio(rates[a], rates["plain"]), 3) for a in agents if a != "plain"},
+    "compile_s": {a: round(c, 2) for a, c in compiled.items()},
+    "gtn_samples": samples,
+    "gtn_jaxnav_samples_per_s": round(statistics.median(gtn_rates["jaxnav"])),
+    "gtn_jaxnav_compile_s": round(gtn_compile_s, 2),
+    "rates": {a: [round(r) for r in v] for a, v in {**rates, **{f"gtn_{k}": v for k, v in gtn_rates.items()}}.items()},
+    "note": "overheads: medians of each round's ratio to a2c (env steps/s, the same envs and chunk); the GTN: "
+    "forward + backward samples/s, medians over interleaved rounds; a shared, noisy host",
+    "host": {"cpus": os.cpu_count(), "jax": jax.__version__},
   }
   if "torch" in gtn_rates:
     import torch
+
     out["gtn_torch_samples_per_s"] = round(statistics.median(gtn_rates["torch"]))
     out["ratio_gtn_torch"] = round(median_ratio(gtn_rates["jaxnav"], gtn_rates["torch"]), 3)
     out["host"]["torch"], out["host"]["torch_threads"] = torch.__version__, torch.get_num_threads()

@@ -6,6 +6,7 @@ pre-sampled maps: each agent draws its episodes from the maps of its placement m
 shards the agents over N host devices and each PyTorch peer splits them over N single-threaded processes, one per
 core. torch is optional.
 """
+
 import math
 import os
 import statistics
@@ -20,16 +21,16 @@ from jaxnav import optim, semantics
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.spec import SceneSpec, load_spec
-from jaxnav.tasks.keys import env
-from jaxnav.tasks.keys import policy
-from jaxnav.tasks.keys.config import KeysConfig, held_out
+from jaxnav.splits import held_out
+from jaxnav.tasks.keys import env, policy
+from jaxnav.tasks.keys.config import KeysConfig
 from jaxnav.tasks.keys.study import agent_rules, make_agent_update
 
 
 def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> env.KeysTask:
   """(M, maps) tasks: `maps` episodes (house, objects, target) of each placement model."""
-  rules = agent_rules(spec, cfg)[::cfg.inits]  # one row per model
-  targets = jnp.asarray(~held_out(spec, cfg.splits))
+  rules = agent_rules(spec, cfg)[:: cfg.inits]  # one row per model
+  targets = jnp.asarray(~held_out(spec, cfg.splits.held_out_targets, 1))
   sample = jax.vmap(jax.vmap(lambda k, r: env.sample_task(k, spec, r, targets), (0, None)))
   return jax.jit(sample)(jax.random.split(key, (cfg.models, maps)), rules)
 
@@ -39,8 +40,9 @@ def network_flops(spec: SceneSpec, n_pose: int, n_landmark: int) -> float:
   Â[pose, landmark] (YΘ), the head on pose nodes with f1's target half once — forward plus a backward counted
   as twice the forward."""
   d, h = semantics.class_vectors(spec)[0].shape[1], policy.HIDDEN
-  forward = 2 * (spec.num_furniture * d * h + d * h + n_pose * n_landmark * h + h * 64
-                 + n_pose * (h * 64 + 64 * 32 + 32))
+  forward = 2 * (
+    spec.num_furniture * d * h + d * h + n_pose * n_landmark * h + h * 64 + n_pose * (h * 64 + 64 * 32 + 32)
+  )
   return 3.0 * forward
 
 
@@ -74,15 +76,17 @@ ADAM_FLAGS = {"for-loop": {"foreach": False}, "foreach": {"foreach": True}, "fus
 
 class TorchModel(NamedTuple):
   """The PyTorch peers' pieces, one definition for both peers and for tests/test_keys_peer.py."""
-  policy: type              # GCNPolicy(): the network, an nn.Module
-  episode_loss: Callable    # (logits, pose_mask, goal, uniform, baseline) -> (surrogate, reward, taken)
-  update: Callable          # (net, opt, task, uniform, baseline) -> baseline: one agent's Adam step
+
+  policy: type  # GCNPolicy(): the network, an nn.Module
+  episode_loss: Callable  # (logits, pose_mask, goal, uniform, baseline) -> (surrogate, reward, taken)
+  update: Callable  # (net, opt, task, uniform, baseline) -> baseline: one agent's Adam step
   stacked_update: Callable  # (params, opt, task, uniform, baseline) -> baseline: every stacked agent's step
 
 
 def torch_adam(params, lr: float, variant: str):
   """torch.optim.Adam in its `variant` implementation (a key of ADAM_FLAGS)."""
   import torch
+
   return torch.optim.Adam(params, lr=lr, **ADAM_FLAGS[variant])
 
 
@@ -119,8 +123,9 @@ def torch_model(cfg: KeysConfig, spec: SceneSpec, n_pose: int) -> TorchModel:
       z = torch.relu(a_pose_landmark @ y)
       z_target = torch.relu(target_vec.index_select(0, target.reshape(1))[0] @ self.theta)
       first = self.head[0]
-      h = torch.relu(z @ first.weight[:, :policy.HIDDEN].T
-                     + (z_target @ first.weight[:, policy.HIDDEN:].T + first.bias))
+      h = torch.relu(
+        z @ first.weight[:, : policy.HIDDEN].T + (z_target @ first.weight[:, policy.HIDDEN :].T + first.bias)
+      )
       out = self.head[2:](h).squeeze(-1)
       return torch.cat([out, torch.full((node_class.shape[0] - p,), policy.LANDMARK_LOGIT)])
 
@@ -167,12 +172,14 @@ def torch_model(cfg: KeysConfig, spec: SceneSpec, n_pose: int) -> TorchModel:
 
   def stacked_update(params, opt, task, uniform, baseline):
     """One episode and one Adam step of every agent of the stacked `params`; returns their next baselines."""
-    grads, (reward, taken) = batched_grad(params, task["node_class"], task["adj"], task["target"],
-                                          task["pose_mask"], task["goal"], uniform, baseline)
+    grads, (reward, taken) = batched_grad(
+      params, task["node_class"], task["adj"], task["target"], task["pose_mask"], task["goal"], uniform, baseline
+    )
     for k, p in params.items():
       p.grad = grads[k]
     opt.step()
     return ema(baseline, reward, taken)
+
   return TorchModel(GCNPolicy, episode_loss, update, stacked_update)
 
 
@@ -185,8 +192,9 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, agents=No
 
   parts = torch_model(cfg, spec, pools.n_pose)
   agents = list(range(cfg.agents) if agents is None else agents)
-  pool = {k: torch.from_numpy(np.array(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal",
-                                                                       "target")}
+  pool = {
+    k: torch.from_numpy(np.array(getattr(pools, k))) for k in ("node_class", "adj", "pose_mask", "goal", "target")
+  }
   n_maps = pool["target"].shape[1]
   generator = torch.Generator().manual_seed(seed)  # one stream for both peers' maps and pick noise
 
@@ -198,8 +206,10 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, agents=No
 
   # every agent's module, optimiser and baseline made once: the timed calls below only train (continuing)
   nets = {a: parts.policy() for a in agents}
-  trained = {a: (net, torch_adam(net.parameters(), cfg.lr, TORCH_ADAM["loop"]), torch.zeros(env.MAX_PICKS))
-             for a, net in nets.items()}
+  trained = {
+    a: (net, torch_adam(net.parameters(), cfg.lr, TORCH_ADAM["loop"]), torch.zeros(env.MAX_PICKS))
+    for a, net in nets.items()
+  }
 
   def loop(episodes: int):
     """The paper's setup: each agent trained on its own, one episode and one Adam step at a time."""
@@ -224,6 +234,7 @@ def torch_peers(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, agents=No
       task = {k: v[models, idx] for k, v in pool.items()}
       uniform = torch.rand(task["adj"].shape[:2], generator=generator).clamp_min(1e-12)
       stacked_baseline = parts.stacked_update(params, stacked_opt, task, uniform, stacked_baseline)
+
   return loop, vmapped
 
 
@@ -232,6 +243,7 @@ def _torch_setup(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, k: int, 
   each order (peer: 'loop' | 'vmap', episodes) trains them with that peer."""
   pin(k)
   import torch
+
   torch.set_num_threads(1)
   peers = dict(zip(("loop", "vmap"), torch_peers(cfg, spec, pools, range(k, cfg.agents, processes), seed=k)))
   return lambda order: peers[order[0]](order[1])
@@ -242,6 +254,7 @@ def torch_calls(cfg: KeysConfig, spec: SceneSpec, pools: env.KeysTask, processes
   over `processes` single-threaded worker processes, as jaxnav's agents over host devices."""
   if processes == 1:
     import torch
+
     torch.set_num_threads(os.cpu_count() or 1)
     return *torch_peers(cfg, spec, pools), lambda: None, torch.get_num_threads()
   host_pools = jax.tree_util.tree_map(np.asarray, pools)  # the very maps jaxnav trains on, not a key to redraw
@@ -256,7 +269,8 @@ def run(args) -> dict:
   n_nodes, n_pose = int(pools.adj.shape[-1]), pools.n_pose
   flops = network_flops(spec, n_pose, n_nodes - n_pose)
   params = jax.vmap(lambda k: policy.init(k, semantics.class_vectors(spec)[0].shape[1]))(
-      jax.random.split(jax.random.key(1), cfg.agents))
+    jax.random.split(jax.random.key(1), cfg.agents)
+  )
 
   devices = jax.devices()
   if len(devices) > 1:  # data parallel: the agent axis split over a 1-D mesh of host devices
@@ -275,8 +289,10 @@ def run(args) -> dict:
   jax.block_until_ready(matmul(a))
 
   # what each round times: (name, call, work); rounds alternate them so that the host's drift hits all alike
-  timed = [("jaxnav", lambda: jax.block_until_ready(compiled(params, jax.random.key(3))), cfg.agents * args.episodes),
-           ("matmul", lambda: jax.block_until_ready(matmul(a)), 2 * n ** 3 / 1e9)]
+  timed = [
+    ("jaxnav", lambda: jax.block_until_ready(compiled(params, jax.random.key(3))), cfg.agents * args.episodes),
+    ("matmul", lambda: jax.block_until_ready(matmul(a)), 2 * n**3 / 1e9),
+  ]
   try:
     import torch
   except ImportError:
@@ -287,29 +303,38 @@ def run(args) -> dict:
       loop, vmapped, close_torch, torch_threads = torch_calls(cfg, spec, pools, args.devices)
       loop(1)  # warm-up; torch.func reaches its steady rate after some tens of updates
       vmapped(2 * args.torch_vmap_episodes)
-      timed += [("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
-                ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes)]
+      timed += [
+        ("torch_loop", lambda: loop(args.torch_loop_episodes), cfg.agents * args.torch_loop_episodes),
+        ("torch_vmap", lambda: vmapped(args.torch_vmap_episodes), cfg.agents * args.torch_vmap_episodes),
+      ]
     rates = interleaved_rates(timed, args.repeats)
   finally:
     close_torch()
   median = {name: statistics.median(r) for name, r in rates.items()}
 
   result = {
-      "benchmark": "keys", "agents": cfg.agents, "devices": len(devices),
-      "jaxnav_episodes_per_s": round(median["jaxnav"]), "jaxnav_compile_s": round(compile_s, 2),
-      "jaxnav_episodes_per_agent": args.episodes, "jaxnav_rates": [round(r) for r in rates["jaxnav"]],
-      "network_gflop_per_episode": round(flops / 1e9, 5), "map_nodes": n_nodes, "map_pose_nodes": n_pose,
-      "jaxnav_network_gflop_per_s": round(median["jaxnav"] * flops / 1e9, 2),
-      "matmul_peak_gflop_per_s": round(median["matmul"], 1),
-      "matmul_peak_fraction": round(median["jaxnav"] * flops / 1e9 / median["matmul"], 4),
-      "note": f"{args.repeats} rounds, each timing every implementation in turn; medians over rounds, ratios "
-              "the median of the rounds' ratios",
+    "benchmark": "keys",
+    "agents": cfg.agents,
+    "devices": len(devices),
+    "jaxnav_episodes_per_s": round(median["jaxnav"]),
+    "jaxnav_compile_s": round(compile_s, 2),
+    "jaxnav_episodes_per_agent": args.episodes,
+    "jaxnav_rates": [round(r) for r in rates["jaxnav"]],
+    "network_gflop_per_episode": round(flops / 1e9, 5),
+    "map_nodes": n_nodes,
+    "map_pose_nodes": n_pose,
+    "jaxnav_network_gflop_per_s": round(median["jaxnav"] * flops / 1e9, 2),
+    "matmul_peak_gflop_per_s": round(median["matmul"], 1),
+    "matmul_peak_fraction": round(median["jaxnav"] * flops / 1e9 / median["matmul"], 4),
+    "note": f"{args.repeats} rounds, each timing every implementation in turn; medians over rounds, ratios "
+    "the median of the rounds' ratios",
   }
   if torch is None:
     result["torch"] = "not installed: pip install torch (bench-only) to add the PyTorch columns"
     return result
 
-  result.update({
+  result.update(
+    {
       "torch_loop_episodes_per_s": round(median["torch_loop"], 1),
       "torch_vmap_episodes_per_s": round(median["torch_vmap"], 1),
       "ratio_loop": round(median_ratio(rates["jaxnav"], rates["torch_loop"]), 1),
@@ -318,7 +343,10 @@ def run(args) -> dict:
       "torch_vmap_rates": [round(r, 1) for r in rates["torch_vmap"]],
       "torch_loop_episodes_per_agent": args.torch_loop_episodes,
       "torch_vmap_episodes_per_agent": args.torch_vmap_episodes,
-      "torch_processes": args.devices, "torch_threads": torch_threads, "torch_adam": TORCH_ADAM,
+      "torch_processes": args.devices,
+      "torch_threads": torch_threads,
+      "torch_adam": TORCH_ADAM,
       "torch": torch.__version__,
-  })
+    }
+  )
   return result

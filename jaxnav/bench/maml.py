@@ -1,5 +1,6 @@
 """`python -m jaxnav.bench maml`: keys-task MAML's meta-update vmapped vs a Python loop over tasks, and the
 vmapped (N, α, β) grid search vs its points one after another."""
+
 import dataclasses
 import time
 
@@ -34,14 +35,17 @@ def run(args) -> dict:
     """A meta-batch of n tasks drawn by `weights`: (inner (n, 1, K) and outer (n, K)) loss batches."""
     k_t, k_i, k_o = jax.random.split(key, 3)
     tasks = study.sample_tasks(k_t, weights, n)
-    inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.trajectories)))(jax.random.split(k_i, n),
-                                                                                           tasks)
+    inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.trajectories)))(
+      jax.random.split(k_i, n), tasks
+    )
     return inner, jax.vmap(lambda k, t: sample(k, t, cfg.trajectories))(jax.random.split(k_o, n), tasks)
+
   batches = jax.jit(draw, static_argnums=1)
 
   update = jax.jit(maml.make_meta_update(study.loss, opt))
-  task_grad = jax.jit(jax.grad(lambda mp, tr, va: maml.task_loss(
-      study.loss, {**mp, "lr": jax.lax.stop_gradient(mp["lr"])}, tr, va)[0]))
+  task_grad = jax.jit(
+    jax.grad(lambda mp, tr, va: maml.task_loss(study.loss, {**mp, "lr": jax.lax.stop_gradient(mp["lr"])}, tr, va)[0])
+  )
   add = jax.jit(lambda a, b: tmap(jnp.add, a, b))
   step = jax.jit(lambda g, s, mp, n: opt.update(tmap(lambda x: x / n, g), s, mp))
 
@@ -62,33 +66,44 @@ def run(args) -> dict:
     jax.block_until_ready(loop_update(per_task))  # compiles the per-task pieces
     vmapped, v_rates = median_rate(lambda: jax.block_until_ready(update(meta, state, inner, outer)), 1, args.repeats)
     loop, l_rates = median_rate(lambda: jax.block_until_ready(loop_update(per_task)), 1, args.repeats)
-    rows.append({"meta_batch": n, "vmapped_ms": round(1e3 / vmapped, 2), "loop_ms": round(1e3 / loop, 2),
-                 "speedup": round(vmapped / loop, 2), "vmapped_compile_s": round(compile_s, 2),
-                 "episodes": n * cfg.trajectories * 2, "vmapped_ms_all": [round(1e3 / r, 2) for r in v_rates],
-                 "loop_ms_all": [round(1e3 / r, 2) for r in l_rates]})
+    rows.append(
+      {
+        "meta_batch": n,
+        "vmapped_ms": round(1e3 / vmapped, 2),
+        "loop_ms": round(1e3 / loop, 2),
+        "speedup": round(vmapped / loop, 2),
+        "vmapped_compile_s": round(compile_s, 2),
+        "episodes": n * cfg.trajectories * 2,
+        "vmapped_ms_all": [round(1e3 / r, 2) for r in v_rates],
+        "loop_ms_all": [round(1e3 / r, 2) for r in l_rates],
+      }
+    )
     print(f"meta-batch {n}: vmapped {1e3 / vmapped:.1f} ms, loop {1e3 / loop:.1f} ms per meta-update", flush=True)
 
   # ---------------- (N, α, β) grid search: meta-train each (α, β) with snapshots at every N, score each snapshot
   g_cfg = dataclasses.replace(cfg, meta_batch=args.grid_meta_batch)
   g_study = km.make_study(g_cfg, spec)
   k_val, k_run = jax.random.split(k_grid)
-  val_inner, val_outer = batches(k_val, args.grid_val_tasks,
-                                 study.task_weights(can_host, ~study.seen_model, ~study.unseen_target))
+  val_inner, val_outer = batches(
+    k_val, args.grid_val_tasks, study.task_weights(can_host, ~study.seen_model, ~study.unseen_target)
+  )
 
   def grid_point(alpha, beta):
     """(len(N),) validation success after one inner step, of the meta-parameters after each N outer updates."""
     meta_g, state_g = g_study.meta_init(study.init(k_init), alpha)
     scores, done = [], 0
     for i, n in enumerate(args.grid_n):
-      meta_g, state_g, _ = g_study.meta_train(jax.random.fold_in(k_run, i), g_study.loss, sample, weights, meta_g,
-                                              state_g, beta, n - done)
+      meta_g, state_g, _ = g_study.meta_train(
+        jax.random.fold_in(k_run, i), g_study.loss, sample, weights, meta_g, state_g, beta, n - done
+      )
       done = n
       _, metrics = maml.meta_loss(g_study.loss, meta_g, val_inner, val_outer)
       scores.append(metrics["outer"]["success"].mean())
     return jnp.stack(scores)
 
-  alphas, betas = (jnp.asarray(x, jnp.float32).ravel() for x in jnp.meshgrid(jnp.asarray(args.grid_alpha),
-                                                                              jnp.asarray(args.grid_beta)))
+  alphas, betas = (
+    jnp.asarray(x, jnp.float32).ravel() for x in jnp.meshgrid(jnp.asarray(args.grid_alpha), jnp.asarray(args.grid_beta))
+  )
   vmapped_grid = jax.jit(jax.vmap(grid_point))
   one_point = jax.jit(grid_point)
   t = time.perf_counter()
@@ -102,19 +117,35 @@ def run(args) -> dict:
   sequential = np.stack([np.asarray(jax.block_until_ready(one_point(a, b))) for a, b in zip(alphas, betas)])
   grid_sequential_s = time.perf_counter() - t
   best = np.unravel_index(np.argmax(scores), scores.shape)
-  print(f"grid of {scores.size} points: vmapped {grid_vmapped_s:.1f} s, one after another {grid_sequential_s:.1f} s",
-        flush=True)
+  print(
+    f"grid of {scores.size} points: vmapped {grid_vmapped_s:.1f} s, one after another {grid_sequential_s:.1f} s",
+    flush=True,
+  )
   return {
-      "benchmark": "maml", "trajectories": cfg.trajectories, "inner_steps": cfg.inner_steps,
-      "second_order": True, "repeats": args.repeats, "meta_update": rows,
-      "grid": {"alpha": list(args.grid_alpha), "beta": list(args.grid_beta), "n": list(args.grid_n),
-               "meta_batch": args.grid_meta_batch, "validation_tasks": args.grid_val_tasks,
-               "points": int(scores.size), "vmapped_s": round(grid_vmapped_s, 2),
-               "sequential_s": round(grid_sequential_s, 2), "speedup": round(grid_sequential_s / grid_vmapped_s, 2),
-               "compile_s": round(grid_compile_s, 2),
-               "validation_success": scores.astype(float).round(3).tolist(),
-               "max_abs_difference_vmapped_vs_sequential": round(float(np.abs(scores - sequential).max()), 4),
-               "best": {"n": args.grid_n[best[1]], "alpha": round(float(alphas[best[0]]), 6),
-                        "beta": round(float(betas[best[0]]), 6),
-                        "validation_success": round(float(scores[best]), 3)}},
+    "benchmark": "maml",
+    "trajectories": cfg.trajectories,
+    "inner_steps": cfg.inner_steps,
+    "second_order": True,
+    "repeats": args.repeats,
+    "meta_update": rows,
+    "grid": {
+      "alpha": list(args.grid_alpha),
+      "beta": list(args.grid_beta),
+      "n": list(args.grid_n),
+      "meta_batch": args.grid_meta_batch,
+      "validation_tasks": args.grid_val_tasks,
+      "points": int(scores.size),
+      "vmapped_s": round(grid_vmapped_s, 2),
+      "sequential_s": round(grid_sequential_s, 2),
+      "speedup": round(grid_sequential_s / grid_vmapped_s, 2),
+      "compile_s": round(grid_compile_s, 2),
+      "validation_success": scores.astype(float).round(3).tolist(),
+      "max_abs_difference_vmapped_vs_sequential": round(float(np.abs(scores - sequential).max()), 4),
+      "best": {
+        "n": args.grid_n[best[1]],
+        "alpha": round(float(alphas[best[0]]), 6),
+        "beta": round(float(betas[best[0]]), 6),
+        "validation_success": round(float(scores[best]), 3),
+      },
+    },
   }

@@ -1,6 +1,7 @@
 """The roomnav bench's peer: BRM-guided graph-level episodes as a numpy user writes them, one episode after another
 (the same model, controller and random draws as jaxnav.tasks.roomnav.roadmap; tests/test_roomnav.py checks
 they give the same outcomes)."""
+
 import numpy as np
 
 RANDOM, PURE, BRM = 0, 1, 2

@@ -6,6 +6,7 @@ stepped with random actions only (what training costs beyond the env); brax's ow
 a categorical head on brax's MLPs (64, 64); and a PyTorch PPO in cleanrl's shape, a port of jaxnav's network, on
 MuJoCo C twins of the same tasks, one single-threaded process per core each training its own agent.
 """
+
 import dataclasses
 import multiprocessing
 import os
@@ -27,7 +28,7 @@ from jaxnav.bench.workers import Workers, pin
 from jaxnav.mujoco_c import export_scene
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
-from jaxnav.tasks.objnav.trainer import make_trainer
+from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
 from jaxnav.wrappers.autoreset import rollout as env_rollout
 from jaxnav.wrappers.brax import BraxObjectNav
@@ -41,9 +42,15 @@ WARMUP_EPOCHS = 2
 def bench_config(envs: int, rollout: int, pool: int) -> ObjNavConfig:
   """The trainer's config for the bench: PPO, one seed, a feed-forward core of width HIDDEN."""
   cfg = ObjNavConfig()
-  return dataclasses.replace(cfg, algo=("ppo",), seeds=1, envs=envs, rollout=rollout,
-                             network=dataclasses.replace(cfg.network, core="ff", hidden=HIDDEN),
-                             scenes=dataclasses.replace(cfg.scenes, pool=pool))
+  return dataclasses.replace(
+    cfg,
+    algo=("ppo",),
+    seeds=1,
+    envs=envs,
+    rollout=rollout,
+    network=dataclasses.replace(cfg.network, core="ff", hidden=HIDDEN),
+    scenes=dataclasses.replace(cfg.scenes, pool=pool),
+  )
 
 
 # ----------------------------------------------------------------------------------------- brax's PPO, categorical
@@ -74,8 +81,9 @@ class Categorical(distribution.ParametricDistribution):
   logits, an action is the one-hot vector of the sampled choice (BraxObjectNav acts on its argmax)."""
 
   def __init__(self, size: int):
-    super().__init__(param_size=size, postprocessor=distribution.IdentityPostprocessor(), event_ndims=0,
-                     reparametrizable=False)
+    super().__init__(
+      param_size=size, postprocessor=distribution.IdentityPostprocessor(), event_ndims=0, reparametrizable=False
+    )
 
   def create_dist(self, parameters):
     return _OneHotCategorical(parameters)
@@ -88,16 +96,22 @@ class Categorical(distribution.ParametricDistribution):
     return self.create_dist(parameters).entropy()
 
 
-def categorical_networks(observation_size, action_size: int,
-                         preprocess_observations_fn=types.identity_observation_preprocessor):
+def categorical_networks(
+  observation_size, action_size: int, preprocess_observations_fn=types.identity_observation_preprocessor
+):
   """brax's network_factory for discrete actions: policy and value MLPs (HIDDEN, HIDDEN), ReLU, and Categorical."""
-  policy = networks.make_policy_network(action_size, observation_size,
-                                        preprocess_observations_fn=preprocess_observations_fn,
-                                        hidden_layer_sizes=(HIDDEN, HIDDEN))
-  value = networks.make_value_network(observation_size, preprocess_observations_fn=preprocess_observations_fn,
-                                      hidden_layer_sizes=(HIDDEN, HIDDEN))
-  return ppo_networks.PPONetworks(policy_network=policy, value_network=value,
-                                  parametric_action_distribution=Categorical(action_size))
+  policy = networks.make_policy_network(
+    action_size,
+    observation_size,
+    preprocess_observations_fn=preprocess_observations_fn,
+    hidden_layer_sizes=(HIDDEN, HIDDEN),
+  )
+  value = networks.make_value_network(
+    observation_size, preprocess_observations_fn=preprocess_observations_fn, hidden_layer_sizes=(HIDDEN, HIDDEN)
+  )
+  return ppo_networks.PPONetworks(
+    policy_network=policy, value_network=value, parametric_action_distribution=Categorical(action_size)
+  )
 
 
 def brax_ppo(env, cfg: ObjNavConfig, updates: int, rounds: int) -> dict:
@@ -105,23 +119,45 @@ def brax_ppo(env, cfg: ObjNavConfig, updates: int, rounds: int) -> dict:
   epochs of `updates` training steps, each one T-step unroll of every env and epochs × minibatches SGD steps.
   Returns brax's own training/sps of each timed epoch, the compile time and the time to the first epoch's end."""
   from brax.training.agents.ppo import train as ppo
+
   L, b, t = cfg.learning, cfg.envs, cfg.rollout
   progress = []  # (wall time, training/sps) at the end of each epoch
   start = time.perf_counter()
   epochs = WARMUP_EPOCHS + rounds
   # run_evals=False: no evaluator, so each progress call follows exactly one training epoch
-  ppo.train(BraxObjectNav(env), num_timesteps=epochs * updates * b * t, num_evals=epochs + 1, run_evals=False,
-            num_eval_envs=8, num_envs=b, episode_length=env.spec.actions["max_steps"], unroll_length=t,
-            batch_size=b // L.minibatches, num_minibatches=L.minibatches, num_updates_per_batch=L.epochs,
-            learning_rate=L.lr, entropy_cost=L.entropy, discounting=L.gamma, gae_lambda=L.gae_lambda,
-            clipping_epsilon=L.clip, clipping_epsilon_value=L.clip, vf_loss_coefficient=L.value_coef,
-            max_grad_norm=L.max_grad_norm, normalize_advantage=True, network_factory=categorical_networks, seed=0,
-            progress_fn=lambda step, m: progress.append((time.perf_counter(), float(m["training/sps"]))))
+  ppo.train(
+    BraxObjectNav(env),
+    num_timesteps=epochs * updates * b * t,
+    num_evals=epochs + 1,
+    run_evals=False,
+    num_eval_envs=8,
+    num_envs=b,
+    episode_length=env.spec.actions["max_steps"],
+    unroll_length=t,
+    batch_size=b // L.minibatches,
+    num_minibatches=L.minibatches,
+    num_updates_per_batch=L.epochs,
+    learning_rate=L.lr,
+    entropy_cost=L.entropy,
+    discounting=L.gamma,
+    gae_lambda=L.gae_lambda,
+    clipping_epsilon=L.clip,
+    clipping_epsilon_value=L.clip,
+    vf_loss_coefficient=L.value_coef,
+    max_grad_norm=L.max_grad_norm,
+    normalize_advantage=True,
+    network_factory=categorical_networks,
+    seed=0,
+    progress_fn=lambda step, m: progress.append((time.perf_counter(), float(m["training/sps"]))),
+  )
   work = updates * b * t
   rates = [sps for _, sps in progress[WARMUP_EPOCHS:]]
   warmup_s = sum(work / sps for _, sps in progress[:WARMUP_EPOCHS])
-  return {"rates": rates, "compile_s": warmup_s - WARMUP_EPOCHS * work / statistics.median(rates),
-          "first_epoch_done_s": progress[0][0] - start}
+  return {
+    "rates": rates,
+    "compile_s": warmup_s - WARMUP_EPOCHS * work / statistics.median(rates),
+    "first_epoch_done_s": progress[0][0] - start,
+  }
 
 
 # ----------------------------------------------------------------------------------------- the PyTorch peer
@@ -130,8 +166,10 @@ def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
   then `times` holds (env stepping s, whole updates s) since the warm-up."""
   pin(k)
   import torch
+
   torch.set_num_threads(1)
   from jaxnav.bench.torch_ppo import PPO
+
   agent = PPO(spec, scenes, learning, rollout, network.hidden, network.class_dim, seed=k)
   agent.update()  # warm-up
   agent.env_s = agent.total_s = 0.0
@@ -140,6 +178,7 @@ def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
     for _ in range(updates):
       agent.update()
     times[:] = agent.env_s, agent.total_s
+
   return work
 
 
@@ -149,8 +188,8 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   the same state."""
   n, t = updates, cfg.rollout
   trainer = make_trainer(cfg, spec, "ppo", shards=d)
-  env, auto = trainer.env, AutoReset(trainer.env)
-  tasks = jax.jit(trainer.tasks)()
+  env, auto = trainer.env.env, AutoReset(trainer.env)  # the plain env (the peers get it), the stepped one
+  tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   # env-only and the rollout profile start from the trainer's first envs (seed 0) and its parameters
   params, carry = jax.tree_util.tree_map(lambda x: x[0], (state.params, state.env))
@@ -183,18 +222,22 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   # the kept trajectory), n of them as in a chunk, so that a chunk's time splits into rollout and update
   def rollouts(params, carry, tasks, key):
     def body(c, k):
-      c, _, last_value = trainer.rollout(params, c, k, tasks.pool, tasks.optimal)
+      c, _, last_value = trainer.rollout(params, c, k, tasks.pool)
       return c, last_value
+
     return jax.lax.scan(body, carry, jax.random.split(key, n))
+
   t0 = time.perf_counter()
   roll = jax.jit(rollouts).lower(params, carry, tasks, jax.random.key(2)).compile()
   roll_compile_s = time.perf_counter() - t0
   jax.block_until_ready(roll(params, carry, tasks, jax.random.key(2)))
 
   host = jax.tree_util.tree_map(np.asarray, task_params(tasks.pool, np.asarray(state.env.vstate.task[0])))
-  calls = {"jaxnav": lambda: jax.block_until_ready(chunk(state, tasks)),
-           "env_only": lambda: jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(3))),
-           "jaxnav_rollout": lambda: jax.block_until_ready(roll(params, carry, tasks, jax.random.key(4)))}
+  calls = {
+    "jaxnav": lambda: jax.block_until_ready(chunk(state, tasks)),
+    "env_only": lambda: jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(3))),
+    "jaxnav_rollout": lambda: jax.block_until_ready(roll(params, carry, tasks, jax.random.key(4))),
+  }
   return calls, {"jaxnav": compile_s, "env_only": env_compile_s, "jaxnav_rollout": roll_compile_s}, env, host
 
 
@@ -214,8 +257,11 @@ def run(args) -> dict:
     raise SpecError(str(e)) from None
   if b % p:
     raise SpecError(f"--batch {b} does not split evenly over {p} --torch-processes")
-  for parts, what in ((1, "the batch"), (d, "each device's share (brax splits minibatches per device)"),
-                      (p, "each torch process's share")):
+  for parts, what in (
+    (1, "the batch"),
+    (d, "each device's share (brax splits minibatches per device)"),
+    (p, "each torch process's share"),
+  ):
     if (b // parts) % m:
       raise SpecError(f"{what} of --batch {b} ({b // parts} envs) does not split into {m} PPO minibatches")
 
@@ -226,13 +272,18 @@ def run(args) -> dict:
   share = b // p
   ctx = multiprocessing.get_context("spawn")  # as Workers': shared memory handed over at the workers' spawn
   times = [ctx.RawArray("d", 2) for _ in range(p)]
-  workers = Workers(_torch_setup, [(env.spec, scenes[k * share:(k + 1) * share], cfg.learning, cfg.network, t, k,
-                                    times[k]) for k in range(p)])
+  workers = Workers(
+    _torch_setup,
+    [(env.spec, scenes[k * share : (k + 1) * share], cfg.learning, cfg.network, t, k, times[k]) for k in range(p)],
+  )
 
   work, torch_work = n * b * t, args.torch_updates * b * t
   with workers:
-    rates = interleaved_rates([(name, call, work) for name, call in calls.items()] +
-                              [("torch", lambda: workers.run(args.torch_updates), torch_work)], rounds)
+    rates = interleaved_rates(
+      [(name, call, work) for name, call in calls.items()]
+      + [("torch", lambda: workers.run(args.torch_updates), torch_work)],
+      rounds,
+    )
   env_s, torch_total_s = (sum(x[i] for x in times) for i in (0, 1))
 
   # ---------------- brax's PPO, in its own call after the rounds (its epochs are its rounds)
@@ -242,55 +293,73 @@ def run(args) -> dict:
   brax_median = statistics.median(brax_run["rates"])
   seconds = lambda name: work / med[name]  # noqa: E731 - a chunk's worth of steps, at that side's median rate
   return {
-      "benchmark": "objnav",
-      "jaxnav_steps_per_s": round(med["jaxnav"]), "env_only_steps_per_s": round(med["env_only"]),
-      "train_over_env": round(median_ratio(rates["jaxnav"], rates["env_only"]), 3),
-      "brax_ppo_steps_per_s": round(brax_median), "torch_steps_per_s": round(med["torch"]),
-      "ratio_brax": round(med["jaxnav"] / brax_median, 3),
-      "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
-      "jaxnav_compile_s": round(compiled["jaxnav"], 2), "env_only_compile_s": round(compiled["env_only"], 2),
-      "jaxnav_rollout_compile_s": round(compiled["jaxnav_rollout"], 2),
-      "brax_compile_s": round(brax_run["compile_s"], 2),
-      "brax_first_epoch_done_s": round(brax_run["first_epoch_done_s"], 2),
-      "profile": {
-          "jaxnav_chunk_s": round(seconds("jaxnav"), 3),
-          "jaxnav_rollout_s": round(seconds("jaxnav_rollout"), 3),
-          "jaxnav_update_s": round(seconds("jaxnav") - seconds("jaxnav_rollout"), 3),
-          "jaxnav_env_s": round(seconds("env_only"), 3),
-          "jaxnav_rollout_fraction": round(med["jaxnav"] / med["jaxnav_rollout"], 3),
-          "torch_env_fraction": round(env_s / torch_total_s, 3),
-          "torch_compute_fraction": round(1 - env_s / torch_total_s, 3),
-      },
-      "unit": "env steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
-              % (spec.physics["substeps"], spec.sensor["rays"]),
-      "batch": b, "rollout": t, "updates": n, "torch_updates": args.torch_updates, "torch_processes": p,
-      "devices": d, "pool": args.pool, "rounds": rounds,
-      "ppo": {"epochs": cfg.learning.epochs, "minibatches": m, "hidden": HIDDEN, "episode_steps":
-              env.spec.actions["max_steps"]},
-      "sides": {
-          "jaxnav": "make_trainer(cfg, spec, 'ppo').run: `updates` PPO updates in one jitted chunk (core ff)",
-          "env_only": "the trainer's env and envs, uniform random actions, autoreset.rollout scanned in one call",
-          "brax": "brax.training.agents.ppo.train on BraxObjectNav(trainer.env), Categorical head, MLPs (64, 64)",
-          "torch": "cleanrl-shaped PPO, a port of jaxnav's network, on MuJoCo C twins of the trainer's tasks; one "
-                   "single-threaded process per core, each its own agent on batch/processes envs",
-      },
-      "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
-      "notes": [
-          f"brax's rates are its own training/sps of the epochs after {WARMUP_EPOCHS} warm-up (compiling) epochs, "
-          "in its own call after the interleaved rounds: ratio_brax is a median over a median, not a median of "
-          "per-round ratios",
-          "brax_compile_s: its warm-up epochs' time beyond as many steady epochs'; brax_first_epoch_done_s: from "
-          "the call to the end of its first epoch (env reset and init included)",
-          "brax's AutoResetWrapper restarts each env in the house it reset to; jaxnav draws a pool task per "
-          "episode; the MuJoCo C envs restart in their own scene",
-          "torch rate: the processes' summed env steps over the wall time of the slowest; torch fractions: "
-          "the workers' own timers (env: transition + observe/restart; compute: the rest of update())",
-          "jaxnav_rollout_s: the trainer's own rollouts (Trainer.rollout, `updates` of them scanned) without the "
-          "updates; jaxnav_update_s = chunk − rollout (GAE + PPO epochs)",
-      ],
-      "rates": {k: [round(r) for r in v] for k, v in rates.items()},
-      "brax_rates": [round(r) for r in brax_run["rates"]],
-      "versions": {"jax": jax.__version__, "brax": brax.__version__, "torch": torch.__version__,
-                   "mujoco": mujoco.__version__, "python": platform.python_version()},
-      "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+    "benchmark": "objnav",
+    "jaxnav_steps_per_s": round(med["jaxnav"]),
+    "env_only_steps_per_s": round(med["env_only"]),
+    "train_over_env": round(median_ratio(rates["jaxnav"], rates["env_only"]), 3),
+    "brax_ppo_steps_per_s": round(brax_median),
+    "torch_steps_per_s": round(med["torch"]),
+    "ratio_brax": round(med["jaxnav"] / brax_median, 3),
+    "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
+    "jaxnav_compile_s": round(compiled["jaxnav"], 2),
+    "env_only_compile_s": round(compiled["env_only"], 2),
+    "jaxnav_rollout_compile_s": round(compiled["jaxnav_rollout"], 2),
+    "brax_compile_s": round(brax_run["compile_s"], 2),
+    "brax_first_epoch_done_s": round(brax_run["first_epoch_done_s"], 2),
+    "profile": {
+      "jaxnav_chunk_s": round(seconds("jaxnav"), 3),
+      "jaxnav_rollout_s": round(seconds("jaxnav_rollout"), 3),
+      "jaxnav_update_s": round(seconds("jaxnav") - seconds("jaxnav_rollout"), 3),
+      "jaxnav_env_s": round(seconds("env_only"), 3),
+      "jaxnav_rollout_fraction": round(med["jaxnav"] / med["jaxnav_rollout"], 3),
+      "torch_env_fraction": round(env_s / torch_total_s, 3),
+      "torch_compute_fraction": round(1 - env_s / torch_total_s, 3),
+    },
+    "unit": "env steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
+    % (spec.physics["substeps"], spec.sensor["rays"]),
+    "batch": b,
+    "rollout": t,
+    "updates": n,
+    "torch_updates": args.torch_updates,
+    "torch_processes": p,
+    "devices": d,
+    "pool": args.pool,
+    "rounds": rounds,
+    "ppo": {
+      "epochs": cfg.learning.epochs,
+      "minibatches": m,
+      "hidden": HIDDEN,
+      "episode_steps": env.spec.actions["max_steps"],
+    },
+    "sides": {
+      "jaxnav": "make_trainer(cfg, spec, 'ppo').run: `updates` PPO updates in one jitted chunk (core ff)",
+      "env_only": "the trainer's env and envs, uniform random actions, autoreset.rollout scanned in one call",
+      "brax": "brax.training.agents.ppo.train on BraxObjectNav(trainer.env), Categorical head, MLPs (64, 64)",
+      "torch": "cleanrl-shaped PPO, a port of jaxnav's network, on MuJoCo C twins of the trainer's tasks; one "
+      "single-threaded process per core, each its own agent on batch/processes envs",
+    },
+    "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
+    "notes": [
+      f"brax's rates are its own training/sps of the epochs after {WARMUP_EPOCHS} warm-up (compiling) epochs, "
+      "in its own call after the interleaved rounds: ratio_brax is a median over a median, not a median of "
+      "per-round ratios",
+      "brax_compile_s: its warm-up epochs' time beyond as many steady epochs'; brax_first_epoch_done_s: from "
+      "the call to the end of its first epoch (env reset and init included)",
+      "brax's AutoResetWrapper restarts each env in the house it reset to; jaxnav draws a pool task per "
+      "episode; the MuJoCo C envs restart in their own scene",
+      "torch rate: the processes' summed env steps over the wall time of the slowest; torch fractions: "
+      "the workers' own timers (env: transition + observe/restart; compute: the rest of update())",
+      "jaxnav_rollout_s: the trainer's own rollouts (Trainer.rollout, `updates` of them scanned) without the "
+      "updates; jaxnav_update_s = chunk − rollout (GAE + PPO epochs)",
+    ],
+    "rates": {k: [round(r) for r in v] for k, v in rates.items()},
+    "brax_rates": [round(r) for r in brax_run["rates"]],
+    "versions": {
+      "jax": jax.__version__,
+      "brax": brax.__version__,
+      "torch": torch.__version__,
+      "mujoco": mujoco.__version__,
+      "python": platform.python_version(),
+    },
+    "machine": f"{platform.machine()}, {os.cpu_count()} cores",
   }

@@ -4,6 +4,7 @@ A task is y = A sin(x − φ), A ~ U[0.1, 5], φ ~ U[0, π], x ~ U[−5, 5]; the
 K points of a new task and takes one SGD step (α = 0.01). MAML meta-trains for that step; the baseline is the same
 MLP pre-trained on all tasks at once, fine-tuned with the best of several step sizes (chosen on other tasks).
 """
+
 import dataclasses
 import time
 
@@ -19,13 +20,13 @@ NET = nn.mlp((40, 40, 1))
 
 @dataclasses.dataclass(frozen=True)
 class SinusoidConfig:
-  iterations: int = 70000     # outer steps, for MAML and for pre-training alike (as Finn et al.)
-  meta_batch: int = 25        # tasks per outer step
-  shots: int = 10             # K points a task shows for adaptation (and K more for MAML's outer loss)
-  inner_lr: float = 0.01      # α, one SGD step
-  outer_lr: float = 1e-3      # Adam β
+  iterations: int = 70000  # outer steps, for MAML and for pre-training alike (as Finn et al.)
+  meta_batch: int = 25  # tasks per outer step
+  shots: int = 10  # K points a task shows for adaptation (and K more for MAML's outer loss)
+  inner_lr: float = 0.01  # α, one SGD step
+  outer_lr: float = 1e-3  # Adam β
   eval_tasks: int = 600
-  eval_points: int = 100      # query points per evaluation task
+  eval_points: int = 100  # query points per evaluation task
   finetune_lrs: tuple = (0.001, 0.003, 0.01, 0.03, 0.1)  # the baseline's step sizes to choose from
 
 
@@ -81,6 +82,7 @@ def make_train(cfg: SinusoidConfig, method: str, first_order: bool = False):
     state = opt.init({"params": params, "lr": jnp.float32(cfg.inner_lr)} if method == "maml" else params)
     (params, _), curve = jax.lax.scan(step, (params, state), jax.random.split(k_steps, cfg.iterations))
     return params, curve
+
   return train
 
 
@@ -94,6 +96,7 @@ def evaluate(params, key, cfg: SinusoidConfig, lr: float, steps: int = 1) -> jax
     batches = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (steps,) + x.shape), shots)
     adapted, _ = maml.adapt(mse, params, lr, batches)
     return mse(adapted, sample_points(kq, a, p, cfg.eval_points))[0]
+
   return jax.vmap(one)(jax.random.split(k_shots, cfg.eval_tasks), jax.random.split(k_query, cfg.eval_tasks), amp, phase)
 
 
@@ -101,12 +104,22 @@ def run(args) -> dict:
   """Finn et al.'s 10-shot sinusoid: MSE after one step for MAML (second and first order) and the pre-trained MLP."""
   cfg = SinusoidConfig(iterations=args.iterations, eval_tasks=args.eval_tasks)
   k_train, k_val, k_test = jax.random.split(jax.random.key(args.seed), 3)
-  result = {"benchmark": "maml-sinusoid", "shots": cfg.shots, "inner_steps": 1, "inner_lr": cfg.inner_lr,
-            "meta_batch": cfg.meta_batch, "iterations": cfg.iterations, "eval_tasks": cfg.eval_tasks,
-            "eval_points": cfg.eval_points}
+  result = {
+    "benchmark": "maml-sinusoid",
+    "shots": cfg.shots,
+    "inner_steps": 1,
+    "inner_lr": cfg.inner_lr,
+    "meta_batch": cfg.meta_batch,
+    "iterations": cfg.iterations,
+    "eval_tasks": cfg.eval_tasks,
+    "eval_points": cfg.eval_points,
+  }
   score = jax.jit(evaluate, static_argnums=(2, 3))
-  for name, method, first_order in (("maml", "maml", False), ("fomaml", "maml", True),
-                                    ("pretrained", "pretrained", False)):
+  for name, method, first_order in (
+    ("maml", "maml", False),
+    ("fomaml", "maml", True),
+    ("pretrained", "pretrained", False),
+  ):
     t = time.perf_counter()
     train = jax.jit(make_train(cfg, method, first_order)).lower(k_train).compile()
     compile_s = time.perf_counter() - t
@@ -117,13 +130,21 @@ def run(args) -> dict:
     if method == "pretrained":  # its fine-tuning step size, tuned on validation tasks (as Finn et al.)
       lr = min(cfg.finetune_lrs, key=lambda a: float(score(params, k_val, cfg, a).mean()))
     mse = np.asarray(score(params, k_test, cfg, lr))
-    result.update({f"{name}_mse": round(float(mse.mean()), 3),
-                   f"{name}_mse_ci95": round(float(1.96 * mse.std() / np.sqrt(mse.size)), 3),
-                   f"{name}_train_s": round(train_s, 2), f"{name}_compile_s": round(compile_s, 2)})
+    result.update(
+      {
+        f"{name}_mse": round(float(mse.mean()), 3),
+        f"{name}_mse_ci95": round(float(1.96 * mse.std() / np.sqrt(mse.size)), 3),
+        f"{name}_train_s": round(train_s, 2),
+        f"{name}_compile_s": round(compile_s, 2),
+      }
+    )
     if method == "pretrained":
       result["pretrained_finetune_lr"] = lr
-    print(f"[{name}] {cfg.iterations} iterations in {train_s:.1f} s (+{compile_s:.1f} s compile): "
-          f"MSE after one step {mse.mean():.3f}", flush=True)
+    print(
+      f"[{name}] {cfg.iterations} iterations in {train_s:.1f} s (+{compile_s:.1f} s compile): "
+      f"MSE after one step {mse.mean():.3f}",
+      flush=True,
+    )
   result["published_maml_mse"] = "0.77 ± 0.11 (Li et al. 2017, Table 1)"
   result["pretrained_over_maml"] = round(result["pretrained_mse"] / result["maml_mse"], 2)
   return result

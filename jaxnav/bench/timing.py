@@ -1,4 +1,5 @@
 """Timing for the benchmarks: rates as medians over repeats (the machines here are shared and noisy)."""
+
 import statistics
 import time
 

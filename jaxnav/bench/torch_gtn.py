@@ -1,5 +1,6 @@
 """The graph-agents bench's PyTorch peer: distil-adapt's GTN layer written as seongjunyun/Graph_Transformer_Networks
 writes it (GTConv, GTLayer, `norm`, the per-channel `gcn_conv`), batched over the training samples."""
+
 import numpy as np
 import torch
 from torch import nn
@@ -60,10 +61,10 @@ class GTN(nn.Module):
     h = None
     for i, layer in enumerate(self.layers):
       h = layer(self.adj) if i == 0 else layer(self.adj, norm(h))
-    x = torch.cat([score[..., None], words.expand(score.shape + words.shape[-1:])], -1)   # (S, N, 1 + e)
-    xw = x @ self.weight                                                                # (S, N, f)
-    out = [F.relu(norm(h[c:c + 1], add=True)[0].t() @ xw) for c in range(h.shape[0])]  # the reference's gcn_conv
-    return (torch.stack(out, -3) @ self.node_out).flatten(-2)                          # (S, C·N)
+    x = torch.cat([score[..., None], words.expand(score.shape + words.shape[-1:])], -1)  # (S, N, 1 + e)
+    xw = x @ self.weight  # (S, N, f)
+    out = [F.relu(norm(h[c : c + 1], add=True)[0].t() @ xw) for c in range(h.shape[0])]  # the reference's gcn_conv
+    return (torch.stack(out, -3) @ self.node_out).flatten(-2)  # (S, C·N)
 
 
 def load_jax_params(model: GTN, params) -> None:

@@ -1,4 +1,5 @@
 """The objnav bench's PyTorch peer: jaxnav's feed-forward actor-critic and PPO (cleanrl's ppo.py) on MuJoCo C envs."""
+
 import time
 
 import numpy as np
@@ -6,12 +7,20 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from jaxnav.algos.on_policy import Learning
 from jaxnav.mujoco_c import batch_observation, lean_envs
 from jaxnav.nn.actor_critic import RAY_FEATURES, class_tables
 from jaxnav.spec import SceneSpec
-from jaxnav.tasks.objnav.config import Learning
 
-LAYERS = ("project", "target_project", "ray_unit", "rays", "mix", "policy", "value")  # jaxnav's parameter names, in order
+LAYERS = (
+  "project",
+  "target_project",
+  "ray_unit",
+  "rays",
+  "mix",
+  "policy",
+  "value",
+)  # jaxnav's parameter names, in order
 
 
 class ActorCritic(nn.Module):
@@ -49,16 +58,25 @@ class ActorCritic(nn.Module):
   def features(self, obs: dict, prev_action: torch.Tensor):
     """The encoder's output (..., hidden): the core's input."""
     target = obs["target"]
-    sim = self.target_cosine[target]                                   # (..., C)
-    cls = obs["classes"].long()                                        # (..., R)
-    ray = torch.cat([self.project(self.classes)[cls], (obs["depth"] / self.max_range)[..., None],
-                     sim.gather(-1, cls)[..., None]], -1)              # (..., R, e + 2)
+    sim = self.target_cosine[target]  # (..., C)
+    cls = obs["classes"].long()  # (..., R)
+    ray = torch.cat(
+      [self.project(self.classes)[cls], (obs["depth"] / self.max_range)[..., None], sim.gather(-1, cls)[..., None]], -1
+    )  # (..., R, e + 2)
     ray = F.relu(self.rays(F.relu(self.ray_unit(ray)).flatten(-2)))
-    views = obs["views"].float()                                       # (..., 3, C)
-    view_sim = (views * sim[..., None, :] - (1 - views)).amax(-1)      # (..., 3): −1 where a view sees nothing
-    x = torch.cat([ray, views.flatten(-2), view_sim, obs["room"].float(),
-                   self.target_project(self.target_words)[target],
-                   F.one_hot(prev_action, self.num_actions + 1).float()], -1)
+    views = obs["views"].float()  # (..., 3, C)
+    view_sim = (views * sim[..., None, :] - (1 - views)).amax(-1)  # (..., 3): −1 where a view sees nothing
+    x = torch.cat(
+      [
+        ray,
+        views.flatten(-2),
+        view_sim,
+        obs["room"].float(),
+        self.target_project(self.target_words)[target],
+        F.one_hot(prev_action, self.num_actions + 1).float(),
+      ],
+      -1,
+    )
     return F.relu(self.mix(x))
 
 
@@ -74,7 +92,7 @@ def state_dict_of(params: dict) -> dict:
 
 
 def gae(rewards, values, dones, last_value, gamma: float, lam: float):
-  """jaxnav.algos.actor_critic.gae: (advantages, returns), each (T, B); dones[t] ends the episode at step t."""
+  """jaxnav.algos.a2c_ppo.gae: (advantages, returns), each (T, B); dones[t] ends the episode at step t."""
   keep = 1.0 - dones.float()
   advantages = torch.zeros_like(values)
   carry, next_value = torch.zeros_like(last_value), last_value
@@ -85,9 +103,19 @@ def gae(rewards, values, dones, last_value, gamma: float, lam: float):
   return advantages, advantages + values
 
 
-def ppo_loss(logits, values, actions, old_log_probs, old_values, advantages, returns, clip: float, value_coef: float,
-             entropy_coef: float):
-  """jaxnav.algos.actor_critic.ppo_loss: clipped surrogate, clipped value loss, entropy bonus; Â normalised over the
+def ppo_loss(
+  logits,
+  values,
+  actions,
+  old_log_probs,
+  old_values,
+  advantages,
+  returns,
+  clip: float,
+  value_coef: float,
+  entropy_coef: float,
+):
+  """jaxnav.algos.a2c_ppo.ppo_loss: clipped surrogate, clipped value loss, entropy bonus; Â normalised over the
   minibatch (population std, as jnp.std)."""
   advantages = (advantages - advantages.mean()) / (advantages.std(correction=0) + 1e-8)
   log_p = F.log_softmax(logits, -1)
@@ -115,8 +143,9 @@ class PPO:
   minibatches, as jaxnav's trainer) with Adam and global-norm clipping. `env_s` and `total_s` add up where the
   time of `update()` goes."""
 
-  def __init__(self, spec: SceneSpec, scenes: list, learning: Learning, rollout: int, hidden: int, class_dim: int,
-               seed: int = 0):
+  def __init__(
+    self, spec: SceneSpec, scenes: list, learning: Learning, rollout: int, hidden: int, class_dim: int, seed: int = 0
+  ):
     torch.manual_seed(seed)
     self.learning, self.rollout, n = learning, rollout, len(scenes)
     self.obs = batch_observation(spec, n)  # the envs write their observations into these rows
@@ -160,16 +189,28 @@ class PPO:
       self.prev = torch.where(done, self.num_actions, actions[t])
     with torch.no_grad():
       _, last_value = self.net(self.step_obs, self.prev)
-      advantages, returns = gae(torch.from_numpy(self.rewards), values, torch.from_numpy(self.dones), last_value,
-                                L.gamma, L.gae_lambda)
+      advantages, returns = gae(
+        torch.from_numpy(self.rewards), values, torch.from_numpy(self.dones), last_value, L.gamma, L.gae_lambda
+      )
 
     def rows(x, idx):  # a minibatch's envs, all their steps: (T, b, ...) -> (T·b, ...)
       return x[:, idx].flatten(0, 1)
+
     for _ in range(L.epochs):
       for idx in torch.randperm(n).view(L.minibatches, -1):
         logits, value = self.net({k: rows(v, idx) for k, v in self.buffer.items()}, rows(prevs, idx))
-        loss = ppo_loss(logits, value, rows(actions, idx), rows(log_probs, idx), rows(values, idx),
-                        rows(advantages, idx), rows(returns, idx), L.clip, L.value_coef, L.entropy)
+        loss = ppo_loss(
+          logits,
+          value,
+          rows(actions, idx),
+          rows(log_probs, idx),
+          rows(values, idx),
+          rows(advantages, idx),
+          rows(returns, idx),
+          L.clip,
+          L.value_coef,
+          L.entropy,
+        )
         self.opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(self.net.parameters(), L.max_grad_norm)

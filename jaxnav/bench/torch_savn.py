@@ -1,6 +1,7 @@
 """The SAVN bench's PyTorch peers: jaxnav's LSTM actor-critic and SAVN's learned loss, meta-trained as allenai/savn
 does it (one episode at a time through gymnasium, `create_graph=True` inner steps, the episode's A2C loss backed up
 to θ₀ and φ), and the same code vectorised with torch.func over a batch of episodes (one batched forward a step)."""
+
 import time
 
 import numpy as np
@@ -20,12 +21,15 @@ class SavnNet(ActorCritic):
     super().__init__(spec, num_actions, hidden, class_dim)
     # jaxnav's cell: one bias (nn.LSTMCell's two would each take the inner step, moving the bias twice as far)
     self.hidden_size = hidden
-    self.core_wx, self.core_wh = nn.Parameter(torch.empty(4 * hidden, hidden)), nn.Parameter(torch.empty(4 * hidden, hidden))
+    self.core_wx, self.core_wh = (
+      nn.Parameter(torch.empty(4 * hidden, hidden)),
+      nn.Parameter(torch.empty(4 * hidden, hidden)),
+    )
     nn.init.xavier_uniform_(self.core_wx)
     nn.init.xavier_uniform_(self.core_wh)
     self.core_b = nn.Parameter(torch.zeros(4 * hidden))
     with torch.no_grad():
-      self.core_b[hidden:2 * hidden] = 1.0  # PyTorch's gate order i, f, g, o is jaxnav's; forget bias 1
+      self.core_b[hidden : 2 * hidden] = 1.0  # PyTorch's gate order i, f, g, o is jaxnav's; forget bias 1
 
   def forward(self, obs: dict, prev_action: torch.Tensor, hc):
     # the cell written out (as savn's functional forward does): torch.func.vmap has no batching rule for lstm_cell
@@ -66,8 +70,9 @@ def a2c(logits, values, actions, rewards, alive, learning):
   """jaxnav's savn.meta_loss on (H, B) steps: GAE without bootstrap past each episode's end, masked means."""
   mask = alive.float()
   ends = alive & ~torch.cat([alive[1:], torch.zeros_like(alive[:1])])
-  adv, ret = gae(rewards * mask, values.detach(), ends, torch.zeros(values.shape[1]), learning.gamma,
-                 learning.gae_lambda)
+  adv, ret = gae(
+    rewards * mask, values.detach(), ends, torch.zeros(values.shape[1]), learning.gamma, learning.gae_lambda
+  )
   n = mask.sum().clamp(min=1.0)
   log_p = F.log_softmax(logits, -1)
   policy = -(log_p.gather(-1, actions[..., None]).squeeze(-1) * adv * mask).sum() / n
@@ -90,8 +95,9 @@ class BatchedSavn:
     return {n: p.unsqueeze(0).expand((batch,) + p.shape) for n, p in self.net.named_parameters()}
 
   def step(self, theta, obs, prev, hc):
-    logits, value, (h, c) = self.step_fn(theta, {k: v[:, None] for k, v in obs.items()}, prev[:, None],
-                                         hc[0][:, None], hc[1][:, None])
+    logits, value, (h, c) = self.step_fn(
+      theta, {k: v[:, None] for k, v in obs.items()}, prev[:, None], hc[0][:, None], hc[1][:, None]
+    )
     return logits[:, 0], value[:, 0], (h[:, 0], c[:, 0])
 
   def adapt(self, theta, rows, alive):
@@ -99,8 +105,9 @@ class BatchedSavn:
     value = self.loss_fn(dict(self.loss.named_parameters()), rows.transpose(0, 1)).sum()
     grads = torch.autograd.grad(value, list(theta.values()), create_graph=True, allow_unused=True)
     lr = self.adaptation.lr * alive.float()
-    return {n: p if g is None else p - lr.view((-1,) + (1,) * (p.dim() - 1)) * g
-            for (n, p), g in zip(theta.items(), grads)}  # the value head is no input of the learned loss
+    return {
+      n: p if g is None else p - lr.view((-1,) + (1,) * (p.dim() - 1)) * g for (n, p), g in zip(theta.items(), grads)
+    }  # the value head is no input of the learned loss
 
   def replay(self, obs, prev, actions, rewards, alive):
     """The meta-loss of recorded (H, B) episodes (jaxnav's savn.meta_loss): the test's check of the peer."""
@@ -114,7 +121,7 @@ class BatchedSavn:
       rows.append(torch.cat([hc[0], F.softmax(lg, -1)], -1))
       if (t + 1) % self.adaptation.every == 0 and (t + 1) // self.adaptation.every <= self.adaptation.times:
         going = alive[t] & (alive[t + 1] if t + 1 < H else torch.zeros_like(alive[t]))
-        theta = self.adapt(theta, torch.stack(rows[-self.adaptation.every:]), going)
+        theta = self.adapt(theta, torch.stack(rows[-self.adaptation.every :]), going)
     return a2c(torch.stack(logits), torch.stack(values), actions, rewards, alive, self.learning)
 
 
@@ -161,8 +168,14 @@ class LoopTrainer:
         theta = {n: p if g is None else p - self.adaptation.lr * g for (n, p), g in zip(theta.items(), grads)}
         adapted += 1
     n = len(actions)
-    loss = a2c(torch.stack(logits)[:, None], torch.stack(values)[:, None], torch.tensor(actions)[:, None],
-               torch.tensor(rewards, dtype=torch.float32)[:, None], torch.ones(n, 1, dtype=torch.bool), self.learning)
+    loss = a2c(
+      torch.stack(logits)[:, None],
+      torch.stack(values)[:, None],
+      torch.tensor(actions)[:, None],
+      torch.tensor(rewards, dtype=torch.float32)[:, None],
+      torch.ones(n, 1, dtype=torch.bool),
+      self.learning,
+    )
     self.opt.zero_grad()
     loss.backward()
     nn.utils.clip_grad_norm_(list(self.net.parameters()) + list(self.loss.parameters()), self.learning.max_grad_norm)
@@ -173,8 +186,9 @@ class VmapTrainer:
   """The same meta-training over B MuJoCo C episodes at once (BatchedSavn), the envs stepped in place as the
   other peers step them; `update()` trains on one batch of B episodes."""
 
-  def __init__(self, spec, scenes: list, adaptation, learning, horizon: int, hidden: int, class_dim: int,
-               seed: int = 0):
+  def __init__(
+    self, spec, scenes: list, adaptation, learning, horizon: int, hidden: int, class_dim: int, seed: int = 0
+  ):
     torch.manual_seed(seed)
     self.net, self.loss = SavnNet(spec, 4, hidden, class_dim), LearnedLoss(adaptation.every)
     self.batched = BatchedSavn(self.net, self.loss, adaptation, learning)
@@ -220,8 +234,14 @@ class VmapTrainer:
         theta = self.batched.adapt(theta, torch.stack(rows[-k:]), alive)
       if not alive.any():
         break
-    loss = a2c(torch.stack(logits), torch.stack(values), torch.stack(actions), torch.stack(rewards),
-               torch.stack(lives), self.learning)
+    loss = a2c(
+      torch.stack(logits),
+      torch.stack(values),
+      torch.stack(actions),
+      torch.stack(rewards),
+      torch.stack(lives),
+      self.learning,
+    )
     self.opt.zero_grad()
     loss.backward()
     nn.utils.clip_grad_norm_(self.params, self.learning.max_grad_norm)

@@ -1,4 +1,5 @@
 """Worker processes for the multi-process peers: one per core, spawned (jax's threads must not be forked)."""
+
 import multiprocessing
 import os
 

@@ -1,32 +1,35 @@
 """Embodied object-goal navigation on MJX: discrete actions, semantic ray-scan observations, SAVN's reward."""
+
 import jax
 import jax.numpy as jnp
-from jaxnav.mjx import mjx
 
 from jaxnav import layout as layout_lib
-from jaxnav import struct, world as world_lib
+from jaxnav import struct
+from jaxnav import world as world_lib
+from jaxnav.mjx import mjx
 from jaxnav.spec import SceneSpec, default_spec
 
 ACTIONS = ("move_ahead", "turn_left", "turn_right", "done")
 MOVE, LEFT, RIGHT, DONE = range(4)
-STEP_PENALTY = -0.01   # SAVN (REFERENCES.md): -0.01 per step, +5 on Done with the target visible
+STEP_PENALTY = -0.01  # SAVN (REFERENCES.md): -0.01 per step, +5 on Done with the target visible
 SUCCESS_REWARD = 5.0
-MAX_HOUSE_DRAWS = 32   # a bound, so a spec whose rules can never place a target still compiles to a finite loop
+MAX_HOUSE_DRAWS = 32  # a bound, so a spec whose rules can never place a target still compiles to a finite loop
 
 
 @struct.dataclass
 class EnvParams:
   """One task: a house and the target class to find. vmap over these for a batch of tasks."""
+
   layout: layout_lib.Layout
   geoms: world_lib.Geoms
-  target: jax.Array        # () int32 index into spec.target_names
+  target: jax.Array  # () int32 index into spec.target_names
 
 
 @struct.dataclass
 class EnvState:
   data: mjx.Data
-  t: jax.Array             # () int32 steps taken
-  visible: jax.Array       # () bool, target visible in the last observation (what Done is judged on)
+  t: jax.Array  # () int32 steps taken
+  visible: jax.Array  # () bool, target visible in the last observation (what Done is judged on)
 
 
 class ObjectNav:
@@ -61,13 +64,22 @@ class ObjectNav:
       k, tries, _ = carry
       k, k_house = jax.random.split(k)
       return k, tries + 1, self.generator(k_house)
-    _, _, layout = jax.lax.while_loop(lambda c: ~candidates(c[2]).any() & (c[1] < MAX_HOUSE_DRAWS), redraw,
-                                      (k_redraw, jnp.int32(1), self.generator(k_first)))
+
+    _, _, layout = jax.lax.while_loop(
+      lambda c: ~candidates(c[2]).any() & (c[1] < MAX_HOUSE_DRAWS),
+      redraw,
+      (k_redraw, jnp.int32(1), self.generator(k_first)),
+    )
     slot = layout_lib.categorical(k_target, candidates(layout).astype(jnp.float32))
-    return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout),
-                     target=jnp.maximum(layout.target_class[slot], 0))
+    return EnvParams(
+      layout=layout, geoms=world_lib.layout_geoms(self.spec, layout), target=jnp.maximum(layout.target_class[slot], 0)
+    )
 
   # ------------------------------------------------------------------ dynamics
+  def pose(self, state: EnvState) -> jax.Array:
+    """(3,) the robot's x, y, yaw."""
+    return state.data.qpos[:3]
+
   def reset(self, key: jax.Array, params: EnvParams):
     del key  # the spawn pose is part of the layout
     data = world_lib.reset_data(self.world, params.layout.spawn)
@@ -106,10 +118,11 @@ class ObjectNav:
     depth, cls = world_lib.ray_scan(self.spec, params.geoms, data.qpos[:3])
     target_cls = 2 + self.spec.num_furniture + params.target
     visible = ((cls == target_cls) & (depth <= self.spec.sensor["visible_distance"])).any()
-    obs = {"depth": depth,                                                   # (R,) metres
-           "classes": cls,                                                   # (R,) class ids
-           "views": world_lib.view_classes(cls, self.num_classes),           # (3, classes) left/front/right
-           "room": world_lib.room_bits(self.spec, params.layout, data.qpos[:2]),  # (K,) BRM's signal
-           "target": params.target}                                          # () target index
+    obs = {
+      "depth": depth,  # (R,) metres
+      "classes": cls,  # (R,) class ids
+      "views": world_lib.view_classes(cls, self.num_classes),  # (3, classes) left/front/right
+      "room": world_lib.room_bits(self.spec, params.layout, data.qpos[:2]),  # (K,) BRM's signal
+      "target": params.target,
+    }  # () target index
     return obs, visible
-

@@ -1,4 +1,5 @@
 """Embodied RoomNav (BRM, Wu et al. 2019): reach a room of the target type in a generated MJX house."""
+
 import jax
 import jax.numpy as jnp
 
@@ -19,14 +20,14 @@ def room_distance(spec, layout: layout_lib.Layout, target, xy) -> jax.Array:
   rows, cols = spec.grid
   n_c = grid.num_cells
   ea, eb = jnp.asarray(grid.edge_cells[:, 0]), jnp.asarray(grid.edge_cells[:, 1])
-  is_target = layout.room_type == target                                     # (C,)
-  entry = layout.door & (is_target[ea] | is_target[eb])                      # (E,) doors into a target room
-  door_dist = layout.node_dist[n_c:n_c + grid.num_edges, n_c:n_c + grid.num_edges]  # (E, E) door to door
-  to_entry = jnp.min(jnp.where(entry[None, :], door_dist, jnp.inf), -1)      # (E,)
+  is_target = layout.room_type == target  # (C,)
+  entry = layout.door & (is_target[ea] | is_target[eb])  # (E,) doors into a target room
+  door_dist = layout.node_dist[n_c : n_c + grid.num_edges, n_c : n_c + grid.num_edges]  # (E, E) door to door
+  to_entry = jnp.min(jnp.where(entry[None, :], door_dist, jnp.inf), -1)  # (E,)
   col = jnp.clip(jnp.floor(xy[0] / spec.cell_size), 0, cols - 1).astype(jnp.int32)
   row = jnp.clip(jnp.floor(xy[1] / spec.cell_size), 0, rows - 1).astype(jnp.int32)
   cell = row * cols + col
-  mine = layout.door & ((ea == cell) | (eb == cell))                          # (E,) doors out of this room
+  mine = layout.door & ((ea == cell) | (eb == cell))  # (E,) doors out of this room
   via = jnp.linalg.norm(jnp.asarray(grid.edge_mid, jnp.float32) - xy, axis=-1) + to_entry
   return jnp.where(is_target[cell], 0.0, jnp.min(jnp.where(mine, via, jnp.inf)))
 
@@ -57,8 +58,12 @@ class RoomNav(ObjectNav):
       k, tries, _ = carry
       k, k_house = jax.random.split(k)
       return k, tries + 1, self.generator(k_house)
-    _, _, layout = jax.lax.while_loop(lambda c: ~candidates(c[2]).any() & (c[1] < MAX_HOUSE_DRAWS), redraw,
-                                      (k_redraw, jnp.int32(1), self.generator(k_first)))
+
+    _, _, layout = jax.lax.while_loop(
+      lambda c: ~candidates(c[2]).any() & (c[1] < MAX_HOUSE_DRAWS),
+      redraw,
+      (k_redraw, jnp.int32(1), self.generator(k_first)),
+    )
     target = layout_lib.categorical(k_target, candidates(layout).astype(jnp.float32)).astype(jnp.int32)
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout), target=target)
 

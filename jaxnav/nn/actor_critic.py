@@ -1,6 +1,8 @@
 """The navigation actor-critic (SAVN's shape): a ray-scan encoder with the target's word vector, an LSTM (or
 feed-forward) core, policy and value heads; the graph-prior agents add a graph network over the object prior
 (`AGENTS`). Batch dimensions are free: obs leaves are (..., per-env shape)."""
+
+import dataclasses
 from typing import Callable, NamedTuple
 
 import jax
@@ -8,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import priors, semantics
+from jaxnav.config import option
 from jaxnav.nn import graph
 from jaxnav.nn.layers import dense, lstm
 from jaxnav.spec import SceneSpec
@@ -15,16 +18,38 @@ from jaxnav.spec import SceneSpec
 CORES = ("lstm", "ff")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
 # agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
-# only (distil-adapt's V = W1·G + W2·f) or the policy only; "a2c" has no graph.
-AGENTS = {"a2c": (None, None), "gcn_input": ("gcn", "input"), "gtn_critic": ("gtn", "critic"),
-          "gtn_input": ("gtn", "input"), "gtn_policy": ("gtn", "policy"), "mgrl": ("mgrl", "input"),
-          "mgrl_graph_only": ("mgrl", "alone")}
+# only (distil-adapt's V = W1·G + W2·f) or the policy only; "plain" has no graph.
+AGENTS = {
+  "plain": (None, None),
+  "gcn_input": ("gcn", "input"),
+  "gtn_critic": ("gtn", "critic"),
+  "gtn_input": ("gtn", "input"),
+  "gtn_policy": ("gtn", "policy"),
+  "mgrl": ("mgrl", "input"),
+  "mgrl_graph_only": ("mgrl", "alone"),
+}
 # Graph widths. The papers' 512- and 1024-wide node features are made narrow: per sample, every node carries its
 # own hidden units, and those (not the matmuls) are what a CPU pays for (16 wide: a graph agent trained at 0.68x
 # a2c's env steps/s; these widths: eval/bench/graph_agents.json).
 GCN_WIDTHS = (8, 4)  # scene-prior GCN: hidden node widths, then 1 per node (savn's models/gcn.py: 1024, 1024, 1)
 GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH = 2, 1, 4  # the GTN's 2 channels; a two-edge meta-path (distil-adapt)
 MGRL_HIDDEN, MGRL_DIM = 32, 16
+# Old names still accepted in recipes, flags and checkpoints: the plain network was called "a2c" (its algorithm).
+AGENT_ALIASES = {"a2c": "plain"}
+
+
+def canonical_agent(name: str) -> str:
+  """The agent's current name (AGENT_ALIASES maps the old ones)."""
+  return AGENT_ALIASES.get(name, name)
+
+
+@dataclasses.dataclass(frozen=True)
+class Network:
+  """The actor-critic's shape."""
+
+  core: str = option("lstm", "actor-critic core", choices=CORES)
+  hidden: int = option(64, "width of the encoder, the core and the heads", min=1)
+  class_dim: int = option(16, "learned projection of the word vectors", min=1)
 
 
 class ActorCritic(NamedTuple):
@@ -32,6 +57,7 @@ class ActorCritic(NamedTuple):
   initial_carry(batch_shape) -> zeros; reset(carry, done (...)) -> carry zeroed where an episode begins;
   with_prior(params, priors.Graphs) -> params holding the agent's prior graph (a leaf no gradient reaches);
   learn_structure(params, obs (T, B, ...), start (T, B)) -> params after MGRL's structure update (others: as is)."""
+
   init: Callable
   apply: Callable
   initial_carry: Callable
@@ -54,8 +80,15 @@ def class_tables(spec: SceneSpec, targets=None) -> tuple[np.ndarray, np.ndarray,
   return np.concatenate([bits, words], 1), targets.astype(np.float32), (unit(words) @ unit(targets).T)
 
 
-def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core: str = "lstm",
-                      class_dim: int = 16, agent: str = "a2c", targets=None) -> ActorCritic:
+def make_actor_critic(
+  spec: SceneSpec,
+  num_actions: int,
+  hidden: int = 64,
+  core: str = "lstm",
+  class_dim: int = 16,
+  agent: str = "plain",
+  targets=None,
+) -> ActorCritic:
   """Inputs: per ray its depth, a learned projection of its class's word vector and that word's cosine with
   the target's (what lets held-out targets be tried at all); MGRL's left/front/right class bits and the best
   target cosine in each view; BRM's room bits; the target's projected word vector; the previous action (one-hot,
@@ -71,14 +104,15 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
   """
   if core not in CORES:
     raise ValueError(f"core {core!r} is unknown (choose from {', '.join(CORES)})")
+  agent = canonical_agent(agent)
   if agent not in AGENTS:
     raise ValueError(f"agent {agent!r} is unknown (choose from {', '.join(AGENTS)})")
   family, place = AGENTS[agent]
   classes, target_words, cosine = map(jnp.asarray, class_tables(spec, targets))
   rays, max_range = spec.sensor["rays"], spec.sensor["max_range"]
   num_classes, nodes = classes.shape[0], priors.num_nodes(spec)
-  target_node = spec.num_furniture + jnp.arange(spec.num_targets)                 # (T,) node of each target
-  node_words = classes[priors.FIRST_OBJECT_CLASS:, 2:]                             # (N, D) word vectors
+  target_node = spec.num_furniture + jnp.arange(spec.num_targets)  # (T,) node of each target
+  node_words = classes[priors.FIRST_OBJECT_CLASS :, 2:]  # (N, D) word vectors
   project, target_project = dense(class_dim, bias=False), dense(class_dim, bias=False)
   ray_unit, ray_layer, mix = dense(RAY_FEATURES), dense(hidden), dense(hidden)
   cell = lstm(hidden)
@@ -87,11 +121,23 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
   if place == "alone":
     mix_in = graph_out + num_actions + 1
   else:
-    mix_in = (hidden + 3 * num_classes + 3 + spec.num_rooms + class_dim + num_actions + 1
-              + (graph_out if place == "input" else 0))
+    mix_in = (
+      hidden
+      + 3 * num_classes
+      + 3
+      + spec.num_rooms
+      + class_dim
+      + num_actions
+      + 1
+      + (graph_out if place == "input" else 0)
+    )
   head_in = lambda where: hidden + (graph_out if place == where else 0)  # noqa: E731
-  graph_net = {"gcn": graph.scene_prior_gcn(GCN_WIDTHS), "gtn": graph.gtn(GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH),
-               "mgrl": graph.mgrl_gcn(MGRL_HIDDEN, MGRL_DIM), None: None}[family]
+  graph_net = {
+    "gcn": graph.scene_prior_gcn(GCN_WIDTHS),
+    "gtn": graph.gtn(GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH),
+    "mgrl": graph.mgrl_gcn(MGRL_HIDDEN, MGRL_DIM),
+    None: None,
+  }[family]
   readout = dense(graph_out)
   prior_shape = {"gcn": (nodes, nodes), "mgrl": (nodes, nodes), "gtn": (spec.num_rooms + 1, nodes, nodes)}
 
@@ -109,13 +155,20 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
 
   def init(key):
     ks = jax.random.split(key, 9)
-    params = {"mix": mix.init(ks[3], mix_in), "policy": policy_head.init(ks[5], head_in("policy")),
-              "value": value_head.init(ks[6], head_in("critic"))}
+    params = {
+      "mix": mix.init(ks[3], mix_in),
+      "policy": policy_head.init(ks[5], head_in("policy")),
+      "value": value_head.init(ks[6], head_in("critic")),
+    }
     if place != "alone":  # graph-only MGRL sees no scan: it has no encoder
-      params.update({"project": project.init(ks[0], classes.shape[1]),
-                     "target_project": target_project.init(ks[1], target_words.shape[1]),
-                     "ray_unit": ray_unit.init(ks[7], class_dim + 2),
-                     "rays": ray_layer.init(ks[2], rays * RAY_FEATURES)})
+      params.update(
+        {
+          "project": project.init(ks[0], classes.shape[1]),
+          "target_project": target_project.init(ks[1], target_words.shape[1]),
+          "ray_unit": ray_unit.init(ks[7], class_dim + 2),
+          "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
+        }
+      )
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
       params["core"] = cell.init(ks[4], hidden)
@@ -128,8 +181,8 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
     adj = jax.lax.stop_gradient(p["adj"])  # the prior is counted (and MGRL's grown), not learnt by gradient
     if family == "mgrl":
       distance = graph.target_distances(graph_net.apply(p["net"], node_words, adj))[target_node]  # (T, N)
-      return graph.view_distances(obs["views"][..., priors.FIRST_OBJECT_CLASS:], distance[obs["target"]])
-    score = graph.node_scores(obs["classes"], obs["depth"], nodes, max_range)          # (..., N)
+      return graph.view_distances(obs["views"][..., priors.FIRST_OBJECT_CLASS :], distance[obs["target"]])
+    score = graph.node_scores(obs["classes"], obs["depth"], nodes, max_range)  # (..., N)
     return jax.nn.relu(readout.apply(p["readout"], graph_net.apply(p["net"], adj, score, words)))
 
   def apply(params, carry, obs, prev_action):
@@ -140,27 +193,40 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
     else:
       # projections of the class tables once per call, not per env: (C, e) and (T, e)
       embedded = project.apply(params["project"], classes)
-      g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS:])
+      g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS :])
       targets = target_project.apply(params["target_project"], target_words)
-      target = obs["target"]                                           # (...)
-      sim = cosine.T[target]                                           # (..., C)
-      cls = obs["classes"].astype(jnp.int32)                           # (..., R)
-      ray = jnp.concatenate([embedded[cls], (obs["depth"] / max_range)[..., None],
-                             jnp.take_along_axis(sim, cls, -1)[..., None]], -1)  # (..., R, e + 2)
-      ray = jax.nn.relu(ray_unit.apply(params["ray_unit"], ray))       # (..., R, RAY_FEATURES)
+      target = obs["target"]  # (...)
+      sim = cosine.T[target]  # (..., C)
+      cls = obs["classes"].astype(jnp.int32)  # (..., R)
+      ray = jnp.concatenate(
+        [embedded[cls], (obs["depth"] / max_range)[..., None], jnp.take_along_axis(sim, cls, -1)[..., None]], -1
+      )  # (..., R, e + 2)
+      ray = jax.nn.relu(ray_unit.apply(params["ray_unit"], ray))  # (..., R, RAY_FEATURES)
       ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
-      views = obs["views"].astype(jnp.float32)                         # (..., 3, C)
+      views = obs["views"].astype(jnp.float32)  # (..., 3, C)
       view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
-      x = jnp.concatenate([ray, views.reshape(views.shape[:-2] + (-1,)), view_sim,
-                           obs["room"].astype(jnp.float32), targets[target], previous]
-                          + ([g] if place == "input" else []), -1)
+      x = jnp.concatenate(
+        [
+          ray,
+          views.reshape(views.shape[:-2] + (-1,)),
+          view_sim,
+          obs["room"].astype(jnp.float32),
+          targets[target],
+          previous,
+        ]
+        + ([g] if place == "input" else []),
+        -1,
+      )
     x = jax.nn.relu(mix.apply(params["mix"], x))
     if core == "lstm":
       carry = cell.apply(params["core"], carry, x)
       x = carry[0]
     head = lambda where: jnp.concatenate([x, g], -1) if place == where else x  # noqa: E731
-    return (carry, policy_head.apply(params["policy"], head("policy")),
-            value_head.apply(params["value"], head("critic"))[..., 0])
+    return (
+      carry,
+      policy_head.apply(params["policy"], head("policy")),
+      value_head.apply(params["value"], head("critic"))[..., 0],
+    )
 
   def initial_carry(shape):
     return (jnp.zeros(shape + (hidden,)),) * 2 if core == "lstm" else ()
@@ -182,3 +248,8 @@ def make_actor_critic(spec: SceneSpec, num_actions: int, hidden: int = 64, core:
     return {**params, "graph": {**params["graph"], "adj": adj}}
 
   return ActorCritic(init, apply, initial_carry, reset, with_prior, learn_structure)
+
+
+def from_config(n: Network, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None) -> ActorCritic:
+  """The actor-critic of shape `n` for `agent` (AGENTS)."""
+  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent, targets)

@@ -1,6 +1,7 @@
 """Graph layers of the prior-knowledge agents: the GTN's soft channel selection and meta-path products (Yun et al.
 2019, as distil-adapt uses them), degree normalisations, and MGRL's Markov-network inference (a 2-layer GCN whose
 softmax outputs give cosine joint probabilities) with its per-view distances to the target."""
+
 import jax
 import jax.numpy as jnp
 
@@ -24,12 +25,14 @@ def gtn_norm(adj: jax.Array, self_loops: bool = False) -> jax.Array:
 
 def gt_conv(out_channels: int) -> Layer:
   """The GTN's soft edge-type selection: (K, N, N) -> (C_out, N, N), Σ_k softmax(W, over k)_ck A_k; no bias."""
+
   def init(key, edge_types):
     del key
     return {"w": jnp.full((out_channels, edge_types), GTN_INIT)}
 
   def apply(params, adj):
     return jnp.einsum("ck,knm->cnm", jax.nn.softmax(params["w"], axis=-1), adj)
+
   return Layer(init, apply)
 
 
@@ -46,6 +49,7 @@ def gtn_meta_paths(out_channels: int, layers: int) -> Layer:
     for conv, p in zip(convs[2:], params[2:]):
       h = gtn_norm(h) @ conv.apply(p, adj)
     return h
+
   return Layer(init, apply)
 
 
@@ -66,11 +70,14 @@ def scene_prior_gcn(widths: tuple[int, ...]) -> Layer:
   Â of the object graph, node features the node's score ⊕ its projected word vector; ReLU between, no bias.
   apply(params, adj (N, N), score (..., N), words (N, e)) -> (..., N). The first layer is linear in the score, so
   Â meets the (..., N) scores and the shared (N, f) words apart (no (..., N, e) tensor is built)."""
+
   def init(key, word_dim):
     ks = jax.random.split(key, len(widths) + 2)
     sizes = (word_dim,) + tuple(widths)
-    return {"score": glorot(ks[0], (1, widths[0]))[0],
-            "layers": [glorot(k, (a, b)) for k, a, b in zip(ks[1:], sizes, sizes[1:] + (1,))]}
+    return {
+      "score": glorot(ks[0], (1, widths[0]))[0],
+      "layers": [glorot(k, (a, b)) for k, a, b in zip(ks[1:], sizes, sizes[1:] + (1,))],
+    }
 
   def apply(params, adj, score, words):
     a_hat = gcn_norm(adj)
@@ -78,6 +85,7 @@ def scene_prior_gcn(widths: tuple[int, ...]) -> Layer:
     for w in params["layers"][1:-1]:  # Â unbatched against (..., N, f): one matmul, not one per sample
       h = jax.nn.relu(jnp.einsum("nm,...mf->...nf", a_hat, h @ w))
     return (h @ params["layers"][-1])[..., 0] @ a_hat.T
+
   return Layer(init, apply)
 
 
@@ -90,22 +98,28 @@ def gtn(channels: int, layers: int, width: int) -> Layer:
 
   def init(key, edge_types, word_dim):
     ks = jax.random.split(key, 4)
-    return {"meta": meta_paths.init(ks[0], edge_types), "score": glorot(ks[1], (1, width))[0],
-            "w": glorot(ks[2], (word_dim, width)), "node_out": glorot(ks[3], (width, 1))[:, 0]}
+    return {
+      "meta": meta_paths.init(ks[0], edge_types),
+      "score": glorot(ks[1], (1, width))[0],
+      "w": glorot(ks[2], (word_dim, width)),
+      "node_out": glorot(ks[3], (width, 1))[:, 0],
+    }
 
   def apply(params, adj, score, words):
-    adj_c = gcn_adjacency(meta_paths.apply(params["meta"], adj))                     # (C, N, N)
-    shared = (adj_c @ (words @ params["w"])).reshape(-1, width)                      # (C·N, f)
-    a = score @ adj_c.reshape(-1, adj_c.shape[-1]).T                                 # (..., C·N)
+    adj_c = gcn_adjacency(meta_paths.apply(params["meta"], adj))  # (C, N, N)
+    shared = (adj_c @ (words @ params["w"])).reshape(-1, width)  # (C·N, f)
+    a = score @ adj_c.reshape(-1, adj_c.shape[-1]).T  # (..., C·N)
     # a (..., C·N) term per hidden unit, which XLA fuses into one pass over the batch: 1.7x faster forward +
     # backward on a CPU than a (..., C·N, f) tensor whose narrow f is the innermost axis
     return sum(params["node_out"][i] * jax.nn.relu(a * params["score"][i] + shared[:, i]) for i in range(width))
+
   return Layer(init, apply)
 
 
 def mgrl_gcn(hidden: int, out_dim: int) -> Layer:
   """MGRL's inference G(A, X) = softmax(Â ReLU(Â X ω0) ω1), Â = D^-1/2 (A + I) D^-1/2: node embeddings
   (N, out_dim) on the simplex, so their cosines lie in [0, 1] (MGRL's joint probabilities)."""
+
   def init(key, in_dim):
     k0, k1 = jax.random.split(key)
     return {"w0": glorot(k0, (in_dim, hidden)), "w1": glorot(k1, (hidden, out_dim))}
@@ -114,6 +128,7 @@ def mgrl_gcn(hidden: int, out_dim: int) -> Layer:
     a_hat = gcn_norm(adj)
     h = jax.nn.relu(a_hat @ (x @ params["w0"]))
     return jax.nn.softmax(a_hat @ (h @ params["w1"]), axis=-1)
+
   return Layer(init, apply)
 
 

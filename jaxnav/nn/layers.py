@@ -1,4 +1,5 @@
 """Layers as pure `(init, apply)` pairs over pytrees (jax.example_libraries.stax style): dense, MLP, GCN, LSTM."""
+
 from typing import Callable, NamedTuple
 
 import jax
@@ -6,8 +7,8 @@ import jax.numpy as jnp
 
 
 class Layer(NamedTuple):
-  init: Callable    # init(key, in_dim) -> params
-  apply: Callable   # apply(params, x, ...) -> y
+  init: Callable  # init(key, in_dim) -> params
+  apply: Callable  # apply(params, x, ...) -> y
 
 
 def glorot(key, shape, dtype=jnp.float32):
@@ -18,6 +19,7 @@ def glorot(key, shape, dtype=jnp.float32):
 
 def dense(out_dim: int, bias: bool = True) -> Layer:
   """x @ W (+ b). x: (..., in) -> (..., out)."""
+
   def init(key, in_dim):
     params = {"w": glorot(key, (in_dim, out_dim))}
     if bias:
@@ -27,6 +29,7 @@ def dense(out_dim: int, bias: bool = True) -> Layer:
   def apply(params, x):
     y = x @ params["w"]
     return y + params["b"] if bias else y
+
   return Layer(init, apply)
 
 
@@ -48,6 +51,7 @@ def mlp(sizes: tuple[int, ...], activation=jax.nn.relu, final_activation=None) -
       if act is not None:
         x = act(x)
     return x
+
   return Layer(init, apply)
 
 
@@ -63,6 +67,7 @@ def gcn(out_dim: int, activation=jax.nn.relu) -> Layer:
 
   Multiplies X Θ first when that shrinks the features, so Â meets the narrower matrix.
   """
+
   def init(key, in_dim):
     return {"w": glorot(key, (in_dim, out_dim))}
 
@@ -70,20 +75,26 @@ def gcn(out_dim: int, activation=jax.nn.relu) -> Layer:
     w = params["w"]
     y = adj_norm @ (x @ w) if w.shape[1] <= w.shape[0] else (adj_norm @ x) @ w
     return activation(y) if activation is not None else y
+
   return Layer(init, apply)
 
 
 def lstm(hidden: int) -> Layer:
   """An LSTM cell (PyTorch's gate order i, f, g, o; the forget gate's bias starts at 1 so memory is kept early).
   apply(params, (h, c), x) -> (h, c); h, c: (..., hidden), x: (..., in)."""
+
   def init(key, in_dim):
     k_x, k_h = jax.random.split(key)
-    return {"wx": glorot(k_x, (in_dim, 4 * hidden)), "wh": glorot(k_h, (hidden, 4 * hidden)),
-            "b": jnp.zeros(4 * hidden).at[hidden:2 * hidden].set(1.0)}
+    return {
+      "wx": glorot(k_x, (in_dim, 4 * hidden)),
+      "wh": glorot(k_h, (hidden, 4 * hidden)),
+      "b": jnp.zeros(4 * hidden).at[hidden : 2 * hidden].set(1.0),
+    }
 
   def apply(params, carry, x):
     h, c = carry
     i, f, g, o = jnp.split(x @ params["wx"] + h @ params["wh"] + params["b"], 4, axis=-1)
     c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
     return jax.nn.sigmoid(o) * jnp.tanh(c), c
+
   return Layer(init, apply)

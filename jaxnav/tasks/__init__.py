@@ -1,16 +1,17 @@
 """The registry of tasks the CLIs run: (task, meta-learning) -> its Task record. A new task is a package + a line."""
+
 from jaxnav.tasks.keys.run import MAML as KEYS_MAML
 from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
-from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
 from jaxnav.tasks.objnav.maml_run import MAML as OBJNAV_MAML
+from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
 from jaxnav.tasks.objnav.savn_run import SAVN as OBJNAV_SAVN
 from jaxnav.tasks.roomnav.run import ROOMNAV
 
 TASKS = {
-    ("keys", "none"): KEYS_STUDY,
-    ("keys", "maml"): KEYS_MAML,
-    ("objnav", "none"): OBJNAV_STUDY,
-    ("objnav", "savn"): OBJNAV_SAVN,
-    ("objnav", "maml"): OBJNAV_MAML,
-    ("roomnav", "none"): ROOMNAV,
+  ("keys", "none"): KEYS_STUDY,
+  ("keys", "maml"): KEYS_MAML,
+  ("objnav", "none"): OBJNAV_STUDY,
+  ("objnav", "savn"): OBJNAV_SAVN,
+  ("objnav", "maml"): OBJNAV_MAML,
+  ("roomnav", "none"): ROOMNAV,
 }

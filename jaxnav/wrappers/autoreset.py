@@ -3,6 +3,7 @@
 The pool holds each task's first observation and state (as brax's AutoResetWrapper keeps its first state), so a
 finished episode restarts in the same step without a second observation: one ray scan per env step.
 """
+
 from typing import Callable
 
 import jax
@@ -14,6 +15,7 @@ from jaxnav import struct
 @struct.dataclass
 class Pool:
   """Tasks to restart in, with their first observation and state (leading axis: pool size)."""
+
   params: object
   obs: dict
   state: object
@@ -24,8 +26,9 @@ class VecState:
   """An auto-resetting env's state: the episode state and its task's index in the pool (an index, not the task:
   a task's roadmap and distance tables are ~20 kB an env that the step never reads, and carrying and selecting
   them cost ≈ 1/6 of the vector env's step)."""
+
   state: object
-  task: jax.Array          # () int32
+  task: jax.Array  # () int32
 
 
 def task_params(pool: Pool, task: jax.Array):
@@ -85,6 +88,7 @@ def rollout(auto: AutoReset, key: jax.Array, obs, vstate: VecState, pool: Pool, 
     k_act, k_step = jax.random.split(k)
     obs, vstate, reward, done, info = step(jax.random.split(k_step, batch), vstate, act(k_act, obs), pool)
     return (obs, vstate), (done, info["success"], info["steps"], reward)
+
   return jax.lax.scan(body, (obs, vstate), jax.random.split(key, steps))
 
 

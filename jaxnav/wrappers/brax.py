@@ -1,4 +1,5 @@
 """brax `Env` adapter, so brax's training code (wrappers, PPO, SAC) can drive ObjectNav. Imports brax: keep lazy."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,14 +12,21 @@ from jaxnav.envs.objnav import ObjectNav
 def flat_observation(env: ObjectNav, obs: dict) -> jax.Array:
   """(R + 3*classes + K + T,) floats: normalised depth, view class sets, room bits, target one-hot."""
   s = env.spec
-  return jnp.concatenate([obs["depth"] / s.sensor["max_range"], obs["views"].reshape(-1).astype(jnp.float32),
-                          obs["room"].astype(jnp.float32), jax.nn.one_hot(obs["target"], s.num_targets)])
+  return jnp.concatenate(
+    [
+      obs["depth"] / s.sensor["max_range"],
+      obs["views"].reshape(-1).astype(jnp.float32),
+      obs["room"].astype(jnp.float32),
+      jax.nn.one_hot(obs["target"], s.num_targets),
+    ]
+  )
 
 
 def device_put_replicated(x, devices):
   """Each leaf stacked len(devices) times on a new leading axis, slice i on devices[i]: the removed jax API."""
-  sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devices), ("devices",)),
-                                        jax.sharding.PartitionSpec("devices"))
+  sharding = jax.sharding.NamedSharding(
+    jax.sharding.Mesh(np.array(devices), ("devices",)), jax.sharding.PartitionSpec("devices")
+  )
   return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
 
 
@@ -34,6 +42,7 @@ ensure_brax_compat()
 @struct.dataclass
 class Episode:
   """brax's pipeline_state here: the env state and the task (house and target) it plays."""
+
   state: object
   params: object
 
@@ -48,17 +57,26 @@ class BraxObjectNav(Env):
     params = self.env.sample_params(rng)
     obs, state = self.env.reset(rng, params)
     zero = jnp.zeros(())
-    return State(pipeline_state=Episode(state=state, params=params), obs=flat_observation(self.env, obs),
-                 reward=zero, done=zero, metrics={"success": zero})
+    return State(
+      pipeline_state=Episode(state=state, params=params),
+      obs=flat_observation(self.env, obs),
+      reward=zero,
+      done=zero,
+      metrics={"success": zero},
+    )
 
   def step(self, state: State, action: jax.Array) -> State:
     """Keeps the metrics wrappers added at reset (brax's EvalWrapper adds "reward"): scan carries need the same keys."""
     episode = state.pipeline_state
     discrete = jnp.argmax(action).astype(jnp.int32)
     obs, env_state, reward, done, info = self.env.step(jax.random.key(0), episode.state, discrete, episode.params)
-    return state.replace(pipeline_state=episode.replace(state=env_state), obs=flat_observation(self.env, obs),
-                         reward=reward, done=done.astype(jnp.float32),
-                         metrics={**state.metrics, "success": info["success"].astype(jnp.float32)})
+    return state.replace(
+      pipeline_state=episode.replace(state=env_state),
+      obs=flat_observation(self.env, obs),
+      reward=reward,
+      done=done.astype(jnp.float32),
+      metrics={**state.metrics, "success": info["success"].astype(jnp.float32)},
+    )
 
   @property
   def observation_size(self) -> int:

@@ -1,4 +1,5 @@
 """Gymnasium interfaces to the jitted env: `jaxnav/ObjectNav-v0` and its batched vector env."""
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -15,21 +16,27 @@ from jaxnav.wrappers.autoreset import AutoReset
 def observation_space(spec) -> gym.spaces.Dict:
   """One ObjectNav observation (shared by the MuJoCo C twin)."""
   r, n_cls = spec.sensor["rays"], len(spec.class_names)
-  return gym.spaces.Dict({
+  return gym.spaces.Dict(
+    {
       "depth": gym.spaces.Box(0.0, spec.sensor["max_range"], (r,), np.float32),
       "classes": gym.spaces.MultiDiscrete(np.full(r, n_cls), dtype=np.int32),
       "views": gym.spaces.MultiBinary((3, n_cls)),
       "room": gym.spaces.MultiBinary(spec.num_rooms),
       "target": gym.spaces.Discrete(spec.num_targets),
-  })
+    }
+  )
 
 
 def to_numpy(obs: dict) -> dict:
   """Host copies with the dtypes the spaces declare (a Discrete target is a plain int for one env)."""
   target = np.asarray(obs["target"], np.int64)
-  return {"depth": np.asarray(obs["depth"], np.float32), "classes": np.asarray(obs["classes"], np.int32),
-          "views": np.asarray(obs["views"], np.int8), "room": np.asarray(obs["room"], np.int8),
-          "target": int(target) if target.ndim == 0 else target}
+  return {
+    "depth": np.asarray(obs["depth"], np.float32),
+    "classes": np.asarray(obs["classes"], np.int32),
+    "views": np.asarray(obs["views"], np.int8),
+    "room": np.asarray(obs["room"], np.int8),
+    "target": int(target) if target.ndim == 0 else target,
+  }
 
 
 def _make_env(spec, ruleset) -> ObjectNav:
@@ -39,6 +46,7 @@ def _make_env(spec, ruleset) -> ObjectNav:
 
 class ObjectNavGym(gym.Env):
   """One jaxnav ObjectNav episode at a time; every reset samples a new house and target."""
+
   metadata = {"render_modes": []}
 
   def __init__(self, spec=None, ruleset="keys"):
@@ -50,6 +58,7 @@ class ObjectNavGym(gym.Env):
       params = self.env.sample_params(key)
       obs, state = self.env.reset(key, params)
       return obs, state, params
+
     self._reset = jax.jit(reset)
     self._step = jax.jit(self.env.step)
 
@@ -61,8 +70,7 @@ class ObjectNavGym(gym.Env):
 
   def step(self, action):
     action = int(action)
-    obs, self._state, reward, done, info = self._step(jax.random.key(0), self._state, jnp.int32(action),
-                                                      self._params)
+    obs, self._state, reward, done, info = self._step(jax.random.key(0), self._state, jnp.int32(action), self._params)
     truncated = bool(info["truncated"])
     return to_numpy(obs), float(reward), bool(done) and not truncated, truncated, {"success": bool(info["success"])}
 
@@ -75,6 +83,7 @@ class ObjectNavVector(VectorEnv):
   an all-pairs shortest-path solve per env per step). With `devices` > 1 the envs are split over that many
   devices (on a CPU: host devices, XLA_FLAGS=--xla_force_host_platform_device_count=N), one core each.
   """
+
   metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
   def __init__(self, num_envs: int = 16, spec=None, ruleset="keys", pool_size: int = 1024, devices: int = 1):
@@ -92,6 +101,7 @@ class ObjectNavVector(VectorEnv):
       k_next, k_step = jax.random.split(key)
       out = jax.vmap(auto.step, in_axes=(0, 0, 0, None))(jax.random.split(k_step, num_envs), vstate, action, pool)
       return k_next, out
+
     self._reset = jax.jit(lambda key: auto.init(key, num_envs, self.pool_size))
     self._step = jax.jit(step, donate_argnums=(0, 1))  # the old key and states are dropped: reuse their buffers
 
@@ -117,8 +127,13 @@ class ObjectNavVector(VectorEnv):
     infos = {"success": success, "_success": np.ones(self.num_envs, bool)}
     if done.any():  # only then the finished episodes' last observations
       final = to_numpy(info["final_obs"])
-      infos["final_obs"] = np.array([{**{k: v[i] for k, v in final.items()}, "target": int(final["target"][i])}
-                                     if d else None for i, d in enumerate(done)], dtype=object)
+      infos["final_obs"] = np.array(
+        [
+          {**{k: v[i] for k, v in final.items()}, "target": int(final["target"][i])} if d else None
+          for i, d in enumerate(done)
+        ],
+        dtype=object,
+      )
       infos["final_info"] = {"success": success, "_success": done}
       infos["_final_obs"] = infos["_final_info"] = done
     return to_numpy(obs), np.asarray(reward, np.float64), done & ~truncated, truncated, infos

@@ -1,48 +1,55 @@
 """The keys task's configs — the study (Sünderhauf 2019) and text-MAML on it — each the one source of its flags."""
+
 import dataclasses
 
-import numpy as np
-
 from jaxnav.config import option
-from jaxnav.spec import SceneSpec, SpecError, random_ruleset
+from jaxnav.spec import SceneSpec, SpecError
+from jaxnav.splits import HELD_OUT_TARGETS, held_out
 
 
 @dataclasses.dataclass(frozen=True)
 class Splits:
   """Which houses and targets a study trains on, and which it keeps for its held-out splits."""
+
   houses: int = option(32, "houses per placement model (the keys study: each agent's training houses)", min=1)
   # one per semantic group of the keys rules, so each has trained siblings near the same furniture
-  held_out_targets: tuple = option(("spoon", "juice", "socks", "keys"),
-                                   "comma-separated target classes kept for the unseen_targets split")
+  held_out_targets: tuple = option(HELD_OUT_TARGETS, "comma-separated target classes kept for the unseen_targets split")
   model_seed: int = option(0, "placement model k is random_ruleset(spec, seed + k)", min=0)
-  model_support: str = option("keys", "rule set whose target-landmark pairs the placement models keep ('' = "
-                                      "random pairs)")
+  model_support: str = option(
+    "keys", "rule set whose target-landmark pairs the placement models keep ('' = " "random pairs)"
+  )
 
 
 @dataclasses.dataclass(frozen=True)
 class KeysConfig:
   """The keys study: GCN agents (placement models x initialisations) trained with REINFORCE, with and without
   proxy-task pre-training. Derived sizes are properties, never stored."""
+
   models: int = option(4, "hidden placement models (the paper: 20)", min=1)
   inits: int = option(2, "initialisations per model (the paper: 10)", min=1)
   train_episodes: int = option(1000, "training episodes per agent", min=1)
-  episodes_per_update: int = option(2, "REINFORCE batch per Adam update (the paper: 1; see eval/keys/README.md)",
-                                    min=1)
+  episodes_per_update: int = option(2, "REINFORCE batch per Adam update (the paper: 1; see eval/keys/README.md)", min=1)
   lr: float = option(2e-3, "Adam learning rate (the paper: 1e-4, far slower here)")
-  gamma: float = option(0.0, "discount of the REINFORCE returns (picks do not change the map: each pick's own "
-                             "reward is its credit)")
+  gamma: float = option(
+    0.0, "discount of the REINFORCE returns (picks do not change the map: each pick's own " "reward is its credit)"
+  )
   baseline_decay: float = option(0.9, "moving-average decay of the per-pick return baseline (0: no baseline)")
-  entropy: float = option(0.3, "weight of the entropy bonus on the first pick (keeps confident wrong picks "
-                               "correctable)")
+  entropy: float = option(
+    0.3, "weight of the entropy bonus on the first pick (keeps confident wrong picks " "correctable)"
+  )
   splits: Splits = option(factory=Splits)
-  eval_episodes: int = option(250, "evaluation episodes per agent, split and policy (0: train only, for "
-                                   "jaxnav.eval later)", min=0)
-  embodied_agents: int = option(20, "the embodied check drives the MJX robot for the first this many agents' "
-                                    "picks", min=1)
-  embodied_episodes: int = option(10, "unseen houses per agent in which the MJX robot drives the picks (0: skip)",
-                                  min=0)
-  pretrain_steps: int = option(100, "proxy-task pre-training steps of the gcn_pretrained agents (0: train the "
-                                    "plain agents only)", min=0)
+  eval_episodes: int = option(
+    250, "evaluation episodes per agent, split and policy (0: train only, for " "jaxnav.eval later)", min=0
+  )
+  embodied_agents: int = option(
+    20, "the embodied check drives the MJX robot for the first this many agents' " "picks", min=1
+  )
+  embodied_episodes: int = option(
+    10, "unseen houses per agent in which the MJX robot drives the picks (0: skip)", min=0
+  )
+  pretrain_steps: int = option(
+    100, "proxy-task pre-training steps of the gcn_pretrained agents (0: train the " "plain agents only)", min=0
+  )
   pretrain_batch: int = option(8, "proxy-task maps per pre-training step", min=1)
   pretrain_lr: float = option(1e-3, "Adam learning rate of the pre-training")
   pretrain_model_seed: int = option(1000, "the proxy task's houses come from this placement model", min=0)
@@ -60,6 +67,7 @@ class KeysConfig:
 class MamlConfig:
   """text-MAML on the keys task: meta-train (Algorithm 1) on (placement model, target) tasks, meta-adapt
   (Algorithm 2) in three scenarios, against fine-tuning, no adaptation and training from scratch."""
+
   seeds: int = option(3, "independent repetitions of the whole study (one vmap)", min=1)
   train_models: int = option(8, "placement models of meta-training", min=1)
   unseen_models: int = option(4, "new placement models of the unseen_model and both_unseen scenarios", min=1)
@@ -69,8 +77,9 @@ class MamlConfig:
   splits: Splits = option(factory=lambda: Splits(model_support=""))
   iterations: int = option(300, "N: outer (meta) updates (text-MAML: 500)", min=1)
   meta_batch: int = option(16, "tasks per outer update", min=1)
-  trajectories: int = option(10, "K: episodes per inner step, per outer loss and per adaptation update "
-                                 "(text-MAML: 20)", min=1)
+  trajectories: int = option(
+    10, "K: episodes per inner step, per outer loss and per adaptation update " "(text-MAML: 20)", min=1
+  )
   inner_steps: int = option(1, "inner SGD steps per task", min=1)
   inner_lr: float = option(0.5, "alpha: inner and adaptation SGD step")
   outer_lr: float = option(1e-3, "beta: outer Adam learning rate")
@@ -89,26 +98,8 @@ class MamlConfig:
     return self.meta_batch * self.trajectories * (self.inner_steps + 1)
 
 
-def held_out(spec: SceneSpec, splits: Splits) -> np.ndarray:
-  """(T,) bool: the `held_out_targets` classes, never trained on."""
-  unknown = sorted(set(splits.held_out_targets) - set(spec.target_names))
-  if unknown:
-    raise SpecError(f"--held-out-targets: held-out target {unknown[0]!r} is not a target class of this spec")
-  mask = np.isin(spec.target_names, splits.held_out_targets)
-  if not 1 <= mask.sum() < spec.num_targets:
-    raise SpecError(f"--held-out-targets: held-out targets must be 1..{spec.num_targets - 1} classes, got "
-                    f"{int(mask.sum())}")
-  return mask
-
-
-def placement_models(spec: SceneSpec, seeds, support: str) -> np.ndarray:
-  """(M, T, F): random_ruleset of each seed, keeping rule set `support`'s target→landmark pairs ('' = random)."""
-  mask = spec.ruleset(support) > 0 if support else None
-  return np.stack([random_ruleset(spec, s, support=mask) for s in seeds])
-
-
 def validate_splits(splits: Splits, spec: SceneSpec) -> None:
-  held_out(spec, splits)
+  held_out(spec, splits.held_out_targets, 1)
   if splits.model_support:
     spec.ruleset(splits.model_support)
 

@@ -1,9 +1,11 @@
-"""The keys task embodied: the MJX robot drives to each pose a policy picks, along the roadmap, until it finds the target.
+"""The keys task embodied: the MJX robot drives along the roadmap to each pose a policy picks, until it finds the
+target.
 
 Graph-level success counts picks; here the same pick sequence is executed by the physics robot of the scenes
 (contacts, velocity actuators, the go-to-pose controller), giving metres travelled and SPL
 (success weighted by optimal path length over the path actually driven, Anderson et al. 2018).
 """
+
 import jax
 import jax.numpy as jnp
 
@@ -11,9 +13,8 @@ from jaxnav import semantics
 from jaxnav import world as world_lib
 from jaxnav.layout import make_grid, sample_layout, spawn_distance
 from jaxnav.spec import SceneSpec
-from jaxnav.tasks.keys import env
-from jaxnav.tasks.keys import policy
-from jaxnav.tasks.keys.config import held_out
+from jaxnav.splits import held_out
+from jaxnav.tasks.keys import env, policy
 from jaxnav.tasks.keys.study import agent_rules
 
 REACHED = 0.15  # m: a waypoint counts as reached this close to its node
@@ -25,8 +26,9 @@ def next_hop(adj: jax.Array, dist: jax.Array, here: jax.Array, goal: jax.Array) 
   return jnp.where(here == goal, goal, jnp.argmin(via))
 
 
-def execute(world: world_lib.World, layout, geoms, picks: jax.Array, steps: jax.Array, goal_node: jax.Array,
-            max_env_steps: int):
+def execute(
+  world: world_lib.World, layout, geoms, picks: jax.Array, steps: jax.Array, goal_node: jax.Array, max_env_steps: int
+):
   """Drives from the spawn through the first `steps` picked pose nodes. Returns (reached all, metres driven,
   optimal metres from the spawn to the goal pose)."""
   grid = make_grid(world.spec)
@@ -69,12 +71,21 @@ def make_embodied(spec: SceneSpec, logits_fn, max_env_steps: int = 600):
     task = env.make_task(layout, 0, rules)
     picks, _, _, success, steps = env.rollout(k_pick, logits_fn(params, task), task)
     goal_node = jnp.argmax(task.goal[:n_pose])
-    reached, metres, optimal = execute(world, layout, world_lib.layout_geoms(spec, layout), picks, steps,
-                                       goal_node, max_env_steps)
+    reached, metres, optimal = execute(
+      world, layout, world_lib.layout_geoms(spec, layout), picks, steps, goal_node, max_env_steps
+    )
     found = success & reached
     spl = jnp.where(found, optimal / jnp.maximum(metres, optimal), 0.0)
-    return {"graph_success": success, "success": found, "steps": steps, "path_m": metres, "optimal_m": optimal,
-            "spl": spl, "reached": reached}
+    return {
+      "graph_success": success,
+      "success": found,
+      "steps": steps,
+      "path_m": metres,
+      "optimal_m": optimal,
+      "spl": spl,
+      "reached": reached,
+    }
+
   return embodied
 
 
@@ -85,27 +96,41 @@ def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
 
   def logits_fn(params_and_kind, task):
     params, kind = params_and_kind  # 0: random, 1: oracle, 2: the GCN with these parameters
-    return jnp.select([kind == 0, kind == 1],
-                      [env.random_logits(task), env.oracle_logits(task)],
-                      policy.logits(params, task, furniture_vec, target_vec))
+    return jnp.select(
+      [kind == 0, kind == 1],
+      [env.random_logits(task), env.oracle_logits(task)],
+      policy.logits(params, task, furniture_vec, target_vec),
+    )
 
   embodied = make_embodied(spec, logits_fn)
   n = min(cfg.embodied_agents, cfg.agents)
   rules = agent_rules(spec, cfg)[:n]
-  targets = jnp.asarray(~held_out(spec, cfg.splits))
-  per_agent = jax.jit(jax.vmap(lambda k, p, r, kind: jax.vmap(lambda e: embodied(e, (p, kind), r, targets))(
-      jax.random.split(k, cfg.embodied_episodes)), in_axes=(0, 0, 0, None)))
+  targets = jnp.asarray(~held_out(spec, cfg.splits.held_out_targets, 1))
+  per_agent = jax.jit(
+    jax.vmap(
+      lambda k, p, r, kind: jax.vmap(lambda e: embodied(e, (p, kind), r, targets))(
+        jax.random.split(k, cfg.embodied_episodes)
+      ),
+      in_axes=(0, 0, 0, None),
+    )
+  )
   agent_keys = jax.random.split(key, n)  # every policy meets the same houses, targets and spawns
   first = jax.tree_util.tree_map(lambda x: x[:n], next(iter(trained.values())))
   runs = {"random": (first, 0), "oracle": (first, 1)}
   runs.update({name: (jax.tree_util.tree_map(lambda x: x[:n], p), 2) for name, p in trained.items()})
   out = {}
   for name, (params, kind) in runs.items():
-    m = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(agent_keys, params, rules, kind))
+    m = jax.tree_util.tree_map(
+      lambda x: jnp.asarray(x, jnp.float32).ravel(), per_agent(agent_keys, params, rules, kind)
+    )
     found = m["success"] > 0
-    out[name] = {"episodes": int(m["success"].size), "graph_success_mean": float(m["graph_success"].mean()),
-                 "success_mean": float(m["success"].mean()), "spl_mean": float(m["spl"].mean()),
-                 "spl_std": float(m["spl"].std()),
-                 "path_m_mean": float(m["path_m"][found].mean()) if found.any() else None,
-                 "optimal_m_mean": float(m["optimal_m"].mean())}
+    out[name] = {
+      "episodes": int(m["success"].size),
+      "graph_success_mean": float(m["graph_success"].mean()),
+      "success_mean": float(m["success"].mean()),
+      "spl_mean": float(m["spl"].mean()),
+      "spl_std": float(m["spl"].std()),
+      "path_m_mean": float(m["path_m"][found].mean()) if found.any() else None,
+      "optimal_m_mean": float(m["optimal_m"].mean()),
+    }
   return out

@@ -1,10 +1,12 @@
-"""The keys paper's graph-level search ("Where are the keys?"): pick pose nodes on a semantic map until the target is found.
+"""The keys paper's graph-level search ("Where are the keys?"): pick pose nodes on a semantic map until the target
+is found.
 
 The map of a house has pose nodes (the free-space roadmap; feature 0) and landmark nodes (its furniture; feature
 = the class's word vector). Pose–pose edges join poses the robot can travel between, pose–landmark edges join a
 landmark to the pose in interaction range of it. Target objects are not in the map. An episode succeeds if one of
 the first `max_picks` visited poses is connected to the landmark the target lies next to.
 """
+
 import jax
 import jax.numpy as jnp
 
@@ -18,12 +20,13 @@ MAX_PICKS = 10
 @struct.dataclass
 class KeysTask:
   """One episode's map and target. P pose nodes then S landmark nodes: N = P + S."""
-  node_class: jax.Array   # (N,) int32 furniture class of landmark nodes, -1 for pose nodes
-  adj: jax.Array          # (N, N) float32 map edges (symmetric, no self-loops)
-  pose_mask: jax.Array    # (N,) bool valid pose nodes (what the agent may pick)
-  goal: jax.Array         # (N,) bool pose nodes in reach of the target
-  prior: jax.Array        # (N,) P(target in reach of this pose) under the hidden model (oracle only)
-  target: jax.Array       # () int32 target class
+
+  node_class: jax.Array  # (N,) int32 furniture class of landmark nodes, -1 for pose nodes
+  adj: jax.Array  # (N, N) float32 map edges (symmetric, no self-loops)
+  pose_mask: jax.Array  # (N,) bool valid pose nodes (what the agent may pick)
+  goal: jax.Array  # (N,) bool pose nodes in reach of the target
+  prior: jax.Array  # (N,) P(target in reach of this pose) under the hidden model (oracle only)
+  target: jax.Array  # () int32 target class
   n_pose: int = struct.field(static=True, default=0)  # P: nodes [0, P) are poses, [P, N) landmark slots
 
 
@@ -53,8 +56,9 @@ def make_task(layout: layout_lib.Layout, slot: jax.Array, rules: jax.Array) -> K
   w = jnp.where(present, rules[target, jnp.maximum(layout.furn_class, 0)], 0.0)
   p_slot = w / jnp.maximum(w.sum(), 1e-12)
   prior = jnp.zeros(n_pose + n_slot).at[approach].add(p_slot)
-  return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=prior, target=target,
-                  n_pose=n_pose)
+  return KeysTask(
+    node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=prior, target=target, n_pose=n_pose
+  )
 
 
 def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
@@ -69,12 +73,24 @@ def proxy_task(key: jax.Array, spec: SceneSpec, rules: jax.Array) -> KeysTask:
   present = jnp.zeros(spec.num_furniture).at[jnp.maximum(layout.furn_class, 0)].add(layout.furn_mask)
   query = layout_lib.categorical(k_query, present)
   goal = pose_mask & (adj * (node_class == query)[None, :]).any(-1)
-  return KeysTask(node_class=node_class, adj=adj, pose_mask=pose_mask, goal=goal, prior=goal / goal.sum(),
-                  target=query.astype(jnp.int32), n_pose=layout.node_mask.shape[0])
+  return KeysTask(
+    node_class=node_class,
+    adj=adj,
+    pose_mask=pose_mask,
+    goal=goal,
+    prior=goal / goal.sum(),
+    target=query.astype(jnp.int32),
+    n_pose=layout.node_mask.shape[0],
+  )
 
 
-def sample_task(key: jax.Array, spec: SceneSpec, rules: jax.Array, targets: jax.Array | None = None,
-                house: layout_lib.Layout | None = None) -> KeysTask:
+def sample_task(
+  key: jax.Array,
+  spec: SceneSpec,
+  rules: jax.Array,
+  targets: jax.Array | None = None,
+  house: layout_lib.Layout | None = None,
+) -> KeysTask:
   """A house under placement model `rules` (T, F) and its first target; objects placed afresh from `key`.
 
   `house` fixes the map (rooms, doors, furniture) — a training environment — else a new house is sampled.

@@ -1,5 +1,6 @@
 """The keys task's REINFORCE loss — one episode of picks, its surrogate with a per-pick baseline and the entropy
 bonus — shared by the study, text-MAML's inner and outer losses, its plain agent and the bench."""
+
 from typing import NamedTuple
 
 import jax
@@ -11,11 +12,12 @@ from jaxnav.tasks.keys import env
 
 class Played(NamedTuple):
   """One episode of picks drawn from a policy's logits."""
+
   log_probs: jax.Array  # (K,) log π of each pick given the earlier ones
-  reward: jax.Array     # (K,) 1 at the pick that finds the target
-  taken: jax.Array      # (K,) bool picks made (up to and including the success)
-  success: jax.Array    # () bool
-  steps: jax.Array      # () int32 picks made
+  reward: jax.Array  # (K,) 1 at the pick that finds the target
+  taken: jax.Array  # (K,) bool picks made (up to and including the success)
+  success: jax.Array  # () bool
+  steps: jax.Array  # () int32 picks made
 
 
 def play(key: jax.Array, logits: jax.Array, task: env.KeysTask) -> Played:
@@ -24,8 +26,9 @@ def play(key: jax.Array, logits: jax.Array, task: env.KeysTask) -> Played:
   return Played(log_probs, reward, taken, success, steps)
 
 
-def surrogate(logits: jax.Array, task: env.KeysTask, played: Played, baseline: jax.Array, *, gamma: float,
-              entropy: float) -> jax.Array:
+def surrogate(
+  logits: jax.Array, task: env.KeysTask, played: Played, baseline: jax.Array, *, gamma: float, entropy: float
+) -> jax.Array:
   """() REINFORCE surrogate of one played episode with baseline (K,), minus the entropy bonus of the first pick."""
   loss, _ = reinforce.loss(played.log_probs, played.reward, played.taken, gamma=gamma, baseline=baseline)
   return loss - entropy * reinforce.entropy(logits, task.pose_mask)

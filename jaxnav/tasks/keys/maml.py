@@ -9,6 +9,7 @@ Every adaptation is Algorithm 2: `adapt_updates` policy-gradient SGD steps of K 
 The whole study of one seed is a pure function, so seeds are one more `jax.vmap`; `begin`, `advance` and
 `finish` are the same study in resumable chunks of meta-updates.
 """
+
 from typing import Callable, NamedTuple
 
 import jax
@@ -18,11 +19,11 @@ import numpy as np
 from jaxnav import optim, semantics
 from jaxnav.algos import maml
 from jaxnav.layout import categorical, place_objects, sample_layout
-from jaxnav.spec import SceneSpec
-from jaxnav.tasks.keys import env
+from jaxnav.spec import SceneSpec, placement_models
+from jaxnav.splits import held_out
+from jaxnav.tasks.keys import env, policy
 from jaxnav.tasks.keys import loss as loss_lib
-from jaxnav.tasks.keys import policy
-from jaxnav.tasks.keys.config import MamlConfig, held_out, placement_models, validate_maml
+from jaxnav.tasks.keys.config import MamlConfig, validate_maml
 
 SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
@@ -45,30 +46,32 @@ def target_vectors(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
 
 class StudyState(NamedTuple):
   """One seed's study between chunks of (meta-)training: what a resumable checkpoint holds."""
-  params: dict              # {"maml": meta {"params", "lr"}, "plain": the plain agent's parameters}
-  opt_state: dict           # {"maml": Adam state of meta, "plain": Adam state of the plain agent}
-  houses: object            # (M, H, ...) Layout
-  can_host: jax.Array       # (M, H, T) bool
-  target_vec: jax.Array     # (T, D) the target encoding (an array, so both encodings share one program)
-  rngs: dict                # PRNG keys: {"init", "tasks", "adapt"} of the evaluation, {"meta", "plain"} (N,) per update
-  update: jax.Array         # () int32, outer updates done
+
+  params: dict  # {"maml": meta {"params", "lr"}, "plain": the plain agent's parameters}
+  opt_state: dict  # {"maml": Adam state of meta, "plain": Adam state of the plain agent}
+  houses: object  # (M, H, ...) Layout
+  can_host: jax.Array  # (M, H, T) bool
+  target_vec: jax.Array  # (T, D) the target encoding (an array, so both encodings share one program)
+  rngs: dict  # PRNG keys: {"init", "tasks", "adapt"} of the evaluation, {"meta", "plain"} (N,) per update
+  update: jax.Array  # () int32, outer updates done
 
 
 class Study(NamedTuple):
   """The study of one seed (`run` = begin, advance N, finish) and its parts, for benchmarks and notebooks."""
-  run: Callable             # run(key, target_vectors=cfg's) -> results (see make_study)
-  begin: Callable           # (key, target_vectors) -> StudyState before the first update
-  advance: Callable         # (state, n) -> (state, {"inner_success", "outer_success", "plain_success"} (n,))
-  finish: Callable          # (state) -> results without the training curves
-  sample_houses: Callable   # (key) -> (houses (M, H), can_host (M, H, T))
-  make_sampler: Callable    # (houses, can_host) -> sample(key, task (2,), n) -> loss batch of n episodes
-  task_weights: Callable    # (can_host, models (M,) bool, targets (T,) bool) -> (M, T) weights
-  sample_tasks: Callable    # (key, weights, n) -> (n, 2) tasks
-  loss: Callable            # (params, batch) -> (REINFORCE loss, {"success", "steps"}), cfg's target encoding
-  meta_init: Callable       # (params, alpha) -> (meta, opt_state)
-  meta_train: Callable      # (key, loss, sample, weights, meta, state, beta, iterations) -> (meta, state, curve)
-  init: Callable            # (key) -> fresh GCN parameters
-  seen_model: jax.Array     # (M,) bool: the meta-training models
+
+  run: Callable  # run(key, target_vectors=cfg's) -> results (see make_study)
+  begin: Callable  # (key, target_vectors) -> StudyState before the first update
+  advance: Callable  # (state, n) -> (state, {"inner_success", "outer_success", "plain_success"} (n,))
+  finish: Callable  # (state) -> results without the training curves
+  sample_houses: Callable  # (key) -> (houses (M, H), can_host (M, H, T))
+  make_sampler: Callable  # (houses, can_host) -> sample(key, task (2,), n) -> loss batch of n episodes
+  task_weights: Callable  # (can_host, models (M,) bool, targets (T,) bool) -> (M, T) weights
+  sample_tasks: Callable  # (key, weights, n) -> (n, 2) tasks
+  loss: Callable  # (params, batch) -> (REINFORCE loss, {"success", "steps"}), cfg's target encoding
+  meta_init: Callable  # (params, alpha) -> (meta, opt_state)
+  meta_train: Callable  # (key, loss, sample, weights, meta, state, beta, iterations) -> (meta, state, curve)
+  init: Callable  # (key) -> fresh GCN parameters
+  seen_model: jax.Array  # (M,) bool: the meta-training models
   unseen_target: jax.Array  # (T,) bool: the held-out targets
 
 
@@ -83,15 +86,18 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   default_targets = target_vectors(spec, cfg)
   rules = model_rules(spec, cfg)  # (M, T, F)
   n_models = rules.shape[0]
-  unseen_target = jnp.asarray(held_out(spec, cfg.splits))  # (T,)
+  unseen_target = jnp.asarray(held_out(spec, cfg.splits.held_out_targets, 1))  # (T,)
   seen_model = jnp.arange(n_models) < cfg.train_models  # (M,)
   opt = optim.adam(cfg.outer_lr)
   n_embed = furniture_vec.shape[1]
 
   def sample_houses(key):
     """Stacked (M, H) houses and can_host (M, H, T): whether a house has furniture a target may lie beside."""
-    houses = jax.vmap(lambda k, r: jax.vmap(lambda kk: sample_layout(kk, spec, r, geodesic=False))(
-        jax.random.split(k, cfg.splits.houses)))(jax.random.split(key, n_models), rules)
+    houses = jax.vmap(
+      lambda k, r: jax.vmap(lambda kk: sample_layout(kk, spec, r, geodesic=False))(
+        jax.random.split(k, cfg.splits.houses)
+      )
+    )(jax.random.split(key, n_models), rules)
     weights = rules[jnp.arange(n_models)[:, None, None], :, jnp.maximum(houses.furn_class, 0)]  # (M, H, S, T)
     can_host = jnp.any((weights > 0) & (houses.furn_class >= 0)[..., None], axis=2)
     return houses, can_host
@@ -114,9 +120,11 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
       h = jax.vmap(lambda k: categorical(k, can_host[m, :, t].astype(jnp.float32)))(jax.random.split(k_house, n))
       house = jax.tree_util.tree_map(lambda x: x[m, h], houses)
       first = jnp.arange(spec.num_targets) == t
-      layouts = jax.vmap(lambda k, hs: place_objects(k, spec, hs, rules[m], first))(jax.random.split(k_objects, n),
-                                                                                     house)
+      layouts = jax.vmap(lambda k, hs: place_objects(k, spec, hs, rules[m], first))(
+        jax.random.split(k_objects, n), house
+      )
       return jax.vmap(lambda lay: env.make_task(lay, 0, rules[m]))(layouts), jax.random.split(k_picks, n)
+
     return sample
 
   def make_loss(target_vec):
@@ -130,7 +138,8 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     played = jax.vmap(loss_lib.play)(pick_keys, logits, episodes)
     baseline = loss_lib.batch_baseline(played)
     values = jax.vmap(lambda lg, e, p: loss_lib.surrogate(lg, e, p, baseline, gamma=0.0, entropy=cfg.entropy))(
-        logits, episodes, played)
+      logits, episodes, played
+    )
     return values.mean(), {"success": played.success.mean(), "steps": played.steps.mean()}
 
   def make_meta_step(loss, sample, weights, beta):
@@ -142,12 +151,16 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
       meta, state = carry
       k_task, k_inner, k_outer = jax.random.split(k, 3)
       tasks = sample_tasks(k_task, weights, cfg.meta_batch)
-      inner = jax.vmap(lambda kk, t: jax.vmap(lambda k3: sample(k3, t, cfg.trajectories))(
-          jax.random.split(kk, cfg.inner_steps)))(jax.random.split(k_inner, cfg.meta_batch), tasks)
+      inner = jax.vmap(
+        lambda kk, t: jax.vmap(lambda k3: sample(k3, t, cfg.trajectories))(jax.random.split(kk, cfg.inner_steps))
+      )(jax.random.split(k_inner, cfg.meta_batch), tasks)
       outer = jax.vmap(lambda kk, t: sample(kk, t, cfg.trajectories))(jax.random.split(k_outer, cfg.meta_batch), tasks)
       meta, state, metrics = update(meta, state, inner, outer)
-      return (meta, state), {"inner_success": metrics["inner"]["success"][:, 0].mean(),
-                             "outer_success": metrics["outer"]["success"].mean()}
+      return (meta, state), {
+        "inner_success": metrics["inner"]["success"][:, 0].mean(),
+        "outer_success": metrics["outer"]["success"].mean(),
+      }
+
     return step
 
   def meta_train(key, loss, sample, weights, meta, state, beta, iterations: int):
@@ -192,11 +205,21 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     houses, can_host = sample_houses(k_houses)
     init = policy.init(k_init, n_embed)
     meta, meta_state = meta_init(init, cfg.inner_lr)
-    return StudyState({"maml": meta, "plain": init}, {"maml": meta_state, "plain": opt.init(init)}, houses,
-                      can_host, target_vec, {"init": k_init, "tasks": k_tasks, "adapt": k_adapt,
-                                             "meta": jax.random.split(k_meta, cfg.iterations),
-                                             "plain": jax.random.split(k_plain, cfg.iterations)},
-                      jnp.zeros((), jnp.int32))
+    return StudyState(
+      {"maml": meta, "plain": init},
+      {"maml": meta_state, "plain": opt.init(init)},
+      houses,
+      can_host,
+      target_vec,
+      {
+        "init": k_init,
+        "tasks": k_tasks,
+        "adapt": k_adapt,
+        "meta": jax.random.split(k_meta, cfg.iterations),
+        "plain": jax.random.split(k_plain, cfg.iterations),
+      },
+      jnp.zeros((), jnp.int32),
+    )
 
   def advance(st: StudyState, n: int):
     """The next n meta-updates (Algorithm 1) and n updates of the plain agent (n static, at most N − done)."""
@@ -207,13 +230,16 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     def step(carry, u):
       (meta, meta_state), (plain, plain_state) = carry
       (meta, meta_state), curve = meta_step((meta, meta_state), st.rngs["meta"][u])
-      plain, plain_state, curve["plain_success"] = plain_step(loss, sample, weights, plain, plain_state,
-                                                              st.rngs["plain"][u])
+      plain, plain_state, curve["plain_success"] = plain_step(
+        loss, sample, weights, plain, plain_state, st.rngs["plain"][u]
+      )
       return ((meta, meta_state), (plain, plain_state)), curve
+
     carry = ((st.params["maml"], st.opt_state["maml"]), (st.params["plain"], st.opt_state["plain"]))
     ((meta, meta_state), (plain, plain_state)), curves = jax.lax.scan(step, carry, st.update + jnp.arange(n))
-    return st._replace(params={"maml": meta, "plain": plain}, opt_state={"maml": meta_state, "plain": plain_state},
-                       update=st.update + n), curves
+    return st._replace(
+      params={"maml": meta, "plain": plain}, opt_state={"maml": meta_state, "plain": plain_state}, update=st.update + n
+    ), curves
 
   def finish(st: StudyState) -> dict:
     """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method)."""
@@ -223,22 +249,34 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
     base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
     scratch = policy.init(jax.random.fold_in(st.rngs["init"], 1), n_embed)
-    starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
-              "maml": (meta["params"], meta["lr"]), "scratch": (scratch, base_lr)}
+    starts = {
+      "no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)),
+      "finetune": (plain, base_lr),
+      "maml": (meta["params"], meta["lr"]),
+      "scratch": (scratch, base_lr),
+    }
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
-    scenario_sets = {"unseen_target": (seen_model, unseen_target), "unseen_model": (~seen_model, ~unseen_target),
-                     "both_unseen": (~seen_model, unseen_target)}
-    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(st.rngs["tasks"], i),
-                                          task_weights(st.can_host, m, t), cfg.eval_tasks)
-                             for i, (m, t) in enumerate(scenario_sets.values())])  # (scenarios · tasks, 2)
+    scenario_sets = {
+      "unseen_target": (seen_model, unseen_target),
+      "unseen_model": (~seen_model, ~unseen_target),
+      "both_unseen": (~seen_model, unseen_target),
+    }
+    tasks = jnp.concatenate(
+      [
+        sample_tasks(jax.random.fold_in(st.rngs["tasks"], i), task_weights(st.can_host, m, t), cfg.eval_tasks)
+        for i, (m, t) in enumerate(scenario_sets.values())
+      ]
+    )  # (scenarios · tasks, 2)
     ks = jax.random.split(st.rngs["adapt"], tasks.shape[0])  # the same episodes for every method
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(k, loss, sample, p, lr, t), (0, 0, None, None))
     success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
     out = {"params": {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}}
     for i, scenario in enumerate(scenario_sets):
       rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
-      out[scenario] = {m: {"success": success[j, rows], "steps": steps[j, rows], "curve": curve[j, rows]}
-                       for j, m in enumerate(METHODS)}
+      out[scenario] = {
+        m: {"success": success[j, rows], "steps": steps[j, rows], "curve": curve[j, rows]}
+        for j, m in enumerate(METHODS)
+      }
       out[scenario]["tasks"] = tasks[rows]
     return out
 
@@ -246,9 +284,23 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     """One seed, start to end; `target_vec` (T, D) an argument so that both encodings share one program."""
     st, curves = advance(begin(key, target_vec), cfg.iterations)
     return {**finish(st), "baseline_curve": curves.pop("plain_success"), "meta_curve": curves}
-  return Study(study, begin, advance, finish, sample_houses, make_sampler, task_weights, sample_tasks,
-               make_loss(default_targets), meta_init,
-               meta_train, lambda key: policy.init(key, n_embed), seen_model, unseen_target)
+
+  return Study(
+    study,
+    begin,
+    advance,
+    finish,
+    sample_houses,
+    make_sampler,
+    task_weights,
+    sample_tasks,
+    make_loss(default_targets),
+    meta_init,
+    meta_train,
+    lambda key: policy.init(key, n_embed),
+    seen_model,
+    unseen_target,
+  )
 
 
 def summarise(results, cfg: MamlConfig) -> dict:
@@ -263,15 +315,20 @@ def summarise(results, cfg: MamlConfig) -> dict:
       success, steps = np.asarray(r[method]["success"], float), np.asarray(r[method]["steps"], float)
       after_one = np.asarray(r[method]["curve"], float)[..., min(1, cfg.adapt_updates)]
       summary.setdefault(scenario, {})[method] = {
-          "success_mean": float(success.mean()), "success_std": float(per_seed[method].std()),
-          "steps_mean": float(steps.mean()), "steps_std": float(steps.mean(1).std()),
-          "success_after_one_update": float(after_one.mean()), "seeds": int(success.shape[0])}
+        "success_mean": float(success.mean()),
+        "success_std": float(per_seed[method].std()),
+        "steps_mean": float(steps.mean()),
+        "steps_std": float(steps.mean(1).std()),
+        "success_after_one_update": float(after_one.mean()),
+        "seeds": int(success.shape[0]),
+      }
     summary[scenario]["maml_gap"] = {}
     for other in ("no_adapt", "finetune", "scratch"):
       gap = per_seed["maml"] - per_seed[other]
-      summary[scenario]["maml_gap"][other] = {"mean": float(gap.mean()),
-                                              "sem": float(gap.std(ddof=1) / np.sqrt(gap.size)) if gap.size > 1
-                                              else None}
+      summary[scenario]["maml_gap"][other] = {
+        "mean": float(gap.mean()),
+        "sem": float(gap.std(ddof=1) / np.sqrt(gap.size)) if gap.size > 1 else None,
+      }
   return summary
 
 
@@ -280,36 +337,49 @@ def table(summary: dict, cfg: MamlConfig) -> str:
   with whether MAML's paired gap to fine-tuning and to no adaptation exceeds twice its standard error."""
   lines = ["| scenario | " + " | ".join(METHODS) + " |", "|---" * (len(METHODS) + 1) + "|"]
   for scenario in SCENARIOS:
-    cells = [f"{r['success_mean']:.3f} ± {r['success_std']:.3f} ({r['steps_mean']:.2f} steps; "
-             f"{r['success_after_one_update']:.2f} after 1 update)"
-             for r in (summary[scenario][m] for m in METHODS)]
+    cells = [
+      f"{r['success_mean']:.3f} ± {r['success_std']:.3f} ({r['steps_mean']:.2f} steps; "
+      f"{r['success_after_one_update']:.2f} after 1 update)"
+      for r in (summary[scenario][m] for m in METHODS)
+    ]
     lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
   seeds = summary[SCENARIOS[0]]["maml"]["seeds"]
-  lines += ["", f"success@10 after {cfg.adapt_updates} adaptation updates of {cfg.trajectories} episodes "
-            f"(no_adapt: none), {cfg.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.task_episodes} "
-            "episodes each; ± is the std of the seeds' means; steps count 10 for a miss; 'after 1 update' is the "
-            "success of the episodes of the second adaptation update.", ""]
+  lines += [
+    "",
+    f"success@10 after {cfg.adapt_updates} adaptation updates of {cfg.trajectories} episodes "
+    f"(no_adapt: none), {cfg.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.task_episodes} "
+    "episodes each; ± is the std of the seeds' means; steps count 10 for a miss; 'after 1 update' is the "
+    "success of the episodes of the second adaptation update.",
+    "",
+  ]
   for scenario in SCENARIOS:
     for other in ("finetune", "no_adapt"):
       g = summary[scenario]["maml_gap"][other]
       if g["sem"] is None:
         lines.append(f"- {scenario}: MAML − {other} = {g['mean']:+.3f} (one seed: no verdict)")
         continue
-      verdict = ("beats" if g["mean"] > 2 * g["sem"] else "loses to" if g["mean"] < -2 * g["sem"]
-                 else "is within noise of")
-      lines.append(f"- {scenario}: MAML {verdict} {other} after adaptation ({g['mean']:+.3f} ± {g['sem']:.3f}, "
-                   "paired over seeds)")
+      verdict = (
+        "beats" if g["mean"] > 2 * g["sem"] else "loses to" if g["mean"] < -2 * g["sem"] else "is within noise of"
+      )
+      lines.append(
+        f"- {scenario}: MAML {verdict} {other} after adaptation ({g['mean']:+.3f} ± {g['sem']:.3f}, "
+        "paired over seeds)"
+      )
   return "\n".join(lines) + "\n"
 
 
 def ablation_table(by_encoding: dict) -> str:
   """Markdown: text-MAML's target-encoding ablation, success@10 per scenario for word vectors vs one-hot targets."""
   encodings = list(by_encoding)
-  lines = ["| scenario | method | " + " | ".join(f"{e} targets" for e in encodings) + " |",
-           "|---|---|" + "---|" * len(encodings)]
+  lines = [
+    "| scenario | method | " + " | ".join(f"{e} targets" for e in encodings) + " |",
+    "|---|---|" + "---|" * len(encodings),
+  ]
   for scenario in SCENARIOS:
     for method in ("no_adapt", "maml"):
-      cells = [f"{s[scenario][method]['success_mean']:.3f} ± {s[scenario][method]['success_std']:.3f}"
-               for s in by_encoding.values()]
+      cells = [
+        f"{s[scenario][method]['success_mean']:.3f} ± {s[scenario][method]['success_std']:.3f}"
+        for s in by_encoding.values()
+      ]
       lines.append(f"| {scenario} | {method} | " + " | ".join(cells) + " |")
   return "\n".join(lines) + "\n"

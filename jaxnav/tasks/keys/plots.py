@@ -1,4 +1,5 @@
 """Figures and tables of a run: learning curves with percentile bands, results beside the paper's."""
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -57,29 +58,41 @@ def pretraining_curves(curves: dict, cfg, path) -> None:
 
 def keys_table(summary: dict, paper: dict) -> str:
   """Markdown: success and steps per split and policy, ours beside the keys paper's Tables 1, 2 and II."""
-  lines = ["| split | policy | success (ours) | success (paper) | steps (ours) | steps (paper) |",
-           "|---|---|---|---|---|---|"]
+  lines = [
+    "| split | policy | success (ours) | success (paper) | steps (ours) | steps (paper) |",
+    "|---|---|---|---|---|---|",
+  ]
   for split in ("train_envs", "unseen_envs", "unseen_targets"):
     for policy, ours in summary[split].items():
       ref = paper.get((split, policy))
       steps = "–" if ours["steps_mean"] is None else f"{ours['steps_mean']:.2f} ± {ours['steps_std']:.2f}"
-      lines.append(f"| {split} | {policy} | {ours['success_mean']:.2f} ± {ours['success_std']:.2f} | "
-                   f"{f'{ref[0]:.2f} ± {ref[1]:.2f}' if ref else '–'} | {steps} | "
-                   f"{f'{ref[2]:.2f} ± {ref[3]:.2f}' if ref else '–'} |")
+      lines.append(
+        f"| {split} | {policy} | {ours['success_mean']:.2f} ± {ours['success_std']:.2f} | "
+        f"{f'{ref[0]:.2f} ± {ref[1]:.2f}' if ref else '–'} | {steps} | "
+        f"{f'{ref[2]:.2f} ± {ref[3]:.2f}' if ref else '–'} |"
+      )
   embodied = summary.get("embodied")
   if embodied:
-    lines += ["", "Embodied check (MJX robot driving each picked pose along the roadmap; unseen houses, trained targets):",
-              "", "| policy | graph success | embodied success | SPL | path (m, successful) | optimal (m) |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+      "",
+      "Embodied check (MJX robot driving each picked pose along the roadmap; unseen houses, trained targets):",
+      "",
+      "| policy | graph success | embodied success | SPL | path (m, successful) | optimal (m) |",
+      "|---|---|---|---|---|---|",
+    ]
     for policy, m in embodied.items():
       path = "–" if m["path_m_mean"] is None else f"{m['path_m_mean']:.1f}"
-      lines.append(f"| {policy} | {m['graph_success_mean']:.2f} | {m['success_mean']:.2f} | "
-                   f"{m['spl_mean']:.2f} ± {m['spl_std']:.2f} | {path} | {m['optimal_m_mean']:.1f} |")
+      lines.append(
+        f"| {policy} | {m['graph_success_mean']:.2f} | {m['success_mean']:.2f} | "
+        f"{m['spl_mean']:.2f} ± {m['spl_std']:.2f} | {path} | {m['optimal_m_mean']:.1f} |"
+      )
   analytic = summary.get("random_analytic")
   if analytic:
     lines.append("")
-    lines.append("Random policy, analytic expectation 1 − C(n−g, 10)/C(n, 10) over the evaluation houses: "
-                 + ", ".join(f"{split} {p:.3f}" for split, p in analytic.items()))
+    lines.append(
+      "Random policy, analytic expectation 1 − C(n−g, 10)/C(n, 10) over the evaluation houses: "
+      + ", ".join(f"{split} {p:.3f}" for split, p in analytic.items())
+    )
   return "\n".join(lines) + "\n"
 
 
@@ -92,8 +105,12 @@ def keys_classwise(classwise: dict, path) -> None:
   width = 0.8 / len(policies)
   fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(classes)), 4.5))
   for i, policy in enumerate(policies):
-    ax.bar(x + (i - (len(policies) - 1) / 2) * width, [dict(groups)[s][policy].get(c, np.nan) for s, c in classes],
-           width, label=policy.replace("_", " "))
+    ax.bar(
+      x + (i - (len(policies) - 1) / 2) * width,
+      [dict(groups)[s][policy].get(c, np.nan) for s, c in classes],
+      width,
+      label=policy.replace("_", " "),
+    )
   ax.set_xticks(x, [c + (" *" if s == "unseen_targets" else "") for s, c in classes], rotation=60, ha="right")
   ax.set_ylabel("success within 10 picks")
   ax.set_ylim(0, 1.05)
@@ -130,9 +147,11 @@ def maml_adaptation(results: dict, scenarios, methods, path) -> None:
 def maml_training(results: dict, path) -> None:
   """Meta-training: success before and after the inner step, and the plain agent's, per outer update."""
   fig, ax = plt.subplots(figsize=(7, 4.5))
-  curves = {"MAML, before adaptation": results["meta_curve"]["inner_success"],
-            "MAML, after the inner step": results["meta_curve"]["outer_success"],
-            "plain REINFORCE agent": results["baseline_curve"]}
+  curves = {
+    "MAML, before adaptation": results["meta_curve"]["inner_success"],
+    "MAML, after the inner step": results["meta_curve"]["outer_success"],
+    "plain REINFORCE agent": results["baseline_curve"],
+  }
   for name, curve in curves.items():
     curve = np.asarray(curve, float)  # (seeds, N)
     window = max(1, min(10, curve.shape[1]))

@@ -3,6 +3,7 @@
 Z = ReLU(Â Y Θ), z_target = ReLU(y_target Θ), logit_i = f3(f2(f1([z_i; z_target]))) with 128→64→32→1 and
 ReLU; landmark logits are −100 so that only poses are goals. One network for every target class.
 """
+
 import jax
 import jax.numpy as jnp
 
@@ -10,8 +11,8 @@ from jaxnav import nn
 from jaxnav.tasks.keys.env import KeysTask
 
 HIDDEN = 64
-HEAD = nn.mlp((64, 32, 1))       # f1, f2, f3 (initialised as one MLP; f1 then stored split, see init)
-HEAD_TAIL = nn.mlp((32, 1))      # f3(f2(·)): params["head"]
+HEAD = nn.mlp((64, 32, 1))  # f1, f2, f3 (initialised as one MLP; f1 then stored split, see init)
+HEAD_TAIL = nn.mlp((32, 1))  # f3(f2(·)): params["head"]
 LANDMARK_LOGIT = -100.0
 
 

@@ -1,5 +1,6 @@
 """The keys study's report — trained agents beside the random and oracle policies on the same episodes, the table
 beside the paper's, the class-wise plot, the embodied check — and loading a run's checkpoints for jaxnav.eval."""
+
 import dataclasses
 from pathlib import Path
 
@@ -23,8 +24,9 @@ def report(cfg: KeysConfig, spec: SceneSpec, trained: dict, key, out: Path) -> d
   summary["random_analytic"] = ks.random_expectation(key, cfg, spec)
   summary["classwise"] = ks.classwise(results, spec, cfg)
   if cfg.embodied_episodes:
-    summary["embodied"] = embodied.evaluate(cfg, spec, {n: p for n, (p, _) in trained.items()},
-                                            jax.random.fold_in(key, len(ks.SPLITS)))
+    summary["embodied"] = embodied.evaluate(
+      cfg, spec, {n: p for n, (p, _) in trained.items()}, jax.random.fold_in(key, len(ks.SPLITS))
+    )
   (out / "table.md").write_text(keys_table(summary, ks.PAPER))
   keys_classwise(summary["classwise"], out / "classwise.png")
   print((out / "table.md").read_text())
@@ -61,9 +63,15 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   cfg, trained, run_seed = loaded
   cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or KeysConfig().eval_episodes)
   seed = seed if seed is not None else (run_seed or 0)
-  print(f"jaxnav.eval: {', '.join(trained)} ({cfg.agents} agents, {cfg.eval_episodes} episodes per split) -> "
-        f"{out}", flush=True)
+  print(
+    f"jaxnav.eval: {', '.join(trained)} ({cfg.agents} agents, {cfg.eval_episodes} episodes per split) -> " f"{out}",
+    flush=True,
+  )
   summary = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out)
-  summary["run"] = {"agents": cfg.agents, "eval_episodes": cfg.eval_episodes, "seed": seed,
-                    "config": dataclasses.asdict(cfg)}
+  summary["run"] = {
+    "agents": cfg.agents,
+    "eval_episodes": cfg.eval_episodes,
+    "seed": seed,
+    "config": dataclasses.asdict(cfg),
+  }
   return summary, ["table.md", "classwise.png"]

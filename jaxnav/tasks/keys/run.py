@@ -1,5 +1,6 @@
 """`python -m jaxnav.train --task keys [--meta maml]`: the keys study and text-MAML on it, as resumable runs that
 write their tables, plots, curves and checkpoints to the run directory."""
+
 import dataclasses
 import time
 
@@ -29,13 +30,26 @@ def train_variant(cfg: KeysConfig, job: Job, name: str, pretrained: bool, key):
   trainer = ks.make_trainer(cfg, job.spec, pretrained)
   shards = job.run.devices > 1
   sharding = devices.agent_sharding(job.run.devices, jax.eval_shape(trainer.init, key)) if shards else None
-  what = (f"{cfg.agents} agents x {cfg.train_episodes} episodes ({cfg.updates} updates of "
-          f"{cfg.episodes_per_update}{f', after {cfg.pretrain_steps} proxy-task steps' if pretrained else ''})")
-  state, curves, timing = resumable(job, name, cfg, trainer.init, trainer.run, key,
-                                    ("success", "steps", "reward", "loss"), cfg.agents, cfg.updates, sharding,
-                                    what)  # the same key for every variant: same inits and houses
-  params, houses = devices.to_host((state.params, state.houses)) if jax.process_count() > 1 else (state.params,
-                                                                                                   state.houses)
+  what = (
+    f"{cfg.agents} agents x {cfg.train_episodes} episodes ({cfg.updates} updates of "
+    f"{cfg.episodes_per_update}{f', after {cfg.pretrain_steps} proxy-task steps' if pretrained else ''})"
+  )
+  state, curves, timing = resumable(
+    job,
+    name,
+    cfg,
+    trainer.init,
+    trainer.run,
+    key,
+    ("success", "steps", "reward", "loss"),
+    cfg.agents,
+    cfg.updates,
+    sharding,
+    what,
+  )  # the same key for every variant: same inits and houses
+  params, houses = (
+    devices.to_host((state.params, state.houses)) if jax.process_count() > 1 else (state.params, state.houses)
+  )
   return params, houses, curves, {k: round(v, 2) for k, v in timing.items()}
 
 
@@ -53,14 +67,23 @@ def run_study(cfg: KeysConfig, job: Job):
   for name, pretrained in variants(cfg):
     params, houses, curves[name], t = train_variant(cfg, job, name, pretrained, k_train)
     episodes = cfg.agents * cfg.train_episodes
-    print(f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
-          f"({episodes / t['train_wall_s']:,.0f} episodes/s)", flush=True)
-    checkpoint.save(out / "checkpoints" / f"{name}.npz", {"params": params, "houses": houses},
-                    {"task": "keys", "policy": name, "seed": job.run.seed, "config": dataclasses.asdict(cfg)})
+    print(
+      f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
+      f"({episodes / t['train_wall_s']:,.0f} episodes/s)",
+      flush=True,
+    )
+    checkpoint.save(
+      out / "checkpoints" / f"{name}.npz",
+      {"params": params, "houses": houses},
+      {"task": "keys", "policy": name, "seed": job.run.seed, "config": dataclasses.asdict(cfg)},
+    )
     trained[name] = params, houses
-    timing[name] = {**t, "episodes_per_s": round(episodes / t["train_wall_s"]),
-                    "episodes_to_0.8": ks.episodes_to_reach(curves[name], cfg, 0.8),
-                    "episodes_to_0.9": ks.episodes_to_reach(curves[name], cfg, 0.9)}
+    timing[name] = {
+      **t,
+      "episodes_per_s": round(episodes / t["train_wall_s"]),
+      "episodes_to_0.8": ks.episodes_to_reach(curves[name], cfg, 0.8),
+      "episodes_to_0.9": ks.episodes_to_reach(curves[name], cfg, 0.9),
+    }
   if cfg.eval_episodes:
     print("evaluating ...", flush=True)
   summary = report.report(cfg, job.spec, trained, k_eval, out) if cfg.eval_episodes else {}  # 0: jaxnav.eval later
@@ -71,15 +94,20 @@ def run_study(cfg: KeysConfig, job: Job):
     pretraining_curves(curves, cfg, out / "pretraining.png")
   for name, t in timing.items():
     print(f"[{name}] episodes to 0.8 success: {t['episodes_to_0.8']}, to 0.9: {t['episodes_to_0.9']}")
-  files = (["table.md", "classwise.png"] if cfg.eval_episodes else []) + ["curves.png"] + (
-      ["pretraining.png"] if len(curves) > 1 else []) + ["curves.npz", "checkpoints/"]
+  files = (
+    (["table.md", "classwise.png"] if cfg.eval_episodes else [])
+    + ["curves.png"]
+    + (["pretraining.png"] if len(curves) > 1 else [])
+    + ["curves.npz", "checkpoints/"]
+  )
   return summary, files
 
 
 def encodings(cfg: MamlConfig) -> list:
   """The study's target encoding, then (with onehot_ablation) the other one."""
-  return [cfg.target_encoding] + (["onehot" if cfg.target_encoding == "word" else "word"]
-                                  if cfg.onehot_ablation else [])
+  return [cfg.target_encoding] + (
+    ["onehot" if cfg.target_encoding == "word" else "word"] if cfg.onehot_ablation else []
+  )
 
 
 def maml_checkpoints(cfg: MamlConfig) -> list:
@@ -100,13 +128,28 @@ def run_maml(cfg: MamlConfig, job: Job):
   results, timing, programs = {}, {}, {}  # one set of compiled programs for both encodings (an array in the state)
   for encoding in encodings(cfg):
     vectors = km.target_vectors(spec, dataclasses.replace(cfg, target_encoding=encoding))
-    what = (f"{cfg.seeds} seeds x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks, the plain agent on "
-            f"the same {cfg.iterations * cfg.episodes_per_update} episodes; {encoding} targets")
-    state, curves, t = resumable(job, f"maml_{encoding}", cfg, lambda kv: begin(*kv), advance, (seed_keys, vectors),
-                                 ("inner_success", "outer_success", "plain_success"), cfg.seeds, cfg.iterations,
-                                 what=what, programs=programs)
-    print(f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x "
-          f"{len(km.METHODS)} methods ...", flush=True)
+    what = (
+      f"{cfg.seeds} seeds x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks, the plain agent on "
+      f"the same {cfg.iterations * cfg.episodes_per_update} episodes; {encoding} targets"
+    )
+    state, curves, t = resumable(
+      job,
+      f"maml_{encoding}",
+      cfg,
+      lambda kv: begin(*kv),
+      advance,
+      (seed_keys, vectors),
+      ("inner_success", "outer_success", "plain_success"),
+      cfg.seeds,
+      cfg.iterations,
+      what=what,
+      programs=programs,
+    )
+    print(
+      f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x "
+      f"{len(km.METHODS)} methods ...",
+      flush=True,
+    )
     t0 = time.perf_counter()
     if "finish" not in programs:
       programs["finish"] = finish.lower(state).compile()
@@ -114,14 +157,16 @@ def run_maml(cfg: MamlConfig, job: Job):
     result = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(programs["finish"](state)))
     t["compile_s"] += t1 - t0
     t["wall_s"] = t.pop("train_wall_s") + time.perf_counter() - t1
-    results[encoding] = {**result, "baseline_curve": curves["plain_success"],
-                         "meta_curve": {k: curves[k] for k in ("inner_success", "outer_success")}}
+    results[encoding] = {
+      **result,
+      "baseline_curve": curves["plain_success"],
+      "meta_curve": {k: curves[k] for k in ("inner_success", "outer_success")},
+    }
     timing[f"{encoding}_targets"] = {k: round(v, 2) for k, v in t.items()}
     print(f"[maml_{encoding}] done: {t['wall_s']:.1f} s after {t['compile_s']:.1f} s compiling", flush=True)
   main = results[cfg.target_encoding]
   summary = km.summarise(main, cfg)
-  summary["run"] = {"seeds": cfg.seeds, "meta_training_episodes": cfg.iterations * cfg.episodes_per_update,
-                    **timing}
+  summary["run"] = {"seeds": cfg.seeds, "meta_training_episodes": cfg.iterations * cfg.episodes_per_update, **timing}
   text = km.table(summary, cfg)
   if cfg.onehot_ablation:
     summary["ablation_target_encoding"] = {enc: km.summarise(r, cfg) for enc, r in results.items()}
@@ -130,18 +175,35 @@ def run_maml(cfg: MamlConfig, job: Job):
   print(text)
   maml_adaptation(main, km.SCENARIOS, km.METHODS, out / "adaptation.png")
   maml_training(main, out / "meta_training.png")
-  np.savez_compressed(out / "curves.npz", **{
-      f"{enc}.{scenario}.{method}": r[scenario][method]["curve"] for enc, r in results.items()
-      for scenario in km.SCENARIOS for method in km.METHODS},
-      **{f"{enc}.meta.{k}": v for enc, r in results.items() for k, v in r["meta_curve"].items()},
-      **{f"{enc}.no_adapt_training": r["baseline_curve"] for enc, r in results.items()})
+  np.savez_compressed(
+    out / "curves.npz",
+    **{
+      f"{enc}.{scenario}.{method}": r[scenario][method]["curve"]
+      for enc, r in results.items()
+      for scenario in km.SCENARIOS
+      for method in km.METHODS
+    },
+    **{f"{enc}.meta.{k}": v for enc, r in results.items() for k, v in r["meta_curve"].items()},
+    **{f"{enc}.no_adapt_training": r["baseline_curve"] for enc, r in results.items()},
+  )
   (out / "checkpoints").mkdir(exist_ok=True)
-  checkpoint.save(out / "checkpoints" / "maml.npz", main["params"],
-                  {"task": "keys", "meta": "maml", "seed": job.run.seed, "seeds": cfg.seeds,
-                   "config": dataclasses.asdict(cfg)})
+  checkpoint.save(
+    out / "checkpoints" / "maml.npz",
+    main["params"],
+    {"task": "keys", "meta": "maml", "seed": job.run.seed, "seeds": cfg.seeds, "config": dataclasses.asdict(cfg)},
+  )
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 
 
-STUDY = Task(KeysConfig, validate_keys, run_study, agents=("gcn",), resumable=True, shards=lambda cfg: (cfg.agents, "agents"),
-             checkpoints=study_checkpoints, load=report.load, evaluate=report.evaluate)
+STUDY = Task(
+  KeysConfig,
+  validate_keys,
+  run_study,
+  agents=("gcn",),
+  resumable=True,
+  shards=lambda cfg: (cfg.agents, "agents"),
+  checkpoints=study_checkpoints,
+  load=report.load,
+  evaluate=report.evaluate,
+)
 MAML = Task(MamlConfig, validate_maml, run_maml, agents=("gcn",), resumable=True, checkpoints=maml_checkpoints)

@@ -1,42 +1,53 @@
 """The papers' orderings of graph-prior agents tested on jaxnav's houses: paired differences over the same episodes
 and seeds, their 95 % intervals and a verdict in words; the tables in distil-adapt's and MGRL's layouts."""
+
 import numpy as np
 
-from jaxnav.tasks.objnav import evaluate as ev
-from jaxnav.tasks.objnav.splits import SPLITS
+from jaxnav.splits import SPLITS
+from jaxnav.stats import mean_ci
 
 # (paper, better, worse, what the paper reports). distil-adapt's numbers survive for Table 1 only (its Tables 2 and
 # 4 lost theirs in the text copy); its "A3C" row has no numbers, the ordering is its text's.
 CLAIMS = [
-    ("distil-adapt", "gtn_critic", "gcn_input", "Table 1: 43.8 vs 35.13 success, 17.27 vs 15.47 SPL"),
-    ("distil-adapt", "gcn_input", "a2c", "Table 1 / text: the scene-prior GCN above plain A3C"),
-    ("distil-adapt", "gtn_critic", "gtn_input", "Table 2: the graph in the critic above the graph as input"),
-    ("distil-adapt", "gtn_input", "gtn_policy", "Table 2 / text: input above the policy"),
-    ("MGRL", "mgrl", "a2c", "Table 1: 61.4 / 64.4 / 61.22 vs 59.9 / 58.8 / 58.89 success"),
-    ("MGRL", "a2c", "random", "Table 1: 59.9 / 58.8 / 58.89 vs 50.4 / 36.4 / 55.67"),
-    ("MGRL", "mgrl", "mgrl_graph_only", "Table 3: 73.2 vs 71.0 on seen scenes (60.12 vs 63.12 on new ones)"),
-    ("MGRL", "mgrl", "gcn_input", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
-    ("MGRL", "mgrl_graph_only", "random", "Tables 1 and 3: graph-only 71.0 / 63.12 vs random 50.4 / 55.67"),
-    ("distil-adapt", "gtn_critic_savn", "savn", "Table 1: 43.8 vs 40.86 success, 17.27 vs 16.15 SPL"),
-    ("distil-adapt", "savn", "gcn_input", "Table 1: 40.86 vs 35.13 success, 16.15 vs 15.47 SPL"),
-    ("distil-adapt", "gtn_critic_savn", "gtn_critic", "text: the test-time gradients add to the graph critic, most "
-                                                       "on L≥5 (33.68 vs SAVN's 28.70)"),
-    ("SAVN", "savn", "a2c", "SAVN Table 1 / distil-adapt text: adapting above the same network without"),
+  ("distil-adapt", "gtn_critic", "gcn_input", "Table 1: 43.8 vs 35.13 success, 17.27 vs 15.47 SPL"),
+  ("distil-adapt", "gcn_input", "a2c", "Table 1 / text: the scene-prior GCN above plain A3C"),
+  ("distil-adapt", "gtn_critic", "gtn_input", "Table 2: the graph in the critic above the graph as input"),
+  ("distil-adapt", "gtn_input", "gtn_policy", "Table 2 / text: input above the policy"),
+  ("MGRL", "mgrl", "a2c", "Table 1: 61.4 / 64.4 / 61.22 vs 59.9 / 58.8 / 58.89 success"),
+  ("MGRL", "a2c", "random", "Table 1: 59.9 / 58.8 / 58.89 vs 50.4 / 36.4 / 55.67"),
+  ("MGRL", "mgrl", "mgrl_graph_only", "Table 3: 73.2 vs 71.0 on seen scenes (60.12 vs 63.12 on new ones)"),
+  ("MGRL", "mgrl", "gcn_input", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
+  ("MGRL", "mgrl_graph_only", "random", "Tables 1 and 3: graph-only 71.0 / 63.12 vs random 50.4 / 55.67"),
+  ("distil-adapt", "gtn_critic_savn", "savn", "Table 1: 43.8 vs 40.86 success, 17.27 vs 16.15 SPL"),
+  ("distil-adapt", "savn", "gcn_input", "Table 1: 40.86 vs 35.13 success, 16.15 vs 15.47 SPL"),
+  (
+    "distil-adapt",
+    "gtn_critic_savn",
+    "gtn_critic",
+    "text: the test-time gradients add to the graph critic, most " "on L≥5 (33.68 vs SAVN's 28.70)",
+  ),
+  ("SAVN", "savn", "a2c", "SAVN Table 1 / distil-adapt text: adapting above the same network without"),
 ]
 
 # The papers' own figures beside ours (their simulators, houses and horizons: a reference, not a match).
 PAPER_TABLES = {
-    "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
-        "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)", "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
-        "savn": "40.86 / 16.15, 28.70 / 13.91 (SAVN)", "gtn_critic_savn": "43.8 / 17.27, 33.68 / 15.39 (ours)"},
-    "MGRL Table 1 (AI2-THOR success, test 1 / 2 / 3)": {
-        "random": "50.4 / 36.4 / 55.67", "a2c": "59.9 / 58.8 / 58.89", "mgrl": "61.4 / 64.4 / 61.22"},
-    "MGRL Table 2 (success, new scenes)": {"gcn_input": "56.9 (Yang et al.)", "mgrl": "60.12"},
-    "MGRL Table 3 (success, seen / new scenes)": {"mgrl": "73.2 / 60.12", "mgrl_graph_only": "71.0 / 63.12"},
+  "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
+    "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)",
+    "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
+    "savn": "40.86 / 16.15, 28.70 / 13.91 (SAVN)",
+    "gtn_critic_savn": "43.8 / 17.27, 33.68 / 15.39 (ours)",
+  },
+  "MGRL Table 1 (AI2-THOR success, test 1 / 2 / 3)": {
+    "random": "50.4 / 36.4 / 55.67",
+    "a2c": "59.9 / 58.8 / 58.89",
+    "mgrl": "61.4 / 64.4 / 61.22",
+  },
+  "MGRL Table 2 (success, new scenes)": {"gcn_input": "56.9 (Yang et al.)", "mgrl": "60.12"},
+  "MGRL Table 3 (success, seen / new scenes)": {"mgrl": "73.2 / 60.12", "mgrl_graph_only": "71.0 / 63.12"},
 }
 LAYOUTS = {  # our rows in each paper's layout
-    "distil-adapt": ("random", "a2c", "gcn_input", "gtn_policy", "gtn_input", "gtn_critic"),
-    "MGRL": ("random", "a2c", "gcn_input", "mgrl_graph_only", "mgrl"),
+  "distil-adapt": ("random", "a2c", "gcn_input", "gtn_policy", "gtn_input", "gtn_critic"),
+  "MGRL": ("random", "a2c", "gcn_input", "mgrl_graph_only", "mgrl"),
 }
 SAVN_LAYOUTS = {"distil-adapt": ("random", "a2c", "gcn_input", "savn", "gtn_critic", "gtn_critic_savn")}
 
@@ -44,7 +55,7 @@ SAVN_LAYOUTS = {"distil-adapt": ("random", "a2c", "gcn_input", "savn", "gtn_crit
 def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
   """(mean, 95 % half-width) of better − worse, paired on the same (S, E) episodes: over the seeds' mean
   differences (Student t) when S > 1, else over episodes."""
-  return ev.mean_ci(np.asarray(better, float) - np.asarray(worse, float))
+  return mean_ci(np.asarray(better, float) - np.asarray(worse, float))
 
 
 def verdict(mean: float, half: float | None, seeds: int) -> str:
@@ -80,14 +91,19 @@ def _pct(x, ci=None) -> str:
 
 def claims_table(rows: list[dict]) -> str:
   """Markdown: each claim, the paired success and SPL differences (points) per split and the verdicts."""
-  lines = ["## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width,"
-           " points)", "", "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | the paper |",
-           "|---|---|---|---|---|---|---|"]
+  lines = [
+    "## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width," " points)",
+    "",
+    "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | the paper |",
+    "|---|---|---|---|---|---|---|",
+  ]
   for r in rows:
     for split in SPLITS:
       s, p = r[split]["success"], r[split]["spl"]
-      lines.append(f"| {r['paper']} | {r['claim']} | {split} | {_pct(s['diff'], s['ci'])} | "
-                   f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {r['reported']} |")
+      lines.append(
+        f"| {r['paper']} | {r['claim']} | {split} | {_pct(s['diff'], s['ci'])} | "
+        f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {r['reported']} |"
+      )
   return "\n".join(lines) + "\n"
 
 
@@ -96,12 +112,21 @@ def paper_tables(summary: dict, layouts: dict = LAYOUTS) -> str:
   figures beside ours ('not run' where this run has no such agent)."""
   lines = []
   for paper, agents in layouts.items():
-    lines += [f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits, the paper's figures beside", "",
-              "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
-              "|---" * (len(SPLITS) + 3) + "|"]
+    lines += [
+      f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits, the paper's figures beside",
+      "",
+      "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
+      "|---" * (len(SPLITS) + 3) + "|",
+    ]
     for a in agents:
-      theirs = "; ".join(f"{table[a]} ({name.split(' (')[0]})" for name, table in PAPER_TABLES.items()
-                         if name.startswith(paper) and a in table) or "–"
+      theirs = (
+        "; ".join(
+          f"{table[a]} ({name.split(' (')[0]})"
+          for name, table in PAPER_TABLES.items()
+          if name.startswith(paper) and a in table
+        )
+        or "–"
+      )
       if a in summary:
         cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in SPLITS]
         u = summary[a]["unseen_scenes"]

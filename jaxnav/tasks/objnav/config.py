@@ -1,41 +1,20 @@
 """The objnav study's config: actor-critic agents (A2C, PPO) trained in the batched MJX houses, and their evaluation."""
+
 import dataclasses
 
+from jaxnav.algos.on_policy import ALGOS, Learning, learning_error
 from jaxnav.config import option
-from jaxnav.nn.actor_critic import AGENTS, CORES
+from jaxnav.nn.actor_critic import AGENTS, Network, canonical_agent
+from jaxnav.priors import Priors
 from jaxnav.spec import SceneSpec, SpecError
-from jaxnav.tasks.objnav.splits import held_out
-
-ALGOS = ("a2c", "ppo")
-
-
-@dataclasses.dataclass(frozen=True)
-class Learning:
-  """The actor-critic update shared by A2C and PPO (SAVN's A3C: γ 0.99, τ 1.0, entropy 0.01, value weight 0.5)."""
-  lr: float = option(5e-4, "Adam learning rate")
-  gamma: float = option(0.99, "discount")
-  gae_lambda: float = option(1.0, "GAE λ (SAVN's τ = 1: n-step returns)")
-  entropy: float = option(0.01, "entropy bonus weight")
-  value_coef: float = option(0.5, "value-loss weight")
-  max_grad_norm: float = option(0.5, "global-norm gradient clipping")
-  epochs: int = option(4, "PPO: epochs over each rollout", min=1)
-  minibatches: int = option(4, "PPO: minibatches per epoch (they split the envs, keeping sequences whole)", min=1)
-  clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
-
-
-@dataclasses.dataclass(frozen=True)
-class Network:
-  core: str = option("lstm", "actor-critic core", choices=CORES)
-  hidden: int = option(64, "width of the encoder, the core and the heads", min=1)
-  class_dim: int = option(16, "learned projection of the word vectors", min=1)
+from jaxnav.splits import HELD_OUT_TARGETS, held_out
 
 
 @dataclasses.dataclass(frozen=True)
 class Scenes:
   # 1,024 tasks are learnt by heart (success 0.14 on them, 0.08 on unseen houses after 5M steps): more generalise
   pool: int = option(8192, "training tasks (layout seeds 0 .. pool−1, trained targets)", min=1)
-  held_out_targets: tuple = option(("spoon", "juice", "socks", "keys"),
-                                   "comma-separated target classes kept for the unseen_targets split")
+  held_out_targets: tuple = option(HELD_OUT_TARGETS, "comma-separated target classes kept for the unseen_targets split")
   unseen_seed: int = option(1_000_000, "first layout seed of the unseen splits (must exceed pool)", min=1)
   ruleset: str = option("keys", "placement rule set of the spec")
   # The default houses' optimal paths: median 35 moves, 95th percentile 68, 99th 84 (eval/objnav/README.md):
@@ -45,20 +24,15 @@ class Scenes:
 
 
 @dataclasses.dataclass(frozen=True)
-class Priors:
-  """The knowledge graphs of the graph agents, counted in the first training houses (jaxnav.priors)."""
-  prior_houses: int = option(1024, "training houses the prior graphs are counted in (the pool's first; at most the pool)", min=1)
-  room_threshold: float = option(0.5, "an edge where two objects share this fraction of the rarer one's rooms")
-  near_threshold: float = option(0.2, "an edge where a target sits beside a furniture class this often")
-  min_share_of_houses: float = option(0.01, "pairs met in fewer houses than this fraction get no edge")
-
-
-@dataclasses.dataclass(frozen=True)
 class ObjNavConfig:
   """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three splits."""
+
   algo: tuple = option(("a2c",), "algorithms to train, comma-separated: a2c, ppo")
-  agent: tuple = option(("a2c",), f"agents to train with each algorithm, comma-separated: {', '.join(AGENTS)} "
-                                  "(a2c: no graph)")
+  agent: tuple = option(
+    ("plain",),
+    f"agents to train with each algorithm, comma-separated: {', '.join(AGENTS)} "
+    "(plain: no graph; 'a2c' is its old name)",
+  )
   seeds: int = option(1, "independent agents per algorithm, trained in one vmapped program", min=1)
   envs: int = option(128, "auto-resetting envs per seed (the batch --devices shards)", min=1)
   rollout: int = option(20, "env steps per rollout (A3C's t_max)", min=1)
@@ -67,10 +41,10 @@ class ObjNavConfig:
   network: Network = option(factory=Network)
   scenes: Scenes = option(factory=Scenes)
   priors: Priors = option(factory=Priors)
-  eval_episodes: int = option(500, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
-                              min=0)
-  c_twin_episodes: int = option(100, "unseen_scenes episodes per seed replayed on the MuJoCo C twin (0: skip)",
-                                min=0)
+  eval_episodes: int = option(
+    500, "evaluation episodes per split (each seed meets the same ones; 0: train only)", min=0
+  )
+  c_twin_episodes: int = option(100, "unseen_scenes episodes per seed replayed on the MuJoCo C twin (0: skip)", min=0)
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
 
   @property
@@ -88,10 +62,10 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   bad = [a for a in cfg.algo if a not in ALGOS]
   if bad or not cfg.algo:
     raise SpecError(f"--algo {(bad or [''])[0]!r} is unknown (choose from {', '.join(ALGOS)})")
-  bad = [a for a in cfg.agent if a not in AGENTS]
+  bad = [a for a in cfg.agent if canonical_agent(a) not in AGENTS]
   if bad or not cfg.agent:
     raise SpecError(f"--agent {(bad or [''])[0]!r} is unknown (choose from {', '.join(AGENTS)})")
-  for flag, names in (("--algo", cfg.algo), ("--agent", cfg.agent)):
+  for flag, names in (("--algo", cfg.algo), ("--agent", tuple(map(canonical_agent, cfg.agent)))):
     if len(set(names)) < len(names):
       raise SpecError(f"{flag} names {next(n for n in names if names.count(n) > 1)!r} twice")
   P = cfg.priors
@@ -100,13 +74,13 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   if cfg.envs % cfg.learning.minibatches and "ppo" in cfg.algo:
     raise SpecError(f"--minibatches {cfg.learning.minibatches} does not divide --envs {cfg.envs}")
   if cfg.scenes.unseen_seed < cfg.scenes.pool:
-    raise SpecError(f"--unseen-seed {cfg.scenes.unseen_seed} must be at least --pool {cfg.scenes.pool}: the "
-                    "unseen splits would share training houses")
-  L = cfg.learning
-  if not (L.lr > 0 and 0 <= L.gamma <= 1 and 0 <= L.gae_lambda <= 1 and L.entropy >= 0 and L.value_coef >= 0 and
-          L.max_grad_norm > 0 and L.clip > 0):
-    raise SpecError("--lr must be positive, --gamma and --gae-lambda within [0, 1], --entropy and --value-coef >= 0, "
-                    "--max-grad-norm and --clip positive")
+    raise SpecError(
+      f"--unseen-seed {cfg.scenes.unseen_seed} must be at least --pool {cfg.scenes.pool}: the "
+      "unseen splits would share training houses"
+    )
+  error = learning_error(cfg.learning)
+  if error:
+    raise SpecError(error)
   spec.ruleset(cfg.scenes.ruleset)
   held_out(spec, cfg.scenes.held_out_targets)
 
@@ -117,7 +91,10 @@ def savn_methods(names) -> list:
   unknown."""
   out = []
   for name in names:
-    agent, adapts = ("a2c", True) if name == "savn" else (name[:-5], True) if name.endswith("_savn") else (name, False)
+    agent, adapts = (
+      ("plain", True) if name == "savn" else (name[:-5], True) if name.endswith("_savn") else (name, False)
+    )
+    agent = canonical_agent(agent)
     if agent not in AGENTS:
       raise ValueError(name)
     out.append((name, agent, adapts))
@@ -131,8 +108,12 @@ SAVN_METHODS = ("gcn_input", "savn", "gtn_critic", "gtn_critic_savn")  # distil-
 class SavnConfig:
   """SAVN and distil-adapt on objnav: episodic A2C agents, some adapting every few steps with SAVN's learned loss,
   meta-trained in the batched MJX houses and scored on the three splits adapting as they go."""
-  agent: tuple = option(SAVN_METHODS, "runs, comma-separated: an agent (" + ", ".join(AGENTS) + "), the same with "
-                                      "_savn (it adapts), or savn (the plain network adapting)")
+
+  agent: tuple = option(
+    SAVN_METHODS,
+    "runs, comma-separated: an agent (" + ", ".join(AGENTS) + "), the same with "
+    "_savn (it adapts), or savn (the plain network adapting)",
+  )
   seeds: int = option(1, "independent agents per run, trained in one vmapped program", min=1)
   envs: int = option(64, "episodes per meta-update, each adapting its own copy of the parameters", min=1)
   episodes: int = option(4096, "meta-training episodes per seed", min=1)
@@ -144,8 +125,9 @@ class SavnConfig:
   network: Network = option(factory=Network)
   scenes: Scenes = option(factory=lambda: Scenes(train_horizon=60))
   priors: Priors = option(factory=Priors)
-  eval_episodes: int = option(200, "evaluation episodes per split (each seed meets the same ones; 0: train only)",
-                              min=0)
+  eval_episodes: int = option(
+    200, "evaluation episodes per split (each seed meets the same ones; 0: train only)", min=0
+  )
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
 
   @property
@@ -158,8 +140,9 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
   try:
     savn_methods(cfg.agent)
   except ValueError as e:
-    raise SpecError(f"--agent {str(e)!r} is unknown (choose from {', '.join(AGENTS)}, each optionally with _savn, "
-                    "or savn)") from None
+    raise SpecError(
+      f"--agent {str(e)!r} is unknown (choose from {', '.join(AGENTS)}, each optionally with _savn, " "or savn)"
+    ) from None
   if not cfg.agent or len(set(cfg.agent)) < len(cfg.agent):
     raise SpecError("--agent must name each run once")
   if cfg.network.core != "lstm":
@@ -169,27 +152,35 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
   need = cfg.adapt_every * cfg.adaptations
   for flag, horizon in (("--train-horizon", cfg.scenes.train_horizon), ("--eval-horizon", cfg.scenes.eval_horizon)):
     if horizon < need:
-      raise SpecError(f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every "
-                      f"{cfg.adapt_every} steps")
-  validate(dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes,
-                               priors=cfg.priors), spec)
+      raise SpecError(
+        f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every " f"{cfg.adapt_every} steps"
+      )
+  validate(
+    dataclasses.replace(
+      ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes, priors=cfg.priors
+    ),
+    spec,
+  )
 
 
 @dataclasses.dataclass(frozen=True)
 class MetaConfig:
   """text-MAML on objnav: tasks (scene type, target), Algorithm 1's meta-training and Algorithm 2's adaptation."""
+
   seeds: int = option(1, "independent repetitions of the whole study (one vmap)", min=1)
   train_models: int = option(4, "scene types (placement models) of meta-training", min=1)
   unseen_models: int = option(2, "new scene types of the unseen_scene_type and both_unseen scenarios", min=1)
   model_seed: int = option(0, "scene type k's placement model is random_ruleset(spec, seed + k)", min=0)
   unseen_model_seed: int = option(500, "unseen scene type k's is random_ruleset(spec, seed + k)", min=0)
   model_support: str = option("keys", "rule set whose target-landmark pairs the placement models keep ('' = any)")
-  houses: int = option(64, "houses per scene type (training; the test and validation houses are as many new ones)",
-                       min=1)
+  houses: int = option(
+    64, "houses per scene type (training; the test and validation houses are as many new ones)", min=1
+  )
   iterations: int = option(60, "N: outer (meta) updates (text-MAML: 500)", min=1)
   meta_batch: int = option(8, "tasks per outer update (text-MAML: 5 per scene type)", min=1)
-  trajectories: int = option(8, "K: episodes per inner step, per outer loss and per adaptation update "
-                                "(text-MAML: 20)", min=1)
+  trajectories: int = option(
+    8, "K: episodes per inner step, per outer loss and per adaptation update " "(text-MAML: 20)", min=1
+  )
   inner_steps: int = option(1, "inner SGD steps per task", min=1)
   inner_lr: float = option(0.05, "alpha: inner and adaptation SGD step")
   outer_lr: float = option(5e-4, "beta: outer Adam learning rate (also the plain agent's)")
@@ -213,8 +204,11 @@ class MetaConfig:
 
 def grid_points(cfg: MetaConfig) -> tuple[list, list, list]:
   """The grid's (alphas, betas, Ns) as numbers; ValueError naming a malformed entry."""
-  return ([float(a) for a in cfg.grid_inner_lr], [float(b) for b in cfg.grid_outer_lr],
-          sorted(int(n) for n in cfg.grid_iterations))
+  return (
+    [float(a) for a in cfg.grid_inner_lr],
+    [float(b) for b in cfg.grid_outer_lr],
+    sorted(int(n) for n in cfg.grid_iterations),
+  )
 
 
 def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
@@ -233,5 +227,9 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
     spec.ruleset(cfg.model_support)
   if cfg.network.core != "lstm":
     raise SpecError("--core ff is not supported by the episodic trainers (use --core lstm)")
-  validate(dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes,
-                               priors=cfg.priors), spec)
+  validate(
+    dataclasses.replace(
+      ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes, priors=cfg.priors
+    ),
+    spec,
+  )

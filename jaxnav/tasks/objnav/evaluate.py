@@ -1,6 +1,7 @@
 """Scoring objnav agents: fixed episodes per split played in MJX by the trained policy (greedy and sampled) and the
 random policy, success and SPL (Anderson et al. 2018) with confidence intervals, per target room type; the same
 episodes replayed on the MuJoCo C twin."""
+
 from typing import NamedTuple
 
 import jax
@@ -9,19 +10,20 @@ import numpy as np
 
 from jaxnav import mujoco_c
 from jaxnav.envs.objnav import DONE, EnvParams, ObjectNav
-from jaxnav.tasks.objnav.splits import optimal_distance, optimal_steps
+from jaxnav.splits import optimal_distance, optimal_steps
+from jaxnav.stats import mean_ci
 
 MODES = ("greedy", "sampled", "random")  # how actions are chosen: argmax, sampled from π, uniform
-T_975 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}  # Student t, 95 %
 
 
 class Episodes(NamedTuple):
   """Outcomes of E episodes (per seed: (S, E) leaves; path (S, H, E, 2))."""
-  success: jax.Array   # bool
-  steps: jax.Array     # int32, env steps taken
-  metres: jax.Array    # driven
-  done_at: jax.Array   # (.., 2) where Done was called (NaN if never)
-  path: jax.Array      # (H, E, 2) positions after each step (NaN once finished)
+
+  success: jax.Array  # bool
+  steps: jax.Array  # int32, env steps taken
+  metres: jax.Array  # driven
+  done_at: jax.Array  # (.., 2) where Done was called (NaN if never)
+  path: jax.Array  # (H, E, 2) positions after each step (NaN once finished)
 
 
 def play(env: ObjectNav, net, tasks: EnvParams, key, params, mode) -> Episodes:
@@ -46,8 +48,18 @@ def play(env: ObjectNav, net, tasks: EnvParams, key, params, mode) -> Episodes:
     path = jnp.where(alive[:, None], here, jnp.nan)
     return (obs, state, core, action, alive & ~done, here, metres, success, steps, done_at), path
 
-  c0 = (obs, state, net.initial_carry((n,)), jnp.full(n, num_actions), jnp.ones(n, bool), start, jnp.zeros(n),
-        jnp.zeros(n, bool), jnp.zeros(n, jnp.int32), jnp.full((n, 2), jnp.nan))
+  c0 = (
+    obs,
+    state,
+    net.initial_carry((n,)),
+    jnp.full(n, num_actions),
+    jnp.ones(n, bool),
+    start,
+    jnp.zeros(n),
+    jnp.zeros(n, bool),
+    jnp.zeros(n, jnp.int32),
+    jnp.full((n, 2), jnp.nan),
+  )
   c, path = jax.lax.scan(step, c0, jax.random.split(key, horizon))
   return Episodes(c[7], c[8], c[6], c[9], path)
 
@@ -64,9 +76,13 @@ def episode_facts(env: ObjectNav, tasks: EnvParams) -> dict:
     col = jnp.clip(jnp.floor(xy[0] / spec.cell_size), 0, cols - 1).astype(jnp.int32)
     row = jnp.clip(jnp.floor(xy[1] / spec.cell_size), 0, rows - 1).astype(jnp.int32)
     return p.layout.room_type[row * cols + col]
+
   metres = np.asarray(metres)
-  return {"optimal_metres": metres, "optimal_steps": optimal_steps(spec, metres),
-          "room": np.asarray(jax.vmap(room)(tasks))}
+  return {
+    "optimal_metres": metres,
+    "optimal_steps": optimal_steps(spec, metres),
+    "room": np.asarray(jax.vmap(room)(tasks)),
+  }
 
 
 def spl(episodes: Episodes, optimal_metres) -> np.ndarray:
@@ -75,26 +91,17 @@ def spl(episodes: Episodes, optimal_metres) -> np.ndarray:
   return np.asarray(episodes.success) * best / np.maximum(np.maximum(best, np.asarray(episodes.metres)), 1e-6)
 
 
-def mean_ci(values: np.ndarray):
-  """(mean, 95 % half-width) of (S, E) values: over the seeds' means (Student t) when S > 1, else over episodes."""
-  values = np.asarray(values, float)
-  if values.shape[0] > 1:
-    per_seed = values.mean(1)
-    s = per_seed.size
-    return float(per_seed.mean()), float(T_975.get(s - 1, 1.96) * per_seed.std(ddof=1) / np.sqrt(s))
-  flat = values.ravel()
-  if flat.size < 2:
-    return float(flat.mean()) if flat.size else float("nan"), None
-  return float(flat.mean()), float(1.96 * flat.std(ddof=1) / np.sqrt(flat.size))
-
-
 def score(episodes: Episodes, facts: dict) -> dict:
   """{success, spl, success_l5, spl_l5, each `_ci`}: the l5 fields over episodes whose optimal path is ≥ 5 steps."""
   success, weighted = np.asarray(episodes.success, float), spl(episodes, facts["optimal_metres"])
   long = facts["optimal_steps"] >= 5
   out = {}
-  for name, values in (("success", success), ("spl", weighted), ("success_l5", success[:, long]),
-                       ("spl_l5", weighted[:, long])):
+  for name, values in (
+    ("success", success),
+    ("spl", weighted),
+    ("success_l5", success[:, long]),
+    ("spl_l5", weighted[:, long]),
+  ):
     out[name], out[f"{name}_ci"] = mean_ci(values)
   return out
 
@@ -106,8 +113,11 @@ def by_room(episodes: Episodes, facts: dict, room_names) -> dict:
   for k, name in enumerate(room_names):
     mine = facts["room"] == k
     if mine.any():
-      out[name] = {"success": float(success[:, mine].mean()), "spl": float(weighted[:, mine].mean()),
-                   "episodes": int(mine.sum())}
+      out[name] = {
+        "success": float(success[:, mine].mean()),
+        "spl": float(weighted[:, mine].mean()),
+        "episodes": int(mine.sum()),
+      }
   return out
 
 
@@ -151,12 +161,19 @@ def c_twin(env: ObjectNav, net, params, tasks: EnvParams) -> Episodes:
       alive[i] = not (terminated or truncated)
     prev = actions.reshape(seeds, n)
   shape = lambda x: x.reshape((seeds, n) + x.shape[1:])  # noqa: E731
-  return Episodes(shape(success), shape(steps), shape(metres), shape(done_at),
-                  path.reshape(horizon, seeds, n, 2).transpose(1, 0, 2, 3))
+  return Episodes(
+    shape(success),
+    shape(steps),
+    shape(metres),
+    shape(done_at),
+    path.reshape(horizon, seeds, n, 2).transpose(1, 0, 2, 3),
+  )
 
 
 def make_play(env: ObjectNav, net):
   """jit(play_all(params (S, ...), tasks (E,), keys (S,), mode)) -> Episodes (S, ...)."""
+
   def play_all(params, tasks, keys, mode):
     return jax.vmap(lambda p, k: play(env, net, tasks, k, p, mode))(params, keys)
+
   return jax.jit(play_all)

@@ -9,19 +9,21 @@ agent without adaptation (`no_adapt`), the same agent fine-tuned with the same b
 network trained on the task alone (`scratch`). The inner loss is the episodic A2C loss of K fresh episodes played
 by the parameters being adapted (jaxnav.algos.maml samples inside the loss); every episode of a batch is one vmap.
 """
+
 from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import optim, world as world_lib
+from jaxnav import optim
+from jaxnav import world as world_lib
 from jaxnav.algos import maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.layout import categorical, sample_layout
-from jaxnav.tasks.keys.config import placement_models
+from jaxnav.spec import placement_models
+from jaxnav.splits import held_out, optimal_distance
 from jaxnav.tasks.objnav import savn
-from jaxnav.tasks.objnav.splits import held_out, optimal_distance
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
@@ -36,6 +38,7 @@ def scene_types(spec, cfg) -> np.ndarray:
 
 class Houses(NamedTuple):
   """H houses of each of M scene types: layouts and geoms (M, H, ...), and which targets each holds (M, H, T)."""
+
   layout: object
   geoms: object
   hosts: jax.Array
@@ -43,10 +46,11 @@ class Houses(NamedTuple):
 
 class MetaState(NamedTuple):
   """One seed's state between chunks of meta-training (what a resumable checkpoint holds)."""
-  params: dict               # {"maml": {"params": θ, "lr": α}, "plain": the episodic A2C agent's}
+
+  params: dict  # {"maml": {"params": θ, "lr": α}, "plain": the episodic A2C agent's}
   opt_state: dict
   key: jax.Array
-  update: jax.Array          # () int32, shared by the seeds and the grid
+  update: jax.Array  # () int32, shared by the seeds and the grid
 
 
 AXES = MetaState(0, 0, 0, None)
@@ -54,19 +58,20 @@ AXES = MetaState(0, 0, 0, None)
 
 class Study(NamedTuple):
   """The parts of the study (one seed; vmap over seeds and grid points): see make_study."""
-  houses: Callable           # (key) -> Houses of every scene type
-  init: Callable             # (key, alpha, beta) -> MetaState
-  advance: Callable          # (state, n, houses, beta) -> (state, curves (n,))
-  evaluate: Callable         # (params, key, houses, init_key) -> {scenario: {method: results}}
-  validate: Callable         # (meta, key, houses) -> () post-adaptation success on seen-type validation tasks
-  loss: Callable             # (params, (key, task), houses) -> (A2C loss, metrics): the inner loss
-  seen_model: np.ndarray     # (M,) bool
+
+  houses: Callable  # (key) -> Houses of every scene type
+  init: Callable  # (key, alpha, beta) -> MetaState
+  advance: Callable  # (state, n, houses, beta) -> (state, curves (n,))
+  evaluate: Callable  # (params, key, houses, init_key) -> {scenario: {method: results}}
+  validate: Callable  # (meta, key, houses) -> () post-adaptation success on seen-type validation tasks
+  loss: Callable  # (params, (key, task), houses) -> (A2C loss, metrics): the inner loss
+  seen_model: np.ndarray  # (M,) bool
   unseen_target: np.ndarray  # (T,) bool
 
 
 def make_study(cfg, env: ObjectNav, net) -> Study:
   spec = env.spec
-  rules = jnp.asarray(scene_types(spec, cfg))                            # (M, T, F)
+  rules = jnp.asarray(scene_types(spec, cfg))  # (M, T, F)
   n_models = rules.shape[0]
   seen_model = np.arange(n_models) < cfg.train_models
   unseen_target = held_out(spec, cfg.scenes.held_out_targets)
@@ -78,6 +83,7 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
       layout = sample_layout(k, spec, r)
       hosts = jnp.any(layout.target_mask[:, None] & (layout.target_class[:, None] == jnp.arange(spec.num_targets)), 0)
       return layout, world_lib.layout_geoms(spec, layout), hosts
+
     per_model = lambda k, r: jax.vmap(lambda kk: one(kk, r))(jax.random.split(k, cfg.houses))  # noqa: E731
     return Houses(*jax.vmap(per_model)(jax.random.split(key, n_models), rules))
 
@@ -94,8 +100,11 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     m, t = task[0], task[1]
     k_house, k_play = jax.random.split(key)
     pick = jax.vmap(lambda k: categorical(k, h.hosts[m, :, t].astype(jnp.float32)))(jax.random.split(k_house, n))
-    params = EnvParams(layout=jax.tree_util.tree_map(lambda x: x[m, pick], h.layout),
-                       geoms=jax.tree_util.tree_map(lambda x: x[m, pick], h.geoms), target=jnp.full(n, t))
+    params = EnvParams(
+      layout=jax.tree_util.tree_map(lambda x: x[m, pick], h.layout),
+      geoms=jax.tree_util.tree_map(lambda x: x[m, pick], h.geoms),
+      target=jnp.full(n, t),
+    )
     obs, state = jax.vmap(env.reset)(jax.random.split(k_play, n), params)
     steps, _ = episodic.play(theta, None, params, obs, state, k_play, mode, horizon)
     return steps, jax.vmap(lambda p: optimal_distance(spec, p))(params)
@@ -117,8 +126,12 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     theta = net.init(k_net)
     meta = {"params": theta, "lr": maml.inner_lr(theta, alpha, per="leaf")}  # α may be traced (the grid)
     opt = optim.adam(beta)
-    return MetaState({"maml": meta, "plain": theta}, {"maml": opt.init(meta), "plain": opt.init(theta)}, k_run,
-                     jnp.zeros((), jnp.int32))
+    return MetaState(
+      {"maml": meta, "plain": theta},
+      {"maml": opt.init(meta), "plain": opt.init(theta)},
+      k_run,
+      jnp.zeros((), jnp.int32),
+    )
 
   def advance(state: MetaState, n: int, h: Houses, beta):
     """The next n meta-updates (Algorithm 1) and n updates of the plain agent on as many episodes of the same
@@ -141,14 +154,18 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
       meta, meta_opt, m = meta_update(meta, meta_opt, inner, (jax.random.split(k_out, B), tasks))
       every = (jax.random.split(k_plain, B * (k + 1)), jnp.repeat(tasks, k + 1, 0))  # as many episodes
       plain, plain_opt, pm = optim.step(plain_loss, opt)(plain, plain_opt, every)
-      return ((meta, meta_opt), (plain, plain_opt)), {"inner_success": m["inner"]["success"][:, 0].mean(),
-                                                      "outer_success": m["outer"]["success"].mean(),
-                                                      "plain_success": pm["success"].mean()}
+      return ((meta, meta_opt), (plain, plain_opt)), {
+        "inner_success": m["inner"]["success"][:, 0].mean(),
+        "outer_success": m["outer"]["success"].mean(),
+        "plain_success": pm["success"].mean(),
+      }
+
     keys = jax.vmap(lambda u: jax.random.fold_in(state.key, u))(state.update + jnp.arange(n))
     carry = ((state.params["maml"], state.opt_state["maml"]), (state.params["plain"], state.opt_state["plain"]))
     ((meta, meta_opt), (plain, plain_opt)), curves = jax.lax.scan(step, carry, keys)
-    return state._replace(params={"maml": meta, "plain": plain}, opt_state={"maml": meta_opt, "plain": plain_opt},
-                          update=state.update + n), curves
+    return state._replace(
+      params={"maml": meta, "plain": plain}, opt_state={"maml": meta_opt, "plain": plain_opt}, update=state.update + n
+    ), curves
 
   def adapt_and_score(key, theta, lr, task, h: Houses):
     """Algorithm 2 on one task: `adapt_updates` SGD steps of K sampled episodes each; the greedy policy's success
@@ -163,28 +180,40 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
       now = score(p)
       p, _ = maml.sgd_step(loss_h, p, lr, (k, task))
       return p, now
+
     theta, (success, spl) = jax.lax.scan(step, theta, jax.random.split(k_adapt, cfg.adapt_updates))
     last = score(theta)
     return jnp.append(success, last[0]), jnp.append(spl, last[1])
 
   def scenario_sets():
-    return {"unseen_target": (seen_model, unseen_target), "unseen_scene_type": (~seen_model, ~unseen_target),
-            "both_unseen": (~seen_model, unseen_target)}
+    return {
+      "unseen_target": (seen_model, unseen_target),
+      "unseen_scene_type": (~seen_model, ~unseen_target),
+      "both_unseen": (~seen_model, unseen_target),
+    }
 
   def evaluate(params, key, h: Houses, init_key):
     """Every method on each scenario's test tasks (the same tasks and episodes for every method):
     {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
     meta, plain = params["maml"], params["plain"]
     base_lr = maml.inner_lr(plain, cfg.inner_lr, per="leaf")
-    starts = {"no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)), "finetune": (plain, base_lr),
-              "maml": (meta["params"], meta["lr"]), "scratch": (net.init(init_key), base_lr)}
+    starts = {
+      "no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)),
+      "finetune": (plain, base_lr),
+      "maml": (meta["params"], meta["lr"]),
+      "scratch": (net.init(init_key), base_lr),
+    }
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
     k_tasks, k_adapt = jax.random.split(key)
-    tasks = jnp.concatenate([sample_tasks(jax.random.fold_in(k_tasks, i), task_weights(h, mo, ta), cfg.eval_tasks)
-                             for i, (mo, ta) in enumerate(scenario_sets().values())])
+    tasks = jnp.concatenate(
+      [
+        sample_tasks(jax.random.fold_in(k_tasks, i), task_weights(h, mo, ta), cfg.eval_tasks)
+        for i, (mo, ta) in enumerate(scenario_sets().values())
+      ]
+    )
     ks = jax.random.split(k_adapt, tasks.shape[0])
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(k, p, lr, t, h), (0, 0, None, None))
-    success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)        # (methods, S · tasks, U + 1)
+    success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)  # (methods, S · tasks, U + 1)
     out = {}
     for i, scenario in enumerate(SCENARIOS):
       rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
@@ -198,7 +227,8 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     k_tasks, k_adapt = jax.random.split(key)
     tasks = sample_tasks(k_tasks, task_weights(h, seen_model, ~unseen_target), cfg.eval_tasks)
     success, _ = jax.vmap(lambda k, t: adapt_and_score(k, meta["params"], meta["lr"], t, h))(
-        jax.random.split(k_adapt, cfg.eval_tasks), tasks)
+      jax.random.split(k_adapt, cfg.eval_tasks), tasks
+    )
     return success[:, -1].mean()
 
   return Study(houses, init, advance, evaluate, validate, loss, seen_model, unseen_target)

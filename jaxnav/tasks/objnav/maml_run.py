@@ -1,6 +1,7 @@
 """`python -m jaxnav.train --task objnav --meta maml`: text-MAML in the MJX houses for `seeds` seeds vmapped, as a
 resumable run; the three scenarios × four methods adapted and scored, the paired verdicts, the adaptation curves,
 and (with --grid-*) the vmapped (N, α, β) grid search."""
+
 import dataclasses
 import itertools
 import time
@@ -10,8 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import checkpoint
+from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare
-from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav import maml as om
 from jaxnav.tasks.objnav.config import MetaConfig, grid_points, validate_meta
 from jaxnav.tasks.objnav.trainer import make_env, make_net
@@ -33,17 +34,22 @@ def summarise(results: dict) -> dict:
   summary = {m: {} for m in om.METHODS}
   for scenario in om.SCENARIOS:
     for method in om.METHODS:
-      r = {k: np.asarray(v, float) for k, v in results[scenario][method].items()}   # (S, tasks, U + 1)
+      r = {k: np.asarray(v, float) for k, v in results[scenario][method].items()}  # (S, tasks, U + 1)
       row = {}
       for field in ("success", "spl"):
-        row[field], row[f"{field}_ci"] = ev.mean_ci(r[field][..., -1])
+        row[field], row[f"{field}_ci"] = mean_ci(r[field][..., -1])
         row[f"{field}_after_one_update"] = float(r[field][..., min(1, r[field].shape[-1] - 1)].mean())
         row[f"{field}_curve"] = [float(x) for x in r[field].mean((0, 1))]
       summary[method][scenario] = row
   claims = []
   for other in RIVALS:
-    row = {"paper": "text-MAML", "claim": f"maml > {other}", "reported": "Table 1 / §IV: adapting beats not"
-           if other == "no_adapt" else "MAML (Finn et al.): a meta-learnt start adapts faster"}
+    row = {
+      "paper": "text-MAML",
+      "claim": f"maml > {other}",
+      "reported": "Table 1 / §IV: adapting beats not"
+      if other == "no_adapt"
+      else "MAML (Finn et al.): a meta-learnt start adapts faster",
+    }
     for scenario in om.SCENARIOS:
       row[scenario] = {}
       for field in ("success", "spl"):
@@ -58,11 +64,14 @@ def summarise(results: dict) -> dict:
 
 def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
   """table.md: success / SPL (%) after adaptation per scenario and method, the paper's beside, and the verdicts."""
-  lines = [f"# objnav text-MAML: success / SPL (%) after {cfg.adapt_updates} adaptation updates of "
-           f"{cfg.trajectories} episodes (no_adapt: none), greedy, {cfg.eval_tasks} tasks × {cfg.task_episodes} "
-           f"episodes per scenario, {seeds} seed(s) (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'})", "",
-           "| scenario | " + " | ".join(om.METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
-           "|---" * (len(om.METHODS) + 2) + "|"]
+  lines = [
+    f"# objnav text-MAML: success / SPL (%) after {cfg.adapt_updates} adaptation updates of "
+    f"{cfg.trajectories} episodes (no_adapt: none), greedy, {cfg.eval_tasks} tasks × {cfg.task_episodes} "
+    f"episodes per scenario, {seeds} seed(s) (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'})",
+    "",
+    "| scenario | " + " | ".join(om.METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
+    "|---" * (len(om.METHODS) + 2) + "|",
+  ]
   for scenario in om.SCENARIOS:
     cells = []
     for m in om.METHODS:
@@ -70,14 +79,21 @@ def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
       ci = f" ± {100 * r['success_ci']:.1f}" if r["success_ci"] is not None else ""
       cells.append(f"{100 * r['success']:.1f}{ci} / {100 * r['spl']:.1f}")
     lines.append(f"| {scenario} | " + " | ".join(cells) + f" | {PAPER[scenario]} |")
-  lines += ["", "## MAML against each other method (paired over the same tasks and episodes; points)", "",
-            "| claim | scenario | Δ success | Δ SPL | verdict (success / SPL) | source |", "|---|---|---|---|---|---|"]
+  lines += [
+    "",
+    "## MAML against each other method (paired over the same tasks and episodes; points)",
+    "",
+    "| claim | scenario | Δ success | Δ SPL | verdict (success / SPL) | source |",
+    "|---|---|---|---|---|---|",
+  ]
   for row in summary["claims"]:
     for scenario in om.SCENARIOS:
       s, p = row[scenario]["success"], row[scenario]["spl"]
       fmt = lambda d: f"{100 * d['diff']:+.1f}" + (f" ± {100 * d['ci']:.1f}" if d["ci"] is not None else "")  # noqa: E731
-      lines.append(f"| {row['claim']} | {scenario} | {fmt(s)} | {fmt(p)} | {s['verdict']} / {p['verdict']} | "
-                   f"{row['reported']} |")
+      lines.append(
+        f"| {row['claim']} | {scenario} | {fmt(s)} | {fmt(p)} | {s['verdict']} / {p['verdict']} | "
+        f"{row['reported']} |"
+      )
   return "\n".join(lines) + "\n"
 
 
@@ -89,36 +105,59 @@ def grid_search(cfg: MetaConfig, study: om.Study, key, houses, val_houses) -> di
   a, b = (jnp.asarray([p[i] for p in points], jnp.float32) for i in (0, 1))
   k_init, k_val = jax.random.split(key)
   state = jax.jit(jax.vmap(study.init, (None, 0, 0), om.AXES))(k_init, a, b)
-  advance = jax.jit(lambda st, n, h: jax.vmap(lambda s, beta: study.advance(s, n, h, beta), (om.AXES, 0),
-                                              (om.AXES, 0))(st, b), static_argnums=1)
+  advance = jax.jit(
+    lambda st, n, h: jax.vmap(lambda s, beta: study.advance(s, n, h, beta), (om.AXES, 0), (om.AXES, 0))(st, b),
+    static_argnums=1,
+  )
   score = jax.jit(jax.vmap(lambda meta, h: study.validate(meta, k_val, h), (0, None)))
   success, done = [], 0
   for n in ns:
     state, _ = advance(state, n - done, houses)
     done = n
     success.append([float(s) for s in score(state.params["maml"], val_houses)])
-    print(f"[grid] N = {n}: " + ", ".join(f"α {p[0]:g} β {p[1]:g}: {s:.3f}" for p, s in zip(points, success[-1])),
-          flush=True)
+    print(
+      f"[grid] N = {n}: " + ", ".join(f"α {p[0]:g} β {p[1]:g}: {s:.3f}" for p, s in zip(points, success[-1])),
+      flush=True,
+    )
   best = np.unravel_index(int(np.argmax(success)), (len(ns), len(points)))
-  return {"points": [{"alpha": p[0], "beta": p[1]} for p in points], "N": ns, "success": success,
-          "best": {"N": ns[best[0]], "alpha": points[best[1]][0], "beta": points[best[1]][1],
-                   "success": success[best[0]][best[1]]}}
+  return {
+    "points": [{"alpha": p[0], "beta": p[1]} for p in points],
+    "N": ns,
+    "success": success,
+    "best": {
+      "N": ns[best[0]],
+      "alpha": points[best[1]][0],
+      "beta": points[best[1]][1],
+      "success": success[best[0]][best[1]],
+    },
+  }
 
 
 def grid_table(grid: dict) -> str:
   head = [f"α {p['alpha']:g}, β {p['beta']:g}" for p in grid["points"]]
-  lines = ["## text-MAML §IV grid search: success after adaptation on validation tasks (seen scene types and "
-           "targets, new houses; seed 0)", "", "| N | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
-  lines += [f"| {n} | " + " | ".join(f"{100 * s:.1f}" for s in row) + " |" for n, row in zip(grid["N"], grid["success"])]
+  lines = [
+    "## text-MAML §IV grid search: success after adaptation on validation tasks (seen scene types and "
+    "targets, new houses; seed 0)",
+    "",
+    "| N | " + " | ".join(head) + " |",
+    "|---" * (len(head) + 1) + "|",
+  ]
+  lines += [
+    f"| {n} | " + " | ".join(f"{100 * s:.1f}" for s in row) + " |" for n, row in zip(grid["N"], grid["success"])
+  ]
   b = grid["best"]
-  return "\n".join(lines) + f"\n\nbest: N = {b['N']}, α = {b['alpha']:g}, β = {b['beta']:g} ({100 * b['success']:.1f} %)\n"
+  return (
+    "\n".join(lines) + f"\n\nbest: N = {b['N']}, α = {b['alpha']:g}, β = {b['beta']:g} ({100 * b['success']:.1f} %)\n"
+  )
 
 
 def adaptation_plot(summary: dict, path) -> None:
   """Success during adaptation per scenario and method (text-MAML Fig. 5's question: how fast does it adapt)."""
   import matplotlib
+
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+
   fig, axes = plt.subplots(1, len(om.SCENARIOS), figsize=(5 * len(om.SCENARIOS), 4), sharey=True)
   for ax, scenario in zip(axes, om.SCENARIOS):
     for method in om.METHODS:
@@ -138,11 +177,16 @@ def adaptation_plot(summary: dict, path) -> None:
 def training_plot(curves: dict, path) -> None:
   """Meta-training: the sampled episodes' success before and after the inner step, and the plain agent's."""
   import matplotlib
+
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+
   fig, ax = plt.subplots(figsize=(7, 4.5))
-  for name, label in (("inner_success", "MAML, before the inner step"), ("outer_success", "MAML, after it"),
-                      ("plain_success", "episodic A2C (no_adapt's agent)")):
+  for name, label in (
+    ("inner_success", "MAML, before the inner step"),
+    ("outer_success", "MAML, after it"),
+    ("plain_success", "episodic A2C (no_adapt's agent)"),
+  ):
     c = np.asarray(curves[name], float)  # (seeds, N)
     w = max(1, c.shape[1] // 20)
     smooth = np.stack([np.convolve(x, np.ones(w) / w, "valid") for x in c])
@@ -160,21 +204,38 @@ def run_maml(cfg: MetaConfig, job: Job):
   """Meta-trains (and trains the plain agent) resumably, adapts every method on the scenarios, writes the tables,
   the adaptation and training curves, the grid and the parameters."""
   env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
-  study = om.make_study(cfg, env, make_net(cfg, job.spec, env.num_actions, "a2c"))
+  study = om.make_study(cfg, env, make_net(cfg, job.spec, env.num_actions, "plain"))
   k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
   houses, test_houses, val_houses = (jax.jit(study.houses)(k) for k in (k_houses, k_test, k_val))
   init = lambda keys, h: jax.vmap(study.init, (0, None, None), om.AXES)(keys, cfg.inner_lr, cfg.outer_lr)  # noqa: E731
   run = lambda st, n, h: jax.vmap(lambda s: study.advance(s, n, h, cfg.outer_lr), (om.AXES,), (om.AXES, 0))(st)  # noqa: E731
-  what = (f"{cfg.seeds} seed(s) x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks x {cfg.trajectories} "
-          f"episodes x {cfg.inner_steps + 1} (inner + outer), the plain agent on as many")
-  state, curves, timing = resumable(job, "maml", cfg, init, run, jax.random.split(k_train, cfg.seeds), CURVES,
-                                    cfg.seeds, cfg.iterations, None, what, args=(houses,))
-  print(f"[maml] adapting {len(om.METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks ...",
-        flush=True)
+  what = (
+    f"{cfg.seeds} seed(s) x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks x {cfg.trajectories} "
+    f"episodes x {cfg.inner_steps + 1} (inner + outer), the plain agent on as many"
+  )
+  state, curves, timing = resumable(
+    job,
+    "maml",
+    cfg,
+    init,
+    run,
+    jax.random.split(k_train, cfg.seeds),
+    CURVES,
+    cfg.seeds,
+    cfg.iterations,
+    None,
+    what,
+    args=(houses,),
+  )
+  print(
+    f"[maml] adapting {len(om.METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks ...",
+    flush=True,
+  )
   t0 = time.perf_counter()
   seeds = jax.random.split(k_eval, cfg.seeds)
   results = jax.jit(jax.vmap(lambda p, k: study.evaluate(p, k, test_houses, jax.random.fold_in(k, 1))))(
-      state.params, seeds)
+    state.params, seeds
+  )
   results = jax.tree_util.tree_map(np.asarray, results)
   timing["eval_s"] = time.perf_counter() - t0
   summary = summarise(results)
@@ -188,16 +249,24 @@ def run_maml(cfg: MetaConfig, job: Job):
   print(text)
   adaptation_plot(summary, job.out / "adaptation.png")
   training_plot(curves, job.out / "meta_training.png")
-  np.savez_compressed(job.out / "curves.npz", **{k: v for k, v in curves.items()},
-                      **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in om.METHODS
-                         for f in ("success", "spl")})
+  np.savez_compressed(
+    job.out / "curves.npz",
+    **{k: v for k, v in curves.items()},
+    **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in om.METHODS for f in ("success", "spl")},
+  )
   (job.out / "checkpoints").mkdir(exist_ok=True)
-  checkpoint.save(job.out / "checkpoints" / "maml.npz", jax.tree_util.tree_map(np.asarray, state.params),
-                  {"task": "objnav", "meta": "maml", "seed": job.run.seed, "config": dataclasses.asdict(cfg)})
+  checkpoint.save(
+    job.out / "checkpoints" / "maml.npz",
+    jax.tree_util.tree_map(np.asarray, state.params),
+    {"task": "objnav", "meta": "maml", "seed": job.run.seed, "config": dataclasses.asdict(cfg)},
+  )
   episodes = cfg.seeds * cfg.iterations * cfg.episodes_per_update
-  summary["run"] = {"seeds": cfg.seeds, "meta_training_episodes_per_seed": cfg.iterations * cfg.episodes_per_update,
-                    "episodes_per_s": round(episodes / max(timing["train_wall_s"], 1e-9), 1),
-                    **{k: round(v, 2) for k, v in timing.items()}}
+  summary["run"] = {
+    "seeds": cfg.seeds,
+    "meta_training_episodes_per_seed": cfg.iterations * cfg.episodes_per_update,
+    "episodes_per_s": round(episodes / max(timing["train_wall_s"], 1e-9), 1),
+    **{k: round(v, 2) for k, v in timing.items()},
+  }
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 
 

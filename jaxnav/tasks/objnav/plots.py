@@ -1,4 +1,5 @@
-"""The objnav study's figures and table: learning curves over seeds, top-down trajectories, results beside the papers'."""
+"""The objnav study's figures and table: top-down trajectories, the prior graph, results beside the papers'."""
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -6,50 +7,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from jaxnav.render import draw_layout
-from jaxnav.tasks.objnav.splits import SPLITS
+from jaxnav.splits import SPLITS
 
 FIELDS = ("success", "spl", "success_l5", "spl_l5")
-
-
-def _window(values: np.ndarray, weights: np.ndarray, window: int):
-  """Episode-weighted moving averages of per-update rates (S, U): Σ rate·episodes / Σ episodes over the window."""
-  window = max(1, min(window, values.shape[1]))
-  kernel = np.ones(window)
-  num = np.stack([np.convolve(v * w, kernel, mode="valid") for v, w in zip(values, weights)])
-  den = np.stack([np.convolve(w, kernel, mode="valid") for w in weights])
-  return num / np.maximum(den, 1), window
-
-
-def curves_plot(curves: dict, steps_per_update: int, path, random: dict | None = None,
-                xlabel: str = "env steps per seed") -> None:
-  """Success, SPL and return vs env steps (`xlabel`'s unit, `steps_per_update` an update) per seed, the mean over
-  seeds and a min–max band; `random` ({field: value}) draws the random policy's training-split level."""
-  fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-  for algo, c in curves.items():
-    episodes = np.asarray(c["episodes"], float)
-    for ax, name in zip(axes, ("success", "spl", "return")):
-      values, window = _window(np.asarray(c[name], float), episodes, max(1, episodes.shape[1] // 50))
-      steps = (np.arange(values.shape[1]) + window) * steps_per_update
-      line, = ax.plot(steps, values.mean(0), label=f"{algo} (mean of {values.shape[0]} seeds)")
-      if values.shape[0] > 1:
-        ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
-  for ax, name in zip(axes, ("success", "spl", "return")):
-    if random and name in random:
-      ax.axhline(random[name], color="gray", ls="--", label="random (seen_scenes)")
-    ax.set_xlabel(xlabel)
-    ax.set_title(f"training episodes' {name}")
-    ax.grid(alpha=0.3)
-  axes[0].legend(loc="upper left", fontsize=8)
-  fig.suptitle("objnav: actor-critic in the batched MJX houses (band: min–max over seeds)")
-  fig.tight_layout()
-  fig.savefig(path, dpi=100)
-  plt.close(fig)
 
 
 def trajectories_plot(spec, tasks, episodes, facts, picks, path, title: str) -> None:
   """Top-down maps of the chosen episodes (indices into the tasks) of seed 0: the path, the target, where Done
   was called; successes and failures titled as such."""
   import jax
+
   cols = min(3, len(picks))
   rows = -(-len(picks) // cols)
   fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.2 * rows), squeeze=False)
@@ -66,11 +33,14 @@ def trajectories_plot(spec, tasks, episodes, facts, picks, path, title: str) -> 
     if not np.isnan(done[0]):
       ax.plot(*done, "X", ms=12, color="k", zorder=11, label="Done called")
     ok = bool(episodes.success[0, i])
-    ax.set_title(f"{'success' if ok else 'failure'}: find the {spec.target_names[int(one.target)]} "
-                 f"({int(episodes.steps[0, i])} steps, optimal ≈ {int(facts['optimal_steps'][i])} moves)",
-                 fontsize=9, color="#1b5e20" if ok else "#b71c1c")
+    ax.set_title(
+      f"{'success' if ok else 'failure'}: find the {spec.target_names[int(one.target)]} "
+      f"({int(episodes.steps[0, i])} steps, optimal ≈ {int(facts['optimal_steps'][i])} moves)",
+      fontsize=9,
+      color="#1b5e20" if ok else "#b71c1c",
+    )
     ax.legend(loc="upper right", fontsize=6)
-  for ax in axes.ravel()[len(picks):]:
+  for ax in axes.ravel()[len(picks) :]:
     ax.axis("off")
   fig.suptitle(title)
   fig.tight_layout()
@@ -82,6 +52,7 @@ def graph_plot(spec, graphs, grown: dict, path) -> None:
   """The prior object graph on a circle (furniture then targets; grey: counted in training houses, coloured: the
   edges MGRL's structure update added, seed 0 of each run) and the edges of each room-type channel."""
   from jaxnav.render import draw_graph
+
   fig, (ax, bars) = plt.subplots(1, 2, figsize=(16, 8), gridspec_kw={"width_ratios": [2, 1]})
   draw_graph(spec, graphs.objects, ax, grown)
   channels = np.asarray(graphs.rooms)[:-1].sum((1, 2)) / 2
@@ -105,25 +76,41 @@ def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None, 
   """table.md: success and SPL (%) per split and agent with 95 % half-widths, success by the target's room type
   (distil-adapt Table 4), the C twin's agreement (the papers' layouts and figures: compare.paper_tables)."""
   agents = list(summary)
-  lines = [f"# objnav: success and SPL (%), {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
-           f"half-width ({'Student t over seeds' if seeds > 1 else 'over episodes'})", ""]
+  lines = [
+    f"# objnav: success and SPL (%), {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
+    f"half-width ({'Student t over seeds' if seeds > 1 else 'over episodes'})",
+    "",
+  ]
   for split in SPLITS:
     lines += [f"## {split}", "", "| agent | success | SPL | success (L≥5) | SPL (L≥5) |", "|---|---|---|---|---|"]
     lines += [f"| {a} | " + " | ".join(_cell(summary[a][split], f) for f in FIELDS) + " |" for a in agents]
     lines.append("")
   if rooms:
     names = sorted({r for a in rooms.values() for r in a.get("unseen_scenes", {})})
-    lines += ["## unseen_scenes success (%) by the room type holding the target (episodes in brackets)", "",
-              "| agent | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    lines += [
+      "## unseen_scenes success (%) by the room type holding the target (episodes in brackets)",
+      "",
+      "| agent | " + " | ".join(names) + " |",
+      "|---" * (len(names) + 1) + "|",
+    ]
     for agent, by_split in rooms.items():
       row = by_split.get("unseen_scenes", {})
-      lines.append(f"| {agent} | " + " | ".join(
-          f"{100 * row[r]['success']:.1f} ({row[r]['episodes']})" if r in row else "–" for r in names) + " |")
+      lines.append(
+        f"| {agent} | "
+        + " | ".join(f"{100 * row[r]['success']:.1f} ({row[r]['episodes']})" if r in row else "–" for r in names)
+        + " |"
+      )
     lines.append("")
   if c_twin:
-    lines += ["## MuJoCo C twin (greedy policies, the same unseen_scenes episodes)", "",
-              "| agent | MJX success | C success | same outcome |", "|---|---|---|---|"]
-    lines += [f"| {a} | {_cell(t, 'mjx_success')} | {_cell(t, 'c_success')} | {100 * t['same_outcome']:.1f} % |"
-              for a, t in c_twin.items()]
+    lines += [
+      "## MuJoCo C twin (greedy policies, the same unseen_scenes episodes)",
+      "",
+      "| agent | MJX success | C success | same outcome |",
+      "|---|---|---|---|",
+    ]
+    lines += [
+      f"| {a} | {_cell(t, 'mjx_success')} | {_cell(t, 'c_success')} | {100 * t['same_outcome']:.1f} % |"
+      for a, t in c_twin.items()
+    ]
     lines.append("")
   return "\n".join(lines) + "\n"

@@ -1,6 +1,7 @@
 """`python -m jaxnav.train --task objnav`: actor-critic agents (plain and graph-prior, under A2C or PPO) trained in
 the batched MJX houses as resumable runs, then scored on the three splits beside the random policy and on the
 MuJoCo C twin, the papers' orderings tested; and loading them for jaxnav.eval."""
+
 import dataclasses
 import time
 from pathlib import Path
@@ -9,22 +10,25 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint, devices
+from jaxnav.algos.on_policy import CURVES
 from jaxnav.config import from_dict
-from jaxnav.spec import SceneSpec
 from jaxnav.envs.objnav import ACTIONS
-from jaxnav.nn.actor_critic import AGENTS
-from jaxnav.tasks.objnav import compare
+from jaxnav.nn.actor_critic import AGENTS, canonical_agent
+from jaxnav.plots import curves_plot
+from jaxnav.spec import SceneSpec
+from jaxnav.splits import SPLITS, held_out, optimal_steps, split_tasks
+from jaxnav.stats import mean_ci
+from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
-from jaxnav.tasks.objnav import plots
 from jaxnav.tasks.objnav.config import ObjNavConfig, validate
-from jaxnav.tasks.objnav.splits import SPLITS, held_out, optimal_steps, split_tasks
-from jaxnav.tasks.objnav.trainer import CURVES, make_env, make_net, make_trainer, run_name
+from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, training_tasks
 from jaxnav.workflow import Job, Task, resumable
 
 
 def runs(cfg: ObjNavConfig) -> list:
   """[(name, algo, agent)]: every agent under every algorithm, in the order they train."""
-  return [(run_name(algo, agent), algo, agent) for algo in cfg.algo for agent in cfg.agent]
+  agents = [canonical_agent(a) for a in cfg.agent]
+  return [(run_name(algo, agent), algo, agent) for algo in cfg.algo for agent in agents]
 
 
 def checkpoints(cfg: ObjNavConfig) -> list:
@@ -44,10 +48,13 @@ def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key
   """Trains every seed of one agent under one algorithm, resumably: (params (S, ...), curves, timing)."""
   trainer = make_trainer(cfg, job.spec, algo, shards=job.run.devices, agent=agent)
   sharding = state_sharding(job.run.devices, jax.eval_shape(trainer.init, key, tasks))
-  what = (f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "
-          f"({cfg.steps_per_seed:,} env steps per seed)")
-  state, curves, timing = resumable(job, name, cfg, trainer.init, trainer.run, key, CURVES, cfg.seeds, cfg.updates,
-                                    sharding, what, args=(tasks,))
+  what = (
+    f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "
+    f"({cfg.steps_per_seed:,} env steps per seed)"
+  )
+  state, curves, timing = resumable(
+    job, name, cfg, trainer.init, trainer.run, key, CURVES, cfg.seeds, cfg.updates, sharding, what, args=(tasks,)
+  )
   return devices.to_host(state.params), curves, {k: round(v, 2) for k, v in timing.items()}
 
 
@@ -56,10 +63,13 @@ def run_study(cfg: ObjNavConfig, job: Job):
   files)."""
   k_train, k_eval = jax.random.split(jax.random.key(job.run.seed))
   trainer = make_trainer(cfg, job.spec, cfg.algo[0])
-  tasks = jax.jit(trainer.tasks)()  # the training pool, its optimal path lengths and the priors, shared by all
-  steps = optimal_steps(job.spec, np.asarray(tasks.optimal))
-  print(f"training tasks: {cfg.scenes.pool} houses; optimal path {np.median(steps):.0f} moves median, "
-        f"{np.percentile(steps, 95):.0f} at the 95th percentile (horizon {cfg.scenes.train_horizon})", flush=True)
+  tasks = jax.jit(lambda: training_tasks(trainer, cfg))()  # the pool (with optimal paths) and the priors, shared
+  steps = optimal_steps(job.spec, np.asarray(tasks.pool.state.optimal))
+  print(
+    f"training tasks: {cfg.scenes.pool} houses; optimal path {np.median(steps):.0f} moves median, "
+    f"{np.percentile(steps, 95):.0f} at the 95th percentile (horizon {cfg.scenes.train_horizon})",
+    flush=True,
+  )
   trained, curves, timing = {}, {}, {}
   (job.out / "checkpoints").mkdir(exist_ok=True)
   for name, algo, agent in runs(cfg):
@@ -67,11 +77,23 @@ def run_study(cfg: ObjNavConfig, job: Job):
     if not devices.is_primary():
       continue
     rate = cfg.seeds * cfg.steps_per_seed / max(t["train_wall_s"], 1e-9)
-    print(f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
-          f"({rate:,.0f} env steps/s)", flush=True)
-    checkpoint.save(job.out / "checkpoints" / f"{name}.npz", params,
-                    {"task": "objnav", "policy": name, "algo": algo, "agent": agent, "seed": job.run.seed,
-                     "config": dataclasses.asdict(cfg)})
+    print(
+      f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
+      f"({rate:,.0f} env steps/s)",
+      flush=True,
+    )
+    checkpoint.save(
+      job.out / "checkpoints" / f"{name}.npz",
+      params,
+      {
+        "task": "objnav",
+        "policy": name,
+        "algo": algo,
+        "agent": agent,
+        "seed": job.run.seed,
+        "config": dataclasses.asdict(cfg),
+      },
+    )
     trained[name] = (agent, params)
     timing[name] = {**t, "env_steps_per_s": round(rate)}
   if not devices.is_primary():
@@ -79,25 +101,25 @@ def run_study(cfg: ObjNavConfig, job: Job):
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
   files = []
   graphs = {}
-  if any(agent != "a2c" for agent in cfg.agent):
+  if any(agent != "plain" for _, _, agent in runs(cfg)):
     grown = {n: np.asarray(p["graph"]["adj"][0]) for n, (agent, p) in trained.items() if agent.startswith("mgrl")}
-    plots.graph_plot(job.spec, jax.tree_util.tree_map(np.asarray, tasks.graphs), grown, job.out / "graph.png")
+    plots.graph_plot(job.spec, jax.tree_util.tree_map(np.asarray, tasks.prior), grown, job.out / "graph.png")
     files.append("graph.png")
-    graphs = {"prior_edges": int(tasks.graphs.objects.sum()) // 2,
-              "room_channel_edges": [int(c.sum()) // 2 for c in np.asarray(tasks.graphs.rooms)[:-1]],
-              **{f"{n}_edges_seed0": int(g.sum()) // 2 for n, g in grown.items()}}
+    graphs = {
+      "prior_edges": int(tasks.prior.objects.sum()) // 2,
+      "room_channel_edges": [int(c.sum()) // 2 for c in np.asarray(tasks.prior.rooms)[:-1]],
+      **{f"{n}_edges_seed0": int(g.sum()) // 2 for n, g in grown.items()},
+    }
   summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
   files += more
   if graphs:
     summary["graphs"] = graphs
-  plots.curves_plot(curves, cfg.envs * cfg.rollout, job.out / "curves.png",
-                    summary.get("random", {}).get("seen_scenes"))
+  curves_plot(curves, cfg.envs * cfg.rollout, job.out / "curves.png", summary.get("random", {}).get("seen_scenes"))
   summary["run"] = {"seeds": cfg.seeds, "env_steps_per_seed": cfg.steps_per_seed, **timing}
   return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
 
 
-def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, player=None,
-           layouts=compare.LAYOUTS):
+def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, player=None, layouts=compare.LAYOUTS):
   """Scores {name: (agent, params (S, ...))} and the random policy on the same episodes of every split; tests the
   papers' orderings; writes table.md (the papers' `layouts`) and trajectories.png; returns (summary, files).
   summary[name][split][field]; also per room type, the C twin and the claims. `player(env, name, agent)` makes a
@@ -123,32 +145,54 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
     for agent, episodes in outcomes.items():
       summary.setdefault(agent, {})[split] = ev.score(episodes, facts)
       rooms.setdefault(agent, {})[split] = ev.by_room(episodes, facts, spec.room_names)
-    paired[split] = {a: {"success": np.asarray(e.success), "spl": ev.spl(e, facts["optimal_metres"])}
-                     for a, e in outcomes.items()}
+    paired[split] = {
+      a: {"success": np.asarray(e.success), "spl": ev.spl(e, facts["optimal_metres"])} for a, e in outcomes.items()
+    }
     print(f"[eval] {split}: " + ", ".join(f"{a} {summary[a][split]['success']:.3f}" for a in outcomes), flush=True)
     if split == "unseen_scenes" and trained and cfg.trajectories:
       best = next(iter(trained))
       ok = np.asarray(outcomes[best].success[0])
-      picks = list(np.flatnonzero(ok)[:(cfg.trajectories + 1) // 2]) + list(np.flatnonzero(~ok)[:cfg.trajectories // 2])
-      plots.trajectories_plot(env.spec, tasks, jax.tree_util.tree_map(np.asarray, outcomes[best]), facts, picks,
-                              out / "trajectories.png", f"{best}, greedy, unseen_scenes (seed 0)")
+      picks = list(np.flatnonzero(ok)[: (cfg.trajectories + 1) // 2]) + list(
+        np.flatnonzero(~ok)[: cfg.trajectories // 2]
+      )
+      plots.trajectories_plot(
+        env.spec,
+        tasks,
+        jax.tree_util.tree_map(np.asarray, outcomes[best]),
+        facts,
+        picks,
+        out / "trajectories.png",
+        f"{best}, greedy, unseen_scenes (seed 0)",
+      )
     if split == "unseen_scenes" and twin_episodes:
       few = jax.tree_util.tree_map(lambda x: x[:twin_episodes], tasks)
       for algo, (agent, params) in trained.items():
         c = ev.c_twin(env, nets[agent], params, few)
         mjx_ok = np.asarray(outcomes[algo].success)[:, :twin_episodes]
         c_twin[algo] = {"episodes": int(mjx_ok.size), "same_outcome": float((mjx_ok == c.success).mean())}
-        c_twin[algo]["mjx_success"], c_twin[algo]["mjx_success_ci"] = ev.mean_ci(mjx_ok)
-        c_twin[algo]["c_success"], c_twin[algo]["c_success_ci"] = ev.mean_ci(c.success)
-        print(f"[c twin] {algo}: MJX {c_twin[algo]['mjx_success']:.3f}, C {c_twin[algo]['c_success']:.3f}, same "
-              f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}", flush=True)
+        c_twin[algo]["mjx_success"], c_twin[algo]["mjx_success_ci"] = mean_ci(mjx_ok)
+        c_twin[algo]["c_success"], c_twin[algo]["c_success_ci"] = mean_ci(c.success)
+        print(
+          f"[c twin] {algo}: MJX {c_twin[algo]['mjx_success']:.3f}, C {c_twin[algo]['c_success']:.3f}, same "
+          f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}",
+          flush=True,
+        )
   verdicts = compare.claims(paired)
-  text = (plots.table(summary, seeds, n, c_twin, rooms) + "\n" + compare.paper_tables(summary, layouts)
-          + (compare.claims_table(verdicts) if verdicts else ""))
+  text = (
+    plots.table(summary, seeds, n, c_twin, rooms)
+    + "\n"
+    + compare.paper_tables(summary, layouts)
+    + (compare.claims_table(verdicts) if verdicts else "")
+  )
   (out / "table.md").write_text(text)
   print(text)
-  summary = {**summary, "by_target_room": rooms, "c_twin": c_twin, "claims": verdicts,
-             "eval_s": round(time.perf_counter() - t0, 1)}
+  summary = {
+    **summary,
+    "by_target_room": rooms,
+    "c_twin": c_twin,
+    "claims": verdicts,
+    "eval_s": round(time.perf_counter() - t0, 1),
+  }
   return summary, ["table.md"] + (["trajectories.png"] if trained and cfg.trajectories else [])
 
 
@@ -170,7 +214,7 @@ def load(path: Path, spec: SceneSpec):
     if cfg is not None and c != cfg:
       raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
     cfg, seed = c, meta.get("seed")
-    agent = meta.get("agent", "a2c")
+    agent = canonical_agent(meta.get("agent", "plain"))
     if agent not in AGENTS:
       raise checkpoint.CheckpointError(f"{f}: agent {agent!r} is unknown to this version of jaxnav")
     net = make_net(c, spec, len(ACTIONS), agent)
@@ -186,14 +230,30 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   cfg, trained, run_seed = loaded
   cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or ObjNavConfig().eval_episodes)
   seed = seed if seed is not None else (run_seed or 0)
-  print(f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
-        flush=True)
+  print(
+    f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
+    flush=True,
+  )
   summary, files = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out)
-  summary["run"] = {"seeds": cfg.seeds, "eval_episodes": cfg.eval_episodes, "seed": seed,
-                    "config": dataclasses.asdict(cfg)}
+  summary["run"] = {
+    "seeds": cfg.seeds,
+    "eval_episodes": cfg.eval_episodes,
+    "seed": seed,
+    "config": dataclasses.asdict(cfg),
+  }
   return summary, files
 
 
-STUDY = Task(ObjNavConfig, validate, run_study, agents=tuple(AGENTS), resumable=True,
-             shards=lambda cfg: (cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch") if "ppo" in cfg.algo
-             else (cfg.envs, "envs per seed"), checkpoints=checkpoints, load=load, evaluate=evaluate)
+STUDY = Task(
+  ObjNavConfig,
+  validate,
+  run_study,
+  agents=tuple(AGENTS),
+  resumable=True,
+  shards=lambda cfg: (cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch")
+  if "ppo" in cfg.algo
+  else (cfg.envs, "envs per seed"),
+  checkpoints=checkpoints,
+  load=load,
+  evaluate=evaluate,
+)

@@ -10,13 +10,14 @@ inner steps (second order unless `first_order`), by replaying the recorded episo
 are constants, the network and the adaptations are recomputed under the gradient. An episode without adaptations
 (`adaptations` 0) is plain episodic A2C, the baselines of distil-adapt's Table 1.
 """
+
 from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from jaxnav import optim
-from jaxnav.algos import actor_critic as ac
+from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos import maml
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn.learned_loss import learned_loss
@@ -26,23 +27,25 @@ from jaxnav.wrappers.autoreset import Pool, task_params
 
 class Adaptation(NamedTuple):
   """How an episode adapts: every `every` steps, at most `times` SGD steps of size `lr`."""
-  every: int = 6             # SAVN and distil-adapt: a gradient every six steps
-  times: int = 4             # at most four (distil-adapt Table 5: more hurts)
-  lr: float = 0.01           # distil-adapt's α
+
+  every: int = 6  # SAVN and distil-adapt: a gradient every six steps
+  times: int = 4  # at most four (distil-adapt Table 5: more hurts)
+  lr: float = 0.01  # distil-adapt's α
   first_order: bool = False  # SAVN differentiates through the inner gradient (create_graph=True)
 
 
 class Step(NamedTuple):
   """One env step of an episode ((H,) leaves per episode; obs (H, ...)): what the replay and the scores need."""
+
   obs: dict
-  prev_action: jax.Array     # int32, num_actions at the first step
+  prev_action: jax.Array  # int32, num_actions at the first step
   action: jax.Array
   reward: jax.Array
-  alive: jax.Array           # bool: the episode was running before this step
-  done: jax.Array            # bool: it ended at this step
-  success: jax.Array         # bool: it ended here with the target in view
-  pose: jax.Array            # (2,) where the robot stood before the step
-  here: jax.Array            # (2,) where it stands after
+  alive: jax.Array  # bool: the episode was running before this step
+  done: jax.Array  # bool: it ended at this step
+  success: jax.Array  # bool: it ended here with the target in view
+  pose: jax.Array  # (2,) where the robot stood before the step
+  here: jax.Array  # (2,) where it stands after
 
 
 class Episodic(NamedTuple):
@@ -50,6 +53,7 @@ class Episodic(NamedTuple):
   (tasks, obs, state: (B, ...) leaves; mode an index into evaluate.MODES; H' the horizon rounded up to whole
   segments, the steps past it dead); replay(θ₀, φ, steps) -> (logits (B, H', A), values (B, H')), the episodes'
   network outputs as a differentiable function of θ₀ and φ; loss: the learned loss Layer."""
+
   play: Callable
   replay: Callable
   loss: object
@@ -67,32 +71,36 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
     for name in pooled:
       live = jax.lax.psum(live, name)
     return live > 0
+
   interaction = learned_loss(k)
   per_episode = 0 if times else None  # vmap axis of θ: each episode's own copy, or one shared by all
 
   def run_steps(theta, core, obs, prev):
     """The network over recorded steps from recurrent state `core` (one episode, no resets): (core, logits (n, A),
     values (n,), the learned loss's input (n, hidden + A))."""
+
     def f(core, x):
       o, p = x
       core, logits, value = net.apply(theta, core, o, p)
       return core, (logits, value, jnp.concatenate([core[0], jax.nn.softmax(logits)], -1))
+
     core, (logits, values, features) = jax.lax.scan(f, core, (obs, prev))
     return core, logits, values, features
 
   def inner_loss(phi):
     """maml's loss(θ, batch) for one segment: L_φ of the segment replayed with θ from its start; metrics keep the
     replay's outputs (so a segment is computed once for both)."""
+
     def loss(theta, batch):
       core, seg = batch
       core, logits, values, features = run_steps(theta, core, seg.obs, seg.prev_action)
       return interaction.apply(phi, features), {"core": core, "logits": logits, "values": values}
+
     return loss
 
   def adapt(theta, phi, core, seg: Step, alive):
     """One episode's inner step on a finished segment; an episode that has ended keeps its θ (lr 0)."""
-    return maml.sgd_step(inner_loss(phi), theta, adaptation.lr * alive, (core, seg),
-                         first_order=adaptation.first_order)
+    return maml.sgd_step(inner_loss(phi), theta, adaptation.lr * alive, (core, seg), first_order=adaptation.first_order)
 
   def segments(horizon: int) -> int:
     if horizon < k * times:
@@ -112,17 +120,23 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
       here = info["pose"][:2]
       out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
       return (obs2, state, core, action, alive & ~done, here), out
+
     step = jax.vmap(step_one, (per_episode, 0, 0, 0))
 
     def live(c, key, j):
       env_c, theta = c
       core = env_c[2]
-      env_c, seg = jax.lax.scan(lambda e, kk: step(theta, e, jax.random.split(kk, n), tasks), env_c,
-                                jax.random.split(key, k))
-      seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)                 # (B, k, ...)
+      env_c, seg = jax.lax.scan(
+        lambda e, kk: step(theta, e, jax.random.split(kk, n), tasks), env_c, jax.random.split(key, k)
+      )
+      seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)  # (B, k, ...)
       if times:
-        theta = jax.lax.cond(j < times, lambda th: jax.vmap(lambda *a: adapt(*a)[0], (0, None, 0, 0, 0))(
-            th, phi, core, seg, env_c[4]), lambda th: th, theta)
+        theta = jax.lax.cond(
+          j < times,
+          lambda th: jax.vmap(lambda *a: adapt(*a)[0], (0, None, 0, 0, 0))(th, phi, core, seg, env_c[4]),
+          lambda th: th,
+          theta,
+        )
       return (env_c, theta), seg
 
     def segment(c, x):
@@ -131,8 +145,14 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
       dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
       return jax.lax.cond(any_alive(c[0][4]), lambda c: live(c, key, j), dead, c)
 
-    start = (obs, state, net.initial_carry((n,)), jnp.full(n, num_actions), jnp.ones(n, bool),
-             tasks.layout.spawn[:, :2])
+    start = (
+      obs,
+      state,
+      net.initial_carry((n,)),
+      jnp.full(n, num_actions),
+      jnp.ones(n, bool),
+      tasks.layout.spawn[:, :2],
+    )
     if times:
       theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
     m = segments(horizon)
@@ -147,6 +167,7 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
     def live(c, seg, j):
       theta, core = c
       if times:
+
         def inner(th):
           going = seg.alive[:, -1] & ~seg.done[:, -1]  # adapted while still running
           return jax.vmap(adapt, (0, None, 0, 0, 0))(th, phi, core, seg, going)
@@ -154,6 +175,7 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
         def outer(th):  # past the last inner step: the segment replayed with the last θ
           out = jax.vmap(run_steps, (0, 0, 0, 0))(th, core, seg.obs, seg.prev_action)
           return th, {"loss": jnp.zeros(n), "core": out[0], "logits": out[1], "values": out[2]}
+
         theta, out = jax.lax.cond(j < times, inner, outer, theta)
         return (theta, out["core"]), (out["logits"], out["values"])
       core, logits, values, _ = jax.vmap(run_steps, (None, 0, 0, 0))(theta, core, seg.obs, seg.prev_action)
@@ -168,8 +190,10 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
     if times:
       theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
     _, (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry((n,))), (segs, jnp.arange(m)))
-    return (jnp.swapaxes(logits, 0, 1).reshape((n, length, num_actions)),
-            jnp.swapaxes(values, 0, 1).reshape((n, length)))
+    return (
+      jnp.swapaxes(logits, 0, 1).reshape((n, length, num_actions)),
+      jnp.swapaxes(values, 0, 1).reshape((n, length)),
+    )
 
   return Episodic(play, replay, interaction)
 
@@ -204,7 +228,9 @@ def make_play(env: ObjectNav, net, adaptation: Adaptation):
       obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, n), tasks)
       steps, _ = episodic.play(p["net"], p["loss"], tasks, obs, state, k_play, mode, horizon)
       return episodes_of(steps)
+
     return jax.vmap(seed, axis_name="seeds")(params, keys)
+
   return jax.jit(play_all)
 
 
@@ -218,10 +244,11 @@ def inner_steps(steps: Step, adaptation: Adaptation) -> jax.Array:
 
 class MetaState(NamedTuple):
   """Every seed's meta-training state (leading axis S): what a resumable checkpoint holds."""
-  params: dict               # {"net": θ₀, "loss": φ}
+
+  params: dict  # {"net": θ₀, "loss": φ}
   opt_state: dict
   key: jax.Array
-  update: jax.Array          # () int32, shared by the seeds
+  update: jax.Array  # () int32, shared by the seeds
 
 
 AXES = MetaState(0, 0, 0, None)
@@ -230,6 +257,7 @@ AXES = MetaState(0, 0, 0, None)
 class MetaTrainer(NamedTuple):
   """init(key, tasks) -> MetaState; run(state, n, tasks) -> (state, curves {name: (S, n)}); update(state, tasks)
   -> (state, curves) one seed's step (under a vmap named "seeds"); `episodic`, `env` and `net` are its parts."""
+
   init: Callable
   run: Callable
   update: Callable
@@ -248,10 +276,12 @@ def meta_loss(episodic: Episodic, params, steps: Step, learning, critic=None):
   ends = alive & ~jnp.concatenate([alive[1:], jnp.zeros_like(alive[:1])])  # the last step of each episode
   rewards = jnp.where(alive, tm(steps.reward), 0.0)
   critic = jax.lax.stop_gradient(values if critic is None else critic)
-  adv, ret = ac.gae(rewards, tm(critic), ends, jnp.zeros(alive.shape[1], values.dtype), learning.gamma,
-                    learning.gae_lambda)
-  return ac.a2c_loss(tm(logits), tm(values), tm(steps.action), adv, ret, learning.value_coef, learning.entropy,
-                     mask=alive)
+  adv, ret = ac.gae(
+    rewards, tm(critic), ends, jnp.zeros(alive.shape[1], values.dtype), learning.gamma, learning.gae_lambda
+  )
+  return ac.a2c_loss(
+    tm(logits), tm(values), tm(steps.action), adv, ret, learning.value_coef, learning.entropy, mask=alive
+  )
 
 
 def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaTrainer:
@@ -275,20 +305,27 @@ def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaT
     pool: Pool = tasks.pool
     idx = jax.random.randint(k_task, (B,), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
     obs, env_state = jax.tree_util.tree_map(lambda x: x[idx], (pool.obs, pool.state))
-    steps, _ = episodic.play(state.params["net"], state.params["loss"], task_params(pool, idx), obs, env_state,
-                             k_play, 1, horizon)  # mode 1: actions sampled from π
+    steps, _ = episodic.play(
+      state.params["net"], state.params["loss"], task_params(pool, idx), obs, env_state, k_play, 1, horizon
+    )  # mode 1: actions sampled from π
     grads, losses = jax.grad(lambda p: meta_loss(episodic, p, steps, L), has_aux=True)(state.params)
     params, opt_state = opt.update(grads, state.opt_state, state.params)
     played = episodes_of(steps)
-    curves = {"episodes": jnp.float32(B), "success": played.success.mean(),
-              "spl": spl(played, tasks.optimal[idx]).mean(),
-              "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
-              "length": played.steps.mean(), "inner_steps": inner_steps(steps, adaptation), **losses}
+    curves = {
+      "episodes": jnp.float32(B),
+      "success": played.success.mean(),
+      "spl": spl(played, tasks.optimal[idx]).mean(),
+      "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
+      "length": played.steps.mean(),
+      "inner_steps": inner_steps(steps, adaptation),
+      **losses,
+    }
     return state._replace(params=params, opt_state=opt_state, key=key), curves
 
   def run(state: MetaState, n: int, tasks):
     def seed(s):
       return jax.lax.scan(lambda st, _: update(st, tasks), s, None, length=n)
+
     state, curves = jax.vmap(seed, (AXES,), (AXES, 0), axis_name="seeds")(state)
     return state._replace(update=state.update + n), curves
 

@@ -2,6 +2,7 @@
 agents with and without SAVN's test-time adaptation (`--agent gcn_input,savn,gtn_critic,gtn_critic_savn`),
 meta-trained as resumable runs, then scored on the three splits adapting as they go, beside the random policy,
 with the papers' orderings tested; and loading them for jaxnav.eval."""
+
 import dataclasses
 from pathlib import Path
 
@@ -9,14 +10,16 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint
+from jaxnav.algos.on_policy import CURVES
 from jaxnav.config import from_dict
 from jaxnav.envs.objnav import ACTIONS
 from jaxnav.nn.learned_loss import learned_loss
+from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
-from jaxnav.tasks.objnav import compare, plots, savn
+from jaxnav.tasks.objnav import compare, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, validate_savn
 from jaxnav.tasks.objnav.run import report
-from jaxnav.tasks.objnav.trainer import CURVES, make_env, make_net, training_tasks
+from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 from jaxnav.workflow import Job, Task, resumable
 
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
@@ -37,6 +40,7 @@ def player(cfg: SavnConfig):
   def make(env, name, agent):
     net = make_net(cfg, env.spec, env.num_actions, agent)
     return savn.make_play(env, net, adaptation(cfg, adapts[name]))
+
   return make
 
 
@@ -44,32 +48,57 @@ def run_savn(cfg: SavnConfig, job: Job):
   """Meta-trains every run (the same houses and seed keys), saves, evaluates with adaptation, plots."""
   k_train, k_eval = jax.random.split(jax.random.key(job.run.seed))
   env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
-  tasks = jax.jit(lambda: training_tasks(env, cfg))()
+  tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   trained, curves, timing = {}, {}, {}
   (job.out / "checkpoints").mkdir(exist_ok=True)
   for name, agent, adapts in savn_methods(cfg.agent):
     net = make_net(cfg, job.spec, env.num_actions, agent)
     trainer = savn.make_meta_trainer(cfg, env, net, adaptation(cfg, adapts))
-    what = (f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
-            f"steps" + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else
-                        ", no adaptation"))
-    state, curves[name], t = resumable(job, name, cfg, trainer.init, trainer.run, k_train, SAVN_CURVES, cfg.seeds,
-                                       cfg.updates, None, what, args=(tasks,))
+    what = (
+      f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
+      f"steps" + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else ", no adaptation")
+    )
+    state, curves[name], t = resumable(
+      job, name, cfg, trainer.init, trainer.run, k_train, SAVN_CURVES, cfg.seeds, cfg.updates, None, what, args=(tasks,)
+    )
     params = jax.tree_util.tree_map(np.asarray, state.params)
     episodes = cfg.seeds * cfg.updates * cfg.envs
-    print(f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
-          f"({episodes / max(t['train_wall_s'], 1e-9):,.1f} episodes/s)", flush=True)
-    checkpoint.save(job.out / "checkpoints" / f"{name}.npz", params,
-                    {"task": "objnav", "meta": "savn", "policy": name, "agent": agent, "adapts": adapts,
-                     "seed": job.run.seed, "config": dataclasses.asdict(cfg)})
+    print(
+      f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
+      f"({episodes / max(t['train_wall_s'], 1e-9):,.1f} episodes/s)",
+      flush=True,
+    )
+    checkpoint.save(
+      job.out / "checkpoints" / f"{name}.npz",
+      params,
+      {
+        "task": "objnav",
+        "meta": "savn",
+        "policy": name,
+        "agent": agent,
+        "adapts": adapts,
+        "seed": job.run.seed,
+        "config": dataclasses.asdict(cfg),
+      },
+    )
     trained[name] = (agent, params)
-    timing[name] = {**{k: round(v, 2) for k, v in t.items()},
-                    "episodes_per_s": round(episodes / max(t["train_wall_s"], 1e-9), 1)}
+    timing[name] = {
+      **{k: round(v, 2) for k, v in t.items()},
+      "episodes_per_s": round(episodes / max(t["train_wall_s"], 1e-9), 1),
+    }
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
-  summary, files = (report(cfg, job.spec, trained, k_eval, job.out, player(cfg), compare.SAVN_LAYOUTS)
-                    if cfg.eval_episodes else ({}, []))
-  plots.curves_plot(curves, cfg.envs, job.out / "curves.png", summary.get("random", {}).get("seen_scenes"),
-                    xlabel="meta-training episodes per seed")
+  summary, files = (
+    report(cfg, job.spec, trained, k_eval, job.out, player(cfg), compare.SAVN_LAYOUTS)
+    if cfg.eval_episodes
+    else ({}, [])
+  )
+  curves_plot(
+    curves,
+    cfg.envs,
+    job.out / "curves.png",
+    summary.get("random", {}).get("seen_scenes"),
+    xlabel="meta-training episodes per seed",
+  )
   summary["run"] = {"seeds": cfg.seeds, "episodes_per_seed": cfg.updates * cfg.envs, **timing}
   return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
 
@@ -83,8 +112,9 @@ def load(path: Path, spec: SceneSpec):
   for f in files:
     meta = checkpoint.read_meta(f)
     if meta.get("task") != "objnav" or meta.get("meta") != "savn":
-      raise checkpoint.CheckpointError(f"{f}: a checkpoint of {meta.get('task')!r} --meta {meta.get('meta')!r}, "
-                                       "not objnav --meta savn")
+      raise checkpoint.CheckpointError(
+        f"{f}: a checkpoint of {meta.get('task')!r} --meta {meta.get('meta')!r}, " "not objnav --meta savn"
+      )
     try:
       c = from_dict(SavnConfig, meta["config"])
       agent = savn_methods([meta["policy"]])[0][1]
@@ -94,8 +124,10 @@ def load(path: Path, spec: SceneSpec):
       raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
     cfg, seed = c, meta.get("seed")
     net, loss = make_net(c, spec, len(ACTIONS), agent), learned_loss(c.adapt_every)
-    like = jax.eval_shape(lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": loss.init(kk)})(
-        jax.random.split(k, c.seeds)), jax.random.key(0))
+    like = jax.eval_shape(
+      lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": loss.init(kk)})(jax.random.split(k, c.seeds)),
+      jax.random.key(0),
+    )
     trained[meta["policy"]] = (agent, checkpoint.load(f, like)[0])
   order = list(cfg.agent)
   return cfg, dict(sorted(trained.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order))), seed
@@ -106,14 +138,29 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   cfg, trained, run_seed = loaded
   cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or SavnConfig().eval_episodes)
   seed = seed if seed is not None else (run_seed or 0)
-  print(f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
-        flush=True)
-  summary, files = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out, player(cfg),
-                          compare.SAVN_LAYOUTS)
-  summary["run"] = {"seeds": cfg.seeds, "eval_episodes": cfg.eval_episodes, "seed": seed,
-                    "config": dataclasses.asdict(cfg)}
+  print(
+    f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
+    flush=True,
+  )
+  summary, files = report(
+    cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out, player(cfg), compare.SAVN_LAYOUTS
+  )
+  summary["run"] = {
+    "seeds": cfg.seeds,
+    "eval_episodes": cfg.eval_episodes,
+    "seed": seed,
+    "config": dataclasses.asdict(cfg),
+  }
   return summary, files
 
 
-SAVN = Task(SavnConfig, validate_savn, run_savn, agents=SavnConfig().agent, resumable=True, checkpoints=checkpoints,
-            load=load, evaluate=evaluate)
+SAVN = Task(
+  SavnConfig,
+  validate_savn,
+  run_savn,
+  agents=SavnConfig().agent,
+  resumable=True,
+  checkpoints=checkpoints,
+  load=load,
+  evaluate=evaluate,
+)

@@ -3,6 +3,7 @@ by maximum likelihood from training houses, the posterior by Bayes' rule in log 
 
 Pure JAX; every function is for one house or episode — vmap over batches. K room types, O object classes.
 """
+
 from typing import NamedTuple
 
 import jax
@@ -12,22 +13,24 @@ import numpy as np
 from jaxnav.layout import Layout, make_grid
 from jaxnav.spec import SceneSpec
 
-EPS = 1e-4           # the reference code's probability for a pair never counted (and its floor on any edge)
-PSI_0 = 0.001        # P(a positive observation | not connected) (BRM's appendix C)
-PSI_1 = 0.15         # P(a negative observation | connected): a wrong observation of a true edge (appendix C)
+EPS = 1e-4  # the reference code's probability for a pair never counted (and its floor on any edge)
+PSI_0 = 0.001  # P(a positive observation | not connected) (BRM's appendix C)
+PSI_1 = 0.15  # P(a negative observation | connected): a wrong observation of a true edge (appendix C)
 
 
 class Model(NamedTuple):
   """BRM's parameters ψ: the prior ψ_z of each room-type pair (K, K) (symmetric) and of each room type holding
   each object class (K, O), and the observation noise ψ_y (two scalars, as the paper assigns them to all edges)."""
-  rooms: jax.Array     # (K, K) P(z_ij = 1): types i and j are connected (a door joins rooms of the two types)
-  objects: jax.Array   # (K, O) P(a room of type i holds an instance of object class j)
-  psi0: jax.Array      # () P(y = 1 | z = 0)
-  psi1: jax.Array      # () P(y = 0 | z = 1)
+
+  rooms: jax.Array  # (K, K) P(z_ij = 1): types i and j are connected (a door joins rooms of the two types)
+  objects: jax.Array  # (K, O) P(a room of type i holds an instance of object class j)
+  psi0: jax.Array  # () P(y = 1 | z = 0)
+  psi1: jax.Array  # () P(y = 0 | z = 1)
 
 
 class Counts(NamedTuple):
   """Observations gathered in one episode: positive and negative samples of every room-type pair (K, K)."""
+
   pos: jax.Array
   neg: jax.Array
 
@@ -38,16 +41,16 @@ def house_facts(spec: SceneSpec, layout: Layout):
   joins, (K, O) object classes each type's rooms hold) for one house: the labels a training house gives."""
   grid = make_grid(spec)
   K = spec.num_rooms
-  kind = jax.nn.one_hot(layout.room_type, K, dtype=jnp.float32)                      # (C, K), 0 where inactive
-  count = kind.sum(0)                                                                # (K,)
+  kind = jax.nn.one_hot(layout.room_type, K, dtype=jnp.float32)  # (C, K), 0 where inactive
+  count = kind.sum(0)  # (K,)
   both = (count[:, None] > 0) & (count[None, :] > 0)
-  both = both & ~(jnp.eye(K, dtype=bool) & (count[:, None] < 2))                    # i = i needs two rooms
-  door = layout.room_adjacency(grid).astype(jnp.float32)                             # (C, C)
-  joined = (kind.T @ door @ kind) > 0                                                # (K, K)
+  both = both & ~(jnp.eye(K, dtype=bool) & (count[:, None] < 2))  # i = i needs two rooms
+  door = layout.room_adjacency(grid).astype(jnp.float32)  # (C, C)
+  joined = (kind.T @ door @ kind) > 0  # (K, K)
   slot_room = jnp.repeat(jnp.arange(grid.num_cells), layout.furn_class.shape[0] // grid.num_cells)
   holds_class = jax.nn.one_hot(layout.target_class, spec.num_targets, dtype=jnp.float32)  # (T, O)
   room_of_target = jax.nn.one_hot(slot_room[layout.target_furn], grid.num_cells) * layout.target_mask[:, None]
-  holds = (kind.T @ room_of_target.T @ holds_class) > 0                              # (K, O)
+  holds = (kind.T @ room_of_target.T @ holds_class) > 0  # (K, O)
   return count > 0, both, joined & both, holds
 
 
@@ -61,8 +64,9 @@ def mle_prior(spec: SceneSpec, layouts: Layout, psi0: float = PSI_0, psi1: float
   return Model(rooms, objects, jnp.float32(psi0), jnp.float32(psi1))
 
 
-def exploration_prior(spec: SceneSpec, layouts: Layout, key, trials: int = 25, moves: int = 3,
-                      psi0: float = PSI_0, psi1: float = PSI_1) -> Model:
+def exploration_prior(
+  spec: SceneSpec, layouts: Layout, key, trials: int = 25, moves: int = 3, psi0: float = PSI_0, psi1: float = PSI_1
+) -> Model:
   """The paper's alternative estimate: a sample of z_ij is whether random exploration from a room of type i
   reaches one of type j. Here a random walk of `moves` door crossings on the house's door graph (a uniformly
   drawn door each move), `trials` walks from every room; symmetrised as the reference code does."""
@@ -70,15 +74,18 @@ def exploration_prior(spec: SceneSpec, layouts: Layout, key, trials: int = 25, m
   K = spec.num_rooms
 
   def house(layout, k):
-    kind = jax.nn.one_hot(layout.room_type, K, dtype=jnp.float32)                    # (C, K), 0 where inactive
+    kind = jax.nn.one_hot(layout.room_type, K, dtype=jnp.float32)  # (C, K), 0 where inactive
     door = layout.room_adjacency(grid)
-    walks = jax.vmap(lambda kk: jax.vmap(lambda c, k3: _walk(door, c, k3, moves))(
-        jnp.arange(grid.num_cells), jax.random.split(kk, grid.num_cells)))(jax.random.split(k, trials))
-    seen = jax.nn.one_hot(walks, grid.num_cells).max(-2)                             # (trials, C, C) visited
-    reached = (seen @ kind) > 0                                                      # (trials, C, K)
+    walks = jax.vmap(
+      lambda kk: jax.vmap(lambda c, k3: _walk(door, c, k3, moves))(
+        jnp.arange(grid.num_cells), jax.random.split(kk, grid.num_cells)
+      )
+    )(jax.random.split(k, trials))
+    seen = jax.nn.one_hot(walks, grid.num_cells).max(-2)  # (trials, C, C) visited
+    reached = (seen @ kind) > 0  # (trials, C, K)
     present = kind.sum(0) > 0
     pos = jnp.einsum("ci,tcj->ij", kind, reached.astype(jnp.float32)) * present[None, :]  # walks i -> reached j
-    cnt = kind.sum(0)[:, None] * trials * present[None, :]                           # walks from i, j present
+    cnt = kind.sum(0)[:, None] * trials * present[None, :]  # walks from i, j present
     return pos, cnt
 
   pos, cnt = jax.vmap(house)(layouts, jax.random.split(key, jax.tree_util.tree_leaves(layouts)[0].shape[0]))
@@ -91,10 +98,12 @@ def exploration_prior(spec: SceneSpec, layouts: Layout, key, trials: int = 25, m
 
 def _walk(door, cell, key, moves):
   """(moves + 1,) cells of one random walk on a door graph (C, C) from `cell`; a room without doors stays."""
+
   def move(c, k):
     nxt = jax.random.categorical(k, jnp.where(door[c], 0.0, -jnp.inf))
     nxt = jnp.where(door[c].any(), nxt, c)
     return nxt, nxt
+
   _, cells = jax.lax.scan(move, cell, jax.random.split(key, moves))
   return jnp.concatenate([cell[None], cells])
 
@@ -151,12 +160,12 @@ def plan(log_p: jax.Array, current: jax.Array, goal) -> tuple[jax.Array, jax.Arr
   s_s) to `goal`, that path's log-probability). Staying is no step: the next type differs from the current
   ones; inside the goal the sub-target is the goal. Ties go to the lowest type index."""
   K = log_p.shape[-1]
-  d = path_costs(log_p, goal)                                                        # (K,)
+  d = path_costs(log_p, goal)  # (K,)
   cost = -log_p
-  first = jnp.full(K, jnp.inf)                                                       # cheapest edge from a current type
+  first = jnp.full(K, jnp.inf)  # cheapest edge from a current type
   for i in range(K):
     first = jnp.where(current[i], jnp.minimum(first, cost[i]), first)
-  via = jnp.where(current, jnp.inf, first + d)                                       # (K,) by next type
+  via = jnp.where(current, jnp.inf, first + d)  # (K,) by next type
   best, value = jnp.int32(0), via[0]
   for j in range(1, K):
     better = via[j] < value

@@ -1,10 +1,12 @@
 """The roomnav study's config: BRM's sub-policy trained in the MJX houses, its prior and noise, the LSTM controller,
 and the evaluation grid of horizons H and exploration steps N."""
+
 import dataclasses
 
+from jaxnav.algos.on_policy import ALGOS, Learning
 from jaxnav.config import option
+from jaxnav.nn.actor_critic import Network
 from jaxnav.spec import SceneSpec, SpecError
-from jaxnav.tasks.objnav.config import ALGOS, Learning, Network
 from jaxnav.tasks.roomnav import brm
 
 PRIORS = ("mle", "explore")
@@ -14,6 +16,7 @@ PRIORS = ("mle", "explore")
 class Controller:
   """The LSTM controller baseline (BRM §5.4, appendix D): 50 hidden units over (s_s, B, last sub-task, target),
   trained by A2C with −0.1 a proposed sub-task and +2 on success."""
+
   controller_hidden: int = option(50, "LSTM controller: hidden units", min=1)
   controller_updates: int = option(25, "LSTM controller: A2C updates, each on a batch of whole episodes", min=1)
   controller_envs: int = option(32, "LSTM controller: episodes per update (appendix D: batch 32)", min=1)
@@ -30,6 +33,7 @@ class RoomNavConfig:
   """RoomNav (BRM): a target-room-conditioned sub-policy trained by the project's actor-critic; BRM's graph prior
   learnt from training houses, its noise searched on validation houses; random, the pure sub-policy, BRM and the
   LSTM controller scored on unseen houses for every H and N."""
+
   algo: str = option("ppo", "the sub-policy's actor-critic algorithm", choices=ALGOS)
   seeds: int = option(1, "independent sub-policies (and controllers), trained in one vmapped program", min=1)
   envs: int = option(128, "auto-resetting envs per seed in sub-policy training", min=1)
@@ -43,26 +47,35 @@ class RoomNavConfig:
   pool: int = option(4096, "training houses (layout seeds 0 .. pool−1)", min=1)
   validation_seed: int = option(500_000, "first layout seed of the validation houses (ψ_y's local search)", min=1)
   unseen_seed: int = option(1_000_000, "first layout seed of the test houses", min=1)
-  prior: str = option("mle", "how ψ_z is learnt: mle (door connectivity of the training houses) or explore "
-                             "(random walks on their door graphs)", choices=PRIORS)
+  prior: str = option(
+    "mle",
+    "how ψ_z is learnt: mle (door connectivity of the training houses) or explore "
+    "(random walks on their door graphs)",
+    choices=PRIORS,
+  )
   prior_houses: int = option(200, "training houses the prior is learnt from (BRM: 200)", min=1)
   explore_trials: int = option(25, "explore prior: random walks from every room of a house", min=1)
   explore_moves: int = option(3, "explore prior: door crossings per random walk", min=1)
   psi0: float = option(brm.PSI_0, "ψ_y0: P(a positive observation | not connected), the search's start")
   psi1: float = option(brm.PSI_1, "ψ_y1: P(a negative observation | connected), the search's start")
-  psi_search_rounds: int = option(1, "rounds of ψ_y's local search on validation houses (0: keep the start)",
-                                  min=0)
+  psi_search_rounds: int = option(1, "rounds of ψ_y's local search on validation houses (0: keep the start)", min=0)
   validation_episodes: int = option(64, "validation episodes per seed that score each ψ_y candidate", min=1)
   controller: Controller = option(factory=Controller)
-  exploration_steps: tuple = option(("30", "50"), "N: env steps a sub-policy runs before BRM observes and plans "
-                                                  "again, comma-separated")
-  horizons: tuple = option(("300", "500", "1000"), "H: episode limits scored, comma-separated (one play to the "
-                                                   "longest gives every shorter one)")
+  exploration_steps: tuple = option(
+    ("30", "50"), "N: env steps a sub-policy runs before BRM observes and plans " "again, comma-separated"
+  )
+  horizons: tuple = option(
+    ("300", "500", "1000"),
+    "H: episode limits scored, comma-separated (one play to the " "longest gives every shorter one)",
+  )
   eval_episodes: int = option(100, "test episodes per seed (each policy meets the same ones)", min=1)
-  roadmap_episodes: int = option(2000, "test episodes of the graph level (roadmap go-to controller as the "
-                                       "sub-policy; no physics)", min=1)
-  distance_bins: tuple = option(("0", "4", "8", "12", "16", "24"),
-                                "edges (metres from the spawn to the target room) of the success-vs-distance bins")
+  roadmap_episodes: int = option(
+    2000, "test episodes of the graph level (roadmap go-to controller as the " "sub-policy; no physics)", min=1
+  )
+  distance_bins: tuple = option(
+    ("0", "4", "8", "12", "16", "24"),
+    "edges (metres from the spawn to the target room) of the success-vs-distance bins",
+  )
 
   @property
   def updates(self) -> int:
@@ -100,8 +113,10 @@ def validate(cfg: RoomNavConfig, spec: SceneSpec) -> None:
   if cfg.prior_houses > cfg.pool:
     raise SpecError(f"--prior-houses {cfg.prior_houses} exceeds --pool {cfg.pool}")
   if not (cfg.pool <= cfg.validation_seed and cfg.validation_seed + cfg.validation_episodes <= cfg.unseen_seed):
-    raise SpecError("layout seeds must not overlap: --pool <= --validation-seed and --validation-seed + "
-                    "--validation-episodes <= --unseen-seed")
+    raise SpecError(
+      "layout seeds must not overlap: --pool <= --validation-seed and --validation-seed + "
+      "--validation-episodes <= --unseen-seed"
+    )
   if cfg.algo == "ppo" and cfg.envs % cfg.learning.minibatches:
     raise SpecError(f"--minibatches {cfg.learning.minibatches} does not divide --envs {cfg.envs}")
   L, C = cfg.learning, cfg.controller

@@ -1,13 +1,14 @@
 """BRM's LSTM-controller baseline trained by A2C over its sub-task proposals (appendix D): whole guided episodes in
 the MJX houses with the frozen sub-policy, −penalty a proposed sub-task, +bonus on reaching the target, the
 return discounted per proposal, normalised advantages. Vmapped over seeds; resumable chunks of updates."""
+
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from jaxnav import optim
-from jaxnav.algos import actor_critic as ac
+from jaxnav.algos import a2c_ppo as ac
 from jaxnav.tasks.roomnav import guided
 from jaxnav.tasks.roomnav.config import Controller
 
@@ -18,7 +19,7 @@ class ControllerState(NamedTuple):
   params: dict
   opt_state: dict
   key: jax.Array
-  update: jax.Array     # () int32
+  update: jax.Array  # () int32
 
 
 AXES = ControllerState(0, 0, 0, None)
@@ -30,11 +31,12 @@ def returns(steps: guided.Step, penalty: float, bonus: float, gamma: float) -> j
   reward = -penalty * steps.decided + bonus * steps.success
 
   def back(carry, s):
-    future, acc = carry                       # the return from the next decision on; rewards since this step
+    future, acc = carry  # the return from the next decision on; rewards since this step
     decided, r = s
     acc = acc + r
     g = acc + gamma * future
     return (jnp.where(decided, g, future), jnp.where(decided, 0.0, acc)), g
+
   n = reward.shape[1]
   _, g = jax.lax.scan(back, (jnp.zeros(n), jnp.zeros(n)), (steps.decided, reward), reverse=True)
   return g
@@ -50,6 +52,7 @@ def loss(net: guided.ControllerNet, params, steps: guided.Step, ret, entropy: fl
     new, logits, value = net.apply(params, core, s.x)
     core = jax.tree_util.tree_map(lambda a, b: jnp.where(s.decided[:, None], a, b), new, core)
     return core, (logits, value)
+
   _, (logits, values) = jax.lax.scan(f, (zeros, zeros), steps)
   mask = steps.decided.astype(jnp.float32)
   adv = jax.lax.stop_gradient(ret - values)
@@ -66,10 +69,12 @@ def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_s
 
   def init(key, sub_params, model):
     del model
+
     def one(k):
       k_p, k_run = jax.random.split(k)
       params = net.init(k_p)
       return ControllerState(params, opt.init(params), k_run, jnp.zeros((), jnp.int32))
+
     seeds = jax.tree_util.tree_leaves(sub_params)[0].shape[0]
     return jax.vmap(one, out_axes=AXES)(jax.random.split(key, seeds))
 
@@ -79,13 +84,18 @@ def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_s
     ret = returns(steps, cfg.subtask_penalty, cfg.success_bonus, cfg.controller_gamma)
     grads, metrics = jax.grad(lambda p: loss(net, p, steps, ret, cfg.controller_entropy), has_aux=True)(state.params)
     params, opt_state = opt.update(grads, state.opt_state, state.params)
-    curves = {"success": outcome.success.mean(), "decisions": outcome.decisions.mean().astype(jnp.float32),
-              "loss": metrics["policy_loss"], "entropy": metrics["entropy"]}
+    curves = {
+      "success": outcome.success.mean(),
+      "decisions": outcome.decisions.mean().astype(jnp.float32),
+      "loss": metrics["policy_loss"],
+      "entropy": metrics["entropy"],
+    }
     return state._replace(params=params, opt_state=opt_state, key=key), curves
 
   def run(state: ControllerState, n: int, sub_params, model):
     def seed(s, sp, m):
       return jax.lax.scan(lambda st, _: update(st, sp, m), s, None, length=n)
+
     state, curves = jax.vmap(seed, (AXES, 0, 0), (AXES, 0))(state, sub_params, model)
     return state._replace(update=state.update + n), curves
 

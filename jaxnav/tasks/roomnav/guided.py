@@ -2,6 +2,7 @@
 toward it for at most N steps (or until it arrives), the room bits seen meanwhile are observed, and the loop plans
 again (BRM §4.2). The high level is one of POLICIES; all of them run in one compiled program (the policy and N are
 arrays), vmapped over episodes."""
+
 from typing import Callable, NamedTuple
 
 import jax
@@ -18,6 +19,7 @@ RANDOM, PURE, BRM, LSTM = range(len(POLICIES))
 class ControllerNet(NamedTuple):
   """BRM's RNN controller: an LSTM over x = (s_s, B, last sub-task one-hot, target one-hot) (4K inputs), a policy
   over the K sub-tasks and a value. init(key) -> params; apply(params, carry, x) -> (carry, logits (K,), value)."""
+
   init: Callable
   apply: Callable
   hidden: int
@@ -35,6 +37,7 @@ def controller_net(K: int, hidden: int = 50) -> ControllerNet:
   def apply(params, carry, x):
     carry = cell.apply(params["cell"], carry, x)
     return carry, policy.apply(params["policy"], carry[0]), value.apply(params["value"], carry[0])[..., 0]
+
   return ControllerNet(init, apply, hidden)
 
 
@@ -44,27 +47,30 @@ def parameter_count(tree) -> int:
 
 class Guide(NamedTuple):
   """The high level's state in one episode."""
-  sub: jax.Array        # () int32 the sub-target room type
-  seg_t: jax.Array      # () int32 steps since the last decision
-  bits: jax.Array       # (K,) bool room bits OR-ed since the last decision (B)
-  counts: brm.Counts    # BRM's observations so far
-  core: tuple           # the LSTM controller's (h, c)
+
+  sub: jax.Array  # () int32 the sub-target room type
+  seg_t: jax.Array  # () int32 steps since the last decision
+  bits: jax.Array  # (K,) bool room bits OR-ed since the last decision (B)
+  counts: brm.Counts  # BRM's observations so far
+  core: tuple  # the LSTM controller's (h, c)
   decisions: jax.Array  # () int32 sub-tasks proposed
 
 
 class Step(NamedTuple):
   """What one env step records (leaves (H, E, ...) after the scan); the controller's A2C replays it."""
-  alive: jax.Array      # bool: the episode was running at this step
-  decided: jax.Array    # bool: a sub-task was proposed before this step's action
-  x: jax.Array          # (4K,) the controller's input at a decision
-  sub: jax.Array        # int32 the sub-target in force
-  pose: jax.Array       # (2,) after the step
-  success: jax.Array    # bool: the target room was reached at this step
+
+  alive: jax.Array  # bool: the episode was running at this step
+  decided: jax.Array  # bool: a sub-task was proposed before this step's action
+  x: jax.Array  # (4K,) the controller's input at a decision
+  sub: jax.Array  # int32 the sub-target in force
+  pose: jax.Array  # (2,) after the step
+  success: jax.Array  # bool: the target room was reached at this step
 
 
 class Outcome(NamedTuple):
   """Per episode: reached (bool), the step it was reached at (H + 1 if never), sub-tasks proposed, and the final
   posterior's log-probabilities (K, K)."""
+
   success: jax.Array
   steps: jax.Array
   decisions: jax.Array
@@ -87,8 +93,9 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
   def decide(ctrl_params, model, guide: Guide, room, target, policy, key):
     """A new sub-target for one episode: (Guide, controller input x)."""
     first = guide.decisions == 0
-    counts = jax.tree_util.tree_map(lambda new, old: jnp.where(first, old, new),
-                                    brm.observe(guide.counts, guide.bits), guide.counts)
+    counts = jax.tree_util.tree_map(
+      lambda new, old: jnp.where(first, old, new), brm.observe(guide.counts, guide.bits), guide.counts
+    )
     planned, _ = brm.plan(brm.log_posterior(model, counts), room, target)
     last = jnp.where(first, jnp.zeros(K), jax.nn.one_hot(guide.sub, K))
     x = jnp.concatenate([room.astype(jnp.float32), guide.bits.astype(jnp.float32), last, jax.nn.one_hot(target, K)])
@@ -101,19 +108,35 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
     n = tasks.target.shape[0]
     obs, state = jax.vmap(env.reset)(jax.random.split(key, n), tasks)
     zeros = jnp.zeros((n, controller.hidden))
-    guide = Guide(tasks.target, jnp.zeros(n, jnp.int32), obs["room"], jax.vmap(lambda _: brm.no_counts(K))(tasks.target),
-                  (zeros, zeros), jnp.zeros(n, jnp.int32))
-    c0 = (obs, state, guide, net.initial_carry((n,)), jnp.full(n, A), jnp.ones(n, bool), jnp.ones(n, bool),
-          jnp.full(n, horizon + 1, jnp.int32))
+    guide = Guide(
+      tasks.target,
+      jnp.zeros(n, jnp.int32),
+      obs["room"],
+      jax.vmap(lambda _: brm.no_counts(K))(tasks.target),
+      (zeros, zeros),
+      jnp.zeros(n, jnp.int32),
+    )
+    c0 = (
+      obs,
+      state,
+      guide,
+      net.initial_carry((n,)),
+      jnp.full(n, A),
+      jnp.ones(n, bool),
+      jnp.ones(n, bool),
+      jnp.full(n, horizon + 1, jnp.int32),
+    )
 
     def step(c, k):
       obs, state, guide, core, prev, alive, need, reached_at = c
       k_dec, k_act = jax.random.split(k)
-      new, x = jax.vmap(decide, (None, None, 0, 0, 0, None, 0))(ctrl_params, model, guide, obs["room"], tasks.target,
-                                                                policy, jax.random.split(k_dec, n))
+      new, x = jax.vmap(decide, (None, None, 0, 0, 0, None, 0))(
+        ctrl_params, model, guide, obs["room"], tasks.target, policy, jax.random.split(k_dec, n)
+      )
       decided = need & alive
-      guide = jax.tree_util.tree_map(lambda a, b: jnp.where(decided.reshape(decided.shape + (1,) * (a.ndim - 1)), a, b),
-                                     new, guide)
+      guide = jax.tree_util.tree_map(
+        lambda a, b: jnp.where(decided.reshape(decided.shape + (1,) * (a.ndim - 1)), a, b), new, guide
+      )
       core = net.reset(core, decided)
       prev = jnp.where(decided, A, prev)
       core, logits, _ = net.apply(sub_params, core, {**obs, "target": guide.sub}, prev)
@@ -136,6 +159,7 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
       c, rec = jax.lax.scan(step, c, jax.random.split(jax.random.fold_in(key, i), CHUNK))
       buffer = jax.tree_util.tree_map(lambda b, r: jax.lax.dynamic_update_slice_in_dim(b, r, i * CHUNK, 0), buffer, rec)
       return i + 1, c, buffer
+
     _, c, steps = jax.lax.while_loop(lambda carry: (carry[0] < chunks) & carry[1][5].any(), chunk, (0, c0, buffer))
     steps = jax.tree_util.tree_map(lambda b: b[:horizon], steps)
     guide = c[2]

@@ -1,4 +1,5 @@
 """The roomnav study's figures (BRM's Figs. 1–4) and its table."""
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -18,8 +19,9 @@ def success_plot(summary: dict, groups: list, horizons: list, bins: list, path, 
   """Success vs metres from the spawn to the target room, one panel per H and row per group of policies (BRM Figs. 2,
   4): groups [(row label, [policy names])]."""
   centres = [(a + b) / 2 for a, b in zip(bins, bins[1:])]
-  fig, axes = plt.subplots(len(groups), len(horizons), figsize=(4.2 * len(horizons), 3.4 * len(groups)),
-                           squeeze=False, sharey=True)
+  fig, axes = plt.subplots(
+    len(groups), len(horizons), figsize=(4.2 * len(horizons), 3.4 * len(groups)), squeeze=False, sharey=True
+  )
   for r, (label, names) in enumerate(groups):
     for c, h in enumerate(horizons):
       ax = axes[r, c]
@@ -66,8 +68,9 @@ def prior_plot(spec, rooms: np.ndarray, rho: float, path) -> None:
   plt.close(fig)
 
 
-def trajectory_plot(spec, task, poses: np.ndarray, subs: np.ndarray, log_post: np.ndarray, log_prior: np.ndarray,
-                    title: str, path) -> None:
+def trajectory_plot(
+  spec, task, poses: np.ndarray, subs: np.ndarray, log_post: np.ndarray, log_prior: np.ndarray, title: str, path
+) -> None:
   """BRM Fig. 3: one guided episode on the map, coloured by the sub-target in force, beside the posterior graph
   at its end (edge width: P(connected); red: raised above the prior, grey: lowered)."""
   fig, (ax, gx) = plt.subplots(1, 2, figsize=(14, 6.5))
@@ -89,9 +92,14 @@ def trajectory_plot(spec, task, poses: np.ndarray, subs: np.ndarray, log_post: n
       color = "#d32f2f" if change > 0.01 else "#9e9e9e" if change < -0.01 else "#90caf9"
       gx.plot(*pos[[i, j]].T, color=color, lw=0.3 + 4 * post[i, j], alpha=0.9 if abs(change) > 0.01 else 0.5, zorder=1)
   target = int(task.target)
-  gx.scatter(*pos.T, s=500, color=[spec.room_colors[k] for k in range(K)], edgecolors=[
-      "k" if k != target else "#d32f2f" for k in range(K)], linewidths=[1 if k != target else 3 for k in range(K)],
-      zorder=2)
+  gx.scatter(
+    *pos.T,
+    s=500,
+    color=[spec.room_colors[k] for k in range(K)],
+    edgecolors=["k" if k != target else "#d32f2f" for k in range(K)],
+    linewidths=[1 if k != target else 3 for k in range(K)],
+    zorder=2,
+  )
   for (x, y), name in zip(pos, spec.room_names):
     gx.text(x * 1.22, y * 1.22, name, ha="center", va="center", fontsize=9)
   gx.set_xlim(-1.6, 1.6)
@@ -108,25 +116,48 @@ def trajectory_plot(spec, task, poses: np.ndarray, subs: np.ndarray, log_post: n
 def table(summary: dict, names: list, horizons: list, bins: list, comparisons: dict, seeds: int, episodes: int) -> str:
   """table.md: success per policy and H, success by distance at the longest H, and the paired comparisons."""
   hs = [f"H{h}" for h in horizons]
-  lines = [f"# RoomNav: success on unseen houses ({seeds} seed(s) x {episodes} episodes; ± = 95 % half-width)", "",
-           "| policy | " + " | ".join(hs) + " | sub-tasks proposed |", "|---" * (len(hs) + 2) + "|"]
+  lines = [
+    f"# RoomNav: success on unseen houses ({seeds} seed(s) x {episodes} episodes; ± = 95 % half-width)",
+    "",
+    "| policy | " + " | ".join(hs) + " | sub-tasks proposed |",
+    "|---" * (len(hs) + 2) + "|",
+  ]
   for name in names:
     row = summary[name]
-    cell = lambda h: f"{row[h]['success']:.3f}" + (f" ± {row[h]['success_ci']:.3f}" if row[h]['success_ci'] is not None else "")  # noqa: E731
+    cell = lambda h: f"{row[h]['success']:.3f}" + (
+      f" ± {row[h]['success_ci']:.3f}" if row[h]["success_ci"] is not None else ""
+    )  # noqa: E731
     plans = f"{row['decisions']:.1f}" if name.startswith(("brm", "lstm")) else "–"  # the others propose nothing
     lines.append(f"| {name} | " + " | ".join(cell(h) for h in hs) + f" | {plans} |")
   edges = [f"{a:g}–{b:g} m" for a, b in zip(bins, bins[1:])]
   for h in hs:
-    lines += ["", f"## Success by metres from spawn to target room, {h}", "",
-              "| policy | " + " | ".join(edges) + " |", "|---" * (len(edges) + 1) + "|"]
+    lines += [
+      "",
+      f"## Success by metres from spawn to target room, {h}",
+      "",
+      "| policy | " + " | ".join(edges) + " |",
+      "|---" * (len(edges) + 1) + "|",
+    ]
     for name in names:
       vals = summary[name]["by_distance"][h]
       lines.append(f"| {name} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in vals) + " |")
     lines.append("| episodes | " + " | ".join(str(n) for n in summary[names[0]]["bin_episodes"]) + " |")
-  lines += ["", "## Paired differences in success (same episodes and seeds)", "",
-            "| comparison | " + " | ".join(hs) + " |", "|---" * (len(hs) + 1) + "|"]
+  lines += [
+    "",
+    "## Paired differences in success (same episodes and seeds)",
+    "",
+    "| comparison | " + " | ".join(hs) + " |",
+    "|---" * (len(hs) + 1) + "|",
+  ]
   for label, by_h in comparisons.items():
-    lines.append(f"| {label} | " + " | ".join(
-        f"{by_h[h]['diff']:+.3f}" + (f" ± {by_h[h]['ci']:.3f}" if by_h[h]["ci"] is not None else "") + f" ({by_h[h]['verdict']})"
-        for h in hs) + " |")
+    lines.append(
+      f"| {label} | "
+      + " | ".join(
+        f"{by_h[h]['diff']:+.3f}"
+        + (f" ± {by_h[h]['ci']:.3f}" if by_h[h]["ci"] is not None else "")
+        + f" ({by_h[h]['verdict']})"
+        for h in hs
+      )
+      + " |"
+    )
   return "\n".join(lines) + "\n"

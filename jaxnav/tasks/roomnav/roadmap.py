@@ -6,6 +6,7 @@ door into a neighbour of type u if there is one, else a door drawn at random. A 
 centre-to-centre metres in moves (move_distance each; turns not counted). The high level decides as in the MJX
 episodes (`guided`): before the first move, after N steps of a sub-task, or when it arrives.
 """
+
 from typing import NamedTuple
 
 import jax
@@ -20,12 +21,13 @@ RANDOM, PURE, BRM = 0, 1, 2  # the high levels this level runs (the indices guid
 
 class Episode(NamedTuple):
   """One episode's house, reduced to its room graph (C cells), and its random draws (M crossings at most)."""
-  room_type: jax.Array   # (C,) int32, −1 where no room
-  door: jax.Array        # (C, C) bool
-  cost: jax.Array        # (C, C) int32 moves to cross from one room's centre to a neighbour's
-  spawn: jax.Array       # () int32 cell
-  target: jax.Array      # () int32 room type
-  draws: jax.Array       # (M,) uniform [0, 1): which random door each crossing takes
+
+  room_type: jax.Array  # (C,) int32, −1 where no room
+  door: jax.Array  # (C, C) bool
+  cost: jax.Array  # (C, C) int32 moves to cross from one room's centre to a neighbour's
+  spawn: jax.Array  # () int32 cell
+  target: jax.Array  # () int32 room type
+  draws: jax.Array  # (M,) uniform [0, 1): which random door each crossing takes
 
 
 def episode_of(spec, params, key, crossings: int) -> Episode:
@@ -34,8 +36,14 @@ def episode_of(spec, params, key, crossings: int) -> Episode:
   n = make_grid(spec).num_cells
   cost = jnp.ceil(layout.node_dist[:n, :n] / spec.actions["move_distance"])
   door = layout.room_adjacency(make_grid(spec))
-  return Episode(layout.room_type, door, jnp.where(door, cost, 0).astype(jnp.int32), layout.spawn_cell,
-                 params.target, jax.random.uniform(key, (crossings,)))
+  return Episode(
+    layout.room_type,
+    door,
+    jnp.where(door, cost, 0).astype(jnp.int32),
+    layout.spawn_cell,
+    params.target,
+    jax.random.uniform(key, (crossings,)),
+  )
 
 
 def crossing(ep: Episode, cell, sub, draw, wander):
@@ -43,7 +51,7 @@ def crossing(ep: Episode, cell, sub, draw, wander):
   picks among the room's doors (uniformly)."""
   doors = ep.door[cell]
   goal = doors & (ep.room_type == sub)
-  rank = jnp.cumsum(doors) - 1                                     # index of each door among the room's doors
+  rank = jnp.cumsum(doors) - 1  # index of each door among the room's doors
   pick = jnp.argmax(doors & (rank == jnp.floor(draw * doors.sum()).astype(jnp.int32)))
   return jnp.where(goal.any() & ~wander, jnp.argmax(goal), pick)
 
@@ -75,8 +83,18 @@ def play(model: brm.Model, ep: Episode, policy, N, horizon: int, num_types: int)
     need = (seg_t >= N) | (ep.room_type[cell] == sub)
     return (cell, t, seg_t, sub, counts, bits, decisions, need, alive, reached), None
 
-  c0 = (ep.spawn, jnp.int32(0), jnp.int32(0), ep.target, brm.no_counts(K), types(ep.spawn), jnp.int32(0),
-        jnp.bool_(True), jnp.bool_(True), jnp.int32(horizon + 1))
+  c0 = (
+    ep.spawn,
+    jnp.int32(0),
+    jnp.int32(0),
+    ep.target,
+    brm.no_counts(K),
+    types(ep.spawn),
+    jnp.int32(0),
+    jnp.bool_(True),
+    jnp.bool_(True),
+    jnp.int32(horizon + 1),
+  )
   c, _ = jax.lax.scan(step, c0, ep.draws)
   return c[9] <= horizon, c[9], c[6]
 

@@ -1,5 +1,6 @@
 """Actor-critic objectives over n-step rollouts: GAE (Schulman et al. 2016), A2C's loss (A3C made synchronous,
 Mnih et al. 2016) and PPO's clipped surrogate (Schulman et al. 2017). Time-major arrays: (T, B)."""
+
 import jax
 import jax.numpy as jnp
 
@@ -16,6 +17,7 @@ def gae(rewards, values, dones, last_value, gamma: float, lam: float):
     delta, k = x
     carry = delta + gamma * lam * k * carry
     return carry, carry
+
   _, advantages = jax.lax.scan(back, jnp.zeros_like(last_value), (deltas, keep), reverse=True)
   return advantages, advantages + values
 
@@ -43,12 +45,22 @@ def a2c_loss(logits, values, actions, advantages, returns, value_coef: float, en
   policy = -mean(log_prob(logits, actions) * advantages)
   value = 0.5 * mean(jnp.square(returns - values))
   ent = mean(entropy(logits))
-  return policy + value_coef * value - entropy_coef * ent, {"policy_loss": policy, "value_loss": value,
-                                                            "entropy": ent}
+  return policy + value_coef * value - entropy_coef * ent, {"policy_loss": policy, "value_loss": value, "entropy": ent}
 
 
-def ppo_loss(logits, values, actions, old_log_probs, old_values, advantages, returns, clip: float,
-             value_coef: float, entropy_coef: float, normalise: bool = True):
+def ppo_loss(
+  logits,
+  values,
+  actions,
+  old_log_probs,
+  old_values,
+  advantages,
+  returns,
+  clip: float,
+  value_coef: float,
+  entropy_coef: float,
+  normalise: bool = True,
+):
   """PPO's clipped surrogate with a clipped value loss (as openai/baselines and cleanrl):
   −min(ρ Â, clip(ρ, 1 ± ε) Â) + c max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²) / 2 − β H, ρ = π/π_old;
   Â normalised over the minibatch when `normalise`. Returns (loss, metrics)."""
@@ -60,5 +72,8 @@ def ppo_loss(logits, values, actions, old_log_probs, old_values, advantages, ret
   value = 0.5 * jnp.mean(jnp.maximum(jnp.square(values - returns), jnp.square(clipped - returns)))
   ent = jnp.mean(entropy(logits))
   return policy + value_coef * value - entropy_coef * ent, {
-      "policy_loss": policy, "value_loss": value, "entropy": ent,
-      "clip_fraction": jnp.mean((jnp.abs(ratio - 1) > clip).astype(jnp.float32))}
+    "policy_loss": policy,
+    "value_loss": value,
+    "entropy": ent,
+    "clip_fraction": jnp.mean((jnp.abs(ratio - 1) > clip).astype(jnp.float32)),
+  }

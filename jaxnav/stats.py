@@ -1,0 +1,18 @@
+"""Confidence half-widths of the studies' means (95 %)."""
+
+import numpy as np
+
+T_975 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}  # Student t, 95 %
+
+
+def mean_ci(values: np.ndarray):
+  """(mean, 95 % half-width) of (S, E) values: over the seeds' means (Student t) when S > 1, else over episodes."""
+  values = np.asarray(values, float)
+  if values.shape[0] > 1:
+    per_seed = values.mean(1)
+    s = per_seed.size
+    return float(per_seed.mean()), float(T_975.get(s - 1, 1.96) * per_seed.std(ddof=1) / np.sqrt(s))
+  flat = values.ravel()
+  if flat.size < 2:
+    return float(flat.mean()) if flat.size else float("nan"), None
+  return float(flat.mean()), float(1.96 * flat.std(ddof=1) / np.sqrt(flat.size))
