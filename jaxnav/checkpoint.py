@@ -73,7 +73,7 @@ def load(path, like):
     raw = jax.eval_shape(jax.random.key_data, want) if is_key else want
     if got.shape != tuple(raw.shape) or got.dtype != np.dtype(raw.dtype):
       raise CheckpointError(
-        f"{path}: {name} is {got.dtype}{list(got.shape)}, this config needs " f"{np.dtype(raw.dtype)}{list(raw.shape)}"
+        f"{path}: {name} is {got.dtype}{list(got.shape)}, this config needs {np.dtype(raw.dtype)}{list(raw.shape)}"
       )
     leaves.append(jax.random.wrap_key_data(got, impl=impl) if is_key else got)
   return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves), header["meta"]

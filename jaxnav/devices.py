@@ -14,9 +14,7 @@ def check(devices: int, batch: int, what: str = "agents") -> None:
     hint = " (on CPU: XLA_FLAGS=--xla_force_host_platform_device_count=N)" if jax.default_backend() == "cpu" else ""
     raise ValueError(f"--devices {devices}: only {have} device{'s' * (have > 1)} available{hint}")
   if batch % devices:
-    raise ValueError(
-      f"--devices {devices}: the batch of {batch} {what} does not divide evenly over {devices} " "devices"
-    )
+    raise ValueError(f"--devices {devices}: the batch of {batch} {what} does not divide evenly over {devices} devices")
 
 
 def agent_sharding(devices: int, like):

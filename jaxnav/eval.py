@@ -34,7 +34,7 @@ def parse(argv):
     "--eval-episodes",
     type=int,
     default=None,
-    help="episodes per agent, split and policy " "(default: the training run's)",
+    help="episodes per agent, split and policy (default: the training run's)",
   )
   p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the training run's)")
   p.add_argument("--spec", default=None, help="scene spec TOML the agents were trained on (default: built-in)")

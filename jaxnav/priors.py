@@ -123,7 +123,7 @@ class Priors:
   """The knowledge graphs of the graph agents, counted in the first training houses."""
 
   prior_houses: int = option(
-    1024, "training houses the prior graphs are counted in (the pool's first; at most the " "pool)", min=1
+    1024, "training houses the prior graphs are counted in (the pool's first; at most the pool)", min=1
   )
   room_threshold: float = option(0.5, "an edge where two objects share this fraction of the rarer one's rooms")
   near_threshold: float = option(0.2, "an edge where a target sits beside a furniture class this often")

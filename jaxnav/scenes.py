@@ -124,7 +124,7 @@ def _graph(spec, rules, args, out: Path) -> int:
     spec,
     graphs.objects,
     ax,
-    title=f"{spec.name}: object prior from {args.houses} training houses " f"({int(graphs.objects.sum()) // 2} edges)",
+    title=f"{spec.name}: object prior from {args.houses} training houses ({int(graphs.objects.sum()) // 2} edges)",
   )
   fig.tight_layout()
   fig.savefig(out, dpi=100)

@@ -26,6 +26,7 @@ from jaxnav.config import (
   read_recipe,
 )
 from jaxnav.fit import NONFINITE_EXIT, Stopped, stop_signals
+from jaxnav.nn.actor_critic import canonical_agent
 from jaxnav.progress import RunLog
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
@@ -102,6 +103,8 @@ def parse(argv):
     saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
     if owns_agent(task) and saved.get("agent") == "actor_critic":
       saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
+    if not owns_agent(task) and "agent" in saved:
+      saved["agent"] = canonical_agent(saved["agent"])  # a run made before an agent's rename (AGENT_ALIASES)
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
       if (v is None) != (default is None) or default is not None and not isinstance(v, type(default)):
@@ -123,6 +126,8 @@ def parse(argv):
     check_minimums(run)
   except ValueError as e:
     fail(str(e))
+  if not owns_agent(task):
+    args.agent = canonical_agent(args.agent)
   if not owns_agent(task) and args.agent not in task.agents:
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if not 0 <= run.process_id < run.num_processes:
@@ -166,7 +171,7 @@ def main(argv=None) -> int:
     if not run.resume:  # a resumed run keeps the config.json it was started with
       (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2) + "\n")
     print(
-      f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} " f"-> {out}",
+      f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} -> {out}",
       flush=True,
     )
   log = RunLog(out, run.tensorboard) if task.resumable and primary else None

@@ -27,15 +27,15 @@ class RunConfig:
   overwrite: bool = option(False, "allow writing into an existing non-empty run directory")
   log_every: int = option(25, "updates per jitted chunk; progress, metrics.jsonl and TensorBoard between chunks", min=1)
   checkpoint_every: int = option(
-    100, "updates between resumable checkpoints (DIR/resume/*.npz; also at the end " "and on SIGINT/SIGTERM)", min=1
+    100, "updates between resumable checkpoints (DIR/resume/*.npz; also at the end and on SIGINT/SIGTERM)", min=1
   )
   resume: str = option(
-    None, "continue the interrupted run in this directory with its saved config (bitwise as " "if uninterrupted)"
+    None, "continue the interrupted run in this directory with its saved config (bitwise as if uninterrupted)"
   )
   tensorboard: bool = option(False, "also write TensorBoard events to DIR/tensorboard")
   devices: int = option(1, "shard the agents over this many devices", min=1)
   coordinator: str = option(
-    None, "multi-host: jax.distributed coordinator address HOST:PORT (with " "--num-processes, --process-id)"
+    None, "multi-host: jax.distributed coordinator address HOST:PORT (with --num-processes, --process-id)"
   )
   num_processes: int = option(1, "multi-host: processes in the job", min=1)
   process_id: int = option(0, "multi-host: this process's index")
@@ -116,7 +116,7 @@ def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> 
       diff = sorted(_differences(have.get("config") or {}, want["config"]))
       diff += [k for k in want if k != "config" and have[k] != want[k]]
       raise checkpoint.CheckpointError(
-        f"{path}: written by a different run (differs in {', '.join(diff)}); " "it cannot continue this one"
+        f"{path}: written by a different run (differs in {', '.join(diff)}); it cannot continue this one"
       )
 
 

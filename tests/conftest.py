@@ -13,7 +13,7 @@ os.environ.setdefault("JAXNAV_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxnav-te
 # compiling them: LLVM's optimisation level 0 compiles in ~0.6x the time (the subprocesses and notebook kernels
 # inherit it).
 os.environ["XLA_FLAGS"] = (
-  os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2" " --xla_backend_optimization_level=0"
+  os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2 --xla_backend_optimization_level=0"
 )
 
 import jax  # noqa: E402

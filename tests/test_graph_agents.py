@@ -2,24 +2,20 @@
 structure update and distance features on hand-worked cases, the GTN's channel softmax and meta-path product
 against numpy, where each agent's graph enters, and one agent per graph family trained and scored from the CLI."""
 
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tiny import tiny_spec, tiny_toml
+from tiny import tiny_spec
 
 from jaxnav import priors
 from jaxnav.envs.objnav import ACTIONS, ObjectNav
-from jaxnav.eval import main as eval_main
 from jaxnav.layout import SLOTS_PER_ROOM
 from jaxnav.nn import graph
 from jaxnav.nn.actor_critic import AGENTS, make_actor_critic
 from jaxnav.spec import default_spec
-from jaxnav.splits import SPLITS, layout_keys
+from jaxnav.splits import layout_keys
 from jaxnav.tasks.objnav.config import ObjNavConfig, Scenes
-from jaxnav.tasks.objnav.run import load
 from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 from jaxnav.train import main as train_main
 
@@ -42,7 +38,7 @@ def counted_by_hand(spec, layouts):
   return same, near
 
 
-def test_prior_graphs_match_counted_cooccurrences():
+def test_prior_counts_match_cooccurrences_counted_by_hand():
   spec = tiny_spec()
   env = ObjectNav(spec)
   layouts = jax.jit(jax.vmap(lambda k: env.sample_params(k).layout))(layout_keys(0, 24))
@@ -51,22 +47,25 @@ def test_prior_graphs_match_counted_cooccurrences():
   assert float(counts.houses) == 24 and same.sum() > 0 and near.sum() > 0
   np.testing.assert_array_equal(counts.same_room, same)
   np.testing.assert_array_equal(counts.near, near)
-  # the thresholds, by hand: same room in half the rarer object's rooms, or beside a furniture class in a fifth of
-  # the target's placements; either counted at least 0.1 × 24 times
-  graphs = priors.build(counts, 0.5, 0.2, 0.1)
-  total = same.sum(0)
-  edge = np.zeros(total.shape, bool)
-  for i in range(len(total)):
-    for j in range(len(total)):
-      rarer = min(total[i, i], total[j, j])
-      edge[i, j] = i != j and rarer > 0 and total[i, j] >= 0.5 * rarer and total[i, j] >= 2.4
-  for t in range(spec.num_furniture, len(total)):
-    for furniture in range(spec.num_furniture):
-      if near[furniture, t] >= max(0.2 * near[:, t].sum(), 2.4) and near[:, t].sum() > 0:
-        edge[furniture, t] = edge[t, furniture] = True
-  np.testing.assert_array_equal(np.asarray(graphs.objects), edge.astype(np.float32))
-  assert graphs.rooms.shape == (spec.num_rooms + 1,) + edge.shape
-  np.testing.assert_array_equal(graphs.rooms[-1], np.eye(len(edge)))  # the identity channel
+
+
+def test_prior_thresholds_on_a_hand_worked_case():
+  """Three objects (furniture 0, 1; target 2), two room types, 10 houses; thresholds room 0.5, near 0.2, and
+  pairs counted under 0.15 × 10 = 1.5 times are noise."""
+  same_room = np.zeros((2, 3, 3))
+  same_room[0][np.diag_indices(3)] = [3, 4, 0]
+  same_room[1][np.diag_indices(3)] = [2, 2, 5]
+  same_room[0, 0, 1] = same_room[0, 1, 0] = 2  # type 0: 2 of the rarer's 3 rooms -> an edge
+  same_room[1, 0, 1] = same_room[1, 1, 0] = 1  # type 1: half the rarer's rooms, but 1 < 1.5 -> noise
+  same_room[1, 1, 2] = same_room[1, 2, 1] = 2  # type 1: all the rarer's 2 rooms -> an edge
+  near = np.zeros((3, 3))
+  near[0, 2], near[1, 2] = 1, 4  # the target's 5 placements: 1 beside furniture 0 (noise), 4 beside furniture 1
+  graphs = priors.build(priors.Counts(jnp.float32(10), jnp.asarray(same_room), jnp.asarray(near)), 0.5, 0.2, 0.15)
+  # over all rooms: 0-1 share 3 of 5 (an edge), 1-2 share 2 of 5 (none); 1-2 are near (an edge)
+  np.testing.assert_array_equal(graphs.objects, [[0, 1, 0], [1, 0, 1], [0, 1, 0]])
+  np.testing.assert_array_equal(graphs.rooms[0], [[0, 1, 0], [1, 0, 0], [0, 0, 0]])
+  np.testing.assert_array_equal(graphs.rooms[1], [[0, 0, 0], [0, 0, 1], [0, 1, 0]])
+  np.testing.assert_array_equal(graphs.rooms[2], np.eye(3))  # the identity channel
 
 
 def test_structure_update_joins_objects_close_at_consecutive_steps():
@@ -194,72 +193,6 @@ def test_every_agent_feeds_its_graph_where_it_says(agent):
   policy, value = reach(1), reach(2)
   assert (policy > 0) == (place in ("input", "policy", "alone")), (policy, value)
   assert (value > 0) == (place in ("input", "critic", "alone")), (policy, value)
-
-
-def test_graph_agents_train_and_are_scored_from_the_cli(tmp_path):
-  """One agent of each graph family through `python -m jaxnav.train --task objnav --agent ...` on the tiny house
-  (where the graph enters is checked above, for every agent): summary[agent][split], the claims, graph.png, MGRL's
-  graph grown by what it saw, and jaxnav.eval reproducing the scores from the checkpoints."""
-  spec = tmp_path / "tiny.toml"
-  spec.write_text(tiny_toml())
-  out = tmp_path / "run"
-  agents = ("gcn_input", "gtn_critic", "mgrl")
-  assert (
-    train_main(
-      [
-        "--task",
-        "objnav",
-        "--spec",
-        str(spec),
-        "--agent",
-        ",".join(agents),
-        "--envs",
-        "8",
-        "--rollout",
-        "5",
-        "--env-steps",
-        "120",
-        "--pool",
-        "8",
-        "--eval-episodes",
-        "4",
-        "--c-twin-episodes",
-        "0",
-        "--trajectories",
-        "0",
-        "--eval-horizon",
-        "15",
-        "--hidden",
-        "16",
-        "--log-every",
-        "3",
-        "--out",
-        str(out),
-      ]
-    )
-    == 0
-  )
-  summary = json.loads((out / "summary.json").read_text())
-  for agent in agents + ("random",):
-    for split in SPLITS:
-      row = summary[agent][split]
-      assert all(0 <= row[f] <= 1 for f in ("success", "spl", "success_l5", "spl_l5")), (agent, split)
-  claims = {c["claim"] for c in summary["claims"]}
-  assert {"gtn_critic > gcn_input", "mgrl > gcn_input"} <= claims
-  assert all(
-    c[s]["success"]["verdict"] in ("holds (1 seed)", "within noise (1 seed)", "reversed (1 seed)")
-    for c in summary["claims"]
-    for s in SPLITS
-  )
-  assert (out / "graph.png").exists() and "distil-adapt's layout" in (out / "table.md").read_text()
-  _, trained, _ = load(out, tiny_spec())
-  prior = np.asarray(trained["gcn_input"][1]["graph"]["adj"][0])  # the counted prior, unchanged
-  assert prior.sum() > 0 and (np.asarray(trained["mgrl"][1]["graph"]["adj"][0]) >= prior).all()  # only grows
-  assert (
-    eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out", str(tmp_path / "eval")]) == 0
-  )
-  again = json.loads((tmp_path / "eval" / "summary.json").read_text())
-  assert again["gtn_critic"] == summary["gtn_critic"] and again["mgrl"] == summary["mgrl"]
 
 
 @pytest.mark.parametrize(

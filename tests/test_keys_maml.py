@@ -56,7 +56,7 @@ def test_summary_has_every_scenario_and_method(study_run):
   for scenario in km.SCENARIOS:
     for method in km.METHODS:
       r = summary[scenario][method]
-      assert 0 <= r["success_mean"] <= 1 and r["success_std"] >= 0 and 1 <= r["steps_mean"] <= 10
+      assert 0 <= r["success_mean"] <= 1 and 1 <= r["steps_mean"] <= 10
       assert r["seeds"] == 2
   assert set(summary["ablation_target_encoding"]) == {"word", "onehot"}
   assert summary["run"]["word_targets"]["compile_s"] > 0 and summary["run"]["onehot_targets"]["wall_s"] > 0

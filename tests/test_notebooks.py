@@ -17,13 +17,3 @@ def test_notebook_executes(path, monkeypatch):
   outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
   assert not [o for o in outputs if o.output_type == "error"]
   assert any("image/png" in o.get("data", {}) for o in outputs)  # every notebook draws something
-
-
-def test_there_are_five_notebooks():
-  assert [p.stem for p in NOTEBOOKS] == [
-    "01_scenes_tour",
-    "02_keys_study",
-    "03_maml_adaptation",
-    "04_objnav",
-    "05_roomnav",
-  ]

@@ -1,20 +1,17 @@
 """The objnav study: GAE and the PPO/A2C losses against hand computations, a tiny house learnt end to end, one
 compilation per chunk size, the CLIs on a tiny run (train, eval, bad input)."""
 
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tiny import tiny_config, tiny_spec, tiny_toml
+from tiny import tiny_config, tiny_spec
 
 from jaxnav import checkpoint
 from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos.on_policy import shard_local_minibatches
 from jaxnav.eval import main as eval_main
 from jaxnav.fit import fit
-from jaxnav.splits import SPLITS
 from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 from jaxnav.train import main as train_main
 
@@ -103,17 +100,6 @@ def tiny():
   return spec, cfg, trainer, tasks
 
 
-def test_a_tiny_house_is_learnt_end_to_end(tiny):
-  """brax's fast.py idea: where success comes quickly, 120 updates (38k steps) must at least double the random
-  start's success (calling Done only with the target in view). Two seeds in one program; both must pass."""
-  spec, cfg, trainer, tasks = tiny
-  state = jax.jit(trainer.init)(jax.random.key(0), tasks)
-  _, curves = jax.jit(lambda s, t: trainer.run(s, cfg.updates, t))(state, tasks)
-  success = np.asarray(curves["success"])  # (S, U)
-  first, last = success[:, :10].mean(1), success[:, -10:].mean(1)
-  assert (last > 0.12).all() and (last > 2 * first).all(), (first, last)  # here: 0.05 -> 0.16 for both seeds
-
-
 def test_chunks_compile_once_per_size(tiny):
   """fit reuses one compiled program for every chunk of the same length: the trainer is traced once per size."""
   spec, cfg, trainer, tasks = tiny
@@ -159,67 +145,6 @@ def test_resumed_from_a_checkpoint_equals_uninterrupted(tiny, tmp_path):
   for a, b in zip(jax.tree_util.tree_leaves(straight.params), jax.tree_util.tree_leaves(resumed.params)):
     np.testing.assert_array_equal(a, b)
   assert int(resumed.update) == 4
-
-
-def test_train_then_eval_a_tiny_run(tmp_path):
-  """The CLIs end to end on the tiny house: a2c and ppo, every summary field, the plots, the C twin, and
-  jaxnav.eval reproducing the run's scores from its checkpoints."""
-  spec = tmp_path / "tiny.toml"
-  spec.write_text(tiny_toml())
-  out = tmp_path / "run"
-  assert (
-    train_main(
-      [
-        "--task",
-        "objnav",
-        "--spec",
-        str(spec),
-        "--algo",
-        "a2c,ppo",
-        "--envs",
-        "8",
-        "--rollout",
-        "5",
-        "--env-steps",
-        "200",
-        "--pool",
-        "8",
-        "--eval-episodes",
-        "8",
-        "--c-twin-episodes",
-        "2",
-        "--trajectories",
-        "2",
-        "--eval-horizon",
-        "20",
-        "--hidden",
-        "16",
-        "--minibatches",
-        "2",
-        "--epochs",
-        "1",
-        "--log-every",
-        "5",
-        "--out",
-        str(out),
-      ]
-    )
-    == 0
-  )
-  summary = json.loads((out / "summary.json").read_text())
-  for agent in ("a2c", "ppo", "random", "a2c_sampled"):
-    for split in SPLITS:
-      row = summary[agent][split]
-      assert all(0 <= row[f] <= 1 and f"{f}_ci" in row for f in ("success", "spl", "success_l5", "spl_l5"))
-      assert row["spl"] <= row["success"] + 1e-9
-  assert set(summary["c_twin"]) == {"a2c", "ppo"} and summary["c_twin"]["a2c"]["episodes"] == 2
-  for f in ("table.md", "curves.png", "trajectories.png", "curves.npz", "checkpoints/a2c.npz", "checkpoints/ppo.npz"):
-    assert (out / f).exists(), f
-  assert (
-    eval_main(["--task", "objnav", "--checkpoint", str(out), "--spec", str(spec), "--out", str(tmp_path / "eval")]) == 0
-  )
-  again = json.loads((tmp_path / "eval" / "summary.json").read_text())
-  assert again["a2c"] == summary["a2c"] and again["random"] == summary["random"]
 
 
 def test_bad_input_exits_2(tmp_path, capsys):

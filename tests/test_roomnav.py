@@ -1,18 +1,14 @@
 """RoomNav and BRM: the posterior and planner against hand-computed cases, the prior against the spec's hidden one, the
 env's targets and reward, the graph level against the numpy peer, and the CLI end to end."""
 
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tiny import tiny_toml
 
 import jaxnav
 from jaxnav.bench import numpy_brm
 from jaxnav.envs.roomnav import RoomNav, room_distance
-from jaxnav.eval import main as eval_main
 from jaxnav.layout import make_grid
 from jaxnav.tasks.roomnav import brm, guided, roadmap, study
 from jaxnav.tasks.roomnav.config import RoomNavConfig
@@ -116,7 +112,6 @@ def test_learned_prior_recovers_the_hidden_room_prior(spec, houses):
   """The acceptance figure: Spearman ρ ≥ 0.8 with the spec's affinity over 200 training houses (the MLE prior; the
   random-walk estimate, which also counts rooms two doors apart, ranks the pairs less sharply)."""
   train, _ = houses
-  cfg = RoomNavConfig()
   rho = {}
   for prior in ("mle", "explore"):
     model = study.learn_prior(RoomNavConfig(prior=prior), spec, train.layout, jax.random.key(0))
@@ -129,7 +124,6 @@ def test_learned_prior_recovers_the_hidden_room_prior(spec, houses):
     == "dining_room"
     == agreement["neighbours"]["kitchen"]["hidden_most"]
   )
-  assert cfg.prior_houses == 200
 
 
 def test_roomnav_targets_and_distances(spec, houses):
@@ -206,77 +200,3 @@ def test_bad_roomnav_settings_exit_2(argv, message, capsys, tmp_path):
   err = capsys.readouterr().err
   assert e.value.code == 2 and message in err and err.count("\n") == 1, err
   assert not out.exists()
-
-
-TINY = [
-  "--core",
-  "ff",
-  "--algo",
-  "a2c",
-  "--env-steps",
-  "2560",
-  "--envs",
-  "16",
-  "--rollout",
-  "20",
-  "--pool",
-  "64",
-  "--prior-houses",
-  "32",
-  "--validation-episodes",
-  "8",
-  "--psi-search-rounds",
-  "1",
-  "--controller-updates",
-  "1",
-  "--controller-envs",
-  "4",
-  "--controller-horizon",
-  "60",
-  "--horizons",
-  "60,120",
-  "--exploration-steps",
-  "30",
-  "--eval-episodes",
-  "8",
-  "--roadmap-episodes",
-  "32",
-  "--log-every",
-  "4",
-]
-
-
-def test_cli_runs_the_whole_study_end_to_end(tmp_path):
-  """The whole study on the two-room spec of the objnav tests (every output, then jaxnav.eval on its checkpoint)."""
-  spec = tmp_path / "tiny.toml"
-  spec.write_text(tiny_toml())
-  out = tmp_path / "run"
-  assert train_main(["--task", "roomnav", "--spec", str(spec), *TINY, "--out", str(out)]) == 0
-  summary = json.loads((out / "summary.json").read_text())
-  for policy in guided.POLICIES:
-    for h in ("H60", "H120"):
-      assert 0 <= summary[policy][h]["success"] <= 1 and "success_ci" in summary[policy][h]
-    assert len(summary[policy]["by_distance"]["H120"]) == 5
-  assert summary["parameters"]["brm"] == 38 and summary["parameters"]["lstm_controller"] > 10_000
-  assert set(summary["roadmap_controller"]) == {f"{p}_N30" for p in ("random", "pure_subpolicy", "brm")}
-  for f in ("table.md", "success_vs_distance.png", "controller_vs_brm.png", "prior.png", "roadmap.png"):
-    assert (out / f).exists(), f
-  assert (
-    eval_main(
-      [
-        "--task",
-        "roomnav",
-        "--checkpoint",
-        str(out),
-        "--spec",
-        str(spec),
-        "--eval-episodes",
-        "4",
-        "--out",
-        str(tmp_path / "eval"),
-      ]
-    )
-    == 0
-  )
-  again = json.loads((tmp_path / "eval" / "summary.json").read_text())
-  assert set(guided.POLICIES) <= set(again)

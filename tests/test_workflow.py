@@ -86,7 +86,7 @@ def run(tmp_path_factory):
 
 def test_run_writes_outputs_logs_and_checkpoints(run):
   summary = json.loads((run / "summary.json").read_text())
-  assert summary["unseen_targets"]["random"]["success_mean"] >= 0 and summary["run"]["agents"] == 4
+  assert 0 < summary["unseen_targets"]["random"]["success_mean"] < 1 and summary["run"]["agents"] == 4
   assert "gcn_pretrained" in summary["unseen_envs"] and 0 < summary["random_analytic"]["unseen_envs"] < 1
   assert set(summary["embodied"]) == {"random", "oracle", "gcn", "gcn_pretrained"}
   assert summary["embodied"]["oracle"]["success_mean"] == 1.0

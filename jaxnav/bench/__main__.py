@@ -97,7 +97,7 @@ def main(argv=None):
         "--torch-processes",
         int,
         CORES,
-        "PyTorch: single-threaded processes, each its own agent (default: one per " "core)",
+        "PyTorch: single-threaded processes, each its own agent (default: one per core)",
       ),
       ("--rounds", int, 3, "interleaved timing rounds (and brax's timed epochs)"),
       ("--pool", int, 256, "jaxnav's training tasks (houses the auto-reset draws from)"),
@@ -252,7 +252,7 @@ def main(argv=None):
     parser.exit(2, "bench: --grid-n must be increasing positive counts and --meta-batches positive\n")
   if args.which == "devices" and (args.devices < 2 or (args.models * args.inits) % args.devices):
     parser.exit(
-      2, f"bench: devices compares 1 with --devices N >= 2 that divides the {args.models * args.inits}" " agents\n"
+      2, f"bench: devices compares 1 with --devices N >= 2 that divides the {args.models * args.inits} agents\n"
     )
   # imported only now: XLA_FLAGS (--devices) must be set before jax starts its backend
   from jaxnav.spec import SpecError

@@ -20,6 +20,7 @@ WALL = 1  # the scan's class of a wall
 @struct.dataclass
 class CorridorParams:
   target: jax.Array  # () int32 index into spec.target_names
+  length: jax.Array  # () metres from the spawn to the far end
 
 
 @struct.dataclass
@@ -31,19 +32,25 @@ class CorridorState:
 
 
 class Corridor:
-  """`reset`/`step` as ObjectNav's (same actions, observation keys and reward), in a `length`-metre corridor."""
+  """`reset`/`step` as ObjectNav's (same actions, observation keys and reward) in corridors of `lengths` (min, max)
+  metres, each task's drawn uniformly: the nearest far ends come into view after a move or two (where a learner
+  first meets a reward), the farthest after many. Both must exceed the spec's visible distance."""
 
-  def __init__(self, spec: SceneSpec | None = None, length: float = 4.0):
+  def __init__(self, spec: SceneSpec | None = None, lengths: tuple = (1.75, 4.0)):
     self.spec = spec if spec is not None else default_spec()
-    self.length = length
+    if not self.spec.sensor["visible_distance"] < lengths[0] <= lengths[1]:
+      raise ValueError(f"corridor lengths {lengths} must exceed the visible distance and be increasing")
+    self.lengths = lengths
     self.num_classes = len(self.spec.class_names)
     self.num_actions = len(ACTIONS)
     self.target_names = self.spec.target_names
 
   def sample_params(self, key: jax.Array, allowed: jax.Array | None = None) -> CorridorParams:
-    """A target class among the `allowed` ((T,) bool; None: all)."""
+    """A corridor length and a target class among the `allowed` ((T,) bool; None: all)."""
+    k_target, k_length = jax.random.split(key)
     allowed = jnp.ones(self.spec.num_targets, bool) if allowed is None else jnp.asarray(allowed, bool)
-    return CorridorParams(target=jax.random.categorical(key, jnp.where(allowed, 0.0, -jnp.inf)).astype(jnp.int32))
+    target = jax.random.categorical(k_target, jnp.where(allowed, 0.0, -jnp.inf)).astype(jnp.int32)
+    return CorridorParams(target, jax.random.uniform(k_length, (), minval=self.lengths[0], maxval=self.lengths[1]))
 
   def pose(self, state: CorridorState) -> jax.Array:
     """(3,) x, y, yaw."""
@@ -60,7 +67,7 @@ class Corridor:
     a = self.spec.actions
     heading = jnp.where((action == LEFT) | (action == RIGHT), -state.heading, state.heading)
     move = jnp.where(action == MOVE, a["move_distance"], 0.0) * state.heading
-    x = jnp.clip(state.x + move, 0.0, self.length)
+    x = jnp.clip(state.x + move, 0.0, params.length)
     t = state.t + 1
     success = (action == DONE) & state.visible
     reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, 0.0)
@@ -73,7 +80,7 @@ class Corridor:
   def observe(self, state: CorridorState, params: CorridorParams):
     """Every ray sees what lies straight ahead: (observation dict, whether the target is in view)."""
     rays = self.spec.sensor["rays"]
-    ahead = jnp.where(state.heading > 0, self.length - state.x, state.x)
+    ahead = jnp.where(state.heading > 0, params.length - state.x, state.x)
     visible = (state.heading > 0) & (ahead <= self.spec.sensor["visible_distance"])
     cls = jnp.full(rays, jnp.where(visible, 2 + self.spec.num_furniture + params.target, WALL), jnp.int32)
     obs = {

@@ -41,7 +41,8 @@ class EpisodeStats:
   def reset(self, key: jax.Array, params):
     obs, state = self.env.reset(key, params)
     zero = jnp.zeros((), jnp.float32)
-    return obs, EpisodeState(state, self.optimal(params), zero, jnp.zeros((), jnp.int32), zero, params.layout.spawn[:2])
+    xy = self.env.pose(state)[:2]
+    return obs, EpisodeState(state, self.optimal(params), zero, jnp.zeros((), jnp.int32), zero, xy)
 
   def step(self, key: jax.Array, state: EpisodeState, action: jax.Array, params):
     obs, inner, reward, done, info = self.env.step(key, state.env, action, params)

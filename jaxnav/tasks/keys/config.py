@@ -16,7 +16,7 @@ class Splits:
   held_out_targets: tuple = option(HELD_OUT_TARGETS, "comma-separated target classes kept for the unseen_targets split")
   model_seed: int = option(0, "placement model k is random_ruleset(spec, seed + k)", min=0)
   model_support: str = option(
-    "keys", "rule set whose target-landmark pairs the placement models keep ('' = " "random pairs)"
+    "keys", "rule set whose target-landmark pairs the placement models keep ('' = random pairs)"
   )
 
 
@@ -31,24 +31,24 @@ class KeysConfig:
   episodes_per_update: int = option(2, "REINFORCE batch per Adam update (the paper: 1; see eval/keys/README.md)", min=1)
   lr: float = option(2e-3, "Adam learning rate (the paper: 1e-4, far slower here)")
   gamma: float = option(
-    0.0, "discount of the REINFORCE returns (picks do not change the map: each pick's own " "reward is its credit)"
+    0.0, "discount of the REINFORCE returns (picks do not change the map: each pick's own reward is its credit)"
   )
   baseline_decay: float = option(0.9, "moving-average decay of the per-pick return baseline (0: no baseline)")
   entropy: float = option(
-    0.3, "weight of the entropy bonus on the first pick (keeps confident wrong picks " "correctable)"
+    0.3, "weight of the entropy bonus on the first pick (keeps confident wrong picks correctable)"
   )
   splits: Splits = option(factory=Splits)
   eval_episodes: int = option(
-    250, "evaluation episodes per agent, split and policy (0: train only, for " "jaxnav.eval later)", min=0
+    250, "evaluation episodes per agent, split and policy (0: train only, for jaxnav.eval later)", min=0
   )
   embodied_agents: int = option(
-    20, "the embodied check drives the MJX robot for the first this many agents' " "picks", min=1
+    20, "the embodied check drives the MJX robot for the first this many agents' picks", min=1
   )
   embodied_episodes: int = option(
     10, "unseen houses per agent in which the MJX robot drives the picks (0: skip)", min=0
   )
   pretrain_steps: int = option(
-    100, "proxy-task pre-training steps of the gcn_pretrained agents (0: train the " "plain agents only)", min=0
+    100, "proxy-task pre-training steps of the gcn_pretrained agents (0: train the plain agents only)", min=0
   )
   pretrain_batch: int = option(8, "proxy-task maps per pre-training step", min=1)
   pretrain_lr: float = option(1e-3, "Adam learning rate of the pre-training")
@@ -78,7 +78,7 @@ class MamlConfig:
   iterations: int = option(300, "N: outer (meta) updates (text-MAML: 500)", min=1)
   meta_batch: int = option(16, "tasks per outer update", min=1)
   trajectories: int = option(
-    10, "K: episodes per inner step, per outer loss and per adaptation update " "(text-MAML: 20)", min=1
+    10, "K: episodes per inner step, per outer loss and per adaptation update (text-MAML: 20)", min=1
   )
   inner_steps: int = option(1, "inner SGD steps per task", min=1)
   inner_lr: float = option(0.5, "alpha: inner and adaptation SGD step")

@@ -17,23 +17,26 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import optim, semantics
-from jaxnav.algos import maml
+from jaxnav.algos import maml, text_maml
+from jaxnav.algos.text_maml import METHODS
 from jaxnav.layout import categorical, place_objects, sample_layout
-from jaxnav.spec import SceneSpec, placement_models
+from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out
 from jaxnav.tasks.keys import env, policy
 from jaxnav.tasks.keys import loss as loss_lib
 from jaxnav.tasks.keys.config import MamlConfig, validate_maml
 
 SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
-METHODS = ("no_adapt", "finetune", "maml", "scratch")
 
 
 def model_rules(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
   """(M, T, F): the training models, then the unseen ones."""
-  seeds = [cfg.splits.model_seed + k for k in range(cfg.train_models)]
-  seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
-  return jnp.asarray(placement_models(spec, seeds, cfg.splits.model_support), jnp.float32)
+  s = cfg.splits
+  return jnp.asarray(
+    text_maml.model_stack(
+      spec, s.model_seed, cfg.train_models, cfg.unseen_model_seed, cfg.unseen_models, s.model_support
+    )
+  )
 
 
 def target_vectors(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
@@ -102,14 +105,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     can_host = jnp.any((weights > 0) & (houses.furn_class >= 0)[..., None], axis=2)
     return houses, can_host
 
-  def task_weights(can_host, models, targets):
-    """(M, T) sampling weights of the tasks (model, target) of a scenario that some house can host."""
-    return (models[:, None] & targets[None, :] & can_host.any(1)).astype(jnp.float32)
-
-  def sample_tasks(key, weights, n):
-    """(n, 2) int32 tasks (model, target) drawn uniformly from the non-zero weights."""
-    flat = jax.vmap(lambda k: categorical(k, weights.reshape(-1)))(jax.random.split(key, n))
-    return jnp.stack([flat // spec.num_targets, flat % spec.num_targets], -1).astype(jnp.int32)
+  task_weights, sample_tasks = text_maml.task_weights, text_maml.sample_tasks
 
   def make_sampler(houses, can_host):
     def sample(key, task, n: int):
@@ -245,39 +241,17 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method)."""
     loss, sample = make_loss(st.target_vec), make_sampler(st.houses, st.can_host)
     meta, plain = st.params["maml"], st.params["plain"]
-    init = policy.init(st.rngs["init"], n_embed)
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
-    base_lr = maml.inner_lr(init, cfg.inner_lr, per="leaf")
     scratch = policy.init(jax.random.fold_in(st.rngs["init"], 1), n_embed)
-    starts = {
-      "no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)),
-      "finetune": (plain, base_lr),
-      "maml": (meta["params"], meta["lr"]),
-      "scratch": (scratch, base_lr),
-    }
-    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
-    scenario_sets = {
-      "unseen_target": (seen_model, unseen_target),
-      "unseen_model": (~seen_model, ~unseen_target),
-      "both_unseen": (~seen_model, unseen_target),
-    }
-    tasks = jnp.concatenate(
-      [
-        sample_tasks(jax.random.fold_in(st.rngs["tasks"], i), task_weights(st.can_host, m, t), cfg.eval_tasks)
-        for i, (m, t) in enumerate(scenario_sets.values())
-      ]
-    )  # (scenarios · tasks, 2)
+    stacked = text_maml.method_starts(plain, meta, scratch, cfg.inner_lr)
+    sets = text_maml.scenarios(SCENARIOS, seen_model, unseen_target)
+    tasks = text_maml.test_tasks(st.rngs["tasks"], st.can_host, sets, cfg.eval_tasks)  # (scenarios · tasks, 2)
     ks = jax.random.split(st.rngs["adapt"], tasks.shape[0])  # the same episodes for every method
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(k, loss, sample, p, lr, t), (0, 0, None, None))
     success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
-    out = {"params": {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}}
-    for i, scenario in enumerate(scenario_sets):
-      rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
-      out[scenario] = {
-        m: {"success": success[j, rows], "steps": steps[j, rows], "curve": curve[j, rows]}
-        for j, m in enumerate(METHODS)
-      }
-      out[scenario]["tasks"] = tasks[rows]
+    results = {"success": success, "steps": steps, "curve": curve}
+    out = text_maml.by_scenario(results, tasks, SCENARIOS, cfg.eval_tasks)
+    out["params"] = {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}
     return out
 
   def study(key, target_vec=default_targets):

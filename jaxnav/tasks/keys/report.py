@@ -64,7 +64,7 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or KeysConfig().eval_episodes)
   seed = seed if seed is not None else (run_seed or 0)
   print(
-    f"jaxnav.eval: {', '.join(trained)} ({cfg.agents} agents, {cfg.eval_episodes} episodes per split) -> " f"{out}",
+    f"jaxnav.eval: {', '.join(trained)} ({cfg.agents} agents, {cfg.eval_episodes} episodes per split) -> {out}",
     flush=True,
   )
   summary = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out)

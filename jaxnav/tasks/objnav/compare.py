@@ -24,7 +24,7 @@ CLAIMS = [
     "distil-adapt",
     "gtn_critic_savn",
     "gtn_critic",
-    "text: the test-time gradients add to the graph critic, most " "on L≥5 (33.68 vs SAVN's 28.70)",
+    "text: the test-time gradients add to the graph critic, most on L≥5 (33.68 vs SAVN's 28.70)",
   ),
   ("SAVN", "savn", "a2c", "SAVN Table 1 / distil-adapt text: adapting above the same network without"),
 ]
@@ -92,7 +92,7 @@ def _pct(x, ci=None) -> str:
 def claims_table(rows: list[dict]) -> str:
   """Markdown: each claim, the paired success and SPL differences (points) per split and the verdicts."""
   lines = [
-    "## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width," " points)",
+    "## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width, points)",
     "",
     "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | the paper |",
     "|---|---|---|---|---|---|---|",

@@ -141,7 +141,7 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
     savn_methods(cfg.agent)
   except ValueError as e:
     raise SpecError(
-      f"--agent {str(e)!r} is unknown (choose from {', '.join(AGENTS)}, each optionally with _savn, " "or savn)"
+      f"--agent {str(e)!r} is unknown (choose from {', '.join(AGENTS)}, each optionally with _savn, or savn)"
     ) from None
   if not cfg.agent or len(set(cfg.agent)) < len(cfg.agent):
     raise SpecError("--agent must name each run once")
@@ -153,7 +153,7 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
   for flag, horizon in (("--train-horizon", cfg.scenes.train_horizon), ("--eval-horizon", cfg.scenes.eval_horizon)):
     if horizon < need:
       raise SpecError(
-        f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every " f"{cfg.adapt_every} steps"
+        f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every {cfg.adapt_every} steps"
       )
   validate(
     dataclasses.replace(
@@ -179,7 +179,7 @@ class MetaConfig:
   iterations: int = option(60, "N: outer (meta) updates (text-MAML: 500)", min=1)
   meta_batch: int = option(8, "tasks per outer update (text-MAML: 5 per scene type)", min=1)
   trajectories: int = option(
-    8, "K: episodes per inner step, per outer loss and per adaptation update " "(text-MAML: 20)", min=1
+    8, "K: episodes per inner step, per outer loss and per adaptation update (text-MAML: 20)", min=1
   )
   inner_steps: int = option(1, "inner SGD steps per task", min=1)
   inner_lr: float = option(0.05, "alpha: inner and adaptation SGD step")

@@ -18,22 +18,20 @@ import numpy as np
 
 from jaxnav import optim
 from jaxnav import world as world_lib
-from jaxnav.algos import maml
+from jaxnav.algos import maml, text_maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.layout import categorical, sample_layout
-from jaxnav.spec import placement_models
 from jaxnav.splits import held_out, optimal_distance
 from jaxnav.tasks.objnav import savn
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
-METHODS = ("no_adapt", "finetune", "maml", "scratch")
 
 
 def scene_types(spec, cfg) -> np.ndarray:
   """(M, T, F): the training scene types' placement models, then the unseen ones (the keys study's models)."""
-  seeds = [cfg.model_seed + k for k in range(cfg.train_models)]
-  seeds += [cfg.unseen_model_seed + k for k in range(cfg.unseen_models)]
-  return placement_models(spec, seeds, cfg.model_support).astype(np.float32)
+  return text_maml.model_stack(
+    spec, cfg.model_seed, cfg.train_models, cfg.unseen_model_seed, cfg.unseen_models, cfg.model_support
+  )
 
 
 class Houses(NamedTuple):
@@ -88,12 +86,9 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     return Houses(*jax.vmap(per_model)(jax.random.split(key, n_models), rules))
 
   def task_weights(h: Houses, models, targets):
-    """(M, T) weights of the tasks of a scenario that some house holds."""
-    return (jnp.asarray(models)[:, None] & jnp.asarray(targets)[None, :] & h.hosts.any(1)).astype(jnp.float32)
+    return text_maml.task_weights(h.hosts, models, targets)
 
-  def sample_tasks(key, weights, n: int):
-    flat = jax.vmap(lambda k: categorical(k, weights.reshape(-1)))(jax.random.split(key, n))
-    return jnp.stack([flat // spec.num_targets, flat % spec.num_targets], -1).astype(jnp.int32)
+  sample_tasks = text_maml.sample_tasks
 
   def play(theta, key, task, h: Houses, n: int, mode: int):
     """n episodes of task (model, target) in houses of that model holding it: (Step (n, H), optimal metres (n,))."""
@@ -185,41 +180,17 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     last = score(theta)
     return jnp.append(success, last[0]), jnp.append(spl, last[1])
 
-  def scenario_sets():
-    return {
-      "unseen_target": (seen_model, unseen_target),
-      "unseen_scene_type": (~seen_model, ~unseen_target),
-      "both_unseen": (~seen_model, unseen_target),
-    }
-
   def evaluate(params, key, h: Houses, init_key):
     """Every method on each scenario's test tasks (the same tasks and episodes for every method):
     {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
-    meta, plain = params["maml"], params["plain"]
-    base_lr = maml.inner_lr(plain, cfg.inner_lr, per="leaf")
-    starts = {
-      "no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)),
-      "finetune": (plain, base_lr),
-      "maml": (meta["params"], meta["lr"]),
-      "scratch": (net.init(init_key), base_lr),
-    }
-    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
+    stacked = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.inner_lr)
     k_tasks, k_adapt = jax.random.split(key)
-    tasks = jnp.concatenate(
-      [
-        sample_tasks(jax.random.fold_in(k_tasks, i), task_weights(h, mo, ta), cfg.eval_tasks)
-        for i, (mo, ta) in enumerate(scenario_sets().values())
-      ]
-    )
+    sets = text_maml.scenarios(SCENARIOS, seen_model, unseen_target)
+    tasks = text_maml.test_tasks(k_tasks, h.hosts, sets, cfg.eval_tasks)
     ks = jax.random.split(k_adapt, tasks.shape[0])
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(k, p, lr, t, h), (0, 0, None, None))
     success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)  # (methods, S · tasks, U + 1)
-    out = {}
-    for i, scenario in enumerate(SCENARIOS):
-      rows = slice(i * cfg.eval_tasks, (i + 1) * cfg.eval_tasks)
-      out[scenario] = {m: {"success": success[j, rows], "spl": spl[j, rows]} for j, m in enumerate(METHODS)}
-      out[scenario]["tasks"] = tasks[rows]
-    return out
+    return text_maml.by_scenario({"success": success, "spl": spl}, tasks, SCENARIOS, cfg.eval_tasks)
 
   def validate(meta, key, h: Houses):
     """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import checkpoint
+from jaxnav.algos.text_maml import METHODS
 from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare
 from jaxnav.tasks.objnav import maml as om
@@ -31,9 +32,9 @@ def checkpoints(cfg: MetaConfig) -> list:
 def summarise(results: dict) -> dict:
   """summary[method][scenario]: success and SPL after adaptation (greedy, mean over seeds × tasks × episodes, ± 95 %
   over seeds, or over tasks for one seed), after one update, and the curve; summary["claims"]: MAML's paired gaps."""
-  summary = {m: {} for m in om.METHODS}
+  summary = {m: {} for m in METHODS}
   for scenario in om.SCENARIOS:
-    for method in om.METHODS:
+    for method in METHODS:
       r = {k: np.asarray(v, float) for k, v in results[scenario][method].items()}  # (S, tasks, U + 1)
       row = {}
       for field in ("success", "spl"):
@@ -69,12 +70,12 @@ def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
     f"{cfg.trajectories} episodes (no_adapt: none), greedy, {cfg.eval_tasks} tasks × {cfg.task_episodes} "
     f"episodes per scenario, {seeds} seed(s) (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'})",
     "",
-    "| scenario | " + " | ".join(om.METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
-    "|---" * (len(om.METHODS) + 2) + "|",
+    "| scenario | " + " | ".join(METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
+    "|---" * (len(METHODS) + 2) + "|",
   ]
   for scenario in om.SCENARIOS:
     cells = []
-    for m in om.METHODS:
+    for m in METHODS:
       r = summary[m][scenario]
       ci = f" ± {100 * r['success_ci']:.1f}" if r["success_ci"] is not None else ""
       cells.append(f"{100 * r['success']:.1f}{ci} / {100 * r['spl']:.1f}")
@@ -160,7 +161,7 @@ def adaptation_plot(summary: dict, path) -> None:
 
   fig, axes = plt.subplots(1, len(om.SCENARIOS), figsize=(5 * len(om.SCENARIOS), 4), sharey=True)
   for ax, scenario in zip(axes, om.SCENARIOS):
-    for method in om.METHODS:
+    for method in METHODS:
       curve = summary[method][scenario]["success_curve"]
       ax.plot(range(len(curve)), curve, marker="o", label=method)
     ax.set_title(scenario)
@@ -228,7 +229,7 @@ def run_maml(cfg: MetaConfig, job: Job):
     args=(houses,),
   )
   print(
-    f"[maml] adapting {len(om.METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks ...",
+    f"[maml] adapting {len(METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks ...",
     flush=True,
   )
   t0 = time.perf_counter()
@@ -252,7 +253,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   np.savez_compressed(
     job.out / "curves.npz",
     **{k: v for k, v in curves.items()},
-    **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in om.METHODS for f in ("success", "spl")},
+    **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in ("success", "spl")},
   )
   (job.out / "checkpoints").mkdir(exist_ok=True)
   checkpoint.save(
@@ -270,4 +271,4 @@ def run_maml(cfg: MetaConfig, job: Job):
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 
 
-MAML = Task(MetaConfig, validate_meta, run_maml, agents=("a2c",), resumable=True, checkpoints=checkpoints)
+MAML = Task(MetaConfig, validate_meta, run_maml, agents=("plain",), resumable=True, checkpoints=checkpoints)

@@ -113,7 +113,7 @@ def load(path: Path, spec: SceneSpec):
     meta = checkpoint.read_meta(f)
     if meta.get("task") != "objnav" or meta.get("meta") != "savn":
       raise checkpoint.CheckpointError(
-        f"{f}: a checkpoint of {meta.get('task')!r} --meta {meta.get('meta')!r}, " "not objnav --meta savn"
+        f"{f}: a checkpoint of {meta.get('task')!r} --meta {meta.get('meta')!r}, not objnav --meta savn"
       )
     try:
       c = from_dict(SavnConfig, meta["config"])

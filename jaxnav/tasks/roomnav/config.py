@@ -62,15 +62,15 @@ class RoomNavConfig:
   validation_episodes: int = option(64, "validation episodes per seed that score each ψ_y candidate", min=1)
   controller: Controller = option(factory=Controller)
   exploration_steps: tuple = option(
-    ("30", "50"), "N: env steps a sub-policy runs before BRM observes and plans " "again, comma-separated"
+    ("30", "50"), "N: env steps a sub-policy runs before BRM observes and plans again, comma-separated"
   )
   horizons: tuple = option(
     ("300", "500", "1000"),
-    "H: episode limits scored, comma-separated (one play to the " "longest gives every shorter one)",
+    "H: episode limits scored, comma-separated (one play to the longest gives every shorter one)",
   )
   eval_episodes: int = option(100, "test episodes per seed (each policy meets the same ones)", min=1)
   roadmap_episodes: int = option(
-    2000, "test episodes of the graph level (roadmap go-to controller as the " "sub-policy; no physics)", min=1
+    2000, "test episodes of the graph level (roadmap go-to controller as the sub-policy; no physics)", min=1
   )
   distance_bins: tuple = option(
     ("0", "4", "8", "12", "16", "24"),
