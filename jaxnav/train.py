@@ -103,8 +103,6 @@ def parse(argv):
     saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
     if owns_agent(task) and saved.get("agent") == "actor_critic":
       saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
-    if not owns_agent(task) and "agent" in saved:
-      saved["agent"] = canonical_agent(saved["agent"])  # a run made before an agent's rename (AGENT_ALIASES)
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
       if (v is None) != (default is None) or default is not None and not isinstance(v, type(default)):
@@ -126,9 +124,7 @@ def parse(argv):
     check_minimums(run)
   except ValueError as e:
     fail(str(e))
-  if not owns_agent(task):
-    args.agent = canonical_agent(args.agent)
-  if not owns_agent(task) and args.agent not in task.agents:
+  if not owns_agent(task) and canonical_agent(args.agent) not in task.agents:  # old names: AGENT_ALIASES
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if not 0 <= run.process_id < run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")

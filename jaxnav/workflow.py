@@ -11,7 +11,7 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint, devices
-from jaxnav.config import option
+from jaxnav.config import from_dict, option
 from jaxnav.fit import fit
 from jaxnav.progress import RunLog
 from jaxnav.spec import SceneSpec
@@ -211,3 +211,44 @@ def resumable(
   timing["compile_s"] += chunks["compile_s"]
   timing["train_wall_s"] += chunks["train_s"]
   return state, curves, timing
+
+
+def read_run(path: Path, config: type, task: str, meta: str = "", pattern: str = "*.npz"):
+  """(the run's config, [(checkpoint file, its metadata)]) of a run directory's checkpoints/`pattern` (or the one
+  checkpoint `path`), sorted by name; CheckpointError naming the first file that is missing, of another task
+  (`meta`: its --meta, "" for none), of a config this version cannot read, or of another config than the first."""
+  files = sorted((path / "checkpoints").glob(pattern)) if path.is_dir() else [path]
+  if not files:
+    raise checkpoint.CheckpointError(f"{path}: no checkpoints/{pattern} in this run directory")
+  want = task + (f" --meta {meta}" if meta else "")
+  cfg, out = None, []
+  for f in files:
+    m = checkpoint.read_meta(f)
+    if m.get("task") != task or (m.get("meta") or "") != meta:
+      have = f"{m.get('task')!r}" + (f" --meta {m['meta']!r}" if m.get("meta") else "")
+      raise checkpoint.CheckpointError(f"{f}: a checkpoint of task {have}, not {want}")
+    try:
+      c = from_dict(config, m["config"])
+    except (KeyError, TypeError) as e:
+      raise checkpoint.CheckpointError(f"{f}: its config does not fit this version of jaxnav ({e})") from None
+    if cfg is not None and c != cfg:
+      raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
+    cfg = c
+    out.append((f, m))
+  return cfg, out
+
+
+def rescore(loaded, episodes, seed, out: Path, score: Callable, count: str):
+  """jaxnav.eval's step every task shares: the loaded run's (config, trained, seed) scored with `episodes` per
+  split (default: the run's, else the config's default) under `seed` (default: the run's) by
+  score(cfg, trained, key) -> (summary, files); summary["run"] says with what (`count`: "seeds" or "agents")."""
+  cfg, trained, run_seed = loaded
+  cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or type(cfg)().eval_episodes)
+  seed = seed if seed is not None else (run_seed or 0)
+  size = getattr(cfg, count)
+  print(
+    f"jaxnav.eval: {', '.join(trained)} ({size} {count}, {cfg.eval_episodes} episodes per split) -> {out}", flush=True
+  )
+  summary, files = score(cfg, trained, jax.random.split(jax.random.key(seed))[1])
+  summary["run"] = {count: size, "eval_episodes": cfg.eval_episodes, "seed": seed, "config": dataclasses.asdict(cfg)}
+  return summary, files

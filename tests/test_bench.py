@@ -12,6 +12,7 @@ def run(*args):
   return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_bench_env_json(tmp_path):
   """Every side's rate in the JSON; with no --out nothing is written (committed results are never overwritten)."""
   out = subprocess.run(
@@ -102,7 +103,7 @@ def test_bench_bad_flags_exit_2_with_one_line():
   "argv, key",
   [
     (("maml-sinusoid", "--iterations", "20", "--eval-tasks", "10"), "maml_mse"),
-    (
+    pytest.param(
       (
         "maml",
         "--meta-batches",
@@ -123,8 +124,13 @@ def test_bench_bad_flags_exit_2_with_one_line():
         "1",
       ),
       "grid",
+      marks=pytest.mark.slow,
     ),
-    (("devices", "--models", "1", "--inits", "2", "--chunk", "2", "--repeats", "1", "--rounds", "1"), "ratio"),
+    pytest.param(
+      ("devices", "--models", "1", "--inits", "2", "--chunk", "2", "--repeats", "1", "--rounds", "1"),
+      "ratio",
+      marks=pytest.mark.slow,
+    ),
     (
       ("roomnav", "--episodes", "64", "--numpy-episodes", "8", "--processes", "2", "--horizon", "300", "--rounds", "1"),
       "ratio",
@@ -138,6 +144,7 @@ def test_every_other_bench_command_runs(argv, key, tmp_path):
   assert key in result and list(tmp_path.glob("*.json"))
 
 
+@pytest.mark.slow
 def test_bench_graph_agents_json(tmp_path):
   """Each agent's rate and overhead, the GTN layer's rate (and the PyTorch GTN's where torch is installed)."""
   out = run(
@@ -172,9 +179,10 @@ def test_bench_graph_agents_json(tmp_path):
   assert result.get("ratio_gtn_torch", 0) > 0 or "not installed" in result["torch"]
   assert (tmp_path / "graph_agents_1dev.json").exists()
   bad = run("jaxnav.bench", "graph-agents", "--agents", "gcn_input")
-  assert bad.returncode == 2 and "--agents must name a2c" in bad.stderr
+  assert bad.returncode == 2 and "--agents must name plain" in bad.stderr
 
 
+@pytest.mark.slow
 def test_bench_savn_json(tmp_path):
   """jaxnav's meta-training episodes/s, and the two PyTorch peers' where torch is installed; bad batch split."""
   out = run(

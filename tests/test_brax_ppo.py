@@ -5,6 +5,7 @@ import functools
 
 import jax
 import numpy as np
+import pytest
 
 from jaxnav.envs.objnav import ObjectNav
 from jaxnav.spec import default_spec
@@ -16,6 +17,7 @@ def small_env() -> ObjectNav:
   return ObjectNav(dataclasses.replace(spec, sensor={**spec.sensor, "rays": 9}))
 
 
+@pytest.mark.slow
 def test_brax_ppo_trains_on_objnav():
   from brax.training.agents.ppo import networks as ppo_networks
   from brax.training.agents.ppo import train as ppo

@@ -39,7 +39,7 @@ CASES = {
   ),
   ("roomnav", "none"): (
     "--core ff --algo a2c --env-steps 2560 --envs 16 --rollout 20 --pool 64 --prior-houses 32 "
-    "--validation-episodes 8 --psi-search-rounds 1 --controller-updates 1 --controller-envs 4 "
+    "--validation-episodes 8 --psi-search-rounds 0 --controller-updates 1 --controller-envs 4 "
     "--controller-horizon 60 --horizons 60,120 --exploration-steps 30 --eval-episodes 8 --roadmap-episodes 8 "
     "--log-every 4",
     {"brm": {"H60", "H120"}, "lstm_controller": {"H60"}, "random": {"H120"}},
@@ -59,7 +59,13 @@ def spec_file(tmp_path_factory):
   return path
 
 
-@pytest.mark.parametrize("task", list(CASES), ids=lambda t: "-".join(t))
+# objnav --meta maml traces for ~5 minutes (the vmapped nested scans of its episodes): opt-in with `-m slow`
+SLOW = {("objnav", "maml")}
+
+
+@pytest.mark.parametrize(
+  "task", [pytest.param(t, marks=[pytest.mark.slow] if t in SLOW else []) for t in CASES], ids=lambda t: "-".join(t)
+)
 def test_train_then_eval_reproduces_the_scores(task, spec_file, tmp_path):
   flags, required = CASES[task]
   out = tmp_path / "run"

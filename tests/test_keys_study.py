@@ -4,7 +4,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxnav.tasks.keys import study as ks
+from jaxnav.tasks.keys import evaluate as kev
+from jaxnav.tasks.keys import trainer as ktrain
 from jaxnav.tasks.keys.config import KeysConfig, Splits
 
 CFG = KeysConfig(models=2, inits=2, train_episodes=1000, splits=Splits(houses=16), eval_episodes=100)
@@ -12,16 +13,16 @@ CFG = KeysConfig(models=2, inits=2, train_episodes=1000, splits=Splits(houses=16
 
 @pytest.fixture(scope="module")
 def trained(spec):
-  params, houses, curves = jax.jit(ks.make_train(CFG, spec))(jax.random.key(0))
-  results = ks.make_evaluate(CFG, spec)(jax.random.key(1), {"gcn": params}, houses)
-  return params, curves, ks.summarise(results)
+  params, houses, curves = jax.jit(ktrain.make_train(CFG, spec))(jax.random.key(0))
+  results = kev.make_evaluate(CFG, spec)(jax.random.key(1), {"gcn": params}, houses)
+  return params, curves, kev.summarise(results)
 
 
 def test_shapes_and_summary_fields(trained):
   params, curves, summary = trained
   assert params["theta_t"].shape[0] == CFG.agents
   assert curves["success"].shape == (CFG.agents, CFG.updates)
-  for split in ks.SPLITS:
+  for split in kev.SPLITS:
     for policy in ("random", "oracle", "gcn"):
       entry = summary[split][policy]
       assert set(entry) == {"success_mean", "success_std", "success_ci95", "steps_mean", "steps_std"}

@@ -10,7 +10,9 @@ import jaxnav
 from jaxnav.bench import numpy_brm
 from jaxnav.envs.roomnav import RoomNav, room_distance
 from jaxnav.layout import make_grid
-from jaxnav.tasks.roomnav import brm, guided, roadmap, study
+from jaxnav.tasks.roomnav import brm, guided, roadmap
+from jaxnav.tasks.roomnav import prior as room_prior
+from jaxnav.tasks.roomnav import trainer as room_trainer
 from jaxnav.tasks.roomnav.config import RoomNavConfig
 from jaxnav.train import main as train_main
 
@@ -26,7 +28,10 @@ def spec():
 def houses(spec):
   """200 RoomNav tasks of training layout seeds (BRM's 200 training houses) and 64 of test seeds."""
   env = RoomNav(spec)
-  return (jax.jit(lambda: study.split_tasks(env, 0, 200))(), jax.jit(lambda: study.split_tasks(env, 10**6, 64))())
+  return (
+    jax.jit(lambda: room_trainer.split_tasks(env, 0, 200))(),
+    jax.jit(lambda: room_trainer.split_tasks(env, 10**6, 64))(),
+  )
 
 
 def model_of(rooms, psi0=PSI0, psi1=PSI1):
@@ -114,11 +119,11 @@ def test_learned_prior_recovers_the_hidden_room_prior(spec, houses):
   train, _ = houses
   rho = {}
   for prior in ("mle", "explore"):
-    model = study.learn_prior(RoomNavConfig(prior=prior), spec, train.layout, jax.random.key(0))
-    agreement = study.prior_agreement(spec, np.asarray(model.rooms))
+    model = room_prior.learn_prior(RoomNavConfig(prior=prior), spec, train.layout, jax.random.key(0))
+    agreement = room_prior.prior_agreement(spec, np.asarray(model.rooms))
     rho[prior] = agreement["spearman"]
   assert rho["mle"] >= 0.8 and rho["explore"] >= 0.7, rho
-  agreement = study.prior_agreement(spec, np.asarray(brm.mle_prior(spec, train.layout).rooms))
+  agreement = room_prior.prior_agreement(spec, np.asarray(brm.mle_prior(spec, train.layout).rooms))
   assert (
     agreement["neighbours"]["kitchen"]["learned_most"]
     == "dining_room"

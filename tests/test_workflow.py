@@ -108,16 +108,13 @@ def test_proxy_pretraining_starts_learning_ahead(run):
   assert curves["gcn_pretrained.success"][:, :10].mean() > curves["gcn.success"][:, :10].mean() + 0.1
 
 
-def test_eval_of_a_run_reproduces_its_summary(run, tmp_path, capsys):
-  again = tmp_path / "eval"
-  assert jaxnav_eval.main(["--task", "keys", "--checkpoint", str(run), "--out", str(again)]) == 0
-  evaluated, trained = (json.loads((d / "summary.json").read_text()) for d in (again, run))
-  assert {k: v for k, v in evaluated.items() if k != "run"} == {k: v for k, v in trained.items() if k != "run"}
+def test_eval_refuses_foreign_missing_and_corrupt_checkpoints(run, tmp_path, capsys):
+  """(A run's own checkpoints reproduce its summary: tests/test_cli.py.)"""
   checkpoint.save(tmp_path / "objnav.npz", {"w": np.zeros(3)}, {"task": "objnav"})
   (tmp_path / "empty").mkdir()
   (tmp_path / "corrupt.npz").write_bytes((run / "checkpoints" / "gcn.npz").read_bytes()[:2000])
   for bad, message in (
-    (tmp_path / "objnav.npz", "not the keys study"),
+    (tmp_path / "objnav.npz", "not keys"),
     (tmp_path / "empty", "no checkpoints"),
     (tmp_path / "missing", "no such checkpoint"),
     (tmp_path / "corrupt.npz", "not a readable"),

@@ -40,6 +40,11 @@ class Learning:
   clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
 
 
+def updates_for(env_steps: int, envs: int, rollout: int) -> int:
+  """Whole updates of `envs` × `rollout` steps in a budget of `env_steps` per seed (at least one)."""
+  return max(1, env_steps // (envs * rollout))
+
+
 def learning_error(L: Learning) -> str | None:
   """The first impossible setting of `L`, as one line (None: all fine)."""
   if not (

@@ -20,7 +20,7 @@ def worker(args) -> dict:
   from jaxnav import devices
   from jaxnav.spec import load_spec
   from jaxnav.tasks.keys.config import KeysConfig
-  from jaxnav.tasks.keys.study import make_trainer
+  from jaxnav.tasks.keys.trainer import make_trainer
 
   spec = load_spec(args.spec)
   cfg = KeysConfig(models=args.models, inits=args.inits, train_episodes=args.chunk * 2 * (args.repeats + 1))

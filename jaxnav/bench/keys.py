@@ -24,7 +24,7 @@ from jaxnav.spec import SceneSpec, load_spec
 from jaxnav.splits import held_out
 from jaxnav.tasks.keys import env, policy
 from jaxnav.tasks.keys.config import KeysConfig
-from jaxnav.tasks.keys.study import agent_rules, make_agent_update
+from jaxnav.tasks.keys.trainer import agent_rules, make_agent_update
 
 
 def make_pools(cfg: KeysConfig, spec: SceneSpec, maps: int, key) -> env.KeysTask:

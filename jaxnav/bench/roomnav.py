@@ -10,7 +10,9 @@ from jaxnav.bench import numpy_brm
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.spec import load_spec
-from jaxnav.tasks.roomnav import brm, roadmap, study
+from jaxnav.tasks.roomnav import brm, roadmap
+from jaxnav.tasks.roomnav import prior as room_prior
+from jaxnav.tasks.roomnav import trainer as room_trainer
 from jaxnav.tasks.roomnav.config import RoomNavConfig
 
 
@@ -48,14 +50,14 @@ def _peer(core: int, model, episodes, n: int, horizon: int):
 def run(args) -> dict:
   spec = load_spec(args.spec)
   cfg = RoomNavConfig(prior_houses=200)
-  env = study.make_env(cfg, spec, args.horizon)
+  env = room_trainer.make_env(cfg, spec, args.horizon)
   crossings = roadmap.crossings_for(spec, args.horizon)
   k_eps, k_prior = jax.random.split(jax.random.key(0))
   make = jax.jit(
     lambda: (
-      study.learn_prior(cfg, spec, study.split_tasks(env, 0, cfg.prior_houses).layout, k_prior),
+      room_prior.learn_prior(cfg, spec, room_trainer.split_tasks(env, 0, cfg.prior_houses).layout, k_prior),
       jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings))(
-        study.split_tasks(env, cfg.unseen_seed, args.episodes), jax.random.split(k_eps, args.episodes)
+        room_trainer.split_tasks(env, cfg.unseen_seed, args.episodes), jax.random.split(k_eps, args.episodes)
       ),
     )
   )

@@ -1,4 +1,4 @@
-"""Finn et al.'s sinusoid regression, the standard check of a MAML implementation (setup in REFERENCES.md).
+"""Finn et al.'s sinusoid regression (Finn et al. 2017, §5.1), the standard check of a MAML implementation.
 
 A task is y = A sin(x − φ), A ~ U[0.1, 5], φ ~ U[0, π], x ~ U[−5, 5]; the model a 1-40-40-1 ReLU MLP that sees
 K points of a new task and takes one SGD step (α = 0.01). MAML meta-trains for that step; the baseline is the same

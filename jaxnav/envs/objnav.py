@@ -11,7 +11,7 @@ from jaxnav.spec import SceneSpec, default_spec
 
 ACTIONS = ("move_ahead", "turn_left", "turn_right", "done")
 MOVE, LEFT, RIGHT, DONE = range(4)
-STEP_PENALTY = -0.01  # SAVN (REFERENCES.md): -0.01 per step, +5 on Done with the target visible
+STEP_PENALTY = -0.01  # SAVN (Wortsman et al. 2019): -0.01 per step, +5 on Done with the target visible
 SUCCESS_REWARD = 5.0
 MAX_HOUSE_DRAWS = 32  # a bound, so a spec whose rules can never place a target still compiles to a finite loop
 
@@ -60,6 +60,16 @@ class ObjectNav:
     def candidates(layout):
       return layout.target_mask & allowed[jnp.maximum(layout.target_class, 0)]
 
+    layout = self.draw_house(k_first, k_redraw, candidates)
+    slot = layout_lib.categorical(k_target, candidates(layout).astype(jnp.float32))
+    return EnvParams(
+      layout=layout, geoms=world_lib.layout_geoms(self.spec, layout), target=jnp.maximum(layout.target_class[slot], 0)
+    )
+
+  def draw_house(self, k_first: jax.Array, k_redraw: jax.Array, candidates):
+    """A house from the generator, drawn again while `candidates(layout)` ((T,) bool) holds none, up to
+    MAX_HOUSE_DRAWS times (a spec that never satisfies it keeps the last, so the loop is finite)."""
+
     def redraw(carry):
       k, tries, _ = carry
       k, k_house = jax.random.split(k)
@@ -70,10 +80,7 @@ class ObjectNav:
       redraw,
       (k_redraw, jnp.int32(1), self.generator(k_first)),
     )
-    slot = layout_lib.categorical(k_target, candidates(layout).astype(jnp.float32))
-    return EnvParams(
-      layout=layout, geoms=world_lib.layout_geoms(self.spec, layout), target=jnp.maximum(layout.target_class[slot], 0)
-    )
+    return layout
 
   # ------------------------------------------------------------------ dynamics
   def pose(self, state: EnvState) -> jax.Array:

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 
 from jaxnav import layout as layout_lib
 from jaxnav import world as world_lib
-from jaxnav.envs.objnav import MAX_HOUSE_DRAWS, STEP_PENALTY, SUCCESS_REWARD, EnvParams, ObjectNav
+from jaxnav.envs.objnav import STEP_PENALTY, SUCCESS_REWARD, EnvParams, ObjectNav
 
 ACTIONS = ("move_ahead", "turn_left", "turn_right")  # no Done: arriving in the target room ends the episode
 # BRM trains its sub-policies on a reward shaped by the house's labels; ours is potential-based (Ng et al. 1999:
@@ -54,16 +54,7 @@ class RoomNav(ObjectNav):
       present = jax.nn.one_hot(layout.room_type, K, dtype=bool).any(0)  # (-1: an unused cell, no type)
       return present & allowed & (jnp.arange(K) != layout.room_type[layout.spawn_cell])
 
-    def redraw(carry):
-      k, tries, _ = carry
-      k, k_house = jax.random.split(k)
-      return k, tries + 1, self.generator(k_house)
-
-    _, _, layout = jax.lax.while_loop(
-      lambda c: ~candidates(c[2]).any() & (c[1] < MAX_HOUSE_DRAWS),
-      redraw,
-      (k_redraw, jnp.int32(1), self.generator(k_first)),
-    )
+    layout = self.draw_house(k_first, k_redraw, candidates)
     target = layout_lib.categorical(k_target, candidates(layout).astype(jnp.float32)).astype(jnp.int32)
     return EnvParams(layout=layout, geoms=world_lib.layout_geoms(self.spec, layout), target=target)
 

@@ -15,7 +15,7 @@ from jaxnav.layout import make_grid, sample_layout, spawn_distance
 from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out
 from jaxnav.tasks.keys import env, policy
-from jaxnav.tasks.keys.study import agent_rules
+from jaxnav.tasks.keys.trainer import agent_rules
 
 REACHED = 0.15  # m: a waypoint counts as reached this close to its node
 

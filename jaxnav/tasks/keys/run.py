@@ -8,9 +8,10 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint, devices
+from jaxnav.tasks.keys import evaluate as kev
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys import report
-from jaxnav.tasks.keys import study as ks
+from jaxnav.tasks.keys import trainer as ktrain
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig, validate_keys, validate_maml
 from jaxnav.tasks.keys.plots import keys_curves, maml_adaptation, maml_training, pretraining_curves
 from jaxnav.workflow import Job, Task, resumable
@@ -27,7 +28,7 @@ def study_checkpoints(cfg: KeysConfig) -> list:
 
 def train_variant(cfg: KeysConfig, job: Job, name: str, pretrained: bool, key):
   """Trains one variant of the keys study, resumably: (params, houses, curves, timing)."""
-  trainer = ks.make_trainer(cfg, job.spec, pretrained)
+  trainer = ktrain.make_trainer(cfg, job.spec, pretrained)
   shards = job.run.devices > 1
   sharding = devices.agent_sharding(job.run.devices, jax.eval_shape(trainer.init, key)) if shards else None
   what = (
@@ -81,8 +82,8 @@ def run_study(cfg: KeysConfig, job: Job):
     timing[name] = {
       **t,
       "episodes_per_s": round(episodes / t["train_wall_s"]),
-      "episodes_to_0.8": ks.episodes_to_reach(curves[name], cfg, 0.8),
-      "episodes_to_0.9": ks.episodes_to_reach(curves[name], cfg, 0.9),
+      "episodes_to_0.8": kev.episodes_to_reach(curves[name], cfg, 0.8),
+      "episodes_to_0.9": kev.episodes_to_reach(curves[name], cfg, 0.9),
     }
   if cfg.eval_episodes:
     print("evaluating ...", flush=True)

@@ -2,7 +2,7 @@
 
 import dataclasses
 
-from jaxnav.algos.on_policy import ALGOS, Learning, learning_error
+from jaxnav.algos.on_policy import ALGOS, Learning, learning_error, updates_for
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import AGENTS, Network, canonical_agent
 from jaxnav.priors import Priors
@@ -49,7 +49,7 @@ class ObjNavConfig:
 
   @property
   def updates(self) -> int:
-    return max(1, self.env_steps // (self.envs * self.rollout))
+    return updates_for(self.env_steps, self.envs, self.rollout)
 
   @property
   def steps_per_seed(self) -> int:

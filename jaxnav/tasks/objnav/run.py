@@ -11,7 +11,6 @@ import numpy as np
 
 from jaxnav import checkpoint, devices
 from jaxnav.algos.on_policy import CURVES
-from jaxnav.config import from_dict
 from jaxnav.envs.objnav import ACTIONS
 from jaxnav.nn.actor_critic import AGENTS, canonical_agent
 from jaxnav.plots import curves_plot
@@ -22,7 +21,7 @@ from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.config import ObjNavConfig, validate
 from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, training_tasks
-from jaxnav.workflow import Job, Task, resumable
+from jaxnav.workflow import Job, Task, read_run, rescore, resumable
 
 
 def runs(cfg: ObjNavConfig) -> list:
@@ -199,26 +198,15 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
 def load(path: Path, spec: SceneSpec):
   """(ObjNavConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint file; CheckpointError if
   foreign."""
-  files = sorted((path / "checkpoints").glob("*.npz")) if path.is_dir() else [path]
-  if not files:
-    raise checkpoint.CheckpointError(f"{path}: no checkpoints/*.npz in this run directory")
-  trained, cfg, seed = {}, None, None
-  for f in files:  # sorted by name; put back in training order below
-    meta = checkpoint.read_meta(f)
-    if meta.get("task") != "objnav":
-      raise checkpoint.CheckpointError(f"{f}: a checkpoint of task {meta.get('task')!r}, not objnav")
-    try:
-      c = from_dict(ObjNavConfig, meta["config"])
-    except (KeyError, TypeError) as e:
-      raise checkpoint.CheckpointError(f"{f}: its config does not fit this version of jaxnav ({e})") from None
-    if cfg is not None and c != cfg:
-      raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
-    cfg, seed = c, meta.get("seed")
+  cfg, files = read_run(path, ObjNavConfig, "objnav")
+  trained, seed = {}, None
+  for f, meta in files:  # sorted by name; put back in training order below
+    seed = meta.get("seed")
     agent = canonical_agent(meta.get("agent", "plain"))
     if agent not in AGENTS:
       raise checkpoint.CheckpointError(f"{f}: agent {agent!r} is unknown to this version of jaxnav")
-    net = make_net(c, spec, len(ACTIONS), agent)
-    like = jax.eval_shape(lambda k: jax.vmap(net.init)(jax.random.split(k, c.seeds)), jax.random.key(0))
+    net = make_net(cfg, spec, len(ACTIONS), agent)
+    like = jax.eval_shape(lambda k: jax.vmap(net.init)(jax.random.split(k, cfg.seeds)), jax.random.key(0))
     trained[meta.get("policy", f.stem)] = (agent, checkpoint.load(f, like)[0])
   order = [name for name, _, _ in runs(cfg)]
   trained = dict(sorted(trained.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
@@ -227,21 +215,7 @@ def load(path: Path, spec: SceneSpec):
 
 def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   """jaxnav.eval's step: re-scores loaded checkpoints -> (summary, output files)."""
-  cfg, trained, run_seed = loaded
-  cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or ObjNavConfig().eval_episodes)
-  seed = seed if seed is not None else (run_seed or 0)
-  print(
-    f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
-    flush=True,
-  )
-  summary, files = report(cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out)
-  summary["run"] = {
-    "seeds": cfg.seeds,
-    "eval_episodes": cfg.eval_episodes,
-    "seed": seed,
-    "config": dataclasses.asdict(cfg),
-  }
-  return summary, files
+  return rescore(loaded, episodes, seed, out, lambda cfg, trained, key: report(cfg, spec, trained, key, out), "seeds")
 
 
 STUDY = Task(

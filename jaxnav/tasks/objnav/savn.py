@@ -23,6 +23,7 @@ from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.tasks.objnav.evaluate import Episodes
 from jaxnav.wrappers.autoreset import Pool, task_params
+from jaxnav.wrappers.episode import spl as episode_spl
 
 
 class Adaptation(NamedTuple):
@@ -211,7 +212,7 @@ def episodes_of(steps: Step) -> Episodes:
 
 def spl(played: Episodes, optimal) -> jax.Array:
   """(E,) success weighted by optimal / max(optimal, driven) metres (evaluate.spl, in the program)."""
-  return jnp.where(played.success, optimal / jnp.maximum(jnp.maximum(optimal, played.metres), 1e-6), 0.0)
+  return episode_spl(played.success, optimal, played.metres)
 
 
 def make_play(env: ObjectNav, net, adaptation: Adaptation):

@@ -11,7 +11,6 @@ import numpy as np
 
 from jaxnav import checkpoint
 from jaxnav.algos.on_policy import CURVES
-from jaxnav.config import from_dict
 from jaxnav.envs.objnav import ACTIONS
 from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.plots import curves_plot
@@ -20,7 +19,7 @@ from jaxnav.tasks.objnav import compare, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, validate_savn
 from jaxnav.tasks.objnav.run import report
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
-from jaxnav.workflow import Job, Task, resumable
+from jaxnav.workflow import Job, Task, read_run, rescore, resumable
 
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
 
@@ -105,24 +104,14 @@ def run_savn(cfg: SavnConfig, job: Job):
 
 def load(path: Path, spec: SceneSpec):
   """(SavnConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint; CheckpointError if foreign."""
-  files = sorted((path / "checkpoints").glob("*.npz")) if path.is_dir() else [path]
-  if not files:
-    raise checkpoint.CheckpointError(f"{path}: no checkpoints/*.npz in this run directory")
-  trained, cfg, seed = {}, None, None
-  for f in files:
-    meta = checkpoint.read_meta(f)
-    if meta.get("task") != "objnav" or meta.get("meta") != "savn":
-      raise checkpoint.CheckpointError(
-        f"{f}: a checkpoint of {meta.get('task')!r} --meta {meta.get('meta')!r}, not objnav --meta savn"
-      )
+  c, files = read_run(path, SavnConfig, "objnav", "savn")
+  trained, seed, cfg = {}, None, c
+  for f, meta in files:
     try:
-      c = from_dict(SavnConfig, meta["config"])
       agent = savn_methods([meta["policy"]])[0][1]
-    except (KeyError, TypeError, ValueError) as e:
+    except (KeyError, ValueError) as e:
       raise checkpoint.CheckpointError(f"{f}: it does not fit this version of jaxnav ({e})") from None
-    if cfg is not None and c != cfg:
-      raise checkpoint.CheckpointError(f"{f}: trained with another config than {files[0]}")
-    cfg, seed = c, meta.get("seed")
+    seed = meta.get("seed")
     net, loss = make_net(c, spec, len(ACTIONS), agent), learned_loss(c.adapt_every)
     like = jax.eval_shape(
       lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": loss.init(kk)})(jax.random.split(k, c.seeds)),
@@ -135,23 +124,11 @@ def load(path: Path, spec: SceneSpec):
 
 def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   """jaxnav.eval's step: re-scores loaded checkpoints, adapting as they were trained to -> (summary, files)."""
-  cfg, trained, run_seed = loaded
-  cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes or SavnConfig().eval_episodes)
-  seed = seed if seed is not None else (run_seed or 0)
-  print(
-    f"jaxnav.eval: {', '.join(trained)} ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per split) -> {out}",
-    flush=True,
-  )
-  summary, files = report(
-    cfg, spec, trained, jax.random.split(jax.random.key(seed))[1], out, player(cfg), compare.SAVN_LAYOUTS
-  )
-  summary["run"] = {
-    "seeds": cfg.seeds,
-    "eval_episodes": cfg.eval_episodes,
-    "seed": seed,
-    "config": dataclasses.asdict(cfg),
-  }
-  return summary, files
+
+  def score(cfg, trained, key):
+    return report(cfg, spec, trained, key, out, player(cfg), compare.SAVN_LAYOUTS)
+
+  return rescore(loaded, episodes, seed, out, score, "seeds")
 
 
 SAVN = Task(

@@ -3,7 +3,7 @@ and the evaluation grid of horizons H and exploration steps N."""
 
 import dataclasses
 
-from jaxnav.algos.on_policy import ALGOS, Learning
+from jaxnav.algos.on_policy import ALGOS, Learning, updates_for
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import Network
 from jaxnav.spec import SceneSpec, SpecError
@@ -79,7 +79,7 @@ class RoomNavConfig:
 
   @property
   def updates(self) -> int:
-    return max(1, self.env_steps // (self.envs * self.rollout))
+    return updates_for(self.env_steps, self.envs, self.rollout)
 
   @property
   def steps_per_seed(self) -> int:

@@ -1,5 +1,5 @@
 """Guided RoomNav at the graph level, with the roadmap go-to controller as the sub-policy: no physics, so thousands of
-episodes run in milliseconds (the graph level of DESIGN.md's two levels).
+episodes run in milliseconds (the graph level of the two levels, README's Architecture).
 
 The controller knows only the robot's room and the rooms behind its doors: toward sub-target type u it crosses the
 door into a neighbour of type u if there is one, else a door drawn at random. A crossing costs the roadmap's

@@ -13,27 +13,32 @@ import numpy as np
 
 from jaxnav import checkpoint
 from jaxnav.algos.on_policy import CURVES
-from jaxnav.config import from_dict
 from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
-from jaxnav.tasks.roomnav import brm, guided, plots, roadmap, study
+from jaxnav.tasks.roomnav import brm, guided, plots, roadmap
 from jaxnav.tasks.roomnav import controller as ctrl
+from jaxnav.tasks.roomnav import evaluate as room_eval
+from jaxnav.tasks.roomnav import prior as room_prior
+from jaxnav.tasks.roomnav import trainer as room_trainer
 from jaxnav.tasks.roomnav.config import RoomNavConfig, validate
-from jaxnav.workflow import Job, Task, resumable
+from jaxnav.workflow import Job, Task, read_run, resumable
 
 RUNS = ("subpolicy", "controller")
 
 
 def nets(cfg: RoomNavConfig, env):
-  return (study.subpolicy_net(cfg, env), guided.controller_net(env.spec.num_rooms, cfg.controller.controller_hidden))
+  return (
+    room_trainer.subpolicy_net(cfg, env),
+    guided.controller_net(env.spec.num_rooms, cfg.controller.controller_hidden),
+  )
 
 
 def train_subpolicy(cfg: RoomNavConfig, job: Job, key):
   """The target-room-conditioned sub-policy μ(θ_target), every seed in one resumable program: (params (S, ...),
   curves, timing, training tasks)."""
-  env = study.make_env(cfg, job.spec, cfg.train_horizon)
-  trainer = study.make_trainer(cfg, env)
-  tasks = jax.jit(lambda: study.training_tasks(trainer, cfg))()
+  env = room_trainer.make_env(cfg, job.spec, cfg.train_horizon)
+  trainer = room_trainer.make_trainer(cfg, env)
+  tasks = jax.jit(lambda: room_trainer.training_tasks(trainer, cfg))()
   metres = np.asarray(tasks.pool.state.optimal)
   print(
     f"training tasks: {cfg.pool} houses; spawn to target room {np.median(metres):.1f} m median, "
@@ -55,11 +60,11 @@ def search_psi(cfg: RoomNavConfig, env, play, sub_params, ctrl_params, model: br
   success on the same validation episodes (horizon min H, N the first), per seed, and moves to the best; (S, 2)
   and the rounds' log."""
   seeds = jax.tree_util.tree_leaves(sub_params)[0].shape[0]
-  tasks = study.split_tasks(env, cfg.validation_seed, cfg.validation_episodes)
+  tasks = room_trainer.split_tasks(env, cfg.validation_seed, cfg.validation_episodes)
   n = cfg.n_values[0]
 
   def success(psi, k):  # psi (S, 2) -> (S,) validation success of BRM with those noise parameters
-    models = jax.vmap(study.with_psi, (None, 0))(model, psi)
+    models = jax.vmap(room_prior.with_psi, (None, 0))(model, psi)
     out, _ = jax.vmap(play, (0, 0, 0, None, 0, None, None))(
       sub_params, ctrl_params, models, tasks, jax.random.split(k, seeds), guided.BRM, n
     )
@@ -69,7 +74,7 @@ def search_psi(cfg: RoomNavConfig, env, play, sub_params, ctrl_params, model: br
   psi = np.tile([[cfg.psi0, cfg.psi1]], (seeds, 1))
   log = []
   for r in range(cfg.psi_search_rounds):
-    cands = np.stack([study.psi_candidates(*p) for p in psi])  # (S, 5, 2)
+    cands = np.stack([room_prior.psi_candidates(*p) for p in psi])  # (S, 5, 2)
     got = np.asarray(score(jnp.asarray(cands, jnp.float32), jax.random.fold_in(key, r)))
     best = got.argmax(1)
     psi = cands[np.arange(seeds), best]
@@ -97,21 +102,21 @@ def run_roomnav(cfg: RoomNavConfig, job: Job):
     flush=True,
   )
 
-  prior = jax.jit(lambda l: study.learn_prior(cfg, spec, l, k_prior))(tasks.pool.params.layout)
+  prior = jax.jit(lambda l: room_prior.learn_prior(cfg, spec, l, k_prior))(tasks.pool.params.layout)
   rooms = np.asarray(prior.rooms)
-  agreement = study.prior_agreement(spec, rooms)
+  agreement = room_prior.prior_agreement(spec, rooms)
   print(
     f"[prior] {cfg.prior} over {cfg.prior_houses} training houses: Spearman ρ with the hidden prior "
     f"{agreement['spearman']:.3f} over {agreement['pairs']} pairs",
     flush=True,
   )
 
-  train_env = study.make_env(cfg, spec, cfg.controller.controller_horizon)
+  train_env = room_trainer.make_env(cfg, spec, cfg.controller.controller_horizon)
   sub_net, ctrl_net = nets(cfg, train_env)
   blank = jax.vmap(ctrl_net.init)(jax.random.split(k_ctrl, cfg.seeds))  # read by no policy but the controller
-  val_env = study.make_env(cfg, spec, min(cfg.h_values))
+  val_env = room_trainer.make_env(cfg, spec, min(cfg.h_values))
   psi, psi_log = search_psi(cfg, val_env, guided.make_play(val_env, sub_net, ctrl_net), sub_params, blank, prior, k_psi)
-  models = jax.vmap(study.with_psi, (None, 0))(prior, jnp.asarray(psi, jnp.float32))
+  models = jax.vmap(room_prior.with_psi, (None, 0))(prior, jnp.asarray(psi, jnp.float32))
 
   C = cfg.controller
   pool = tasks.pool.params
@@ -188,10 +193,10 @@ def policy_runs(cfg: RoomNavConfig) -> list:
 def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models: brm.Model, key, out: Path):
   """Every policy on the same test episodes (seeds vmapped), up to the longest H: (summary, files)."""
   t0 = time.perf_counter()
-  env = study.make_env(cfg, spec, max(cfg.h_values))
+  env = room_trainer.make_env(cfg, spec, max(cfg.h_values))
   sub_net, ctrl_net = nets(cfg, env)
   play = jax.jit(jax.vmap(guided.make_play(env, sub_net, ctrl_net), (0, 0, 0, None, 0, None, None)))
-  tasks = jax.jit(lambda: study.split_tasks(env, cfg.unseen_seed, cfg.eval_episodes))()
+  tasks = jax.jit(lambda: room_trainer.split_tasks(env, cfg.unseen_seed, cfg.eval_episodes))()
   metres = np.asarray(jax.jit(lambda t: guided.spawn_metres(spec, t))(tasks))
   seeds = jax.tree_util.tree_leaves(sub_params)[0].shape[0]
   keys = jax.random.split(key, seeds)
@@ -200,7 +205,7 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
     o, s = play(sub_params, ctrl_params, models, tasks, keys, policy, n)
     outcomes[name] = jax.tree_util.tree_map(np.asarray, o)
     steps[name] = s
-    summary[name] = study.score(outcomes[name], cfg.h_values, metres, cfg.bins)
+    summary[name] = room_eval.score(outcomes[name], cfg.h_values, metres, cfg.bins)
     print(
       f"[eval] {name}: " + ", ".join(f"H{h} {summary[name][f'H{h}']['success']:.3f}" for h in cfg.h_values), flush=True
     )
@@ -208,7 +213,7 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
   comparisons = {f"brm − pure_subpolicy (N {n0})": {}, f"brm − lstm_controller (N {n0})": {}, "brm − random": {}}
   for h in cfg.h_values:
     for label, other in zip(comparisons, ("pure_subpolicy", "lstm_controller", "random")):
-      comparisons[label][f"H{h}"] = study.paired(outcomes["brm"], outcomes[other], h)
+      comparisons[label][f"H{h}"] = room_eval.paired(outcomes["brm"], outcomes[other], h)
   names = [name for name, _, _ in policy_runs(cfg)]
   text = plots.table(summary, names, cfg.h_values, cfg.bins, comparisons, seeds, cfg.eval_episodes)
   (out / "table.md").write_text(text)
@@ -272,7 +277,7 @@ def graph_level(cfg: RoomNavConfig, spec: SceneSpec, env, models: brm.Model, key
   houses (each seed's model): {f"{policy}_N{n}": score}."""
   horizon = max(cfg.h_values)
   crossings = roadmap.crossings_for(spec, horizon)
-  tasks = jax.jit(lambda: study.split_tasks(env, cfg.unseen_seed, cfg.roadmap_episodes))()
+  tasks = jax.jit(lambda: room_trainer.split_tasks(env, cfg.unseen_seed, cfg.roadmap_episodes))()
   metres = np.asarray(jax.jit(lambda t: guided.spawn_metres(spec, t))(tasks))
   episodes = jax.jit(jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings)))(
     tasks, jax.random.split(jax.random.fold_in(key, 1), cfg.roadmap_episodes)
@@ -282,7 +287,9 @@ def graph_level(cfg: RoomNavConfig, spec: SceneSpec, env, models: brm.Model, key
   for n in cfg.n_values:
     for name, policy in (("random", roadmap.RANDOM), ("pure_subpolicy", roadmap.PURE), ("brm", roadmap.BRM)):
       success, steps, decisions = play(models, episodes, policy, n)
-      out[f"{name}_N{n}"] = study.score(guided.Outcome(success, steps, decisions, None), cfg.h_values, metres, cfg.bins)
+      out[f"{name}_N{n}"] = room_eval.score(
+        guided.Outcome(success, steps, decisions, None), cfg.h_values, metres, cfg.bins
+      )
   print(
     "[graph level] " + ", ".join(f"{k} H{horizon} {v[f'H{horizon}']['success']:.3f}" for k, v in out.items()),
     flush=True,
@@ -302,17 +309,8 @@ def _guided_episode(outcome) -> int | None:
 
 def load(path: Path, spec: SceneSpec):
   """(RoomNavConfig, trained arrays, seed) from a run directory or its checkpoint; CheckpointError if foreign."""
-  f = path / "checkpoints" / "roomnav.npz" if path.is_dir() else path
-  if not f.exists():
-    raise checkpoint.CheckpointError(f"{path}: no checkpoints/roomnav.npz in this run directory")
-  meta = checkpoint.read_meta(f)
-  if meta.get("task") != "roomnav":
-    raise checkpoint.CheckpointError(f"{f}: a checkpoint of task {meta.get('task')!r}, not roomnav")
-  try:
-    cfg = from_dict(RoomNavConfig, meta["config"])
-  except (KeyError, TypeError) as e:
-    raise checkpoint.CheckpointError(f"{f}: its config does not fit this version of jaxnav ({e})") from None
-  env = study.make_env(cfg, spec, cfg.train_horizon)
+  cfg, ((f, meta),) = read_run(path, RoomNavConfig, "roomnav", pattern="roomnav.npz")
+  env = room_trainer.make_env(cfg, spec, cfg.train_horizon)
   sub_net, ctrl_net = nets(cfg, env)
   seeds = lambda init: jax.eval_shape(lambda k: jax.vmap(init)(jax.random.split(k, cfg.seeds)), jax.random.key(0))  # noqa: E731
   like = {
@@ -320,7 +318,9 @@ def load(path: Path, spec: SceneSpec):
     "controller": seeds(ctrl_net.init),
     "model": {
       k: jax.ShapeDtypeStruct((cfg.seeds,) + v.shape, v.dtype)
-      for k, v in jax.eval_shape(lambda: brm.mle_prior(spec, study.split_tasks(env, 0, 1).layout))._asdict().items()
+      for k, v in jax.eval_shape(lambda: brm.mle_prior(spec, room_trainer.split_tasks(env, 0, 1).layout))
+      ._asdict()
+      .items()
     },
   }
   return cfg, checkpoint.load(f, like)[0], meta.get("seed")
