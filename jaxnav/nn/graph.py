@@ -109,8 +109,8 @@ def gtn(channels: int, layers: int, width: int) -> Layer:
     adj_c = gcn_adjacency(meta_paths.apply(params["meta"], adj))  # (C, N, N)
     shared = (adj_c @ (words @ params["w"])).reshape(-1, width)  # (C·N, f)
     a = score @ adj_c.reshape(-1, adj_c.shape[-1]).T  # (..., C·N)
-    # a (..., C·N) term per hidden unit, which XLA fuses into one pass over the batch: 1.7x faster forward +
-    # backward on a CPU than a (..., C·N, f) tensor whose narrow f is the innermost axis
+    # a (..., C·N) term per hidden unit, which XLA fuses into one pass over the batch: faster forward + backward
+    # on a CPU than a (..., C·N, f) tensor whose narrow f is the innermost axis (eval/bench/README.md, GTN layer)
     return sum(params["node_out"][i] * jax.nn.relu(a * params["score"][i] + shared[:, i]) for i in range(width))
 
   return Layer(init, apply)

@@ -12,7 +12,7 @@ from jaxnav.splits import HELD_OUT_TARGETS, held_out
 
 @dataclasses.dataclass(frozen=True)
 class Scenes:
-  # 1,024 tasks are learnt by heart (success 0.14 on them, 0.08 on unseen houses after 5M steps): more generalise
+  # a pool of 1,024 tasks is learnt by heart, more generalise (eval/objnav/README.md, the default run)
   pool: int = option(8192, "training tasks (layout seeds 0 .. pool−1, trained targets)", min=1)
   held_out_targets: tuple = option(HELD_OUT_TARGETS, "comma-separated target classes kept for the unseen_targets split")
   unseen_seed: int = option(1_000_000, "first layout seed of the unseen splits (must exceed pool)", min=1)

@@ -40,8 +40,8 @@ class RoomNavConfig:
   rollout: int = option(20, "env steps per rollout", min=1)
   env_steps: int = option(640_000, "sub-policy training env steps per seed", min=1)
   train_horizon: int = option(100, "sub-policy episode limit in training (env steps)", min=1)
-  # PPO with 2 epochs x 2 minibatches at lr 1e-3 reaches the success of objnav's 4 x 4 at 5e-4 in half the time
-  # here (0.58 vs 0.66 after 640k steps, at 8.8k vs 4.6k env steps/s); A2C at 5e-4 learns nothing in 640k
+  # PPO with 2 epochs x 2 minibatches at lr 1e-3: chosen over objnav's 4 x 4 at 5e-4 for about half the time at
+  # a similar success, when the study was set up; A2C at 5e-4 learnt nothing in the default budget
   learning: Learning = option(factory=lambda: Learning(lr=1e-3, epochs=2, minibatches=2))
   network: Network = option(factory=Network)
   pool: int = option(4096, "training houses (layout seeds 0 .. pool−1)", min=1)
