@@ -65,3 +65,12 @@ def interrupted():
     return child.returncode, err
 
   return run
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+  """The xdist groups (`--dist loadgroup`): each test file is one group, so its module fixtures compile once, except
+  the end-to-end CLI cases, a group each, so that both workers share those minutes."""
+  for item in items:
+    name = item.module.__name__
+    item.add_marker(pytest.mark.xdist_group(item.nodeid if name == "test_cli" else name))
