@@ -40,9 +40,18 @@ class Learning:
   clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
 
 
-def updates_for(env_steps: int, envs: int, rollout: int) -> int:
-  """Whole updates of `envs` × `rollout` steps in a budget of `env_steps` per seed (at least one)."""
-  return max(1, env_steps // (envs * rollout))
+class Budget:
+  """A config's training budget, for configs with `env_steps` (per seed), `envs` and `rollout` fields."""
+
+  @property
+  def updates(self) -> int:
+    """Whole updates of `envs` × `rollout` steps in `env_steps` (at least one)."""
+    return max(1, self.env_steps // (self.envs * self.rollout))
+
+  @property
+  def steps_per_seed(self) -> int:
+    """Env steps each seed trains for: whole updates of envs × rollout."""
+    return self.updates * self.envs * self.rollout
 
 
 def learning_error(L: Learning) -> str | None:

@@ -2,7 +2,7 @@
 
 import dataclasses
 
-from jaxnav.algos.on_policy import ALGOS, Learning, learning_error, updates_for
+from jaxnav.algos.on_policy import ALGOS, Budget, Learning, learning_error
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import AGENTS, Network, canonical_agent
 from jaxnav.priors import Priors
@@ -24,7 +24,7 @@ class Scenes:
 
 
 @dataclasses.dataclass(frozen=True)
-class ObjNavConfig:
+class ObjNavConfig(Budget):
   """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three splits."""
 
   algo: tuple = option(("a2c",), "algorithms to train, comma-separated: a2c, ppo")
@@ -46,15 +46,6 @@ class ObjNavConfig:
   )
   c_twin_episodes: int = option(100, "unseen_scenes episodes per seed replayed on the MuJoCo C twin (0: skip)", min=0)
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
-
-  @property
-  def updates(self) -> int:
-    return updates_for(self.env_steps, self.envs, self.rollout)
-
-  @property
-  def steps_per_seed(self) -> int:
-    """Env steps each seed trains for: whole updates of envs × rollout."""
-    return self.updates * self.envs * self.rollout
 
 
 def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:

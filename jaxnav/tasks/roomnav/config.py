@@ -3,7 +3,7 @@ and the evaluation grid of horizons H and exploration steps N."""
 
 import dataclasses
 
-from jaxnav.algos.on_policy import ALGOS, Learning, updates_for
+from jaxnav.algos.on_policy import ALGOS, Budget, Learning
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import Network
 from jaxnav.spec import SceneSpec, SpecError
@@ -29,7 +29,7 @@ class Controller:
 
 
 @dataclasses.dataclass(frozen=True)
-class RoomNavConfig:
+class RoomNavConfig(Budget):
   """RoomNav (BRM): a target-room-conditioned sub-policy trained by the project's actor-critic; BRM's graph prior
   learnt from training houses, its noise searched on validation houses; random, the pure sub-policy, BRM and the
   LSTM controller scored on unseen houses for every H and N."""
@@ -76,14 +76,6 @@ class RoomNavConfig:
     ("0", "4", "8", "12", "16", "24"),
     "edges (metres from the spawn to the target room) of the success-vs-distance bins",
   )
-
-  @property
-  def updates(self) -> int:
-    return updates_for(self.env_steps, self.envs, self.rollout)
-
-  @property
-  def steps_per_seed(self) -> int:
-    return self.updates * self.envs * self.rollout
 
   @property
   def n_values(self) -> list:
