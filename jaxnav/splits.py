@@ -49,12 +49,24 @@ def training_params(env: ObjectNav, unseen: np.ndarray, n: int) -> EnvParams:
   return jax.vmap(lambda k: env.sample_params(k, ~unseen))(layout_keys(0, n))
 
 
-def split_tasks(env: ObjectNav, split: str, n: int, unseen: np.ndarray, unseen_seed: int) -> EnvParams:
-  """(n,) tasks of a split: seen_scenes are the first n training tasks (seeds 0..n−1, trained targets),
-  unseen_scenes the unseen seeds with trained targets, unseen_targets the same unseen seeds with held-out ones."""
+def split_seeds(split: str, unseen: np.ndarray, unseen_seed: int) -> tuple[int, np.ndarray]:
+  """(first layout seed, allowed targets (T,) bool) of a split: seen_scenes are the training tasks (seeds 0 ..,
+  trained targets), unseen_scenes the unseen seeds with trained targets, unseen_targets the same seeds with held-out
+  ones."""
   first = 0 if split == "seen_scenes" else unseen_seed
-  allowed = jnp.asarray(unseen if split == "unseen_targets" else ~unseen)
-  return jax.vmap(lambda k: env.sample_params(k, allowed))(layout_keys(first, n))
+  return first, np.asarray(unseen if split == "unseen_targets" else ~unseen)
+
+
+def seeded_tasks(env: ObjectNav, first, n: int, allowed) -> EnvParams:
+  """(n,) tasks of layout seeds first .. first + n − 1, targets among `allowed` (T,); `first` and `allowed` may be
+  traced, so that one compiled program draws every split."""
+  return jax.vmap(lambda k: env.sample_params(k, jnp.asarray(allowed)))(layout_keys(first, n))
+
+
+def split_tasks(env: ObjectNav, split: str, n: int, unseen: np.ndarray, unseen_seed: int) -> EnvParams:
+  """(n,) tasks of a split (see split_seeds)."""
+  first, allowed = split_seeds(split, unseen, unseen_seed)
+  return seeded_tasks(env, first, n, allowed)
 
 
 def optimal_distance(spec: SceneSpec, params: EnvParams) -> jax.Array:

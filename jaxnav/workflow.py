@@ -213,6 +213,23 @@ def resumable(
   return state, curves, timing
 
 
+def save_trained(job: Job, name: str, tree, cfg, timing: dict, count: float, unit: str, digits: int = 0, **meta):
+  """Prints how long run `name` trained (timing {"train_wall_s", "compile_s"}) and its rate in `count` `unit`, then
+  saves `tree` as checkpoints/NAME.npz with {"task", "policy": name, **meta, "seed", "config"}; returns the rate."""
+  rate = count / max(timing["train_wall_s"], 1e-9)
+  print(
+    f"[{name}] trained in {timing['train_wall_s']:.1f} s after {timing['compile_s']:.1f} s compiling "
+    f"({rate:,.{digits}f} {unit}/s)",
+    flush=True,
+  )
+  checkpoint.save(
+    job.out / "checkpoints" / f"{name}.npz",
+    tree,
+    {"task": job.task, "policy": name, **meta, "seed": job.run.seed, "config": dataclasses.asdict(cfg)},
+  )
+  return rate
+
+
 def read_run(path: Path, config: type, task: str, meta: str = "", pattern: str = "*.npz"):
   """(the run's config, [(checkpoint file, its metadata)]) of a run directory's checkpoints/`pattern` (or the one
   checkpoint `path`), sorted by name; CheckpointError naming the first file that is missing, of another task

@@ -1,4 +1,5 @@
-"""Shared fixtures: the default spec, env, 1,024 layouts compiled once; a SIGINT-on-cue runner for the train CLI."""
+"""Shared fixtures: the default spec, env, 1,024 layouts compiled once; every task's tiny CLI run, made once per
+worker; a SIGINT-on-cue runner for the train CLI."""
 
 import os
 import signal
@@ -19,6 +20,7 @@ os.environ["XLA_FLAGS"] = (
 import jax  # noqa: E402
 import numpy as np
 import pytest
+from tiny import CASES, tiny_toml
 
 from jaxnav.envs.objnav import ObjectNav
 from jaxnav.layout import make_generator
@@ -48,6 +50,34 @@ def layouts(sample_batch):
   return jax.tree_util.tree_map(np.asarray, batch)
 
 
+@pytest.fixture(scope="session")
+def tiny_spec_file(tmp_path_factory):
+  path = tmp_path_factory.mktemp("spec") / "tiny.toml"
+  path.write_text(tiny_toml())
+  return path
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory, tiny_spec_file):
+  """trained(task, meta) -> (argv naming the task and spec, out folder) of `jaxnav.train` on the tiny flags of
+  CASES[(task, meta)]. Made once per worker: tests/test_cli.py re-scores it, the task's own tests read it (the
+  same xdist group, see below)."""
+  from jaxnav.train import main as train_main
+
+  runs = {}
+
+  def get(task: str, meta: str):
+    if (task, meta) not in runs:
+      spec, flags, _ = CASES[task, meta]
+      base = ["--task", task, "--meta", meta] + (["--spec", str(tiny_spec_file)] if spec == "tiny" else [])
+      out = tmp_path_factory.mktemp(f"{task}-{meta}") / "run"
+      assert train_main(base + flags + ["--out", str(out)]) == 0
+      runs[task, meta] = base, out
+    return runs[task, meta]
+
+  return get
+
+
 @pytest.fixture
 def interrupted():
   """run(argv, prefix) -> (exit status, stderr) of `python -m jaxnav.train argv`, sent SIGINT as soon as it prints
@@ -67,10 +97,18 @@ def interrupted():
   return run
 
 
+# The end-to-end CLI cases whose run another test file reads too: they join that file's xdist group.
+SHARED_RUNS = {"keys-none": "test_workflow", "keys-maml": "test_keys_maml"}
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-  """The xdist groups (`--dist loadgroup`): each test file is one group, so its module fixtures compile once, except
-  the end-to-end CLI cases, a group each, so that both workers share those minutes."""
+  """The xdist groups (`--dist loadgroup`): each test file is one group, so its module fixtures compile once; the
+  end-to-end CLI cases are a group each, so that both workers share those minutes, except those whose run another
+  file reads (SHARED_RUNS). The CLI cases go last, so that a shared run is made by the file that reads it most."""
   for item in items:
     name = item.module.__name__
-    item.add_marker(pytest.mark.xdist_group(item.nodeid if name == "test_cli" else name))
+    case = item.callspec.id if name == "test_cli" and hasattr(item, "callspec") else None
+    group = SHARED_RUNS.get(case, item.nodeid) if case else name
+    item.add_marker(pytest.mark.xdist_group(group))
+  items.sort(key=lambda item: item.module.__name__ == "test_cli")

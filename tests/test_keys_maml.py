@@ -8,46 +8,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny import KEYS_MAML
 
 from jaxnav import checkpoint
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
 from jaxnav.train import main
 
-TINY = [
-  "--meta",
-  "maml",
-  "--seeds",
-  "2",
-  "--iterations",
-  "4",
-  "--meta-batch",
-  "2",
-  "--trajectories",
-  "4",
-  "--houses",
-  "4",
-  "--train-models",
-  "2",
-  "--unseen-models",
-  "2",
-  "--eval-tasks",
-  "2",
-  "--task-episodes",
-  "8",
-  "--adapt-updates",
-  "2",
-  "--onehot-ablation",
-  "--log-every",
-  "2",
-]
+TINY = ["--meta", "maml", *KEYS_MAML]
 
 
 @pytest.fixture(scope="module")
-def study_run(tmp_path_factory):
-  """One tiny study through the CLI (both target encodings share one compiled program)."""
-  out = tmp_path_factory.mktemp("maml") / "run"
-  assert main(TINY + ["--out", str(out)]) == 0
+def study_run(trained):
+  """One tiny study through the CLI (both target encodings share one compiled program; tests/test_cli.py's)."""
+  out = trained("keys", "maml")[1]
   return out, json.loads((out / "summary.json").read_text())
 
 

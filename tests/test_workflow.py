@@ -14,6 +14,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from tiny import KEYS_FULL, KEYS_TINY
 
 from jaxnav import checkpoint
 from jaxnav import eval as jaxnav_eval
@@ -23,23 +24,7 @@ from jaxnav.tasks.keys.run import train_variant
 from jaxnav.train import main
 from jaxnav.workflow import Job, RunConfig
 
-TINY = [
-  "--models",
-  "2",
-  "--inits",
-  "2",
-  "--train-episodes",
-  "60",
-  "--eval-episodes",
-  "8",
-  "--houses",
-  "16",
-  "--log-every",
-  "5",
-  "--checkpoint-every",
-  "10",
-]
-FULL = TINY + ["--pretrain-steps", "100", "--embodied-episodes", "2"]
+TINY, FULL = KEYS_TINY, KEYS_FULL
 
 
 def arrays(path):
@@ -77,11 +62,9 @@ def exit_code(argv, capsys) -> tuple[int, str]:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-  """One uninterrupted run, both variants, with TensorBoard events."""
-  out = tmp_path_factory.mktemp("workflow") / "full"
-  assert main(FULL + ["--tensorboard", "--out", str(out)]) == 0
-  return out
+def run(trained):
+  """One uninterrupted run, both variants, with TensorBoard events (FULL; tests/test_cli.py re-scores it)."""
+  return trained("keys", "none")[1]
 
 
 def test_run_writes_outputs_logs_and_checkpoints(run):

@@ -1,4 +1,5 @@
-"""Tiny settings the tests share: a two-room house spec and an objnav config that trains in seconds."""
+"""Tiny settings the tests share: a two-room house spec, an objnav config that trains in seconds, and every
+registered task's tiny end-to-end run (flags, what its summary must hold)."""
 
 import tomllib
 
@@ -38,3 +39,50 @@ def tiny_config(**kw) -> ObjNavConfig:
     scenes=Scenes(pool=32, train_horizon=30, eval_horizon=30),
     **kw,
   )
+
+
+KEYS_TINY = (
+  "--models 2 --inits 2 --train-episodes 60 --eval-episodes 8 --houses 16 --log-every 5 --checkpoint-every 10".split()
+)
+KEYS_FULL = KEYS_TINY + ["--pretrain-steps", "100", "--embodied-episodes", "2"]  # both variants, the robot too
+KEYS_MAML = (
+  "--seeds 2 --iterations 4 --meta-batch 2 --trajectories 4 --houses 4 --train-models 2 --unseen-models 2 "
+  "--eval-tasks 2 --task-episodes 8 --adapt-updates 2 --onehot-ablation --log-every 2"
+).split()
+
+# (task, meta) -> (spec: "tiny" (the two-room house) or "default", flags of its tiny run, what its summary must
+# hold: {key: required subkeys}). The keys runs are also tests/test_workflow.py's and tests/test_keys_maml.py's.
+CASES = {
+  ("keys", "none"): (
+    "default",
+    KEYS_FULL + ["--tensorboard"],
+    {"unseen_envs": {"gcn", "random", "oracle"}, "embodied": {"gcn", "random", "oracle"}},
+  ),
+  ("keys", "maml"): ("default", KEYS_MAML, {"unseen_target": {"maml", "no_adapt", "finetune", "scratch"}}),
+  ("objnav", "none"): (
+    "tiny",
+    "--algo ppo --envs 8 --rollout 5 --env-steps 200 --pool 8 --eval-episodes 8 --c-twin-episodes 2 "
+    "--trajectories 2 --eval-horizon 20 --hidden 16 --minibatches 2 --epochs 1 --log-every 5".split(),
+    {"ppo": {"seen_scenes", "unseen_scenes", "unseen_targets"}, "c_twin": {"ppo"}},
+  ),
+  ("objnav", "savn"): (
+    "tiny",
+    "--agent savn --envs 4 --episodes 8 --pool 8 --eval-episodes 4 --trajectories 2 --train-horizon 24 "
+    "--eval-horizon 24 --hidden 8 --log-every 1".split(),
+    {"savn": {"seen_scenes", "unseen_scenes", "unseen_targets"}, "random": {"unseen_scenes"}},
+  ),
+  ("objnav", "maml"): (
+    "tiny",
+    "--iterations 2 --meta-batch 2 --trajectories 2 --houses 4 --eval-tasks 2 --task-episodes 2 --adapt-updates 2 "
+    "--train-horizon 12 --hidden 8 --log-every 1".split(),
+    {"maml": {"unseen_target", "unseen_scene_type", "both_unseen"}, "no_adapt": {"both_unseen"}},
+  ),
+  ("roomnav", "none"): (
+    "tiny",
+    "--core ff --algo a2c --env-steps 2560 --envs 16 --rollout 20 --pool 64 --prior-houses 32 "
+    "--validation-episodes 8 --psi-search-rounds 0 --controller-updates 1 --controller-envs 4 "
+    "--controller-horizon 60 --horizons 60,120 --exploration-steps 30 --eval-episodes 8 --roadmap-episodes 8 "
+    "--log-every 4".split(),
+    {"brm": {"H60", "H120"}, "lstm_controller": {"H60"}, "random": {"H120"}},
+  ),
+}

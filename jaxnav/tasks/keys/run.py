@@ -14,7 +14,7 @@ from jaxnav.tasks.keys import report
 from jaxnav.tasks.keys import trainer as ktrain
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig, validate_keys, validate_maml
 from jaxnav.tasks.keys.plots import keys_curves, maml_adaptation, maml_training, pretraining_curves
-from jaxnav.workflow import Job, Task, resumable
+from jaxnav.workflow import Job, Task, resumable, save_trained
 
 
 def variants(cfg: KeysConfig) -> list:
@@ -68,20 +68,11 @@ def run_study(cfg: KeysConfig, job: Job):
   for name, pretrained in variants(cfg):
     params, houses, curves[name], t = train_variant(cfg, job, name, pretrained, k_train)
     episodes = cfg.agents * cfg.train_episodes
-    print(
-      f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
-      f"({episodes / t['train_wall_s']:,.0f} episodes/s)",
-      flush=True,
-    )
-    checkpoint.save(
-      out / "checkpoints" / f"{name}.npz",
-      {"params": params, "houses": houses},
-      {"task": "keys", "policy": name, "seed": job.run.seed, "config": dataclasses.asdict(cfg)},
-    )
+    rate = save_trained(job, name, {"params": params, "houses": houses}, cfg, t, episodes, "episodes")
     trained[name] = params, houses
     timing[name] = {
       **t,
-      "episodes_per_s": round(episodes / t["train_wall_s"]),
+      "episodes_per_s": round(rate),
       "episodes_to_0.8": kev.episodes_to_reach(curves[name], cfg, 0.8),
       "episodes_to_0.9": kev.episodes_to_reach(curves[name], cfg, 0.9),
     }

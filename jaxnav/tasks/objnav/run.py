@@ -2,7 +2,6 @@
 the batched MJX houses as resumable runs, then scored on the three splits beside the random policy and on the
 MuJoCo C twin, the papers' orderings tested; and loading them for jaxnav.eval."""
 
-import dataclasses
 import time
 from pathlib import Path
 
@@ -15,13 +14,13 @@ from jaxnav.envs.objnav import ACTIONS
 from jaxnav.nn.actor_critic import AGENTS, canonical_agent
 from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
-from jaxnav.splits import SPLITS, held_out, optimal_steps, split_tasks
+from jaxnav.splits import SPLITS, held_out, optimal_steps, seeded_tasks, split_seeds
 from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.config import ObjNavConfig, validate
 from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, training_tasks
-from jaxnav.workflow import Job, Task, read_run, rescore, resumable
+from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
 
 def runs(cfg: ObjNavConfig) -> list:
@@ -75,24 +74,8 @@ def run_study(cfg: ObjNavConfig, job: Job):
     params, curves[name], t = train_one(cfg, job, name, algo, agent, k_train, tasks)
     if not devices.is_primary():
       continue
-    rate = cfg.seeds * cfg.steps_per_seed / max(t["train_wall_s"], 1e-9)
-    print(
-      f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
-      f"({rate:,.0f} env steps/s)",
-      flush=True,
-    )
-    checkpoint.save(
-      job.out / "checkpoints" / f"{name}.npz",
-      params,
-      {
-        "task": "objnav",
-        "policy": name,
-        "algo": algo,
-        "agent": agent,
-        "seed": job.run.seed,
-        "config": dataclasses.asdict(cfg),
-      },
-    )
+    steps = cfg.seeds * cfg.steps_per_seed
+    rate = save_trained(job, name, params, cfg, t, steps, "env steps", algo=algo, agent=agent)
     trained[name] = (agent, params)
     timing[name] = {**t, "env_steps_per_s": round(rate)}
   if not devices.is_primary():
@@ -133,8 +116,9 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
   first_name, (_, first) = next(iter(trained.items()))  # the random policy runs its program; its parameters go unread
   summary, rooms, c_twin, paired = {}, {}, {}, {}
   t0 = time.perf_counter()
+  draw = jax.jit(lambda first, allowed: seeded_tasks(env, first, n, allowed))  # one program for every split
   for i, split in enumerate(SPLITS):
-    tasks = jax.jit(lambda: split_tasks(env, split, n, unseen, cfg.scenes.unseen_seed))()
+    tasks = draw(*split_seeds(split, unseen, cfg.scenes.unseen_seed))
     facts = ev.episode_facts(env, tasks)
     keys = jax.random.split(jax.random.fold_in(key, i), seeds)
     outcomes = {"random": plays[first_name](first, tasks, keys, ev.MODES.index("random"))}

@@ -3,7 +3,6 @@ agents with and without SAVN's test-time adaptation (`--agent gcn_input,savn,gtn
 meta-trained as resumable runs, then scored on the three splits adapting as they go, beside the random policy,
 with the papers' orderings tested; and loading them for jaxnav.eval."""
 
-import dataclasses
 from pathlib import Path
 
 import jax
@@ -19,7 +18,7 @@ from jaxnav.tasks.objnav import compare, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, validate_savn
 from jaxnav.tasks.objnav.run import report
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
-from jaxnav.workflow import Job, Task, read_run, rescore, resumable
+from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
 
@@ -62,28 +61,11 @@ def run_savn(cfg: SavnConfig, job: Job):
     )
     params = jax.tree_util.tree_map(np.asarray, state.params)
     episodes = cfg.seeds * cfg.updates * cfg.envs
-    print(
-      f"[{name}] trained in {t['train_wall_s']:.1f} s after {t['compile_s']:.1f} s compiling "
-      f"({episodes / max(t['train_wall_s'], 1e-9):,.1f} episodes/s)",
-      flush=True,
-    )
-    checkpoint.save(
-      job.out / "checkpoints" / f"{name}.npz",
-      params,
-      {
-        "task": "objnav",
-        "meta": "savn",
-        "policy": name,
-        "agent": agent,
-        "adapts": adapts,
-        "seed": job.run.seed,
-        "config": dataclasses.asdict(cfg),
-      },
-    )
+    rate = save_trained(job, name, params, cfg, t, episodes, "episodes", 1, meta="savn", agent=agent, adapts=adapts)
     trained[name] = (agent, params)
     timing[name] = {
       **{k: round(v, 2) for k, v in t.items()},
-      "episodes_per_s": round(episodes / max(t["train_wall_s"], 1e-9), 1),
+      "episodes_per_s": round(rate, 1),
     }
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
   summary, files = (
