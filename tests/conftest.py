@@ -98,7 +98,12 @@ def interrupted():
 
 
 # The end-to-end CLI cases whose run another test file reads too: they join that file's xdist group.
-SHARED_RUNS = {"keys-none": "test_workflow", "keys-maml": "test_keys_maml"}
+SHARED_RUNS = {
+  "keys-none": "test_workflow",
+  "keys-maml": "test_keys_maml",
+  "objnav-none": "test_objnav",
+  "roomnav-none": "test_roomnav",
+}
 
 
 @pytest.hookimpl(tryfirst=True)

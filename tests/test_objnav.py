@@ -1,6 +1,8 @@
 """The objnav study: GAE and the PPO/A2C losses against hand computations, a tiny house learnt end to end, one
 compilation per chunk size, the CLIs on a tiny run (train, eval, bad input)."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,6 +14,7 @@ from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos.on_policy import shard_local_minibatches
 from jaxnav.eval import main as eval_main
 from jaxnav.fit import fit
+from jaxnav.splits import SPLITS
 from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 from jaxnav.train import main as train_main
 
@@ -171,3 +174,17 @@ def test_bad_input_exits_2(tmp_path, capsys):
   code = eval_main(["--task", "objnav", "--checkpoint", str(keys_ckpt), "--out", str(tmp_path / "e")])
   err = capsys.readouterr().err
   assert code == 2 and "not objnav" in err and err.count("\n") == 1
+
+
+def test_run_scores_every_split_replays_the_c_twin_and_plots(trained):
+  """tests/test_cli.py's tiny objnav run: every policy (greedy, sampled, random) on every split with its CIs, the
+  C twin's replay of seed 0's first episodes, and the figures."""
+  _, out = trained("objnav", "none")
+  summary = json.loads((out / "summary.json").read_text())
+  for agent in ("ppo", "ppo_sampled", "random"):
+    for split in SPLITS:
+      assert {"success", "success_ci", "spl", "spl_ci", "success_l5", "spl_l5"} <= set(summary[agent][split])
+  twin = summary["c_twin"]["ppo"]
+  assert twin["episodes"] == summary["run"]["seeds"] * 2
+  for png in ("curves.png", "trajectories.png"):
+    assert (out / png).stat().st_size > 10_000, png

@@ -1,6 +1,8 @@
 """RoomNav and BRM: the posterior and planner against hand-computed cases, the prior against the spec's hidden one, the
 env's targets and reward, the graph level against the numpy peer, and the CLI end to end."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -205,3 +207,16 @@ def test_bad_roomnav_settings_exit_2(argv, message, capsys, tmp_path):
   err = capsys.readouterr().err
   assert e.value.code == 2 and message in err and err.count("\n") == 1, err
   assert not out.exists()
+
+
+def test_run_compares_policies_on_paired_episodes_and_draws_brms_figures(trained):
+  """tests/test_cli.py's tiny roomnav run: each comparison is the difference of its two policies' success at every
+  H, and BRM's figures are drawn."""
+  _, out = trained("roomnav", "none")
+  summary = json.loads((out / "summary.json").read_text())
+  for label, rows in summary["comparisons"].items():
+    first, other = (name.split(" (")[0] for name in label.split(" − "))
+    for h, row in rows.items():
+      assert row["diff"] == pytest.approx(summary[first][h]["success"] - summary[other][h]["success"]), (label, h)
+  for png in ("success_vs_distance.png", "controller_vs_brm.png", "prior.png", "roadmap.png", "subpolicy_curves.png"):
+    assert (out / png).stat().st_size > 10_000, png
