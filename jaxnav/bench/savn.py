@@ -35,17 +35,19 @@ def bench_config(batch: int, horizon: int, pool: int) -> SavnConfig:
   )
 
 
-def _loop_setup(spec, scenes, cfg: SavnConfig, k: int):
-  """Worker k of the loop peer: allenai/savn's worker, one gymnasium env per scene, cycled through."""
+def _torch_trainer(kind: str, spec, cfg: SavnConfig, k: int, *scenes):
+  """Worker k's torch_savn trainer `kind` (LoopTrainer, or VmapTrainer given the scenes), pinned to core k, one
+  torch thread."""
   pin(k)
   import torch
 
   torch.set_num_threads(1)
-  from jaxnav.bench.torch_savn import LoopTrainer
+  from jaxnav.bench import torch_savn
 
-  envs = [mujoco_c.MujocoObjectNav(spec, *s) for s in scenes]
-  trainer = LoopTrainer(
+  trainer = getattr(torch_savn, kind)
+  return trainer(
     spec,
+    *scenes,
     adaptation(cfg, True),
     cfg.learning,
     cfg.scenes.train_horizon,
@@ -53,6 +55,12 @@ def _loop_setup(spec, scenes, cfg: SavnConfig, k: int):
     cfg.network.class_dim,
     seed=k,
   )
+
+
+def _loop_setup(spec, scenes, cfg: SavnConfig, k: int):
+  """Worker k of the loop peer: allenai/savn's worker, one gymnasium env per scene, cycled through."""
+  trainer = _torch_trainer("LoopTrainer", spec, cfg, k)
+  envs = [mujoco_c.MujocoObjectNav(spec, *s) for s in scenes]
   done = [0]
 
   def work(episodes: int):
@@ -66,22 +74,7 @@ def _loop_setup(spec, scenes, cfg: SavnConfig, k: int):
 
 def _vmap_setup(spec, scenes, cfg: SavnConfig, k: int):
   """Worker k of the torch.func peer: its share of the batch's episodes, one batched update per order."""
-  pin(k)
-  import torch
-
-  torch.set_num_threads(1)
-  from jaxnav.bench.torch_savn import VmapTrainer
-
-  trainer = VmapTrainer(
-    spec,
-    scenes,
-    adaptation(cfg, True),
-    cfg.learning,
-    cfg.scenes.train_horizon,
-    cfg.network.hidden,
-    cfg.network.class_dim,
-    seed=k,
-  )
+  trainer = _torch_trainer("VmapTrainer", spec, cfg, k, scenes)
 
   def work(updates: int):
     for _ in range(updates):
