@@ -71,9 +71,24 @@ def build(cls, values: dict, base=None):
   return dataclasses.replace(base, **kwargs)
 
 
+def _nest(cls, base, data: dict) -> dict:
+  """`data` with the keys that name a field of a nested config moved into it: a config written before those fields
+  were grouped (text-MAML's Settings) reads as it did."""
+  names, data = {f.name for f in dataclasses.fields(cls)}, dict(data)
+  for f in dataclasses.fields(cls):
+    nested = getattr(base, f.name)
+    if dataclasses.is_dataclass(nested):
+      inner = {g.name for g in dataclasses.fields(nested)}
+      moved = {k: data.pop(k) for k in [k for k in data if k not in names and k in inner]}
+      if moved:
+        data[f.name] = {**data.get(f.name, {}), **moved}
+  return data
+
+
 def from_dict(cls, data: dict, base=None):
   """A config from its `dataclasses.asdict` (JSON round-tripped: lists back to tuples); TypeError if foreign."""
   base = cls() if base is None else base
+  data = _nest(cls, base, data)
   unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
   if unknown:
     raise TypeError(f"{cls.__name__} has no field {sorted(unknown)[0]!r}")

@@ -102,6 +102,7 @@ SHARED_RUNS = {
   "keys-none": "test_workflow",
   "keys-maml": "test_keys_maml",
   "objnav-none": "test_objnav",
+  "objnav-maml": "test_objnav_maml",
   "roomnav-none": "test_roomnav",
 }
 

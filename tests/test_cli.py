@@ -16,13 +16,7 @@ def test_every_registered_task_has_a_case():
   assert set(CASES) == set(TASKS)
 
 
-# objnav --meta maml traces for ~5 minutes (the vmapped nested scans of its episodes): opt-in with `-m slow`
-SLOW = {("objnav", "maml")}
-
-
-@pytest.mark.parametrize(
-  "task", [pytest.param(t, marks=[pytest.mark.slow] if t in SLOW else []) for t in CASES], ids=lambda t: "-".join(t)
-)
+@pytest.mark.parametrize("task", list(CASES), ids=lambda t: "-".join(t))
 def test_train_then_eval_reproduces_the_scores(task, trained, tmp_path):
   base, out = trained(*task)
   required = CASES[task][2]

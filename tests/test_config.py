@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from jaxnav.algos.text_maml import Settings
 from jaxnav.config import flat_fields, from_dict
 from jaxnav.tasks import TASKS
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig
@@ -57,7 +58,7 @@ def test_shipped_recipes_parse():
   name, task, _, cfg, run = parse(["--config", str(RECIPES / "keys.toml")])
   assert (name, type(cfg), cfg.models, cfg.inits, cfg.train_episodes, run.seed) == ("keys", KeysConfig, 20, 10, 1000, 0)
   _, task, args, cfg, _ = parse(["--config", str(RECIPES / "keys_maml.toml")])
-  assert (args.meta, type(cfg), cfg.seeds, cfg.onehot_ablation, cfg.splits.model_support) == (
+  assert (args.meta, type(cfg), cfg.maml.seeds, cfg.onehot_ablation, cfg.splits.model_support) == (
     "maml",
     MamlConfig,
     3,
@@ -86,7 +87,7 @@ def test_help_lists_every_flag_of_the_task_with_its_default_and_help(name, meta,
 
 
 def test_configs_survive_their_json_round_trip():
-  for cfg in (KeysConfig(models=3), MamlConfig(seeds=2)):
+  for cfg in (KeysConfig(models=3), MamlConfig(maml=Settings(seeds=2))):
     assert from_dict(type(cfg), json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
   with pytest.raises(TypeError):
     from_dict(KeysConfig, {"modles": 3})

@@ -11,6 +11,7 @@ import pytest
 from tiny import KEYS_MAML
 
 from jaxnav import checkpoint
+from jaxnav.algos.text_maml import Settings
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
 from jaxnav.train import main
@@ -54,17 +55,18 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
 def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   """Study.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
   out, _ = study_run
-  cfg = MamlConfig(
+  settings = Settings(
+    seeds=2,
     train_models=2,
     unseen_models=2,
-    splits=Splits(houses=4, model_support=""),
     iterations=4,
     meta_batch=2,
     trajectories=4,
     eval_tasks=2,
     task_episodes=8,
     adapt_updates=2,
-  )  # TINY's
+  )
+  cfg = MamlConfig(splits=Splits(houses=4, model_support=""), maml=settings)  # TINY's
   seed_keys = jax.random.split(jax.random.key(0), 2)
   results = jax.jit(jax.vmap(km.make_study(cfg, spec).run))(seed_keys)
   curves = np.load(out / "curves.npz")
@@ -91,12 +93,12 @@ def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path
 
 
 def test_tasks_come_from_their_scenario(spec):
-  cfg = MamlConfig(splits=Splits(houses=4, model_support=""), train_models=2, unseen_models=2)
+  cfg = MamlConfig(splits=Splits(houses=4, model_support=""), maml=Settings(train_models=2, unseen_models=2))
   study = km.make_study(cfg, spec)
   _, can_host = jax.jit(study.sample_houses)(jax.random.key(0))
   weights = study.task_weights(can_host, ~study.seen_model, study.unseen_target)  # both_unseen
   tasks = np.asarray(study.sample_tasks(jax.random.key(1), weights, 64))
-  assert (tasks[:, 0] >= cfg.train_models).all()
+  assert (tasks[:, 0] >= cfg.maml.train_models).all()
   assert np.isin(np.asarray(spec.target_names)[tasks[:, 1]], cfg.splits.held_out_targets).all()
   assert np.asarray(can_host)[tasks[:, 0]].any(1)[np.arange(64), tasks[:, 1]].all()  # a house can host it
 

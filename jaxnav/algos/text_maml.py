@@ -2,15 +2,47 @@
 drawn from the models and targets a scenario allows; the test scenarios; the four methods compared, each
 adapted by Algorithm 2 from its own start. A task supplies its houses, its episodes and its loss."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.algos import maml
+from jaxnav.config import option
 from jaxnav.layout import categorical
 from jaxnav.spec import SceneSpec, placement_models
 
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+  """text-MAML's settings, the same in every task that runs it (a nested config: its fields are flags without a
+  prefix); the defaults are the keys study's, a task's config names its own."""
+
+  seeds: int = option(3, "independent repetitions of the whole study (one vmap)", min=1)
+  train_models: int = option(8, "placement models (scene types) of meta-training", min=1)
+  unseen_models: int = option(4, "new placement models of the scenarios with an unseen scene type", min=1)
+  unseen_model_seed: int = option(500, "unseen model k is random_ruleset(spec, seed + k)", min=0)
+  iterations: int = option(300, "N: outer (meta) updates (text-MAML: 500)", min=1)
+  meta_batch: int = option(16, "tasks per outer update (text-MAML: 5 per scene type)", min=1)
+  trajectories: int = option(
+    10, "K: episodes per inner step, per outer loss and per adaptation update (text-MAML: 20)", min=1
+  )
+  inner_steps: int = option(1, "inner SGD steps per task", min=1)
+  inner_lr: float = option(0.5, "alpha: inner and adaptation SGD step")
+  outer_lr: float = option(1e-3, "beta: outer Adam learning rate (also the plain agent's)")
+  learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array (distil-adapt's α per parameter set)")
+  first_order: bool = option(False, "first-order MAML (no second derivatives)")
+  adapt_updates: int = option(10, "Algorithm 2 updates per test task", min=0)
+  eval_tasks: int = option(8, "test tasks per scenario (and validation tasks of a grid)", min=1)
+  task_episodes: int = option(100, "evaluation episodes per test task", min=1)
+
+  @property
+  def episodes_per_update(self) -> int:
+    """Episodes one outer update consumes: K per inner step and K for the outer loss, per task."""
+    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
 
 
 def model_stack(spec: SceneSpec, first: int, n: int, unseen_first: int, unseen_n: int, support: str) -> np.ndarray:

@@ -10,6 +10,7 @@ import numpy as np
 
 from jaxnav import optim
 from jaxnav.algos import maml
+from jaxnav.algos.text_maml import Settings
 from jaxnav.bench.timing import median_rate
 from jaxnav.spec import load_spec
 from jaxnav.tasks.keys import maml as km
@@ -22,23 +23,23 @@ def run(args) -> dict:
   as one vmapped program vs the same grid points one after another."""
   spec = load_spec(args.spec)
   tmap = jax.tree_util.tree_map
-  cfg = MamlConfig(trajectories=args.trajectories)
+  cfg = MamlConfig(maml=Settings(trajectories=args.trajectories))
   study = km.make_study(cfg, spec)
   k_houses, k_init, k_tasks, k_grid = jax.random.split(jax.random.key(args.seed), 4)
   houses, can_host = jax.jit(study.sample_houses)(k_houses)
   sample = study.make_sampler(houses, can_host)
   weights = study.task_weights(can_host, study.seen_model, ~study.unseen_target)
-  meta, state = study.meta_init(study.init(k_init), cfg.inner_lr)
-  opt = optim.adam(cfg.outer_lr)
+  meta, state = study.meta_init(study.init(k_init), cfg.maml.inner_lr)
+  opt = optim.adam(cfg.maml.outer_lr)
 
   def draw(key, n, weights):
     """A meta-batch of n tasks drawn by `weights`: (inner (n, 1, K) and outer (n, K)) loss batches."""
     k_t, k_i, k_o = jax.random.split(key, 3)
     tasks = study.sample_tasks(k_t, weights, n)
-    inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.trajectories)))(
+    inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.maml.trajectories)))(
       jax.random.split(k_i, n), tasks
     )
-    return inner, jax.vmap(lambda k, t: sample(k, t, cfg.trajectories))(jax.random.split(k_o, n), tasks)
+    return inner, jax.vmap(lambda k, t: sample(k, t, cfg.maml.trajectories))(jax.random.split(k_o, n), tasks)
 
   batches = jax.jit(draw, static_argnums=1)
 
@@ -73,7 +74,7 @@ def run(args) -> dict:
         "loop_ms": round(1e3 / loop, 2),
         "speedup": round(vmapped / loop, 2),
         "vmapped_compile_s": round(compile_s, 2),
-        "episodes": n * cfg.trajectories * 2,
+        "episodes": n * cfg.maml.trajectories * 2,
         "vmapped_ms_all": [round(1e3 / r, 2) for r in v_rates],
         "loop_ms_all": [round(1e3 / r, 2) for r in l_rates],
       }
@@ -81,7 +82,7 @@ def run(args) -> dict:
     print(f"meta-batch {n}: vmapped {1e3 / vmapped:.1f} ms, loop {1e3 / loop:.1f} ms per meta-update", flush=True)
 
   # ---------------- (N, α, β) grid search: meta-train each (α, β) with snapshots at every N, score each snapshot
-  g_cfg = dataclasses.replace(cfg, meta_batch=args.grid_meta_batch)
+  g_cfg = dataclasses.replace(cfg, maml=dataclasses.replace(cfg.maml, meta_batch=args.grid_meta_batch))
   g_study = km.make_study(g_cfg, spec)
   k_val, k_run = jax.random.split(k_grid)
   val_inner, val_outer = batches(
@@ -123,8 +124,8 @@ def run(args) -> dict:
   )
   return {
     "benchmark": "maml",
-    "trajectories": cfg.trajectories,
-    "inner_steps": cfg.inner_steps,
+    "trajectories": cfg.maml.trajectories,
+    "inner_steps": cfg.maml.inner_steps,
     "second_order": True,
     "repeats": args.repeats,
     "meta_update": rows,

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+from jaxnav.algos.text_maml import Settings
 from jaxnav.config import option
 from jaxnav.spec import SceneSpec, SpecError
 from jaxnav.splits import HELD_OUT_TARGETS, held_out
@@ -68,34 +69,13 @@ class MamlConfig:
   """text-MAML on the keys task: meta-train (Algorithm 1) on (placement model, target) tasks, meta-adapt
   (Algorithm 2) in three scenarios, against fine-tuning, no adaptation and training from scratch."""
 
-  seeds: int = option(3, "independent repetitions of the whole study (one vmap)", min=1)
-  train_models: int = option(8, "placement models of meta-training", min=1)
-  unseen_models: int = option(4, "new placement models of the unseen_model and both_unseen scenarios", min=1)
-  unseen_model_seed: int = option(500, "unseen model k is random_ruleset(spec, seed + k)", min=0)
   # "" = each model draws its own target→landmark pairs, so a new model is a genuinely unfamiliar house
   # distribution (with "keys", as the keys study, models differ only in proportions: no adaptation is needed)
   splits: Splits = option(factory=lambda: Splits(model_support=""))
-  iterations: int = option(300, "N: outer (meta) updates (text-MAML: 500)", min=1)
-  meta_batch: int = option(16, "tasks per outer update", min=1)
-  trajectories: int = option(
-    10, "K: episodes per inner step, per outer loss and per adaptation update (text-MAML: 20)", min=1
-  )
-  inner_steps: int = option(1, "inner SGD steps per task", min=1)
-  inner_lr: float = option(0.5, "alpha: inner and adaptation SGD step")
-  outer_lr: float = option(1e-3, "beta: outer Adam learning rate")
-  learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array")
-  first_order: bool = option(False, "first-order MAML (no second derivatives)")
+  maml: Settings = option(factory=Settings)
   entropy: float = option(0.1, "weight of the entropy bonus on the first pick")
-  adapt_updates: int = option(10, "Algorithm 2 updates per test task", min=0)
-  eval_tasks: int = option(8, "test tasks per scenario", min=1)
-  task_episodes: int = option(100, "evaluation episodes per test task after adaptation", min=1)
   target_encoding: str = option("word", "targets as word vectors or one-hot codes", choices=("word", "onehot"))
   onehot_ablation: bool = option(False, "also run the study with one-hot targets (text-MAML's Our(oh) ablation)")
-
-  @property
-  def episodes_per_update(self) -> int:
-    """Episodes one outer update consumes: K per inner step and K for the outer loss, per task."""
-    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
 
 
 def validate_splits(splits: Splits, spec: SceneSpec) -> None:
@@ -120,5 +100,5 @@ def validate_maml(cfg: MamlConfig, spec: SceneSpec) -> None:
   validate_splits(cfg.splits, spec)
   if cfg.target_encoding not in ("word", "onehot"):
     raise SpecError(f"target encoding must be word or onehot, got {cfg.target_encoding!r}")
-  if not (cfg.inner_lr > 0 and cfg.outer_lr > 0 and cfg.entropy >= 0):
+  if not (cfg.maml.inner_lr > 0 and cfg.maml.outer_lr > 0 and cfg.entropy >= 0):
     raise SpecError("--inner-lr and --outer-lr must be positive, --entropy >= 0")

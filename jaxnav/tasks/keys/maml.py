@@ -34,7 +34,7 @@ def model_rules(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
   s = cfg.splits
   return jnp.asarray(
     text_maml.model_stack(
-      spec, s.model_seed, cfg.train_models, cfg.unseen_model_seed, cfg.unseen_models, s.model_support
+      spec, s.model_seed, cfg.maml.train_models, cfg.maml.unseen_model_seed, cfg.maml.unseen_models, s.model_support
     )
   )
 
@@ -85,13 +85,14 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
    scenario: {method: {"success" (tasks,), "steps" (tasks,), "curve" (tasks, U + 1)}, "tasks": (tasks, 2)}}
   """
   validate_maml(cfg, spec)
+  tm = cfg.maml  # text-MAML's settings
   furniture_vec = jnp.asarray(semantics.class_vectors(spec)[0])
   default_targets = target_vectors(spec, cfg)
   rules = model_rules(spec, cfg)  # (M, T, F)
   n_models = rules.shape[0]
   unseen_target = jnp.asarray(held_out(spec, cfg.splits.held_out_targets, 1))  # (T,)
-  seen_model = jnp.arange(n_models) < cfg.train_models  # (M,)
-  opt = optim.adam(cfg.outer_lr)
+  seen_model = jnp.arange(n_models) < tm.train_models  # (M,)
+  opt = optim.adam(tm.outer_lr)
   n_embed = furniture_vec.shape[1]
 
   def sample_houses(key):
@@ -141,16 +142,16 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   def make_meta_step(loss, sample, weights, beta):
     """One outer Adam(β) update of meta = {"params", "lr"} on a meta-batch of tasks adapted with `inner_steps`
     SGD steps: ((meta, state), key) -> ((meta, state), {"inner_success", "outer_success"})."""
-    update = maml.make_meta_update(loss, optim.adam(beta), first_order=cfg.first_order, learn_lr=cfg.learn_inner_lr)
+    update = maml.make_meta_update(loss, optim.adam(beta), first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
 
     def step(carry, k):
       meta, state = carry
       k_task, k_inner, k_outer = jax.random.split(k, 3)
-      tasks = sample_tasks(k_task, weights, cfg.meta_batch)
+      tasks = sample_tasks(k_task, weights, tm.meta_batch)
       inner = jax.vmap(
-        lambda kk, t: jax.vmap(lambda k3: sample(k3, t, cfg.trajectories))(jax.random.split(kk, cfg.inner_steps))
-      )(jax.random.split(k_inner, cfg.meta_batch), tasks)
-      outer = jax.vmap(lambda kk, t: sample(kk, t, cfg.trajectories))(jax.random.split(k_outer, cfg.meta_batch), tasks)
+        lambda kk, t: jax.vmap(lambda k3: sample(k3, t, tm.trajectories))(jax.random.split(kk, tm.inner_steps))
+      )(jax.random.split(k_inner, tm.meta_batch), tasks)
+      outer = jax.vmap(lambda kk, t: sample(kk, t, tm.trajectories))(jax.random.split(k_outer, tm.meta_batch), tasks)
       meta, state, metrics = update(meta, state, inner, outer)
       return (meta, state), {
         "inner_success": metrics["inner"]["success"][:, 0].mean(),
@@ -174,15 +175,15 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
   def plain_step(loss, sample, weights, params, state, key):
     """One Adam update of the keys study's REINFORCE agent on the same tasks and as many episodes as a
     meta-update consumes."""
-    per_task = cfg.trajectories * (cfg.inner_steps + 1)
+    per_task = tm.trajectories * (tm.inner_steps + 1)
 
     def mean_loss(p, batch):
       values, metrics = jax.vmap(lambda b: loss(p, b))(batch)
       return values.mean(), metrics
 
     k_task, k_ep = jax.random.split(key)
-    tasks = sample_tasks(k_task, weights, cfg.meta_batch)
-    batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, cfg.meta_batch), tasks)
+    tasks = sample_tasks(k_task, weights, tm.meta_batch)
+    batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, tm.meta_batch), tasks)
     params, state, metrics = optim.step(mean_loss, opt)(params, state, batch)
     return params, state, metrics["success"].mean()
 
@@ -190,9 +191,9 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     """Algorithm 2 on one task: the success curve over `adapt_updates` SGD steps, then success and steps of the
     adapted policy on `eval_episodes` fresh episodes."""
     k_adapt, k_eval = jax.random.split(key)
-    batches = jax.vmap(lambda k: sample(k, task, cfg.trajectories))(jax.random.split(k_adapt, cfg.adapt_updates))
+    batches = jax.vmap(lambda k: sample(k, task, tm.trajectories))(jax.random.split(k_adapt, tm.adapt_updates))
     adapted, metrics = maml.adapt(loss, params, lr, batches)
-    _, final = loss(adapted, sample(k_eval, task, cfg.task_episodes))
+    _, final = loss(adapted, sample(k_eval, task, tm.task_episodes))
     curve = jnp.concatenate([metrics["success"], final["success"][None]])
     return final["success"], final["steps"], curve
 
@@ -200,7 +201,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     k_houses, k_init, k_meta, k_plain, k_tasks, k_adapt = jax.random.split(key, 6)
     houses, can_host = sample_houses(k_houses)
     init = policy.init(k_init, n_embed)
-    meta, meta_state = meta_init(init, cfg.inner_lr)
+    meta, meta_state = meta_init(init, tm.inner_lr)
     return StudyState(
       {"maml": meta, "plain": init},
       {"maml": meta_state, "plain": opt.init(init)},
@@ -211,8 +212,8 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
         "init": k_init,
         "tasks": k_tasks,
         "adapt": k_adapt,
-        "meta": jax.random.split(k_meta, cfg.iterations),
-        "plain": jax.random.split(k_plain, cfg.iterations),
+        "meta": jax.random.split(k_meta, tm.iterations),
+        "plain": jax.random.split(k_plain, tm.iterations),
       },
       jnp.zeros((), jnp.int32),
     )
@@ -221,7 +222,7 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     """The next n meta-updates (Algorithm 1) and n updates of the plain agent (n static, at most N − done)."""
     loss, sample = make_loss(st.target_vec), make_sampler(st.houses, st.can_host)
     weights = task_weights(st.can_host, seen_model, ~unseen_target)
-    meta_step = make_meta_step(loss, sample, weights, cfg.outer_lr)
+    meta_step = make_meta_step(loss, sample, weights, tm.outer_lr)
 
     def step(carry, u):
       (meta, meta_state), (plain, plain_state) = carry
@@ -243,20 +244,20 @@ def make_study(cfg: MamlConfig, spec: SceneSpec) -> Study:
     meta, plain = st.params["maml"], st.params["plain"]
     # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
     scratch = policy.init(jax.random.fold_in(st.rngs["init"], 1), n_embed)
-    stacked = text_maml.method_starts(plain, meta, scratch, cfg.inner_lr)
+    stacked = text_maml.method_starts(plain, meta, scratch, tm.inner_lr)
     sets = text_maml.scenarios(SCENARIOS, seen_model, unseen_target)
-    tasks = text_maml.test_tasks(st.rngs["tasks"], st.can_host, sets, cfg.eval_tasks)  # (scenarios · tasks, 2)
+    tasks = text_maml.test_tasks(st.rngs["tasks"], st.can_host, sets, tm.eval_tasks)  # (scenarios · tasks, 2)
     ks = jax.random.split(st.rngs["adapt"], tasks.shape[0])  # the same episodes for every method
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(k, loss, sample, p, lr, t), (0, 0, None, None))
     success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
     results = {"success": success, "steps": steps, "curve": curve}
-    out = text_maml.by_scenario(results, tasks, SCENARIOS, cfg.eval_tasks)
+    out = text_maml.by_scenario(results, tasks, SCENARIOS, tm.eval_tasks)
     out["params"] = {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}
     return out
 
   def study(key, target_vec=default_targets):
     """One seed, start to end; `target_vec` (T, D) an argument so that both encodings share one program."""
-    st, curves = advance(begin(key, target_vec), cfg.iterations)
+    st, curves = advance(begin(key, target_vec), tm.iterations)
     return {**finish(st), "baseline_curve": curves.pop("plain_success"), "meta_curve": curves}
 
   return Study(
@@ -287,7 +288,7 @@ def summarise(results, cfg: MamlConfig) -> dict:
     per_seed = {m: np.asarray(r[m]["success"], float).mean(1) for m in METHODS}  # (seeds,)
     for method in METHODS:
       success, steps = np.asarray(r[method]["success"], float), np.asarray(r[method]["steps"], float)
-      after_one = np.asarray(r[method]["curve"], float)[..., min(1, cfg.adapt_updates)]
+      after_one = np.asarray(r[method]["curve"], float)[..., min(1, cfg.maml.adapt_updates)]
       summary.setdefault(scenario, {})[method] = {
         "success_mean": float(success.mean()),
         "success_std": float(per_seed[method].std()),
@@ -320,8 +321,8 @@ def table(summary: dict, cfg: MamlConfig) -> str:
   seeds = summary[SCENARIOS[0]]["maml"]["seeds"]
   lines += [
     "",
-    f"success@10 after {cfg.adapt_updates} adaptation updates of {cfg.trajectories} episodes "
-    f"(no_adapt: none), {cfg.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.task_episodes} "
+    f"success@10 after {cfg.maml.adapt_updates} adaptation updates of {cfg.maml.trajectories} episodes "
+    f"(no_adapt: none), {cfg.maml.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.maml.task_episodes} "
     "episodes each; ± is the std of the seeds' means; steps count 10 for a miss; 'after 1 update' is the "
     "success of the episodes of the second adaptation update.",
     "",

@@ -116,13 +116,13 @@ def run_maml(cfg: MamlConfig, job: Job):
   begin = jax.vmap(study.begin, (0, None), axes)
   advance = lambda st, n: jax.vmap(lambda s: study.advance(s, n), (axes,), (axes, 0))(st)  # noqa: E731
   finish = jax.jit(jax.vmap(study.finish, (axes,)))
-  seed_keys = jax.random.split(jax.random.key(job.run.seed), cfg.seeds)
+  seed_keys = jax.random.split(jax.random.key(job.run.seed), cfg.maml.seeds)
   results, timing, programs = {}, {}, {}  # one set of compiled programs for both encodings (an array in the state)
   for encoding in encodings(cfg):
     vectors = km.target_vectors(spec, dataclasses.replace(cfg, target_encoding=encoding))
     what = (
-      f"{cfg.seeds} seeds x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks, the plain agent on "
-      f"the same {cfg.iterations * cfg.episodes_per_update} episodes; {encoding} targets"
+      f"{cfg.maml.seeds} seeds x {cfg.maml.iterations} meta-updates of {cfg.maml.meta_batch} tasks, the plain agent on "
+      f"the same {cfg.maml.iterations * cfg.maml.episodes_per_update} episodes; {encoding} targets"
     )
     state, curves, t = resumable(
       job,
@@ -132,13 +132,13 @@ def run_maml(cfg: MamlConfig, job: Job):
       advance,
       (seed_keys, vectors),
       ("inner_success", "outer_success", "plain_success"),
-      cfg.seeds,
-      cfg.iterations,
+      cfg.maml.seeds,
+      cfg.maml.iterations,
       what=what,
       programs=programs,
     )
     print(
-      f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks x "
+      f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.maml.eval_tasks} tasks x "
       f"{len(km.METHODS)} methods ...",
       flush=True,
     )
@@ -158,7 +158,8 @@ def run_maml(cfg: MamlConfig, job: Job):
     print(f"[maml_{encoding}] done: {t['wall_s']:.1f} s after {t['compile_s']:.1f} s compiling", flush=True)
   main = results[cfg.target_encoding]
   summary = km.summarise(main, cfg)
-  summary["run"] = {"seeds": cfg.seeds, "meta_training_episodes": cfg.iterations * cfg.episodes_per_update, **timing}
+  episodes = cfg.maml.iterations * cfg.maml.episodes_per_update
+  summary["run"] = {"seeds": cfg.maml.seeds, "meta_training_episodes": episodes, **timing}
   text = km.table(summary, cfg)
   if cfg.onehot_ablation:
     summary["ablation_target_encoding"] = {enc: km.summarise(r, cfg) for enc, r in results.items()}
@@ -182,7 +183,7 @@ def run_maml(cfg: MamlConfig, job: Job):
   checkpoint.save(
     out / "checkpoints" / "maml.npz",
     main["params"],
-    {"task": "keys", "meta": "maml", "seed": job.run.seed, "seeds": cfg.seeds, "config": dataclasses.asdict(cfg)},
+    {"task": "keys", "meta": "maml", "seed": job.run.seed, "seeds": cfg.maml.seeds, "config": dataclasses.asdict(cfg)},
   )
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 

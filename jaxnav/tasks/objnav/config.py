@@ -3,6 +3,7 @@
 import dataclasses
 
 from jaxnav.algos.on_policy import ALGOS, Budget, Learning, learning_error
+from jaxnav.algos.text_maml import Settings
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import AGENTS, Network, canonical_agent
 from jaxnav.priors import Priors
@@ -158,28 +159,25 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
 class MetaConfig:
   """text-MAML on objnav: tasks (scene type, target), Algorithm 1's meta-training and Algorithm 2's adaptation."""
 
-  seeds: int = option(1, "independent repetitions of the whole study (one vmap)", min=1)
-  train_models: int = option(4, "scene types (placement models) of meta-training", min=1)
-  unseen_models: int = option(2, "new scene types of the unseen_scene_type and both_unseen scenarios", min=1)
   model_seed: int = option(0, "scene type k's placement model is random_ruleset(spec, seed + k)", min=0)
-  unseen_model_seed: int = option(500, "unseen scene type k's is random_ruleset(spec, seed + k)", min=0)
   model_support: str = option("keys", "rule set whose target-landmark pairs the placement models keep ('' = any)")
   houses: int = option(
     64, "houses per scene type (training; the test and validation houses are as many new ones)", min=1
   )
-  iterations: int = option(60, "N: outer (meta) updates (text-MAML: 500)", min=1)
-  meta_batch: int = option(8, "tasks per outer update (text-MAML: 5 per scene type)", min=1)
-  trajectories: int = option(
-    8, "K: episodes per inner step, per outer loss and per adaptation update (text-MAML: 20)", min=1
+  maml: Settings = option(
+    factory=lambda: Settings(
+      seeds=1,
+      train_models=4,
+      unseen_models=2,
+      iterations=60,
+      meta_batch=8,
+      trajectories=8,
+      inner_lr=0.05,
+      outer_lr=5e-4,
+      adapt_updates=3,
+      task_episodes=16,
+    )
   )
-  inner_steps: int = option(1, "inner SGD steps per task", min=1)
-  inner_lr: float = option(0.05, "alpha: inner and adaptation SGD step")
-  outer_lr: float = option(5e-4, "beta: outer Adam learning rate (also the plain agent's)")
-  learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array (distil-adapt's α per parameter set)")
-  first_order: bool = option(False, "first-order MAML (no second derivatives)")
-  adapt_updates: int = option(3, "Algorithm 2 updates per test task", min=0)
-  eval_tasks: int = option(8, "test tasks per scenario (and validation tasks of the grid)", min=1)
-  task_episodes: int = option(16, "greedy evaluation episodes per test task, before and after each update", min=1)
   grid_inner_lr: tuple = option((), "the grid search's alphas, comma-separated (empty: no grid)")
   grid_outer_lr: tuple = option((), "the grid search's betas, comma-separated")
   grid_iterations: tuple = option((), "the grid search's N: meta-updates at which each (alpha, beta) is scored")
@@ -187,10 +185,6 @@ class MetaConfig:
   network: Network = option(factory=Network)
   scenes: Scenes = option(factory=lambda: Scenes(pool=1, train_horizon=60))
   priors: Priors = option(factory=lambda: Priors(prior_houses=1))
-
-  @property
-  def episodes_per_update(self) -> int:
-    return self.meta_batch * self.trajectories * (self.inner_steps + 1)
 
 
 def grid_points(cfg: MetaConfig) -> tuple[list, list, list]:
@@ -204,7 +198,7 @@ def grid_points(cfg: MetaConfig) -> tuple[list, list, list]:
 
 def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
   """SpecError (one line) naming the first impossible setting."""
-  if not (cfg.inner_lr > 0 and cfg.outer_lr > 0):
+  if not (cfg.maml.inner_lr > 0 and cfg.maml.outer_lr > 0):
     raise SpecError("--inner-lr and --outer-lr must be positive")
   try:
     alphas, betas, ns = grid_points(cfg)

@@ -30,7 +30,7 @@ SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
 def scene_types(spec, cfg) -> np.ndarray:
   """(M, T, F): the training scene types' placement models, then the unseen ones (the keys study's models)."""
   return text_maml.model_stack(
-    spec, cfg.model_seed, cfg.train_models, cfg.unseen_model_seed, cfg.unseen_models, cfg.model_support
+    spec, cfg.model_seed, cfg.maml.train_models, cfg.maml.unseen_model_seed, cfg.maml.unseen_models, cfg.model_support
   )
 
 
@@ -68,10 +68,10 @@ class Study(NamedTuple):
 
 
 def make_study(cfg, env: ObjectNav, net) -> Study:
-  spec = env.spec
+  spec, tm = env.spec, cfg.maml  # tm: text-MAML's settings
   rules = jnp.asarray(scene_types(spec, cfg))  # (M, T, F)
   n_models = rules.shape[0]
-  seen_model = np.arange(n_models) < cfg.train_models
+  seen_model = np.arange(n_models) < tm.train_models
   unseen_target = held_out(spec, cfg.scenes.held_out_targets)
   episodic = savn.make_episodic(env, net, savn.Adaptation(times=0))
   horizon, L = env.spec.actions["max_steps"], cfg.learning
@@ -111,7 +111,7 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
   def loss(theta, batch, h: Houses):
     """The inner (and outer) loss: K episodes sampled from stop_gradient(θ), their A2C loss replayed with θ."""
     key, task = batch
-    steps, optimal = play(jax.lax.stop_gradient(theta), key, task, h, cfg.trajectories, 1)
+    steps, optimal = play(jax.lax.stop_gradient(theta), key, task, h, tm.trajectories, 1)
     value, metrics = savn.meta_loss(episodic, {"net": theta, "loss": None}, steps, L)
     success, spl = outcome(steps, optimal)
     return value, {**metrics, "success": success, "spl": spl}
@@ -133,9 +133,9 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     kind of tasks (n static); β may be traced (a vmapped grid)."""
     loss_h = lambda p, b: loss(p, b, h)  # noqa: E731
     opt = optim.clipped(optim.adam(beta), L.max_grad_norm)
-    meta_update = maml.make_meta_update(loss_h, opt, first_order=cfg.first_order, learn_lr=cfg.learn_inner_lr)
+    meta_update = maml.make_meta_update(loss_h, opt, first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
     weights = task_weights(h, seen_model, ~unseen_target)
-    B, k = cfg.meta_batch, cfg.inner_steps
+    B, k = tm.meta_batch, tm.inner_steps
 
     def plain_loss(p, batches):
       values, metrics = jax.vmap(lambda b: loss_h(p, b))(batches)
@@ -169,36 +169,36 @@ def make_study(cfg, env: ObjectNav, net) -> Study:
     k_adapt, k_eval = jax.random.split(key)
 
     def score(p):
-      return outcome(*play(p, k_eval, task, h, cfg.task_episodes, 0))  # the same episodes at every point
+      return outcome(*play(p, k_eval, task, h, tm.task_episodes, 0))  # the same episodes at every point
 
     def step(p, k):
       now = score(p)
       p, _ = maml.sgd_step(loss_h, p, lr, (k, task))
       return p, now
 
-    theta, (success, spl) = jax.lax.scan(step, theta, jax.random.split(k_adapt, cfg.adapt_updates))
+    theta, (success, spl) = jax.lax.scan(step, theta, jax.random.split(k_adapt, tm.adapt_updates))
     last = score(theta)
     return jnp.append(success, last[0]), jnp.append(spl, last[1])
 
   def evaluate(params, key, h: Houses, init_key):
     """Every method on each scenario's test tasks (the same tasks and episodes for every method):
     {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
-    stacked = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.inner_lr)
+    stacked = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), tm.inner_lr)
     k_tasks, k_adapt = jax.random.split(key)
     sets = text_maml.scenarios(SCENARIOS, seen_model, unseen_target)
-    tasks = text_maml.test_tasks(k_tasks, h.hosts, sets, cfg.eval_tasks)
+    tasks = text_maml.test_tasks(k_tasks, h.hosts, sets, tm.eval_tasks)
     ks = jax.random.split(k_adapt, tasks.shape[0])
     per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(k, p, lr, t, h), (0, 0, None, None))
     success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)  # (methods, S · tasks, U + 1)
-    return text_maml.by_scenario({"success": success, "spl": spl}, tasks, SCENARIOS, cfg.eval_tasks)
+    return text_maml.by_scenario({"success": success, "spl": spl}, tasks, SCENARIOS, tm.eval_tasks)
 
   def validate(meta, key, h: Houses):
     """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types
     and targets, in validation houses)."""
     k_tasks, k_adapt = jax.random.split(key)
-    tasks = sample_tasks(k_tasks, task_weights(h, seen_model, ~unseen_target), cfg.eval_tasks)
+    tasks = sample_tasks(k_tasks, task_weights(h, seen_model, ~unseen_target), tm.eval_tasks)
     success, _ = jax.vmap(lambda k, t: adapt_and_score(k, meta["params"], meta["lr"], t, h))(
-      jax.random.split(k_adapt, cfg.eval_tasks), tasks
+      jax.random.split(k_adapt, tm.eval_tasks), tasks
     )
     return success[:, -1].mean()
 

@@ -66,8 +66,9 @@ def summarise(results: dict) -> dict:
 def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
   """table.md: success / SPL (%) after adaptation per scenario and method, the paper's beside, and the verdicts."""
   lines = [
-    f"# objnav text-MAML: success / SPL (%) after {cfg.adapt_updates} adaptation updates of "
-    f"{cfg.trajectories} episodes (no_adapt: none), greedy, {cfg.eval_tasks} tasks × {cfg.task_episodes} "
+    f"# objnav text-MAML: success / SPL (%) after {cfg.maml.adapt_updates} adaptation updates of "
+    f"{cfg.maml.trajectories} episodes (no_adapt: none), greedy, {cfg.maml.eval_tasks} tasks × "
+    f"{cfg.maml.task_episodes} "
     f"episodes per scenario, {seeds} seed(s) (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'})",
     "",
     "| scenario | " + " | ".join(METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
@@ -208,11 +209,11 @@ def run_maml(cfg: MetaConfig, job: Job):
   study = om.make_study(cfg, env, make_net(cfg, job.spec, env.num_actions, "plain"))
   k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
   houses, test_houses, val_houses = (jax.jit(study.houses)(k) for k in (k_houses, k_test, k_val))
-  init = lambda keys, h: jax.vmap(study.init, (0, None, None), om.AXES)(keys, cfg.inner_lr, cfg.outer_lr)  # noqa: E731
-  run = lambda st, n, h: jax.vmap(lambda s: study.advance(s, n, h, cfg.outer_lr), (om.AXES,), (om.AXES, 0))(st)  # noqa: E731
+  init = lambda keys, h: jax.vmap(study.init, (0, None, None), om.AXES)(keys, cfg.maml.inner_lr, cfg.maml.outer_lr)  # noqa: E731
+  run = lambda st, n, h: jax.vmap(lambda s: study.advance(s, n, h, cfg.maml.outer_lr), (om.AXES,), (om.AXES, 0))(st)  # noqa: E731
   what = (
-    f"{cfg.seeds} seed(s) x {cfg.iterations} meta-updates of {cfg.meta_batch} tasks x {cfg.trajectories} "
-    f"episodes x {cfg.inner_steps + 1} (inner + outer), the plain agent on as many"
+    f"{cfg.maml.seeds} seed(s) x {cfg.maml.iterations} meta-updates of {cfg.maml.meta_batch} tasks x "
+    f"{cfg.maml.trajectories} episodes x {cfg.maml.inner_steps + 1} (inner + outer), the plain agent on as many"
   )
   state, curves, timing = resumable(
     job,
@@ -220,27 +221,27 @@ def run_maml(cfg: MetaConfig, job: Job):
     cfg,
     init,
     run,
-    jax.random.split(k_train, cfg.seeds),
+    jax.random.split(k_train, cfg.maml.seeds),
     CURVES,
-    cfg.seeds,
-    cfg.iterations,
+    cfg.maml.seeds,
+    cfg.maml.iterations,
     None,
     what,
     args=(houses,),
   )
   print(
-    f"[maml] adapting {len(METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.eval_tasks} tasks ...",
+    f"[maml] adapting {len(METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.maml.eval_tasks} tasks ...",
     flush=True,
   )
   t0 = time.perf_counter()
-  seeds = jax.random.split(k_eval, cfg.seeds)
+  seeds = jax.random.split(k_eval, cfg.maml.seeds)
   results = jax.jit(jax.vmap(lambda p, k: study.evaluate(p, k, test_houses, jax.random.fold_in(k, 1))))(
     state.params, seeds
   )
   results = jax.tree_util.tree_map(np.asarray, results)
   timing["eval_s"] = time.perf_counter() - t0
   summary = summarise(results)
-  text = table(summary, cfg, cfg.seeds)
+  text = table(summary, cfg, cfg.maml.seeds)
   if cfg.grid_inner_lr:
     t0 = time.perf_counter()
     summary["grid"] = grid_search(cfg, study, k_grid, houses, val_houses)
@@ -261,10 +262,10 @@ def run_maml(cfg: MetaConfig, job: Job):
     jax.tree_util.tree_map(np.asarray, state.params),
     {"task": "objnav", "meta": "maml", "seed": job.run.seed, "config": dataclasses.asdict(cfg)},
   )
-  episodes = cfg.seeds * cfg.iterations * cfg.episodes_per_update
+  episodes = cfg.maml.seeds * cfg.maml.iterations * cfg.maml.episodes_per_update
   summary["run"] = {
-    "seeds": cfg.seeds,
-    "meta_training_episodes_per_seed": cfg.iterations * cfg.episodes_per_update,
+    "seeds": cfg.maml.seeds,
+    "meta_training_episodes_per_seed": cfg.maml.iterations * cfg.maml.episodes_per_update,
     "episodes_per_s": round(episodes / max(timing["train_wall_s"], 1e-9), 1),
     **{k: round(v, 2) for k, v in timing.items()},
   }
