@@ -3,6 +3,7 @@ resume (bitwise), task sampling, bad input."""
 
 import json
 import signal
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -11,6 +12,7 @@ import pytest
 from tiny import KEYS_MAML
 
 from jaxnav import checkpoint
+from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import Settings
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
@@ -68,7 +70,7 @@ def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   )
   cfg = MamlConfig(splits=Splits(houses=4, model_support=""), maml=settings)  # TINY's
   seed_keys = jax.random.split(jax.random.key(0), 2)
-  results = jax.jit(jax.vmap(km.make_study(cfg, spec).run))(seed_keys)
+  results = jax.jit(jax.vmap(partial(km.run, cfg, spec)))(seed_keys)
   curves = np.load(out / "curves.npz")
   np.testing.assert_array_equal(results["meta_curve"]["outer_success"], curves["word.meta.outer_success"])
   np.testing.assert_array_equal(results["baseline_curve"], curves["word.no_adapt_training"])
@@ -94,10 +96,9 @@ def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path
 
 def test_tasks_come_from_their_scenario(spec):
   cfg = MamlConfig(splits=Splits(houses=4, model_support=""), maml=Settings(train_models=2, unseen_models=2))
-  study = km.make_study(cfg, spec)
-  _, can_host = jax.jit(study.sample_houses)(jax.random.key(0))
-  weights = study.task_weights(can_host, ~study.seen_model, study.unseen_target)  # both_unseen
-  tasks = np.asarray(study.sample_tasks(jax.random.key(1), weights, 64))
+  _, can_host = jax.jit(partial(km.sample_houses, cfg, spec))(jax.random.key(0))
+  weights = text_maml.task_weights(can_host, ~km.seen_models(cfg), km.unseen_targets(spec, cfg))  # both_unseen
+  tasks = np.asarray(text_maml.sample_tasks(jax.random.key(1), weights, 64))
   assert (tasks[:, 0] >= cfg.maml.train_models).all()
   assert np.isin(np.asarray(spec.target_names)[tasks[:, 1]], cfg.splits.held_out_targets).all()
   assert np.asarray(can_host)[tasks[:, 0]].any(1)[np.arange(64), tasks[:, 1]].all()  # a house can host it

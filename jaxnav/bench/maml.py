@@ -3,13 +3,14 @@ vmapped (N, α, β) grid search vs its points one after another."""
 
 import dataclasses
 import time
+from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import optim
-from jaxnav.algos import maml
+from jaxnav.algos import maml, text_maml
 from jaxnav.algos.text_maml import Settings
 from jaxnav.bench.timing import median_rate
 from jaxnav.spec import load_spec
@@ -24,18 +25,19 @@ def run(args) -> dict:
   spec = load_spec(args.spec)
   tmap = jax.tree_util.tree_map
   cfg = MamlConfig(maml=Settings(trajectories=args.trajectories))
-  study = km.make_study(cfg, spec)
   k_houses, k_init, k_tasks, k_grid = jax.random.split(jax.random.key(args.seed), 4)
-  houses, can_host = jax.jit(study.sample_houses)(k_houses)
-  sample = study.make_sampler(houses, can_host)
-  weights = study.task_weights(can_host, study.seen_model, ~study.unseen_target)
-  meta, state = study.meta_init(study.init(k_init), cfg.maml.inner_lr)
+  houses, can_host = jax.jit(partial(km.sample_houses, cfg, spec))(k_houses)
+  sample = partial(km.sample_episodes, cfg, spec, houses, can_host)
+  seen, unseen = km.seen_models(cfg), km.unseen_targets(spec, cfg)
+  weights = text_maml.task_weights(can_host, seen, ~unseen)
+  loss = partial(km.reinforce_loss, cfg, spec, km.target_vectors(spec, cfg))
+  meta, state = km.meta_init(cfg, km.init(spec, k_init), cfg.maml.inner_lr)
   opt = optim.adam(cfg.maml.outer_lr)
 
   def draw(key, n, weights):
     """A meta-batch of n tasks drawn by `weights`: (inner (n, 1, K) and outer (n, K)) loss batches."""
     k_t, k_i, k_o = jax.random.split(key, 3)
-    tasks = study.sample_tasks(k_t, weights, n)
+    tasks = text_maml.sample_tasks(k_t, weights, n)
     inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.maml.trajectories)))(
       jax.random.split(k_i, n), tasks
     )
@@ -43,9 +45,9 @@ def run(args) -> dict:
 
   batches = jax.jit(draw, static_argnums=1)
 
-  update = jax.jit(maml.make_meta_update(study.loss, opt))
+  update = jax.jit(maml.make_meta_update(loss, opt))
   task_grad = jax.jit(
-    jax.grad(lambda mp, tr, va: maml.task_loss(study.loss, {**mp, "lr": jax.lax.stop_gradient(mp["lr"])}, tr, va)[0])
+    jax.grad(lambda mp, tr, va: maml.task_loss(loss, {**mp, "lr": jax.lax.stop_gradient(mp["lr"])}, tr, va)[0])
   )
   add = jax.jit(lambda a, b: tmap(jnp.add, a, b))
   step = jax.jit(lambda g, s, mp, n: opt.update(tmap(lambda x: x / n, g), s, mp))
@@ -83,22 +85,19 @@ def run(args) -> dict:
 
   # ---------------- (N, α, β) grid search: meta-train each (α, β) with snapshots at every N, score each snapshot
   g_cfg = dataclasses.replace(cfg, maml=dataclasses.replace(cfg.maml, meta_batch=args.grid_meta_batch))
-  g_study = km.make_study(g_cfg, spec)
   k_val, k_run = jax.random.split(k_grid)
-  val_inner, val_outer = batches(
-    k_val, args.grid_val_tasks, study.task_weights(can_host, ~study.seen_model, ~study.unseen_target)
-  )
+  val_inner, val_outer = batches(k_val, args.grid_val_tasks, text_maml.task_weights(can_host, ~seen, ~unseen))
 
   def grid_point(alpha, beta):
     """(len(N),) validation success after one inner step, of the meta-parameters after each N outer updates."""
-    meta_g, state_g = g_study.meta_init(study.init(k_init), alpha)
+    meta_g, state_g = km.meta_init(g_cfg, km.init(spec, k_init), alpha)
     scores, done = [], 0
     for i, n in enumerate(args.grid_n):
-      meta_g, state_g, _ = g_study.meta_train(
-        jax.random.fold_in(k_run, i), g_study.loss, sample, weights, meta_g, state_g, beta, n - done
+      meta_g, state_g, _ = km.meta_train(
+        g_cfg, jax.random.fold_in(k_run, i), loss, sample, weights, meta_g, state_g, beta, n - done
       )
       done = n
-      _, metrics = maml.meta_loss(g_study.loss, meta_g, val_inner, val_outer)
+      _, metrics = maml.meta_loss(loss, meta_g, val_inner, val_outer)
       scores.append(metrics["outer"]["success"].mean())
     return jnp.stack(scores)
 

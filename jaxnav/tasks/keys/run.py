@@ -3,6 +3,7 @@ write their tables, plots, curves and checkpoints to the run directory."""
 
 import dataclasses
 import time
+from functools import partial
 
 import jax
 import numpy as np
@@ -111,11 +112,10 @@ def run_maml(cfg: MamlConfig, job: Job):
   (and once more with the other target encoding for the ablation: the same compiled programs, the encoding is an
   array); writes the table, adaptation and meta-training plots, curves and meta-parameters."""
   out, spec = job.out, job.spec
-  study = km.make_study(cfg, spec)
   axes = km.StudyState(0, 0, 0, 0, 0, 0, None)  # the update counter is shared by the seeds
-  begin = jax.vmap(study.begin, (0, None), axes)
-  advance = lambda st, n: jax.vmap(lambda s: study.advance(s, n), (axes,), (axes, 0))(st)  # noqa: E731
-  finish = jax.jit(jax.vmap(study.finish, (axes,)))
+  begin = jax.vmap(partial(km.begin, cfg, spec), (0, None), axes)
+  advance = lambda st, n: jax.vmap(lambda s: km.advance(cfg, spec, s, n), (axes,), (axes, 0))(st)  # noqa: E731
+  finish = jax.jit(jax.vmap(partial(km.finish, cfg, spec), (axes,)))
   seed_keys = jax.random.split(jax.random.key(job.run.seed), cfg.maml.seeds)
   results, timing, programs = {}, {}, {}  # one set of compiled programs for both encodings (an array in the state)
   for encoding in encodings(cfg):

@@ -8,9 +8,11 @@ models (`unseen_scene_type`) or both (`both_unseen`), in houses no method traine
 agent without adaptation (`no_adapt`), the same agent fine-tuned with the same budget (`finetune`) and a blank
 network trained on the task alone (`scratch`). The inner loss is the episodic A2C loss of K fresh episodes played
 by the parameters being adapted (jaxnav.algos.maml samples inside the loss); every episode of a batch is one vmap.
+Every part is a module-level function of (cfg, env, net, ...): bind them with functools.partial, vmap over seeds and
+grid points.
 """
 
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -54,152 +56,155 @@ class MetaState(NamedTuple):
 AXES = MetaState(0, 0, 0, None)
 
 
-class Study(NamedTuple):
-  """The parts of the study (one seed; vmap over seeds and grid points): see make_study."""
-
-  houses: Callable  # (key) -> Houses of every scene type
-  init: Callable  # (key, alpha, beta) -> MetaState
-  advance: Callable  # (state, n, houses, beta) -> (state, curves (n,))
-  evaluate: Callable  # (params, key, houses, init_key) -> {scenario: {method: results}}
-  validate: Callable  # (meta, key, houses) -> () post-adaptation success on seen-type validation tasks
-  loss: Callable  # (params, (key, task), houses) -> (A2C loss, metrics): the inner loss
-  seen_model: np.ndarray  # (M,) bool
-  unseen_target: np.ndarray  # (T,) bool
+def seen_models(cfg) -> np.ndarray:
+  """(M,) bool: the meta-training scene types."""
+  return np.arange(cfg.maml.train_models + cfg.maml.unseen_models) < cfg.maml.train_models
 
 
-def make_study(cfg, env: ObjectNav, net) -> Study:
-  spec, tm = env.spec, cfg.maml  # tm: text-MAML's settings
+def unseen_targets(cfg, spec) -> np.ndarray:
+  """(T,) bool: the held-out targets."""
+  return held_out(spec, cfg.scenes.held_out_targets)
+
+
+def houses(cfg, spec, key) -> Houses:
+  """cfg.houses houses of each scene type (its placement model), with the targets each holds."""
   rules = jnp.asarray(scene_types(spec, cfg))  # (M, T, F)
-  n_models = rules.shape[0]
-  seen_model = np.arange(n_models) < tm.train_models
-  unseen_target = held_out(spec, cfg.scenes.held_out_targets)
+
+  def one(k, r):
+    layout = sample_layout(k, spec, r)
+    hosts = jnp.any(layout.target_mask[:, None] & (layout.target_class[:, None] == jnp.arange(spec.num_targets)), 0)
+    return layout, world_lib.layout_geoms(spec, layout), hosts
+
+  per_model = lambda k, r: jax.vmap(lambda kk: one(kk, r))(jax.random.split(k, cfg.houses))  # noqa: E731
+  return Houses(*jax.vmap(per_model)(jax.random.split(key, rules.shape[0]), rules))
+
+
+def training_weights(cfg, spec, h: Houses):
+  """(M, T) weights of the meta-training tasks: seen scene types, trained targets, held by some house."""
+  return text_maml.task_weights(h.hosts, seen_models(cfg), ~unseen_targets(cfg, spec))
+
+
+def play(env: ObjectNav, net, theta, key, task, h: Houses, n: int, mode: int):
+  """n episodes of task (model, target) in houses of that model holding it: (Step (n, H), optimal metres (n,))."""
   episodic = savn.make_episodic(env, net, savn.Adaptation(times=0))
-  horizon, L = env.spec.actions["max_steps"], cfg.learning
+  m, t = task[0], task[1]
+  k_house, k_play = jax.random.split(key)
+  pick = jax.vmap(lambda k: categorical(k, h.hosts[m, :, t].astype(jnp.float32)))(jax.random.split(k_house, n))
+  params = EnvParams(
+    layout=jax.tree_util.tree_map(lambda x: x[m, pick], h.layout),
+    geoms=jax.tree_util.tree_map(lambda x: x[m, pick], h.geoms),
+    target=jnp.full(n, t),
+  )
+  obs, state = jax.vmap(env.reset)(jax.random.split(k_play, n), params)
+  steps, _ = episodic.play(theta, None, params, obs, state, k_play, mode, env.spec.actions["max_steps"])
+  return steps, jax.vmap(lambda p: optimal_distance(env.spec, p))(params)
 
-  def houses(key):
-    def one(k, r):
-      layout = sample_layout(k, spec, r)
-      hosts = jnp.any(layout.target_mask[:, None] & (layout.target_class[:, None] == jnp.arange(spec.num_targets)), 0)
-      return layout, world_lib.layout_geoms(spec, layout), hosts
 
-    per_model = lambda k, r: jax.vmap(lambda kk: one(kk, r))(jax.random.split(k, cfg.houses))  # noqa: E731
-    return Houses(*jax.vmap(per_model)(jax.random.split(key, n_models), rules))
+def outcome(steps, optimal):
+  """() success rate and SPL of played episodes."""
+  played = savn.episodes_of(steps)
+  return played.success.astype(jnp.float32).mean(), savn.spl(played, optimal).mean()
 
-  def task_weights(h: Houses, models, targets):
-    return text_maml.task_weights(h.hosts, models, targets)
 
-  sample_tasks = text_maml.sample_tasks
+def loss(cfg, env: ObjectNav, net, theta, batch, h: Houses):
+  """The inner (and outer) loss: K episodes sampled from stop_gradient(θ), their A2C loss replayed with θ."""
+  key, task = batch
+  steps, optimal = play(env, net, jax.lax.stop_gradient(theta), key, task, h, cfg.maml.trajectories, 1)
+  episodic = savn.make_episodic(env, net, savn.Adaptation(times=0))
+  value, metrics = savn.meta_loss(episodic, {"net": theta, "loss": None}, steps, cfg.learning)
+  success, spl = outcome(steps, optimal)
+  return value, {**metrics, "success": success, "spl": spl}
 
-  def play(theta, key, task, h: Houses, n: int, mode: int):
-    """n episodes of task (model, target) in houses of that model holding it: (Step (n, H), optimal metres (n,))."""
-    m, t = task[0], task[1]
-    k_house, k_play = jax.random.split(key)
-    pick = jax.vmap(lambda k: categorical(k, h.hosts[m, :, t].astype(jnp.float32)))(jax.random.split(k_house, n))
-    params = EnvParams(
-      layout=jax.tree_util.tree_map(lambda x: x[m, pick], h.layout),
-      geoms=jax.tree_util.tree_map(lambda x: x[m, pick], h.geoms),
-      target=jnp.full(n, t),
-    )
-    obs, state = jax.vmap(env.reset)(jax.random.split(k_play, n), params)
-    steps, _ = episodic.play(theta, None, params, obs, state, k_play, mode, horizon)
-    return steps, jax.vmap(lambda p: optimal_distance(spec, p))(params)
 
-  def outcome(steps, optimal):
-    played = savn.episodes_of(steps)
-    return played.success.astype(jnp.float32).mean(), savn.spl(played, optimal).mean()
+def init(net, key, alpha, beta) -> MetaState:
+  """One seed's meta-parameters {"params", "lr"} and plain agent, with their Adam(β) states; α may be traced (the
+  grid)."""
+  k_net, k_run = jax.random.split(key)
+  theta = net.init(k_net)
+  meta = {"params": theta, "lr": maml.inner_lr(theta, alpha, per="leaf")}
+  opt = optim.adam(beta)
+  return MetaState(
+    {"maml": meta, "plain": theta},
+    {"maml": opt.init(meta), "plain": opt.init(theta)},
+    k_run,
+    jnp.zeros((), jnp.int32),
+  )
 
-  def loss(theta, batch, h: Houses):
-    """The inner (and outer) loss: K episodes sampled from stop_gradient(θ), their A2C loss replayed with θ."""
-    key, task = batch
-    steps, optimal = play(jax.lax.stop_gradient(theta), key, task, h, tm.trajectories, 1)
-    value, metrics = savn.meta_loss(episodic, {"net": theta, "loss": None}, steps, L)
-    success, spl = outcome(steps, optimal)
-    return value, {**metrics, "success": success, "spl": spl}
 
-  def init(key, alpha, beta):
-    k_net, k_run = jax.random.split(key)
-    theta = net.init(k_net)
-    meta = {"params": theta, "lr": maml.inner_lr(theta, alpha, per="leaf")}  # α may be traced (the grid)
-    opt = optim.adam(beta)
-    return MetaState(
-      {"maml": meta, "plain": theta},
-      {"maml": opt.init(meta), "plain": opt.init(theta)},
-      k_run,
-      jnp.zeros((), jnp.int32),
-    )
+def advance(cfg, env: ObjectNav, net, state: MetaState, n: int, h: Houses, beta):
+  """The next n meta-updates (Algorithm 1) and n updates of the plain agent on as many episodes of the same kind of
+  tasks (n static): (state, curves (n,)); β may be traced (a vmapped grid)."""
+  tm = cfg.maml
+  loss_h = lambda p, b: loss(cfg, env, net, p, b, h)  # noqa: E731
+  opt = optim.clipped(optim.adam(beta), cfg.learning.max_grad_norm)
+  meta_update = maml.make_meta_update(loss_h, opt, first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
+  weights = training_weights(cfg, env.spec, h)
+  B, k = tm.meta_batch, tm.inner_steps
 
-  def advance(state: MetaState, n: int, h: Houses, beta):
-    """The next n meta-updates (Algorithm 1) and n updates of the plain agent on as many episodes of the same
-    kind of tasks (n static); β may be traced (a vmapped grid)."""
-    loss_h = lambda p, b: loss(p, b, h)  # noqa: E731
-    opt = optim.clipped(optim.adam(beta), L.max_grad_norm)
-    meta_update = maml.make_meta_update(loss_h, opt, first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
-    weights = task_weights(h, seen_model, ~unseen_target)
-    B, k = tm.meta_batch, tm.inner_steps
+  def plain_loss(p, batches):
+    values, metrics = jax.vmap(lambda b: loss_h(p, b))(batches)
+    return values.mean(), metrics
 
-    def plain_loss(p, batches):
-      values, metrics = jax.vmap(lambda b: loss_h(p, b))(batches)
-      return values.mean(), metrics
+  def step(carry, key):
+    (meta, meta_opt), (plain, plain_opt) = carry
+    k_task, k_in, k_out, k_plain = jax.random.split(key, 4)
+    tasks = text_maml.sample_tasks(k_task, weights, B)
+    inner = (jax.random.split(k_in, (B, k)), jnp.repeat(tasks[:, None], k, 1))
+    meta, meta_opt, m = meta_update(meta, meta_opt, inner, (jax.random.split(k_out, B), tasks))
+    every = (jax.random.split(k_plain, B * (k + 1)), jnp.repeat(tasks, k + 1, 0))  # as many episodes
+    plain, plain_opt, pm = optim.step(plain_loss, opt)(plain, plain_opt, every)
+    return ((meta, meta_opt), (plain, plain_opt)), {
+      "inner_success": m["inner"]["success"][:, 0].mean(),
+      "outer_success": m["outer"]["success"].mean(),
+      "plain_success": pm["success"].mean(),
+    }
 
-    def step(carry, key):
-      (meta, meta_opt), (plain, plain_opt) = carry
-      k_task, k_in, k_out, k_plain = jax.random.split(key, 4)
-      tasks = sample_tasks(k_task, weights, B)
-      inner = (jax.random.split(k_in, (B, k)), jnp.repeat(tasks[:, None], k, 1))
-      meta, meta_opt, m = meta_update(meta, meta_opt, inner, (jax.random.split(k_out, B), tasks))
-      every = (jax.random.split(k_plain, B * (k + 1)), jnp.repeat(tasks, k + 1, 0))  # as many episodes
-      plain, plain_opt, pm = optim.step(plain_loss, opt)(plain, plain_opt, every)
-      return ((meta, meta_opt), (plain, plain_opt)), {
-        "inner_success": m["inner"]["success"][:, 0].mean(),
-        "outer_success": m["outer"]["success"].mean(),
-        "plain_success": pm["success"].mean(),
-      }
+  keys = jax.vmap(lambda u: jax.random.fold_in(state.key, u))(state.update + jnp.arange(n))
+  carry = ((state.params["maml"], state.opt_state["maml"]), (state.params["plain"], state.opt_state["plain"]))
+  ((meta, meta_opt), (plain, plain_opt)), curves = jax.lax.scan(step, carry, keys)
+  return state._replace(
+    params={"maml": meta, "plain": plain}, opt_state={"maml": meta_opt, "plain": plain_opt}, update=state.update + n
+  ), curves
 
-    keys = jax.vmap(lambda u: jax.random.fold_in(state.key, u))(state.update + jnp.arange(n))
-    carry = ((state.params["maml"], state.opt_state["maml"]), (state.params["plain"], state.opt_state["plain"]))
-    ((meta, meta_opt), (plain, plain_opt)), curves = jax.lax.scan(step, carry, keys)
-    return state._replace(
-      params={"maml": meta, "plain": plain}, opt_state={"maml": meta_opt, "plain": plain_opt}, update=state.update + n
-    ), curves
 
-  def adapt_and_score(key, theta, lr, task, h: Houses):
-    """Algorithm 2 on one task: `adapt_updates` SGD steps of K sampled episodes each; the greedy policy's success
-    and SPL on `task_episodes` fresh episodes before each step and after the last: (success, spl) (U + 1,)."""
-    loss_h = lambda p, b: loss(p, b, h)  # noqa: E731
-    k_adapt, k_eval = jax.random.split(key)
+def adapt_and_score(cfg, env: ObjectNav, net, key, theta, lr, task, h: Houses):
+  """Algorithm 2 on one task: `adapt_updates` SGD steps of K sampled episodes each; the greedy policy's success
+  and SPL on `task_episodes` fresh episodes before each step and after the last: (success, spl) (U + 1,)."""
+  loss_h = lambda p, b: loss(cfg, env, net, p, b, h)  # noqa: E731
+  k_adapt, k_eval = jax.random.split(key)
 
-    def score(p):
-      return outcome(*play(p, k_eval, task, h, tm.task_episodes, 0))  # the same episodes at every point
+  def score(p):
+    return outcome(*play(env, net, p, k_eval, task, h, cfg.maml.task_episodes, 0))  # the same episodes each time
 
-    def step(p, k):
-      now = score(p)
-      p, _ = maml.sgd_step(loss_h, p, lr, (k, task))
-      return p, now
+  def step(p, k):
+    now = score(p)
+    p, _ = maml.sgd_step(loss_h, p, lr, (k, task))
+    return p, now
 
-    theta, (success, spl) = jax.lax.scan(step, theta, jax.random.split(k_adapt, tm.adapt_updates))
-    last = score(theta)
-    return jnp.append(success, last[0]), jnp.append(spl, last[1])
+  theta, (success, spl) = jax.lax.scan(step, theta, jax.random.split(k_adapt, cfg.maml.adapt_updates))
+  last = score(theta)
+  return jnp.append(success, last[0]), jnp.append(spl, last[1])
 
-  def evaluate(params, key, h: Houses, init_key):
-    """Every method on each scenario's test tasks (the same tasks and episodes for every method):
-    {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
-    stacked = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), tm.inner_lr)
-    k_tasks, k_adapt = jax.random.split(key)
-    sets = text_maml.scenarios(SCENARIOS, seen_model, unseen_target)
-    tasks = text_maml.test_tasks(k_tasks, h.hosts, sets, tm.eval_tasks)
-    ks = jax.random.split(k_adapt, tasks.shape[0])
-    per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(k, p, lr, t, h), (0, 0, None, None))
-    success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)  # (methods, S · tasks, U + 1)
-    return text_maml.by_scenario({"success": success, "spl": spl}, tasks, SCENARIOS, tm.eval_tasks)
 
-  def validate(meta, key, h: Houses):
-    """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types
-    and targets, in validation houses)."""
-    k_tasks, k_adapt = jax.random.split(key)
-    tasks = sample_tasks(k_tasks, task_weights(h, seen_model, ~unseen_target), tm.eval_tasks)
-    success, _ = jax.vmap(lambda k, t: adapt_and_score(k, meta["params"], meta["lr"], t, h))(
-      jax.random.split(k_adapt, tm.eval_tasks), tasks
-    )
-    return success[:, -1].mean()
+def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key):
+  """Every method on each scenario's test tasks (the same tasks and episodes for every method):
+  {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
+  stacked = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.maml.inner_lr)
+  k_tasks, k_adapt = jax.random.split(key)
+  sets = text_maml.scenarios(SCENARIOS, seen_models(cfg), unseen_targets(cfg, env.spec))
+  tasks = text_maml.test_tasks(k_tasks, h.hosts, sets, cfg.maml.eval_tasks)
+  ks = jax.random.split(k_adapt, tasks.shape[0])
+  per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(cfg, env, net, k, p, lr, t, h), (0, 0, None, None))
+  success, spl = jax.vmap(lambda s: per_task(ks, tasks, *s))(stacked)  # (methods, S · tasks, U + 1)
+  return text_maml.by_scenario({"success": success, "spl": spl}, tasks, SCENARIOS, cfg.maml.eval_tasks)
 
-  return Study(houses, init, advance, evaluate, validate, loss, seen_model, unseen_target)
+
+def validate(cfg, env: ObjectNav, net, meta, key, h: Houses):
+  """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types
+  and targets, in validation houses)."""
+  k_tasks, k_adapt = jax.random.split(key)
+  tasks = text_maml.sample_tasks(k_tasks, training_weights(cfg, env.spec, h), cfg.maml.eval_tasks)
+  success, _ = jax.vmap(lambda k, t: adapt_and_score(cfg, env, net, k, meta["params"], meta["lr"], t, h))(
+    jax.random.split(k_adapt, cfg.maml.eval_tasks), tasks
+  )
+  return success[:, -1].mean()

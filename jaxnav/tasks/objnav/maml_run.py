@@ -5,6 +5,7 @@ and (with --grid-*) the vmapped (N, α, β) grid search."""
 import dataclasses
 import itertools
 import time
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -99,19 +100,21 @@ def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
   return "\n".join(lines) + "\n"
 
 
-def grid_search(cfg: MetaConfig, study: om.Study, key, houses, val_houses) -> dict:
+def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses) -> dict:
   """text-MAML §IV: every (α, β) meta-trained in one vmapped program from the same start, scored at each N by the
   success after adaptation on validation tasks: {"alpha", "beta", "N", "success" (N, points), "best"}."""
   alphas, betas, ns = grid_points(cfg)
   points = list(itertools.product(alphas, betas))
   a, b = (jnp.asarray([p[i] for p in points], jnp.float32) for i in (0, 1))
   k_init, k_val = jax.random.split(key)
-  state = jax.jit(jax.vmap(study.init, (None, 0, 0), om.AXES))(k_init, a, b)
+  state = jax.jit(jax.vmap(partial(om.init, net), (None, 0, 0), om.AXES))(k_init, a, b)
   advance = jax.jit(
-    lambda st, n, h: jax.vmap(lambda s, beta: study.advance(s, n, h, beta), (om.AXES, 0), (om.AXES, 0))(st, b),
+    lambda st, n, h: jax.vmap(lambda s, beta: om.advance(cfg, env, net, s, n, h, beta), (om.AXES, 0), (om.AXES, 0))(
+      st, b
+    ),
     static_argnums=1,
   )
-  score = jax.jit(jax.vmap(lambda meta, h: study.validate(meta, k_val, h), (0, None)))
+  score = jax.jit(jax.vmap(lambda meta, h: om.validate(cfg, env, net, meta, k_val, h), (0, None)))
   success, done = [], 0
   for n in ns:
     state, _ = advance(state, n - done, houses)
@@ -206,11 +209,15 @@ def run_maml(cfg: MetaConfig, job: Job):
   """Meta-trains (and trains the plain agent) resumably, adapts every method on the scenarios, writes the tables,
   the adaptation and training curves, the grid and the parameters."""
   env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
-  study = om.make_study(cfg, env, make_net(cfg, job.spec, env.num_actions, "plain"))
+  net = make_net(cfg, job.spec, env.num_actions, "plain")
   k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
-  houses, test_houses, val_houses = (jax.jit(study.houses)(k) for k in (k_houses, k_test, k_val))
-  init = lambda keys, h: jax.vmap(study.init, (0, None, None), om.AXES)(keys, cfg.maml.inner_lr, cfg.maml.outer_lr)  # noqa: E731
-  run = lambda st, n, h: jax.vmap(lambda s: study.advance(s, n, h, cfg.maml.outer_lr), (om.AXES,), (om.AXES, 0))(st)  # noqa: E731
+  houses, test_houses, val_houses = (jax.jit(partial(om.houses, cfg, job.spec))(k) for k in (k_houses, k_test, k_val))
+  tm = cfg.maml
+  init = lambda keys, h: jax.vmap(partial(om.init, net), (0, None, None), om.AXES)(keys, tm.inner_lr, tm.outer_lr)  # noqa: E731
+
+  def run(st, n, h):
+    return jax.vmap(lambda s: om.advance(cfg, env, net, s, n, h, tm.outer_lr), (om.AXES,), (om.AXES, 0))(st)
+
   what = (
     f"{cfg.maml.seeds} seed(s) x {cfg.maml.iterations} meta-updates of {cfg.maml.meta_batch} tasks x "
     f"{cfg.maml.trajectories} episodes x {cfg.maml.inner_steps + 1} (inner + outer), the plain agent on as many"
@@ -235,7 +242,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   )
   t0 = time.perf_counter()
   seeds = jax.random.split(k_eval, cfg.maml.seeds)
-  results = jax.jit(jax.vmap(lambda p, k: study.evaluate(p, k, test_houses, jax.random.fold_in(k, 1))))(
+  results = jax.jit(jax.vmap(lambda p, k: om.evaluate(cfg, env, net, p, k, test_houses, jax.random.fold_in(k, 1))))(
     state.params, seeds
   )
   results = jax.tree_util.tree_map(np.asarray, results)
@@ -244,7 +251,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   text = table(summary, cfg, cfg.maml.seeds)
   if cfg.grid_inner_lr:
     t0 = time.perf_counter()
-    summary["grid"] = grid_search(cfg, study, k_grid, houses, val_houses)
+    summary["grid"] = grid_search(cfg, env, net, k_grid, houses, val_houses)
     timing["grid_s"] = time.perf_counter() - t0
     text += "\n" + grid_table(summary["grid"])
   (job.out / "table.md").write_text(text)
