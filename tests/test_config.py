@@ -91,3 +91,16 @@ def test_configs_survive_their_json_round_trip():
     assert from_dict(type(cfg), json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
   with pytest.raises(TypeError):
     from_dict(KeysConfig, {"modles": 3})
+
+
+def test_a_config_written_before_text_mamls_settings_were_grouped_still_reads():
+  """The committed keys text-MAML run's config.json has `iterations`, `meta_batch`, ... at the top level."""
+  resolved = json.loads((Path(__file__).parents[1] / "eval/maml/keys_maml/config.json").read_text())["resolved"]
+  assert "iterations" in resolved and "maml" not in resolved
+  cfg = from_dict(MamlConfig, resolved)
+  assert (cfg.maml.iterations, cfg.maml.meta_batch, cfg.maml.trajectories) == (
+    resolved["iterations"],
+    resolved["meta_batch"],
+    resolved["trajectories"],
+  )
+  assert from_dict(MamlConfig, json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
