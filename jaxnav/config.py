@@ -71,9 +71,10 @@ def build(cls, values: dict, base=None):
   return dataclasses.replace(base, **kwargs)
 
 
-def _nest(cls, base, data: dict) -> dict:
-  """`data` with the keys that name a field of a nested config moved into it: a config written before those fields
-  were grouped (text-MAML's Settings) reads as it did."""
+def regroup(cls, base, data: dict) -> dict:
+  """An asdict'ed config `data` of `cls` with its top-level keys that name a field of a nested config moved into it
+  (flags are flat, so the names are unique): a config written before those fields were grouped (text-MAML's
+  Settings) reads as it did."""
   names, data = {f.name for f in dataclasses.fields(cls)}, dict(data)
   for f in dataclasses.fields(cls):
     nested = getattr(base, f.name)
@@ -86,9 +87,10 @@ def _nest(cls, base, data: dict) -> dict:
 
 
 def from_dict(cls, data: dict, base=None):
-  """A config from its `dataclasses.asdict` (JSON round-tripped: lists back to tuples); TypeError if foreign."""
+  """A config from its `dataclasses.asdict` (JSON round-tripped: lists back to tuples; older flat layouts regrouped);
+  TypeError if foreign."""
   base = cls() if base is None else base
-  data = _nest(cls, base, data)
+  data = regroup(cls, base, data)
   unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
   if unknown:
     raise TypeError(f"{cls.__name__} has no field {sorted(unknown)[0]!r}")

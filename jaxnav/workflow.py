@@ -11,7 +11,7 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint, devices
-from jaxnav.config import from_dict, option
+from jaxnav.config import from_dict, option, regroup
 from jaxnav.fit import fit
 from jaxnav.progress import RunLog
 from jaxnav.spec import SceneSpec
@@ -112,6 +112,8 @@ def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> 
       continue
     meta, want = checkpoint.read_meta(path), resume_meta(task_name, run, name, c)
     have = {k: meta.get(k) for k in want}
+    if isinstance(have["config"], dict):  # written before some fields were grouped: compare as grouped now
+      have["config"] = regroup(type(c), c, have["config"])
     if have != want:
       diff = sorted(_differences(have.get("config") or {}, want["config"]))
       diff += [k for k in want if k != "config" and have[k] != want[k]]
@@ -213,15 +215,20 @@ def resumable(
   return state, curves, timing
 
 
-def save_trained(job: Job, name: str, tree, cfg, timing: dict, count: float, unit: str, digits: int = 0, **meta):
-  """Prints how long run `name` trained (timing {"train_wall_s", "compile_s"}) and its rate in `count` `unit`, then
-  saves `tree` as checkpoints/NAME.npz with {"task", "policy": name, **meta, "seed", "config"}; returns the rate."""
-  rate = count / max(timing["train_wall_s"], 1e-9)
+def report_rate(name: str, timing: dict, rate: float, unit: str, digits: int = 0) -> None:
+  """Prints how long run `name` trained (timing {"train_wall_s", "compile_s"}) and at what rate of `unit`/s."""
   print(
     f"[{name}] trained in {timing['train_wall_s']:.1f} s after {timing['compile_s']:.1f} s compiling "
     f"({rate:,.{digits}f} {unit}/s)",
     flush=True,
   )
+
+
+def save_trained(job: Job, name: str, tree, cfg, timing: dict, count: float, unit: str, digits: int = 0, **meta):
+  """Reports run `name`'s training time and its rate in `count` `unit` (report_rate), then saves `tree` as
+  checkpoints/NAME.npz with {"task", "policy": name, **meta, "seed", "config"}; returns the rate."""
+  rate = count / max(timing["train_wall_s"], 1e-9)
+  report_rate(name, timing, rate, unit, digits)
   checkpoint.save(
     job.out / "checkpoints" / f"{name}.npz",
     tree,

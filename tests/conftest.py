@@ -71,8 +71,10 @@ def trained(tmp_path_factory, tiny_spec_file):
       spec, flags, _ = CASES[task, meta]
       base = ["--task", task, "--meta", meta] + (["--spec", str(tiny_spec_file)] if spec == "tiny" else [])
       out = tmp_path_factory.mktemp(f"{task}-{meta}") / "run"
-      assert train_main(base + flags + ["--out", str(out)]) == 0
-      runs[task, meta] = base, out
+      code = train_main(base + flags + ["--out", str(out)])
+      runs[task, meta] = (base, out) if code == 0 else code  # a failed run fails its readers at once, not again
+    if not isinstance(runs[task, meta], tuple):
+      pytest.fail(f"jaxnav.train {task} {meta} exited {runs[task, meta]}")
     return runs[task, meta]
 
   return get

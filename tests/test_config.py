@@ -6,13 +6,16 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from jaxnav import checkpoint
 from jaxnav.algos.text_maml import Settings
 from jaxnav.config import flat_fields, from_dict
 from jaxnav.tasks import TASKS
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig
 from jaxnav.train import parse, parser
+from jaxnav.workflow import RunConfig, check_resume, resume_meta
 
 RECIPES = Path(__file__).parents[1] / "train"
 
@@ -104,3 +107,16 @@ def test_a_config_written_before_text_mamls_settings_were_grouped_still_reads():
     resolved["trajectories"],
   )
   assert from_dict(MamlConfig, json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
+
+
+def test_resume_takes_a_checkpoint_written_before_the_grouping_and_refuses_another_config(tmp_path):
+  cfg, run = MamlConfig(), RunConfig()
+  meta = resume_meta("keys", run, "maml_word", cfg)
+  flat = {**{k: v for k, v in meta["config"].items() if k != "maml"}, **meta["config"]["maml"]}
+  (tmp_path / "resume").mkdir()
+  path = tmp_path / "resume" / "maml_word.npz"
+  checkpoint.save(path, {"w": np.zeros(1)}, {**meta, "config": flat})
+  check_resume("keys", TASKS["keys", "maml"], cfg, run, tmp_path)  # the same run: no CheckpointError
+  checkpoint.save(path, {"w": np.zeros(1)}, {**meta, "config": {**flat, "iterations": 1}})
+  with pytest.raises(checkpoint.CheckpointError, match="differs in iterations"):
+    check_resume("keys", TASKS["keys", "maml"], cfg, run, tmp_path)

@@ -55,7 +55,7 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
 
 
 def test_study_in_chunks_is_the_one_program_study(study_run, spec):
-  """Study.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
+  """km.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
   out, _ = study_run
   settings = Settings(
     seeds=2,

@@ -23,7 +23,7 @@ class Settings:
 
   seeds: int = option(3, "independent repetitions of the whole study (one vmap)", min=1)
   train_models: int = option(8, "placement models (scene types) of meta-training", min=1)
-  unseen_models: int = option(4, "new placement models of the scenarios with an unseen scene type", min=1)
+  unseen_models: int = option(4, "new placement models (scene types) of the scenarios with an unseen one", min=1)
   unseen_model_seed: int = option(500, "unseen model k is random_ruleset(spec, seed + k)", min=0)
   iterations: int = option(300, "N: outer (meta) updates (text-MAML: 500)", min=1)
   meta_batch: int = option(16, "tasks per outer update (text-MAML: 5 per scene type)", min=1)
@@ -36,8 +36,10 @@ class Settings:
   learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array (distil-adapt's α per parameter set)")
   first_order: bool = option(False, "first-order MAML (no second derivatives)")
   adapt_updates: int = option(10, "Algorithm 2 updates per test task", min=0)
-  eval_tasks: int = option(8, "test tasks per scenario (and validation tasks of a grid)", min=1)
-  task_episodes: int = option(100, "evaluation episodes per test task", min=1)
+  eval_tasks: int = option(8, "test tasks per scenario (objnav: also the validation tasks of its grid)", min=1)
+  task_episodes: int = option(
+    100, "evaluation episodes per test task (objnav: greedy, before and after each update)", min=1
+  )
 
   @property
   def episodes_per_update(self) -> int:

@@ -26,7 +26,7 @@ from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out
 from jaxnav.tasks.keys import env, policy
 from jaxnav.tasks.keys import loss as loss_lib
-from jaxnav.tasks.keys.config import MamlConfig
+from jaxnav.tasks.keys.config import MamlConfig, validate_maml
 
 SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
 
@@ -177,7 +177,9 @@ def adapt_and_evaluate(cfg: MamlConfig, key, loss, sample, params, lr, task):
 
 
 def begin(cfg: MamlConfig, spec: SceneSpec, key, target_vec=None) -> StudyState:
-  """One seed's study before its first update; `target_vec` (T, D) defaults to cfg's encoding."""
+  """One seed's study before its first update; `target_vec` (T, D) defaults to cfg's encoding. SpecError names an
+  impossible setting."""
+  validate_maml(cfg, spec)
   target_vec = target_vectors(spec, cfg) if target_vec is None else target_vec
   k_houses, k_init, k_meta, k_plain, k_tasks, k_adapt = jax.random.split(key, 6)
   houses, can_host = sample_houses(cfg, spec, k_houses)

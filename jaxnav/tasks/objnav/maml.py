@@ -61,7 +61,7 @@ def seen_models(cfg) -> np.ndarray:
   return np.arange(cfg.maml.train_models + cfg.maml.unseen_models) < cfg.maml.train_models
 
 
-def unseen_targets(cfg, spec) -> np.ndarray:
+def unseen_targets(spec, cfg) -> np.ndarray:
   """(T,) bool: the held-out targets."""
   return held_out(spec, cfg.scenes.held_out_targets)
 
@@ -81,7 +81,7 @@ def houses(cfg, spec, key) -> Houses:
 
 def training_weights(cfg, spec, h: Houses):
   """(M, T) weights of the meta-training tasks: seen scene types, trained targets, held by some house."""
-  return text_maml.task_weights(h.hosts, seen_models(cfg), ~unseen_targets(cfg, spec))
+  return text_maml.task_weights(h.hosts, seen_models(cfg), ~unseen_targets(spec, cfg))
 
 
 def play(env: ObjectNav, net, theta, key, task, h: Houses, n: int, mode: int):
@@ -191,7 +191,7 @@ def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key):
   {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
   stacked = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.maml.inner_lr)
   k_tasks, k_adapt = jax.random.split(key)
-  sets = text_maml.scenarios(SCENARIOS, seen_models(cfg), unseen_targets(cfg, env.spec))
+  sets = text_maml.scenarios(SCENARIOS, seen_models(cfg), unseen_targets(env.spec, cfg))
   tasks = text_maml.test_tasks(k_tasks, h.hosts, sets, cfg.maml.eval_tasks)
   ks = jax.random.split(k_adapt, tasks.shape[0])
   per_task = jax.vmap(lambda k, t, p, lr: adapt_and_score(cfg, env, net, k, p, lr, t, h), (0, 0, None, None))

@@ -211,7 +211,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
   net = make_net(cfg, job.spec, env.num_actions, "plain")
   k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
-  houses, test_houses, val_houses = (jax.jit(partial(om.houses, cfg, job.spec))(k) for k in (k_houses, k_test, k_val))
+  houses, test_houses, val_houses = (jax.jit(partial(om.houses, cfg, env.spec))(k) for k in (k_houses, k_test, k_val))
   tm = cfg.maml
   init = lambda keys, h: jax.vmap(partial(om.init, net), (0, None, None), om.AXES)(keys, tm.inner_lr, tm.outer_lr)  # noqa: E731
 

@@ -61,7 +61,9 @@ def run_savn(cfg: SavnConfig, job: Job):
     )
     params = jax.tree_util.tree_map(np.asarray, state.params)
     episodes = cfg.seeds * cfg.updates * cfg.envs
-    rate = save_trained(job, name, params, cfg, t, episodes, "episodes", 1, meta="savn", agent=agent, adapts=adapts)
+    rate = save_trained(
+      job, name, params, cfg, t, episodes, "episodes", digits=1, meta="savn", agent=agent, adapts=adapts
+    )
     trained[name] = (agent, params)
     timing[name] = {
       **{k: round(v, 2) for k, v in t.items()},

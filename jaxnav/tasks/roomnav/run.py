@@ -21,7 +21,7 @@ from jaxnav.tasks.roomnav import evaluate as room_eval
 from jaxnav.tasks.roomnav import prior as room_prior
 from jaxnav.tasks.roomnav import trainer as room_trainer
 from jaxnav.tasks.roomnav.config import RoomNavConfig, validate
-from jaxnav.workflow import Job, Task, read_run, resumable
+from jaxnav.workflow import Job, Task, read_run, report_rate, resumable
 
 RUNS = ("subpolicy", "controller")
 
@@ -96,11 +96,7 @@ def run_roomnav(cfg: RoomNavConfig, job: Job):
   (job.out / "checkpoints").mkdir(exist_ok=True)
   sub_params, sub_curves, sub_t, tasks = train_subpolicy(cfg, job, k_sub)
   rate = cfg.seeds * cfg.steps_per_seed / max(sub_t["train_wall_s"], 1e-9)
-  print(
-    f"[subpolicy] trained in {sub_t['train_wall_s']:.1f} s after {sub_t['compile_s']:.1f} s compiling "
-    f"({rate:,.0f} env steps/s)",
-    flush=True,
-  )
+  report_rate("subpolicy", sub_t, rate, "env steps")
 
   prior = jax.jit(lambda l: room_prior.learn_prior(cfg, spec, l, k_prior))(tasks.pool.params.layout)
   rooms = np.asarray(prior.rooms)
