@@ -14,6 +14,7 @@ from tiny import KEYS_MAML
 from jaxnav import checkpoint
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import Settings
+from jaxnav.config import from_dict
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
 from jaxnav.train import main
@@ -57,18 +58,8 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
 def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   """km.run (begin, all N meta-updates in one scan, finish) gives what the CLI's chunks of 2 gave."""
   out, _ = study_run
-  settings = Settings(
-    seeds=2,
-    train_models=2,
-    unseen_models=2,
-    iterations=4,
-    meta_batch=2,
-    trajectories=4,
-    eval_tasks=2,
-    task_episodes=8,
-    adapt_updates=2,
-  )
-  cfg = MamlConfig(splits=Splits(houses=4, model_support=""), maml=settings)  # TINY's
+  cfg = from_dict(MamlConfig, json.loads((out / "config.json").read_text())["resolved"])  # the run's own
+  assert cfg.target_encoding == "word" and cfg.maml.iterations == 4
   seed_keys = jax.random.split(jax.random.key(0), 2)
   results = jax.jit(jax.vmap(partial(km.run, cfg, spec)))(seed_keys)
   curves = np.load(out / "curves.npz")

@@ -178,7 +178,7 @@ def test_bad_input_exits_2(tmp_path, capsys):
 
 def test_run_scores_every_split_replays_the_c_twin_and_plots(trained):
   """tests/test_cli.py's tiny objnav run: every policy (greedy, sampled, random) on every split with its CIs, the
-  C twin's replay of seed 0's first episodes, and the figures."""
+  C twin's replay of the first episodes with the same outcomes (here one success, one failure), and the figures."""
   _, out = trained("objnav", "none")
   summary = json.loads((out / "summary.json").read_text())
   for agent in ("ppo", "ppo_sampled", "random"):
@@ -186,5 +186,6 @@ def test_run_scores_every_split_replays_the_c_twin_and_plots(trained):
       assert {"success", "success_ci", "spl", "spl_ci", "success_l5", "spl_l5"} <= set(summary[agent][split])
   twin = summary["c_twin"]["ppo"]
   assert twin["episodes"] == summary["run"]["seeds"] * 2
+  assert twin["same_outcome"] == 1.0 and twin["c_success"] == twin["mjx_success"]  # the C twin plays them alike
   for png in ("curves.png", "trajectories.png"):
     assert (out / png).stat().st_size > 10_000, png
