@@ -140,10 +140,19 @@ def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = (
         )
       return (env_c, theta), seg
 
+    def dead(c):
+      """A segment of an all-ended batch: zeros of live's (B, k, ...) segment, built from the carry's leaves (not
+      by tracing live once more, which would trace the env step twice)."""
+      obs, _, _, prev, alive, pose = c[0]
+      zeros = lambda x, dtype=None: jnp.zeros((n, k) + x.shape[1:], dtype or x.dtype)  # noqa: E731
+      obs_z = jax.tree_util.tree_map(zeros, obs)
+      flags = zeros(alive)
+      return c, Step(
+        obs_z, zeros(prev), zeros(prev), zeros(alive, jnp.float32), flags, flags, flags, zeros(pose), zeros(pose)
+      )
+
     def segment(c, x):
       key, j = x
-      blank = jax.eval_shape(lambda: live(c, key, j)[1])
-      dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
       return jax.lax.cond(any_alive(c[0][4]), lambda c: live(c, key, j), dead, c)
 
     start = (
