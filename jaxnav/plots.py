@@ -1,4 +1,5 @@
-"""Learning curves of the on-policy trainer's runs: success, SPL and return of the training episodes per seed."""
+"""The runs' shared figures: the on-policy trainer's learning curves (success, SPL and return of the training
+episodes per seed) and text-MAML's adaptation and meta-training curves."""
 
 import matplotlib
 
@@ -43,6 +44,49 @@ def curves_plot(
     ax.grid(alpha=0.3)
   axes[0].legend(loc="upper left", fontsize=8)
   fig.suptitle(title)
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def maml_adaptation(results: dict, scenarios, path, title: str, field: str = "success") -> None:
+  """text-MAML Fig. 5: `field` during adaptation to new tasks per scenario and method (results {scenario:
+  {method: {field: (seeds, tasks, U + 1)}}}), mean over seeds × tasks with the band of the seeds' means."""
+  methods = [m for m in results[scenarios[0]] if m != "tasks"]
+  fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 4), sharey=True)
+  for ax, scenario in zip(np.atleast_1d(axes), scenarios):
+    for method in methods:
+      per_seed = np.asarray(results[scenario][method][field], float).mean(1)  # (seeds, U + 1)
+      x = np.arange(per_seed.shape[-1])
+      ax.plot(x, per_seed.mean(0), marker="o", label=method)
+      ax.fill_between(x, per_seed.min(0), per_seed.max(0), alpha=0.2)
+    ax.set_title(scenario)
+    ax.set_xlabel("adaptation updates (scored before each and after the last)")
+    ax.grid(alpha=0.3)
+  np.atleast_1d(axes)[0].set_ylabel(field)
+  np.atleast_1d(axes)[0].legend(loc="best")
+  fig.suptitle(f"{title} (band: min–max over seeds)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def maml_training(curves: dict, path, plain: str) -> None:
+  """Meta-training: the sampled episodes' success before and after the inner step, and the plain agent's (curves
+  {"inner_success", "outer_success", "plain_success"} (seeds, N)), moving averages with the band over seeds."""
+  fig, ax = plt.subplots(figsize=(7, 4.5))
+  labels = {"inner_success": "MAML, before the inner step", "outer_success": "MAML, after it", "plain_success": plain}
+  for name, label in labels.items():
+    curve = np.asarray(curves[name], float)
+    window = max(1, curve.shape[1] // 20)
+    smooth = np.stack([np.convolve(c, np.ones(window) / window, mode="valid") for c in curve])
+    x = np.arange(smooth.shape[1]) + window
+    ax.plot(x, smooth.mean(0), label=label)
+    ax.fill_between(x, smooth.min(0), smooth.max(0), alpha=0.2)
+  ax.set_xlabel("outer updates")
+  ax.set_ylabel(f"success of the sampled episodes (moving average of {window})")
+  ax.grid(alpha=0.3)
+  ax.legend(loc="best")
   fig.tight_layout()
   fig.savefig(path, dpi=100)
   plt.close(fig)

@@ -1,4 +1,4 @@
-"""Confidence half-widths of the studies' means (95 %)."""
+"""Confidence half-widths of the studies' means and paired differences (95 %), and the verdicts they give."""
 
 import numpy as np
 
@@ -16,3 +16,18 @@ def mean_ci(values: np.ndarray):
   if flat.size < 2:
     return float(flat.mean()) if flat.size else float("nan"), None
   return float(flat.mean()), float(1.96 * flat.std(ddof=1) / np.sqrt(flat.size))
+
+
+def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
+  """(mean, 95 % half-width) of better − worse, paired on the same (S, E) episodes: over the seeds' mean
+  differences (Student t) when S > 1, else over episodes."""
+  return mean_ci(np.asarray(better, float) - np.asarray(worse, float))
+
+
+def verdict(mean: float, half: float | None, seeds: int) -> str:
+  """holds / reversed where the interval excludes 0, else within noise; one seed's interval (over episodes)
+  leaves out the spread between training seeds, and says so."""
+  if half is None:
+    return "within noise"
+  word = "holds" if mean - half > 0 else "reversed" if mean + half < 0 else "within noise"
+  return word if seeds > 1 else f"{word} (1 seed)"

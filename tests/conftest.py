@@ -100,6 +100,8 @@ def interrupted():
 
 
 # The end-to-end CLI cases whose run another test file reads too: they join that file's xdist group.
+# Files whose tests share no module fixture: a group per test, so that both workers take them.
+PER_TEST = {"test_cli", "test_notebooks"}
 SHARED_RUNS = {
   "keys-none": "test_workflow",
   "keys-maml": "test_keys_maml",
@@ -112,11 +114,12 @@ SHARED_RUNS = {
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
   """The xdist groups (`--dist loadgroup`): each test file is one group, so its module fixtures compile once; the
-  end-to-end CLI cases are a group each, so that both workers share those minutes, except those whose run another
-  file reads (SHARED_RUNS). The CLI cases go last, so that a shared run is made by the file that reads it most."""
+  end-to-end CLI cases and the notebooks are a group each, so that both workers share those minutes, except the
+  CLI cases whose run another file reads (SHARED_RUNS). The CLI cases go last, so that a shared run is made by the
+  file that reads it most."""
   for item in items:
     name = item.module.__name__
     case = item.callspec.id if name == "test_cli" and hasattr(item, "callspec") else None
-    group = SHARED_RUNS.get(case, item.nodeid) if case else name
+    group = SHARED_RUNS.get(case, item.nodeid) if case else item.nodeid if name in PER_TEST else name
     item.add_marker(pytest.mark.xdist_group(group))
   items.sort(key=lambda item: item.module.__name__ == "test_cli")

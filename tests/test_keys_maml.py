@@ -13,7 +13,7 @@ from tiny import KEYS_MAML
 
 from jaxnav import checkpoint
 from jaxnav.algos import text_maml
-from jaxnav.algos.text_maml import Settings
+from jaxnav.algos.text_maml import METHODS, Settings
 from jaxnav.config import from_dict
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
@@ -32,9 +32,9 @@ def study_run(trained):
 def test_summary_has_every_scenario_and_method(study_run):
   out, summary = study_run
   for scenario in km.SCENARIOS:
-    for method in km.METHODS:
-      r = summary[scenario][method]
-      assert 0 <= r["success_mean"] <= 1 and 1 <= r["steps_mean"] <= 10
+    for method in METHODS:
+      r = summary[method][scenario]
+      assert 0 <= r["success"] <= 1 and 1 <= r["steps"] <= 10 and len(r["success_curve"]) == 3
       assert r["seeds"] == 2
   assert set(summary["ablation_target_encoding"]) == {"word", "onehot"}
   assert summary["run"]["word_targets"]["compile_s"] > 0 and summary["run"]["onehot_targets"]["wall_s"] > 0
@@ -48,11 +48,11 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
   out, _ = study_run
   curves = np.load(out / "curves.npz")
   for scenario in km.SCENARIOS:
-    no_adapt, finetune = curves[f"word.{scenario}.no_adapt"], curves[f"word.{scenario}.finetune"]
-    assert no_adapt.shape == (2, 2, 3)  # (seeds, tasks, adaptation updates + the final evaluation)
-    # α = 0: the same episodes before adaptation as finetune, which then starts from the same parameters
+    no_adapt, finetune = curves[f"word.{scenario}.no_adapt.success"], curves[f"word.{scenario}.finetune.success"]
+    assert no_adapt.shape == (2, 2, 3)  # (seeds, tasks, scored before each of 2 adaptation updates and after)
+    # α = 0: scored on the same episodes as finetune before its first update, from the same parameters
     np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
-  assert curves["word.meta.outer_success"].shape == (2, 4)
+  assert curves["word.outer_success"].shape == (2, 4)
 
 
 def test_study_in_chunks_is_the_one_program_study(study_run, spec):
@@ -63,9 +63,9 @@ def test_study_in_chunks_is_the_one_program_study(study_run, spec):
   seed_keys = jax.random.split(jax.random.key(0), 2)
   results = jax.jit(jax.vmap(partial(km.run, cfg, spec)))(seed_keys)
   curves = np.load(out / "curves.npz")
-  np.testing.assert_array_equal(results["meta_curve"]["outer_success"], curves["word.meta.outer_success"])
-  np.testing.assert_array_equal(results["baseline_curve"], curves["word.no_adapt_training"])
-  np.testing.assert_array_equal(results["unseen_model"]["maml"]["curve"], curves["word.unseen_model.maml"])
+  np.testing.assert_array_equal(results["curves"]["outer_success"], curves["word.outer_success"])
+  np.testing.assert_array_equal(results["curves"]["plain_success"], curves["word.plain_success"])
+  np.testing.assert_array_equal(results["unseen_model"]["maml"]["success"], curves["word.unseen_model.maml.success"])
 
 
 def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path, interrupted):

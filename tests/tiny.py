@@ -58,7 +58,7 @@ CASES = {
     KEYS_FULL + ["--tensorboard"],
     {"unseen_envs": {"gcn", "random", "oracle"}, "embodied": {"gcn", "random", "oracle"}},
   ),
-  ("keys", "maml"): ("default", KEYS_MAML, {"unseen_target": {"maml", "no_adapt", "finetune", "scratch"}}),
+  ("keys", "maml"): ("default", KEYS_MAML, {"maml": {"unseen_target", "unseen_model", "both_unseen"}}),
   ("objnav", "none"): (
     "tiny",
     "--algo ppo --envs 8 --rollout 5 --env-steps 200 --pool 8 --eval-episodes 8 --c-twin-episodes 2 "

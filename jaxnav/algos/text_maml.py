@@ -1,6 +1,13 @@
-"""text-MAML's study design, shared by every task that runs it: tasks are (placement model, target class) pairs,
-drawn from the models and targets a scenario allows; the test scenarios; the four methods compared, each
-adapted by Algorithm 2 from its own start. A task supplies its houses, its episodes and its loss."""
+"""text-MAML's study, shared by every task that runs it: tasks are (placement model, target class) pairs drawn
+from the models and targets a scenario allows; Algorithm 1 meta-trains beside a plain agent on as many episodes;
+Algorithm 2 adapts each of the four methods from its own start on the three scenarios' test tasks; the summary,
+its paired verdicts and the table.
+
+A task supplies its houses and three functions: `sample(key, task, n)` draws a batch of n episodes of a task (a
+pytree of arrays), `loss(params, batch)` -> (value, {"success", ...}) is the policy-gradient loss of a batch, and
+`score(params, key, task)` -> {field: ()} scores a policy on the evaluation episodes `key` draws (the same
+episodes for every call with that key). Every function here is pure: bind them with functools.partial and vmap
+over seeds and grid points."""
 
 import dataclasses
 
@@ -8,12 +15,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav import optim
 from jaxnav.algos import maml
 from jaxnav.config import option
 from jaxnav.layout import categorical
 from jaxnav.spec import SceneSpec, placement_models
+from jaxnav.stats import mean_ci, paired, verdict
 
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
+RIVALS = ("no_adapt", "finetune", "scratch")  # MAML's paired claims, against each
+REPORTED = {  # what the claim against each rival rests on
+  "no_adapt": "text-MAML Table 1 / §IV: adapting beats not",
+  "finetune": "MAML (Finn et al.): a meta-learnt start adapts faster",
+  "scratch": "text-MAML Table 1: a blank model does not learn the task in a few updates",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,3 +119,189 @@ def by_scenario(results: dict, tasks, names: tuple, n: int) -> dict:
     out[scenario] = {m: {f: v[j, rows] for f, v in results.items()} for j, m in enumerate(METHODS)}
     out[scenario]["tasks"] = tasks[rows]
   return out
+
+
+# --- Algorithm 1: meta-training, beside the plain agent
+
+
+def meta_step(tm: Settings, loss, sample, opt, weights, carry, key):
+  """One outer update of meta = {"params", "lr"} with `opt` on a meta-batch of tasks adapted with `inner_steps` SGD
+  steps: ((meta, opt_state), key) -> ((meta, opt_state), {"inner_success", "outer_success"})."""
+  update = maml.make_meta_update(loss, opt, first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
+  meta, state = carry
+  k_task, k_inner, k_outer = jax.random.split(key, 3)
+  tasks = sample_tasks(k_task, weights, tm.meta_batch)
+  inner = jax.vmap(
+    lambda kk, t: jax.vmap(lambda k3: sample(k3, t, tm.trajectories))(jax.random.split(kk, tm.inner_steps))
+  )(jax.random.split(k_inner, tm.meta_batch), tasks)
+  outer = jax.vmap(lambda kk, t: sample(kk, t, tm.trajectories))(jax.random.split(k_outer, tm.meta_batch), tasks)
+  meta, state, metrics = update(meta, state, inner, outer)
+  return (meta, state), {
+    "inner_success": metrics["inner"]["success"][:, 0].mean(),
+    "outer_success": metrics["outer"]["success"].mean(),
+  }
+
+
+def plain_step(tm: Settings, loss, sample, opt, weights, carry, key):
+  """One update of the plain agent with `opt` on tasks of the same kind and as many episodes as a meta-update
+  consumes: ((params, opt_state), key) -> ((params, opt_state), success)."""
+  per_task = tm.trajectories * (tm.inner_steps + 1)
+
+  def mean_loss(p, batch):
+    values, metrics = jax.vmap(lambda b: loss(p, b))(batch)
+    return values.mean(), metrics
+
+  k_task, k_ep = jax.random.split(key)
+  tasks = sample_tasks(k_task, weights, tm.meta_batch)
+  batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, tm.meta_batch), tasks)
+  params, state, metrics = optim.step(mean_loss, opt)(*carry, batch)
+  return (params, state), metrics["success"].mean()
+
+
+def meta_init(params, alpha, opt):
+  """Meta-parameters {"params": θ, "lr": α per parameter array} and their `opt` state; α may be traced."""
+  meta = {"params": params, "lr": maml.inner_lr(params, alpha, per="leaf")}
+  return meta, opt.init(meta)
+
+
+def meta_train(tm: Settings, loss, sample, opt, weights, meta, state, key, iterations: int):
+  """Algorithm 1 alone: `iterations` meta-updates continuing from (meta, state): (meta, state, curves)."""
+  step = lambda carry, k: meta_step(tm, loss, sample, opt, weights, carry, k)  # noqa: E731
+  (meta, state), curve = jax.lax.scan(step, (meta, state), jax.random.split(key, iterations))
+  return meta, state, curve
+
+
+def train(tm: Settings, loss, sample, opt, weights, meta, plain, meta_keys, plain_keys):
+  """Algorithm 1 and the plain agent side by side, one update each per (meta_keys, plain_keys) (n,) pair:
+  meta and plain are (parameters, opt_state) -> (meta, plain, {"inner_success", "outer_success",
+  "plain_success"} (n,))."""
+
+  def step(carry, keys):
+    meta, plain = carry
+    meta, curve = meta_step(tm, loss, sample, opt, weights, meta, keys[0])
+    plain, curve["plain_success"] = plain_step(tm, loss, sample, opt, weights, plain, keys[1])
+    return (meta, plain), curve
+
+  (meta, plain), curves = jax.lax.scan(step, (meta, plain), (meta_keys, plain_keys))
+  return meta, plain, curves
+
+
+# --- Algorithm 2: adaptation to a new task, and the test of every method
+
+
+def adapt_and_score(tm: Settings, loss, sample, score, key, params, lr, task) -> dict:
+  """Algorithm 2 on one task: `adapt_updates` SGD steps (α = lr) of K fresh episodes each; the policy scored on
+  the same evaluation episodes before each step and after the last: {field: (U + 1,)}."""
+  k_adapt, k_eval = jax.random.split(key)
+  updates = tm.adapt_updates
+  keys = jnp.concatenate([jax.random.split(k_adapt, updates), k_adapt[None]])  # the last one is never used
+
+  def step(p, xs):
+    u, k = xs
+    now = score(p, k_eval, task)
+    # One scan of U + 1 scores, the last without a step after it, traces `score` once, not twice. u is the scan's
+    # counter, never batched, so under a vmap this stays a branch.
+    p = jax.lax.cond(
+      u < updates, lambda p: maml.sgd_step(loss, p, lr, sample(k, task, tm.trajectories))[0], lambda p: p, p
+    )
+    return p, now
+
+  return jax.lax.scan(step, params, (jnp.arange(updates + 1), keys))[1]
+
+
+def evaluate(tm: Settings, adapt, starts, sets: dict, hosts, key_tasks, key_adapt) -> dict:
+  """Every method from its start (`method_starts`) on each scenario's test tasks, the same tasks and episodes for
+  every method; adapt(key, params, lr, task) is Algorithm 2: {scenario: {method: {field: (tasks, U + 1)}},
+  "tasks": (tasks, 2)}."""
+  tasks = test_tasks(key_tasks, hosts, sets, tm.eval_tasks)
+  keys = jax.random.split(key_adapt, tasks.shape[0])
+  per_task = jax.vmap(adapt, (0, None, None, 0))
+  scores = jax.vmap(lambda start: per_task(keys, *start, tasks))(starts)  # {field: (methods, S · tasks, U + 1)}
+  return by_scenario(scores, tasks, tuple(sets), tm.eval_tasks)
+
+
+def validate(tm: Settings, adapt, meta, weights, key):
+  """text-MAML §IV's grid criterion: success after adapting meta to new tasks drawn from `weights`."""
+  k_tasks, k_adapt = jax.random.split(key)
+  tasks = sample_tasks(k_tasks, weights, tm.eval_tasks)
+  keys = jax.random.split(k_adapt, tm.eval_tasks)
+  scores = jax.vmap(adapt, (0, None, None, 0))(keys, meta["params"], meta["lr"], tasks)
+  return scores["success"][:, -1].mean()
+
+
+# --- The summary, its verdicts and the table
+
+
+def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tuple) -> dict:
+  """summary[method][scenario]: each field after adaptation (mean over seeds × tasks, ± 95 % over seeds, or over
+  tasks for one seed), after one update, and its curve; summary["claims"]: MAML's paired difference to each rival
+  in each of `claim_fields` (higher is better), its interval and verdict."""
+  summary = {m: {} for m in METHODS}
+  for scenario in scenarios:
+    for method in METHODS:
+      r = {f: np.asarray(results[scenario][method][f], float) for f in fields}  # (S, tasks, U + 1)
+      row = {}
+      for f in fields:
+        row[f], row[f"{f}_ci"] = mean_ci(r[f][..., -1])
+        row[f"{f}_after_one_update"] = float(r[f][..., min(1, r[f].shape[-1] - 1)].mean())
+        row[f"{f}_curve"] = [float(x) for x in r[f].mean((0, 1))]
+      row["seeds"] = int(r[fields[0]].shape[0])
+      summary[method][scenario] = row
+  claims = []
+  for other in RIVALS:
+    row = {"claim": f"maml > {other}", "reported": REPORTED[other]}
+    for scenario in scenarios:
+      row[scenario] = {}
+      for f in claim_fields:
+        a = np.asarray(results[scenario]["maml"][f], float)[..., -1]
+        b = np.asarray(results[scenario][other][f], float)[..., -1]
+        mean, half = paired(a, b)
+        row[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a.shape[0])}
+    claims.append(row)
+  summary["claims"] = claims
+  return summary
+
+
+def percent(x: float, ci: float | None = None) -> str:
+  """x (and its ± half-width) in points, one decimal."""
+  return f"{100 * x:.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
+
+
+def _cell(r: dict, fields: dict) -> str:
+  """ "success ± ci / other fields" of one summary row; fields {name: unit}, "%" scaled by 100."""
+  parts = []
+  for i, (f, unit) in enumerate(fields.items()):
+    scale = 100 if unit == "%" else 1
+    ci = f" ± {scale * r[f + '_ci']:.1f}" if i == 0 and r[f + "_ci"] is not None else ""
+    parts.append(f"{scale * r[f]:.1f}{ci}" + ("" if unit == "%" else f" {unit}"))
+  return " / ".join(parts)
+
+
+def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, title: str, paper: dict | None = None):
+  """Markdown: each field after adaptation per scenario and method (fields {name: unit}; "%" in points), the
+  paper's figures beside where given ({"name": ..., scenario: ...}), then MAML's paired claims and verdicts."""
+  seeds = summary["maml"][scenarios[0]]["seeds"]
+  names = " / ".join(f + (f" ({u})" if u != "%" else "") for f, u in fields.items())
+  lines = [
+    f"{title}: {names} (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'}; {seeds} seed(s))",
+    "",
+    "| scenario | " + " | ".join(METHODS) + (f" | {paper['name']} |" if paper else " |"),
+    "|---" * (len(METHODS) + 1 + bool(paper)) + "|",
+  ]
+  for scenario in scenarios:
+    cells = [_cell(summary[m][scenario], fields) for m in METHODS] + ([paper[scenario]] if paper else [])
+    lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+  fmt = lambda d: f"{100 * d['diff']:+.1f}" + (f" ± {100 * d['ci']:.1f}" if d["ci"] is not None else "")  # noqa: E731
+  lines += [
+    "",
+    "## MAML against each other method (paired over the same tasks and episodes; points)",
+    "",
+    "| claim | scenario | " + " | ".join(f"Δ {f}" for f in claim_fields) + " | verdict | source |",
+    "|---" * (len(claim_fields) + 4) + "|",
+  ]
+  for row in summary["claims"]:
+    for scenario in scenarios:
+      d = [row[scenario][f] for f in claim_fields]
+      cells = [fmt(x) for x in d] + [" / ".join(x["verdict"] for x in d), row["reported"]]
+      lines.append(f"| {row['claim']} | {scenario} | " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"

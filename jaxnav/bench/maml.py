@@ -31,8 +31,8 @@ def run(args) -> dict:
   seen, unseen = km.seen_models(cfg), km.unseen_targets(spec, cfg)
   weights = text_maml.task_weights(can_host, seen, ~unseen)
   loss = partial(km.reinforce_loss, cfg, spec, km.target_vectors(spec, cfg))
-  meta, state = km.meta_init(cfg, km.init(spec, k_init), cfg.maml.inner_lr)
   opt = optim.adam(cfg.maml.outer_lr)
+  meta, state = text_maml.meta_init(km.init(spec, k_init), cfg.maml.inner_lr, opt)
 
   def draw(key, n, weights):
     """A meta-batch of n tasks drawn by `weights`: (inner (n, 1, K) and outer (n, K)) loss batches."""
@@ -90,11 +90,12 @@ def run(args) -> dict:
 
   def grid_point(alpha, beta):
     """(len(N),) validation success after one inner step, of the meta-parameters after each N outer updates."""
-    meta_g, state_g = km.meta_init(g_cfg, km.init(spec, k_init), alpha)
+    opt_g = optim.adam(beta)
+    meta_g, state_g = text_maml.meta_init(km.init(spec, k_init), alpha, opt_g)
     scores, done = [], 0
     for i, n in enumerate(args.grid_n):
-      meta_g, state_g, _ = km.meta_train(
-        g_cfg, jax.random.fold_in(k_run, i), loss, sample, weights, meta_g, state_g, beta, n - done
+      meta_g, state_g, _ = text_maml.meta_train(
+        g_cfg.maml, loss, sample, opt_g, weights, meta_g, state_g, jax.random.fold_in(k_run, i), n - done
       )
       done = n
       _, metrics = maml.meta_loss(loss, meta_g, val_inner, val_outer)

@@ -5,10 +5,11 @@ target. Meta-training samples tasks from the training models × trained targets;
 an untrained target in seen houses (`unseen_target`), a trained target under a new placement model in new houses
 (`unseen_model`), or both (`both_unseen`), against the plain REINFORCE agent without adaptation (`no_adapt`), the
 same agent fine-tuned with the same budget (`finetune`) and a blank model trained on the task alone (`scratch`).
-Every adaptation is Algorithm 2: `adapt_updates` policy-gradient SGD steps of K fresh episodes each.
-The whole study of one seed is a pure function, `run(cfg, spec, key)`, so seeds are one more `jax.vmap` (bind the
-configuration with functools.partial); `begin`, `advance` and `finish` are the same study in resumable chunks of
-meta-updates.
+Every adaptation is Algorithm 2: `adapt_updates` policy-gradient SGD steps of K fresh episodes each. The study's
+design, Algorithms 1 and 2, the summary and table are jaxnav.algos.text_maml's; this module supplies the keys
+task's houses, episodes, loss and score. The whole study of one seed is a pure function, `run(cfg, spec, key)`, so
+seeds are one more `jax.vmap` (bind the configuration with functools.partial); `begin`, `advance` and `finish` are
+the same study in resumable chunks of meta-updates.
 """
 
 from functools import partial
@@ -16,11 +17,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jaxnav import optim, semantics
-from jaxnav.algos import maml, text_maml
-from jaxnav.algos.text_maml import METHODS
+from jaxnav.algos import text_maml
 from jaxnav.layout import categorical, place_objects, sample_layout
 from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out
@@ -113,67 +112,9 @@ def reinforce_loss(cfg: MamlConfig, spec: SceneSpec, target_vec, params, batch):
   return values.mean(), {"success": played.success.mean(), "steps": played.steps.mean()}
 
 
-def meta_step(cfg: MamlConfig, loss, sample, weights, beta, carry, key):
-  """One outer Adam(β) update of meta = {"params", "lr"} on a meta-batch of tasks adapted with `inner_steps` SGD
-  steps: ((meta, state), key) -> ((meta, state), {"inner_success", "outer_success"}); `sample(key, task, n)` draws
-  a loss batch."""
-  tm = cfg.maml
-  update = maml.make_meta_update(loss, optim.adam(beta), first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
-  meta, state = carry
-  k_task, k_inner, k_outer = jax.random.split(key, 3)
-  tasks = text_maml.sample_tasks(k_task, weights, tm.meta_batch)
-  inner = jax.vmap(
-    lambda kk, t: jax.vmap(lambda k3: sample(k3, t, tm.trajectories))(jax.random.split(kk, tm.inner_steps))
-  )(jax.random.split(k_inner, tm.meta_batch), tasks)
-  outer = jax.vmap(lambda kk, t: sample(kk, t, tm.trajectories))(jax.random.split(k_outer, tm.meta_batch), tasks)
-  meta, state, metrics = update(meta, state, inner, outer)
-  return (meta, state), {
-    "inner_success": metrics["inner"]["success"][:, 0].mean(),
-    "outer_success": metrics["outer"]["success"].mean(),
-  }
-
-
-def meta_train(cfg: MamlConfig, key, loss, sample, weights, meta, state, beta, iterations: int):
-  """Algorithm 1: `iterations` meta-updates continuing from (meta, state); α and β may be traced (a vmapped
-  grid)."""
-  step = partial(meta_step, cfg, loss, sample, weights, beta)
-  (meta, state), curve = jax.lax.scan(step, (meta, state), jax.random.split(key, iterations))
-  return meta, state, curve
-
-
-def meta_init(cfg: MamlConfig, params, alpha):
-  """Meta-parameters {"params": θ, "lr": α per parameter array} and their Adam state."""
-  meta = {"params": params, "lr": maml.inner_lr(params, alpha, per="leaf")}
-  return meta, optim.adam(cfg.maml.outer_lr).init(meta)  # Adam's state does not depend on its learning rate
-
-
-def plain_step(cfg: MamlConfig, loss, sample, weights, params, state, key):
-  """One Adam update of the keys study's REINFORCE agent on the same tasks and as many episodes as a meta-update
-  consumes."""
-  tm = cfg.maml
-  per_task = tm.trajectories * (tm.inner_steps + 1)
-
-  def mean_loss(p, batch):
-    values, metrics = jax.vmap(lambda b: loss(p, b))(batch)
-    return values.mean(), metrics
-
-  k_task, k_ep = jax.random.split(key)
-  tasks = text_maml.sample_tasks(k_task, weights, tm.meta_batch)
-  batch = jax.vmap(lambda kk, t: sample(kk, t, per_task))(jax.random.split(k_ep, tm.meta_batch), tasks)
-  params, state, metrics = optim.step(mean_loss, optim.adam(tm.outer_lr))(params, state, batch)
-  return params, state, metrics["success"].mean()
-
-
-def adapt_and_evaluate(cfg: MamlConfig, key, loss, sample, params, lr, task):
-  """Algorithm 2 on one task: the success curve over `adapt_updates` SGD steps, then success and steps of the
-  adapted policy on `task_episodes` fresh episodes."""
-  tm = cfg.maml
-  k_adapt, k_eval = jax.random.split(key)
-  batches = jax.vmap(lambda k: sample(k, task, tm.trajectories))(jax.random.split(k_adapt, tm.adapt_updates))
-  adapted, metrics = maml.adapt(loss, params, lr, batches)
-  _, final = loss(adapted, sample(k_eval, task, tm.task_episodes))
-  curve = jnp.concatenate([metrics["success"], final["success"][None]])
-  return final["success"], final["steps"], curve
+def score(cfg: MamlConfig, loss, sample, params, key, task) -> dict:
+  """{"success", "steps"} of `params` on `task_episodes` episodes of the task (picks sampled, as in training)."""
+  return loss(params, sample(key, task, cfg.maml.task_episodes))[1]
 
 
 def begin(cfg: MamlConfig, spec: SceneSpec, key, target_vec=None) -> StudyState:
@@ -184,7 +125,7 @@ def begin(cfg: MamlConfig, spec: SceneSpec, key, target_vec=None) -> StudyState:
   k_houses, k_init, k_meta, k_plain, k_tasks, k_adapt = jax.random.split(key, 6)
   houses, can_host = sample_houses(cfg, spec, k_houses)
   params = init(spec, k_init)
-  meta, meta_state = meta_init(cfg, params, cfg.maml.inner_lr)
+  meta, meta_state = text_maml.meta_init(params, cfg.maml.inner_lr, optim.adam(cfg.maml.outer_lr))
   return StudyState(
     {"maml": meta, "plain": params},
     {"maml": meta_state, "plain": optim.adam(cfg.maml.outer_lr).init(params)},
@@ -208,121 +149,68 @@ def advance(cfg: MamlConfig, spec: SceneSpec, st: StudyState, n: int):
   loss = partial(reinforce_loss, cfg, spec, st.target_vec)
   sample = partial(sample_episodes, cfg, spec, st.houses, st.can_host)
   weights = text_maml.task_weights(st.can_host, seen_models(cfg), ~unseen_targets(spec, cfg))
-
-  def step(carry, u):
-    (meta, meta_state), (plain, plain_state) = carry
-    (meta, meta_state), curve = meta_step(
-      cfg, loss, sample, weights, cfg.maml.outer_lr, (meta, meta_state), st.rngs["meta"][u]
-    )
-    plain, plain_state, curve["plain_success"] = plain_step(
-      cfg, loss, sample, weights, plain, plain_state, st.rngs["plain"][u]
-    )
-    return ((meta, meta_state), (plain, plain_state)), curve
-
-  carry = ((st.params["maml"], st.opt_state["maml"]), (st.params["plain"], st.opt_state["plain"]))
-  ((meta, meta_state), (plain, plain_state)), curves = jax.lax.scan(step, carry, st.update + jnp.arange(n))
+  updates = st.update + jnp.arange(n)
+  meta, plain, curves = text_maml.train(
+    cfg.maml,
+    loss,
+    sample,
+    optim.adam(cfg.maml.outer_lr),
+    weights,
+    (st.params["maml"], st.opt_state["maml"]),
+    (st.params["plain"], st.opt_state["plain"]),
+    st.rngs["meta"][updates],
+    st.rngs["plain"][updates],
+  )
   return st._replace(
-    params={"maml": meta, "plain": plain}, opt_state={"maml": meta_state, "plain": plain_state}, update=st.update + n
+    params={"maml": meta[0], "plain": plain[0]},
+    opt_state={"maml": meta[1], "plain": plain[1]},
+    update=st.update + n,
   ), curves
 
 
 def finish(cfg: MamlConfig, spec: SceneSpec, st: StudyState) -> dict:
-  """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method)."""
+  """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method):
+  {scenario: {method: {"success", "steps"} (tasks, U + 1)}, "tasks"}, and the parameters."""
   loss = partial(reinforce_loss, cfg, spec, st.target_vec)
   sample = partial(sample_episodes, cfg, spec, st.houses, st.can_host)
+  adapt = partial(text_maml.adapt_and_score, cfg.maml, loss, sample, partial(score, cfg, loss, sample))
   meta, plain = st.params["maml"], st.params["plain"]
-  # Every method is Algorithm 2 from its own start (no_adapt: α = 0), stacked so one vmap runs them all.
   scratch = init(spec, jax.random.fold_in(st.rngs["init"], 1))
-  stacked = text_maml.method_starts(plain, meta, scratch, cfg.maml.inner_lr)
+  starts = text_maml.method_starts(plain, meta, scratch, cfg.maml.inner_lr)
   sets = text_maml.scenarios(SCENARIOS, seen_models(cfg), unseen_targets(spec, cfg))
-  tasks = text_maml.test_tasks(st.rngs["tasks"], st.can_host, sets, cfg.maml.eval_tasks)  # (scenarios · tasks, 2)
-  ks = jax.random.split(st.rngs["adapt"], tasks.shape[0])  # the same episodes for every method
-  per_task = jax.vmap(lambda k, t, p, lr: adapt_and_evaluate(cfg, k, loss, sample, p, lr, t), (0, 0, None, None))
-  success, steps, curve = jax.vmap(lambda start: per_task(ks, tasks, *start))(stacked)  # (methods, S · tasks, ...)
-  out = text_maml.by_scenario(
-    {"success": success, "steps": steps, "curve": curve}, tasks, SCENARIOS, cfg.maml.eval_tasks
-  )
+  out = text_maml.evaluate(cfg.maml, adapt, starts, sets, st.can_host, st.rngs["tasks"], st.rngs["adapt"])
   out["params"] = {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}
   return out
 
 
 def run(cfg: MamlConfig, spec: SceneSpec, key, target_vec=None) -> dict:
   """One seed, start to end (begin, all N meta-updates, finish); vmap it over keys for several:
-
-  {"meta_curve": {"inner_success", "outer_success"} (N,), "baseline_curve": (N,), "params": {...},
-   scenario: {method: {"success" (tasks,), "steps" (tasks,), "curve" (tasks, U + 1)}, "tasks": (tasks, 2)}}
-  """
+  {**finish's, "curves": {"inner_success", "outer_success", "plain_success"} (N,)}."""
   st, curves = advance(cfg, spec, begin(cfg, spec, key, target_vec), cfg.maml.iterations)
-  return {**finish(cfg, spec, st), "baseline_curve": curves.pop("plain_success"), "meta_curve": curves}
+  return {**finish(cfg, spec, st), "curves": curves}
 
 
-def summarise(results, cfg: MamlConfig) -> dict:
-  """summary.json's body: per scenario and method, success@10 and steps (10 for a miss) after adaptation over
-  seeds × tasks, with the std over seeds of each seed's mean; success after one adaptation update; and MAML's
-  paired gap to each other method (same tasks and episodes in every seed): mean and standard error over seeds."""
-  summary = {}
-  for scenario in SCENARIOS:
-    r = results[scenario]
-    per_seed = {m: np.asarray(r[m]["success"], float).mean(1) for m in METHODS}  # (seeds,)
-    for method in METHODS:
-      success, steps = np.asarray(r[method]["success"], float), np.asarray(r[method]["steps"], float)
-      after_one = np.asarray(r[method]["curve"], float)[..., min(1, cfg.maml.adapt_updates)]
-      summary.setdefault(scenario, {})[method] = {
-        "success_mean": float(success.mean()),
-        "success_std": float(per_seed[method].std()),
-        "steps_mean": float(steps.mean()),
-        "steps_std": float(steps.mean(1).std()),
-        "success_after_one_update": float(after_one.mean()),
-        "seeds": int(success.shape[0]),
-      }
-    summary[scenario]["maml_gap"] = {}
-    for other in ("no_adapt", "finetune", "scratch"):
-      gap = per_seed["maml"] - per_seed[other]
-      summary[scenario]["maml_gap"][other] = {
-        "mean": float(gap.mean()),
-        "sem": float(gap.std(ddof=1) / np.sqrt(gap.size)) if gap.size > 1 else None,
-      }
-  return summary
+FIELDS = {"success": "%", "steps": "steps"}  # steps count 10 for a miss
+
+
+def summarise(results: dict) -> dict:
+  """summary.json's body (text_maml.summarise): success@10 and steps after adaptation per method and scenario,
+  MAML's paired claims on success."""
+  return text_maml.summarise(results, SCENARIOS, tuple(FIELDS), ("success",))
 
 
 def table(summary: dict, cfg: MamlConfig) -> str:
-  """Markdown: success@10 (± std over seeds), mean steps and success after one update per scenario and method,
-  with whether MAML's paired gap to fine-tuning and to no adaptation exceeds twice its standard error."""
-  lines = ["| scenario | " + " | ".join(METHODS) + " |", "|---" * (len(METHODS) + 1) + "|"]
-  for scenario in SCENARIOS:
-    cells = [
-      f"{r['success_mean']:.3f} ± {r['success_std']:.3f} ({r['steps_mean']:.2f} steps; "
-      f"{r['success_after_one_update']:.2f} after 1 update)"
-      for r in (summary[scenario][m] for m in METHODS)
-    ]
-    lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
-  seeds = summary[SCENARIOS[0]]["maml"]["seeds"]
-  lines += [
-    "",
-    f"success@10 after {cfg.maml.adapt_updates} adaptation updates of {cfg.maml.trajectories} episodes "
-    f"(no_adapt: none), {cfg.maml.eval_tasks} test tasks per scenario × {seeds} seeds, {cfg.maml.task_episodes} "
-    "episodes each; ± is the std of the seeds' means; steps count 10 for a miss; 'after 1 update' is the "
-    "success of the episodes of the second adaptation update.",
-    "",
-  ]
-  for scenario in SCENARIOS:
-    for other in ("finetune", "no_adapt"):
-      g = summary[scenario]["maml_gap"][other]
-      if g["sem"] is None:
-        lines.append(f"- {scenario}: MAML − {other} = {g['mean']:+.3f} (one seed: no verdict)")
-        continue
-      verdict = (
-        "beats" if g["mean"] > 2 * g["sem"] else "loses to" if g["mean"] < -2 * g["sem"] else "is within noise of"
-      )
-      lines.append(
-        f"- {scenario}: MAML {verdict} {other} after adaptation ({g['mean']:+.3f} ± {g['sem']:.3f}, "
-        "paired over seeds)"
-      )
-  return "\n".join(lines) + "\n"
+  title = (
+    f"# keys text-MAML: success@10 (%) and steps after {cfg.maml.adapt_updates} adaptation updates of "
+    f"{cfg.maml.trajectories} episodes (no_adapt: none), {cfg.maml.eval_tasks} test tasks × "
+    f"{cfg.maml.task_episodes} episodes per scenario"
+  )
+  return text_maml.table(summary, SCENARIOS, FIELDS, ("success",), title)
 
 
 def ablation_table(by_encoding: dict) -> str:
-  """Markdown: text-MAML's target-encoding ablation, success@10 per scenario for word vectors vs one-hot targets."""
+  """Markdown: text-MAML's target-encoding ablation, success@10 (%, ± 95 %) per scenario for word vectors vs one-hot
+  targets."""
   encodings = list(by_encoding)
   lines = [
     "| scenario | method | " + " | ".join(f"{e} targets" for e in encodings) + " |",
@@ -331,7 +219,7 @@ def ablation_table(by_encoding: dict) -> str:
   for scenario in SCENARIOS:
     for method in ("no_adapt", "maml"):
       cells = [
-        f"{s[scenario][method]['success_mean']:.3f} ± {s[scenario][method]['success_std']:.3f}"
+        text_maml.percent(s[method][scenario]["success"], s[method][scenario]["success_ci"])
         for s in by_encoding.values()
       ]
       lines.append(f"| {scenario} | {method} | " + " | ".join(cells) + " |")

@@ -8,13 +8,14 @@ from functools import partial
 import jax
 import numpy as np
 
-from jaxnav import checkpoint, devices
+from jaxnav import checkpoint, devices, plots
+from jaxnav.algos.text_maml import METHODS
 from jaxnav.tasks.keys import evaluate as kev
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys import report
 from jaxnav.tasks.keys import trainer as ktrain
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig, validate_keys, validate_maml
-from jaxnav.tasks.keys.plots import keys_curves, maml_adaptation, maml_training, pretraining_curves
+from jaxnav.tasks.keys.plots import keys_curves, pretraining_curves
 from jaxnav.workflow import Job, Task, resumable, save_trained
 
 
@@ -139,7 +140,7 @@ def run_maml(cfg: MamlConfig, job: Job):
     )
     print(
       f"[maml_{encoding}] evaluating {len(km.SCENARIOS)} scenarios x {cfg.maml.eval_tasks} tasks x "
-      f"{len(km.METHODS)} methods ...",
+      f"{len(METHODS)} methods ...",
       flush=True,
     )
     t0 = time.perf_counter()
@@ -149,35 +150,31 @@ def run_maml(cfg: MamlConfig, job: Job):
     result = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(programs["finish"](state)))
     t["compile_s"] += t1 - t0
     t["wall_s"] = t.pop("train_wall_s") + time.perf_counter() - t1
-    results[encoding] = {
-      **result,
-      "baseline_curve": curves["plain_success"],
-      "meta_curve": {k: curves[k] for k in ("inner_success", "outer_success")},
-    }
+    results[encoding] = {**result, "curves": curves}
     timing[f"{encoding}_targets"] = {k: round(v, 2) for k, v in t.items()}
     print(f"[maml_{encoding}] done: {t['wall_s']:.1f} s after {t['compile_s']:.1f} s compiling", flush=True)
   main = results[cfg.target_encoding]
-  summary = km.summarise(main, cfg)
+  summary = km.summarise(main)
   episodes = cfg.maml.iterations * cfg.maml.episodes_per_update
   summary["run"] = {"seeds": cfg.maml.seeds, "meta_training_episodes": episodes, **timing}
   text = km.table(summary, cfg)
   if cfg.onehot_ablation:
-    summary["ablation_target_encoding"] = {enc: km.summarise(r, cfg) for enc, r in results.items()}
+    summary["ablation_target_encoding"] = {enc: km.summarise(r) for enc, r in results.items()}
     text += "\n" + km.ablation_table(summary["ablation_target_encoding"])
   (out / "table.md").write_text(text)
   print(text)
-  maml_adaptation(main, km.SCENARIOS, km.METHODS, out / "adaptation.png")
-  maml_training(main, out / "meta_training.png")
+  plots.maml_adaptation(main, km.SCENARIOS, out / "adaptation.png", "keys task: adaptation to unfamiliar tasks")
+  plots.maml_training(main["curves"], out / "meta_training.png", "plain REINFORCE agent (no_adapt's)")
   np.savez_compressed(
     out / "curves.npz",
     **{
-      f"{enc}.{scenario}.{method}": r[scenario][method]["curve"]
+      f"{enc}.{scenario}.{method}.{field}": r[scenario][method][field]
       for enc, r in results.items()
       for scenario in km.SCENARIOS
-      for method in km.METHODS
+      for method in METHODS
+      for field in km.FIELDS
     },
-    **{f"{enc}.meta.{k}": v for enc, r in results.items() for k, v in r["meta_curve"].items()},
-    **{f"{enc}.no_adapt_training": r["baseline_curve"] for enc, r in results.items()},
+    **{f"{enc}.{k}": v for enc, r in results.items() for k, v in r["curves"].items()},
   )
   (out / "checkpoints").mkdir(exist_ok=True)
   checkpoint.save(

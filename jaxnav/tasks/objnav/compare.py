@@ -1,10 +1,8 @@
 """The papers' orderings of graph-prior agents tested on jaxnav's houses: paired differences over the same episodes
 and seeds, their 95 % intervals and a verdict in words; the tables in distil-adapt's and MGRL's layouts."""
 
-import numpy as np
-
 from jaxnav.splits import SPLITS
-from jaxnav.stats import mean_ci
+from jaxnav.stats import paired, verdict
 
 # (paper, better, worse, what the paper reports). distil-adapt's numbers survive for Table 1 only (its Tables 2 and
 # 4 lost theirs in the text copy); its "A3C" row has no numbers, the ordering is its text's.
@@ -50,21 +48,6 @@ LAYOUTS = {  # our rows in each paper's layout
   "MGRL": ("random", "a2c", "gcn_input", "mgrl_graph_only", "mgrl"),
 }
 SAVN_LAYOUTS = {"distil-adapt": ("random", "a2c", "gcn_input", "savn", "gtn_critic", "gtn_critic_savn")}
-
-
-def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
-  """(mean, 95 % half-width) of better − worse, paired on the same (S, E) episodes: over the seeds' mean
-  differences (Student t) when S > 1, else over episodes."""
-  return mean_ci(np.asarray(better, float) - np.asarray(worse, float))
-
-
-def verdict(mean: float, half: float | None, seeds: int) -> str:
-  """holds / reversed where the interval excludes 0, else within noise; one seed's interval (over episodes)
-  leaves out the spread between training seeds, and says so."""
-  if half is None:
-    return "within noise"
-  word = "holds" if mean - half > 0 else "reversed" if mean + half < 0 else "within noise"
-  return word if seeds > 1 else f"{word} (1 seed)"
 
 
 def claims(outcomes: dict) -> list[dict]:

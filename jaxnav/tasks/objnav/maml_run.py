@@ -11,93 +11,37 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import checkpoint
+from jaxnav import checkpoint, plots
+from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
-from jaxnav.stats import mean_ci
-from jaxnav.tasks.objnav import compare
 from jaxnav.tasks.objnav import maml as om
 from jaxnav.tasks.objnav.config import MetaConfig, grid_points, validate_meta
 from jaxnav.tasks.objnav.trainer import make_env, make_net
 from jaxnav.workflow import Job, Task, resumable
 
 CURVES = ("inner_success", "outer_success", "plain_success")
+FIELDS = {"success": "%", "spl": "%"}
 # text-MAML Table 1 (Matterport3D), its global model Ours(glo), mean of the four scene types: success / SPL (%)
-PAPER = {"unseen_target": "25.4 / 14.5", "unseen_scene_type": "28.2 / 13.5", "both_unseen": "26.5 / 11.9"}
-RIVALS = ("no_adapt", "finetune", "scratch")
+PAPER = {
+  "name": "text-MAML Ours(glo) (Matterport3D)",
+  "unseen_target": "25.4 / 14.5",
+  "unseen_scene_type": "28.2 / 13.5",
+  "both_unseen": "26.5 / 11.9",
+}
 
 
 def checkpoints(cfg: MetaConfig) -> list:
   return [("maml", cfg)]
 
 
-def summarise(results: dict) -> dict:
-  """summary[method][scenario]: success and SPL after adaptation (greedy, mean over seeds × tasks × episodes, ± 95 %
-  over seeds, or over tasks for one seed), after one update, and the curve; summary["claims"]: MAML's paired gaps."""
-  summary = {m: {} for m in METHODS}
-  for scenario in om.SCENARIOS:
-    for method in METHODS:
-      r = {k: np.asarray(v, float) for k, v in results[scenario][method].items()}  # (S, tasks, U + 1)
-      row = {}
-      for field in ("success", "spl"):
-        row[field], row[f"{field}_ci"] = mean_ci(r[field][..., -1])
-        row[f"{field}_after_one_update"] = float(r[field][..., min(1, r[field].shape[-1] - 1)].mean())
-        row[f"{field}_curve"] = [float(x) for x in r[field].mean((0, 1))]
-      summary[method][scenario] = row
-  claims = []
-  for other in RIVALS:
-    row = {
-      "paper": "text-MAML",
-      "claim": f"maml > {other}",
-      "reported": "Table 1 / §IV: adapting beats not"
-      if other == "no_adapt"
-      else "MAML (Finn et al.): a meta-learnt start adapts faster",
-    }
-    for scenario in om.SCENARIOS:
-      row[scenario] = {}
-      for field in ("success", "spl"):
-        a = np.asarray(results[scenario]["maml"][field], float)[..., -1]
-        b = np.asarray(results[scenario][other][field], float)[..., -1]
-        mean, half = compare.paired(a, b)
-        row[scenario][field] = {"diff": mean, "ci": half, "verdict": compare.verdict(mean, half, a.shape[0])}
-    claims.append(row)
-  summary["claims"] = claims
-  return summary
-
-
-def table(summary: dict, cfg: MetaConfig, seeds: int) -> str:
+def table(summary: dict, cfg: MetaConfig) -> str:
   """table.md: success / SPL (%) after adaptation per scenario and method, the paper's beside, and the verdicts."""
-  lines = [
+  title = (
     f"# objnav text-MAML: success / SPL (%) after {cfg.maml.adapt_updates} adaptation updates of "
     f"{cfg.maml.trajectories} episodes (no_adapt: none), greedy, {cfg.maml.eval_tasks} tasks × "
-    f"{cfg.maml.task_episodes} "
-    f"episodes per scenario, {seeds} seed(s) (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'})",
-    "",
-    "| scenario | " + " | ".join(METHODS) + " | text-MAML Ours(glo) (Matterport3D) |",
-    "|---" * (len(METHODS) + 2) + "|",
-  ]
-  for scenario in om.SCENARIOS:
-    cells = []
-    for m in METHODS:
-      r = summary[m][scenario]
-      ci = f" ± {100 * r['success_ci']:.1f}" if r["success_ci"] is not None else ""
-      cells.append(f"{100 * r['success']:.1f}{ci} / {100 * r['spl']:.1f}")
-    lines.append(f"| {scenario} | " + " | ".join(cells) + f" | {PAPER[scenario]} |")
-  lines += [
-    "",
-    "## MAML against each other method (paired over the same tasks and episodes; points)",
-    "",
-    "| claim | scenario | Δ success | Δ SPL | verdict (success / SPL) | source |",
-    "|---|---|---|---|---|---|",
-  ]
-  for row in summary["claims"]:
-    for scenario in om.SCENARIOS:
-      s, p = row[scenario]["success"], row[scenario]["spl"]
-      fmt = lambda d: f"{100 * d['diff']:+.1f}" + (f" ± {100 * d['ci']:.1f}" if d["ci"] is not None else "")  # noqa: E731
-      lines.append(
-        f"| {row['claim']} | {scenario} | {fmt(s)} | {fmt(p)} | {s['verdict']} / {p['verdict']} | "
-        f"{row['reported']} |"
-      )
-  return "\n".join(lines) + "\n"
+    f"{cfg.maml.task_episodes} episodes per scenario"
+  )
+  return text_maml.table(summary, om.SCENARIOS, FIELDS, tuple(FIELDS), title, PAPER)
 
 
 def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses) -> dict:
@@ -156,55 +100,6 @@ def grid_table(grid: dict) -> str:
   )
 
 
-def adaptation_plot(summary: dict, path) -> None:
-  """Success during adaptation per scenario and method (text-MAML Fig. 5's question: how fast does it adapt)."""
-  import matplotlib
-
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt
-
-  fig, axes = plt.subplots(1, len(om.SCENARIOS), figsize=(5 * len(om.SCENARIOS), 4), sharey=True)
-  for ax, scenario in zip(axes, om.SCENARIOS):
-    for method in METHODS:
-      curve = summary[method][scenario]["success_curve"]
-      ax.plot(range(len(curve)), curve, marker="o", label=method)
-    ax.set_title(scenario)
-    ax.set_xlabel("adaptation updates")
-    ax.grid(alpha=0.3)
-  axes[0].set_ylabel("greedy success")
-  axes[0].legend(loc="upper left")
-  fig.suptitle("objnav text-MAML: success vs adaptation updates (mean over seeds × tasks)")
-  fig.tight_layout()
-  fig.savefig(path, dpi=100)
-  plt.close(fig)
-
-
-def training_plot(curves: dict, path) -> None:
-  """Meta-training: the sampled episodes' success before and after the inner step, and the plain agent's."""
-  import matplotlib
-
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt
-
-  fig, ax = plt.subplots(figsize=(7, 4.5))
-  for name, label in (
-    ("inner_success", "MAML, before the inner step"),
-    ("outer_success", "MAML, after it"),
-    ("plain_success", "episodic A2C (no_adapt's agent)"),
-  ):
-    c = np.asarray(curves[name], float)  # (seeds, N)
-    w = max(1, c.shape[1] // 20)
-    smooth = np.stack([np.convolve(x, np.ones(w) / w, "valid") for x in c])
-    ax.plot(np.arange(smooth.shape[1]) + w, smooth.mean(0), label=label)
-  ax.set_xlabel("meta-updates")
-  ax.set_ylabel("success of the sampled episodes")
-  ax.grid(alpha=0.3)
-  ax.legend()
-  fig.tight_layout()
-  fig.savefig(path, dpi=100)
-  plt.close(fig)
-
-
 def run_maml(cfg: MetaConfig, job: Job):
   """Meta-trains (and trains the plain agent) resumably, adapts every method on the scenarios, writes the tables,
   the adaptation and training curves, the grid and the parameters."""
@@ -247,8 +142,8 @@ def run_maml(cfg: MetaConfig, job: Job):
   )
   results = jax.tree_util.tree_map(np.asarray, results)
   timing["eval_s"] = time.perf_counter() - t0
-  summary = summarise(results)
-  text = table(summary, cfg, cfg.maml.seeds)
+  summary = text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
+  text = table(summary, cfg)
   if cfg.grid_inner_lr:
     t0 = time.perf_counter()
     summary["grid"] = grid_search(cfg, env, net, k_grid, houses, val_houses)
@@ -256,12 +151,12 @@ def run_maml(cfg: MetaConfig, job: Job):
     text += "\n" + grid_table(summary["grid"])
   (job.out / "table.md").write_text(text)
   print(text)
-  adaptation_plot(summary, job.out / "adaptation.png")
-  training_plot(curves, job.out / "meta_training.png")
+  plots.maml_adaptation(results, om.SCENARIOS, job.out / "adaptation.png", "objnav text-MAML: greedy success")
+  plots.maml_training(curves, job.out / "meta_training.png", "episodic A2C (no_adapt's agent)")
   np.savez_compressed(
     job.out / "curves.npz",
     **{k: v for k, v in curves.items()},
-    **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in ("success", "spl")},
+    **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in FIELDS},
   )
   (job.out / "checkpoints").mkdir(exist_ok=True)
   checkpoint.save(

@@ -1,0 +1,57 @@
+"""text-MAML's shared study: Algorithm 2 is SGD scored before each step and after the last; the summary's paired
+verdicts follow the data; the table shows them."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.algos import text_maml
+from jaxnav.algos.text_maml import METHODS, Settings
+
+SCENARIOS = ("a", "b")
+
+
+def quadratic_pieces():
+  """A toy task: the loss (θ − target)², its batch the target itself, the score −|θ − target|."""
+  sample = lambda key, task, n: task.astype(jnp.float32)  # noqa: E731
+  loss = lambda p, batch: (jnp.sum((p - batch) ** 2), {"success": -jnp.abs(p - batch).sum()})  # noqa: E731
+  score = lambda p, key, task: {"success": -jnp.abs(p - task.astype(jnp.float32)).sum()}  # noqa: E731
+  return loss, sample, score
+
+
+def test_adaptation_is_sgd_scored_before_each_step_and_after_the_last():
+  loss, sample, score = quadratic_pieces()
+  tm = Settings(adapt_updates=3)
+  task = jnp.asarray([2, 0], jnp.int32)
+  curve = text_maml.adapt_and_score(tm, loss, sample, score, jax.random.key(0), jnp.zeros(2), 0.25, task)["success"]
+  p, expected = np.zeros(2), []
+  for _ in range(4):
+    expected.append(-np.abs(p - [2, 0]).sum())
+    p = p - 0.25 * 2 * (p - [2, 0])
+  np.testing.assert_allclose(curve, expected, rtol=1e-6)  # -2, -1, -0.5, -0.25
+  still = text_maml.adapt_and_score(tm, loss, sample, score, jax.random.key(0), jnp.zeros(2), 0.0, task)["success"]
+  np.testing.assert_array_equal(still, [-2.0] * 4)  # α = 0 (no_adapt): the start scored four times
+
+
+def synthetic_results(rng, seeds=4, tasks=5, updates=3):
+  """maml well above no_adapt, the same as finetune, well below scratch (per seed and task)."""
+  base = rng.uniform(0.2, 0.4, (seeds, tasks, updates + 1))
+  values = {"no_adapt": base, "finetune": base + 0.3, "maml": base + 0.3, "scratch": base + 0.6}
+  return {s: {m: {"success": v} for m, v in values.items()} for s in SCENARIOS}
+
+
+def test_summary_verdicts_follow_the_data():
+  results = synthetic_results(np.random.default_rng(0))
+  summary = text_maml.summarise(results, SCENARIOS, ("success",), ("success",))
+  verdicts = {row["claim"]: row["a"]["success"] for row in summary["claims"]}
+  assert verdicts["maml > no_adapt"]["verdict"] == "holds"
+  assert abs(verdicts["maml > no_adapt"]["diff"] - 0.3) < 1e-9
+  assert verdicts["maml > finetune"]["verdict"] == "within noise" and verdicts["maml > finetune"]["diff"] == 0
+  assert verdicts["maml > scratch"]["verdict"] == "reversed"
+  row = summary["maml"]["b"]
+  r = results["b"]["maml"]["success"]
+  assert row["success"] == r[..., -1].mean() and row["success_after_one_update"] == r[..., 1].mean()
+  assert row["seeds"] == 4 and len(row["success_curve"]) == 4 and row["success_ci"] > 0
+  text = text_maml.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
+  assert text.count("| maml > no_adapt |") == 2 and "reversed" in text and "holds" in text
+  assert all(m in text.splitlines()[2] for m in METHODS)
