@@ -2,6 +2,7 @@
 finite differences (float64), the per-episode adaptation, and the CLI on a tiny run."""
 
 import dataclasses
+from functools import partial
 
 import jax
 import jax.flatten_util
@@ -48,10 +49,9 @@ def tiny_savn():
 
 def played(env, net, tasks, adaptation, mode=1, n=3, key=0):
   """n episodes of the first pool tasks played with fresh parameters: (params, steps (n, H), adapted θ (n, ...))."""
-  episodic = savn.make_episodic(env, net, adaptation)
-  params = {"net": net.init(jax.random.key(1)), "loss": episodic.loss.init(jax.random.key(2))}
+  params = {"net": net.init(jax.random.key(1)), "loss": learned_loss(adaptation.every).init(jax.random.key(2))}
   pick = lambda x: x[:n]  # noqa: E731
-  steps, theta = jax.jit(episodic.play, static_argnums=7)(
+  steps, theta = jax.jit(partial(savn.play, env, net, adaptation), static_argnums=7)(
     params["net"],
     params["loss"],
     jax.tree_util.tree_map(pick, tasks.pool.params),
@@ -61,7 +61,7 @@ def played(env, net, tasks, adaptation, mode=1, n=3, key=0):
     mode,
     30,
   )
-  return episodic, params, steps, theta
+  return params, steps, theta
 
 
 def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
@@ -69,7 +69,7 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
   directions; the first-order gradient differs (the second-order terms matter)."""
   spec, cfg, env, net, tasks = tiny_savn
   adaptation = savn.Adaptation(lr=0.5)
-  episodic, params, steps, _ = played(env, net, tasks, adaptation)
+  params, steps, _ = played(env, net, tasks, adaptation)
   # every episode runs the whole horizon, so all four inner steps take part
   steps = steps._replace(alive=jnp.ones_like(steps.alive), done=jnp.zeros_like(steps.done).at[:, -1].set(True))
   with jax.enable_x64(True):
@@ -78,8 +78,8 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
     )
     p64, s64 = to64(params), to64(steps)
     # the advantages are constants of the A2C loss: hold them at θ₀'s for the finite differences too
-    critic = episodic.replay(p64["net"], p64["loss"], s64)[1]
-    f = jax.jit(lambda p: savn.meta_loss(episodic, p, s64, cfg.learning, critic)[0])
+    critic = savn.replay(net, adaptation, p64["net"], p64["loss"], s64)[1]
+    f = jax.jit(lambda p: savn.meta_loss(net, adaptation, p, s64, cfg.learning, critic)[0])
     grad = jax.grad(f)(p64)
     flat, unravel = jax.flatten_util.ravel_pytree(p64)
     g_flat = jax.flatten_util.ravel_pytree(grad)[0]
@@ -92,10 +92,9 @@ def test_meta_gradient_of_the_inner_loop_matches_finite_differences(tiny_savn):
       np.testing.assert_allclose(float(g_flat @ d), float(numeric), rtol=1e-5, atol=1e-9)
     loss_grad = jax.flatten_util.ravel_pytree(grad["loss"])[0]
     assert float(jnp.abs(loss_grad).max()) > 1e-6  # φ is learnt through the adaptation
-    first = savn.make_episodic(env, net, adaptation._replace(first_order=True))
-    g1 = jax.flatten_util.ravel_pytree(jax.grad(lambda p: savn.meta_loss(first, p, s64, cfg.learning, critic)[0])(p64))[
-      0
-    ]
+    first = adaptation._replace(first_order=True)
+    g1 = jax.grad(lambda p: savn.meta_loss(net, first, p, s64, cfg.learning, critic)[0])(p64)
+    g1 = jax.flatten_util.ravel_pytree(g1)[0]
     assert float(jnp.abs(g1 - g_flat).max()) > 1e-4
 
 
@@ -104,7 +103,8 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
   its first segment did keeps θ₀, and without adaptations θ₀ stays one for the batch; the replay recomputes the
   played logits."""
   spec, cfg, env, net, tasks = tiny_savn
-  episodic, params, steps, theta = played(env, net, tasks, savn.Adaptation(lr=0.5), mode=0)
+  adaptation = savn.Adaptation(lr=0.5)
+  params, steps, theta = played(env, net, tasks, adaptation, mode=0)
   w0, w = params["net"]["mix"]["w"], np.asarray(theta["mix"]["w"])  # (in, h), (n, in, h)
   first_segment_alive = np.asarray(steps.alive[:, 5] & ~steps.done[:, 5])
   moved = np.abs(w - w0[None]).max((1, 2)) > 0
@@ -112,9 +112,9 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
   if first_segment_alive.sum() >= 2:
     i, j = np.flatnonzero(first_segment_alive)[:2]
     assert np.abs(w[i] - w[j]).max() > 0
-  _, _, _, same = played(env, net, tasks, savn.Adaptation(times=0))
+  _, _, same = played(env, net, tasks, savn.Adaptation(times=0))
   np.testing.assert_array_equal(np.asarray(same["mix"]["w"]), w0)  # one θ, shared by the batch
-  logits, _ = episodic.replay(params["net"], params["loss"], steps)
+  logits, _ = savn.replay(net, adaptation, params["net"], params["loss"], steps)
   greedy = np.asarray(jnp.argmax(logits, -1))
   alive = np.asarray(steps.alive)
   np.testing.assert_array_equal(greedy[alive], np.asarray(steps.action)[alive])

@@ -14,6 +14,7 @@ from tiny import tiny_config, tiny_spec  # noqa: E402
 
 from jaxnav.bench import torch_savn  # noqa: E402
 from jaxnav.nn.actor_critic import Network  # noqa: E402
+from jaxnav.nn.learned_loss import learned_loss  # noqa: E402
 from jaxnav.tasks.objnav import savn  # noqa: E402
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net  # noqa: E402
 
@@ -25,11 +26,13 @@ def test_torch_savn_matches_jaxnav_on_recorded_episodes():
   net = make_net(cfg, spec, env.num_actions, "plain")
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   adaptation = savn.Adaptation(lr=0.5)
-  episodic = savn.make_episodic(env, net, adaptation)
-  params = {"net": net.init(jax.random.key(1)), "loss": episodic.loss.init(jax.random.key(2))}
+  params = {"net": net.init(jax.random.key(1)), "loss": learned_loss(adaptation.every).init(jax.random.key(2))}
   n = 6
   pick = lambda x: x[:n]  # noqa: E731
-  steps, _ = episodic.play(
+  steps, _ = savn.play(
+    env,
+    net,
+    adaptation,
     params["net"],
     params["loss"],
     jax.tree_util.tree_map(pick, tasks.pool.params),
@@ -45,7 +48,7 @@ def test_torch_savn_matches_jaxnav_on_recorded_episodes():
   done = np.zeros_like(alive)
   done[0, 19] = done[1:, -1] = True
   steps = steps._replace(alive=jax.numpy.asarray(alive), done=jax.numpy.asarray(done))
-  value, grads = jax.value_and_grad(lambda p: savn.meta_loss(episodic, p, steps, cfg.learning)[0])(params)
+  value, grads = jax.value_and_grad(lambda p: savn.meta_loss(net, adaptation, p, steps, cfg.learning)[0])(params)
 
   net_t, loss_t = torch_savn.SavnNet(spec, env.num_actions, 8, 4), torch_savn.LearnedLoss(adaptation.every)
   torch_savn.load_jaxnav(net_t, loss_t, jax.tree_util.tree_map(np.asarray, params))

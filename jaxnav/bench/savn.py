@@ -9,6 +9,7 @@ import dataclasses
 import os
 import statistics
 import time
+from functools import partial
 
 import jax
 import numpy as np
@@ -91,11 +92,11 @@ def run(args) -> dict:
     raise SpecError(f"--batch {b} does not split evenly over --torch-processes {procs}")
   cfg = bench_config(b, args.horizon, args.pool)
   env = make_env(cfg, spec, cfg.scenes.train_horizon)
-  trainer = savn.make_meta_trainer(cfg, env, make_net(cfg, spec, env.num_actions, "plain"), adaptation(cfg, True))
+  net, a = make_net(cfg, spec, env.num_actions, "plain"), adaptation(cfg, True)
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
-  state = jax.jit(trainer.init)(jax.random.key(0), tasks)
+  state = jax.jit(partial(savn.meta_init, cfg, net, a))(jax.random.key(0), tasks)
   t0 = time.perf_counter()
-  chunk = jax.jit(lambda s, t: trainer.run(s, n, t)).lower(state, tasks).compile()
+  chunk = jax.jit(lambda s, t: savn.meta_run(cfg, env, net, a, s, n, t)).lower(state, tasks).compile()
   compile_s = time.perf_counter() - t0
   jax.block_until_ready(chunk(state, tasks))
   timed = [("jaxnav", lambda: jax.block_until_ready(chunk(state, tasks)), b * n)]

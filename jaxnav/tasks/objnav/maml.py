@@ -29,6 +29,7 @@ from jaxnav.splits import held_out, optimal_distance
 from jaxnav.tasks.objnav import savn
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
+PLAIN = savn.Adaptation(times=0)  # episodes that do not adapt while they run: episodic A2C
 
 
 def scene_types(spec, cfg) -> np.ndarray:
@@ -106,7 +107,6 @@ def sample(h: Houses, key, task, n: int) -> Batch:
 
 def play(env: ObjectNav, net, theta, batch: Batch, h: Houses, mode: int):
   """Play a batch's episodes: (Step (n, H), optimal metres (n,))."""
-  episodic = savn.make_episodic(env, net, savn.Adaptation(times=0))
   m, t = batch.task[0], batch.task[1]
   params = EnvParams(
     layout=jax.tree_util.tree_map(lambda x: x[m, batch.house], h.layout),
@@ -114,7 +114,7 @@ def play(env: ObjectNav, net, theta, batch: Batch, h: Houses, mode: int):
     target=jnp.full(batch.house.shape, t),
   )
   obs, state = jax.vmap(env.reset)(batch.starts, params)
-  steps, _ = episodic.play(theta, None, params, obs, state, batch.act, mode, env.spec.actions["max_steps"])
+  steps, _ = savn.play(env, net, PLAIN, theta, None, params, obs, state, batch.act, mode, env.spec.actions["max_steps"])
   return steps, jax.vmap(lambda p: optimal_distance(env.spec, p))(params)
 
 
@@ -127,8 +127,7 @@ def outcome(steps, optimal):
 def loss(cfg, env: ObjectNav, net, h: Houses, theta, batch: Batch):
   """The inner (and outer) loss: the batch played by stop_gradient(θ), its A2C loss replayed with θ."""
   steps, optimal = play(env, net, jax.lax.stop_gradient(theta), batch, h, 1)
-  episodic = savn.make_episodic(env, net, savn.Adaptation(times=0))
-  value, metrics = savn.meta_loss(episodic, {"net": theta, "loss": None}, steps, cfg.learning)
+  value, metrics = savn.meta_loss(net, PLAIN, {"net": theta, "loss": None}, steps, cfg.learning)
   success, spl = outcome(steps, optimal)
   return value, {**metrics, "success": success, "spl": spl}
 

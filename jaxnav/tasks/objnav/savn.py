@@ -11,7 +11,8 @@ are constants, the network and the adaptations are recomputed under the gradient
 (`adaptations` 0) is plain episodic A2C, the baselines of distil-adapt's Table 1.
 """
 
-from typing import Callable, NamedTuple
+from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -49,163 +50,158 @@ class Step(NamedTuple):
   here: jax.Array  # (2,) where it stands after
 
 
-class Episodic(NamedTuple):
-  """play(θ₀, φ, tasks, obs, state, key, mode, horizon) -> (Step (B, H'), θ (B, ...)): a batch of B episodes
-  (tasks, obs, state: (B, ...) leaves; mode an index into evaluate.MODES; H' the horizon rounded up to whole
-  segments, the steps past it dead); replay(θ₀, φ, steps) -> (logits (B, H', A), values (B, H')), the episodes'
-  network outputs as a differentiable function of θ₀ and φ; loss: the learned loss Layer."""
-
-  play: Callable
-  replay: Callable
-  loss: object
+def any_alive(alive, pooled: tuple = ()) -> jax.Array:
+  """() bool: some episode of the batch is alive, pooled over the vmapped axes named in `pooled` (under a vmap a
+  batched condition would run both branches of a `lax.cond`; pooled, the skip of a dead segment survives it)."""
+  live = jnp.any(alive).astype(jnp.int32)
+  for name in pooled:
+    live = jax.lax.psum(live, name)
+  return live > 0
 
 
-def make_episodic(env: ObjectNav, net, adaptation: Adaptation, pooled: tuple = ()) -> Episodic:
-  """Episodes run in segments of `every` steps; a segment no episode of the batch is alive in is skipped (a
-  `lax.cond` on the whole batch), so a batch costs what its longest episode needs, not the horizon. Under a vmap
-  (over seeds, say) the condition would be batched and both branches run: name the vmapped axes in `pooled` and
-  the condition is pooled over them (any episode of any seed alive), so the skip survives the vmap."""
+def run_steps(net, theta, core, obs, prev):
+  """The network over recorded steps from recurrent state `core` (one episode, no resets): (core, logits (n, A),
+  values (n,), the learned loss's input (n, hidden + A))."""
+
+  def f(core, x):
+    o, p = x
+    core, logits, value = net.apply(theta, core, o, p)
+    return core, (logits, value, jnp.concatenate([core[0], jax.nn.softmax(logits)], -1))
+
+  core, (logits, values, features) = jax.lax.scan(f, core, (obs, prev))
+  return core, logits, values, features
+
+
+def segment_loss(net, every: int, phi, theta, batch):
+  """maml's loss(θ, batch) for one segment of `every` steps: L_φ of the segment replayed with θ from its start;
+  metrics keep the replay's outputs (so a segment is computed once for both)."""
+  core, seg = batch
+  core, logits, values, features = run_steps(net, theta, core, seg.obs, seg.prev_action)
+  return learned_loss(every).apply(phi, features), {"core": core, "logits": logits, "values": values}
+
+
+def adapt(net, adaptation: Adaptation, theta, phi, core, seg: Step, alive):
+  """One episode's inner step on a finished segment; an episode that has ended keeps its θ (lr 0)."""
+  loss = partial(segment_loss, net, adaptation.every, phi)
+  return maml.sgd_step(loss, theta, adaptation.lr * alive, (core, seg), first_order=adaptation.first_order)
+
+
+def segments(adaptation: Adaptation, horizon: int) -> int:
+  """Segments of an episode of `horizon` steps (the last one may run past it)."""
+  k, times = adaptation.every, adaptation.times
+  if horizon < k * times:
+    raise ValueError(f"an episode of {horizon} steps is shorter than {times} adaptations every {k} steps")
+  return -(-horizon // k)
+
+
+def play(
+  env: ObjectNav, net, adaptation: Adaptation, theta, phi, tasks, obs, state, key, mode, horizon: int, pooled=()
+):
+  """A batch of B episodes (tasks, obs, state: (B, ...) leaves; mode an index into evaluate.MODES) from θ₀ and φ:
+  (Step (B, H'), θ (B, ...)), H' the horizon rounded up to whole segments, the steps past it dead. Episodes run in
+  segments of `every` steps; a segment no episode of the batch is alive in is skipped (a `lax.cond` on the whole
+  batch, pooled over `pooled`: see any_alive), so a batch costs what its longest episode needs, not the horizon."""
   k, times, num_actions = adaptation.every, adaptation.times, env.num_actions
-
-  def any_alive(alive):
-    live = jnp.any(alive).astype(jnp.int32)
-    for name in pooled:
-      live = jax.lax.psum(live, name)
-    return live > 0
-
-  interaction = learned_loss(k)
   per_episode = 0 if times else None  # vmap axis of θ: each episode's own copy, or one shared by all
+  n = jax.tree_util.tree_leaves(obs)[0].shape[0]
 
-  def run_steps(theta, core, obs, prev):
-    """The network over recorded steps from recurrent state `core` (one episode, no resets): (core, logits (n, A),
-    values (n,), the learned loss's input (n, hidden + A))."""
+  def step_one(theta, c, key, task):
+    obs, state, core, prev, alive, pose = c
+    k_act, k_env = jax.random.split(key)
+    core, logits, _ = net.apply(theta, core, obs, prev)
+    logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
+    action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
+    obs2, state, reward, done, info = env.step(k_env, state, action, task)
+    here = info["pose"][:2]
+    out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
+    return (obs2, state, core, action, alive & ~done, here), out
 
-    def f(core, x):
-      o, p = x
-      core, logits, value = net.apply(theta, core, o, p)
-      return core, (logits, value, jnp.concatenate([core[0], jax.nn.softmax(logits)], -1))
+  step = jax.vmap(step_one, (per_episode, 0, 0, 0))
 
-    core, (logits, values, features) = jax.lax.scan(f, core, (obs, prev))
-    return core, logits, values, features
-
-  def inner_loss(phi):
-    """maml's loss(θ, batch) for one segment: L_φ of the segment replayed with θ from its start; metrics keep the
-    replay's outputs (so a segment is computed once for both)."""
-
-    def loss(theta, batch):
-      core, seg = batch
-      core, logits, values, features = run_steps(theta, core, seg.obs, seg.prev_action)
-      return interaction.apply(phi, features), {"core": core, "logits": logits, "values": values}
-
-    return loss
-
-  def adapt(theta, phi, core, seg: Step, alive):
-    """One episode's inner step on a finished segment; an episode that has ended keeps its θ (lr 0)."""
-    return maml.sgd_step(inner_loss(phi), theta, adaptation.lr * alive, (core, seg), first_order=adaptation.first_order)
-
-  def segments(horizon: int) -> int:
-    if horizon < k * times:
-      raise ValueError(f"an episode of {horizon} steps is shorter than {times} adaptations every {k} steps")
-    return -(-horizon // k)
-
-  def play(theta, phi, tasks, obs, state, key, mode, horizon: int):
-    n = jax.tree_util.tree_leaves(obs)[0].shape[0]
-
-    def step_one(theta, c, key, task):
-      obs, state, core, prev, alive, pose = c
-      k_act, k_env = jax.random.split(key)
-      core, logits, _ = net.apply(theta, core, obs, prev)
-      logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
-      action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
-      obs2, state, reward, done, info = env.step(k_env, state, action, task)
-      here = info["pose"][:2]
-      out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
-      return (obs2, state, core, action, alive & ~done, here), out
-
-    step = jax.vmap(step_one, (per_episode, 0, 0, 0))
-
-    def live(c, key, j):
-      env_c, theta = c
-      core = env_c[2]
-      env_c, seg = jax.lax.scan(
-        lambda e, kk: step(theta, e, jax.random.split(kk, n), tasks), env_c, jax.random.split(key, k)
-      )
-      seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)  # (B, k, ...)
-      if times:
-        theta = jax.lax.cond(
-          j < times,
-          lambda th: jax.vmap(lambda *a: adapt(*a)[0], (0, None, 0, 0, 0))(th, phi, core, seg, env_c[4]),
-          lambda th: th,
-          theta,
-        )
-      return (env_c, theta), seg
-
-    def dead(c):
-      """A segment of an all-ended batch: zeros of live's (B, k, ...) segment, built from the carry's leaves (not
-      by tracing live once more, which would trace the env step twice)."""
-      obs, _, _, prev, alive, pose = c[0]
-      zeros = lambda x, dtype=None: jnp.zeros((n, k) + x.shape[1:], dtype or x.dtype)  # noqa: E731
-      obs_z = jax.tree_util.tree_map(zeros, obs)
-      flags = zeros(alive)
-      return c, Step(
-        obs_z, zeros(prev), zeros(prev), zeros(alive, jnp.float32), flags, flags, flags, zeros(pose), zeros(pose)
-      )
-
-    def segment(c, x):
-      key, j = x
-      return jax.lax.cond(any_alive(c[0][4]), lambda c: live(c, key, j), dead, c)
-
-    start = (
-      obs,
-      state,
-      net.initial_carry((n,)),
-      jnp.full(n, num_actions),
-      jnp.ones(n, bool),
-      tasks.layout.spawn[:, :2],
+  def live(c, key, j):
+    env_c, theta = c
+    core = env_c[2]
+    env_c, seg = jax.lax.scan(
+      lambda e, kk: step(theta, e, jax.random.split(kk, n), tasks), env_c, jax.random.split(key, k)
     )
+    seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)  # (B, k, ...)
     if times:
-      theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
-    m = segments(horizon)
-    (_, theta), segs = jax.lax.scan(segment, (start, theta), (jax.random.split(key, m), jnp.arange(m)))
-    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1).reshape((n, m * k) + x.shape[3:]), segs), theta
+      theta = jax.lax.cond(
+        j < times,
+        lambda th: jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (0, None, 0, 0, 0))(th, phi, core, seg, env_c[4]),
+        lambda th: th,
+        theta,
+      )
+    return (env_c, theta), seg
 
-  def replay(theta, phi, steps: Step):
-    n, length = steps.action.shape
-    m = length // k
-    segs = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x.reshape((n, m, k) + x.shape[2:]), 0, 1), steps)
-
-    def live(c, seg, j):
-      theta, core = c
-      if times:
-
-        def inner(th):
-          going = seg.alive[:, -1] & ~seg.done[:, -1]  # adapted while still running
-          return jax.vmap(adapt, (0, None, 0, 0, 0))(th, phi, core, seg, going)
-
-        def outer(th):  # past the last inner step: the segment replayed with the last θ
-          out = jax.vmap(run_steps, (0, 0, 0, 0))(th, core, seg.obs, seg.prev_action)
-          return th, {"loss": jnp.zeros(n), "core": out[0], "logits": out[1], "values": out[2]}
-
-        theta, out = jax.lax.cond(j < times, inner, outer, theta)
-        return (theta, out["core"]), (out["logits"], out["values"])
-      core, logits, values, _ = jax.vmap(run_steps, (None, 0, 0, 0))(theta, core, seg.obs, seg.prev_action)
-      return (theta, core), (logits, values)
-
-    def segment(c, x):
-      seg, j = x
-      blank = jax.eval_shape(lambda: live(c, seg, j)[1])
-      dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
-      return jax.lax.cond(any_alive(seg.alive), lambda c: live(c, seg, j), dead, c)
-
-    if times:
-      theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
-    _, (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry((n,))), (segs, jnp.arange(m)))
-    return (
-      jnp.swapaxes(logits, 0, 1).reshape((n, length, num_actions)),
-      jnp.swapaxes(values, 0, 1).reshape((n, length)),
+  def dead(c):
+    """A segment of an all-ended batch: zeros of live's (B, k, ...) segment, built from the carry's leaves (not
+    by tracing live once more, which would trace the env step twice)."""
+    obs, _, _, prev, alive, pose = c[0]
+    zeros = lambda x, dtype=None: jnp.zeros((n, k) + x.shape[1:], dtype or x.dtype)  # noqa: E731
+    obs_z = jax.tree_util.tree_map(zeros, obs)
+    flags = zeros(alive)
+    return c, Step(
+      obs_z, zeros(prev), zeros(prev), zeros(alive, jnp.float32), flags, flags, flags, zeros(pose), zeros(pose)
     )
 
-  return Episodic(play, replay, interaction)
+  def segment(c, x):
+    key, j = x
+    return jax.lax.cond(any_alive(c[0][4], pooled), lambda c: live(c, key, j), dead, c)
+
+  start = (
+    obs,
+    state,
+    net.initial_carry((n,)),
+    jnp.full(n, num_actions),
+    jnp.ones(n, bool),
+    tasks.layout.spawn[:, :2],
+  )
+  if times:
+    theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+  m = segments(adaptation, horizon)
+  (_, theta), segs = jax.lax.scan(segment, (start, theta), (jax.random.split(key, m), jnp.arange(m)))
+  return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1).reshape((n, m * k) + x.shape[3:]), segs), theta
+
+
+def replay(net, adaptation: Adaptation, theta, phi, steps: Step, pooled=()):
+  """The recorded episodes' network outputs (logits (B, H', A), values (B, H')) as a differentiable function of θ₀
+  and φ: the observations and actions are constants, the network and the adaptations recomputed."""
+  k, times = adaptation.every, adaptation.times
+  n, length = steps.action.shape
+  m = length // k
+  segs = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x.reshape((n, m, k) + x.shape[2:]), 0, 1), steps)
+
+  def live(c, seg, j):
+    theta, core = c
+    if times:
+
+      def inner(th):
+        going = seg.alive[:, -1] & ~seg.done[:, -1]  # adapted while still running
+        return jax.vmap(partial(adapt, net, adaptation), (0, None, 0, 0, 0))(th, phi, core, seg, going)
+
+      def outer(th):  # past the last inner step: the segment replayed with the last θ
+        out = jax.vmap(partial(run_steps, net), (0, 0, 0, 0))(th, core, seg.obs, seg.prev_action)
+        return th, {"loss": jnp.zeros(n), "core": out[0], "logits": out[1], "values": out[2]}
+
+      theta, out = jax.lax.cond(j < times, inner, outer, theta)
+      return (theta, out["core"]), (out["logits"], out["values"])
+    core, logits, values, _ = jax.vmap(partial(run_steps, net), (None, 0, 0, 0))(theta, core, seg.obs, seg.prev_action)
+    return (theta, core), (logits, values)
+
+  def segment(c, x):
+    seg, j = x
+    blank = jax.eval_shape(lambda: live(c, seg, j)[1])
+    dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
+    return jax.lax.cond(any_alive(seg.alive, pooled), lambda c: live(c, seg, j), dead, c)
+
+  if times:
+    theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+  _, (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry((n,))), (segs, jnp.arange(m)))
+  return (
+    jnp.swapaxes(logits, 0, 1).reshape((n, length, logits.shape[-1])),
+    jnp.swapaxes(values, 0, 1).reshape((n, length)),
+  )
 
 
 def episodes_of(steps: Step) -> Episodes:
@@ -228,7 +224,6 @@ def make_play(env: ObjectNav, net, adaptation: Adaptation):
   """jit(play_all(params (S, ...) {"net", "loss"}, tasks (E,), keys (S,), mode)) -> Episodes (S, ...): every seed
   plays each task once from its spawn for the env's horizon, adapting as it goes (evaluate.make_play's shape)."""
   horizon = env.spec.actions["max_steps"]
-  episodic = make_episodic(env, net, adaptation, pooled=("seeds",))
 
   def play_all(params, tasks, keys, mode):
     n = jax.tree_util.tree_leaves(tasks)[0].shape[0]
@@ -236,7 +231,7 @@ def make_play(env: ObjectNav, net, adaptation: Adaptation):
     def seed(p, key):
       k_reset, k_play = jax.random.split(key)
       obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, n), tasks)
-      steps, _ = episodic.play(p["net"], p["loss"], tasks, obs, state, k_play, mode, horizon)
+      steps, _ = play(env, net, adaptation, p["net"], p["loss"], tasks, obs, state, k_play, mode, horizon, ("seeds",))
       return episodes_of(steps)
 
     return jax.vmap(seed, axis_name="seeds")(params, keys)
@@ -264,23 +259,11 @@ class MetaState(NamedTuple):
 AXES = MetaState(0, 0, 0, None)
 
 
-class MetaTrainer(NamedTuple):
-  """init(key, tasks) -> MetaState; run(state, n, tasks) -> (state, curves {name: (S, n)}); update(state, tasks)
-  -> (state, curves) one seed's step (under a vmap named "seeds"); `episodic`, `env` and `net` are its parts."""
-
-  init: Callable
-  run: Callable
-  update: Callable
-  episodic: Episodic
-  env: ObjectNav
-  net: object
-
-
-def meta_loss(episodic: Episodic, params, steps: Step, learning, critic=None):
+def meta_loss(net, adaptation: Adaptation, params, steps: Step, learning, critic=None, pooled=()):
   """The A2C loss of B recorded episodes (steps: (B, H) leaves) replayed from θ₀ with their adaptations, and the
   metrics: GAE over each episode, no bootstrap past its end (SAVN's R = 0 at the last step). The advantages and
   returns are constants computed from `critic` (B, H) values (None: the replay's own)."""
-  logits, values = episodic.replay(params["net"], params["loss"], steps)
+  logits, values = replay(net, adaptation, params["net"], params["loss"], steps, pooled)
   tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  (B, H, ...) -> (H, B, ...)
   alive = tm(steps.alive)
   ends = alive & ~jnp.concatenate([alive[1:], jnp.zeros_like(alive[:1])])  # the last step of each episode
@@ -294,49 +277,56 @@ def meta_loss(episodic: Episodic, params, steps: Step, learning, critic=None):
   )
 
 
-def make_meta_trainer(cfg, env: ObjectNav, net, adaptation: Adaptation) -> MetaTrainer:
-  """SAVN's meta-training (adaptation.times 0: episodic A2C) of `cfg.seeds` seeds vmapped, B = cfg.envs episodes an
-  update drawn from the training pool, with the project's clipped Adam on θ₀ and φ together."""
-  L = cfg.learning
-  episodic = make_episodic(env, net, adaptation, pooled=("seeds",))  # run() vmaps over seeds
-  opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
-  B, horizon = cfg.envs, env.spec.actions["max_steps"]
+# SAVN's meta-training (adaptation.times 0: episodic A2C) of `cfg.seeds` seeds vmapped (axis "seeds"), B = cfg.envs
+# episodes an update drawn from the training pool, with the project's clipped Adam on θ₀ and φ together.
 
-  def init_seed(key, tasks):
+
+def _optimizer(cfg):
+  return optim.clipped(optim.adam(cfg.learning.lr), cfg.learning.max_grad_norm)
+
+
+def meta_init(cfg, net, adaptation: Adaptation, key, tasks) -> MetaState:
+  """Every seed's θ₀ (with the tasks' prior graphs), φ and optimizer state (leading axis S)."""
+
+  def seed(key):
     k_net, k_loss, k_run = jax.random.split(key, 3)
-    params = {"net": net.with_prior(net.init(k_net), tasks.graphs), "loss": episodic.loss.init(k_loss)}
-    return MetaState(params, opt.init(params), k_run, jnp.zeros((), jnp.int32))
+    params = {"net": net.with_prior(net.init(k_net), tasks.graphs), "loss": learned_loss(adaptation.every).init(k_loss)}
+    return MetaState(params, _optimizer(cfg).init(params), k_run, jnp.zeros((), jnp.int32))
 
-  def init(key, tasks):
-    return jax.vmap(init_seed, (0, None), AXES)(jax.random.split(key, cfg.seeds), tasks)
+  return jax.vmap(seed, out_axes=AXES)(jax.random.split(key, cfg.seeds))
 
-  def update(state: MetaState, tasks):
-    k_task, k_play, key = jax.random.split(state.key, 3)
-    pool: Pool = tasks.pool
-    idx = jax.random.randint(k_task, (B,), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
-    obs, env_state = jax.tree_util.tree_map(lambda x: x[idx], (pool.obs, pool.state))
-    steps, _ = episodic.play(
-      state.params["net"], state.params["loss"], task_params(pool, idx), obs, env_state, k_play, 1, horizon
-    )  # mode 1: actions sampled from π
-    grads, losses = jax.grad(lambda p: meta_loss(episodic, p, steps, L), has_aux=True)(state.params)
-    params, opt_state = opt.update(grads, state.opt_state, state.params)
-    played = episodes_of(steps)
-    curves = {
-      "episodes": jnp.float32(B),
-      "success": played.success.mean(),
-      "spl": spl(played, tasks.optimal[idx]).mean(),
-      "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
-      "length": played.steps.mean(),
-      "inner_steps": inner_steps(steps, adaptation),
-      **losses,
-    }
-    return state._replace(params=params, opt_state=opt_state, key=key), curves
 
-  def run(state: MetaState, n: int, tasks):
-    def seed(s):
-      return jax.lax.scan(lambda st, _: update(st, tasks), s, None, length=n)
+def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaState, tasks):
+  """One seed's meta-update (under a vmap named "seeds"): (state, curves)."""
+  B, horizon = cfg.envs, env.spec.actions["max_steps"]
+  k_task, k_play, key = jax.random.split(state.key, 3)
+  pool: Pool = tasks.pool
+  idx = jax.random.randint(k_task, (B,), 0, jax.tree_util.tree_leaves(pool.params)[0].shape[0])
+  obs, env_state = jax.tree_util.tree_map(lambda x: x[idx], (pool.obs, pool.state))
+  theta, phi = state.params["net"], state.params["loss"]
+  pooled = ("seeds",)
+  steps, _ = play(env, net, adaptation, theta, phi, task_params(pool, idx), obs, env_state, k_play, 1, horizon, pooled)
+  loss = lambda p: meta_loss(net, adaptation, p, steps, cfg.learning, pooled=pooled)  # noqa: E731
+  grads, losses = jax.grad(loss, has_aux=True)(state.params)  # mode 1 above: actions sampled from π
+  params, opt_state = _optimizer(cfg).update(grads, state.opt_state, state.params)
+  played = episodes_of(steps)
+  curves = {
+    "episodes": jnp.float32(B),
+    "success": played.success.mean(),
+    "spl": spl(played, tasks.optimal[idx]).mean(),
+    "return": jnp.sum(jnp.where(steps.alive, steps.reward, 0.0), 1).mean(),
+    "length": played.steps.mean(),
+    "inner_steps": inner_steps(steps, adaptation),
+    **losses,
+  }
+  return state._replace(params=params, opt_state=opt_state, key=key), curves
 
-    state, curves = jax.vmap(seed, (AXES,), (AXES, 0), axis_name="seeds")(state)
-    return state._replace(update=state.update + n), curves
 
-  return MetaTrainer(init, run, update, episodic, env, net)
+def meta_run(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaState, n: int, tasks):
+  """n meta-updates of every seed: (state, curves {name: (S, n)})."""
+
+  def seed(s):
+    return jax.lax.scan(lambda st, _: meta_update(cfg, env, net, adaptation, st, tasks), s, None, length=n)
+
+  state, curves = jax.vmap(seed, (AXES,), (AXES, 0), axis_name="seeds")(state)
+  return state._replace(update=state.update + n), curves

@@ -3,6 +3,7 @@ agents with and without SAVN's test-time adaptation (`--agent gcn_input,savn,gtn
 meta-trained as resumable runs, then scored on the three splits adapting as they go, beside the random policy,
 with the papers' orderings tested; and loading them for jaxnav.eval."""
 
+from functools import partial
 from pathlib import Path
 
 import jax
@@ -51,13 +52,14 @@ def run_savn(cfg: SavnConfig, job: Job):
   (job.out / "checkpoints").mkdir(exist_ok=True)
   for name, agent, adapts in savn_methods(cfg.agent):
     net = make_net(cfg, job.spec, env.num_actions, agent)
-    trainer = savn.make_meta_trainer(cfg, env, net, adaptation(cfg, adapts))
+    a = adaptation(cfg, adapts)
+    init, run = partial(savn.meta_init, cfg, net, a), partial(savn.meta_run, cfg, env, net, a)
     what = (
       f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
       f"steps" + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else ", no adaptation")
     )
     state, curves[name], t = resumable(
-      job, name, cfg, trainer.init, trainer.run, k_train, SAVN_CURVES, cfg.seeds, cfg.updates, None, what, args=(tasks,)
+      job, name, cfg, init, run, k_train, SAVN_CURVES, cfg.seeds, cfg.updates, None, what, args=(tasks,)
     )
     params = jax.tree_util.tree_map(np.asarray, state.params)
     episodes = cfg.seeds * cfg.updates * cfg.envs
