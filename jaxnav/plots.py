@@ -7,6 +7,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jaxnav.algos import text_maml  # noqa: E402
+
 
 def _window(values: np.ndarray, weights: np.ndarray, window: int):
   """Episode-weighted moving averages of per-update rates (S, U): Σ rate·episodes / Σ episodes over the window."""
@@ -75,7 +77,7 @@ def maml_training(curves: dict, path, plain: str) -> None:
   """Meta-training: the sampled episodes' success before and after the inner step, and the plain agent's (curves
   {"inner_success", "outer_success", "plain_success"} (seeds, N)), moving averages with the band over seeds."""
   fig, ax = plt.subplots(figsize=(7, 4.5))
-  labels = {"inner_success": "MAML, before the inner step", "outer_success": "MAML, after it", "plain_success": plain}
+  labels = dict(zip(text_maml.CURVES, ("MAML, before the inner step", "MAML, after it", plain)))
   for name, label in labels.items():
     curve = np.asarray(curves[name], float)
     window = max(1, curve.shape[1] // 20)

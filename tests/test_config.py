@@ -97,15 +97,12 @@ def test_configs_survive_their_json_round_trip():
 
 
 def test_a_config_written_before_text_mamls_settings_were_grouped_still_reads():
-  """The committed keys text-MAML run's config.json has `iterations`, `meta_batch`, ... at the top level."""
-  resolved = json.loads((Path(__file__).parents[1] / "eval/maml/keys_maml/config.json").read_text())["resolved"]
-  assert "iterations" in resolved and "maml" not in resolved
+  """Before 2026-12-18 a keys text-MAML run's config.json had `iterations`, `meta_batch`, ... at the top level."""
+  grouped = dataclasses.asdict(MamlConfig(maml=Settings(iterations=7, meta_batch=3)))
+  resolved = {**{k: v for k, v in grouped.items() if k != "maml"}, **grouped["maml"]}  # the old, flat layout
+  resolved = json.loads(json.dumps(resolved))
   cfg = from_dict(MamlConfig, resolved)
-  assert (cfg.maml.iterations, cfg.maml.meta_batch, cfg.maml.trajectories) == (
-    resolved["iterations"],
-    resolved["meta_batch"],
-    resolved["trajectories"],
-  )
+  assert (cfg.maml.iterations, cfg.maml.meta_batch, cfg.maml.trajectories) == (7, 3, Settings().trajectories)
   assert from_dict(MamlConfig, json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
 
 

@@ -50,7 +50,9 @@ def test_no_adapt_is_the_plain_agent_unchanged(study_run):
   for scenario in km.SCENARIOS:
     no_adapt, finetune = curves[f"word.{scenario}.no_adapt.success"], curves[f"word.{scenario}.finetune.success"]
     assert no_adapt.shape == (2, 2, 3)  # (seeds, tasks, scored before each of 2 adaptation updates and after)
-    # α = 0: scored on the same episodes as finetune before its first update, from the same parameters
+    # α = 0: the plain agent, scored on the same episodes before every update and after the last, as finetune is
+    # before its first
+    np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
     np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
   assert curves["word.outer_success"].shape == (2, 4)
 

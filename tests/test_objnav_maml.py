@@ -10,13 +10,15 @@ from jaxnav.train import main as train_main
 
 def test_run_adapts_every_method_from_its_own_start(trained):
   """no_adapt (α = 0) and finetune start from the same plain agent and score it on the same greedy episodes, so
-  their first points agree in every scenario; every curve has U + 1 points (before each update, after the last)."""
+  their first points agree in every scenario and no_adapt's curve stays there; every curve has U + 1 points
+  (before each update, after the last)."""
   _, out = trained("objnav", "maml")
   with np.load(out / "curves.npz") as curves:
     for scenario in SCENARIOS:
       for field in ("success", "spl"):
         no_adapt, finetune = curves[f"{scenario}.no_adapt.{field}"], curves[f"{scenario}.finetune.{field}"]
         np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
+        np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
       assert curves[f"{scenario}.maml.success"].shape == (1, 2, 3)  # (seeds, tasks, adapt-updates 2 + 1)
   assert (out / "adaptation.png").stat().st_size > 10_000
 

@@ -4,6 +4,7 @@ verdicts follow the data; the table shows them."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS, Settings
@@ -50,8 +51,19 @@ def test_summary_verdicts_follow_the_data():
   assert verdicts["maml > scratch"]["verdict"] == "reversed"
   row = summary["maml"]["b"]
   r = results["b"]["maml"]["success"]
-  assert row["success"] == r[..., -1].mean() and row["success_after_one_update"] == r[..., 1].mean()
+  assert row["success"] == pytest.approx(r[..., -1].mean()) and row["success_after_one_update"] == pytest.approx(
+    r[..., 1].mean()
+  )
   assert row["seeds"] == 4 and len(row["success_curve"]) == 4 and row["success_ci"] > 0
   text = text_maml.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
   assert text.count("| maml > no_adapt |") == 2 and "reversed" in text and "holds" in text
   assert all(m in text.splitlines()[2] for m in METHODS)
+
+
+def test_one_seed_intervals_come_from_tasks_and_say_so():
+  results = synthetic_results(np.random.default_rng(1), seeds=1, tasks=6)
+  summary = text_maml.summarise(results, SCENARIOS, ("success",), ("success",))
+  claim = {row["claim"]: row["a"]["success"] for row in summary["claims"]}
+  assert claim["maml > no_adapt"]["verdict"] == "holds (1 seed)"
+  assert claim["maml > finetune"]["verdict"] == "within noise (1 seed)"  # every paired difference is 0
+  assert summary["maml"]["a"]["success_ci"] > 0  # over the 6 tasks

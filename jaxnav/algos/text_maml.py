@@ -23,6 +23,7 @@ from jaxnav.spec import SceneSpec, placement_models
 from jaxnav.stats import mean_ci, paired, verdict
 
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
+CURVES = ("inner_success", "outer_success", "plain_success")  # train's curves: MAML before/after the inner step, plain
 RIVALS = ("no_adapt", "finetune", "scratch")  # MAML's paired claims, against each
 REPORTED = {  # what the claim against each rival rests on
   "no_adapt": "text-MAML Table 1 / §IV: adapting beats not",
@@ -53,7 +54,7 @@ class Settings:
   adapt_updates: int = option(10, "Algorithm 2 updates per test task", min=0)
   eval_tasks: int = option(8, "test tasks per scenario (objnav: also the validation tasks of its grid)", min=1)
   task_episodes: int = option(
-    100, "evaluation episodes per test task (objnav: greedy, before and after each update)", min=1
+    100, "evaluation episodes per test task, scored before each adaptation update and after the last", min=1
   )
 
   @property
@@ -124,17 +125,24 @@ def by_scenario(results: dict, tasks, names: tuple, n: int) -> dict:
 # --- Algorithm 1: meta-training, beside the plain agent
 
 
+def meta_batch(tm: Settings, sample, weights, key, n: int):
+  """n tasks drawn by `weights` and their loss batches: (tasks (n, 2), inner (n, inner_steps, ...) K episodes
+  each, outer (n, ...) K fresh episodes each)."""
+  k_task, k_inner, k_outer = jax.random.split(key, 3)
+  tasks = sample_tasks(k_task, weights, n)
+  inner = jax.vmap(
+    lambda kk, t: jax.vmap(lambda k3: sample(k3, t, tm.trajectories))(jax.random.split(kk, tm.inner_steps))
+  )(jax.random.split(k_inner, n), tasks)
+  outer = jax.vmap(lambda kk, t: sample(kk, t, tm.trajectories))(jax.random.split(k_outer, n), tasks)
+  return tasks, inner, outer
+
+
 def meta_step(tm: Settings, loss, sample, opt, weights, carry, key):
   """One outer update of meta = {"params", "lr"} with `opt` on a meta-batch of tasks adapted with `inner_steps` SGD
   steps: ((meta, opt_state), key) -> ((meta, opt_state), {"inner_success", "outer_success"})."""
   update = maml.make_meta_update(loss, opt, first_order=tm.first_order, learn_lr=tm.learn_inner_lr)
   meta, state = carry
-  k_task, k_inner, k_outer = jax.random.split(key, 3)
-  tasks = sample_tasks(k_task, weights, tm.meta_batch)
-  inner = jax.vmap(
-    lambda kk, t: jax.vmap(lambda k3: sample(k3, t, tm.trajectories))(jax.random.split(kk, tm.inner_steps))
-  )(jax.random.split(k_inner, tm.meta_batch), tasks)
-  outer = jax.vmap(lambda kk, t: sample(kk, t, tm.trajectories))(jax.random.split(k_outer, tm.meta_batch), tasks)
+  _, inner, outer = meta_batch(tm, sample, weights, key, tm.meta_batch)
   meta, state, metrics = update(meta, state, inner, outer)
   return (meta, state), {
     "inner_success": metrics["inner"]["success"][:, 0].mean(),
@@ -179,7 +187,7 @@ def train(tm: Settings, loss, sample, opt, weights, meta, plain, meta_keys, plai
   def step(carry, keys):
     meta, plain = carry
     meta, curve = meta_step(tm, loss, sample, opt, weights, meta, keys[0])
-    plain, curve["plain_success"] = plain_step(tm, loss, sample, opt, weights, plain, keys[1])
+    plain, curve[CURVES[2]] = plain_step(tm, loss, sample, opt, weights, plain, keys[1])
     return (meta, plain), curve
 
   (meta, plain), curves = jax.lax.scan(step, (meta, plain), (meta_keys, plain_keys))
@@ -209,14 +217,18 @@ def adapt_and_score(tm: Settings, loss, sample, score, key, params, lr, task) ->
   return jax.lax.scan(step, params, (jnp.arange(updates + 1), keys))[1]
 
 
+def adapt_tasks(adapt, params, lr, tasks, key) -> dict:
+  """Algorithm 2 from one start on each of (n, 2) tasks, keys split from `key`: {field: (n, U + 1)}."""
+  keys = jax.random.split(key, tasks.shape[0])
+  return jax.vmap(adapt, (0, None, None, 0))(keys, params, lr, tasks)
+
+
 def evaluate(tm: Settings, adapt, starts, sets: dict, hosts, key_tasks, key_adapt) -> dict:
   """Every method from its start (`method_starts`) on each scenario's test tasks, the same tasks and episodes for
   every method; adapt(key, params, lr, task) is Algorithm 2: {scenario: {method: {field: (tasks, U + 1)}},
   "tasks": (tasks, 2)}."""
   tasks = test_tasks(key_tasks, hosts, sets, tm.eval_tasks)
-  keys = jax.random.split(key_adapt, tasks.shape[0])
-  per_task = jax.vmap(adapt, (0, None, None, 0))
-  scores = jax.vmap(lambda start: per_task(keys, *start, tasks))(starts)  # {field: (methods, S · tasks, U + 1)}
+  scores = jax.vmap(lambda p, lr: adapt_tasks(adapt, p, lr, tasks, key_adapt))(*starts)  # (methods, S · tasks, ..)
   return by_scenario(scores, tasks, tuple(sets), tm.eval_tasks)
 
 
@@ -224,9 +236,7 @@ def validate(tm: Settings, adapt, meta, weights, key):
   """text-MAML §IV's grid criterion: success after adapting meta to new tasks drawn from `weights`."""
   k_tasks, k_adapt = jax.random.split(key)
   tasks = sample_tasks(k_tasks, weights, tm.eval_tasks)
-  keys = jax.random.split(k_adapt, tm.eval_tasks)
-  scores = jax.vmap(adapt, (0, None, None, 0))(keys, meta["params"], meta["lr"], tasks)
-  return scores["success"][:, -1].mean()
+  return adapt_tasks(adapt, meta["params"], meta["lr"], tasks, k_adapt)["success"][:, -1].mean()
 
 
 # --- The summary, its verdicts and the table
@@ -262,18 +272,17 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
   return summary
 
 
-def percent(x: float, ci: float | None = None) -> str:
-  """x (and its ± half-width) in points, one decimal."""
-  return f"{100 * x:.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
+def percent(x: float, ci: float | None = None, sign: bool = False) -> str:
+  """x (and its ± half-width) in points, one decimal; `sign`: + for a positive x (a difference)."""
+  return f"{100 * x:{'+' if sign else ''}.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
 
 
 def _cell(r: dict, fields: dict) -> str:
-  """ "success ± ci / other fields" of one summary row; fields {name: unit}, "%" scaled by 100."""
+  """ "first field ± ci / other fields" of one summary row; fields {name: unit}, "%" in points."""
   parts = []
   for i, (f, unit) in enumerate(fields.items()):
-    scale = 100 if unit == "%" else 1
-    ci = f" ± {scale * r[f + '_ci']:.1f}" if i == 0 and r[f + "_ci"] is not None else ""
-    parts.append(f"{scale * r[f]:.1f}{ci}" + ("" if unit == "%" else f" {unit}"))
+    ci = r[f + "_ci"] if i == 0 else None
+    parts.append(percent(r[f], ci) if unit == "%" else f"{r[f]:.1f}" + (f" ± {ci:.1f}" if ci is not None else ""))
   return " / ".join(parts)
 
 
@@ -281,7 +290,7 @@ def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, ti
   """Markdown: each field after adaptation per scenario and method (fields {name: unit}; "%" in points), the
   paper's figures beside where given ({"name": ..., scenario: ...}), then MAML's paired claims and verdicts."""
   seeds = summary["maml"][scenarios[0]]["seeds"]
-  names = " / ".join(f + (f" ({u})" if u != "%" else "") for f, u in fields.items())
+  names = " / ".join(f + (f" ({u})" if u not in ("%", f) else "") for f, u in fields.items())
   lines = [
     f"{title}: {names} (± 95 %, {'over seeds' if seeds > 1 else 'over tasks'}; {seeds} seed(s))",
     "",
@@ -291,7 +300,6 @@ def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, ti
   for scenario in scenarios:
     cells = [_cell(summary[m][scenario], fields) for m in METHODS] + ([paper[scenario]] if paper else [])
     lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
-  fmt = lambda d: f"{100 * d['diff']:+.1f}" + (f" ± {100 * d['ci']:.1f}" if d["ci"] is not None else "")  # noqa: E731
   lines += [
     "",
     "## MAML against each other method (paired over the same tasks and episodes; points)",
@@ -302,6 +310,9 @@ def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, ti
   for row in summary["claims"]:
     for scenario in scenarios:
       d = [row[scenario][f] for f in claim_fields]
-      cells = [fmt(x) for x in d] + [" / ".join(x["verdict"] for x in d), row["reported"]]
+      cells = [percent(x["diff"], x["ci"], sign=True) for x in d] + [
+        " / ".join(x["verdict"] for x in d),
+        row["reported"],
+      ]
       lines.append(f"| {row['claim']} | {scenario} | " + " | ".join(cells) + " |")
   return "\n".join(lines) + "\n"

@@ -36,12 +36,7 @@ def run(args) -> dict:
 
   def draw(key, n, weights):
     """A meta-batch of n tasks drawn by `weights`: (inner (n, 1, K) and outer (n, K)) loss batches."""
-    k_t, k_i, k_o = jax.random.split(key, 3)
-    tasks = text_maml.sample_tasks(k_t, weights, n)
-    inner = jax.vmap(lambda k, t: tmap(lambda x: x[None], sample(k, t, cfg.maml.trajectories)))(
-      jax.random.split(k_i, n), tasks
-    )
-    return inner, jax.vmap(lambda k, t: sample(k, t, cfg.maml.trajectories))(jax.random.split(k_o, n), tasks)
+    return text_maml.meta_batch(cfg.maml, sample, weights, key, n)[1:]
 
   batches = jax.jit(draw, static_argnums=1)
 

@@ -9,6 +9,7 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint, devices, plots
+from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
 from jaxnav.tasks.keys import evaluate as kev
 from jaxnav.tasks.keys import maml as km
@@ -132,7 +133,7 @@ def run_maml(cfg: MamlConfig, job: Job):
       lambda kv: begin(*kv),
       advance,
       (seed_keys, vectors),
-      ("inner_success", "outer_success", "plain_success"),
+      text_maml.CURVES,
       cfg.maml.seeds,
       cfg.maml.iterations,
       what=what,

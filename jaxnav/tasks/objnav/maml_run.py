@@ -19,7 +19,6 @@ from jaxnav.tasks.objnav.config import MetaConfig, grid_points, validate_meta
 from jaxnav.tasks.objnav.trainer import make_env, make_net
 from jaxnav.workflow import Job, Task, resumable
 
-CURVES = ("inner_success", "outer_success", "plain_success")
 FIELDS = {"success": "%", "spl": "%"}
 # text-MAML Table 1 (Matterport3D), its global model Ours(glo), mean of the four scene types: success / SPL (%)
 PAPER = {
@@ -32,6 +31,12 @@ PAPER = {
 
 def checkpoints(cfg: MetaConfig) -> list:
   return [("maml", cfg)]
+
+
+def summarise(results: dict) -> dict:
+  """summary.json's body (text_maml.summarise): greedy success and SPL after adaptation per method and scenario,
+  MAML's paired claims on both."""
+  return text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
 
 
 def table(summary: dict, cfg: MetaConfig) -> str:
@@ -124,7 +129,7 @@ def run_maml(cfg: MetaConfig, job: Job):
     init,
     run,
     jax.random.split(k_train, cfg.maml.seeds),
-    CURVES,
+    text_maml.CURVES,
     cfg.maml.seeds,
     cfg.maml.iterations,
     None,
@@ -142,7 +147,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   )
   results = jax.tree_util.tree_map(np.asarray, results)
   timing["eval_s"] = time.perf_counter() - t0
-  summary = text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
+  summary = summarise(results)
   text = table(summary, cfg)
   if cfg.grid_inner_lr:
     t0 = time.perf_counter()

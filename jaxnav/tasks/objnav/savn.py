@@ -305,9 +305,10 @@ def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaSta
   obs, env_state = jax.tree_util.tree_map(lambda x: x[idx], (pool.obs, pool.state))
   theta, phi = state.params["net"], state.params["loss"]
   pooled = ("seeds",)
+  # mode 1: actions sampled from π
   steps, _ = play(env, net, adaptation, theta, phi, task_params(pool, idx), obs, env_state, k_play, 1, horizon, pooled)
   loss = lambda p: meta_loss(net, adaptation, p, steps, cfg.learning, pooled=pooled)  # noqa: E731
-  grads, losses = jax.grad(loss, has_aux=True)(state.params)  # mode 1 above: actions sampled from π
+  grads, losses = jax.grad(loss, has_aux=True)(state.params)
   params, opt_state = _optimizer(cfg).update(grads, state.opt_state, state.params)
   played = episodes_of(steps)
   curves = {
