@@ -282,7 +282,9 @@ def _cell(r: dict, fields: dict) -> str:
   parts = []
   for i, (f, unit) in enumerate(fields.items()):
     ci = r[f + "_ci"] if i == 0 else None
-    parts.append(percent(r[f], ci) if unit == "%" else f"{r[f]:.1f}" + (f" ± {ci:.1f}" if ci is not None else ""))
+    parts.append(
+      percent(r[f], ci) if unit == "%" else f"{r[f]:.1f}" + (f" ± {ci:.1f}" if ci is not None else "") + f" {unit}"
+    )
   return " / ".join(parts)
 
 
