@@ -24,8 +24,15 @@ def test_check_env_passes():
   assert reward == pytest.approx(STEP_PENALTY) and not terminated and not truncated
 
 
-def test_vector_env_autoresets():
+@pytest.fixture(scope="module")
+def vec():
+  """Four auto-resetting envs through gymnasium's registry, compiled once for the vector-env tests (each resets)."""
   vec = gym.make_vec("jaxnav/ObjectNav-v0", num_envs=4, vectorization_mode="vector_entry_point", pool_size=8)
+  yield vec
+  vec.close()
+
+
+def test_vector_env_autoresets(vec):
   obs, _ = vec.reset(seed=0)
   assert obs["depth"].shape == (4, vec.unwrapped.env.spec.sensor["rays"])
   assert vec.observation_space.contains(obs)
@@ -33,7 +40,6 @@ def test_vector_env_autoresets():
   assert terminated.tolist() == [False, True, False, True]
   assert vec.observation_space.contains(obs)
   np.testing.assert_allclose(reward[[0, 2]], STEP_PENALTY)
-  vec.close()
 
 
 def test_done_with_target_visible_is_success(env):
@@ -164,24 +170,22 @@ def test_visibility_needs_a_clear_line_within_the_distance(env, case, target_x, 
   assert bool(seen) == visible, case
 
 
-def test_vector_env_gives_final_obs_and_final_info():
+def test_vector_env_gives_final_obs_and_final_info(vec):
   """Same-step autoreset as gymnasium's own vector envs report it: the finished episodes' last observation and
   info under final_obs / final_info, masked by _final_obs / _final_info."""
-  vec = gym.make_vec("jaxnav/ObjectNav-v0", num_envs=3, vectorization_mode="vector_entry_point", pool_size=8)
   vec.reset(seed=0)
-  before, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))
-  after, reward, terminated, _, info = vec.step(np.array([MOVE, DONE, MOVE]))
-  assert terminated.tolist() == [False, True, False]
-  assert info["_final_obs"].tolist() == info["_final_info"].tolist() == [False, True, False]
-  assert info["final_obs"][0] is None and info["final_obs"][2] is None
+  before, *_ = vec.step(np.array([MOVE, MOVE, MOVE, MOVE]))
+  after, reward, terminated, _, info = vec.step(np.array([MOVE, DONE, MOVE, MOVE]))
+  assert terminated.tolist() == [False, True, False, False]
+  assert info["_final_obs"].tolist() == info["_final_info"].tolist() == [False, True, False, False]
+  assert info["final_obs"][0] is None and info["final_obs"][2] is None and info["final_obs"][3] is None
   last = info["final_obs"][1]
   assert vec.unwrapped.single_observation_space.contains(last)
   np.testing.assert_allclose(last["depth"], before["depth"][1], atol=0.1)  # Done only lets the last move settle
   assert not np.array_equal(last["depth"], after["depth"][1])  # not the new episode's first view
   assert info["final_info"]["success"][1] == (reward[1] > 1)  # +5 exactly when Done succeeded
-  none, *_ = vec.step(np.array([MOVE, MOVE, MOVE]))[4:]
+  none, *_ = vec.step(np.array([MOVE, MOVE, MOVE, MOVE]))[4:]
   assert "final_obs" not in none
-  vec.close()
 
 
 def test_houses_without_a_target_are_redrawn(env):
@@ -200,14 +204,14 @@ def test_houses_without_a_target_are_redrawn(env):
   assert (params.target[:, None] == params.layout.target_class).any(-1).all()
 
 
-def test_vector_env_on_two_devices_steps_as_on_one():
-  """devices=2 splits the batch over the two host devices (conftest) and computes the same episodes."""
+def test_vector_env_on_two_devices_steps_as_on_one(vec):
+  """devices=2 splits the batch over the two host devices (conftest) and computes the same episodes as one device
+  (the registry's env, `vec`)."""
   runs = []
-  for devices in (1, 2):
-    vec = ObjectNavVector(num_envs=4, pool_size=8, devices=devices)
-    obs, _ = vec.reset(seed=3)
+  for v in (vec, ObjectNavVector(num_envs=4, pool_size=8, devices=2)):
+    obs, _ = v.reset(seed=3)
     for a in ([MOVE, LEFT, MOVE, DONE], [MOVE, MOVE, RIGHT, MOVE]):
-      obs, reward, *_ = vec.step(np.array(a))
+      obs, reward, *_ = v.step(np.array(a))
     runs.append((obs, reward))
   (obs1, r1), (obs2, r2) = runs
   np.testing.assert_allclose(obs1["depth"], obs2["depth"], atol=1e-5)
