@@ -55,11 +55,14 @@ def test_network_matches_the_ff_actor_critic(spec, env, observed):
   np.testing.assert_allclose(t_value.detach().numpy(), np.asarray(value), **TOL)
   assert np.ptp(np.asarray(logits), 0).max() > 1e-3  # the envs' inputs do differ
 
+  torch.manual_seed(0)
   fresh = torch_ppo.ActorCritic(spec, env.num_actions, 64, 16).state_dict()
   expected = torch_ppo.state_dict_of(net.init(jax.random.key(2)))
   assert {k: v.shape for k, v in fresh.items()} == {k: v.shape for k, v in expected.items()}
   assert all(not fresh[k].any() for k in fresh if k.endswith("bias"))
-  assert fresh["policy.weight"].abs().max() < 0.01 * fresh["value.weight"].abs().max()
+  fan_out, fan_in = fresh["policy.weight"].shape
+  xavier = np.sqrt(6 / (fan_in + fan_out))  # the bound of an undamped head
+  assert 0 < fresh["policy.weight"].abs().max() <= 0.01 * xavier  # damped to 1 %
 
 
 def test_gae_and_ppo_loss_match_jaxnav():
