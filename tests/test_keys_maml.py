@@ -90,7 +90,9 @@ def test_interrupted_then_resumed_study_is_bitwise_identical(study_run, tmp_path
 def test_tasks_come_from_their_scenario(spec):
   cfg = MamlConfig(splits=Splits(houses=4, model_support=""), maml=Settings(train_models=2, unseen_models=2))
   _, can_host = jax.jit(partial(km.sample_houses, cfg, spec))(jax.random.key(0))
-  weights = text_maml.task_weights(can_host, ~km.seen_models(cfg), km.unseen_targets(spec, cfg))  # both_unseen
+  weights = text_maml.task_weights(
+    can_host, ~text_maml.seen_models(cfg.maml), km.unseen_targets(spec, cfg)
+  )  # both_unseen
   tasks = np.asarray(text_maml.sample_tasks(jax.random.key(1), weights, 64))
   assert (tasks[:, 0] >= cfg.maml.train_models).all()
   assert np.isin(np.asarray(spec.target_names)[tasks[:, 1]], cfg.splits.held_out_targets).all()

@@ -69,6 +69,11 @@ def model_stack(spec: SceneSpec, first: int, n: int, unseen_first: int, unseen_n
   return placement_models(spec, seeds, support).astype(np.float32)
 
 
+def seen_models(tm: Settings) -> np.ndarray:
+  """(M,) bool: the meta-training models among model_stack's M (they come first)."""
+  return np.arange(tm.train_models + tm.unseen_models) < tm.train_models
+
+
 def scenarios(names: tuple, seen_model, unseen_target) -> dict:
   """{name: (models (M,), targets (T,)) bool}: an unseen target in seen houses, a trained target under new
   placement models, and both (`names` in that order)."""

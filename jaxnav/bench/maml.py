@@ -28,7 +28,7 @@ def run(args) -> dict:
   k_houses, k_init, k_tasks, k_grid = jax.random.split(jax.random.key(args.seed), 4)
   houses, can_host = jax.jit(partial(km.sample_houses, cfg, spec))(k_houses)
   sample = partial(km.sample_episodes, cfg, spec, houses, can_host)
-  seen, unseen = km.seen_models(cfg), km.unseen_targets(spec, cfg)
+  seen, unseen = text_maml.seen_models(cfg.maml), km.unseen_targets(spec, cfg)
   weights = text_maml.task_weights(can_host, seen, ~unseen)
   loss = partial(km.reinforce_loss, cfg, spec, km.target_vectors(spec, cfg))
   opt = optim.adam(cfg.maml.outer_lr)

@@ -38,11 +38,6 @@ def model_rules(spec: SceneSpec, cfg: MamlConfig) -> jnp.ndarray:
   )
 
 
-def seen_models(cfg: MamlConfig) -> jax.Array:
-  """(M,) bool: the meta-training models."""
-  return jnp.arange(cfg.maml.train_models + cfg.maml.unseen_models) < cfg.maml.train_models
-
-
 def unseen_targets(spec: SceneSpec, cfg: MamlConfig) -> jax.Array:
   """(T,) bool: the held-out targets."""
   return jnp.asarray(held_out(spec, cfg.splits.held_out_targets, 1))
@@ -148,7 +143,7 @@ def advance(cfg: MamlConfig, spec: SceneSpec, st: StudyState, n: int):
   (state, {"inner_success", "outer_success", "plain_success"} (n,))."""
   loss = partial(reinforce_loss, cfg, spec, st.target_vec)
   sample = partial(sample_episodes, cfg, spec, st.houses, st.can_host)
-  weights = text_maml.task_weights(st.can_host, seen_models(cfg), ~unseen_targets(spec, cfg))
+  weights = text_maml.task_weights(st.can_host, text_maml.seen_models(cfg.maml), ~unseen_targets(spec, cfg))
   updates = st.update + jnp.arange(n)
   meta, plain, curves = text_maml.train(
     cfg.maml,
@@ -177,7 +172,7 @@ def finish(cfg: MamlConfig, spec: SceneSpec, st: StudyState) -> dict:
   meta, plain = st.params["maml"], st.params["plain"]
   scratch = init(spec, jax.random.fold_in(st.rngs["init"], 1))
   starts = text_maml.method_starts(plain, meta, scratch, cfg.maml.inner_lr)
-  sets = text_maml.scenarios(SCENARIOS, seen_models(cfg), unseen_targets(spec, cfg))
+  sets = text_maml.scenarios(SCENARIOS, text_maml.seen_models(cfg.maml), unseen_targets(spec, cfg))
   out = text_maml.evaluate(cfg.maml, adapt, starts, sets, st.can_host, st.rngs["tasks"], st.rngs["adapt"])
   out["params"] = {"maml": meta["params"], "maml_inner_lr": meta["lr"], "no_adapt": plain}
   return out

@@ -59,11 +59,6 @@ class MetaState(NamedTuple):
 AXES = MetaState(0, 0, 0, None)
 
 
-def seen_models(cfg) -> np.ndarray:
-  """(M,) bool: the meta-training scene types."""
-  return np.arange(cfg.maml.train_models + cfg.maml.unseen_models) < cfg.maml.train_models
-
-
 def unseen_targets(spec, cfg) -> np.ndarray:
   """(T,) bool: the held-out targets."""
   return held_out(spec, cfg.scenes.held_out_targets)
@@ -84,7 +79,7 @@ def houses(cfg, spec, key) -> Houses:
 
 def training_weights(cfg, spec, h: Houses):
   """(M, T) weights of the meta-training tasks: seen scene types, trained targets, held by some house."""
-  return text_maml.task_weights(h.hosts, seen_models(cfg), ~unseen_targets(spec, cfg))
+  return text_maml.task_weights(h.hosts, text_maml.seen_models(cfg.maml), ~unseen_targets(spec, cfg))
 
 
 class Batch(NamedTuple):
@@ -188,7 +183,7 @@ def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key):
   """Every method on each scenario's test tasks (the same tasks and episodes for every method):
   {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
   starts = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.maml.inner_lr)
-  sets = text_maml.scenarios(SCENARIOS, seen_models(cfg), unseen_targets(env.spec, cfg))
+  sets = text_maml.scenarios(SCENARIOS, text_maml.seen_models(cfg.maml), unseen_targets(env.spec, cfg))
   k_tasks, k_adapt = jax.random.split(key)
   return text_maml.evaluate(cfg.maml, adapt(cfg, env, net, h), starts, sets, h.hosts, k_tasks, k_adapt)
 
