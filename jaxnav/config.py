@@ -105,6 +105,21 @@ def from_dict(cls, data: dict, base=None):
   return dataclasses.replace(base, **kwargs)
 
 
+def with_field(cfg, name: str, value):
+  """cfg with its field `name` set, at whatever depth of nested configs it lives (flag names are unique); KeyError
+  if the config has no such field."""
+  for f in dataclasses.fields(cfg):
+    nested = getattr(cfg, f.name)
+    if f.name == name:
+      return dataclasses.replace(cfg, **{name: value})
+    if dataclasses.is_dataclass(nested):
+      try:
+        return dataclasses.replace(cfg, **{f.name: with_field(nested, name, value)})
+      except KeyError:
+        continue
+  raise KeyError(name)
+
+
 def check_minimums(cfg) -> None:
   """Raises ValueError naming the first field below its least value (by its flag, as the user typed it)."""
   for f in dataclasses.fields(cfg):

@@ -10,7 +10,14 @@ import sys
 from pathlib import Path
 
 from jaxnav.checkpoint import CheckpointError
-from jaxnav.config import ArgumentParser, add_compile_cache_flags, enable_compile_cache
+from jaxnav.config import (
+  ArgumentParser,
+  add_compile_cache_flags,
+  check_minimums,
+  enable_compile_cache,
+  flag,
+  with_field,
+)
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
 from jaxnav.workflow import run_dir
@@ -37,6 +44,20 @@ def parse(argv):
     help="episodes per agent, split and policy (default: the training run's)",
   )
   p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the training run's)")
+  p.add_argument(
+    "--unseen-seed",
+    type=int,
+    default=None,
+    help="first layout seed of the unseen houses to score on: another set of new houses (default: the run's)",
+  )
+  p.add_argument(
+    "--min-moves",
+    type=int,
+    default=None,
+    help="objnav: the evaluation tasks' least moves to success, target out of view (0: the papers' unfiltered "
+    "episodes; default: the run's)",
+  )
+  p.add_argument("--splits", default=None, help="objnav: splits to score, comma-separated (default: the run's)")
   p.add_argument("--spec", default=None, help="scene spec TOML the agents were trained on (default: built-in)")
   p.add_argument("--out", default=None, help="output directory (default: runs/eval-<task>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty directory")
@@ -53,6 +74,30 @@ def parse(argv):
   return args
 
 
+WHY = {
+  "unseen_seed": "has no unseen houses to move",
+  "min_moves": "has no minimum distance",
+  "splits": "has no such splits",
+}
+
+
+def overridden(cfg, task: str, **values):
+  """The run's config with the evaluation settings given (None: the run's); SpecError naming a flag the task has no
+  setting for, or a value below its least."""
+  for name, value in values.items():
+    if value is None:
+      continue
+    try:
+      cfg = with_field(cfg, name, tuple(value.split(",")) if name == "splits" else value)
+    except KeyError:
+      raise SpecError(f"{flag(name)}: --task {task} {WHY[name]}") from None
+  try:
+    check_minimums(cfg)
+  except ValueError as e:
+    raise SpecError(str(e)) from None
+  return cfg
+
+
 def main(argv=None) -> int:
   args = parse(argv)
   enable_compile_cache(args)
@@ -60,6 +105,10 @@ def main(argv=None) -> int:
   try:
     spec = load_spec(args.spec)
     trained = task.load(Path(args.checkpoint), spec)
+    settings = {"unseen_seed": args.unseen_seed, "min_moves": args.min_moves, "splits": args.splits}
+    if any(v is not None for v in settings.values()):
+      trained = (overridden(trained[0], args.task, **settings), *trained[1:])
+      task.validate(trained[0], spec)
     out = run_dir(args.out, f"eval-{args.task}", args.overwrite)
   except (SpecError, CheckpointError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)

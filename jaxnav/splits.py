@@ -1,9 +1,11 @@
 """The embodied splits (as distil-adapt's and SAVN's): training houses with trained targets, unseen houses, and held-out
-target classes in unseen houses; every episode's optimal path length for SPL.
+target classes in unseen houses, plus a validation split of its own unseen houses; evaluation tasks that need a
+search; each episode's distance to its nearest success viewpoint (SPL's anchor).
 
 A house is named by its layout seed: task `s` of a split is `ObjectNav.sample_params(fold_in(ROOT, s), targets)`,
-the house and the target class both drawn from that key. Training uses seeds [0, pool); the unseen splits start at
-`unseen_seed`, so they never meet a training house.
+the house and the target class both drawn from that key; a split that needs a search keeps the first seeds whose
+task qualifies. Training uses seeds [0, pool); the unseen test splits
+start at `unseen_seed` and the validation split at `validation_seed`, so no two of them share a house.
 """
 
 import jax
@@ -11,10 +13,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.envs.objnav import EnvParams, ObjectNav
-from jaxnav.layout import make_grid, spawn_distance
+from jaxnav.layout import make_grid
 from jaxnav.spec import SceneSpec, SpecError
 
-SPLITS = ("seen_scenes", "unseen_scenes", "unseen_targets")
+SPLITS = ("seen_scenes", "unseen_scenes", "unseen_targets")  # the test splits
+VALIDATION = "validation"  # unseen houses of their own, trained targets: every choice of model or setting is made here
+EVAL_SPLITS = SPLITS + (VALIDATION,)
 HELD_OUT_TARGETS = ("spoon", "juice", "socks", "keys")  # the default unseen target classes (the keys paper's four)
 ROOT = 2019  # the root key of every layout seed
 
@@ -49,11 +53,11 @@ def training_params(env: ObjectNav, unseen: np.ndarray, n: int) -> EnvParams:
   return jax.vmap(lambda k: env.sample_params(k, ~unseen))(layout_keys(0, n))
 
 
-def split_seeds(split: str, unseen: np.ndarray, unseen_seed: int) -> tuple[int, np.ndarray]:
+def split_seeds(split: str, unseen: np.ndarray, unseen_seed: int, validation_seed: int) -> tuple[int, np.ndarray]:
   """(first layout seed, allowed targets (T,) bool) of a split: seen_scenes are the training tasks (seeds 0 ..,
   trained targets), unseen_scenes the unseen seeds with trained targets, unseen_targets the same seeds with held-out
-  ones."""
-  first = 0 if split == "seen_scenes" else unseen_seed
+  ones, validation the seeds from `validation_seed` with trained targets."""
+  first = {"seen_scenes": 0, VALIDATION: validation_seed}.get(split, unseen_seed)
   return first, np.asarray(unseen if split == "unseen_targets" else ~unseen)
 
 
@@ -63,20 +67,60 @@ def seeded_tasks(env: ObjectNav, first, n: int, allowed) -> EnvParams:
   return jax.vmap(lambda k: env.sample_params(k, jnp.asarray(allowed)))(layout_keys(first, n))
 
 
-def split_tasks(env: ObjectNav, split: str, n: int, unseen: np.ndarray, unseen_seed: int) -> EnvParams:
-  """(n,) tasks of a split (see split_seeds)."""
-  first, allowed = split_seeds(split, unseen, unseen_seed)
+def task_distance(env: ObjectNav, params: EnvParams):
+  """(moves to the nearest success viewpoint from the spawn (), target in view at the spawn ()) of one task."""
+  moves = jnp.ceil(success_distance(env.spec, params, params.layout.spawn[:2]) / env.spec.actions["move_distance"])
+  _, state = env.reset(jax.random.key(0), params)
+  return moves, state.visible
+
+
+def navigable_tasks(env: ObjectNav, first, n: int, allowed, min_moves: int, tries: int = 8):
+  """(n,) tasks that need a search: the first n layout seeds from `first` on, among n × `tries` of them, whose task
+  (seeded_tasks') has its nearest success viewpoint at least `min_moves` moves away and its target out of view at
+  the spawn; and (n,) bool whether each qualified (where fewer than n do, the rest are the first that did not)."""
+  drawn = seeded_tasks(env, first, n * tries, allowed)
+  moves, visible = jax.vmap(lambda p: task_distance(env, p))(drawn)
+  ok = (moves >= min_moves) & ~visible
+  order = jnp.argsort(~ok, stable=True)[:n]  # the qualifying seeds first, each group in seed order
+  return jax.tree_util.tree_map(lambda x: x[order], drawn), ok[order]
+
+
+def split_tasks(env: ObjectNav, split: str, n: int, unseen: np.ndarray, unseen_seed: int, validation_seed: int):
+  """(n,) tasks of a split, unfiltered (see split_seeds): EnvParams (n, ...)."""
+  first, allowed = split_seeds(split, unseen, unseen_seed, validation_seed)
   return seeded_tasks(env, first, n, allowed)
 
 
-def optimal_distance(spec: SceneSpec, params: EnvParams) -> jax.Array:
-  """() metres along the roadmap from the spawn to the approach pose of the nearest instance of the target (one
-  task; vmap for a batch). The anchor of SPL (Anderson et al. 2018)."""
-  layout = params.layout
-  dist = spawn_distance(layout, make_grid(spec))  # (N,)
-  slots = layout.approach_node(layout.target_furn)  # (T,) nodes beside each target slot
+def cell_of(spec: SceneSpec, xy: jax.Array) -> jax.Array:
+  """(...) int32 grid cell holding the positions xy (..., 2)."""
+  rows, cols = spec.grid
+  col = jnp.clip(jnp.floor(xy[..., 0] / spec.cell_size), 0, cols - 1).astype(jnp.int32)
+  row = jnp.clip(jnp.floor(xy[..., 1] / spec.cell_size), 0, rows - 1).astype(jnp.int32)
+  return row * cols + col
+
+
+def success_distance(spec: SceneSpec, params: EnvParams, xy: jax.Array) -> jax.Array:
+  """() metres from the position xy (2,) to the nearest success viewpoint of one task: a point of the room holding
+  an instance of the target within the sensor's visible distance of it (ObjectNav's viewpoints, Batra et al. 2020).
+  The way there follows the roadmap (to xy's room centre, through doors) into that room and then runs straight;
+  heading and occlusion are ignored, as turns cost no metres in SPL. The anchor of SPL and Soft-SPL."""
+  layout, grid = params.layout, make_grid(spec)
+  reach = spec.sensor["visible_distance"] + spec.target_half_size  # from the object's centre
+  here = cell_of(spec, xy)
+  to_node = jnp.linalg.norm(xy - jnp.asarray(grid.cell_center, jnp.float32)[here]) + layout.node_dist[here]  # (N,)
+  n_c, n_e = grid.num_cells, grid.num_edges
+  doors = jnp.asarray(grid.edge_mid, jnp.float32)  # (E, 2)
+  room = cell_of(spec, layout.target_pos)  # (T,)
+  sides = jnp.asarray(grid.edge_cells)  # (E, 2)
+  enters = layout.door[None] & ((sides[None, :, 0] == room[:, None]) | (sides[None, :, 1] == room[:, None]))  # (T, E)
+
+  def beyond(points):  # (P, 2) -> (T, P) metres from each point to each instance's viewpoints, straight
+    return jnp.maximum(jnp.linalg.norm(points[None] - layout.target_pos[:, None], axis=-1) - reach, 0.0)
+
+  through = jnp.where(enters, to_node[None, n_c : n_c + n_e] + beyond(doors), jnp.inf).min(-1)  # (T,)
+  inside = jnp.where(room == here, beyond(xy[None])[:, 0], jnp.inf)  # (T,) already in that room
   mine = layout.target_class == params.target
-  return jnp.min(jnp.where(mine, dist[slots], jnp.inf))
+  return jnp.min(jnp.where(mine, jnp.minimum(inside, through), jnp.inf))
 
 
 def optimal_steps(spec: SceneSpec, metres) -> np.ndarray:

@@ -24,9 +24,12 @@ def paired(better: np.ndarray, worse: np.ndarray) -> tuple[float, float | None]:
   return mean_ci(np.asarray(better, float) - np.asarray(worse, float))
 
 
-def verdict(mean: float, half: float | None, seeds: int) -> str:
-  """holds / reversed where the interval excludes 0, else within noise; one seed's interval (over episodes)
-  leaves out the spread between training seeds, and says so."""
+def verdict(mean: float, half: float | None, seeds: int, identical: bool = False) -> str:
+  """identical policies where every paired episode came out the same; else holds / reversed where the interval
+  excludes 0, else within noise; one seed's interval (over episodes) leaves out the spread between training seeds,
+  and says so."""
+  if identical:
+    return "identical policies"
   if half is None:
     return "within noise"
   word = "holds" if mean - half > 0 else "reversed" if mean + half < 0 else "within noise"

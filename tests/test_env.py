@@ -8,9 +8,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import jaxnav  # registers jaxnav/ObjectNav-v0
-from jaxnav import world
+from jaxnav import splits, world
 from jaxnav.envs.objnav import DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD, ObjectNav
-from jaxnav.layout import fixed_generator
+from jaxnav.layout import fixed_generator, make_grid, spawn_distance
 from jaxnav.wrappers.autoreset import AutoReset, task_params
 from jaxnav.wrappers.gym import ObjectNavVector
 
@@ -51,6 +51,19 @@ def test_done_with_target_visible_is_success(env):
   assert float(reward) == pytest.approx(STEP_PENALTY + SUCCESS_REWARD)
   _, _, reward, done, info = step(jax.random.key(0), state.replace(visible=jnp.array(False)), jnp.int32(DONE), params)
   assert bool(done) and not bool(info["success"]) and float(reward) == pytest.approx(STEP_PENALTY)
+
+
+def test_a_false_done_costs_what_the_option_says(env):
+  """--false-done: a Done without the target in view adds its (negative) reward; a successful Done is unchanged."""
+  strict = ObjectNav(env.spec, false_done=-1.0)
+  params = jax.jit(strict.sample_params)(jax.random.key(4))
+  _, state = jax.jit(strict.reset)(jax.random.key(0), params)
+  step = jax.jit(strict.step)
+  for visible, want in ((False, STEP_PENALTY - 1.0), (True, STEP_PENALTY + SUCCESS_REWARD)):
+    _, _, reward, _, _ = step(jax.random.key(0), state.replace(visible=jnp.array(visible)), jnp.int32(DONE), params)
+    assert float(reward) == pytest.approx(want)
+  _, _, reward, _, _ = step(jax.random.key(0), state, jnp.int32(MOVE), params)
+  assert float(reward) == pytest.approx(STEP_PENALTY)
 
 
 def test_target_becomes_visible_at_its_landmark(env):
@@ -217,3 +230,44 @@ def test_vector_env_on_two_devices_steps_as_on_one(vec):
   np.testing.assert_allclose(obs1["depth"], obs2["depth"], atol=1e-5)
   np.testing.assert_array_equal(obs1["classes"], obs2["classes"])
   np.testing.assert_allclose(r1, r2)
+
+
+def test_navigable_tasks_need_a_search(env):
+  """The evaluation tasks are the first layout seeds whose task has its nearest success viewpoint at least the
+  minimum away and its target out of view at the spawn, in seed order."""
+  allowed = np.ones(env.spec.num_targets, bool)
+  tasks, found = jax.jit(lambda: splits.navigable_tasks(env, 10**6, 24, allowed, 8, 4))()
+  moves, visible = jax.vmap(lambda p: splits.task_distance(env, p))(tasks)
+  found, moves, visible = np.asarray(found), np.asarray(moves), np.asarray(visible)
+  assert found.all() and (moves >= 8).all() and not visible.any()
+  plain = jax.jit(lambda: splits.seeded_tasks(env, 10**6, 96, allowed))()
+  m, v = (np.asarray(x) for x in jax.vmap(lambda p: splits.task_distance(env, p))(plain))
+  first = np.flatnonzero((m >= 8) & ~v)[:24]
+  assert len(first) == 24 and first[-1] > 23  # some seeds were passed over
+  np.testing.assert_array_equal(np.asarray(plain.layout.spawn)[first], np.asarray(tasks.layout.spawn))
+
+
+def test_success_distance_runs_to_the_nearest_viewpoint(env):
+  """0 beside the target; from the centre of its room, the straight line to the visible distance; from the spawn
+  no farther than the roadmap's way to the approach pose (from which the target is seen), and nearer for some."""
+  tasks = jax.jit(lambda: splits.seeded_tasks(env, 10**6, 16, np.ones(env.spec.num_targets, bool)))()
+  host = jax.tree_util.tree_map(np.asarray, tasks)
+  single = [i for i in range(16) if (host.layout.target_class[i] == host.target[i]).sum() == 1]
+  assert single, "no task with a single instance of its target to work by hand"
+  one = jax.tree_util.tree_map(lambda x: x[single[0]], tasks)
+  layout = jax.tree_util.tree_map(lambda x: x[single[0]], host.layout)
+  t = layout.target_pos[int(np.flatnonzero(layout.target_class == int(one.target))[0])]
+  distance = jax.jit(lambda xy: splits.success_distance(env.spec, one, xy))
+  assert float(distance(jnp.asarray(t))) == 0.0
+  reach = env.spec.sensor["visible_distance"] + env.spec.target_half_size
+  centre = make_grid(env.spec).cell_center[int(splits.cell_of(env.spec, jnp.asarray(t)))]
+  assert float(distance(jnp.asarray(centre))) == pytest.approx(max(0.0, np.linalg.norm(centre - t) - reach), 1e-5)
+
+  def approach(p):  # the roadmap's metres from the spawn to the approach pose of the nearest instance
+    slots = p.layout.approach_node(p.layout.target_furn)
+    dist = spawn_distance(p.layout, make_grid(env.spec))[slots]
+    return jnp.min(jnp.where(p.layout.target_class == p.target, dist, jnp.inf))
+
+  start = np.asarray(jax.vmap(lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))(tasks))
+  roadmap = np.asarray(jax.vmap(approach)(tasks))
+  assert (start <= roadmap + 1e-5).all() and (start < roadmap - 0.5).any()

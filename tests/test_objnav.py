@@ -12,10 +12,17 @@ from tiny import tiny_config, tiny_spec
 from jaxnav import checkpoint
 from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos.on_policy import shard_local_minibatches
+from jaxnav.envs.objnav import ACTIONS, DONE
 from jaxnav.eval import main as eval_main
+from jaxnav.eval import overridden
 from jaxnav.fit import fit
+from jaxnav.spec import SpecError
 from jaxnav.splits import SPLITS
-from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
+from jaxnav.tasks.keys.config import KeysConfig
+from jaxnav.tasks.objnav import compare
+from jaxnav.tasks.objnav import evaluate as ev
+from jaxnav.tasks.objnav.config import ObjNavConfig, SavnConfig, check_splits
+from jaxnav.tasks.objnav.trainer import make_net, make_trainer, training_tasks
 from jaxnav.train import main as train_main
 
 
@@ -43,6 +50,25 @@ def test_gae_matches_a_numpy_reference():
     want_adv, want_ret = numpy_gae(rewards, values, dones, last, gamma, lam)
     np.testing.assert_allclose(adv, want_adv, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(ret, want_ret, rtol=1e-5, atol=1e-6)
+
+
+def test_gae_bootstraps_a_time_limit_cut_off_but_not_a_terminal_done():
+  """One env, five steps: a cut-off at step 1 (auto-reset after it), a successful Done at step 3, a running
+  episode at the end; γ 0.9, λ 0.5, worked by hand."""
+  rewards = jnp.array([-0.01, -0.01, -0.01, 5.0, -0.01])[:, None]
+  values = jnp.array([1.0, 2.0, 0.5, 1.5, 0.2])[:, None]
+  dones = jnp.array([0, 1, 0, 1, 0], bool)[:, None]
+  truncated = jnp.array([0, 1, 0, 0, 0], bool)[:, None]
+  final_values = jnp.array([9.0, 3.0, 9.0, 9.0, 9.0])[:, None]  # read only where truncated
+  last = jnp.array([0.4])
+  adv, ret = ac.gae(rewards, values, dones, last, 0.9, 0.5, truncated, final_values)
+  # δ4 = −0.01 + 0.9·0.4 − 0.2 = 0.15; δ3 = 5 − 1.5 = 3.5 (terminal: no bootstrap, no carry);
+  # A2 = (−0.01 + 0.9·1.5 − 0.5) + 0.45·3.5 = 2.415; δ1 = −0.01 + 0.9·3.0 − 2.0 = 0.69 (the cut-off's last
+  # observation is worth 3.0; nothing carries over from the next episode); A0 = 0.79 + 0.45·0.69 = 1.1005
+  np.testing.assert_allclose(adv[:, 0], [1.1005, 0.69, 2.415, 3.5, 0.15], rtol=1e-5)
+  np.testing.assert_allclose(ret[:, 0], [2.1005, 2.69, 2.915, 5.0, 0.35], rtol=1e-5)
+  cut, _ = ac.gae(rewards, values, dones, last, 0.9, 0.5)  # without the flag a cut-off counts as terminal
+  assert float(cut[1, 0]) == pytest.approx(-2.01)
 
 
 def test_ppo_loss_on_a_hand_computed_case():
@@ -156,13 +182,24 @@ def test_bad_input_exits_2(tmp_path, capsys):
   for argv, message in (
     (["--task", "objnav", "--algo", "sarsa"], "--algo 'sarsa' is unknown"),
     (["--task", "objnav", "--agent", "gtn"], "--agent 'gtn' is unknown"),
-    (["--task", "objnav", "--envs", "3", "--devices", "2"], "3 envs per seed does not divide evenly over 2"),
+    (
+      ["--task", "objnav", "--algo", "a2c", "--envs", "3", "--devices", "2"],
+      "3 envs per seed does not divide evenly over 2",
+    ),
     (["--task", "objnav", "--envs", "0"], "--envs must be at least 1"),
     (["--task", "objnav", "--rollout", "-2"], "--rollout must be at least 1"),
     (["--task", "objnav", "--algo", "ppo", "--envs", "6", "--minibatches", "4"], "does not divide --envs 6"),
     (["--task", "objnav", "--pool", "2000000"], "must be at least --pool"),
     (["--task", "objnav", "--held-out-targets", "unicorn"], "'unicorn' is not a target"),
     (["--task", "objnav", "--lr", "0"], "--lr must be positive"),
+    (["--task", "objnav", "--min-moves", "-1"], "--min-moves must be at least 0"),
+    (["--task", "objnav", "--min-moves", "100000"], "--min-moves 100000: none of 256 unseen houses"),
+    (["--task", "objnav", "--validation-seed", "1000100"], "overlap the test houses from --unseen-seed 1000000"),
+    (["--task", "objnav", "--validation-seed", "100"], "--validation-seed 100 must be at least --pool"),
+    (["--task", "objnav", "--splits", "test"], "--splits 'test' is unknown"),
+    (["--task", "objnav", "--splits", "validation,validation"], "--splits 'validation' is unknown or named twice"),
+    (["--task", "objnav", "--train-tasks", "near"], "--train-tasks 'near' is unknown"),
+    (["--task", "objnav", "--false-done", "0.5"], "--false-done 0.5: a reward for a false Done"),
   ):
     out = tmp_path / "never"
     with pytest.raises(SystemExit) as e:
@@ -184,8 +221,128 @@ def test_run_scores_every_split_replays_the_c_twin_and_plots(trained):
   for agent in ("ppo", "ppo_sampled", "random"):
     for split in SPLITS:
       assert {"success", "success_ci", "spl", "spl_ci", "success_l5", "spl_l5"} <= set(summary[agent][split])
+  for split in ("unseen_scenes", "unseen_targets", "validation"):  # seen_scenes: the 8 pool tasks, searched or not
+    d = summary["episode_distances"][split]  # every task needs a search: --min-moves 5, the target out of view
+    assert d["not_navigable"] == 0 and d["moves_min"] >= 5 and d["episodes"] == 8
+    assert {"soft_spl", "to_success", "false_stop", "length", "by_distance"} <= set(summary["ppo"][split])
   twin = summary["c_twin"]["ppo"]
   assert twin["episodes"] == summary["run"]["seeds"] * 2
   assert twin["same_outcome"] == 1.0 and twin["c_success"] == twin["mjx_success"]  # the C twin plays them alike
   for png in ("curves.png", "trajectories.png"):
     assert (out / png).stat().st_size > 10_000, png
+
+
+def test_score_counts_spl_soft_spl_false_stops_lengths_and_distance_bins_by_hand():
+  """One seed, four episodes: a success from 3 moves, a false Done from 7 (half-way there), a time-out from 12 (no
+  nearer than it began), a success from 25 after a detour."""
+  nan = np.nan
+  episodes = ev.Episodes(
+    success=np.array([[True, False, False, True]]),
+    steps=np.array([[4, 2, 30, 28]]),
+    metres=np.array([[1.0, 0.5, 6.0, 10.0]]),
+    done_at=np.array([[[0.0, 0.0], [1.0, 1.0], [nan, nan], [2.0, 2.0]]]),
+    path=np.zeros((30, 1, 4, 2)),
+    to_success=np.array([[0.0, 0.875, 4.0, 0.0]]),
+  )
+  facts = {"optimal_metres": np.array([0.75, 1.75, 3.0, 6.25]), "optimal_steps": np.array([3, 7, 12, 25])}
+  s = ev.score(episodes, facts)
+  assert s["success"] == 0.5 and s["false_stop"] == 0.25 and s["length"] == 16.0
+  assert s["success_l5"] == pytest.approx(1 / 3) and s["spl"] == pytest.approx((0.75 + 6.25 / 10) / 4)
+  # Soft-SPL: progress 1, 0.5 (driven 0.5 of 1.75: efficiency 1), 0 (ended farther off), 1 × 6.25 / 10
+  assert s["soft_spl"] == pytest.approx((0.75 / 1.0 + 0.5 + 0.0 + 6.25 / 10) / 4)
+  assert s["to_success"] == pytest.approx((0.875 + 4.0) / 4)
+  assert {k: (v["success"], v["episodes"]) for k, v in s["by_distance"].items()} == {
+    "0-4": (1.0, 1),
+    "5-9": (0.0, 1),
+    "10-19": (0.0, 1),
+    "20+": (1.0, 1),
+  }
+
+
+def test_the_splits_houses_are_disjoint():
+  """The default layout seeds of every objnav study: training [0, pool), validation and the unseen test splits
+  (each searching eval_episodes × search_tries seeds) never share a house."""
+  for cfg in (ObjNavConfig(), SavnConfig(), tiny_config()):
+    sc = cfg.scenes
+    span = cfg.eval_episodes * sc.search_tries
+    ranges = {
+      "training": range(sc.pool),
+      "validation": range(sc.validation_seed, sc.validation_seed + span),
+      "unseen": range(sc.unseen_seed, sc.unseen_seed + span),
+    }
+    for a, b in (("training", "validation"), ("training", "unseen"), ("validation", "unseen")):
+      assert not set(ranges[a]) & set(ranges[b]), (type(cfg).__name__, a, b)
+    check_splits(sc, cfg.eval_episodes)  # and the config's own check agrees
+
+
+def test_claims_name_identical_policies_apart_from_noise():
+  """Paired over 3 seeds × 40 episodes: an agent whose every episode matches another's (success, SPL and length)
+  gets "identical policies"; one that differs only in lengths is "within noise"; a clear gap "holds"."""
+  rng = np.random.default_rng(0)
+  base = {"success": rng.random((3, 40)) < 0.2}
+  base["spl"], base["steps"] = base["success"] * 0.5, rng.integers(1, 200, (3, 40))
+  outcomes = {
+    split: {
+      "a2c": base,
+      "gcn_input": dict(base),
+      "mgrl": {**base, "steps": base["steps"] + 1},
+      "random": {"success": np.zeros((3, 40), bool), "spl": np.zeros((3, 40)), "steps": base["steps"]},
+    }
+    for split in SPLITS
+  }
+  verdicts = {r["claim"]: r["unseen_scenes"]["success"]["verdict"] for r in compare.claims(outcomes)}
+  assert verdicts["gcn_input > a2c"] == "identical policies"
+  assert verdicts["mgrl > a2c"] == "within noise"
+  assert verdicts["a2c > random"] == "holds"
+
+
+def test_a2c_can_normalise_its_advantages():
+  """With normalise, the policy loss is that of the standardised advantages (mean 0, std 1)."""
+  logits = jnp.log(jnp.array([[0.5, 0.5], [0.9, 0.1], [0.2, 0.8]]))
+  actions, values, returns = jnp.array([0, 0, 1]), jnp.zeros(3), jnp.zeros(3)
+  adv = jnp.array([1.0, 2.0, 6.0])
+  z = (adv - adv.mean()) / adv.std()
+  _, m = ac.a2c_loss(logits, values, actions, adv, returns, 0.5, 0.0, normalise=True)
+  _, want = ac.a2c_loss(logits, values, actions, z, returns, 0.5, 0.0)
+  assert m["policy_loss"] == pytest.approx(float(want["policy_loss"]), rel=1e-5)
+  _, raw = ac.a2c_loss(logits, values, actions, adv, returns, 0.5, 0.0)
+  assert abs(float(raw["policy_loss"]) - float(want["policy_loss"])) > 0.1
+
+
+def test_eval_scores_another_set_of_unseen_houses(trained, tmp_path, capsys):
+  """--unseen-seed moves the unseen splits to other new houses; the training houses' split is scored as before;
+  --min-moves 0 --splits validation scores the papers' episodes on validation alone; a seed inside the training
+  pool, or a task without unseen houses, exits 2 with one line."""
+  base, out = trained("objnav", "none")
+  again = tmp_path / "other"
+  assert eval_main(base + ["--checkpoint", str(out), "--unseen-seed", "3000000", "--out", str(again)]) == 0
+  first, other = (json.loads((d / "summary.json").read_text()) for d in (out, again))
+  assert other["run"]["config"]["scenes"]["unseen_seed"] == 3000000
+  assert other["ppo"]["seen_scenes"] == first["ppo"]["seen_scenes"]
+  assert other["episode_distances"]["unseen_scenes"] != first["episode_distances"]["unseen_scenes"]
+  papers = tmp_path / "papers"  # the unfiltered episodes, on the validation split alone
+  assert (
+    eval_main(base + ["--checkpoint", str(out), "--min-moves", "0", "--splits", "validation", "--out", str(papers)])
+    == 0
+  )
+  scored = json.loads((papers / "summary.json").read_text())
+  assert set(scored["ppo"]) == {"validation"} and set(scored["episode_distances"]) == {"validation"}
+  assert scored["run"]["config"]["scenes"]["min_moves"] == 0
+  code = eval_main(base + ["--checkpoint", str(out), "--unseen-seed", "3", "--out", str(tmp_path / "never")])
+  err = capsys.readouterr().err
+  assert code == 2 and "must be at least --pool" in err and err.count("\n") == 1
+  assert not (tmp_path / "never").exists()
+  with pytest.raises(SpecError, match="--unseen-seed: --task keys has no unseen houses"):
+    overridden(KeysConfig(), "keys", unseen_seed=5)
+  with pytest.raises(SpecError, match="--min-moves must be at least 0"):
+    overridden(tiny_config(), "objnav", min_moves=-3)
+
+
+def test_done_bias_starts_the_done_logit_there():
+  """--done-bias sets the fresh policy head's Done bias only (a fresh policy calls Done less often)."""
+  spec = tiny_spec()
+  net = make_net(tiny_config(done_bias=-3.0), spec, len(ACTIONS))
+  b = np.asarray(net.init(jax.random.key(0))["policy"]["b"])
+  assert b[DONE] == -3.0 and not np.delete(b, DONE).any()
+  plain = make_net(tiny_config(), spec, len(ACTIONS))
+  assert not np.asarray(plain.init(jax.random.key(0))["policy"]["b"]).any()

@@ -66,17 +66,19 @@ def test_network_matches_the_ff_actor_critic(spec, env, observed):
 
 
 def test_gae_and_ppo_loss_match_jaxnav():
-  """A (T, B) rollout batch with episode ends: the port's GAE and clipped PPO loss (gradients through logits and
-  values) are jaxnav's."""
+  """A (T, B) rollout batch with episode ends, some of them time-limit cut-offs: the port's GAE and clipped PPO loss
+  (gradients through logits and values) are jaxnav's."""
   T, B, A = 5, 3, 4
   k = jax.random.split(jax.random.key(3), 6)
   rewards = jax.random.normal(k[0], (T, B))
   values = jax.random.normal(k[1], (T, B))
   dones = jax.random.bernoulli(k[2], 0.3, (T, B))
   last = jax.random.normal(k[3], (B,))
-  adv, ret = ac.gae(rewards, values, dones, last, L.gamma, 0.95)  # λ < 1, so the λ-weighting is checked too
+  truncated = dones & jax.random.bernoulli(k[4], 0.5, (T, B))
+  finals = jax.random.normal(k[5], (T, B))
+  adv, ret = ac.gae(rewards, values, dones, last, L.gamma, 0.95, truncated, finals)  # λ < 1: the weighting too
   t = lambda x: torch.from_numpy(np.array(x))  # noqa: E731
-  t_adv, t_ret = torch_ppo.gae(t(rewards), t(values), t(dones), t(last), L.gamma, 0.95)
+  t_adv, t_ret = torch_ppo.gae(t(rewards), t(values), t(dones), t(last), L.gamma, 0.95, t(truncated), t(finals))
   np.testing.assert_allclose(t_adv.numpy(), np.asarray(adv), **TOL)
   np.testing.assert_allclose(t_ret.numpy(), np.asarray(ret), **TOL)
 

@@ -47,7 +47,7 @@ def test_summary_verdicts_follow_the_data():
   verdicts = {row["claim"]: row["a"]["success"] for row in summary["claims"]}
   assert verdicts["maml > no_adapt"]["verdict"] == "holds"
   assert abs(verdicts["maml > no_adapt"]["diff"] - 0.3) < 1e-9
-  assert verdicts["maml > finetune"]["verdict"] == "within noise" and verdicts["maml > finetune"]["diff"] == 0
+  assert verdicts["maml > finetune"]["verdict"] == "identical policies" and verdicts["maml > finetune"]["diff"] == 0
   assert verdicts["maml > scratch"]["verdict"] == "reversed"
   row = summary["maml"]["b"]
   r = results["b"]["maml"]["success"]
@@ -65,5 +65,5 @@ def test_one_seed_intervals_come_from_tasks_and_say_so():
   summary = text_maml.summarise(results, SCENARIOS, ("success",), ("success",))
   claim = {row["claim"]: row["a"]["success"] for row in summary["claims"]}
   assert claim["maml > no_adapt"]["verdict"] == "holds (1 seed)"
-  assert claim["maml > finetune"]["verdict"] == "within noise (1 seed)"  # every paired difference is 0
+  assert claim["maml > finetune"]["verdict"] == "identical policies"  # every paired difference is 0
   assert summary["maml"]["a"]["success_ci"] > 0  # over the 6 tasks

@@ -5,13 +5,20 @@ import jax
 import jax.numpy as jnp
 
 
-def gae(rewards, values, dones, last_value, gamma: float, lam: float):
+def gae(rewards, values, dones, last_value, gamma: float, lam: float, truncated=None, final_values=None):
   """(advantages, returns), each (T, B): Â_t = Σ_k (γλ)^k δ_{t+k}, δ_t = r_t + γ V_{t+1} (1 − d_t) − V_t, where
   `dones[t]` says the episode ended at step t (its next value is the following episode's: not bootstrapped).
-  rewards, values, dones: (T, B); last_value: (B,) the value after the last step."""
+  Where `truncated[t]` (a time-limit cut-off, also in `dones`) the episode did not end: its return continues with
+  `final_values[t]`, the value of its last observation (Pardo et al. 2018's partial-episode bootstrapping; brax's
+  compute_gae masks such a step out instead), and the advantage still stops at the episode's edge. rewards,
+  values, dones, truncated, final_values: (T, B); last_value: (B,) the value after the last step."""
   next_values = jnp.concatenate([values[1:], last_value[None]], 0)
-  keep = 1.0 - dones.astype(values.dtype)
-  deltas = rewards + gamma * next_values * keep - values
+  keep = 1.0 - dones.astype(values.dtype)  # the advantage runs on into the next step
+  boot = keep
+  if truncated is not None:
+    next_values = jnp.where(truncated, final_values, next_values)
+    boot = jnp.maximum(keep, truncated.astype(values.dtype))
+  deltas = rewards + gamma * next_values * boot - values
 
   def back(carry, x):
     delta, k = x
@@ -33,15 +40,21 @@ def log_prob(logits, actions):
   return jnp.take_along_axis(jax.nn.log_softmax(logits), actions[..., None], -1)[..., 0]
 
 
-def a2c_loss(logits, values, actions, advantages, returns, value_coef: float, entropy_coef: float, mask=None):
+def a2c_loss(
+  logits, values, actions, advantages, returns, value_coef: float, entropy_coef: float, mask=None, normalise=False
+):
   """A3C's objective on a batch of steps (any shape, logits (..., A)): −log π(a) Â − β H(π) + c (R − V)² / 2.
   Â and R are constants (computed from the rollout's values); `mask` (bool, like actions) keeps only its steps in
-  the means (episodes of unequal length in a fixed-length batch). Returns (loss, metrics)."""
+  the means (episodes of unequal length in a fixed-length batch); Â normalised over them when `normalise`.
+  Returns (loss, metrics)."""
   if mask is None:
     mean = jnp.mean
   else:
     weights = mask.astype(values.dtype)
     mean = lambda x: jnp.sum(weights * x) / jnp.maximum(jnp.sum(weights), 1.0)  # noqa: E731
+  if normalise:
+    centred = advantages - mean(advantages)
+    advantages = centred / (jnp.sqrt(mean(jnp.square(centred))) + 1e-8)
   policy = -mean(log_prob(logits, actions) * advantages)
   value = 0.5 * mean(jnp.square(returns - values))
   ent = mean(entropy(logits))

@@ -38,6 +38,7 @@ class Learning:
   epochs: int = option(4, "PPO: epochs over each rollout", min=1)
   minibatches: int = option(4, "PPO: minibatches per epoch (they split the envs, keeping sequences whole)", min=1)
   clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
+  a2c_normalise: bool = option(False, "A2C: normalise the advantages over each rollout (PPO does, per minibatch)")
 
 
 class Budget:
@@ -93,6 +94,8 @@ class Transition(NamedTuple):
   value: jax.Array
   reward: jax.Array
   done: jax.Array
+  truncated: jax.Array  # a time-limit cut-off (also done): the return is bootstrapped with final_value
+  final_value: jax.Array  # the value of the episode's last observation where it ended (before the auto-reset)
   episode: dict
 
 
@@ -211,6 +214,7 @@ def make_trainer(
       core, logits, value = net.apply(params, net.reset(c.core, c.start), c.obs, c.prev_action)
       action = jax.random.categorical(k_act, logits)
       obs, vstate, reward, done, info = vstep(jax.random.split(k_env, B), c.vstate, action, pool)
+      _, _, final_value = net.apply(params, core, info["final_obs"], action)  # used where truncated only
       nxt = Carry(obs, vstate, core, jnp.where(done, A, action), done)
       return nxt, Transition(
         c.obs,
@@ -221,6 +225,8 @@ def make_trainer(
         value,
         reward,
         done,
+        info["truncated"],
+        final_value,
         info["episode"],
       )
 
@@ -234,7 +240,7 @@ def make_trainer(
 
     def loss(p):
       logits, values = replay(net, p, core, traj.obs, traj.prev_action, traj.start)
-      return ac.a2c_loss(logits, values, traj.action, adv, ret, L.value_coef, L.entropy)
+      return ac.a2c_loss(logits, values, traj.action, adv, ret, L.value_coef, L.entropy, normalise=L.a2c_normalise)
 
     grads, metrics = jax.grad(loss, has_aux=True)(params)
     params, opt_state = opt.update(grads, opt_state, params)
@@ -267,7 +273,9 @@ def make_trainer(
   def update(state: TrainState, tasks: Tasks):
     k_roll, k_learn, key = jax.random.split(state.key, 3)
     env_out, traj, last_value = rollout_(state.params, state.env, k_roll, tasks.pool)
-    adv, ret = ac.gae(traj.reward, traj.value, traj.done, last_value, L.gamma, L.gae_lambda)
+    adv, ret = ac.gae(
+      traj.reward, traj.value, traj.done, last_value, L.gamma, L.gae_lambda, traj.truncated, traj.final_value
+    )
     params, opt_state, losses = learn(state.params, state.opt_state, state.env.core, traj, adv, ret, k_learn)
     params = net.learn_structure(params, traj.obs, traj.start)  # MGRL's graph grows with what it saw
     curves = {**episode_curves(traj), **{k: losses[k] for k in ("policy_loss", "value_loss", "entropy")}}

@@ -271,7 +271,8 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
         a = np.asarray(results[scenario]["maml"][f], float)[..., -1]
         b = np.asarray(results[scenario][other][f], float)[..., -1]
         mean, half = paired(a, b)
-        row[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a.shape[0])}
+        same = np.array_equal(a, b)
+        row[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a.shape[0], same)}
     claims.append(row)
   summary["claims"] = claims
   return summary

@@ -91,13 +91,17 @@ def state_dict_of(params: dict) -> dict:
   return out
 
 
-def gae(rewards, values, dones, last_value, gamma: float, lam: float):
-  """jaxnav.algos.a2c_ppo.gae: (advantages, returns), each (T, B); dones[t] ends the episode at step t."""
+def gae(rewards, values, dones, last_value, gamma: float, lam: float, truncated=None, final_values=None):
+  """jaxnav.algos.a2c_ppo.gae: (advantages, returns), each (T, B); dones[t] ends the episode at step t, and where
+  truncated[t] (a time-limit cut-off) its return continues with final_values[t]."""
   keep = 1.0 - dones.float()
+  boot = keep if truncated is None else torch.maximum(keep, truncated.float())
   advantages = torch.zeros_like(values)
   carry, next_value = torch.zeros_like(last_value), last_value
   for t in reversed(range(values.shape[0])):
-    delta = rewards[t] + gamma * next_value * keep[t] - values[t]
+    if truncated is not None:
+      next_value = torch.where(truncated[t], final_values[t], next_value)
+    delta = rewards[t] + gamma * next_value * boot[t] - values[t]
     carry = delta + gamma * lam * keep[t] * carry
     advantages[t], next_value = carry, values[t]
   return advantages, advantages + values
@@ -160,6 +164,7 @@ class PPO:
     self.buffer = {k: torch.zeros((rollout,) + v.shape, dtype=v.dtype) for k, v in self.step_obs.items()}
     self.prev = torch.full((n,), self.num_actions)  # 'none': every env starts an episode
     self.rewards, self.dones = np.zeros((rollout, n), np.float32), np.zeros((rollout, n), bool)
+    self.truncated = np.zeros((rollout, n), bool)
     self.env_s = self.total_s = 0.0
 
   def update(self) -> None:
@@ -167,7 +172,7 @@ class PPO:
     start = time.perf_counter()
     L, T, n = self.learning, self.rollout, len(self.envs)
     prevs, actions = torch.zeros((T, n), dtype=torch.long), torch.zeros((T, n), dtype=torch.long)
-    log_probs, values = torch.zeros((T, n)), torch.zeros((T, n))
+    log_probs, values, finals = torch.zeros((T, n)), torch.zeros((T, n)), torch.zeros((T, n))
     for t in range(T):
       for k, v in self.step_obs.items():
         self.buffer[k][t].copy_(v)
@@ -179,7 +184,11 @@ class PPO:
       t_env = time.perf_counter()
       for i, (env, a) in enumerate(zip(self.envs, actions[t].tolist())):
         self.rewards[t, i], terminated, truncated, _ = env.transition(a)
-        self.dones[t, i] = terminated or truncated
+        self.dones[t, i], self.truncated[t, i] = terminated or truncated, truncated
+        if truncated:  # the cut-off episode's last observation, valued before the restart overwrites its row
+          env.observe()
+          with torch.no_grad():
+            finals[t, i] = self.net({k: v[i : i + 1] for k, v in self.step_obs.items()}, actions[t, i : i + 1])[1][0]
         if self.dones[t, i]:
           env.restart()
         else:
@@ -190,7 +199,14 @@ class PPO:
     with torch.no_grad():
       _, last_value = self.net(self.step_obs, self.prev)
       advantages, returns = gae(
-        torch.from_numpy(self.rewards), values, torch.from_numpy(self.dones), last_value, L.gamma, L.gae_lambda
+        torch.from_numpy(self.rewards),
+        values,
+        torch.from_numpy(self.dones),
+        last_value,
+        L.gamma,
+        L.gae_lambda,
+        torch.from_numpy(self.truncated),
+        finals,
       )
 
     def rows(x, idx):  # a minibatch's envs, all their steps: (T, b, ...) -> (T·b, ...)

@@ -37,10 +37,13 @@ class ObjectNav:
   All methods are pure functions of their arguments (self is static).
 
   Houses come from `generator(key) -> Layout` (default: the spec's sampler under placement model `rules`); a
-  fixed one (`jaxnav.layout.fixed_generator`) gives tests a deterministic house.
+  fixed one (`jaxnav.layout.fixed_generator`) gives tests a deterministic house. `false_done` is added to the
+  reward of a Done without the target in view (0: SAVN's reward; negative: a penalty that never points towards the
+  target).
   """
 
-  def __init__(self, spec: SceneSpec | None = None, rules=None, generator=None):
+  def __init__(self, spec: SceneSpec | None = None, rules=None, generator=None, false_done: float = 0.0):
+    self.false_done = false_done  # added to the reward of a Done without the target in view (SAVN: 0)
     self.spec = spec if spec is not None else default_spec()
     self.rules = jnp.asarray(self.spec.ruleset("keys") if rules is None else rules, jnp.float32)
     self.generator = generator if generator is not None else layout_lib.make_generator(self.spec, self.rules)
@@ -114,7 +117,7 @@ class ObjectNav:
     data = self._drive(params, state, action)
     t = state.t + 1
     success = (action == DONE) & state.visible
-    reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, 0.0)
+    reward = STEP_PENALTY + jnp.where(success, SUCCESS_REWARD, jnp.where(action == DONE, self.false_done, 0.0))
     done = (action == DONE) | (t >= a["max_steps"])
     info = {"success": success, "truncated": done & (action != DONE), "pose": data.qpos[:3], "steps": t}
     return data, state.replace(t=t), reward, done, info

@@ -1,6 +1,8 @@
 """The papers' orderings of graph-prior agents tested on jaxnav's houses: paired differences over the same episodes
 and seeds, their 95 % intervals and a verdict in words; the tables in distil-adapt's and MGRL's layouts."""
 
+import numpy as np
+
 from jaxnav.splits import SPLITS
 from jaxnav.stats import paired, verdict
 
@@ -51,19 +53,20 @@ SAVN_LAYOUTS = {"distil-adapt": ("random", "a2c", "gcn_input", "savn", "gtn_crit
 
 
 def claims(outcomes: dict) -> list[dict]:
-  """The claims whose two agents were run: outcomes {split: {agent: {"success": (S, E), "spl": (S, E)}}} ->
+  """The claims whose two agents were run: outcomes {split: {agent: {"success", "spl", "steps": (S, E)}}} ->
   [{paper, claim, reported, split: {metric: {diff, ci, verdict}}}]."""
-  out = []
+  out, splits = [], [s for s in SPLITS if s in outcomes]
   for paper, better, worse, reported in CLAIMS:
-    if not all(a in outcomes[SPLITS[0]] for a in (better, worse)):
+    if not splits or not all(a in outcomes[splits[0]] for a in (better, worse)):
       continue
     row = {"paper": paper, "claim": f"{better} > {worse}", "reported": reported}
-    for split in SPLITS:
+    for split in splits:
       a, b = outcomes[split][better], outcomes[split][worse]
       row[split] = {}
+      same = all(np.array_equal(a[k], b[k]) for k in a)  # every paired episode alike, to its length
       for metric in ("success", "spl"):
         mean, half = paired(a[metric], b[metric])
-        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a[metric].shape[0])}
+        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a[metric].shape[0], same)}
     out.append(row)
   return out
 
@@ -81,7 +84,7 @@ def claims_table(rows: list[dict]) -> str:
     "|---|---|---|---|---|---|---|",
   ]
   for r in rows:
-    for split in SPLITS:
+    for split in (s for s in SPLITS if s in r):
       s, p = r[split]["success"], r[split]["spl"]
       lines.append(
         f"| {r['paper']} | {r['claim']} | {split} | {_pct(s['diff'], s['ci'])} | "
@@ -93,13 +96,15 @@ def claims_table(rows: list[dict]) -> str:
 def paper_tables(summary: dict, layouts: dict = LAYOUTS) -> str:
   """Markdown: each paper's rows (success / SPL %, per split, and L≥5 on unseen_scenes) with the paper's own
   figures beside ours ('not run' where this run has no such agent)."""
-  lines = []
+  lines, splits = [], [s for s in SPLITS if s in next(iter(summary.values()), {})]
+  if "unseen_scenes" not in splits:
+    return ""
   for paper, agents in layouts.items():
     lines += [
       f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits, the paper's figures beside",
       "",
-      "| agent | " + " | ".join(SPLITS) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
-      "|---" * (len(SPLITS) + 3) + "|",
+      "| agent | " + " | ".join(splits) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
+      "|---" * (len(splits) + 3) + "|",
     ]
     for a in agents:
       theirs = (
@@ -111,11 +116,11 @@ def paper_tables(summary: dict, layouts: dict = LAYOUTS) -> str:
         or "–"
       )
       if a in summary:
-        cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in SPLITS]
+        cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in splits]
         u = summary[a]["unseen_scenes"]
         cells.append(f"{100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f}")
       else:
-        cells = ["not run"] * (len(SPLITS) + 1)
+        cells = ["not run"] * (len(splits) + 1)
       lines.append(f"| {a} | " + " | ".join(cells) + f" | {theirs} |")
     lines.append("")
   return "\n".join(lines) + "\n"

@@ -2,13 +2,19 @@
 
 import dataclasses
 
+import jax
+import numpy as np
+
 from jaxnav.algos.on_policy import ALGOS, Budget, Learning, learning_error
 from jaxnav.algos.text_maml import Settings
 from jaxnav.config import option
+from jaxnav.envs.objnav import ObjectNav
 from jaxnav.nn.actor_critic import AGENTS, Network, canonical_agent
 from jaxnav.priors import Priors
 from jaxnav.spec import SceneSpec, SpecError
-from jaxnav.splits import HELD_OUT_TARGETS, held_out
+from jaxnav.splits import EVAL_SPLITS, HELD_OUT_TARGETS, VALIDATION, held_out, navigable_tasks, task_distance
+
+TRAIN_TASKS = ("full", "search")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -16,19 +22,39 @@ class Scenes:
   # a pool of 1,024 tasks is learnt by heart, more generalise (eval/objnav/README.md, the default run)
   pool: int = option(8192, "training tasks (layout seeds 0 .. pool−1, trained targets)", min=1)
   held_out_targets: tuple = option(HELD_OUT_TARGETS, "comma-separated target classes kept for the unseen_targets split")
-  unseen_seed: int = option(1_000_000, "first layout seed of the unseen splits (must exceed pool)", min=1)
+  unseen_seed: int = option(1_000_000, "first layout seed of the unseen test splits (must exceed pool)", min=1)
+  validation_seed: int = option(
+    500_000, "first layout seed of the validation split (houses of neither the pool nor the test splits)", min=1
+  )
+  splits: tuple = option(
+    EVAL_SPLITS, f"splits to score, comma-separated: {', '.join(EVAL_SPLITS)} (tune on validation only)"
+  )
   ruleset: str = option("keys", "placement rule set of the spec")
-  # The default houses' optimal paths: median 35 moves, 95th percentile 68, 99th 84 (eval/objnav/README.md):
-  # 100 steps lets training reach nearly every target; evaluation allows 200 (SAVN: 30 training, 100 evaluating).
+  min_moves: int = option(
+    5,
+    "evaluation tasks need a search: at least this many moves to the nearest success viewpoint, the target out "
+    "of view at the spawn (0: the papers' unfiltered episodes)",
+    min=0,
+  )
+  search_tries: int = option(
+    8, "layout seeds per evaluation task in search of such tasks (seen_scenes: within the pool)", min=1
+  )
+  train_tasks: str = option(
+    "full", "training tasks: full (any spawn, as the papers) or search (drawn as the evaluation tasks)"
+  )
+  # The default training tasks' nearest success viewpoints: median 26 moves, 95th percentile 61 (printed by each
+  # run): 100 steps lets training reach nearly every target; evaluation allows 200 (SAVN: 30 training, 100).
   train_horizon: int = option(100, "episode limit in training (env steps)", min=1)
   eval_horizon: int = option(200, "episode limit in evaluation (env steps)", min=1)
 
 
 @dataclasses.dataclass(frozen=True)
 class ObjNavConfig(Budget):
-  """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three splits."""
+  """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three test splits and
+  the validation split."""
 
-  algo: tuple = option(("a2c",), "algorithms to train, comma-separated: a2c, ppo")
+  # PPO navigates where A2C at these budgets stops at the nearest view (eval/objnav/README.md)
+  algo: tuple = option(("ppo",), "algorithms to train, comma-separated: a2c, ppo")
   agent: tuple = option(
     ("plain",),
     f"agents to train with each algorithm, comma-separated: {', '.join(AGENTS)} "
@@ -37,9 +63,13 @@ class ObjNavConfig(Budget):
   seeds: int = option(1, "independent agents per algorithm, trained in one vmapped program", min=1)
   envs: int = option(128, "auto-resetting envs per seed (the batch --devices shards)", min=1)
   rollout: int = option(20, "env steps per rollout (A3C's t_max)", min=1)
-  env_steps: int = option(5_000_000, "training env steps per seed", min=1)
+  env_steps: int = option(4_000_000, "training env steps per seed", min=1)
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
+  false_done: float = option(
+    0.0, "training reward added to a Done without the target in view (SAVN: 0; negative: a penalty)"
+  )
+  done_bias: float = option(0.0, "initial bias of the Done logit (negative: a fresh policy calls Done less often)")
   scenes: Scenes = option(factory=Scenes)
   priors: Priors = option(factory=Priors)
   eval_episodes: int = option(
@@ -70,11 +100,65 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
       f"--unseen-seed {cfg.scenes.unseen_seed} must be at least --pool {cfg.scenes.pool}: the "
       "unseen splits would share training houses"
     )
+  check_splits(cfg.scenes, cfg.eval_episodes)
+  if cfg.false_done > 0:
+    raise SpecError(f"--false-done {cfg.false_done}: a reward for a false Done would pay for giving up (use <= 0)")
+  if cfg.scenes.train_tasks not in TRAIN_TASKS:
+    raise SpecError(f"--train-tasks {cfg.scenes.train_tasks!r} is unknown (choose from {', '.join(TRAIN_TASKS)})")
   error = learning_error(cfg.learning)
   if error:
     raise SpecError(error)
   spec.ruleset(cfg.scenes.ruleset)
   held_out(spec, cfg.scenes.held_out_targets)
+  check_navigable(cfg.scenes, spec)
+
+
+def check_splits(sc: Scenes, episodes: int) -> None:
+  """SpecError unless the splits named exist, once each, and the validation houses are neither training nor test
+  houses (each split spans `episodes` × `search_tries` layout seeds)."""
+  bad = [s for s in sc.splits if s not in EVAL_SPLITS]
+  if bad or not sc.splits or len(set(sc.splits)) < len(sc.splits):
+    name = (bad or [s for s in sc.splits if sc.splits.count(s) > 1] or [""])[0]
+    raise SpecError(f"--splits {name!r} is unknown or named twice (choose from {', '.join(EVAL_SPLITS)})")
+  if VALIDATION not in sc.splits:
+    return
+  v, u, span = sc.validation_seed, sc.unseen_seed, episodes * sc.search_tries
+  if v < sc.pool:
+    raise SpecError(f"--validation-seed {v} must be at least --pool {sc.pool}: validation would use training houses")
+  if v < u + span and u < v + span:
+    raise SpecError(
+      f"--validation-seed {v}: its houses overlap the test houses from --unseen-seed {u} "
+      f"(each split spans {span} layout seeds: --eval-episodes × --search-tries)"
+    )
+
+
+NAVIGABLE_PROBE = 32  # evaluation tasks drawn from the unseen houses to check that --min-moves can be met
+
+
+def check_navigable(sc: Scenes, spec: SceneSpec) -> None:
+  """SpecError unless NAVIGABLE_PROBE tasks that need a search (at least `min_moves` moves, the target out of view)
+  are found among NAVIGABLE_PROBE × `search_tries` unseen houses (a minimum no house satisfies, or too rare)."""
+  if not sc.min_moves:
+    return
+  env = ObjectNav(spec, spec.ruleset(sc.ruleset))
+  allowed = ~held_out(spec, sc.held_out_targets)
+
+  def probe():
+    tasks, found = navigable_tasks(env, sc.unseen_seed, NAVIGABLE_PROBE, allowed, sc.min_moves, sc.search_tries)
+    return found, jax.vmap(lambda p: task_distance(env, p)[0])(tasks)
+
+  found, moves = (np.asarray(x) for x in jax.jit(probe)())
+  houses = NAVIGABLE_PROBE * sc.search_tries
+  if not found.any():
+    raise SpecError(
+      f"--min-moves {sc.min_moves}: none of {houses} unseen houses has a task that far with its target out of view "
+      f"(the farthest: {int(np.max(moves))} moves)"
+    )
+  if not found.all():
+    raise SpecError(
+      f"--min-moves {sc.min_moves}: only {int(found.sum())} of {houses} unseen houses have a task that far with "
+      f"its target out of view, fewer than 1 in {sc.search_tries} (raise --search-tries or lower --min-moves)"
+    )
 
 
 def savn_methods(names) -> list:
@@ -149,7 +233,12 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
       )
   validate(
     dataclasses.replace(
-      ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes, priors=cfg.priors
+      ObjNavConfig(),
+      learning=cfg.learning,
+      network=cfg.network,
+      scenes=cfg.scenes,
+      priors=cfg.priors,
+      eval_episodes=cfg.eval_episodes,
     ),
     spec,
   )
@@ -212,9 +301,8 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
     spec.ruleset(cfg.model_support)
   if cfg.network.core != "lstm":
     raise SpecError("--core ff is not supported by the episodic trainers (use --core lstm)")
+  scenes = dataclasses.replace(cfg.scenes, min_moves=0)  # text-MAML draws and scores its own episodes
   validate(
-    dataclasses.replace(
-      ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=cfg.scenes, priors=cfg.priors
-    ),
+    dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=scenes, priors=cfg.priors),
     spec,
   )

@@ -1,6 +1,7 @@
 """Scoring objnav agents: fixed episodes per split played in MJX by the trained policy (greedy and sampled) and the
-random policy, success and SPL (Anderson et al. 2018) with confidence intervals, per target room type; the same
-episodes replayed on the MuJoCo C twin."""
+random policy; the field's ObjectNav metrics (Anderson et al. 2018, Batra et al. 2020) with confidence intervals:
+success, SPL and Soft-SPL to the nearest success viewpoint, distance to success at the end, false stops, episode
+length, success by distance and by target room type; the same episodes replayed on the MuJoCo C twin."""
 
 from typing import NamedTuple
 
@@ -10,8 +11,9 @@ import numpy as np
 
 from jaxnav import mujoco_c
 from jaxnav.envs.objnav import DONE, EnvParams, ObjectNav
-from jaxnav.splits import optimal_distance, optimal_steps
+from jaxnav.splits import cell_of, optimal_steps, success_distance
 from jaxnav.stats import mean_ci
+from jaxnav.wrappers.episode import spl as episode_spl
 
 MODES = ("greedy", "sampled", "random")  # how actions are chosen: argmax, sampled from π, uniform
 
@@ -24,6 +26,12 @@ class Episodes(NamedTuple):
   metres: jax.Array  # driven
   done_at: jax.Array  # (.., 2) where Done was called (NaN if never)
   path: jax.Array  # (H, E, 2) positions after each step (NaN once finished)
+  to_success: jax.Array = None  # metres from the final position to the nearest success viewpoint (scoring only)
+
+
+def end_distance(env: ObjectNav, tasks: EnvParams, final) -> jax.Array:
+  """(E,) metres from each episode's final position (E, 2) to its nearest success viewpoint."""
+  return jax.vmap(lambda p, xy: success_distance(env.spec, p, xy))(tasks, final)
 
 
 def play(env: ObjectNav, net, tasks: EnvParams, key, params, mode) -> Episodes:
@@ -46,6 +54,7 @@ def play(env: ObjectNav, net, tasks: EnvParams, key, params, mode) -> Episodes:
     steps = jnp.where(alive, info["steps"], steps)
     done_at = jnp.where((alive & (action == DONE))[:, None], pose, done_at)
     path = jnp.where(alive[:, None], here, jnp.nan)
+    here = jnp.where(alive[:, None], here, pose)  # the final position once the episode is over
     return (obs, state, core, action, alive & ~done, here, metres, success, steps, done_at), path
 
   c0 = (
@@ -61,21 +70,18 @@ def play(env: ObjectNav, net, tasks: EnvParams, key, params, mode) -> Episodes:
     jnp.full((n, 2), jnp.nan),
   )
   c, path = jax.lax.scan(step, c0, jax.random.split(key, horizon))
-  return Episodes(c[7], c[8], c[6], c[9], path)
+  return Episodes(c[7], c[8], c[6], c[9], path, end_distance(env, tasks, c[5]))
 
 
 def episode_facts(env: ObjectNav, tasks: EnvParams) -> dict:
-  """Per task: optimal metres and (moves-only) steps, and the type of the room holding the target."""
+  """Per task: the metres and moves from the spawn to the nearest success viewpoint, and the type of the room
+  holding the target."""
   spec = env.spec
-  metres = jax.vmap(lambda p: optimal_distance(spec, p))(tasks)
-  rows, cols = spec.grid
+  metres = end_distance(env, tasks, tasks.layout.spawn[:, :2])
 
   def room(p):
     slot = jnp.argmax(p.layout.target_class == p.target)
-    xy = p.layout.target_pos[slot]
-    col = jnp.clip(jnp.floor(xy[0] / spec.cell_size), 0, cols - 1).astype(jnp.int32)
-    row = jnp.clip(jnp.floor(xy[1] / spec.cell_size), 0, rows - 1).astype(jnp.int32)
-    return p.layout.room_type[row * cols + col]
+    return p.layout.room_type[cell_of(spec, p.layout.target_pos[slot])]
 
   metres = np.asarray(metres)
   return {
@@ -86,24 +92,83 @@ def episode_facts(env: ObjectNav, tasks: EnvParams) -> dict:
 
 
 def spl(episodes: Episodes, optimal_metres) -> np.ndarray:
-  """(S, E) success weighted by optimal / max(optimal, driven)."""
-  best = np.asarray(optimal_metres)[None]
-  return np.asarray(episodes.success) * best / np.maximum(np.maximum(best, np.asarray(episodes.metres)), 1e-6)
+  """(S, E) success weighted by optimal / max(optimal, driven), optimal the metres to the nearest success viewpoint
+  (Anderson et al. 2018; the training curves' wrappers.episode.spl)."""
+  return np.asarray(episode_spl(episodes.success, np.asarray(optimal_metres)[None], episodes.metres))
+
+
+def soft_spl(episodes: Episodes, optimal_metres) -> np.ndarray:
+  """(S, E) Habitat's Soft-SPL: SPL with the progress made, max(0, 1 − end distance / start distance), in place of
+  success."""
+  start, end = np.asarray(optimal_metres)[None], np.asarray(episodes.to_success)
+  progress = np.clip(1 - end / np.maximum(start, 1e-6), 0, 1)
+  return progress * start / np.maximum(np.maximum(start, np.asarray(episodes.metres)), 1e-6)
+
+
+# Bins of the moves to success (Batra et al. 2020 report success against distance).
+DISTANCE_BINS = ((0, 5), (5, 10), (10, 20), (20, None))
+
+
+def distance_bins(moves) -> dict:
+  """{"a-b": (E,) bool} the episodes of each DISTANCE_BINS bin, by their moves to success (E,)."""
+  moves = np.asarray(moves, float)
+  return {
+    (f"{lo}-{hi - 1}" if hi is not None else f"{lo}+"): (moves >= lo) & (moves < (np.inf if hi is None else hi))
+    for lo, hi in DISTANCE_BINS
+  }
 
 
 def score(episodes: Episodes, facts: dict) -> dict:
-  """{success, spl, success_l5, spl_l5, each `_ci`}: the l5 fields over episodes whose optimal path is ≥ 5 steps."""
+  """{success, spl, soft_spl, success_l5, spl_l5, to_success, false_stop, length, each with `_ci`; by_distance}:
+  the l5 fields over episodes whose nearest success viewpoint is ≥ 5 moves away; to_success the metres left to it
+  at the end; false_stop the share of episodes that called Done without success; length the env steps taken;
+  by_distance {"a-b" moves: {success, success_ci, episodes}} per DISTANCE_BINS."""
   success, weighted = np.asarray(episodes.success, float), spl(episodes, facts["optimal_metres"])
-  long = facts["optimal_steps"] >= 5
+  called = ~np.isnan(np.asarray(episodes.done_at)[..., 0])
+  moves = facts["optimal_steps"]
+  long = moves >= 5
   out = {}
   for name, values in (
     ("success", success),
     ("spl", weighted),
+    ("soft_spl", soft_spl(episodes, facts["optimal_metres"])),
     ("success_l5", success[:, long]),
     ("spl_l5", weighted[:, long]),
+    ("to_success", np.asarray(episodes.to_success, float)),
+    ("false_stop", (called & ~np.asarray(episodes.success)).astype(float)),
+    ("length", np.asarray(episodes.steps, float)),
   ):
     out[name], out[f"{name}_ci"] = mean_ci(values)
+  out["by_distance"] = {}
+  for name, mine in distance_bins(moves).items():
+    if mine.any():
+      mean, ci = mean_ci(success[:, mine])
+      out["by_distance"][name] = {"success": mean, "success_ci": ci, "episodes": int(mine.sum())}
   return out
+
+
+def distance_summary(facts: dict, found: np.ndarray) -> dict:
+  """A split's moves to success from the spawn: the least, quantiles, the count per DISTANCE_BINS, and how many
+  episodes kept an unsearched task (no draw qualified)."""
+  moves = np.asarray(facts["optimal_steps"], float)
+  bins = {name: int(mine.sum()) for name, mine in distance_bins(moves).items()}
+  q = np.quantile(moves, [0.05, 0.5, 0.95])
+  return {
+    "episodes": int(moves.size),
+    "moves_min": float(moves.min()),
+    "moves_p5_p50_p95": [float(x) for x in q],
+    "by_distance": bins,
+    "not_navigable": int((~found).sum()),
+  }
+
+
+def distance_line(d: dict) -> str:
+  """One line of distance_summary for the log."""
+  p5, p50, p95 = d["moves_p5_p50_p95"]
+  bins = ", ".join(f"{k}: {v}" for k, v in d["by_distance"].items())
+  return f"{d['episodes']} episodes, moves to success p5/p50/p95 {p5:.0f}/{p50:.0f}/{p95:.0f} ({bins})" + (
+    f"; {d['not_navigable']} without a task that needs a search" if d["not_navigable"] else ""
+  )
 
 
 def by_room(episodes: Episodes, facts: dict, room_names) -> dict:
@@ -141,6 +206,7 @@ def c_twin(env: ObjectNav, net, params, tasks: EnvParams) -> Episodes:
   success, steps, metres = np.zeros(seeds * n, bool), np.zeros(seeds * n, np.int32), np.zeros(seeds * n)
   done_at = np.full((seeds * n, 2), np.nan)
   path = np.full((horizon, seeds * n, 2), np.nan)
+  final = np.tile(host.layout.spawn[:, :2], (seeds, 1))
   for t in range(horizon):
     if not alive.any():
       break
@@ -154,7 +220,7 @@ def c_twin(env: ObjectNav, net, params, tasks: EnvParams) -> Episodes:
       e.observe()
       here = e.scene.data.qpos[:2]
       metres[i] += np.linalg.norm(here - before)
-      path[t, i] = here
+      path[t, i] = final[i] = here
       steps[i], success[i] = t + 1, ok
       if actions[i] == DONE:
         done_at[i] = before
@@ -167,6 +233,7 @@ def c_twin(env: ObjectNav, net, params, tasks: EnvParams) -> Episodes:
     shape(metres),
     shape(done_at),
     path.reshape(horizon, seeds, n, 2).transpose(1, 0, 2, 3),
+    np.asarray(jax.vmap(lambda f: end_distance(env, tasks, f))(jnp.asarray(shape(final), jnp.float32))),
   )
 
 

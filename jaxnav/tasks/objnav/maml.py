@@ -25,7 +25,7 @@ from jaxnav import world as world_lib
 from jaxnav.algos import text_maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.layout import categorical, sample_layout
-from jaxnav.splits import held_out, optimal_distance
+from jaxnav.splits import held_out, success_distance
 from jaxnav.tasks.objnav import savn
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
@@ -110,7 +110,7 @@ def play(env: ObjectNav, net, theta, batch: Batch, h: Houses, mode: int):
   )
   obs, state = jax.vmap(env.reset)(batch.starts, params)
   steps, _ = savn.play(env, net, PLAIN, theta, None, params, obs, state, batch.act, mode, env.spec.actions["max_steps"])
-  return steps, jax.vmap(lambda p: optimal_distance(env.spec, p))(params)
+  return steps, jax.vmap(lambda p: success_distance(env.spec, p, p.layout.spawn[:2]))(params)
 
 
 def outcome(steps, optimal):

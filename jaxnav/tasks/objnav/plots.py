@@ -7,9 +7,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from jaxnav.render import draw_layout
-from jaxnav.splits import SPLITS
+from jaxnav.splits import EVAL_SPLITS
 
-FIELDS = ("success", "spl", "success_l5", "spl_l5")
+FIELDS = ("success", "spl", "soft_spl", "success_l5", "spl_l5", "false_stop")  # shares, shown in %
 
 
 def trajectories_plot(spec, tasks, episodes, facts, picks, path, title: str) -> None:
@@ -65,27 +65,42 @@ def graph_plot(spec, graphs, grown: dict, path) -> None:
   plt.close(fig)
 
 
-def _cell(row: dict, field: str) -> str:
+def _cell(row: dict, field: str, unit: float = 100) -> str:
   value, ci = row.get(field), row.get(f"{field}_ci")
   if value is None or value != value:
     return "–"
-  return f"{100 * value:.1f}" + (f" ± {100 * ci:.1f}" if ci is not None else "")
+  return f"{unit * value:.1f}" + (f" ± {unit * ci:.1f}" if ci is not None else "")
 
 
 def table(summary: dict, seeds: int, episodes: int, c_twin: dict | None = None, rooms: dict | None = None) -> str:
-  """table.md: success and SPL (%) per split and agent with 95 % half-widths, success by the target's room type
-  (distil-adapt Table 4), the C twin's agreement (the papers' layouts and figures: compare.paper_tables)."""
+  """table.md: per split and agent with 95 % half-widths, the ObjectNav metrics (success, SPL, Soft-SPL and false
+  stops in %, the metres left to success and the steps taken) and success by distance; success by the target's
+  room type (distil-adapt Table 4); the C twin's agreement (the papers' layouts and figures: compare.paper_tables)."""
   agents = list(summary)
   lines = [
-    f"# objnav: success and SPL (%), {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
+    f"# objnav: {episodes} episodes per split, mean over {seeds} seed(s) ± 95 % "
     f"half-width ({'Student t over seeds' if seeds > 1 else 'over episodes'})",
     "",
+    "Shares in %; L: moves from the spawn to the nearest success viewpoint; to success: metres left to it at the end.",
+    "",
   ]
-  for split in SPLITS:
-    lines += [f"## {split}", "", "| agent | success | SPL | success (L≥5) | SPL (L≥5) |", "|---|---|---|---|---|"]
-    lines += [f"| {a} | " + " | ".join(_cell(summary[a][split], f) for f in FIELDS) + " |" for a in agents]
+  for split in (s for s in EVAL_SPLITS if s in summary[agents[0]]):
+    bins = list(summary[agents[0]][split].get("by_distance", {}))
+    lines += [
+      f"## {split}",
+      "",
+      "| agent | success | SPL | Soft-SPL | success (L≥5) | SPL (L≥5) | false stops | to success (m) | steps | "
+      + " | ".join(f"success, L {b}" for b in bins)
+      + " |",
+      "|---" * (len(FIELDS) + 3 + len(bins)) + "|",
+    ]
+    for a in agents:
+      r = summary[a][split]
+      cells = [_cell(r, f) for f in FIELDS] + [_cell(r, "to_success", 1), _cell(r, "length", 1)]
+      cells += [_cell(r["by_distance"][b], "success") if b in r.get("by_distance", {}) else "–" for b in bins]
+      lines.append(f"| {a} | " + " | ".join(cells) + " |")
     lines.append("")
-  if rooms:
+  if rooms and "unseen_scenes" in summary[agents[0]]:
     names = sorted({r for a in rooms.values() for r in a.get("unseen_scenes", {})})
     lines += [
       "## unseen_scenes success (%) by the room type holding the target (episodes in brackets)",

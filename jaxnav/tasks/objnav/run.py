@@ -2,10 +2,12 @@
 the batched MJX houses as resumable runs, then scored on the three splits beside the random policy and on the
 MuJoCo C twin, the papers' orderings tested; and loading them for jaxnav.eval."""
 
+import dataclasses
 import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import checkpoint, devices
@@ -14,7 +16,7 @@ from jaxnav.envs.objnav import ACTIONS
 from jaxnav.nn.actor_critic import AGENTS, canonical_agent
 from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
-from jaxnav.splits import SPLITS, held_out, optimal_steps, seeded_tasks, split_seeds
+from jaxnav.splits import EVAL_SPLITS, SPLITS, held_out, navigable_tasks, optimal_steps, seeded_tasks, split_seeds
 from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
@@ -64,8 +66,9 @@ def run_study(cfg: ObjNavConfig, job: Job):
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()  # the pool (with optimal paths) and the priors, shared
   steps = optimal_steps(job.spec, np.asarray(tasks.pool.state.optimal))
   print(
-    f"training tasks: {cfg.scenes.pool} houses; optimal path {np.median(steps):.0f} moves median, "
-    f"{np.percentile(steps, 95):.0f} at the 95th percentile (horizon {cfg.scenes.train_horizon})",
+    f"training tasks: {cfg.scenes.pool} houses ({cfg.scenes.train_tasks}); the nearest success viewpoint "
+    f"{np.median(steps):.0f} moves away median, {np.percentile(steps, 95):.0f} at the 95th percentile "
+    f"(horizon {cfg.scenes.train_horizon})",
     flush=True,
   )
   trained, curves, timing = {}, {}, {}
@@ -116,10 +119,24 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
   first_name, (_, first) = next(iter(trained.items()))  # the random policy runs its program; its parameters go unread
   summary, rooms, c_twin, paired = {}, {}, {}, {}
   t0 = time.perf_counter()
-  draw = jax.jit(lambda first, allowed: seeded_tasks(env, first, n, allowed))  # one program for every split
-  for i, split in enumerate(SPLITS):
-    tasks = draw(*split_seeds(split, unseen, cfg.scenes.unseen_seed))
+  sc = cfg.scenes
+
+  def draw(first, allowed, tries):  # min_moves 0: the papers' episodes, any spawn
+    if not sc.min_moves:
+      return seeded_tasks(env, first, n, allowed), jnp.ones(n, bool)
+    return navigable_tasks(env, first, n, allowed, sc.min_moves, tries)
+
+  draw = jax.jit(draw, static_argnums=2)  # one program for the unseen splits, one for the training houses
+  distances = {}
+  shown = "unseen_scenes" if "unseen_scenes" in sc.splits else sc.splits[0]  # the split trajectories.png draws
+  for split in sc.splits:
+    i = EVAL_SPLITS.index(split)  # each split's policy keys, whichever are scored
+    # seen_scenes searches the training pool only: seeds 0 .. pool − 1
+    tries = max(1, min(sc.search_tries, sc.pool // n)) if split == "seen_scenes" else sc.search_tries
+    tasks, found = draw(*split_seeds(split, unseen, sc.unseen_seed, sc.validation_seed), tries)
     facts = ev.episode_facts(env, tasks)
+    distances[split] = ev.distance_summary(facts, np.asarray(found))
+    print(f"[eval] {split}: {ev.distance_line(distances[split])}", flush=True)
     keys = jax.random.split(jax.random.fold_in(key, i), seeds)
     outcomes = {"random": plays[first_name](first, tasks, keys, ev.MODES.index("random"))}
     for name, (agent, params) in trained.items():
@@ -129,10 +146,11 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
       summary.setdefault(agent, {})[split] = ev.score(episodes, facts)
       rooms.setdefault(agent, {})[split] = ev.by_room(episodes, facts, spec.room_names)
     paired[split] = {
-      a: {"success": np.asarray(e.success), "spl": ev.spl(e, facts["optimal_metres"])} for a, e in outcomes.items()
+      a: {"success": np.asarray(e.success), "spl": ev.spl(e, facts["optimal_metres"]), "steps": np.asarray(e.steps)}
+      for a, e in outcomes.items()
     }
     print(f"[eval] {split}: " + ", ".join(f"{a} {summary[a][split]['success']:.3f}" for a in outcomes), flush=True)
-    if split == "unseen_scenes" and trained and cfg.trajectories:
+    if split == shown and trained and cfg.trajectories:
       best = next(iter(trained))
       ok = np.asarray(outcomes[best].success[0])
       picks = list(np.flatnonzero(ok)[: (cfg.trajectories + 1) // 2]) + list(
@@ -145,7 +163,7 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
         facts,
         picks,
         out / "trajectories.png",
-        f"{best}, greedy, unseen_scenes (seed 0)",
+        f"{best}, greedy, {split} (seed 0)",
       )
     if split == "unseen_scenes" and twin_episodes:
       few = jax.tree_util.tree_map(lambda x: x[:twin_episodes], tasks)
@@ -172,6 +190,7 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
   summary = {
     **summary,
     "by_target_room": rooms,
+    "episode_distances": distances,
     "c_twin": c_twin,
     "claims": verdicts,
     "eval_s": round(time.perf_counter() - t0, 1),
@@ -181,8 +200,10 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
 
 def load(path: Path, spec: SceneSpec):
   """(ObjNavConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint file; CheckpointError if
-  foreign."""
+  foreign. A run saved before evaluation tasks needed a search is scored, as it was, on the papers' episodes."""
   cfg, files = read_run(path, ObjNavConfig, "objnav")
+  if "min_moves" not in files[0][1]["config"].get("scenes", {}):  # a run from before episodes that need a search
+    cfg = dataclasses.replace(cfg, scenes=dataclasses.replace(cfg.scenes, min_moves=0, splits=SPLITS))
   trained, seed = {}, None
   for f, meta in files:  # sorted by name; put back in training order below
     seed = meta.get("seed")

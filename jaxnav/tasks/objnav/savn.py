@@ -22,7 +22,7 @@ from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos import maml
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn.learned_loss import learned_loss
-from jaxnav.tasks.objnav.evaluate import Episodes
+from jaxnav.tasks.objnav.evaluate import Episodes, end_distance
 from jaxnav.wrappers.autoreset import Pool, task_params
 from jaxnav.wrappers.episode import spl as episode_spl
 
@@ -204,15 +204,20 @@ def replay(net, adaptation: Adaptation, theta, phi, steps: Step, pooled=()):
   )
 
 
-def episodes_of(steps: Step) -> Episodes:
-  """evaluate.Episodes of E played episodes (steps: (E, H) leaves) for the objnav scores and plots."""
+def episodes_of(steps: Step, env: ObjectNav | None = None, tasks=None) -> Episodes:
+  """evaluate.Episodes of E played episodes (steps: (E, H) leaves) for the objnav scores and plots; with the env
+  and the tasks (E,), also each episode's distance to success at the end."""
   alive = steps.alive
   done_step = alive & (steps.action == DONE)
   called = done_step.any(1)
   done_at = jnp.where(called[:, None], steps.pose[jnp.arange(alive.shape[0]), jnp.argmax(done_step, 1)], jnp.nan)
   metres = jnp.sum(jnp.where(alive, jnp.linalg.norm(steps.here - steps.pose, axis=-1), 0.0), 1)
   path = jnp.where(alive[..., None], steps.here, jnp.nan).swapaxes(0, 1)
-  return Episodes(steps.success.any(1), alive.sum(1).astype(jnp.int32), metres, done_at, path)
+  to_success = None
+  if env is not None:
+    final = steps.here[jnp.arange(alive.shape[0]), jnp.maximum(alive.sum(1) - 1, 0)]  # (E, 2) after the last step
+    to_success = end_distance(env, tasks, final)
+  return Episodes(steps.success.any(1), alive.sum(1).astype(jnp.int32), metres, done_at, path, to_success)
 
 
 def spl(played: Episodes, optimal) -> jax.Array:
@@ -232,7 +237,7 @@ def make_play(env: ObjectNav, net, adaptation: Adaptation):
       k_reset, k_play = jax.random.split(key)
       obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, n), tasks)
       steps, _ = play(env, net, adaptation, p["net"], p["loss"], tasks, obs, state, k_play, mode, horizon, ("seeds",))
-      return episodes_of(steps)
+      return episodes_of(steps, env, tasks)
 
     return jax.vmap(seed, axis_name="seeds")(params, keys)
 

@@ -7,7 +7,7 @@ import jax
 
 from jaxnav import priors, splits
 from jaxnav.algos import on_policy
-from jaxnav.envs.objnav import ObjectNav
+from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn import actor_critic
 from jaxnav.spec import SceneSpec, with_horizon
 from jaxnav.wrappers.autoreset import AutoReset, Pool
@@ -15,26 +15,40 @@ from jaxnav.wrappers.episode import EpisodeStats
 
 
 class EpisodicTasks(NamedTuple):
-  """The episodic trainers' tasks: the plain env's pool, each task's optimal path (P,) metres (for SPL), and the
-  prior graphs counted in the first training houses."""
+  """The episodic trainers' tasks: the plain env's pool, each task's metres to its nearest success viewpoint (P,)
+  (for SPL), and the prior graphs counted in the first training houses."""
 
   pool: Pool
   optimal: jax.Array
   graphs: priors.Graphs
 
 
-def make_env(cfg, spec: SceneSpec, horizon: int) -> ObjectNav:
+def make_env(cfg, spec: SceneSpec, horizon: int, false_done: float = 0.0) -> ObjectNav:
   spec = with_horizon(spec, horizon)
-  return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
+  return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset), false_done=false_done)
 
 
 def make_net(cfg, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None):
-  return actor_critic.from_config(cfg.network, spec, num_actions, agent, targets)
+  """The config's actor-critic for `agent`; its Done logit starts at `cfg.done_bias` (where the config has one)."""
+  net = actor_critic.from_config(cfg.network, spec, num_actions, agent, targets)
+  bias = getattr(cfg, "done_bias", 0.0)
+  if not bias:
+    return net
+
+  def init(key):
+    params = net.init(key)
+    return {**params, "policy": {**params["policy"], "b": params["policy"]["b"].at[DONE].set(bias)}}
+
+  return net._replace(init=init)
 
 
 def training_params(env: ObjectNav, cfg, n: int):
-  """The first n training tasks (layout seeds 0 .. n − 1, trained targets): EnvParams (n, ...)."""
-  return splits.training_params(env, splits.held_out(env.spec, cfg.scenes.held_out_targets), n)
+  """The first n training tasks (layout seeds 0 .. n − 1, trained targets): EnvParams (n, ...); with
+  `train_tasks = "search"` each drawn as the evaluation tasks are (splits.navigable_tasks)."""
+  unseen, sc = splits.held_out(env.spec, cfg.scenes.held_out_targets), cfg.scenes
+  if sc.train_tasks == "search" and sc.min_moves:
+    return splits.navigable_tasks(env, 0, n, ~unseen, sc.min_moves, sc.search_tries)[0]
+  return splits.training_params(env, unseen, n)
 
 
 def prior_graphs(cfg, spec: SceneSpec, layouts) -> priors.Graphs:
@@ -46,22 +60,23 @@ def make_trainer(
 ) -> on_policy.Trainer:
   """The on-policy trainer of one algorithm and agent; `env` replaces the default training env (tests: a tiny
   fixed house); `shards`: the devices the env batch is split over."""
-  env = env if env is not None else make_env(cfg, spec, cfg.scenes.train_horizon)
+  if env is None:  # the training env: the reward may penalise a false Done (evaluation never reads rewards)
+    env = make_env(cfg, spec, cfg.scenes.train_horizon, getattr(cfg, "false_done", 0.0))
   net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
-  stats = EpisodeStats(env, lambda p: splits.optimal_distance(env.spec, p))
+  stats = EpisodeStats(env, lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))
   return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, shards)
 
 
 def training_tasks(trainer: on_policy.Trainer, cfg) -> on_policy.Tasks:
   """The on-policy trainer's pool (layout seeds 0 .. pool − 1, trained targets) and the graph agents' priors."""
-  params = training_params(trainer.env, cfg, cfg.scenes.pool)
+  params = training_params(trainer.env.env, cfg, cfg.scenes.pool)  # drawn in the env EpisodeStats wraps
   return trainer.tasks(params, prior_graphs(cfg, trainer.env.spec, params.layout))
 
 
 def episodic_tasks(env: ObjectNav, cfg) -> EpisodicTasks:
-  """The training pool (layout seeds 0 .. pool − 1, trained targets), each task's optimal metres, the priors."""
+  """The training pool (layout seeds 0 .. pool − 1, trained targets), each task's metres to success, the priors."""
   params = training_params(env, cfg, cfg.scenes.pool)
-  optimal = jax.vmap(lambda p: splits.optimal_distance(env.spec, p))(params)
+  optimal = jax.vmap(lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))(params)
   return EpisodicTasks(AutoReset(env).pool_of(params), optimal, prior_graphs(cfg, env.spec, params.layout))
 
 
