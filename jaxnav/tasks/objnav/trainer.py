@@ -61,7 +61,7 @@ def make_trainer(
   """The on-policy trainer of one algorithm and agent; `env` replaces the default training env (tests: a tiny
   fixed house); `shards`: the devices the env batch is split over."""
   if env is None:  # the training env: the reward may penalise a false Done (evaluation never reads rewards)
-    env = make_env(cfg, spec, cfg.scenes.train_horizon, getattr(cfg, "false_done", 0.0))
+    env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done)
   net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
   stats = EpisodeStats(env, lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))
   return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, shards)
