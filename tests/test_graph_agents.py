@@ -159,22 +159,48 @@ def test_mgrl_distance_features_on_a_hand_computed_case():
   assert (np.asarray(graph.target_distances(out)) <= 1 + 1e-6).all()
 
 
+def random_obs(spec, shape, key):
+  """Random observations of the default spec with batch shape `shape`."""
+  num_classes, rays = len(spec.class_names), spec.sensor["rays"]
+  ks = jax.random.split(key, 5)
+  return {
+    "classes": jax.random.randint(ks[0], shape + (rays,), 0, num_classes),
+    "views": jax.random.bernoulli(ks[1], 0.5, shape + (3, num_classes)),
+    "depth": jax.random.uniform(ks[2], shape + (rays,), maxval=spec.sensor["max_range"]),
+    "room": jax.nn.one_hot(jax.random.randint(ks[3], shape, 0, spec.num_rooms), spec.num_rooms) > 0,
+    "target": jax.random.randint(ks[4], shape, 0, spec.num_targets),
+  }
+
+
+@pytest.mark.parametrize(
+  "agent, core", [("plain", "lstm"), ("plain", "ff"), ("gtn_critic", "lstm"), ("mgrl_graph_only", "lstm")]
+)
+def test_unroll_is_apply_step_by_step(agent, core):
+  """The batched unroll (encoder and heads once over all steps, the recurrence scanned) gives what stepping
+  `apply` through the sequence gives, the core zeroed where an episode starts."""
+  spec, steps, n = default_spec(), 5, 3
+  net = make_actor_critic(spec, len(ACTIONS), hidden=16, core=core, agent=agent)
+  params = net.init(jax.random.key(1))
+  obs = random_obs(spec, (steps, n), jax.random.key(0))
+  prev = jax.random.randint(jax.random.key(3), (steps, n), 0, len(ACTIONS) + 1)
+  start = jnp.array([[0, 1, 0], [0, 0, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]], bool)
+  carry = jax.tree_util.tree_map(lambda c: c + 0.5, net.initial_carry((n,)))  # a core mid-episode
+  logits, values = net.unroll(params, carry, obs, prev, start)
+  for t in range(steps):
+    o = jax.tree_util.tree_map(lambda x: x[t], obs)
+    carry, step_logits, step_value = net.apply(params, net.reset(carry, start[t]), o, prev[t])
+    np.testing.assert_allclose(logits[t], step_logits, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(values[t], step_value, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize("agent", AGENTS)
 def test_every_agent_feeds_its_graph_where_it_says(agent):
   """The graph features reach the policy, the critic or both as AGENTS places them (gradients of the logits and
   the value with respect to the graph network's parameters, on random observations of the default spec)."""
-  spec = default_spec()
+  spec, n = default_spec(), 4
   net = make_actor_critic(spec, len(ACTIONS), hidden=16, agent=agent)
-  num_classes, rays, n = len(spec.class_names), spec.sensor["rays"], 4
-  ks = jax.random.split(jax.random.key(0), 6)
-  obs = {
-    "classes": jax.random.randint(ks[0], (n, rays), 0, num_classes),
-    "views": jax.random.bernoulli(ks[1], 0.5, (n, 3, num_classes)),
-    "depth": jax.random.uniform(ks[2], (n, rays), maxval=spec.sensor["max_range"]),
-    "room": jax.nn.one_hot(jax.random.randint(ks[3], (n,), 0, spec.num_rooms), spec.num_rooms) > 0,
-    "target": jax.random.randint(ks[4], (n,), 0, spec.num_targets),
-  }
-  params = net.init(ks[5])
+  obs = random_obs(spec, (n,), jax.random.key(0))
+  params = net.init(jax.random.key(2))
   family, place = AGENTS[agent]
   if family is None:
     assert "graph" not in params

@@ -134,22 +134,6 @@ class Trainer(NamedTuple):
   net: object
 
 
-def replay(net, params, core, obs, prev_action, start):
-  """The actor-critic over a (T, b) stretch of steps from recurrent state `core`: (logits (T, b, A), values (T, b)).
-  A feed-forward core needs no scan: one batched call."""
-  if not jax.tree_util.tree_leaves(core):
-    _, logits, values = net.apply(params, core, obs, prev_action)
-    return logits, values
-
-  def f(core, x):
-    obs, prev, begin = x
-    core, logits, value = net.apply(params, net.reset(core, begin), obs, prev)
-    return core, (logits, value)
-
-  _, (logits, values) = jax.lax.scan(f, core, (obs, prev_action, start))
-  return logits, values
-
-
 def shard_local_minibatches(key, xs, batch: int, minibatches: int, shards: int):
   """PPO's shuffled minibatches of whole env sequences: xs (pytree of (T, B, ...)) -> (M, T, B/M, ...). Each shard
   of the env batch (--devices splits it in `shards` blocks) is permuted within itself and every minibatch takes an
@@ -239,7 +223,7 @@ def make_trainer(
     del key
 
     def loss(p):
-      logits, values = replay(net, p, core, traj.obs, traj.prev_action, traj.start)
+      logits, values = net.unroll(p, core, traj.obs, traj.prev_action, traj.start)
       return ac.a2c_loss(logits, values, traj.action, adv, ret, L.value_coef, L.entropy, normalise=L.a2c_normalise)
 
     grads, metrics = jax.grad(loss, has_aux=True)(params)
@@ -253,7 +237,7 @@ def make_trainer(
       def loss(p):
         t, a, r, sub_core = sub
         sub_core = jax.tree_util.tree_map(lambda x: x[0], sub_core)  # the core at the rollout's start
-        logits, values = replay(net, p, sub_core, t.obs, t.prev_action, t.start)
+        logits, values = net.unroll(p, sub_core, t.obs, t.prev_action, t.start)
         return ac.ppo_loss(logits, values, t.action, t.log_prob, t.value, a, r, L.clip, L.value_coef, L.entropy)
 
       grads, metrics = jax.grad(loss, has_aux=True)(params)

@@ -12,7 +12,7 @@ import numpy as np
 from jaxnav import priors, semantics
 from jaxnav.config import option
 from jaxnav.nn import graph
-from jaxnav.nn.layers import dense, lstm
+from jaxnav.nn.layers import dense, lstm, lstm_input, lstm_recur
 from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
@@ -54,12 +54,15 @@ class Network:
 
 class ActorCritic(NamedTuple):
   """init(key) -> params; apply(params, carry, obs, prev_action) -> (carry, logits (..., A), value (...));
+  unroll(params, carry, obs (T, b, ...), prev_action (T, b), start (T, b)) -> (logits (T, b, A), values (T, b)),
+  apply over a stretch of steps with the core zeroed where an episode starts;
   initial_carry(batch_shape) -> zeros; reset(carry, done (...)) -> carry zeroed where an episode begins;
   with_prior(params, priors.Graphs) -> params holding the agent's prior graph (a leaf no gradient reaches);
   learn_structure(params, obs (T, B, ...), start (T, B)) -> params after MGRL's structure update (others: as is)."""
 
   init: Callable
   apply: Callable
+  unroll: Callable
   initial_carry: Callable
   reset: Callable
   with_prior: Callable
@@ -185,48 +188,73 @@ def make_actor_critic(
     score = graph.node_scores(obs["classes"], obs["depth"], nodes, max_range)  # (..., N)
     return jax.nn.relu(readout.apply(p["readout"], graph_net.apply(p["net"], adj, score, words)))
 
-  def apply(params, carry, obs, prev_action):
+  def encode(params, obs, prev_action):
+    """What the core reads, relu(mix(...)) (..., hidden), and the graph features the heads may add (or None)."""
     previous = jax.nn.one_hot(prev_action, num_actions + 1)
     if place == "alone":
       g = graph_features(params["graph"], obs, None)
-      x = jnp.concatenate([g, previous], -1)
-    else:
-      # projections of the class tables once per call, not per env: (C, e) and (T, e)
-      embedded = project.apply(params["project"], classes)
-      g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS :])
-      targets = target_project.apply(params["target_project"], target_words)
-      target = obs["target"]  # (...)
-      sim = cosine.T[target]  # (..., C)
-      cls = obs["classes"].astype(jnp.int32)  # (..., R)
-      ray = jnp.concatenate(
-        [embedded[cls], (obs["depth"] / max_range)[..., None], jnp.take_along_axis(sim, cls, -1)[..., None]], -1
-      )  # (..., R, e + 2)
-      ray = jax.nn.relu(ray_unit.apply(params["ray_unit"], ray))  # (..., R, RAY_FEATURES)
-      ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
-      views = obs["views"].astype(jnp.float32)  # (..., 3, C)
-      view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
-      x = jnp.concatenate(
-        [
-          ray,
-          views.reshape(views.shape[:-2] + (-1,)),
-          view_sim,
-          obs["room"].astype(jnp.float32),
-          targets[target],
-          previous,
-        ]
-        + ([g] if place == "input" else []),
-        -1,
-      )
-    x = jax.nn.relu(mix.apply(params["mix"], x))
+      return jax.nn.relu(mix.apply(params["mix"], jnp.concatenate([g, previous], -1))), g
+    # projections of the class tables once per call, not per env: (C, e) and (T, e)
+    embedded = project.apply(params["project"], classes)
+    g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS :])
+    targets = target_project.apply(params["target_project"], target_words)
+    target = obs["target"]  # (...)
+    sim = cosine.T[target]  # (..., C)
+    cls = obs["classes"].astype(jnp.int32)  # (..., R)
+    # the ray unit on [embedded[cls], depth, cosine] is (embedded W_e)[cls] + depth w_d + cosine w_c + b: the
+    # class part is a (C, RAY_FEATURES) table computed once per call and looked up per ray (exact algebra)
+    w, bias = params["ray_unit"]["w"], params["ray_unit"]["b"]
+    ray = (
+      (embedded @ w[:class_dim])[cls]
+      + (obs["depth"] / max_range)[..., None] * w[class_dim]
+      + jnp.take_along_axis(sim, cls, -1)[..., None] * w[class_dim + 1]
+      + bias
+    )  # (..., R, RAY_FEATURES)
+    ray = jax.nn.relu(ray_layer.apply(params["rays"], jax.nn.relu(ray).reshape(ray.shape[:-2] + (-1,))))
+    views = obs["views"].astype(jnp.float32)  # (..., 3, C)
+    view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
+    x = jnp.concatenate(
+      [
+        ray,
+        views.reshape(views.shape[:-2] + (-1,)),
+        view_sim,
+        obs["room"].astype(jnp.float32),
+        targets[target],
+        previous,
+      ]
+      + ([g] if place == "input" else []),
+      -1,
+    )
+    return jax.nn.relu(mix.apply(params["mix"], x)), g
+
+  def heads(params, x, g):
+    """(logits (..., A), value (...)) from the core's output x (..., hidden) and the graph features g."""
+    head = lambda where: jnp.concatenate([x, g], -1) if place == where else x  # noqa: E731
+    return policy_head.apply(params["policy"], head("policy")), value_head.apply(params["value"], head("critic"))[
+      ..., 0
+    ]
+
+  def apply(params, carry, obs, prev_action):
+    x, g = encode(params, obs, prev_action)
     if core == "lstm":
       carry = cell.apply(params["core"], carry, x)
       x = carry[0]
-    head = lambda where: jnp.concatenate([x, g], -1) if place == where else x  # noqa: E731
-    return (
-      carry,
-      policy_head.apply(params["policy"], head("policy")),
-      value_head.apply(params["value"], head("critic"))[..., 0],
-    )
+    return (carry, *heads(params, x, g))
+
+  def unroll(params, carry, obs, prev_action, start):
+    """apply over a (T, b) stretch of steps from recurrent state `carry`, the core zeroed where `start`: (logits
+    (T, b, A), values (T, b)). The encoder, the LSTM's input gates and the heads run once over all T·b steps; only
+    the recurrence h W_h is scanned (a per-step scan of the whole network pays each layer's fixed cost T times)."""
+    x, g = encode(params, obs, prev_action)  # (T, b, hidden)
+    if core == "lstm":
+
+      def step(c, inputs):
+        gates_in, begin = inputs
+        c = lstm_recur(params["core"], reset(c, begin), gates_in)
+        return c, c[0]
+
+      _, x = jax.lax.scan(step, carry, (lstm_input(params["core"], x), start))
+    return heads(params, x, g)
 
   def initial_carry(shape):
     return (jnp.zeros(shape + (hidden,)),) * 2 if core == "lstm" else ()
@@ -247,7 +275,7 @@ def make_actor_critic(
     adj = priors.structure_update(params["graph"]["adj"], close, start)
     return {**params, "graph": {**params["graph"], "adj": adj}}
 
-  return ActorCritic(init, apply, initial_carry, reset, with_prior, learn_structure)
+  return ActorCritic(init, apply, unroll, initial_carry, reset, with_prior, learn_structure)
 
 
 def from_config(n: Network, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None) -> ActorCritic:

@@ -92,9 +92,20 @@ def lstm(hidden: int) -> Layer:
     }
 
   def apply(params, carry, x):
-    h, c = carry
-    i, f, g, o = jnp.split(x @ params["wx"] + h @ params["wh"] + params["b"], 4, axis=-1)
-    c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
-    return jax.nn.sigmoid(o) * jnp.tanh(c), c
+    return lstm_recur(params, carry, lstm_input(params, x))
 
   return Layer(init, apply)
+
+
+def lstm_input(params, x):
+  """The input's share of an LSTM's four gates, x W_x + b: (..., in) -> (..., 4 hidden). Over a whole sequence it
+  is one batched matmul outside the recurrence (only h W_h must be computed step by step)."""
+  return x @ params["wx"] + params["b"]
+
+
+def lstm_recur(params, carry, gates_in):
+  """One LSTM step from the input's share of the gates (`lstm_input`): (h, c) -> (h, c)."""
+  h, c = carry
+  i, f, g, o = jnp.split(gates_in + h @ params["wh"], 4, axis=-1)
+  c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
+  return jax.nn.sigmoid(o) * jnp.tanh(c), c
