@@ -90,10 +90,15 @@ def fit(
     n = min(chunk, total - done)  # a shorter last chunk compiles once more
     if n not in compiled:
       t0 = time.perf_counter()
+      # the curves come back replicated: left to XLA, a reduction over a sharded batch may land on one device,
+      # which another process cannot read
       pinned = (
         {}
         if sharding is None
-        else {"in_shardings": (sharding, *devices.replicated(sharding, args)), "out_shardings": (sharding, None)}
+        else {
+          "in_shardings": (sharding, *devices.replicated(sharding, args)),
+          "out_shardings": (sharding, devices.replicated(sharding, 0)),  # one replicated sharding: every curve
+        }
       )
       compiled[n] = jax.jit(lambda s, *a, n=n: run(s, n, *a), **pinned).lower(state, *args).compile()
       timing["compile_s"] += time.perf_counter() - t0

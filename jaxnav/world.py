@@ -180,8 +180,11 @@ class World:
 
 def make_world(spec: SceneSpec) -> World:
   check_contact_proxies(spec)
-  physics = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec, physics_only=True)))
-  return World(physics=physics, physics_data=mjx.make_data(physics), spec=spec)
+  # on this process's own device: mjx's default is the first global one, which another process of a multi-host
+  # run cannot address
+  here = jax.local_devices()[0]
+  physics = mjx.put_model(mujoco.MjModel.from_xml_string(to_mjcf(spec, physics_only=True)), device=here)
+  return World(physics=physics, physics_data=mjx.make_data(physics, device=here), spec=spec)
 
 
 def reset_data(world: World, pose: jax.Array) -> mjx.Data:

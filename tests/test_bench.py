@@ -131,6 +131,11 @@ def test_bench_bad_flags_exit_2_with_one_line():
       "ratio",
       marks=pytest.mark.slow,
     ),
+    pytest.param(
+      ("objnav", "--batch", "8", "--rollout", "4", "--updates", "1", "--rounds", "1", "--pool", "8", "--devices", "2"),
+      "ratio_torch_lstm",
+      marks=pytest.mark.slow,
+    ),
     (
       ("roomnav", "--episodes", "64", "--numpy-episodes", "8", "--processes", "2", "--horizon", "300", "--rounds", "1"),
       "ratio",

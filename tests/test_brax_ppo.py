@@ -48,3 +48,31 @@ def test_brax_ppo_trains_on_objnav():
   assert np.isfinite(metrics["eval/episode_reward"])
   assert "eval/episode_success" in metrics  # the adapter's own metric survives the wrappers
   assert [step for step, _ in calls] == [0, 40]
+
+
+def test_the_benchs_brax_networks_are_braxs():
+  """bench.objnav.brax_mlp_net (jaxnav's trainer racing brax's PPO network for network) computes what brax's
+  categorical_networks compute from the same weights: the policy logits and the value of the same observations."""
+  from jaxnav.bench.objnav import brax_mlp_net, categorical_networks
+  from jaxnav.wrappers.brax import BraxObjectNav, flat_observation
+
+  env = small_env()
+  ours = brax_mlp_net(env)
+  params = ours.init(jax.random.key(0))
+  obs = jax.vmap(env.reset)(
+    jax.random.split(jax.random.key(1), 3), jax.vmap(env.sample_params)(jax.random.split(jax.random.key(2), 3))
+  )[0]
+  flat = jax.vmap(lambda o: flat_observation(env, o))(obs)
+  theirs = categorical_networks(BraxObjectNav(env).observation_size, env.num_actions)
+
+  def brax_params(mlp):  # jaxnav's [{w, b}, ...] as brax's flax MLP {"params": {"hidden_i": {kernel, bias}}}
+    return {"params": {f"hidden_{i}": {"kernel": p["w"], "bias": p["b"]} for i, p in enumerate(mlp)}}
+
+  _, logits, value = ours.apply(params, (), obs, None)
+  np.testing.assert_allclose(
+    theirs.policy_network.apply(None, brax_params(params["policy"]), flat), logits, rtol=1e-5, atol=1e-6
+  )
+  np.testing.assert_allclose(
+    theirs.value_network.apply(None, brax_params(params["value"]), flat), value, rtol=1e-5, atol=1e-6
+  )
+  assert np.ptp(np.asarray(logits), 0).max() > 1e-4  # the observations do differ

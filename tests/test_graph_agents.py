@@ -173,7 +173,15 @@ def random_obs(spec, shape, key):
 
 
 @pytest.mark.parametrize(
-  "agent, core", [("plain", "lstm"), ("plain", "ff"), ("gtn_critic", "lstm"), ("mgrl_graph_only", "lstm")]
+  "agent, core",
+  [
+    ("plain", "lstm"),
+    ("plain", "ff"),
+    ("gcn_input", "lstm"),
+    ("gtn_critic", "lstm"),
+    ("gtn_policy", "lstm"),
+    ("mgrl_graph_only", "lstm"),
+  ],
 )
 def test_unroll_is_apply_step_by_step(agent, core):
   """The batched unroll (encoder and heads once over all steps, the recurrence scanned) gives what stepping

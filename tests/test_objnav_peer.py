@@ -109,3 +109,48 @@ def test_gae_and_ppo_loss_match_jaxnav():
   np.testing.assert_allclose(t_loss.item(), float(value), **TOL)
   np.testing.assert_allclose(t_logits.grad.numpy(), np.asarray(g_logits), **TOL)
   np.testing.assert_allclose(t_values.grad.numpy(), np.asarray(g_values), **TOL)
+
+
+def test_lstm_peer_gives_jaxnavs_ppo_loss_and_gradients(spec, env, observed):
+  """The LSTM port replaying a minibatch's (T, b) sequences from a mid-episode core state, the core zeroed where
+  episodes start, gives jaxnav's unroll: the same logits, PPO loss and gradient for every parameter."""
+  obs, _, prev = observed
+  T, b = 3, ENVS
+  net = make_actor_critic(spec, env.num_actions, 64, "lstm", 16)
+  params = net.init(jax.random.key(1))
+  params = {**params, "policy": {**params["policy"], "w": params["policy"]["w"] * 100}}  # logits that differ
+  steps = {k: np.stack([np.roll(v, t, 0) for t in range(T)]) for k, v in obs.items()}  # (T, b, ...) varied
+  prevs = np.stack([np.roll(prev, t) for t in range(T)])
+  start = np.zeros((T, b), bool)
+  start[1, 0] = start[2, 2] = True
+  core = (jnp.full((b, 64), 0.3), jnp.full((b, 64), -0.2))
+  k = jax.random.split(jax.random.key(4), 4)
+  actions = jax.random.randint(k[0], (T, b), 0, env.num_actions)
+  old_log_probs = jax.random.normal(k[1], (T, b)) - 1.5
+  old_values = jax.random.normal(k[2], (T, b))
+  adv, ret = jax.random.normal(k[3], (T, b)), old_values + 0.5
+
+  def loss(p):
+    logits, values = net.unroll(p, core, jax.tree_util.tree_map(jnp.asarray, steps), jnp.asarray(prevs), start)
+    return ac.ppo_loss(logits, values, actions, old_log_probs, old_values, adv, ret, L.clip, L.value_coef, L.entropy)[0]
+
+  value, grads = jax.value_and_grad(loss)(params)
+  model = torch_ppo.ActorCritic(spec, env.num_actions, 64, 16, "lstm")
+  model.load_state_dict({**torch_ppo.state_dict_of(params), **torch_ppo.lstm_state_of(params["core"])})
+  t = lambda x: torch.from_numpy(np.array(x))  # noqa: E731
+  logits, values = model.unroll(
+    {k: torch.from_numpy(v) for k, v in steps.items()}, t(prevs), (t(core[0]), t(core[1])), t(start)
+  )
+  t_loss = torch_ppo.ppo_loss(
+    logits, values, t(actions).long(), t(old_log_probs), t(old_values), t(adv), t(ret), L.clip, L.value_coef, L.entropy
+  )
+  t_loss.backward()
+  np.testing.assert_allclose(t_loss.item(), float(value), **TOL)
+  expected = {**torch_ppo.state_dict_of(grads), **torch_ppo.lstm_state_of(grads["core"])}
+  expected["core.bias_hh"] = expected["core.bias_ih"]  # the cell's two biases each get jaxnav's bias gradient
+  for name, p in model.named_parameters():
+    np.testing.assert_allclose(p.grad.numpy(), expected[name].numpy(), rtol=1e-4, atol=1e-6, err_msg=name)
+  assert float(jnp.abs(grads["core"]["wh"]).max()) > 1e-6  # the recurrence does carry gradient
+
+  fresh = torch_ppo.ActorCritic(spec, env.num_actions, 64, 16, "lstm").core
+  assert not fresh.bias_hh.any() and fresh.bias_ih[64:128].eq(1).all() and not fresh.bias_ih[:64].any()

@@ -87,9 +87,10 @@ def main(argv=None):
   command(
     sub,
     "objnav",
-    "PPO training in env steps/s: jaxnav's trainer vs its env alone, brax's PPO and PyTorch",
+    "PPO training in env steps/s, feed-forward and the study's LSTM: jaxnav's trainer vs its env alone, brax's PPO "
+    "(also network for network) and PyTorch",
     [
-      ("--batch", int, 256, "envs per PPO update (jaxnav, brax; split over the PyTorch processes)"),
+      ("--batch", int, 128, "envs per PPO update (the objnav study's; jaxnav, brax; split over the PyTorch processes)"),
       ("--rollout", int, 20, "env steps per rollout (T)"),
       ("--updates", int, 5, "jaxnav: PPO updates per timed jitted chunk (brax: training steps per timed epoch)"),
       ("--torch-updates", int, 1, "PyTorch: PPO updates per process per timed round"),
@@ -100,7 +101,7 @@ def main(argv=None):
         "PyTorch: single-threaded processes, each its own agent (default: one per core)",
       ),
       ("--rounds", int, 3, "interleaved timing rounds (and brax's timed epochs)"),
-      ("--pool", int, 256, "jaxnav's training tasks (houses the auto-reset draws from)"),
+      ("--pool", int, 8192, "jaxnav's training tasks (houses the auto-reset draws from; the study's)"),
       ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)"),
     ],
     repeats=0,

@@ -1,10 +1,12 @@
 """`python -m jaxnav.bench objnav`: PPO training in env steps/s, jaxnav's trainer vs brax's PPO and PyTorch on MuJoCo C.
 
 Every side trains the objnav actor-critic task with PPO on B envs, T-step rollouts and jaxnav's PPO settings
-(ObjNavConfig().learning): jaxnav's trainer (network core "ff", hidden 64) in jitted chunks of updates; the same env
-stepped with random actions only (what training costs beyond the env); brax's own `ppo.train` on BraxObjectNav with
-a categorical head on brax's MLPs (64, 64); and a PyTorch PPO in cleanrl's shape, a port of jaxnav's network, on
-MuJoCo C twins of the same tasks, one single-threaded process per core each training its own agent.
+(ObjNavConfig().learning): jaxnav's trainer in jitted chunks of updates, with a feed-forward core ("ff", hidden 64)
+and with the objnav study's own LSTM core; the same env stepped with random actions only (what training costs
+beyond the env); brax's own `ppo.train` on BraxObjectNav with a categorical head on brax's MLPs (64, 64), and
+jaxnav's trainer given those very MLPs (network for network); and a PyTorch PPO in cleanrl's shape (ppo.py,
+ppo_atari_lstm.py for the LSTM), a port of jaxnav's network, on MuJoCo C twins of the same tasks, one
+single-threaded process per core each training its own agent.
 """
 
 import dataclasses
@@ -26,12 +28,13 @@ from jaxnav import devices as devices_lib
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.mujoco_c import export_scene
+from jaxnav.nn import actor_critic, layers
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
-from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
+from jaxnav.tasks.objnav.trainer import make_env, make_trainer, training_tasks
 from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
 from jaxnav.wrappers.autoreset import rollout as env_rollout
-from jaxnav.wrappers.brax import BraxObjectNav
+from jaxnav.wrappers.brax import BraxObjectNav, flat_observation
 
 HIDDEN = 64  # every side's width: jaxnav's encoder and heads, brax's two hidden layers per network
 # brax compiles its training epoch twice here (JAX_LOG_COMPILES shows it): its first call's inputs are placed unlike
@@ -39,8 +42,8 @@ HIDDEN = 64  # every side's width: jaxnav's encoder and heads, brax's two hidden
 WARMUP_EPOCHS = 2
 
 
-def bench_config(envs: int, rollout: int, pool: int) -> ObjNavConfig:
-  """The trainer's config for the bench: PPO, one seed, a feed-forward core of width HIDDEN."""
+def bench_config(envs: int, rollout: int, pool: int, core: str = "ff") -> ObjNavConfig:
+  """The trainer's config for the bench: PPO, one seed, a `core` ("ff" or the study's "lstm") of width HIDDEN."""
   cfg = ObjNavConfig()
   return dataclasses.replace(
     cfg,
@@ -48,7 +51,7 @@ def bench_config(envs: int, rollout: int, pool: int) -> ObjNavConfig:
     seeds=1,
     envs=envs,
     rollout=rollout,
-    network=dataclasses.replace(cfg.network, core="ff", hidden=HIDDEN),
+    network=dataclasses.replace(cfg.network, core=core, hidden=HIDDEN),
     scenes=dataclasses.replace(cfg.scenes, pool=pool),
   )
 
@@ -161,7 +164,7 @@ def brax_ppo(env, cfg: ObjNavConfig, updates: int, rounds: int) -> dict:
 
 
 # ----------------------------------------------------------------------------------------- the PyTorch peer
-def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
+def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):  # network: the trainer's Network
   """Worker k of the PyTorch peer: one agent on its scenes, one core, one thread; an order of n trains n updates,
   then `times` holds (env stepping s, whole updates s) since the warm-up."""
   pin(k)
@@ -170,7 +173,7 @@ def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
   torch.set_num_threads(1)
   from jaxnav.bench.torch_ppo import PPO
 
-  agent = PPO(spec, scenes, learning, rollout, network.hidden, network.class_dim, seed=k)
+  agent = PPO(spec, scenes, learning, rollout, network.hidden, network.class_dim, seed=k, core=network.core)
   agent.update()  # warm-up
   agent.env_s = agent.total_s = 0.0
 
@@ -182,12 +185,50 @@ def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
   return work
 
 
-def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
+def brax_mlp_net(env) -> actor_critic.ActorCritic:
+  """brax's PPO networks (categorical_networks) as a jaxnav actor-critic: policy and value MLPs (HIDDEN, HIDDEN)
+  with make_policy_network's default ReLU, on BraxObjectNav's flat observation; no recurrence, no previous action."""
+  num_actions = env.num_actions
+  policy, value = layers.mlp((HIDDEN, HIDDEN, num_actions)), layers.mlp((HIDDEN, HIDDEN, 1))  # ReLU between
+  size = BraxObjectNav(env).observation_size
+
+  def flat(obs):  # (..., per-env shapes) -> (..., size)
+    lead = obs["target"].shape
+    rows = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[len(lead) :]), obs)
+    return jax.vmap(lambda o: flat_observation(env, o))(rows).reshape(lead + (size,))
+
+  def init(key):
+    k_policy, k_value = jax.random.split(key)
+    return {"policy": policy.init(k_policy, size), "value": value.init(k_value, size)}
+
+  def apply(params, carry, obs, prev_action):
+    x = flat(obs)
+    return carry, policy.apply(params["policy"], x), value.apply(params["value"], x)[..., 0]
+
+  def unroll(params, carry, obs, prev_action, start):
+    return apply(params, carry, obs, prev_action)[1:]
+
+  return actor_critic.ActorCritic(
+    init,
+    apply,
+    unroll,
+    initial_carry=lambda shape: (),
+    reset=lambda carry, done: carry,
+    with_prior=lambda params, graphs: params,
+    learn_structure=lambda params, obs, start: params,
+  )
+
+
+def jaxnav_calls(
+  cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int, env_only: bool = True, brax_net: bool = False
+):
   """jaxnav's sides compiled and warmed up on `d` devices: ({name: call timing one chunk's worth of env steps},
   {name: compile s}, the training env, the trainer's first B tasks as host EnvParams). Every call restarts from
-  the same state."""
+  the same state. `env_only`: with the env stepped alone (a second config on the same batch needs it once);
+  `brax_net`: jaxnav's trainer with brax's networks (brax_mlp_net) instead of the config's."""
   n, t = updates, cfg.rollout
-  trainer = make_trainer(cfg, spec, "ppo", shards=d)
+  env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done)
+  trainer = make_trainer(cfg, spec, "ppo", env=env, shards=d, net=brax_mlp_net(env) if brax_net else None)
   env, auto = trainer.env.env, AutoReset(trainer.env)  # the plain env (the peers get it), the stepped one
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
@@ -214,9 +255,10 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
   # near-uniform over all actions, so as many episodes end by Done), scanned in one jitted call
   scan = jax.jit(lambda o, v, pool, k: env_rollout(auto, k, o, v, pool, n * t, random_actions(env.num_actions)))
   t0 = time.perf_counter()
-  scan = scan.lower(obs, vstate, tasks.pool, jax.random.key(1)).compile()
+  scan = scan.lower(obs, vstate, tasks.pool, jax.random.key(1)).compile() if env_only else None
   env_compile_s = time.perf_counter() - t0
-  jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(1)))
+  if env_only:
+    jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(1)))
 
   # ---------------- profile: the trainer's own rollouts alone (policy forward, sampling, env step, SPL bookkeeping,
   # the kept trajectory), n of them as in a chunk, so that a chunk's time splits into rollout and update
@@ -238,7 +280,10 @@ def jaxnav_calls(cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int):
     "env_only": lambda: jax.block_until_ready(scan(obs, vstate, tasks.pool, jax.random.key(3))),
     "jaxnav_rollout": lambda: jax.block_until_ready(roll(params, carry, tasks, jax.random.key(4))),
   }
-  return calls, {"jaxnav": compile_s, "env_only": env_compile_s, "jaxnav_rollout": roll_compile_s}, env, host
+  compiled = {"jaxnav": compile_s, "env_only": env_compile_s, "jaxnav_rollout": roll_compile_s}
+  if not env_only:
+    del calls["env_only"], compiled["env_only"]
+  return calls, compiled, env, host
 
 
 def run(args) -> dict:
@@ -266,25 +311,41 @@ def run(args) -> dict:
       raise SpecError(f"{what} of --batch {b} ({b // parts} envs) does not split into {m} PPO minibatches")
 
   calls, compiled, env, host = jaxnav_calls(cfg, spec, n, d)
+  # the study's own core (the default objnav config's LSTM) on the same batch: the same env_only serves both
+  lstm = bench_config(b, t, args.pool, "lstm")
+  lstm_calls, lstm_compiled, _, _ = jaxnav_calls(lstm, spec, n, d, env_only=False)
+  calls.update({f"{k}_lstm": call for k, call in lstm_calls.items()})
+  compiled.update({f"{k}_lstm": c for k, c in lstm_compiled.items()})
+  # network for network against brax: jaxnav's trainer given brax's two MLPs on brax's flat observation
+  same_calls, same_compiled, _, _ = jaxnav_calls(cfg, spec, n, d, env_only=False, brax_net=True)
+  calls["jaxnav_brax_net"], compiled["jaxnav_brax_net"] = same_calls["jaxnav"], same_compiled["jaxnav"]
 
-  # ---------------- PyTorch on MuJoCo C: the trainer's first tasks exported, split over the processes
+  # ---------------- PyTorch on MuJoCo C: the trainer's first tasks exported, split over the processes; one pool
+  # of workers per core type (each worker one agent)
   scenes = [export_scene(env.spec, host, i) for i in range(b)]
   share = b // p
   ctx = multiprocessing.get_context("spawn")  # as Workers': shared memory handed over at the workers' spawn
-  times = [ctx.RawArray("d", 2) for _ in range(p)]
-  workers = Workers(
-    _torch_setup,
-    [(env.spec, scenes[k * share : (k + 1) * share], cfg.learning, cfg.network, t, k, times[k]) for k in range(p)],
-  )
+  times = {core: [ctx.RawArray("d", 2) for _ in range(p)] for core in ("ff", "lstm")}
+
+  def workers(c: ObjNavConfig):
+    core = c.network.core
+    return Workers(
+      _torch_setup,
+      [(env.spec, scenes[k * share : (k + 1) * share], c.learning, c.network, t, k, times[core][k]) for k in range(p)],
+    )
 
   work, torch_work = n * b * t, args.torch_updates * b * t
-  with workers:
+  with workers(cfg) as ff_workers, workers(lstm) as lstm_workers:
     rates = interleaved_rates(
       [(name, call, work) for name, call in calls.items()]
-      + [("torch", lambda: workers.run(args.torch_updates), torch_work)],
+      + [
+        ("torch", lambda: ff_workers.run(args.torch_updates), torch_work),
+        ("torch_lstm", lambda: lstm_workers.run(args.torch_updates), torch_work),
+      ],
       rounds,
     )
-  env_s, torch_total_s = (sum(x[i] for x in times) for i in (0, 1))
+  env_s, torch_total_s = (sum(x[i] for x in times["ff"]) for i in (0, 1))
+  lstm_env_s, lstm_total_s = (sum(x[i] for x in times["lstm"]) for i in (0, 1))
 
   # ---------------- brax's PPO, in its own call after the rounds (its epochs are its rounds)
   brax_run = brax_ppo(env, cfg, n, rounds)
@@ -300,7 +361,14 @@ def run(args) -> dict:
     "brax_ppo_steps_per_s": round(brax_median),
     "torch_steps_per_s": round(med["torch"]),
     "ratio_brax": round(med["jaxnav"] / brax_median, 3),
+    "jaxnav_brax_net_steps_per_s": round(med["jaxnav_brax_net"]),
+    "ratio_brax_same_net": round(med["jaxnav_brax_net"] / brax_median, 3),
     "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
+    "jaxnav_lstm_steps_per_s": round(med["jaxnav_lstm"]),
+    "train_over_env_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["env_only"]), 3),
+    "torch_lstm_steps_per_s": round(med["torch_lstm"]),
+    "ratio_torch_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["torch_lstm"]), 3),
+    "jaxnav_lstm_compile_s": round(compiled["jaxnav_lstm"], 2),
     "jaxnav_compile_s": round(compiled["jaxnav"], 2),
     "env_only_compile_s": round(compiled["env_only"], 2),
     "jaxnav_rollout_compile_s": round(compiled["jaxnav_rollout"], 2),
@@ -314,6 +382,10 @@ def run(args) -> dict:
       "jaxnav_rollout_fraction": round(med["jaxnav"] / med["jaxnav_rollout"], 3),
       "torch_env_fraction": round(env_s / torch_total_s, 3),
       "torch_compute_fraction": round(1 - env_s / torch_total_s, 3),
+      "jaxnav_lstm_chunk_s": round(seconds("jaxnav_lstm"), 3),
+      "jaxnav_lstm_rollout_s": round(seconds("jaxnav_rollout_lstm"), 3),
+      "jaxnav_lstm_update_s": round(seconds("jaxnav_lstm") - seconds("jaxnav_rollout_lstm"), 3),
+      "torch_lstm_env_fraction": round(lstm_env_s / lstm_total_s, 3),
     },
     "unit": "env steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
     % (spec.physics["substeps"], spec.sensor["rays"]),
@@ -333,10 +405,15 @@ def run(args) -> dict:
     },
     "sides": {
       "jaxnav": "make_trainer(cfg, spec, 'ppo').run: `updates` PPO updates in one jitted chunk (core ff)",
+      "jaxnav_lstm": "the same with the objnav study's LSTM core (the default ObjNavConfig's network, hidden 64)",
+      "jaxnav_brax_net": "the same trainer with brax's networks (bench.objnav.brax_mlp_net: policy and value MLPs "
+      "(64, 64), ReLU, on BraxObjectNav's flat observation): ratio_brax_same_net races trainer for trainer",
       "env_only": "the trainer's env and envs, uniform random actions, autoreset.rollout scanned in one call",
       "brax": "brax.training.agents.ppo.train on BraxObjectNav(trainer.env), Categorical head, MLPs (64, 64)",
       "torch": "cleanrl-shaped PPO, a port of jaxnav's network, on MuJoCo C twins of the trainer's tasks; one "
       "single-threaded process per core, each its own agent on batch/processes envs",
+      "torch_lstm": "the same port with an nn.LSTMCell core, replayed as cleanrl's ppo_atari_lstm.py does (the "
+      "encoder and heads batched over a minibatch's sequences, the cell step by step)",
     },
     "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
     "notes": [

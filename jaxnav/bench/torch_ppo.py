@@ -1,4 +1,5 @@
-"""The objnav bench's PyTorch peer: jaxnav's feed-forward actor-critic and PPO (cleanrl's ppo.py) on MuJoCo C envs."""
+"""The objnav bench's PyTorch peer: jaxnav's actor-critic (feed-forward or LSTM core) and PPO (cleanrl's ppo.py and
+ppo_atari_lstm.py) on MuJoCo C envs."""
 
 import time
 
@@ -24,11 +25,17 @@ LAYERS = (
 
 
 class ActorCritic(nn.Module):
-  """jaxnav.nn.actor_critic with core "ff": the same layers, inputs and initialisation; forward(obs, prev_action)
-  -> (logits (..., A), value (...)) with obs leaves (..., per-env shape) as the MuJoCo C envs write them."""
+  """jaxnav.nn.actor_critic: the same layers, inputs and initialisation; obs leaves (..., per-env shape) as the
+  MuJoCo C envs write them. Core "ff": forward(obs, prev_action) -> (logits (..., A), value (...)); core "lstm"
+  (an nn.LSTMCell: PyTorch's gate order is jaxnav's): step(...) one step of a batch, unroll(...) a (T, b) stretch.
+  The cell's two biases hold jaxnav's one (bias_ih = b, bias_hh = 0 when loaded): the same function and gradients,
+  though Adam then moves their sum twice as far as jaxnav's single bias (and global-norm clipping counts its
+  gradient twice)."""
 
-  def __init__(self, spec: SceneSpec, num_actions: int, hidden: int = 64, class_dim: int = 16):
+  def __init__(self, spec: SceneSpec, num_actions: int, hidden: int = 64, class_dim: int = 16, core: str = "ff"):
     super().__init__()
+    if core not in ("ff", "lstm"):
+      raise ValueError(f"core {core!r} is unknown (choose from ff, lstm)")
     classes, target_words, cosine = (torch.from_numpy(x) for x in class_tables(spec))
     # constants, not parameters: kept out of the state_dict that jaxnav's parameters load into
     self.register_buffer("classes", classes, persistent=False)
@@ -48,11 +55,40 @@ class ActorCritic(nn.Module):
       nn.init.xavier_uniform_(layer.weight)
       if layer.bias is not None:
         nn.init.zeros_(layer.bias)
+    self.core = nn.LSTMCell(hidden, hidden) if core == "lstm" else None
     with torch.no_grad():
       self.policy.weight.mul_(0.01)  # a near-uniform first policy, as jaxnav's init
+      if self.core is not None:  # jaxnav's lstm init: Glorot weights, biases 0 but the forget gate's 1
+        nn.init.xavier_uniform_(self.core.weight_ih)
+        nn.init.xavier_uniform_(self.core.weight_hh)
+        nn.init.zeros_(self.core.bias_ih)
+        nn.init.zeros_(self.core.bias_hh)
+        self.core.bias_ih[hidden : 2 * hidden] = 1.0
 
   def forward(self, obs: dict, prev_action: torch.Tensor):
     x = self.features(obs, prev_action)
+    return self.policy(x), self.value(x).squeeze(-1)
+
+  def step(self, obs: dict, prev_action, state, start):
+    """One step of b envs from core state (h, c) (each (b, hidden)), zeroed where `start` (b,): (logits, value,
+    state). The ff core has no state (pass None)."""
+    x = self.features(obs, prev_action)
+    if self.core is not None:
+      state = self.core(x, reset(state, start))
+      x = state[0]
+    return self.policy(x), self.value(x).squeeze(-1), state
+
+  def unroll(self, obs: dict, prev_action, state, start):
+    """T steps of b envs (leaves (T, b, ...)) from core state `state`, zeroed where `start` (T, b): (logits (T, b,
+    A), values (T, b)). The encoder and heads run batched over all T·b steps, the cell step by step (as cleanrl's
+    ppo_atari_lstm.py replays a minibatch's sequences)."""
+    x = self.features(obs, prev_action)
+    if self.core is not None:
+      outputs = []
+      for t in range(x.shape[0]):
+        state = self.core(x[t], reset(state, start[t]))
+        outputs.append(state[0])
+      x = torch.stack(outputs)
     return self.policy(x), self.value(x).squeeze(-1)
 
   def features(self, obs: dict, prev_action: torch.Tensor):
@@ -89,6 +125,19 @@ def state_dict_of(params: dict) -> dict:
     if "b" in params[name]:
       out[f"{name}.bias"] = torch.from_numpy(np.array(params[name]["b"]))
   return out
+
+
+def reset(state, start):
+  """The core state (h, c) zeroed in the rows where an episode starts (start: (b,) bool)."""
+  keep = (~start).float()[:, None]
+  return state[0] * keep, state[1] * keep
+
+
+def lstm_state_of(core: dict) -> dict:
+  """jaxnav's lstm parameters {wx, wh, b} as ActorCritic's core (nn.LSTMCell) state_dict entries."""
+  t = lambda x: torch.from_numpy(np.array(x).T.copy())  # noqa: E731 - (in, 4h) -> (4h, in)
+  b = torch.from_numpy(np.array(core["b"]))
+  return {"core.weight_ih": t(core["wx"]), "core.weight_hh": t(core["wh"]), "core.bias_ih": b, "core.bias_hh": 0 * b}
 
 
 def gae(rewards, values, dones, last_value, gamma: float, lam: float, truncated=None, final_values=None):
@@ -141,14 +190,23 @@ def adam(params, lr: float):
 
 
 class PPO:
-  """One agent trained as cleanrl's ppo.py trains: rollouts of `rollout` steps of its MuJoCo C envs (scenes: (xml,
-  geom_cls, spawn, room_type, target) each, stepped in place as mujoco_c.lean_rollout) with one batched no-grad
-  forward a step, then GAE and `learning.epochs` × `learning.minibatches` clipped PPO steps (the envs split into
-  minibatches, as jaxnav's trainer) with Adam and global-norm clipping. `env_s` and `total_s` add up where the
-  time of `update()` goes."""
+  """One agent trained as cleanrl's ppo.py (core "ff") or ppo_atari_lstm.py (core "lstm") trains: rollouts of
+  `rollout` steps of its MuJoCo C envs (scenes: (xml, geom_cls, spawn, room_type, target) each, stepped in place as
+  mujoco_c.lean_rollout) with one batched no-grad forward a step, then GAE and `learning.epochs` ×
+  `learning.minibatches` clipped PPO steps (the envs split into minibatches of whole sequences, each replayed from
+  the core state its rollout began with, as jaxnav's trainer) with Adam and global-norm clipping. `env_s` and
+  `total_s` add up where the time of `update()` goes."""
 
   def __init__(
-    self, spec: SceneSpec, scenes: list, learning: Learning, rollout: int, hidden: int, class_dim: int, seed: int = 0
+    self,
+    spec: SceneSpec,
+    scenes: list,
+    learning: Learning,
+    rollout: int,
+    hidden: int,
+    class_dim: int,
+    seed: int = 0,
+    core: str = "ff",
   ):
     torch.manual_seed(seed)
     self.learning, self.rollout, n = learning, rollout, len(scenes)
@@ -158,11 +216,13 @@ class PPO:
       env.restart()
     self.obs["target"] = np.array([s[4] for s in scenes], np.int64)
     self.num_actions = self.envs[0].action_space.n
-    self.net = ActorCritic(spec, self.num_actions, hidden, class_dim)
+    self.net = ActorCritic(spec, self.num_actions, hidden, class_dim, core)
     self.opt = adam(self.net.parameters(), learning.lr)
     self.step_obs = {k: torch.from_numpy(v) for k, v in self.obs.items()}  # the same memory, seen by torch
     self.buffer = {k: torch.zeros((rollout,) + v.shape, dtype=v.dtype) for k, v in self.step_obs.items()}
     self.prev = torch.full((n,), self.num_actions)  # 'none': every env starts an episode
+    self.start = torch.ones(n, dtype=torch.bool)
+    self.state = (torch.zeros(n, hidden), torch.zeros(n, hidden)) if core == "lstm" else None
     self.rewards, self.dones = np.zeros((rollout, n), np.float32), np.zeros((rollout, n), bool)
     self.truncated = np.zeros((rollout, n), bool)
     self.env_s = self.total_s = 0.0
@@ -172,13 +232,15 @@ class PPO:
     start = time.perf_counter()
     L, T, n = self.learning, self.rollout, len(self.envs)
     prevs, actions = torch.zeros((T, n), dtype=torch.long), torch.zeros((T, n), dtype=torch.long)
+    starts = torch.zeros((T, n), dtype=torch.bool)
     log_probs, values, finals = torch.zeros((T, n)), torch.zeros((T, n)), torch.zeros((T, n))
+    first_state = self.state  # the core state the rollout begins with: each minibatch's replay starts there
     for t in range(T):
       for k, v in self.step_obs.items():
         self.buffer[k][t].copy_(v)
-      prevs[t] = self.prev
+      prevs[t], starts[t] = self.prev, self.start
       with torch.no_grad():
-        logits, values[t] = self.net(self.step_obs, self.prev)
+        logits, values[t], self.state = self.net.step(self.step_obs, self.prev, self.state, self.start)
         actions[t] = torch.distributions.Categorical(logits=logits).sample()
         log_probs[t] = F.log_softmax(logits, -1).gather(-1, actions[t, :, None]).squeeze(-1)
       t_env = time.perf_counter()
@@ -187,17 +249,16 @@ class PPO:
         self.dones[t, i], self.truncated[t, i] = terminated or truncated, truncated
         if truncated:  # the cut-off episode's last observation, valued before the restart overwrites its row
           env.observe()
-          with torch.no_grad():
-            finals[t, i] = self.net({k: v[i : i + 1] for k, v in self.step_obs.items()}, actions[t, i : i + 1])[1][0]
+          finals[t, i] = self.final_value(i, actions[t, i : i + 1])
         if self.dones[t, i]:
           env.restart()
         else:
           env.observe()
       self.env_s += time.perf_counter() - t_env
       done = torch.from_numpy(self.dones[t])
-      self.prev = torch.where(done, self.num_actions, actions[t])
+      self.prev, self.start = torch.where(done, self.num_actions, actions[t]), done.clone()  # dones[t] is reused
     with torch.no_grad():
-      _, last_value = self.net(self.step_obs, self.prev)
+      _, last_value, _ = self.net.step(self.step_obs, self.prev, self.state, self.start)
       advantages, returns = gae(
         torch.from_numpy(self.rewards),
         values,
@@ -209,20 +270,20 @@ class PPO:
         finals,
       )
 
-    def rows(x, idx):  # a minibatch's envs, all their steps: (T, b, ...) -> (T·b, ...)
-      return x[:, idx].flatten(0, 1)
-
     for _ in range(L.epochs):
-      for idx in torch.randperm(n).view(L.minibatches, -1):
-        logits, value = self.net({k: rows(v, idx) for k, v in self.buffer.items()}, rows(prevs, idx))
+      for idx in torch.randperm(n).view(L.minibatches, -1):  # whole sequences of a minibatch's envs: (T, b, ...)
+        state = None if first_state is None else (first_state[0][idx], first_state[1][idx])
+        logits, value = self.net.unroll(
+          {k: v[:, idx] for k, v in self.buffer.items()}, prevs[:, idx], state, starts[:, idx]
+        )
         loss = ppo_loss(
           logits,
           value,
-          rows(actions, idx),
-          rows(log_probs, idx),
-          rows(values, idx),
-          rows(advantages, idx),
-          rows(returns, idx),
+          actions[:, idx],
+          log_probs[:, idx],
+          values[:, idx],
+          advantages[:, idx],
+          returns[:, idx],
           L.clip,
           L.value_coef,
           L.entropy,
@@ -232,3 +293,10 @@ class PPO:
         nn.utils.clip_grad_norm_(self.net.parameters(), L.max_grad_norm)
         self.opt.step()
     self.total_s += time.perf_counter() - start
+
+  @torch.no_grad()
+  def final_value(self, i: int, action):
+    """The value of env i's observation now (its cut-off episode's last), from its core state after the step."""
+    state = None if self.state is None else (self.state[0][i : i + 1], self.state[1][i : i + 1])
+    obs = {k: v[i : i + 1] for k, v in self.step_obs.items()}
+    return self.net.step(obs, action, state, torch.zeros(1, dtype=torch.bool))[1][0]
