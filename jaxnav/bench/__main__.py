@@ -102,6 +102,7 @@ def main(argv=None):
       ),
       ("--rounds", int, 3, "interleaved timing rounds (and brax's timed epochs)"),
       ("--pool", int, 8192, "jaxnav's training tasks (houses the auto-reset draws from; the study's)"),
+      ("--lstm-devices", int, 1, "host CPU devices of the LSTM sides (default: the default objnav config's 1)"),
       ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)"),
     ],
     repeats=0,

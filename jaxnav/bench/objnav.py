@@ -298,6 +298,7 @@ def run(args) -> dict:
     raise SpecError("objnav's PyTorch side needs torch (pip install torch, the bench extra)") from None
   try:
     devices_lib.check(d, b)
+    devices_lib.check(args.lstm_devices, b)
   except ValueError as e:
     raise SpecError(str(e)) from None
   if b % p:
@@ -311,9 +312,10 @@ def run(args) -> dict:
       raise SpecError(f"{what} of --batch {b} ({b // parts} envs) does not split into {m} PPO minibatches")
 
   calls, compiled, env, host = jaxnav_calls(cfg, spec, n, d)
-  # the study's own core (the default objnav config's LSTM) on the same batch: the same env_only serves both
-  lstm = bench_config(b, t, args.pool, "lstm")
-  lstm_calls, lstm_compiled, _, _ = jaxnav_calls(lstm, spec, n, d, env_only=False)
+  # the study's own core (the default objnav config's LSTM) on the same batch and on the default config's devices
+  # (--lstm-devices, 1: on 2 host devices its PPO update runs 2x slower, eval/bench/README.md), with its env alone
+  lstm, dl = bench_config(b, t, args.pool, "lstm"), args.lstm_devices
+  lstm_calls, lstm_compiled, _, _ = jaxnav_calls(lstm, spec, n, dl, env_only=dl != d)
   calls.update({f"{k}_lstm": call for k, call in lstm_calls.items()})
   compiled.update({f"{k}_lstm": c for k, c in lstm_compiled.items()})
   # network for network against brax: jaxnav's trainer given brax's two MLPs on brax's flat observation
@@ -365,7 +367,10 @@ def run(args) -> dict:
     "ratio_brax_same_net": round(med["jaxnav_brax_net"] / brax_median, 3),
     "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
     "jaxnav_lstm_steps_per_s": round(med["jaxnav_lstm"]),
-    "train_over_env_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["env_only"]), 3),
+    "env_only_lstm_steps_per_s": round(med["env_only_lstm" if dl != d else "env_only"]),
+    "train_over_env_lstm": round(
+      median_ratio(rates["jaxnav_lstm"], rates["env_only_lstm" if dl != d else "env_only"]), 3
+    ),
     "torch_lstm_steps_per_s": round(med["torch_lstm"]),
     "ratio_torch_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["torch_lstm"]), 3),
     "jaxnav_lstm_compile_s": round(compiled["jaxnav_lstm"], 2),
@@ -395,6 +400,7 @@ def run(args) -> dict:
     "torch_updates": args.torch_updates,
     "torch_processes": p,
     "devices": d,
+    "lstm_devices": dl,
     "pool": args.pool,
     "rounds": rounds,
     "ppo": {
