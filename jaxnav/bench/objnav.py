@@ -164,7 +164,7 @@ def brax_ppo(env, cfg: ObjNavConfig, updates: int, rounds: int) -> dict:
 
 
 # ----------------------------------------------------------------------------------------- the PyTorch peer
-def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):  # network: the trainer's Network
+def _torch_setup(spec, scenes, learning, network, rollout: int, k: int, times):
   """Worker k of the PyTorch peer: one agent on its scenes, one core, one thread; an order of n trains n updates,
   then `times` holds (env stepping s, whole updates s) since the warm-up."""
   pin(k)
@@ -316,6 +316,7 @@ def run(args) -> dict:
   # (--lstm-devices, 1: on 2 host devices its PPO update runs 2x slower, eval/bench/README.md), with its env alone
   lstm, dl = bench_config(b, t, args.pool, "lstm"), args.lstm_devices
   lstm_calls, lstm_compiled, _, _ = jaxnav_calls(lstm, spec, n, dl, env_only=dl != d)
+  lstm_env = "env_only_lstm" if dl != d else "env_only"  # the env alone on the LSTM sides' devices
   calls.update({f"{k}_lstm": call for k, call in lstm_calls.items()})
   compiled.update({f"{k}_lstm": c for k, c in lstm_compiled.items()})
   # network for network against brax: jaxnav's trainer given brax's two MLPs on brax's flat observation
@@ -367,10 +368,8 @@ def run(args) -> dict:
     "ratio_brax_same_net": round(med["jaxnav_brax_net"] / brax_median, 3),
     "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
     "jaxnav_lstm_steps_per_s": round(med["jaxnav_lstm"]),
-    "env_only_lstm_steps_per_s": round(med["env_only_lstm" if dl != d else "env_only"]),
-    "train_over_env_lstm": round(
-      median_ratio(rates["jaxnav_lstm"], rates["env_only_lstm" if dl != d else "env_only"]), 3
-    ),
+    "env_only_lstm_steps_per_s": round(med[lstm_env]),
+    "train_over_env_lstm": round(median_ratio(rates["jaxnav_lstm"], rates[lstm_env]), 3),
     "torch_lstm_steps_per_s": round(med["torch_lstm"]),
     "ratio_torch_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["torch_lstm"]), 3),
     "jaxnav_lstm_compile_s": round(compiled["jaxnav_lstm"], 2),
@@ -411,7 +410,8 @@ def run(args) -> dict:
     },
     "sides": {
       "jaxnav": "make_trainer(cfg, spec, 'ppo').run: `updates` PPO updates in one jitted chunk (core ff)",
-      "jaxnav_lstm": "the same with the objnav study's LSTM core (the default ObjNavConfig's network, hidden 64)",
+      "jaxnav_lstm": "the same with the objnav study's LSTM core (the default ObjNavConfig's network, hidden 64), on "
+      "lstm_devices devices beside the env alone on them (env_only_lstm)",
       "jaxnav_brax_net": "the same trainer with brax's networks (bench.objnav.brax_mlp_net: policy and value MLPs "
       "(64, 64), ReLU, on BraxObjectNav's flat observation): ratio_brax_same_net races trainer for trainer",
       "env_only": "the trainer's env and envs, uniform random actions, autoreset.rollout scanned in one call",

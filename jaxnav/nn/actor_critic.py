@@ -230,9 +230,8 @@ def make_actor_critic(
   def heads(params, x, g):
     """(logits (..., A), value (...)) from the core's output x (..., hidden) and the graph features g."""
     head = lambda where: jnp.concatenate([x, g], -1) if place == where else x  # noqa: E731
-    return policy_head.apply(params["policy"], head("policy")), value_head.apply(params["value"], head("critic"))[
-      ..., 0
-    ]
+    logits = policy_head.apply(params["policy"], head("policy"))
+    return logits, value_head.apply(params["value"], head("critic"))[..., 0]
 
   def apply(params, carry, obs, prev_action):
     x, g = encode(params, obs, prev_action)
