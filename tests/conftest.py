@@ -3,6 +3,7 @@ worker; a SIGINT-on-cue runner for the train CLI."""
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -78,6 +79,30 @@ def trained(tmp_path_factory, tiny_spec_file):
     return runs[task, meta]
 
   return get
+
+
+@pytest.fixture
+def two_processes():
+  """run(argv) -> ([exit status], [output]) of `python -m jaxnav.train argv` as 2 local processes over
+  jax.distributed (one CPU device each, a free localhost port for the coordinator)."""
+
+  def run(argv):
+    with socket.socket() as s:
+      s.bind(("localhost", 0))
+      port = s.getsockname()[1]
+    cmd = [sys.executable, "-m", "jaxnav.train", *argv, "--coordinator", f"localhost:{port}", "--num-processes", "2"]
+    flags = os.environ["XLA_FLAGS"].replace("device_count=2", "device_count=1")  # one device each, same flags
+    env = {**os.environ, "XLA_FLAGS": flags}
+    procs = [
+      subprocess.Popen(
+        cmd + ["--process-id", str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+      )
+      for i in (0, 1)
+    ]
+    logs = [p.communicate(timeout=600)[0] for p in procs]
+    return [p.returncode for p in procs], logs
+
+  return run
 
 
 @pytest.fixture

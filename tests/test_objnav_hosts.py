@@ -1,10 +1,5 @@
 """objnav PPO over jax.distributed: two local processes of one CPU device each train as one process of two."""
 
-import os
-import socket
-import subprocess
-import sys
-
 import jax
 import numpy as np
 from tiny import CASES
@@ -17,7 +12,7 @@ def curves(path):
     return {k: data[k] for k in data.files}
 
 
-def test_two_processes_train_like_two_devices(tiny_spec_file, tmp_path):
+def test_two_processes_train_like_two_devices(tiny_spec_file, tmp_path, two_processes):
   """The tiny objnav PPO run with its env batch over 2 devices: in 2 processes (Gloo collectives) the same
   curves as in one process, to float tolerance; process 0 writes the run."""
   assert jax.device_count() == 2  # conftest's XLA_FLAGS
@@ -25,20 +20,8 @@ def test_two_processes_train_like_two_devices(tiny_spec_file, tmp_path):
   flags += ["--eval-episodes", "0", "--c-twin-episodes", "0", "--devices", "2"]
   one, two = tmp_path / "one", tmp_path / "two"
   assert train_main(flags + ["--out", str(one)]) == 0
-  with socket.socket() as s:
-    s.bind(("localhost", 0))
-    port = s.getsockname()[1]
-  cmd = [sys.executable, "-m", "jaxnav.train", *flags, "--out", str(two)]
-  cmd += ["--coordinator", f"localhost:{port}", "--num-processes", "2"]
-  env = {**os.environ, "XLA_FLAGS": os.environ["XLA_FLAGS"].replace("device_count=2", "device_count=1")}
-  procs = [
-    subprocess.Popen(
-      cmd + ["--process-id", str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    for i in (0, 1)
-  ]
-  logs = [p.communicate(timeout=600)[0] for p in procs]
-  assert [p.returncode for p in procs] == [0, 0], logs
+  codes, logs = two_processes(flags + ["--out", str(two)])
+  assert codes == [0, 0], logs
   a, b = curves(one / "curves.npz"), curves(two / "curves.npz")
   assert a.keys() == b.keys() and a["ppo.episodes"].sum() > 0
   for k in a:

@@ -5,7 +5,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -171,41 +170,13 @@ def test_sharded_over_two_devices_equals_single_device(run, spec, tmp_path):
     np.testing.assert_allclose(a, b, atol=cfg.lr * cfg.updates)
 
 
-def test_two_processes_train_like_one(run, tmp_path):
+def test_two_processes_train_like_one(run, tmp_path, two_processes):
   """jax.distributed over two local processes (one CPU device each, Gloo collectives), the agents sharded over
   both: the same episodes as the one-process run; process 0 writes the run, process 1 nothing."""
   out = tmp_path / "two-hosts"
-  with socket.socket() as s:
-    s.bind(("localhost", 0))
-    port = s.getsockname()[1]
-  cmd = [
-    sys.executable,
-    "-m",
-    "jaxnav.train",
-    *TINY,
-    "--pretrain-steps",
-    "0",
-    "--eval-episodes",
-    "0",
-    "--devices",
-    "2",
-    "--coordinator",
-    f"localhost:{port}",
-    "--num-processes",
-    "2",
-    "--out",
-    str(out),
-  ]
-  flags = os.environ["XLA_FLAGS"].replace("device_count=2", "device_count=1")  # one device each, same flags
-  env = {**os.environ, "XLA_FLAGS": flags}
-  procs = [
-    subprocess.Popen(
-      cmd + ["--process-id", str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    for i in (0, 1)
-  ]
-  logs = [p.communicate(timeout=600)[0] for p in procs]
-  assert [p.returncode for p in procs] == [0, 0], logs
+  argv = [*TINY, "--pretrain-steps", "0", "--eval-episodes", "0", "--devices", "2", "--out", str(out)]
+  codes, logs = two_processes(argv)
+  assert codes == [0, 0], logs
   assert "process 1: training done" in logs[1]
   single, two = arrays(run / "curves.npz"), arrays(out / "curves.npz")
   np.testing.assert_array_equal(single["gcn.success"], two["gcn.success"])
