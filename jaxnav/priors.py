@@ -108,14 +108,16 @@ def close_objects(spec: SceneSpec, classes: jax.Array, depth: jax.Array, distanc
   return nearest_depth(classes, depth, num_nodes(spec)) <= distance
 
 
-def structure_update(adj: jax.Array, close: jax.Array, start: jax.Array) -> jax.Array:
-  """MGRL's online structure update: objects close at consecutive steps of one episode become neighbours (as the
-  paper states it: no count or distance threshold beyond 'close', so the graph only grows; it is frozen at
-  evaluation). adj: (N, N) 0/1; close: (T, B, N) bool; start: (T, B) bool, an episode begins at step t."""
+def structure_update(adj: jax.Array, counts: jax.Array, close: jax.Array, start: jax.Array, threshold: int = 1):
+  """MGRL's online structure update: objects close at consecutive steps of one episode become neighbours once
+  seen so `threshold` times (1: the paper's rule, no threshold beyond 'close'); the graph only grows and is frozen
+  at evaluation. adj, counts: (N, N), counts capped at the threshold; close: (T, B, N) bool; start: (T, B) bool,
+  an episode begins at step t. Returns (adj, counts)."""
   prev, now = close[:-1], close[1:] & ~start[1:, :, None]  # pairs (t − 1, t)
-  seen = jnp.einsum("tbn,tbm->nm", prev.astype(jnp.float32), now.astype(jnp.float32)) > 0
-  seen = (seen | seen.T) & ~jnp.eye(adj.shape[0], dtype=bool)
-  return jnp.maximum(adj, seen.astype(adj.dtype))
+  seen = jnp.einsum("tbn,tbm->nm", prev.astype(jnp.float32), now.astype(jnp.float32))
+  seen = (seen + seen.T) * (1 - jnp.eye(adj.shape[0], dtype=seen.dtype))
+  counts = jnp.minimum(counts + seen, threshold)
+  return jnp.maximum(adj, (counts >= threshold).astype(adj.dtype)), counts
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,6 +130,11 @@ class Priors:
   room_threshold: float = option(0.5, "an edge where two objects share this fraction of the rarer one's rooms")
   near_threshold: float = option(0.2, "an edge where a target sits beside a furniture class this often")
   min_share_of_houses: float = option(0.01, "pairs met in fewer houses than this fraction get no edge")
+  structure_count: int = option(
+    1,
+    "MGRL's structure update: a pair seen close at consecutive steps this often becomes an edge (1: the paper's rule)",
+    min=1,
+  )
 
 
 def from_houses(P: Priors, spec: SceneSpec, layouts: Layout) -> Graphs:

@@ -11,7 +11,7 @@ from tiny import tiny_spec
 from jaxnav import priors
 from jaxnav.envs.objnav import ACTIONS, ObjectNav
 from jaxnav.layout import SLOTS_PER_ROOM
-from jaxnav.nn import graph
+from jaxnav.nn import actor_critic, graph
 from jaxnav.nn.actor_critic import AGENTS, make_actor_critic
 from jaxnav.spec import default_spec
 from jaxnav.splits import layout_keys
@@ -76,10 +76,17 @@ def test_structure_update_joins_objects_close_at_consecutive_steps():
   close[2, 0, 3] = True  # 3 then 3: no self-loop
   start = np.zeros((3, 2), bool)
   start[2, 1] = True
-  new = np.asarray(priors.structure_update(adj, jnp.asarray(close), jnp.asarray(start)))
+  new, counts = priors.structure_update(adj, jnp.zeros((4, 4)), jnp.asarray(close), jnp.asarray(start))
   expected = np.asarray(adj).copy()
   expected[2, 3] = expected[3, 2] = 1.0
   np.testing.assert_array_equal(new, expected)
+  # with a count threshold of 2 the pair waits for a second sighting, which a later rollout brings
+  once, counts = priors.structure_update(adj, jnp.zeros((4, 4)), jnp.asarray(close), jnp.asarray(start), 2)
+  np.testing.assert_array_equal(once, adj)
+  assert counts[2, 3] == counts[3, 2] == 1 and counts.sum() == 2
+  twice, counts = priors.structure_update(once, counts, jnp.asarray(close), jnp.asarray(start), 2)
+  np.testing.assert_array_equal(twice, expected)
+  np.testing.assert_array_equal(counts, 2 * (expected - np.asarray(adj)))  # capped at the threshold
 
 
 def test_close_objects_reads_the_scan():
@@ -173,21 +180,22 @@ def random_obs(spec, shape, key):
 
 
 @pytest.mark.parametrize(
-  "agent, core",
+  "agent, core, target",
   [
-    ("plain", "lstm"),
-    ("plain", "ff"),
-    ("gcn_input", "lstm"),
-    ("gtn_critic", "lstm"),
-    ("gtn_policy", "lstm"),
-    ("mgrl_graph_only", "lstm"),
+    ("plain", "lstm", "cosine"),
+    ("plain", "ff", "cosine"),
+    ("plain", "lstm", "one-hot"),
+    ("gcn_input", "lstm", "cosine"),
+    ("gtn_critic", "lstm", "one-hot"),
+    ("gtn_policy", "lstm", "cosine"),
+    ("mgrl_graph_only", "lstm", "cosine"),
   ],
 )
-def test_unroll_is_apply_step_by_step(agent, core):
+def test_unroll_is_apply_step_by_step(agent, core, target):
   """The batched unroll (encoder and heads once over all steps, the recurrence scanned) gives what stepping
   `apply` through the sequence gives, the core zeroed where an episode starts."""
   spec, steps, n = default_spec(), 5, 3
-  net = make_actor_critic(spec, len(ACTIONS), hidden=16, core=core, agent=agent)
+  net = make_actor_critic(spec, len(ACTIONS), hidden=16, core=core, agent=agent, target_input=target)
   params = net.init(jax.random.key(1))
   obs = random_obs(spec, (steps, n), jax.random.key(0))
   prev = jax.random.randint(jax.random.key(3), (steps, n), 0, len(ACTIONS) + 1)
@@ -199,6 +207,28 @@ def test_unroll_is_apply_step_by_step(agent, core):
     carry, step_logits, step_value = net.apply(params, net.reset(carry, start[t]), o, prev[t])
     np.testing.assert_allclose(logits[t], step_logits, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(values[t], step_value, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("target, depends", [("cosine", True), ("one-hot", False)])
+def test_one_hot_targets_remove_the_target_cosine(monkeypatch, target, depends):
+  """With one-hot targets the network's output no longer depends on how similar the target's word is to the rays'
+  and views' classes (nor on the target's word vector): the same parameters and observations give the same
+  logits and values when those similarities and words are redrawn; with the cosine input they change."""
+  spec, n = default_spec(), 8
+  obs = random_obs(spec, (n,), jax.random.key(0))
+  classes, words, cosine = actor_critic.class_tables(spec)
+
+  def outputs(cos, target_words):
+    monkeypatch.setattr(actor_critic, "class_tables", lambda *_: (classes, target_words, cos))
+    net = make_actor_critic(spec, len(ACTIONS), hidden=16, agent="gcn_input", target_input=target)
+    params = net.init(jax.random.key(2))
+    return net.apply(params, net.initial_carry((n,)), obs, jnp.zeros(n, jnp.int32))[1:]
+
+  rng = np.random.default_rng(0)
+  other_cosine = rng.uniform(-1, 1, cosine.shape).astype(np.float32)
+  redrawn = outputs(other_cosine, rng.normal(size=words.shape).astype(np.float32))
+  same = all(np.allclose(a, b) for a, b in zip(outputs(cosine, words), redrawn))
+  assert same != depends
 
 
 @pytest.mark.parametrize("agent", AGENTS)

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tiny import tiny_config, tiny_spec
+from tiny import CASES, tiny_config, tiny_spec
 
 from jaxnav import checkpoint
 from jaxnav.algos import a2c_ppo as ac
@@ -193,6 +193,7 @@ def test_bad_input_exits_2(tmp_path, capsys):
     (["--task", "objnav", "--held-out-targets", "unicorn"], "'unicorn' is not a target"),
     (["--task", "objnav", "--lr", "0"], "--lr must be positive"),
     (["--task", "objnav", "--min-moves", "-1"], "--min-moves must be at least 0"),
+    (["--task", "objnav", "--pilot-gate", "2"], "--pilot-gate 2.0 must lie in [0, 1]"),
     (["--task", "objnav", "--min-moves", "100000"], "--min-moves 100000: none of 256 unseen houses"),
     (["--task", "objnav", "--validation-seed", "1000100"], "overlap the test houses from --unseen-seed 1000000"),
     (["--task", "objnav", "--validation-seed", "100"], "--validation-seed 100 must be at least --pool"),
@@ -294,6 +295,26 @@ def test_claims_name_identical_policies_apart_from_noise():
   assert verdicts["gcn_input > a2c"] == "identical policies"
   assert verdicts["mgrl > a2c"] == "within noise"
   assert verdicts["a2c > random"] == "holds"
+  # the same claims between the PPO runs of the same agents
+  names = {"a2c": "ppo", "gcn_input": "gcn_input_ppo", "mgrl": "mgrl_ppo", "random": "random"}
+  ppo = {split: {names[a]: v for a, v in runs.items()} for split, runs in outcomes.items()}
+  ppo_verdicts = {r["claim"]: r["unseen_scenes"]["success"]["verdict"] for r in compare.claims(ppo, "ppo")}
+  assert ppo_verdicts["gcn_input_ppo > ppo"] == "identical policies"
+  assert ppo_verdicts["mgrl_ppo > ppo"] == "within noise" and ppo_verdicts["ppo > random"] == "holds"
+
+
+def test_a_failed_pilot_gate_stops_the_comparison(tiny_spec_file, tmp_path, capsys):
+  """The first run (the plain network) scored against an unreachable gate: the graph agent after it never trains,
+  no comparison is made, and the summary and the output say why."""
+  out = tmp_path / "gated"
+  flags = ["--task", "objnav", "--spec", str(tiny_spec_file), *CASES["objnav", "none"][1], "--out", str(out)]
+  assert train_main(flags + ["--agent", "plain,gcn_input", "--pilot-gate", "1", "--c-twin-episodes", "0"]) == 0
+  summary = json.loads((out / "summary.json").read_text())
+  gate = summary["pilot_gate"]
+  assert gate["run"] == "ppo" and not gate["passed"] and gate["success"] < 1
+  assert "FAILED, no comparison is run" in capsys.readouterr().out
+  assert "claims" not in summary and "gcn_input_ppo" not in summary["run"]
+  assert (out / "pilot" / "table.md").exists() and not (out / "checkpoints" / "gcn_input_ppo.npz").exists()
 
 
 def test_a2c_can_normalise_its_advantages():

@@ -16,6 +16,10 @@ from jaxnav.nn.layers import dense, lstm, lstm_input, lstm_recur
 from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
+# How the target enters: "cosine", its word vector and each ray's and view's word-vector cosine with it (what lets
+# held-out targets be tried at all, and a semantic shortcut the papers' baselines lack); "one-hot", a one-hot
+# target and no cosine (distil-adapt's input): the rays' classes still carry their word vectors.
+TARGET_INPUTS = ("cosine", "one-hot")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
 # agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
 # only (distil-adapt's V = W1·G + W2·f) or the policy only; "plain" has no graph.
@@ -50,6 +54,12 @@ class Network:
   core: str = option("lstm", "actor-critic core", choices=CORES)
   hidden: int = option(64, "width of the encoder, the core and the heads", min=1)
   class_dim: int = option(16, "learned projection of the word vectors", min=1)
+  target: str = option(
+    "cosine",
+    "how the target enters: cosine (its word vector and each ray's and view's cosine with it) or one-hot "
+    "(distil-adapt's input: no target cosine, the semantic shortcut the graph priors would add)",
+    choices=TARGET_INPUTS,
+  )
 
 
 class ActorCritic(NamedTuple):
@@ -91,6 +101,8 @@ def make_actor_critic(
   class_dim: int = 16,
   agent: str = "plain",
   targets=None,
+  target_input: str = "cosine",
+  structure_count: int = 1,
 ) -> ActorCritic:
   """Inputs: per ray its depth, a learned projection of its class's word vector and that word's cosine with
   the target's (what lets held-out targets be tried at all); MGRL's left/front/right class bits and the best
@@ -102,11 +114,18 @@ def make_actor_critic(
   - gtn: distil-adapt: the GTN's meta-path adjacencies over the room-type channels, a GCN on each with the same
     node features, one output per node and channel, a dense layer of those;
   - mgrl: MGRL: node embeddings by its 2-layer GCN over word vectors, the distances 1 − cos to the target of the
-    nearest object seen in each of the left, front and right views; "alone" (graph-only MGRL) feeds the core
-    those three distances and the previous action only.
+    nearest object seen in each of the left, front and right views; its structure update adds a pair seen close
+    at consecutive steps once seen `structure_count` times (1: the paper's rule). "alone" (graph-only MGRL: no
+    visual features) feeds the core those three distances, the rays' depths (the geometry AI2-THOR's grid gives
+    any agent for free: a move into a wall fails there) and the previous action.
+
+  `target_input` (TARGET_INPUTS): "one-hot" drops every target cosine and gives the target as a one-hot vector.
   """
   if core not in CORES:
     raise ValueError(f"core {core!r} is unknown (choose from {', '.join(CORES)})")
+  if target_input not in TARGET_INPUTS:
+    raise ValueError(f"target input {target_input!r} is unknown (choose from {', '.join(TARGET_INPUTS)})")
+  cosine_in = target_input == "cosine"
   agent = canonical_agent(agent)
   if agent not in AGENTS:
     raise ValueError(f"agent {agent!r} is unknown (choose from {', '.join(AGENTS)})")
@@ -117,19 +136,20 @@ def make_actor_critic(
   target_node = spec.num_furniture + jnp.arange(spec.num_targets)  # (T,) node of each target
   node_words = classes[priors.FIRST_OBJECT_CLASS :, 2:]  # (N, D) word vectors
   project, target_project = dense(class_dim, bias=False), dense(class_dim, bias=False)
-  ray_unit, ray_layer, mix = dense(RAY_FEATURES), dense(hidden), dense(hidden)
+  ray_unit, ray_layer, depth_layer, mix = dense(RAY_FEATURES), dense(hidden), dense(hidden), dense(hidden)
   cell = lstm(hidden)
   policy_head, value_head = dense(num_actions), dense(1)
   graph_out = {"gcn": hidden, "gtn": hidden, "mgrl": 3, None: 0}[family]
+  num_targets = target_words.shape[0]
   if place == "alone":
-    mix_in = graph_out + num_actions + 1
+    mix_in = hidden + graph_out + num_actions + 1
   else:
     mix_in = (
       hidden
       + 3 * num_classes
-      + 3
+      + (3 if cosine_in else 0)
       + spec.num_rooms
-      + class_dim
+      + (class_dim if cosine_in else num_targets)
       + num_actions
       + 1
       + (graph_out if place == "input" else 0)
@@ -147,6 +167,8 @@ def make_actor_critic(
   def init_graph(key):
     k_net, k_out = jax.random.split(key)
     p = {"adj": jnp.zeros(prior_shape[family])}
+    if family == "mgrl":
+      p["counts"] = jnp.zeros(prior_shape[family])  # pairs seen close at consecutive steps, up to structure_count
     if family == "gcn":
       p["net"], p["readout"] = graph_net.init(k_net, class_dim), readout.init(k_out, nodes)
     elif family == "gtn":
@@ -163,15 +185,18 @@ def make_actor_critic(
       "policy": policy_head.init(ks[5], head_in("policy")),
       "value": value_head.init(ks[6], head_in("critic")),
     }
-    if place != "alone":  # graph-only MGRL sees no scan: it has no encoder
+    if place == "alone":  # graph-only MGRL sees no classes: depths only
+      params["depth"] = depth_layer.init(ks[2], rays)
+    else:
       params.update(
         {
           "project": project.init(ks[0], classes.shape[1]),
-          "target_project": target_project.init(ks[1], target_words.shape[1]),
-          "ray_unit": ray_unit.init(ks[7], class_dim + 2),
+          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + cosine_in),
           "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
         }
       )
+      if cosine_in:
+        params["target_project"] = target_project.init(ks[1], target_words.shape[1])
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
       params["core"] = cell.init(ks[4], hidden)
@@ -193,35 +218,29 @@ def make_actor_critic(
     previous = jax.nn.one_hot(prev_action, num_actions + 1)
     if place == "alone":
       g = graph_features(params["graph"], obs, None)
-      return jax.nn.relu(mix.apply(params["mix"], jnp.concatenate([g, previous], -1))), g
+      depth = jax.nn.relu(depth_layer.apply(params["depth"], obs["depth"] / max_range))
+      return jax.nn.relu(mix.apply(params["mix"], jnp.concatenate([depth, g, previous], -1))), g
     # projections of the class tables once per call, not per env: (C, e) and (T, e)
     embedded = project.apply(params["project"], classes)
     g = None if family is None else graph_features(params["graph"], obs, embedded[priors.FIRST_OBJECT_CLASS :])
-    targets = target_project.apply(params["target_project"], target_words)
     target = obs["target"]  # (...)
-    sim = cosine.T[target]  # (..., C)
     cls = obs["classes"].astype(jnp.int32)  # (..., R)
     # the ray unit on [embedded[cls], depth, cosine] is (embedded W_e)[cls] + depth w_d + cosine w_c + b: the
     # class part is a (C, RAY_FEATURES) table computed once per call and looked up per ray (exact algebra)
     w, bias = params["ray_unit"]["w"], params["ray_unit"]["b"]
-    ray = (
-      (embedded @ w[:class_dim])[cls]
-      + (obs["depth"] / max_range)[..., None] * w[class_dim]
-      + jnp.take_along_axis(sim, cls, -1)[..., None] * w[class_dim + 1]
-      + bias
-    )  # (..., R, RAY_FEATURES)
-    ray = jax.nn.relu(ray_layer.apply(params["rays"], jax.nn.relu(ray).reshape(ray.shape[:-2] + (-1,))))
+    ray = (embedded @ w[:class_dim])[cls] + (obs["depth"] / max_range)[..., None] * w[class_dim] + bias
     views = obs["views"].astype(jnp.float32)  # (..., 3, C)
-    view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
+    if cosine_in:
+      sim = cosine.T[target]  # (..., C)
+      ray = ray + jnp.take_along_axis(sim, cls, -1)[..., None] * w[class_dim + 1]  # (..., R, RAY_FEATURES)
+      view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
+      targets = target_project.apply(params["target_project"], target_words)
+      target_in = [view_sim, targets[target]]
+    else:
+      target_in = [jax.nn.one_hot(target, num_targets)]
+    ray = jax.nn.relu(ray_layer.apply(params["rays"], jax.nn.relu(ray).reshape(ray.shape[:-2] + (-1,))))
     x = jnp.concatenate(
-      [
-        ray,
-        views.reshape(views.shape[:-2] + (-1,)),
-        view_sim,
-        obs["room"].astype(jnp.float32),
-        targets[target],
-        previous,
-      ]
+      [ray, views.reshape(views.shape[:-2] + (-1,)), obs["room"].astype(jnp.float32), *target_in, previous]
       + ([g] if place == "input" else []),
       -1,
     )
@@ -271,12 +290,15 @@ def make_actor_critic(
     if family != "mgrl":
       return params
     close = priors.close_objects(spec, obs["classes"], obs["depth"], spec.sensor["visible_distance"])
-    adj = priors.structure_update(params["graph"]["adj"], close, start)
-    return {**params, "graph": {**params["graph"], "adj": adj}}
+    p = params["graph"]
+    adj, counts = priors.structure_update(p["adj"], p["counts"], close, start, structure_count)
+    return {**params, "graph": {**p, "adj": adj, "counts": counts}}
 
   return ActorCritic(init, apply, unroll, initial_carry, reset, with_prior, learn_structure)
 
 
-def from_config(n: Network, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None) -> ActorCritic:
-  """The actor-critic of shape `n` for `agent` (AGENTS)."""
-  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent, targets)
+def from_config(
+  n: Network, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None, structure_count: int = 1
+) -> ActorCritic:
+  """The actor-critic of shape `n` for `agent` (AGENTS); MGRL's structure update at `structure_count`."""
+  return make_actor_critic(spec, num_actions, n.hidden, n.core, n.class_dim, agent, targets, n.target, structure_count)

@@ -5,11 +5,17 @@ import numpy as np
 
 from jaxnav.splits import SPLITS
 from jaxnav.stats import paired, verdict
+from jaxnav.tasks.objnav.trainer import run_name
 
 # (paper, better, worse, what the paper reports). distil-adapt's numbers survive for Table 1 only (its Tables 2 and
 # 4 lost theirs in the text copy); its "A3C" row has no numbers, the ordering is its text's.
 CLAIMS = [
-  ("distil-adapt", "gtn_critic", "gcn_input", "Table 1: 43.8 vs 35.13 success, 17.27 vs 15.47 SPL"),
+  (
+    "distil-adapt",
+    "gtn_critic",
+    "gcn_input",
+    "text: the GTN critic above the scene-prior GCN (Table 1's 43.8 vs 35.13 is the full method, which adapts)",
+  ),
   ("distil-adapt", "gcn_input", "a2c", "Table 1 / text: the scene-prior GCN above plain A3C"),
   ("distil-adapt", "gtn_critic", "gtn_input", "Table 2: the graph in the critic above the graph as input"),
   ("distil-adapt", "gtn_input", "gtn_policy", "Table 2 / text: input above the policy"),
@@ -33,7 +39,7 @@ CLAIMS = [
 PAPER_TABLES = {
   "distil-adapt Table 1 (AI2-THOR, unseen scenes; success / SPL, all and L≥5)": {
     "gcn_input": "35.13 / 15.47, 22.25 / 11.37 (GCN)",
-    "gtn_critic": "43.8 / 17.27, 33.68 / 15.39 (ours)",
+    "gtn_critic": "– (the paper's full method adapts at test time: gtn_critic_savn's row)",
     "savn": "40.86 / 16.15, 28.70 / 13.91 (SAVN)",
     "gtn_critic_savn": "43.8 / 17.27, 33.68 / 15.39 (ours)",
   },
@@ -52,11 +58,20 @@ LAYOUTS = {  # our rows in each paper's layout
 SAVN_LAYOUTS = {"distil-adapt": ("random", "a2c", "gcn_input", "savn", "gtn_critic", "gtn_critic_savn")}
 
 
-def claims(outcomes: dict) -> list[dict]:
-  """The claims whose two agents were run: outcomes {split: {agent: {"success", "spl", "steps": (S, E)}}} ->
-  [{paper, claim, reported, split: {metric: {diff, ci, verdict}}}]."""
+def trained_as(agent: str, algo: str) -> str:
+  """The run that plays a claim's agent under `algo`: the claims name the papers' A2C runs ("a2c" the plain
+  network); under another algorithm the same agents' runs (run_name)."""
+  if algo == "a2c" or agent == "random":
+    return agent
+  return run_name(algo, "plain" if agent == "a2c" else agent)
+
+
+def claims(outcomes: dict, algo: str = "a2c") -> list[dict]:
+  """The claims whose two agents were run under `algo`: outcomes {split: {run: {"success", "spl", "steps": (S,
+  E)}}} -> [{paper, claim, reported, split: {metric: {diff, ci, verdict}}}]."""
   out, splits = [], [s for s in SPLITS if s in outcomes]
   for paper, better, worse, reported in CLAIMS:
+    better, worse = trained_as(better, algo), trained_as(worse, algo)
     if not splits or not all(a in outcomes[splits[0]] for a in (better, worse)):
       continue
     row = {"paper": paper, "claim": f"{better} > {worse}", "reported": reported}
@@ -93,15 +108,15 @@ def claims_table(rows: list[dict]) -> str:
   return "\n".join(lines) + "\n"
 
 
-def paper_tables(summary: dict, layouts: dict = LAYOUTS) -> str:
+def paper_tables(summary: dict, layouts: dict = LAYOUTS, algo: str = "a2c") -> str:
   """Markdown: each paper's rows (success / SPL %, per split, and L≥5 on unseen_scenes) with the paper's own
-  figures beside ours ('not run' where this run has no such agent)."""
+  figures beside ours ('not run' where this run has no such agent; under `algo`'s runs)."""
   lines, splits = [], [s for s in SPLITS if s in next(iter(summary.values()), {})]
   if "unseen_scenes" not in splits:
     return ""
   for paper, agents in layouts.items():
     lines += [
-      f"## In {paper}'s layout: success / SPL (%) on jaxnav's splits, the paper's figures beside",
+      f"## In {paper}'s layout ({algo}): success / SPL (%) on jaxnav's splits, the paper's figures beside",
       "",
       "| agent | " + " | ".join(splits) + " | L≥5 (unseen_scenes) | the paper (AI2-THOR) |",
       "|---" * (len(splits) + 3) + "|",
@@ -115,12 +130,13 @@ def paper_tables(summary: dict, layouts: dict = LAYOUTS) -> str:
         )
         or "–"
       )
-      if a in summary:
-        cells = [f"{100 * summary[a][s]['success']:.1f} / {100 * summary[a][s]['spl']:.1f}" for s in splits]
-        u = summary[a]["unseen_scenes"]
+      run = trained_as(a, algo)
+      if run in summary:
+        cells = [f"{100 * summary[run][s]['success']:.1f} / {100 * summary[run][s]['spl']:.1f}" for s in splits]
+        u = summary[run]["unseen_scenes"]
         cells.append(f"{100 * u['success_l5']:.1f} / {100 * u['spl_l5']:.1f}")
       else:
         cells = ["not run"] * (len(splits) + 1)
-      lines.append(f"| {a} | " + " | ".join(cells) + f" | {theirs} |")
+      lines.append(f"| {run} | " + " | ".join(cells) + f" | {theirs} |")
     lines.append("")
   return "\n".join(lines) + "\n"

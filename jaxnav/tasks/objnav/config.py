@@ -77,6 +77,11 @@ class ObjNavConfig(Budget):
   )
   c_twin_episodes: int = option(100, "unseen_scenes episodes per seed replayed on the MuJoCo C twin (0: skip)", min=0)
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
+  pilot_gate: float = option(
+    0.0,
+    "the first run's greedy unseen_scenes success it must reach before the other runs train and any comparison is "
+    "made (0: no gate)",
+  )
 
 
 def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
@@ -101,6 +106,10 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
       "unseen splits would share training houses"
     )
   check_splits(cfg.scenes, cfg.eval_episodes)
+  if not 0 <= cfg.pilot_gate <= 1 or (cfg.pilot_gate and "unseen_scenes" not in cfg.scenes.splits):
+    raise SpecError(f"--pilot-gate {cfg.pilot_gate} must lie in [0, 1] and needs the unseen_scenes split")
+  if cfg.pilot_gate and not cfg.eval_episodes:
+    raise SpecError("--pilot-gate needs evaluation episodes (--eval-episodes > 0)")
   if cfg.false_done > 0:
     raise SpecError(f"--false-done {cfg.false_done}: a reward for a false Done would pay for giving up (use <= 0)")
   if cfg.scenes.train_tasks not in TRAIN_TASKS:

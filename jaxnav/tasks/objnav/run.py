@@ -3,6 +3,7 @@ the batched MJX houses as resumable runs, then scored on the three splits beside
 MuJoCo C twin, the papers' orderings tested; and loading them for jaxnav.eval."""
 
 import dataclasses
+import tempfile
 import time
 from pathlib import Path
 
@@ -71,37 +72,80 @@ def run_study(cfg: ObjNavConfig, job: Job):
     f"(horizon {cfg.scenes.train_horizon})",
     flush=True,
   )
-  trained, curves, timing = {}, {}, {}
+  trained, curves, timing, gate = {}, {}, {}, None
   (job.out / "checkpoints").mkdir(exist_ok=True)
-  for name, algo, agent in runs(cfg):
+  for i, (name, algo, agent) in enumerate(runs(cfg)):
     params, curves[name], t = train_one(cfg, job, name, algo, agent, k_train, tasks)
-    if not devices.is_primary():
-      continue
-    steps = cfg.seeds * cfg.steps_per_seed
-    rate = save_trained(job, name, params, cfg, t, steps, "env steps", algo=algo, agent=agent)
+    if devices.is_primary():
+      steps = cfg.seeds * cfg.steps_per_seed
+      rate = save_trained(job, name, params, cfg, t, steps, "env steps", algo=algo, agent=agent)
+      timing[name] = {**t, "env_steps_per_s": round(rate)}
     trained[name] = (agent, params)
-    timing[name] = {**t, "env_steps_per_s": round(rate)}
+    if i == 0 and cfg.pilot_gate:
+      gate = pilot_gate(cfg, job, name, agent, params, k_eval)
+      if not gate["passed"]:
+        break
   if not devices.is_primary():
     return None, []
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
   files = []
   graphs = {}
   if any(agent != "plain" for _, _, agent in runs(cfg)):
-    grown = {n: np.asarray(p["graph"]["adj"][0]) for n, (agent, p) in trained.items() if agent.startswith("mgrl")}
+    mgrl = {n: p["graph"] for n, (agent, p) in trained.items() if agent.startswith("mgrl")}
+    grown = {n: np.asarray(g["adj"][0]) for n, g in mgrl.items()}
     plots.graph_plot(job.spec, jax.tree_util.tree_map(np.asarray, tasks.prior), grown, job.out / "graph.png")
     files.append("graph.png")
+    prior = np.asarray(tasks.prior.objects)
+    pairs = prior.shape[0] * (prior.shape[0] - 1) // 2
     graphs = {
-      "prior_edges": int(tasks.prior.objects.sum()) // 2,
+      "prior_edges": int(prior.sum()) // 2,
+      "possible_pairs": pairs,
       "room_channel_edges": [int(c.sum()) // 2 for c in np.asarray(tasks.prior.rooms)[:-1]],
-      **{f"{n}_edges_seed0": int(g.sum()) // 2 for n, g in grown.items()},
+      "structure_count": cfg.priors.structure_count,
     }
-  summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
+    for n, g in mgrl.items():  # how full the grown graph is, and how full the paper's rule (one sighting) makes it
+      paper_rule = np.maximum(prior, np.asarray(g["counts"][0]) >= 1)
+      graphs[f"{n}_edges_seed0"] = int(grown[n].sum()) // 2
+      graphs[f"{n}_paper_rule_edges_seed0"] = int(paper_rule.sum()) // 2
+      print(
+        f"[graph] {n}: {graphs[f'{n}_edges_seed0']} of {pairs} pairs are edges (seed 0; prior "
+        f"{graphs['prior_edges']}; the paper's one-sighting rule would give {graphs[f'{n}_paper_rule_edges_seed0']})",
+        flush=True,
+      )
+  if gate is not None and not gate["passed"]:  # the base learner fails the task: no comparison is run
+    summary, more = {"pilot_gate": gate}, []
+  else:
+    summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
+  if gate is not None:
+    summary["pilot_gate"] = gate
   files += more
   if graphs:
     summary["graphs"] = graphs
   curves_plot(curves, cfg.envs * cfg.rollout, job.out / "curves.png", summary.get("random", {}).get("seen_scenes"))
   summary["run"] = {"seeds": cfg.seeds, "env_steps_per_seed": cfg.steps_per_seed, **timing}
   return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
+
+
+def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) -> dict:
+  """Scores the first run on unseen_scenes (the episodes and keys the full evaluation uses, so the same figure)
+  against `cfg.pilot_gate`; prints and returns {run, success, success_ci, gate, passed}. Every process scores it
+  (all must agree to go on); process 0 writes pilot/table.md."""
+  only = dataclasses.replace(cfg, scenes=dataclasses.replace(cfg.scenes, splits=("unseen_scenes",)))
+  only = dataclasses.replace(only, c_twin_episodes=0, trajectories=0)
+  with tempfile.TemporaryDirectory() as scratch:
+    out = job.out / "pilot" if devices.is_primary() else Path(scratch)
+    out.mkdir(exist_ok=True)
+    summary, _ = report(only, job.spec, {name: (agent, params)}, key, out, layouts={})
+  score = summary[name]["unseen_scenes"]
+  gate = {"run": name, "success": score["success"], "success_ci": score["success_ci"], "gate": cfg.pilot_gate}
+  gate["passed"] = bool(score["success"] >= cfg.pilot_gate)
+  print(
+    f"[pilot gate] {name}: unseen_scenes success {100 * gate['success']:.1f} ± {100 * (gate['success_ci'] or 0):.1f} "
+    f"% against the gate of {100 * cfg.pilot_gate:.0f} %: "
+    + ("passed, the other runs train" if gate["passed"] else "FAILED, no comparison is run (fix the base learner)"),
+    flush=True,
+  )
+  return gate
 
 
 def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, player=None, layouts=compare.LAYOUTS):
@@ -178,11 +222,12 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
           f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}",
           flush=True,
         )
-  verdicts = compare.claims(paired)
+  algos = getattr(cfg, "algo", ("a2c",))  # SAVN's runs are A2C's
+  verdicts = [row for algo in algos for row in compare.claims(paired, algo)]
   text = (
     plots.table(summary, seeds, n, c_twin, rooms)
     + "\n"
-    + compare.paper_tables(summary, layouts)
+    + "".join(compare.paper_tables(summary, layouts, algo) for algo in algos)
     + (compare.claims_table(verdicts) if verdicts else "")
   )
   (out / "table.md").write_text(text)

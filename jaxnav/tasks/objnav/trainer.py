@@ -30,7 +30,8 @@ def make_env(cfg, spec: SceneSpec, horizon: int, false_done: float = 0.0) -> Obj
 
 def make_net(cfg, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None):
   """The config's actor-critic for `agent`; its Done logit starts at `cfg.done_bias` (where the config has one)."""
-  net = actor_critic.from_config(cfg.network, spec, num_actions, agent, targets)
+  count = getattr(getattr(cfg, "priors", None), "structure_count", 1)
+  net = actor_critic.from_config(cfg.network, spec, num_actions, agent, targets, count)
   bias = getattr(cfg, "done_bias", 0.0)
   if not bias:
     return net
