@@ -110,8 +110,10 @@ def main(argv=None):
   command(
     sub,
     "graph-agents",
-    "A2C training env steps/s of each graph agent vs the plain network; the GTN layer vs PyTorch",
+    "training env steps/s of each graph agent vs the plain network (A2C or PPO); the GTN layer vs PyTorch",
     [
+      ("--algo", str, "ppo", "the training algorithm timed: a2c or ppo (the recipe's)"),
+      ("--target", str, "one-hot", "how the target enters the network: cosine or one-hot (the recipe's)"),
       (
         "--agents",
         _names,
@@ -121,7 +123,7 @@ def main(argv=None):
       ("--batch", int, 128, "envs per seed (the recipe's)"),
       ("--rollout", int, 20, "env steps per rollout (T)"),
       ("--seeds", int, 3, "seeds trained together (the recipe's)"),
-      ("--updates", int, 5, "A2C updates per timed jitted chunk"),
+      ("--updates", int, 5, "updates per timed jitted chunk"),
       ("--rounds", int, 3, "interleaved timing rounds"),
       ("--gtn-repeats", int, 10, "interleaved rounds of the GTN layer's timing"),
       ("--pool", int, 256, "training tasks (houses the auto-reset draws from)"),

@@ -1,6 +1,6 @@
 """`python -m jaxnav.bench graph-agents`: what a graph prior costs in training, and distil-adapt's GTN layer vs PyTorch.
 
-1. Training env steps/s of every agent (jaxnav's A2C trainer, the recipe's LSTM network) in interleaved rounds
+1. Training env steps/s of every agent (jaxnav's A2C or PPO trainer, the recipe's LSTM network) in interleaved rounds
    of jitted chunks on the same envs, each relative to `plain` (no graph): `overhead_<agent>`.
 2. The GTN layer (meta-path adjacencies, the per-channel GCN, one output per node) forward + backward on one
    training batch (envs × rollout samples): jaxnav's `nn.graph.gtn` under jit vs a PyTorch GTN written as the
@@ -19,24 +19,32 @@ import numpy as np
 from jaxnav import devices as devices_lib
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.nn import graph
-from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH, canonical_agent
+from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH, TARGET_INPUTS, canonical_agent
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
 from jaxnav.tasks.objnav.run import state_sharding
 from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 
 
-def bench_config(envs: int, rollout: int, pool: int, seeds: int) -> ObjNavConfig:
-  """The recipe's training (A2C, the default LSTM network) on a smaller pool."""
+def bench_config(
+  envs: int, rollout: int, pool: int, seeds: int, algo: str = "ppo", target: str = "one-hot"
+) -> ObjNavConfig:
+  """The recipe's training (`algo`, the default LSTM network with the recipe's target input) on a smaller pool."""
   cfg = ObjNavConfig()
   return dataclasses.replace(
-    cfg, algo=("a2c",), seeds=seeds, envs=envs, rollout=rollout, scenes=dataclasses.replace(cfg.scenes, pool=pool)
+    cfg,
+    algo=(algo,),
+    seeds=seeds,
+    envs=envs,
+    rollout=rollout,
+    network=dataclasses.replace(cfg.network, target=target),
+    scenes=dataclasses.replace(cfg.scenes, pool=pool),
   )
 
 
 def training_call(cfg: ObjNavConfig, spec: SceneSpec, agent: str, updates: int, d: int):
-  """(call running `updates` A2C updates of every seed from the same state, compile s, the training Tasks)."""
-  trainer = make_trainer(cfg, spec, "a2c", shards=d, agent=agent)
+  """(call running `updates` updates of every seed from the same state, compile s, the training Tasks)."""
+  trainer = make_trainer(cfg, spec, cfg.algo[0], shards=d, agent=agent)
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   pinned = {}
@@ -110,11 +118,13 @@ def run(args) -> dict:
       f"--agents must name plain and known agents (unknown: {', '.join(unknown) or 'none'}; choose from "
       f"{', '.join(AGENTS)})"
     )
-  try:
-    devices_lib.check(d, b)
+  if args.algo not in ("a2c", "ppo") or args.target not in TARGET_INPUTS:
+    raise SpecError(f"--algo must be a2c or ppo and --target one of {', '.join(TARGET_INPUTS)}")
+  cfg = bench_config(b, t, args.pool, args.seeds, args.algo, args.target)
+  try:  # PPO's minibatches split each device's envs
+    devices_lib.check(d, b // (cfg.learning.minibatches if args.algo == "ppo" else 1))
   except ValueError as e:
     raise SpecError(str(e)) from None
-  cfg = bench_config(b, t, args.pool, args.seeds)
 
   # ---------------- 1. training throughput per agent, interleaved rounds
   calls, compiled, tasks = {}, {}, None
@@ -146,6 +156,8 @@ def run(args) -> dict:
   gtn_rates = interleaved_rates(timed, max(rounds, args.gtn_repeats))
   out = {
     "benchmark": "graph-agents",
+    "algo": args.algo,
+    "target": args.target,
     "agents": list(agents),
     "envs": b,
     "rollout": t,
@@ -160,7 +172,7 @@ def run(args) -> dict:
     "gtn_jaxnav_samples_per_s": round(statistics.median(gtn_rates["jaxnav"])),
     "gtn_jaxnav_compile_s": round(gtn_compile_s, 2),
     "rates": {a: [round(r) for r in v] for a, v in {**rates, **{f"gtn_{k}": v for k, v in gtn_rates.items()}}.items()},
-    "note": "overheads: medians of each round's ratio to a2c (env steps/s, the same envs and chunk); the GTN: "
+    "note": "overheads: medians of each round's ratio to plain (env steps/s, the same envs and chunk); the GTN: "
     "forward + backward samples/s, medians over interleaved rounds; a shared, noisy host",
     "host": {"cpus": os.cpu_count(), "jax": jax.__version__},
   }

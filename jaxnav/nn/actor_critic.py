@@ -228,22 +228,23 @@ def make_actor_critic(
     # the ray unit on [embedded[cls], depth, cosine] is (embedded W_e)[cls] + depth w_d + cosine w_c + b: the
     # class part is a (C, RAY_FEATURES) table computed once per call and looked up per ray (exact algebra)
     w, bias = params["ray_unit"]["w"], params["ray_unit"]["b"]
-    ray = (embedded @ w[:class_dim])[cls] + (obs["depth"] / max_range)[..., None] * w[class_dim] + bias
+    ray = (embedded @ w[:class_dim])[cls] + (obs["depth"] / max_range)[..., None] * w[class_dim]
     views = obs["views"].astype(jnp.float32)  # (..., 3, C)
     if cosine_in:
       sim = cosine.T[target]  # (..., C)
-      ray = ray + jnp.take_along_axis(sim, cls, -1)[..., None] * w[class_dim + 1]  # (..., R, RAY_FEATURES)
-      view_sim = jnp.max(views * sim[..., None, :] - (1 - views), -1)  # (..., 3): −1 where a view sees nothing
-      targets = target_project.apply(params["target_project"], target_words)
-      target_in = [view_sim, targets[target]]
+      ray = ray + jnp.take_along_axis(sim, cls, -1)[..., None] * w[class_dim + 1]
+      view_sim = [jnp.max(views * sim[..., None, :] - (1 - views), -1)]  # (..., 3): −1 where a view sees nothing
+      target_in = target_project.apply(params["target_project"], target_words)[target]
     else:
-      target_in = [jax.nn.one_hot(target, num_targets)]
-    ray = jax.nn.relu(ray_layer.apply(params["rays"], jax.nn.relu(ray).reshape(ray.shape[:-2] + (-1,))))
+      view_sim, target_in = [], jax.nn.one_hot(target, num_targets)
+    ray = jax.nn.relu(ray + bias)  # (..., R, RAY_FEATURES)
+    ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
+    room = obs["room"].astype(jnp.float32)
     x = jnp.concatenate(
-      [ray, views.reshape(views.shape[:-2] + (-1,)), obs["room"].astype(jnp.float32), *target_in, previous]
+      [ray, views.reshape(views.shape[:-2] + (-1,)), *view_sim, room, target_in, previous]
       + ([g] if place == "input" else []),
       -1,
-    )
+    )  # the order of the checkpoints made before one-hot targets
     return jax.nn.relu(mix.apply(params["mix"], x)), g
 
   def heads(params, x, g):
