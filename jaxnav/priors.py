@@ -114,8 +114,10 @@ def structure_update(adj: jax.Array, counts: jax.Array, close: jax.Array, start:
   at evaluation. adj, counts: (N, N), counts capped at the threshold; close: (T, B, N) bool; start: (T, B) bool,
   an episode begins at step t. Returns (adj, counts)."""
   prev, now = close[:-1], close[1:] & ~start[1:, :, None]  # pairs (t − 1, t)
-  seen = jnp.einsum("tbn,tbm->nm", prev.astype(jnp.float32), now.astype(jnp.float32))
-  seen = (seen + seen.T) * (1 - jnp.eye(adj.shape[0], dtype=seen.dtype))
+  one_way = jnp.einsum("tbn,tbm->nm", prev.astype(jnp.float32), now.astype(jnp.float32))
+  both = (prev & now).astype(jnp.float32)  # close at both steps: n then m and m then n are one sighting
+  seen = one_way + one_way.T - jnp.einsum("tbn,tbm->nm", both, both)  # sightings per (step, env) of each pair
+  seen = seen * (1 - jnp.eye(adj.shape[0], dtype=seen.dtype))
   counts = jnp.minimum(counts + seen, threshold)
   return jnp.maximum(adj, (counts >= threshold).astype(adj.dtype)), counts
 

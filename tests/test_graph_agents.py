@@ -87,6 +87,10 @@ def test_structure_update_joins_objects_close_at_consecutive_steps():
   twice, counts = priors.structure_update(once, counts, jnp.asarray(close), jnp.asarray(start), 2)
   np.testing.assert_array_equal(twice, expected)
   np.testing.assert_array_equal(counts, 2 * (expected - np.asarray(adj)))  # capped at the threshold
+  # two objects close at both steps of one env: one sighting of the pair, not two
+  both = jnp.ones((2, 1, 2), bool)
+  _, counts = priors.structure_update(jnp.zeros((2, 2)), jnp.zeros((2, 2)), both, jnp.zeros((2, 1), bool), 5)
+  np.testing.assert_array_equal(counts, [[0, 1], [1, 0]])
 
 
 def test_close_objects_reads_the_scan():

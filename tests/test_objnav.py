@@ -301,6 +301,9 @@ def test_claims_name_identical_policies_apart_from_noise():
   ppo_verdicts = {r["claim"]: r["unseen_scenes"]["success"]["verdict"] for r in compare.claims(ppo, "ppo")}
   assert ppo_verdicts["gcn_input_ppo > ppo"] == "identical policies"
   assert ppo_verdicts["mgrl_ppo > ppo"] == "within noise" and ppo_verdicts["ppo > random"] == "holds"
+  # seeds for a ± 3-point half-width from the spread measured: ±5 points over 4 seeds is sd 5·2/3.18 = 3.14,
+  # (1.96 · 3.14 / 3)² = 4.2 -> 5 seeds; none from one seed (its interval is over episodes)
+  assert compare.seeds_needed(0.05, 4) == 5 and compare.seeds_needed(0.02, 1) is None
 
 
 def test_a_failed_pilot_gate_stops_the_comparison(tiny_spec_file, tmp_path, capsys):

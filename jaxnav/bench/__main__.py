@@ -122,7 +122,7 @@ def main(argv=None):
       ),
       ("--batch", int, 128, "envs per seed (the recipe's)"),
       ("--rollout", int, 20, "env steps per rollout (T)"),
-      ("--seeds", int, 3, "seeds trained together (the recipe's)"),
+      ("--seeds", int, 4, "seeds trained together (the recipe's)"),
       ("--updates", int, 5, "updates per timed jitted chunk"),
       ("--rounds", int, 3, "interleaved timing rounds"),
       ("--gtn-repeats", int, 10, "interleaved rounds of the GTN layer's timing"),

@@ -121,10 +121,9 @@ def run(args) -> dict:
   if args.algo not in ("a2c", "ppo") or args.target not in TARGET_INPUTS:
     raise SpecError(f"--algo must be a2c or ppo and --target one of {', '.join(TARGET_INPUTS)}")
   cfg = bench_config(b, t, args.pool, args.seeds, args.algo, args.target)
-  try:  # PPO's minibatches split each device's envs
-    devices_lib.check(d, b // (cfg.learning.minibatches if args.algo == "ppo" else 1))
-  except ValueError as e:
-    raise SpecError(str(e)) from None
+  m = cfg.learning.minibatches if args.algo == "ppo" else 1
+  if b % (d * m):  # PPO's minibatches split each device's envs
+    raise SpecError(f"--batch {b} does not split into {m} minibatch(es) on each of {d} device(s)")
 
   # ---------------- 1. training throughput per agent, interleaved rounds
   calls, compiled, tasks = {}, {}, None

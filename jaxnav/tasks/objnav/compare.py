@@ -4,7 +4,7 @@ and seeds, their 95 % intervals and a verdict in words; the tables in distil-ada
 import numpy as np
 
 from jaxnav.splits import SPLITS
-from jaxnav.stats import paired, verdict
+from jaxnav.stats import T_975, paired, verdict
 from jaxnav.tasks.objnav.trainer import run_name
 
 # (paper, better, worse, what the paper reports). distil-adapt's numbers survive for Table 1 only (its Tables 2 and
@@ -81,9 +81,20 @@ def claims(outcomes: dict, algo: str = "a2c") -> list[dict]:
       same = all(np.array_equal(a[k], b[k]) for k in a)  # every paired episode alike, to its length
       for metric in ("success", "spl"):
         mean, half = paired(a[metric], b[metric])
-        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a[metric].shape[0], same)}
+        seeds = a[metric].shape[0]
+        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, seeds, same)}
+        row[split][metric]["seeds_for_3_points"] = seeds_needed(half, seeds)
     out.append(row)
   return out
+
+
+def seeds_needed(half: float | None, seeds: int, target: float = 0.03) -> int | None:
+  """Seeds that would bring a paired difference's 95 % half-width to `target` at the spread its `seeds` showed,
+  n = (1.96 sd / target)² (None with one seed, whose interval is over episodes; at least 2)."""
+  if seeds < 2 or half is None:
+    return None
+  sd = half * np.sqrt(seeds) / T_975.get(seeds - 1, 1.96)
+  return max(2, int(np.ceil((1.96 * sd / target) ** 2)))
 
 
 def _pct(x, ci=None) -> str:
@@ -95,15 +106,16 @@ def claims_table(rows: list[dict]) -> str:
   lines = [
     "## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width, points)",
     "",
-    "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | the paper |",
-    "|---|---|---|---|---|---|---|",
+    "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | seeds for ± 3 (success) | the paper |",
+    "|---|---|---|---|---|---|---|---|",
   ]
   for r in rows:
     for split in (s for s in SPLITS if s in r):
       s, p = r[split]["success"], r[split]["spl"]
       lines.append(
         f"| {r['paper']} | {r['claim']} | {split} | {_pct(s['diff'], s['ci'])} | "
-        f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {r['reported']} |"
+        f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {s.get('seeds_for_3_points') or '–'} | "
+        f"{r['reported']} |"
       )
   return "\n".join(lines) + "\n"
 

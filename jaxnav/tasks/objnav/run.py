@@ -118,6 +118,7 @@ def run_study(cfg: ObjNavConfig, job: Job):
     summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
   if gate is not None:
     summary["pilot_gate"] = gate
+    files.append("pilot/")
   files += more
   if graphs:
     summary["graphs"] = graphs
@@ -138,7 +139,7 @@ def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) 
     summary, _ = report(only, job.spec, {name: (agent, params)}, key, out, layouts={})
   score = summary[name]["unseen_scenes"]
   gate = {"run": name, "success": score["success"], "success_ci": score["success_ci"], "gate": cfg.pilot_gate}
-  gate["passed"] = bool(score["success"] >= cfg.pilot_gate)
+  gate["passed"] = not devices.any_process(bool(score["success"] < cfg.pilot_gate))  # every process the same
   print(
     f"[pilot gate] {name}: unseen_scenes success {100 * gate['success']:.1f} ± {100 * (gate['success_ci'] or 0):.1f} "
     f"% against the gate of {100 * cfg.pilot_gate:.0f} %: "
