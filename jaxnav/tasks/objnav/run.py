@@ -112,10 +112,8 @@ def run_study(cfg: ObjNavConfig, job: Job):
         f"{graphs['prior_edges']}; the paper's one-sighting rule would give {graphs[f'{n}_paper_rule_edges_seed0']})",
         flush=True,
       )
-  if gate is not None and not gate["passed"]:  # the base learner fails the task: no comparison is run
-    summary, more = {"pilot_gate": gate}, []
-  else:
-    summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
+  failed = gate is not None and not gate["passed"]  # the base learner fails the task: no comparison is run
+  summary, more = report(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes and not failed else ({}, [])
   if gate is not None:
     summary["pilot_gate"] = gate
     files.append("pilot/")
