@@ -191,6 +191,7 @@ def random_obs(spec, shape, key):
     ("plain", "lstm", "one-hot"),
     ("gcn_input", "lstm", "cosine"),
     ("gtn_critic", "lstm", "one-hot"),
+    ("plain", "lstm", "match"),
     ("gtn_policy", "lstm", "cosine"),
     ("mgrl_graph_only", "lstm", "cosine"),
   ],
@@ -213,11 +214,12 @@ def test_unroll_is_apply_step_by_step(agent, core, target):
     np.testing.assert_allclose(values[t], step_value, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("target, depends", [("cosine", True), ("one-hot", False)])
+@pytest.mark.parametrize("target, depends", [("cosine", True), ("one-hot", False), ("match", False)])
 def test_one_hot_targets_remove_the_target_cosine(monkeypatch, target, depends):
-  """With one-hot targets the network's output no longer depends on how similar the target's word is to the rays'
-  and views' classes (nor on the target's word vector): the same parameters and observations give the same
-  logits and values when those similarities and words are redrawn; with the cosine input they change."""
+  """With one-hot targets (and the learned match) the network's output no longer depends on how similar the
+  target's word is to the rays' and views' classes (nor on the target's word vector): the same parameters and
+  observations give the same logits and values when those similarities and words are redrawn; with the cosine
+  input they change."""
   spec, n = default_spec(), 8
   obs = random_obs(spec, (n,), jax.random.key(0))
   classes, words, cosine = actor_critic.class_tables(spec)

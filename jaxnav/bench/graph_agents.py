@@ -27,7 +27,7 @@ from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
 
 
 def bench_config(
-  envs: int, rollout: int, pool: int, seeds: int, algo: str = "ppo", target: str = "one-hot"
+  envs: int, rollout: int, pool: int, seeds: int, algo: str = "ppo", target: str = "match"
 ) -> ObjNavConfig:
   """The recipe's training (`algo`, the default LSTM network with the recipe's target input) on a smaller pool."""
   cfg = ObjNavConfig()

@@ -18,8 +18,10 @@ from jaxnav.spec import SceneSpec
 CORES = ("lstm", "ff")
 # How the target enters: "cosine", its word vector and each ray's and view's word-vector cosine with it (what lets
 # held-out targets be tried at all, and a semantic shortcut the papers' baselines lack); "one-hot", a one-hot
-# target and no cosine (distil-adapt's input): the rays' classes still carry their word vectors.
-TARGET_INPUTS = ("cosine", "one-hot")
+# target and no cosine (distil-adapt's input): the rays' classes still carry their word vectors; "match", a
+# one-hot target and, where the cosine was, a learned match: a free embedding per target (no word vector) dotted
+# with each class's projection, so which classes go with a target is learnt from reward, not given.
+TARGET_INPUTS = ("cosine", "one-hot", "match")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
 # agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
 # only (distil-adapt's V = W1·G + W2·f) or the policy only; "plain" has no graph.
@@ -57,7 +59,8 @@ class Network:
   target: str = option(
     "cosine",
     "how the target enters: cosine (its word vector and each ray's and view's cosine with it) or one-hot "
-    "(distil-adapt's input: no target cosine, the semantic shortcut the graph priors would add)",
+    "(distil-adapt's input: no target cosine, the semantic shortcut the graph priors would add) or match (one-hot, "
+    "and a learned target-class match where the cosine was)",
     choices=TARGET_INPUTS,
   )
 
@@ -119,13 +122,15 @@ def make_actor_critic(
     visual features) feeds the core those three distances, the rays' depths (the geometry AI2-THOR's grid gives
     any agent for free: a move into a wall fails there) and the previous action.
 
-  `target_input` (TARGET_INPUTS): "one-hot" drops every target cosine and gives the target as a one-hot vector.
+  `target_input` (TARGET_INPUTS): "one-hot" drops every target cosine and gives the target as a one-hot vector;
+  "match" gives it one-hot too and puts a learned target–class score where each cosine was.
   """
   if core not in CORES:
     raise ValueError(f"core {core!r} is unknown (choose from {', '.join(CORES)})")
   if target_input not in TARGET_INPUTS:
     raise ValueError(f"target input {target_input!r} is unknown (choose from {', '.join(TARGET_INPUTS)})")
   cosine_in = target_input == "cosine"
+  scored = target_input != "one-hot"  # a per-ray and per-view target score: the given cosine or a learned match
   agent = canonical_agent(agent)
   if agent not in AGENTS:
     raise ValueError(f"agent {agent!r} is unknown (choose from {', '.join(AGENTS)})")
@@ -147,7 +152,7 @@ def make_actor_critic(
     mix_in = (
       hidden
       + 3 * num_classes
-      + (3 if cosine_in else 0)
+      + (3 if scored else 0)
       + spec.num_rooms
       + (class_dim if cosine_in else num_targets)
       + num_actions
@@ -191,12 +196,14 @@ def make_actor_critic(
       params.update(
         {
           "project": project.init(ks[0], classes.shape[1]),
-          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + cosine_in),
+          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + scored),
           "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
         }
       )
       if cosine_in:
         params["target_project"] = target_project.init(ks[1], target_words.shape[1])
+      elif scored:  # (T, class_dim), drawn like a layer's weights: no word vector, no prior
+        params["target_match"] = jax.random.normal(ks[1], (num_targets, class_dim)) / jnp.sqrt(class_dim)
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
       params["core"] = cell.init(ks[4], hidden)
@@ -230,13 +237,17 @@ def make_actor_critic(
     w, bias = params["ray_unit"]["w"], params["ray_unit"]["b"]
     ray = (embedded @ w[:class_dim])[cls] + (obs["depth"] / max_range)[..., None] * w[class_dim]
     views = obs["views"].astype(jnp.float32)  # (..., 3, C)
-    if cosine_in:
-      sim = cosine.T[target]  # (..., C)
+    if scored:
+      match = cosine.T if cosine_in else jnp.tanh(params["target_match"] @ embedded.T)  # (T, C), in [−1, 1]
+      sim = match[target]  # (..., C)
       ray = ray + jnp.take_along_axis(sim, cls, -1)[..., None] * w[class_dim + 1]
       view_sim = [jnp.max(views * sim[..., None, :] - (1 - views), -1)]  # (..., 3): −1 where a view sees nothing
+    else:
+      view_sim = []
+    if cosine_in:
       target_in = target_project.apply(params["target_project"], target_words)[target]
     else:
-      view_sim, target_in = [], jax.nn.one_hot(target, num_targets)
+      target_in = jax.nn.one_hot(target, num_targets)
     ray = jax.nn.relu(ray + bias)  # (..., R, RAY_FEATURES)
     ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
     room = obs["room"].astype(jnp.float32)
