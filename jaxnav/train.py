@@ -98,7 +98,8 @@ def parse(argv):
   name, meta, task, resume, resumed = choose(argv)
   p = parser(name, meta, task)
   saved = {}
-  if resume:  # the run's settings become the defaults; a flag that changes one is refused below
+  if resume:  # the run's settings become the defaults; a flag that changes one is refused below, but for the
+    # evaluation settings (task.evaluation): a finished run resumed with other ones is scored again with them
     actions = {a.dest: a for a in p._actions}
     saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
     if owns_agent(task) and saved.get("agent") == "actor_critic":
@@ -110,7 +111,7 @@ def parse(argv):
     p.set_defaults(**saved)
   args = p.parse_args(argv)
   if resume:
-    changed = [k for k, v in saved.items() if getattr(args, k) != v]
+    changed = [k for k, v in saved.items() if getattr(args, k) != v and k not in task.evaluation]
     if args.config or changed:
       what = "--config" if args.config else f"{flag(changed[0])} {getattr(args, changed[0])}"
       fail(f"--resume {resume}: {what} differs from the run's config.json; a resumed run keeps its config")
@@ -164,7 +165,8 @@ def main(argv=None) -> int:
     return 2
   primary = devices.is_primary()
   if primary:
-    if not run.resume:  # a resumed run keeps the config.json it was started with
+    resolved = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    if not run.resume or saved_config(run.resume).get("resolved") != resolved:  # new, or rescored otherwise
       (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2) + "\n")
     print(
       f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} -> {out}",

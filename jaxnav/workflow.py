@@ -59,6 +59,7 @@ class Task(NamedTuple):
     None  # (cfg) -> (count, noun): the batch --devices and the multi-host flags shard; None: one device
   )
   checkpoints: Callable = None  # (cfg) -> [(name, cfg)]: its resumable checkpoints, for --resume's checks
+  evaluation: tuple = ()  # config fields only the scoring after training reads: a resumed run may change them
   load: Callable = None  # (path, spec) -> trained, for jaxnav.eval (CheckpointError if foreign)
   evaluate: Callable = None  # (trained, spec, episodes | None, seed | None, out) -> (summary, files)
 
@@ -114,6 +115,9 @@ def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> 
     have = {k: meta.get(k) for k in want}
     if isinstance(have["config"], dict):  # written before some fields were grouped: compare as grouped now
       have["config"] = regroup(type(c), c, have["config"])
+    for config in (have["config"], want["config"]):  # the training is the same whatever its scoring
+      for k in task.evaluation if isinstance(config, dict) else ():
+        config.pop(k, None)
     if have != want:
       diff = sorted(_differences(have.get("config") or {}, want["config"]))
       diff += [k for k in want if k != "config" and have[k] != want[k]]

@@ -2,6 +2,7 @@
 compilation per chunk size, the CLIs on a tiny run (train, eval, bad input)."""
 
 import json
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -360,6 +361,23 @@ def test_eval_scores_another_set_of_unseen_houses(trained, tmp_path, capsys):
     overridden(KeysConfig(), "keys", unseen_seed=5)
   with pytest.raises(SpecError, match="--min-moves must be at least 0"):
     overridden(tiny_config(), "objnav", min_moves=-3)
+
+
+def test_a_finished_run_resumed_with_other_evaluation_settings_is_scored_again(trained, tmp_path, capsys):
+  """--resume of a finished run may change its evaluation settings alone: nothing trains again, the scores and the
+  training timings are the run's (here one trajectory drawn instead of two) and config.json records the change;
+  any other setting is still refused."""
+  _, out = trained("objnav", "none")
+  again = tmp_path / "again"
+  shutil.copytree(out, again)
+  assert train_main(["--resume", str(again), "--trajectories", "1"]) == 0
+  assert "resuming at update" in capsys.readouterr().out
+  first, second = (json.loads((d / "summary.json").read_text()) for d in (out, again))
+  assert second["ppo"] == first["ppo"] and second["run"] == first["run"]
+  assert json.loads((again / "config.json").read_text())["resolved"]["trajectories"] == 1
+  with pytest.raises(SystemExit) as e:
+    train_main(["--resume", str(again), "--lr", "0.5"])
+  assert e.value.code == 2 and "--lr 0.5 differs" in capsys.readouterr().err
 
 
 def test_done_bias_starts_the_done_logit_there():

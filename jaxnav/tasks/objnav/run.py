@@ -277,6 +277,7 @@ STUDY = Task(
   if "ppo" in cfg.algo
   else (cfg.envs, "envs per seed"),
   checkpoints=checkpoints,
+  evaluation=("eval_episodes", "c_twin_episodes", "trajectories"),
   load=load,
   evaluate=evaluate,
 )
