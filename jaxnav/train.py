@@ -6,7 +6,6 @@ and DIR/summary.json (plus the task's plots and tables) and says where they went
 
 import argparse
 import contextlib
-import dataclasses
 import json
 import os
 import sys
@@ -30,7 +29,7 @@ from jaxnav.nn.actor_critic import canonical_agent
 from jaxnav.progress import RunLog
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
-from jaxnav.workflow import RUN_CONTROL, Job, RunConfig, check_resume, run_dir
+from jaxnav.workflow import RUN_CONTROL, Job, RunConfig, check_resume, run_dir, write_config
 
 PROG = "python -m jaxnav.train"
 NAMES = sorted({name for name, _ in TASKS})
@@ -98,15 +97,14 @@ def parse(argv):
   name, meta, task, resume, resumed = choose(argv)
   p = parser(name, meta, task)
   saved = {}
-  if resume:  # the run's settings become the defaults; a flag that changes one is refused below, but for the
-    # evaluation settings (task.evaluation): a finished run resumed with other ones is scored again with them
+  if resume:  # the run's settings become the defaults; a flag changing one is refused below (task.evaluation's aside)
     actions = {a.dest: a for a in p._actions}
     saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
     if owns_agent(task) and saved.get("agent") == "actor_critic":
       saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
-      if (v is None) != (default is None) or default is not None and not isinstance(v, type(default)):
+      if not isinstance(v, (str, type(None)) if default is None else type(default)):  # None: optional, e.g. --spec
         fail(f"--resume {resume}: its config.json was written by another version of jaxnav ({k} = {v!r})")
     p.set_defaults(**saved)
   args = p.parse_args(argv)
@@ -165,9 +163,7 @@ def main(argv=None) -> int:
     return 2
   primary = devices.is_primary()
   if primary:
-    resolved = json.loads(json.dumps(dataclasses.asdict(cfg)))
-    if not run.resume or saved_config(run.resume).get("resolved") != resolved:  # new, or rescored otherwise
-      (out / "config.json").write_text(json.dumps({**vars(args), "resolved": dataclasses.asdict(cfg)}, indent=2) + "\n")
+    write_config(out, vars(args), cfg, saved_config(run.resume) if run.resume else None, task.evaluation)
     print(
       f"jaxnav.train: {name} with agent {args.agent}{f' ({args.meta})' if args.meta != 'none' else ''} -> {out}",
       flush=True,

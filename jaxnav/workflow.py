@@ -105,6 +105,15 @@ def resume_meta(job_task: str, run: RunConfig, name: str, cfg) -> dict:
   )
 
 
+def write_config(out: Path, flags: dict, cfg, saved: dict | None, evaluation: tuple) -> None:
+  """DIR/config.json: a new run's flags and resolved config; a resumed run (`saved`, its config.json) keeps its
+  own, but for the evaluation settings it was resumed with (the task's `evaluation` fields)."""
+  resolved = json.loads(json.dumps(dataclasses.asdict(cfg)))
+  if saved is None or saved.get("resolved") != resolved:
+    base = flags if saved is None else {**saved, **{k: flags[k] for k in evaluation}}
+    (out / "config.json").write_text(json.dumps({**base, "resolved": resolved}, indent=2) + "\n")
+
+
 def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> None:
   """Refuses (CheckpointError) resumable checkpoints in `out` that another config or seed wrote."""
   for name, c in task.checkpoints(cfg):

@@ -13,9 +13,11 @@ os.environ.setdefault("JAXNAV_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxnav-te
 # Two host CPU devices, so the sharded runs can be checked against single-device ones in the same process
 # (everything else runs on device 0 as usual). The tests' programs are small and most of their time is XLA
 # compiling them: LLVM's optimisation level 0 compiles in ~0.6x the time (the subprocesses and notebook kernels
-# inherit it).
+# inherit it), and XLA's older CPU emitters instead of its fusion emitters in ~0.7x of that again (the tiny objnav
+# A2C chunk: 26 s -> 18 s here).
 os.environ["XLA_FLAGS"] = (
-  os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2 --xla_backend_optimization_level=0"
+  os.environ.get("XLA_FLAGS", "")
+  + " --xla_force_host_platform_device_count=2 --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 )
 
 import jax  # noqa: E402

@@ -130,22 +130,20 @@ def tiny():
   return spec, cfg, trainer, tasks
 
 
-def test_chunks_compile_once_per_size(tiny):
-  """fit reuses one compiled program for every chunk of the same length: the trainer is traced once per size."""
+def test_chunks_compile_once_per_size_and_a_resumed_chunk_ends_where_the_run_does(tiny, tmp_path):
+  """fit reuses one compiled program for every chunk of the same length (the trainer is traced once per size);
+  the objnav state (LSTM carries, typed keys, the env batch) round-trips through a resumable checkpoint, and the
+  chunk after it ends bitwise where the uninterrupted run does (the pool is rebuilt, not saved)."""
   spec, cfg, trainer, tasks = tiny
-  traces = []
+  traces, programs = [], {}
 
-  def run(state, n, tasks):
+  def chunk(s, n, t):
     traces.append(n)
-    return trainer.run(state, n, tasks)
+    s, c = trainer.run(s, n, t)
+    return s, {k: c[k] for k in curves}
 
   state = jax.jit(trainer.init)(jax.random.key(1), tasks)
   curves = {k: np.full((cfg.seeds, 7), np.nan, np.float32) for k in ("success", "episodes")}
-
-  def chunk(s, n, t):
-    s, c = run(s, n, t)
-    return s, {k: c[k] for k in curves}
-
   state, _ = fit(
     chunk,
     state,
@@ -155,26 +153,21 @@ def test_chunks_compile_once_per_size(tiny):
     checkpoint_every=100,
     save=lambda *a: None,
     log=lambda *a: None,
+    programs=programs,
     args=(tasks,),
   )
   assert traces == [2, 1] and int(state.update) == 7  # chunks 2, 2, 2 and a last 1
   assert np.isfinite(curves["success"]).all()
 
-
-def test_resumed_from_a_checkpoint_equals_uninterrupted(tiny, tmp_path):
-  """The objnav state (LSTM carries, typed keys, the env batch) round-trips through a resumable checkpoint, and
-  the chunks after it end bitwise where the uninterrupted run does (the pool is rebuilt, not saved)."""
-  spec, cfg, trainer, tasks = tiny
-  chunk = jax.jit(lambda s, t: trainer.run(s, 2, t))
-  state = jax.jit(trainer.init)(jax.random.key(2), tasks)
-  half, _ = chunk(state, tasks)
-  straight, _ = chunk(half, tasks)
+  two = programs[2]  # the compiled 2-update chunk, again
+  half, _ = two(jax.jit(trainer.init)(jax.random.key(2), tasks), tasks)
+  straight, _ = two(half, tasks)
   path = checkpoint.save(tmp_path / "a2c.npz", {"state": jax.device_get(half)}, {"task": "objnav"})
   loaded, _ = checkpoint.load(path, {"state": jax.eval_shape(trainer.init, jax.random.key(2), tasks)})
-  resumed, _ = chunk(jax.device_put(loaded["state"]), jax.jit(lambda: training_tasks(trainer, cfg))())
+  resumed, _ = two(jax.device_put(loaded["state"]), jax.jit(lambda: training_tasks(trainer, cfg))())
   for a, b in zip(jax.tree_util.tree_leaves(straight.params), jax.tree_util.tree_leaves(resumed.params)):
     np.testing.assert_array_equal(a, b)
-  assert int(resumed.update) == 4
+  assert int(resumed.update) == 4 and traces == [2, 1]
 
 
 def test_bad_input_exits_2(tmp_path, capsys):
@@ -374,10 +367,28 @@ def test_a_finished_run_resumed_with_other_evaluation_settings_is_scored_again(t
   assert "resuming at update" in capsys.readouterr().out
   first, second = (json.loads((d / "summary.json").read_text()) for d in (out, again))
   assert second["ppo"] == first["ppo"] and second["run"] == first["run"]
-  assert json.loads((again / "config.json").read_text())["resolved"]["trajectories"] == 1
+  config, before = (json.loads((d / "config.json").read_text()) for d in (again, out))
+  assert config["trajectories"] == config["resolved"]["trajectories"] == 1
+  assert config == {**before, "trajectories": 1, "resolved": {**before["resolved"], "trajectories": 1}}
   with pytest.raises(SystemExit) as e:
     train_main(["--resume", str(again), "--lr", "0.5"])
   assert e.value.code == 2 and "--lr 0.5 differs" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # ~2 min of compiling in two processes; CI has tests/test_workflow.py's two-process keys run
+def test_two_processes_train_like_two_devices(trained, tmp_path, two_processes):
+  """The tiny objnav PPO run (its env batch over 2 devices): in 2 processes of one device each (Gloo collectives)
+  the same training curves as in one process, to float tolerance; process 0 writes the run."""
+  base, out = trained("objnav", "none")
+  assert jax.device_count() == 2 and "--devices" in CASES["objnav", "none"][1]  # conftest's XLA_FLAGS
+  two = tmp_path / "two"
+  codes, logs = two_processes([*base, *CASES["objnav", "none"][1], "--eval-episodes", "0", "--out", str(two)])
+  assert codes == [0, 0], logs
+  with np.load(out / "curves.npz") as a, np.load(two / "curves.npz") as b:
+    assert a.files == b.files and a["ppo.episodes"].sum() > 0
+    for k in a.files:
+      np.testing.assert_allclose(b[k], a[k], rtol=1e-4, atol=1e-5, err_msg=k)
+  assert (two / "summary.json").exists() and (two / "checkpoints").is_dir()
 
 
 def test_done_bias_starts_the_done_logit_there():

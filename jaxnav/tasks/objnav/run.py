@@ -195,10 +195,10 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
     print(f"[eval] {split}: " + ", ".join(f"{a} {summary[a][split]['success']:.3f}" for a in outcomes), flush=True)
     if split == shown and trained and cfg.trajectories:
       best = next(iter(trained))
-      ok = np.asarray(outcomes[best].success[0])
-      picks = list(np.flatnonzero(ok)[: (cfg.trajectories + 1) // 2]) + list(
-        np.flatnonzero(~ok)[: cfg.trajectories // 2]
-      )
+      ok, n = np.asarray(outcomes[best].success[0]), cfg.trajectories
+      wins, losses = list(np.flatnonzero(ok)), list(np.flatnonzero(~ok))
+      picks = wins[: (n + 1) // 2] + losses[: n // 2]
+      picks += [i for i in wins + losses if i not in picks][: n - len(picks)]  # too few of one kind: the other
       plots.trajectories_plot(
         env.spec,
         tasks,
