@@ -197,8 +197,8 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
       best = next(iter(trained))
       ok, n = np.asarray(outcomes[best].success[0]), cfg.trajectories
       wins, losses = list(np.flatnonzero(ok)), list(np.flatnonzero(~ok))
-      picks = wins[: (n + 1) // 2] + losses[: n // 2]
-      picks += [i for i in wins + losses if i not in picks][: n - len(picks)]  # too few of one kind: the other
+      half = (n + 1) // 2  # successes first, failures after; too few of one kind, the rest fill in
+      picks = (wins[:half] + losses[: n // 2] + wins[half:] + losses[n // 2 :])[:n]
       plots.trajectories_plot(
         env.spec,
         tasks,
