@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from jaxnav import struct
+from jaxnav.collision import analytic_sphere_box
 from jaxnav.layout import SLOTS_PER_ROOM, Layout, make_grid
 from jaxnav.mjx import mjx
 from jaxnav.spec import SceneSpec, SpecError
@@ -308,7 +309,8 @@ def drive(world: World, geoms: Geoms, data: mjx.Data, goal: jax.Array) -> mjx.Da
   def substep(_, d):
     return mjx.step(model, d.replace(ctrl=velocity_command(d.qpos, goal, world.spec.robot)))
 
-  return jax.lax.fori_loop(0, world.spec.physics["substeps"], substep, data)
+  with analytic_sphere_box():  # the robot against its box proxies: C's closest-point form (bench collider: 1.23x)
+    return jax.lax.fori_loop(0, world.spec.physics["substeps"], substep, data)
 
 
 # ----------------------------------------------------------------------------------------- sensing

@@ -56,12 +56,30 @@ def test_bench_env_json(tmp_path):
     "compile_s",
     "batch",
     "mjx_scan_steps_per_s",
+    "mujoco_batch_steps_per_s",
+    "ratio_batch",
     "mujoco_c_rollout_steps_per_s",
   ):
     assert result[key] > 0, key
   assert result["batch"] == 8 and result["devices"] == result["mujoco_c_best_processes"] == 2
   assert all(len(r) == 1 for r in result["rates"].values())
   assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_bench_collider_json(tmp_path):
+  """Both colliders timed and each compared with MuJoCo C over whole episodes."""
+  out = run(
+    "jaxnav.bench", "collider", "--json", "--batch", "8", "--pool", "8", "--steps", "2", "--episodes", "2",
+    "--repeats", "1", "--devices", "1", "--out", str(tmp_path),
+  )  # fmt: skip
+  assert out.returncode == 0, out.stderr
+  result = json.loads(out.stdout.strip().splitlines()[-1])
+  assert result["analytic_steps_per_s"] > 0 and result["general_steps_per_s"] > 0 and result["speedup"] > 0
+  for variant in ("analytic", "general"):
+    assert len(result["c_deviation_per_episode"][variant]) == 2
+    assert result["c_deviation_worst"][variant] < 1e-3  # tests/test_world.py's PHYSICS_TOL
+  assert [p.name for p in tmp_path.iterdir()] == ["collider_1dev.json"]  # another device count than the default
 
 
 def test_bench_keys_json(tmp_path):

@@ -1,5 +1,5 @@
-"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,keys,objnav,graph-agents,
-maml,maml-sinusoid,savn,roomnav,devices}` (one module each; results to --out, the command beside them)."""
+"""Benchmarks, each a ratio measured side by side in one run: `python -m jaxnav.bench {env,collider,keys,objnav,
+graph-agents,maml,maml-sinusoid,savn,roomnav,devices}` (one module each; results to --out, the command beside them)."""
 
 import argparse
 import importlib
@@ -13,6 +13,7 @@ from jaxnav.config import ArgumentParser
 CORES = os.cpu_count() or 1
 MODULES = {
   "env": "env",
+  "collider": "collider",
   "keys": "keys",
   "objnav": "objnav",
   "graph-agents": "graph_agents",
@@ -58,7 +59,7 @@ def main(argv=None):
   command(
     sub,
     "env",
-    "batched MJX env vs MuJoCo C through gymnasium (physics + semantic observation)",
+    "batched MJX env vs MuJoCo C: gymnasium, a lean loop per core, mujoco.batch (physics + semantic observation)",
     [
       ("--batch", int, 1024, "environments in the jitted batch"),
       ("--steps", int, 40, "env steps per timed call"),
@@ -67,6 +68,18 @@ def main(argv=None):
       ("--c-steps", int, 200, "vector-env steps per timed MuJoCo C run"),
       ("--c-processes", int, CORES, "processes of the lean MuJoCo C loop (default: one per core)"),
       ("--rollout-steps", int, 500, "physics steps per mujoco.rollout trajectory"),
+      ("--devices", int, CORES, "host CPU devices to shard the batch over (default: one per core)"),
+    ],
+  )
+  command(
+    sub,
+    "collider",
+    "MJX's env step with the analytic sphere-box collider vs mujoco-mjx's sphere-convex; each one against MuJoCo C",
+    [
+      ("--batch", int, 1024, "environments in the jitted batch"),
+      ("--steps", int, 40, "env steps per timed call"),
+      ("--pool", int, 1024, "houses in the auto-reset pool (at least --batch)"),
+      ("--episodes", int, 16, "whole episodes compared with MuJoCo C"),
       ("--devices", int, CORES, "host CPU devices to shard the batch over (default: one per core)"),
     ],
   )

@@ -12,6 +12,7 @@ from mujoco import rollout
 
 from jaxnav import devices as devices_lib
 from jaxnav import world as world_lib
+from jaxnav.bench.mujoco_batch import BatchObjectNav
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.envs.objnav import MOVE, RIGHT
@@ -36,9 +37,21 @@ def _lean_setup(spec, scenes, actions, core):
   return lambda order: lean_rollout(envs, actions, reward, done)
 
 
+def _batch_setup(spec, scenes, actions, nthread):
+  """The MuJoCo 4 peer's process: `BatchObjectNav` over every scene, stepped through `actions` (T, n) per order."""
+  batch = BatchObjectNav(spec, scenes, nthread=nthread)
+
+  def run(order):
+    for a in actions:
+      batch.step(a)
+
+  run(None)  # warm-up
+  return run
+
+
 def run(args) -> dict:
-  """jaxnav's batched MJX env vs MuJoCo C (gymnasium's SyncVectorEnv, and a lean loop with one process per core)
-  on the same exported scenes, all timed in interleaved rounds."""
+  """jaxnav's batched MJX env vs MuJoCo C (gymnasium's SyncVectorEnv, a lean loop with one process per core, and
+  MuJoCo 4's batch stepper) on the same exported scenes, all timed in interleaved rounds."""
   spec = load_spec(args.spec)
   substeps = spec.physics["substeps"]
   b, n, d = args.batch, args.steps, args.devices
@@ -94,11 +107,15 @@ def run(args) -> dict:
     _lean_setup, [(spec, [scenes[i] for i in mine], c_actions[:, mine], k) for k, mine in enumerate(shares)]
   )
 
+  # ---------------- MuJoCo 4's batch stepper: the in-graph side's b houses, one simulation each, threads = cores,
+  # in a process of its own (as a user's MuJoCo program runs: no XLA threads beside it).
+  nthread = os.cpu_count() or 1
+  batch = Workers(_batch_setup, [(spec, [export_scene(spec, host, i) for i in range(b)], actions, nthread)])
+
   # ---------------- ceiling: MuJoCo C physics only, multi-threaded rollout, no observation, no Python per step.
   models = [mujoco.MjModel.from_xml_string(s[0]) for s in scenes]
   nb = args.c_envs * 4
   models = [models[i % len(models)] for i in range(nb)]
-  nthread = os.cpu_count() or 1
   datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
   state0 = np.zeros((nb, mujoco.mj_stateSize(models[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)))
   for i, m in enumerate(models):
@@ -109,13 +126,14 @@ def run(args) -> dict:
   rollout.rollout(models, datas, state0, ctrl)  # warm-up
 
   c_work = args.c_envs * args.c_steps * substeps
-  with lean:
+  with lean, batch:
     rates = interleaved_rates(
       [
         ("mjx", run_vec, b * n * substeps),
         ("mjx_scan", lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3))), b * n * substeps),
         ("c_sync", run_sync, c_work),
         ("c_best", lambda: lean.run(True), c_work),
+        ("c_batch", lambda: batch.run(True), b * n * substeps),
         ("c_rollout", lambda: rollout.rollout(models, datas, state0, ctrl), nb * args.rollout_steps),
       ],
       args.repeats,
@@ -136,6 +154,10 @@ def run(args) -> dict:
     "ratio_best_scan": round(median_ratio(rates["mjx_scan"], rates["c_best"]), 3),
     "scan_compile_s": round(scan_compile_s, 2),
     "mujoco_c_best_processes": args.c_processes,
+    "mujoco_batch_steps_per_s": round(med["c_batch"]),
+    "ratio_batch": round(median_ratio(rates["mjx"], rates["c_batch"]), 3),
+    "ratio_batch_scan": round(median_ratio(rates["mjx_scan"], rates["c_batch"]), 3),
+    "mujoco_batch_threads": nthread,
     "mujoco_c_rollout_steps_per_s": round(med["c_rollout"]),
     "rollout_threads": nthread,
     "unit": "physics steps per second (each env step = %d physics steps + one %d-ray semantic scan)"
@@ -145,6 +167,8 @@ def run(args) -> dict:
       "mjx_scan": "the same auto-resetting step scanned inside one jitted program (a training loop's)",
       "c_sync": "MujocoObjectNav in gymnasium's SyncVectorEnv, one process",
       "c_best": "the same envs in a plain loop (mujoco_c.lean_rollout), one process per core",
+      "c_batch": "mujoco.batch.Batch over the same b houses (one model per simulation) on one thread per core, "
+      "controller and observation vectorised in numpy, the scan by Batch.ray (bench/mujoco_batch.py)",
       "c_rollout": "mujoco.rollout, physics only, no observation",
     },
     "repeats": args.repeats,
