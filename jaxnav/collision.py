@@ -4,11 +4,13 @@ mujoco-mjx 3.17 collides a sphere with a box through `sphere_convex`: the box bu
 for every pair, the best face by support, a projection and the nearest edge: for the robot among its 8 box proxies,
 a fifth to two fifths of the env step (`python -m jaxnav.bench collider`). MuJoCo C (`mjc_SphereBox`) clamps the
 sphere's centre into the box instead; this is that closest-point form, in MJX's collider convention (the normal
-from the sphere into the box). The table it swaps an entry of is mujoco-mjx's own (pinned in pyproject.toml); the
-swap lasts only while a caller traces.
+from the sphere into the box). The active contacts are the same; a separated pair gets its gap where mjx reports
+1.0 (inactive either way at margin 0). The table it swaps an entry of is mujoco-mjx's own (pinned in
+pyproject.toml); the swap lasts only while a caller traces.
 """
 
 import contextlib
+import threading
 
 import jax.numpy as jnp
 
@@ -42,13 +44,23 @@ def sphere_box(sphere, box):
   return dist, pos, mjx_math.make_frame(normal)
 
 
+TABLE = collision_driver._COLLISION_FUNC  # noqa: SLF001 - mujoco-mjx's collider table, read when mjx traces
+GENERAL = TABLE[SPHERE_BOX]  # mujoco-mjx's own sphere–box collider (sphere_convex)
+assert GENERAL.ncon == sphere_box.ncon  # one contact per pair either way: mjx sizes Data by it outside the swap
+_swap = threading.RLock()  # one thread traces with the swap at a time; nested uses keep it until the outermost ends
+_depth = 0
+
+
 @contextlib.contextmanager
 def analytic_sphere_box():
   """While inside, mjx traces sphere–box pairs with `sphere_box` (tracing only: compiled programs keep theirs)."""
-  table = collision_driver._COLLISION_FUNC  # noqa: SLF001 - mujoco-mjx's collider table, version pinned
-  general = table[SPHERE_BOX]
-  table[SPHERE_BOX] = sphere_box
-  try:
-    yield
-  finally:
-    table[SPHERE_BOX] = general
+  global _depth
+  with _swap:
+    _depth += 1
+    TABLE[SPHERE_BOX] = sphere_box
+    try:
+      yield
+    finally:
+      _depth -= 1
+      if _depth == 0:
+        TABLE[SPHERE_BOX] = GENERAL

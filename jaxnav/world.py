@@ -309,7 +309,7 @@ def drive(world: World, geoms: Geoms, data: mjx.Data, goal: jax.Array) -> mjx.Da
   def substep(_, d):
     return mjx.step(model, d.replace(ctrl=velocity_command(d.qpos, goal, world.spec.robot)))
 
-  with analytic_sphere_box():  # the robot against its box proxies: C's closest-point form (bench collider: 1.23x)
+  with analytic_sphere_box():  # the robot against its box proxies: C's closest-point form (bench collider: 1.18-1.23x)
     return jax.lax.fori_loop(0, world.spec.physics["substeps"], substep, data)
 
 

@@ -70,17 +70,21 @@ def run(args) -> dict:
       compile_s[v] = time.perf_counter() - t
       poses[v] = np.asarray(jax.jit(jax.vmap(lambda p, a: _episode_poses(env, p, a)))(params, jnp.asarray(actions)))
     jax.block_until_ready(scans[v](obs, vstate, jax.random.key(2)))  # warm-up
+  if scans["analytic"].as_text() == scans["general"].as_text():
+    raise RuntimeError("bench collider: both variants compiled to the same program (world.drive's swap not seen)")
 
   host = jax.tree_util.tree_map(np.asarray, params)
-  deviation = {v: [] for v in VARIANTS}
+  deviation, contact_steps = {v: [] for v in VARIANTS}, []
   for i in range(k):
     twin = MujocoObjectNav(spec, *export_scene(spec, host, i))
     twin.reset()
-    c_poses = []
+    c_poses, touching = [], 0
     for a in actions[i].tolist():
       twin.transition(a)
       twin.observe()
       c_poses.append(twin.scene.data.qpos.copy())
+      touching += twin.scene.data.ncon > 0  # contacts at the step's last substep
+    contact_steps.append(touching)
     for v in VARIANTS:
       deviation[v].append(float(np.abs(poses[v][i] - np.array(c_poses)).max()))
 
@@ -98,6 +102,7 @@ def run(args) -> dict:
     "c_deviation_median": {v: float(np.median(x)) for v, x in deviation.items()},
     "c_deviation_worst": {v: max(x) for v, x in deviation.items()},
     "c_deviation_per_episode": {v: [float(f"{x:.3g}") for x in xs] for v, xs in deviation.items()},
+    "c_contact_steps_per_episode": contact_steps,
     "unit": "physics steps per second of the in-graph auto-resetting env (bench env's mjx_scan side); deviation: "
     "largest |MJX pose - MuJoCo C pose| (m or rad) over each whole episode",
     "sides": {
