@@ -178,6 +178,21 @@ def test_graph_level_numpy_peer_gives_the_same_outcomes(spec, houses):
   assert ours[:, 0].mean() > 0.5  # BRM with the roadmap controller reaches most targets in 500 steps
 
 
+def test_compacted_planner_gives_the_full_batch_outcomes(spec, houses):
+  """The planner on the deciding episodes only (gathered into a buffer of 4 of 64: the first crossing, when all
+  decide, falls back to the full batch; later ones fit) gives every episode the outcomes of planning them all."""
+  train, test = houses
+  model = brm.mle_prior(spec, train.layout)
+  horizon = 300
+  crossings = roadmap.crossings_for(spec, horizon)
+  eps = jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings))(test, jax.random.split(jax.random.key(2), 64))
+  full = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=64))(model, eps, roadmap.BRM, 20)
+  compact = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=4))(model, eps, roadmap.BRM, 20)
+  for a, b in zip(full, compact):
+    np.testing.assert_array_equal(a, b)
+  assert np.asarray(full[2]).sum() > 2 * 64  # decisions after the first: the compacted path planned them
+
+
 def test_controller_returns_are_discounted_per_decision():
   from jaxnav.tasks.roomnav.controller import returns
 

@@ -56,52 +56,107 @@ def crossing(ep: Episode, cell, sub, draw, wander):
   return jnp.where(goal.any() & ~wander, jnp.argmax(goal), pick)
 
 
-def play(model: brm.Model, ep: Episode, policy, N, horizon: int, num_types: int):
-  """One episode: (success, steps when the target room was entered (horizon + 1 if never), sub-tasks proposed)."""
-  K = num_types
-  types = lambda cell: jax.nn.one_hot(ep.room_type[cell], K, dtype=bool)  # noqa: E731
+class State(NamedTuple):
+  """One episode's progress at the graph level."""
 
-  def step(c, draw):
-    cell, t, seg_t, sub, counts, bits, decisions, need, alive, reached = c
-    decide = need & alive
-    seen = brm.observe(counts, bits)
-    counts = jax.tree_util.tree_map(lambda a, b: jnp.where(decide & (decisions > 0), a, b), seen, counts)
-    planned, _ = brm.plan(brm.log_posterior(model, counts), types(cell), ep.target)
-    sub = jnp.where(decide, jnp.where(policy == BRM, planned, ep.target), sub)
-    bits = jnp.where(decide, types(cell), bits)
-    seg_t = jnp.where(decide, 0, seg_t)
-    decisions = decisions + decide
-    nxt = crossing(ep, cell, sub, draw, policy == RANDOM)
-    moved = alive & (t < horizon)
-    spent = jnp.where(moved, ep.cost[cell, nxt], 0)
-    cell = jnp.where(moved, nxt, cell)
-    t, seg_t = t + spent, seg_t + spent
-    bits = bits | (types(cell) & moved)
-    success = moved & (ep.room_type[cell] == ep.target) & (t <= horizon)
-    reached = jnp.where(success, t, reached)
-    alive = alive & ~success & (t < horizon)
-    need = (seg_t >= N) | (ep.room_type[cell] == sub)
-    return (cell, t, seg_t, sub, counts, bits, decisions, need, alive, reached), None
+  cell: jax.Array  # () int32
+  t: jax.Array  # () int32 moves spent
+  seg_t: jax.Array  # () int32 moves spent on the current sub-task
+  sub: jax.Array  # () int32 the sub-target type
+  counts: brm.Counts
+  bits: jax.Array  # (K,) bool room types seen since the last decision
+  decisions: jax.Array  # () int32 sub-tasks proposed
+  need: jax.Array  # () bool the high level decides before the next crossing
+  alive: jax.Array  # () bool
+  reached: jax.Array  # () int32 moves when the target room was entered (horizon + 1 if never)
 
-  c0 = (
-    ep.spawn,
-    jnp.int32(0),
-    jnp.int32(0),
-    ep.target,
-    brm.no_counts(K),
-    types(ep.spawn),
-    jnp.int32(0),
-    jnp.bool_(True),
-    jnp.bool_(True),
-    jnp.int32(horizon + 1),
+
+def _types(ep: Episode, cell, K: int) -> jax.Array:
+  return jax.nn.one_hot(ep.room_type[cell], K, dtype=bool)
+
+
+def _start(ep: Episode, horizon: int, K: int) -> State:
+  zero = jnp.int32(0)
+  return State(
+    ep.spawn, zero, zero, ep.target, brm.no_counts(K), _types(ep, ep.spawn, K), zero, jnp.bool_(True),
+    jnp.bool_(True), jnp.int32(horizon + 1),
+  )  # fmt: skip
+
+
+def _observe(s: State) -> tuple[jax.Array, State]:
+  """Whether this episode decides before its next crossing, and its counts with the last exploration added."""
+  decide = s.need & s.alive
+  seen = brm.observe(s.counts, s.bits)
+  counts = jax.tree_util.tree_map(lambda a, b: jnp.where(decide & (s.decisions > 0), a, b), seen, s.counts)
+  return decide, s._replace(counts=counts)
+
+
+def _plan(model: brm.Model, ep: Episode, s: State, K: int) -> jax.Array:
+  """BRM's sub-target from the episode's room (() int32)."""
+  return brm.plan(brm.log_posterior(model, s.counts), _types(ep, s.cell, K), ep.target)[0]
+
+
+def _cross(ep: Episode, s: State, decide, planned, draw, policy, N, horizon: int, K: int) -> State:
+  """The decision taken (`planned`: BRM's sub-target, read only where BRM decides), then one crossing."""
+  sub = jnp.where(decide, jnp.where(policy == BRM, planned, ep.target), s.sub)
+  bits = jnp.where(decide, _types(ep, s.cell, K), s.bits)
+  seg_t = jnp.where(decide, 0, s.seg_t)
+  nxt = crossing(ep, s.cell, sub, draw, policy == RANDOM)
+  moved = s.alive & (s.t < horizon)
+  spent = jnp.where(moved, ep.cost[s.cell, nxt], 0)
+  cell = jnp.where(moved, nxt, s.cell)
+  t, seg_t = s.t + spent, seg_t + spent
+  success = moved & (ep.room_type[cell] == ep.target) & (t <= horizon)
+  return State(
+    cell,
+    t,
+    seg_t,
+    sub,
+    s.counts,
+    bits | (_types(ep, cell, K) & moved),
+    s.decisions + decide,
+    (seg_t >= N) | (ep.room_type[cell] == sub),
+    s.alive & ~success & (t < horizon),
+    jnp.where(success, t, s.reached),
   )
-  c, _ = jax.lax.scan(step, c0, ep.draws)
-  return c[9] <= horizon, c[9], c[6]
 
 
-def make_play(horizon: int, num_types: int):
-  """play(model, episodes (E,), policy, N) -> (success (E,), steps (E,), decisions (E,)), vmapped."""
-  return jax.vmap(lambda m, ep, policy, N: play(m, ep, policy, N, horizon, num_types), (None, 0, None, None))
+def make_play(horizon: int, num_types: int, buffer: int | None = None):
+  """play(model, episodes (E,), policy, N) -> (success (E,), steps (E,), decisions (E,)): the E episodes crossing by
+  crossing in one loop, until all have ended. The planner pays only for decisions: at each crossing the episodes
+  that decide are gathered into `buffer` slots (default E // 8; about 6 % decide at a given crossing,
+  eval/bench/README.md), planned and scattered back; when more decide than fit, every episode is planned (the
+  same outcomes either way)."""
+  K = num_types
+
+  def play(model: brm.Model, eps: Episode, policy, N):
+    E = eps.target.shape[0]
+    size = min(E, buffer or max(1, E // 8))
+    plan_all = jax.vmap(lambda ep, s: _plan(model, ep, s, K))
+    cross = jax.vmap(lambda ep, s, d, p, dr: _cross(ep, s, d, p, dr, policy, N, horizon, K))
+
+    def compact(decide, s):
+      idx = jnp.nonzero(decide, size=size, fill_value=0)[0]  # (size,); spare slots replan episode 0, harmlessly
+      take = lambda x: x[idx]  # noqa: E731
+      planned = plan_all(jax.tree_util.tree_map(take, eps), jax.tree_util.tree_map(take, s))
+      return jnp.zeros(E, jnp.int32).at[idx].set(planned)
+
+    def step(carry):
+      i, s = carry
+      decide, s = jax.vmap(_observe)(s)
+      if size == E:
+        planned = plan_all(eps, s)
+      else:
+        planned = jax.lax.cond(decide.sum() > size, lambda: plan_all(eps, s), lambda: compact(decide, s))
+      return i + 1, cross(eps, s, decide, planned, eps.draws[:, i])
+
+    # crossing by crossing until every episode has ended (a finished one would only stand still) or the draws run out
+    s0 = jax.vmap(lambda ep: _start(ep, horizon, K))(eps)
+    more = lambda c: (c[0] < eps.draws.shape[1]) & c[1].alive.any()  # noqa: E731
+    _, s = jax.lax.while_loop(more, step, (jnp.int32(0), s0))
+    return s.reached <= horizon, s.reached, s.decisions
+
+  return play
 
 
 def crossings_for(spec, horizon: int) -> int:
