@@ -354,15 +354,35 @@ def load_spec(path: str | Path | None = None) -> SceneSpec:
   """Loads and validates a spec file; None gives the built-in default (scenes/default.toml)."""
   path = Path(path) if path is not None else DEFAULT_SPEC_PATH
   try:
-    raw = tomllib.loads(path.read_text())
-  except FileNotFoundError:
-    raise SpecError(f"{path}: no such spec file") from None
-  except tomllib.TOMLDecodeError as e:
-    raise SpecError(f"{path}: not valid TOML ({e})") from None
-  try:
-    return parse_spec(raw)
+    return parse_spec(_read(path))
   except SpecError as e:
     raise SpecError(f"{path}: {e}") from None
+
+
+def _read(path: Path, seen: tuple = ()) -> dict:
+  """A spec file's table; `base = "other.toml"` (relative to the file) starts from that spec's table, the file's
+  own tables overriding it key by key (e.g. a larger grid of the same rooms and objects)."""
+  if path.resolve() in seen:
+    raise SpecError(f"base: {path} includes itself")
+  try:
+    raw = tomllib.loads(path.read_text())
+  except FileNotFoundError:
+    raise SpecError(f"base: no such spec file {path}" if seen else "no such spec file") from None
+  except tomllib.TOMLDecodeError as e:
+    raise SpecError(f"not valid TOML ({e})") from None
+  base = raw.pop("base", None)
+  if base is None:
+    return raw
+  if not isinstance(base, str):
+    raise SpecError(f"base: expected a file name, got {base!r}")
+  return _merge(_read(path.parent / base, seen + (path.resolve(),)), raw)
+
+
+def _merge(base: dict, over: dict) -> dict:
+  out = dict(base)
+  for k, v in over.items():
+    out[k] = _merge(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+  return out
 
 
 _DEFAULT = None

@@ -162,35 +162,87 @@ def test_env_rewards_progress_and_ends_on_arrival(spec):
   assert not bool(done) and env.num_actions == 3
 
 
-def test_graph_level_numpy_peer_gives_the_same_outcomes(spec, houses):
+def test_graph_level_peers_give_the_same_outcomes(spec, houses):
+  """The bench's numpy and numba peers play every episode as jaxnav's graph level does, for every high level."""
   train, test = houses
   model = brm.mle_prior(spec, train.layout)
   horizon = 500
   crossings = roadmap.crossings_for(spec, horizon)
   eps = jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings))(test, jax.random.split(jax.random.key(1), 64))
   play = jax.jit(roadmap.make_play(horizon, spec.num_rooms))
-  from jaxnav.bench.roomnav import numpy_episodes
+  from jaxnav.bench.roomnav import numba_episodes, numpy_episodes
 
   for policy in (roadmap.RANDOM, roadmap.PURE, roadmap.BRM):
     ours = np.stack([np.asarray(x) for x in play(model, eps, policy, 30)], 1)
-    theirs = numpy_episodes(model, eps, policy, 30, horizon)
-    np.testing.assert_array_equal(ours, theirs)
+    np.testing.assert_array_equal(ours, numpy_episodes(model, eps, policy, 30, horizon))
+    np.testing.assert_array_equal(ours, numba_episodes(model, eps, policy, 30, horizon))
   assert ours[:, 0].mean() > 0.5  # BRM with the roadmap controller reaches most targets in 500 steps
+
+
+def test_spawn_doors_counts_the_fewest_doors_to_a_target_room(spec, houses):
+  """episodes.spawn_doors against a breadth-first search by hand, and the stratified draw fills every bin with
+  episodes of its door counts."""
+  from jaxnav.tasks.roomnav import episodes
+
+  _, test = houses
+  grid = make_grid(spec)
+  got = np.asarray(jax.vmap(lambda p: episodes.spawn_doors(spec, p))(test))
+  for i in range(len(got)):
+    one = jax.tree_util.tree_map(lambda x: x[i], test)
+    door, kind = np.asarray(one.layout.room_adjacency(grid)), np.asarray(one.layout.room_type)
+    dist, frontier = {int(one.layout.spawn_cell): 0}, [int(one.layout.spawn_cell)]
+    while frontier:
+      nxt = []
+      for c in frontier:
+        for n in np.flatnonzero(door[c]):
+          if n not in dist:
+            dist[n] = dist[c] + 1
+            nxt.append(n)
+      frontier = nxt
+    assert got[i] == min(d for c, d in dist.items() if kind[c] == int(one.target)), i
+  assert set(got) >= {1, 2} and got.max() >= 3
+  env = room_trainer.make_env(RoomNavConfig(), spec, 50)
+  drawn = episodes.stratified(env, 1_000_000, 6, [1, 2, 3])
+  np.testing.assert_array_equal(drawn.which, np.repeat([0, 1, 2], 6))
+  np.testing.assert_array_equal(np.minimum(drawn.doors, 3), np.repeat([1, 2, 3], 6))
+  assert drawn.share.sum() == pytest.approx(1) and drawn.drawn >= 18
+
+
+def test_pooled_success_weights_the_bins_by_their_share():
+  from jaxnav.tasks.roomnav.evaluate import pooled
+
+  x = np.array([[1, 0, 1, 1], [0, 0, 0, 1]], float)  # 2 seeds x (2 episodes of bin 0, 2 of bin 1)
+  which = np.array([0, 0, 1, 1])
+  got = pooled(x, which, np.array([0.75, 0.25]))
+  assert got["bins"][0]["mean"] == pytest.approx(0.25) and got["bins"][1]["mean"] == pytest.approx(0.75)
+  assert got["mean"] == pytest.approx(0.75 * 0.25 + 0.25 * 0.75)
+  half = lambda v: 1.96 * np.std(v, ddof=1) / 2  # noqa: E731  (4 (seed, episode) pairs per bin)
+  assert got["bins"][0]["ci"] == pytest.approx(half([1, 0, 0, 0]))
+  assert got["ci"] == pytest.approx(np.hypot(0.75 * half([1, 0, 0, 0]), 0.25 * half([1, 1, 0, 1])))
 
 
 def test_compacted_planner_gives_the_full_batch_outcomes(spec, houses):
   """The planner on the deciding episodes only (gathered into a buffer of 4 of 64: the first crossing, when all
-  decide, falls back to the full batch; later ones fit) gives every episode the outcomes of planning them all."""
+  decide, falls back to the full batch; later ones fit), and the running episodes gathered into smaller batches,
+  give every episode the outcomes of planning and stepping them all."""
   train, test = houses
   model = brm.mle_prior(spec, train.layout)
   horizon = 300
   crossings = roadmap.crossings_for(spec, horizon)
   eps = jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings))(test, jax.random.split(jax.random.key(2), 64))
-  full = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=64))(model, eps, roadmap.BRM, 20)
-  compact = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=4))(model, eps, roadmap.BRM, 20)
+  full = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=64, stages=(64,)))(model, eps, roadmap.BRM, 20)
+  compact = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=4, stages=(64,)))(model, eps, roadmap.BRM, 20)
   for a, b in zip(full, compact):
     np.testing.assert_array_equal(a, b)
   assert np.asarray(full[2]).sum() > 2 * 64  # decisions after the first: the compacted path planned them
+  # and the running episodes gathered into batches of 16 and then 4 (planning 8 and 2 deciders at a time)
+  staged = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=4, stages=(64, 16, 4)))
+  for policy in (roadmap.RANDOM, roadmap.PURE, roadmap.BRM):
+    a = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=64, stages=(64,)))(model, eps, policy, 20)
+    for x, y in zip(a, staged(model, eps, policy, 20)):
+      np.testing.assert_array_equal(x, y)
+  alive_after = lambda n: (np.asarray(full[1]) > n).sum()  # noqa: E731
+  assert alive_after(150) > 4  # some episodes outlast the first batches: the later ones played them
 
 
 def test_controller_returns_are_discounted_per_decision():

@@ -79,3 +79,19 @@ def test_malformed_spec_file_exits_2_with_one_line(tmp_path):
     text=True,
   )
   assert out.returncode == 2 and "not valid TOML" in out.stderr and not (tmp_path / "m.png").exists()
+
+
+def test_a_spec_extends_its_base_table_by_table(tmp_path):
+  """`base = FILE`: the base spec with the file's own keys on top (scenes/large.toml: the default on a 4 x 4 grid);
+  a missing base or a file including itself is one clear error."""
+  from jaxnav.spec import load_spec
+
+  large, default = load_spec(DEFAULT_SPEC_PATH.parent / "large.toml"), load_spec()
+  assert (large.grid, large.min_rooms, large.max_rooms) == ((4, 4), 10, 14)
+  assert large.room_names == default.room_names and large.cell_size == default.cell_size
+  np.testing.assert_array_equal(large.room_affinity, default.room_affinity)
+  (tmp_path / "loop.toml").write_text('base = "loop.toml"\n')
+  (tmp_path / "orphan.toml").write_text('base = "nowhere.toml"\n')
+  for name, message in (("loop.toml", "includes itself"), ("orphan.toml", "base: no such spec file")):
+    with pytest.raises(SpecError, match=message):
+      load_spec(tmp_path / name)

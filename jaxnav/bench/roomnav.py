@@ -1,12 +1,13 @@
 """`python -m jaxnav.bench roomnav`: BRM-guided RoomNav episodes per second at the graph level (the roadmap go-to
-controller as the sub-policy), jaxnav's vmapped program against numpy looping over episodes, one process per core."""
+controller as the sub-policy), jaxnav's vmapped program against numpy looping over episodes and against the same
+loop compiled by numba, each one process per core."""
 
 import time
 
 import jax
 import numpy as np
 
-from jaxnav.bench import numpy_brm
+from jaxnav.bench import numba_brm, numpy_brm
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.spec import load_spec
@@ -41,10 +42,20 @@ def numpy_episodes(model: brm.Model, episodes, policy: int, n: int, horizon: int
   )
 
 
-def _peer(core: int, model, episodes, n: int, horizon: int):
-  """A worker: pinned to one core, it plays its share of the episodes per order."""
+def numba_episodes(model: brm.Model, episodes, policy: int, n: int, horizon: int) -> np.ndarray:
+  """(E, 3) success, steps, decisions of each episode by the numba peer (one compiled loop over them)."""
+  m = jax.tree_util.tree_map(np.asarray, model)
+  e = jax.tree_util.tree_map(np.asarray, episodes)
+  return numba_brm.play_all(
+    m.rooms, m.psi0[()], m.psi1[()], e.room_type, e.door, e.cost, e.spawn, e.target, e.draws, policy, n, horizon
+  )
+
+
+def _peer(core: int, play, model, episodes, n: int, horizon: int):
+  """A worker: pinned to one core, it plays its share of the episodes per order (once first: numba compiles)."""
   pin(core)
-  return lambda order: numpy_episodes(model, episodes, numpy_brm.BRM, n, horizon)
+  play(model, jax.tree_util.tree_map(lambda x: x[:1], episodes), numpy_brm.BRM, n, horizon)
+  return lambda order: play(model, episodes, numpy_brm.BRM, n, horizon)
 
 
 def run(args) -> dict:
@@ -64,44 +75,47 @@ def run(args) -> dict:
   model, episodes = jax.block_until_ready(make())
   play = jax.jit(roadmap.make_play(args.horizon, spec.num_rooms))
   t = time.perf_counter()
-  ours = jax.block_until_ready(play(model, episodes, roadmap.BRM, args.exploration_steps))
+  BRM, n, H = roadmap.BRM, args.exploration_steps, args.horizon
+  ours = jax.block_until_ready(play(model, episodes, BRM, n))
   compile_s = time.perf_counter() - t
 
-  # the peer's episodes are jaxnav's first ones; it must reach the same outcomes on them
-  share = args.numpy_episodes
-  parts = [
-    jax.tree_util.tree_map(lambda x: np.asarray(x[k * share : (k + 1) * share]), episodes)
-    for k in range(args.processes)
-  ]
-  check = numpy_episodes(model, parts[0], numpy_brm.BRM, args.exploration_steps, args.horizon)
-  mine = np.stack([np.asarray(x[:share]) for x in ours], 1)
-  agree = float((check == mine).all(1).mean())
-  print(f"numpy peer vs jaxnav on the same {share} episodes: identical outcomes in {100 * agree:.1f} %", flush=True)
-  with Workers(
-    _peer, [(k, model, parts[k], args.exploration_steps, args.horizon) for k in range(args.processes)]
-  ) as peers:
+  # numpy's episodes are jaxnav's first ones, numba's all of them (in one share per process); both must reach the
+  # same outcomes on them
+  mine = np.stack([np.asarray(x) for x in ours], 1)
+  share, quota = args.numpy_episodes, -(-args.episodes // args.processes)
+  cut = lambda k, n: jax.tree_util.tree_map(lambda x: np.asarray(x[k * n : (k + 1) * n]), episodes)  # noqa: E731
+  agree = float((numpy_episodes(model, cut(0, share), BRM, n, H) == mine[:share]).all(1).mean())
+  agree_numba = float((numba_episodes(model, episodes, BRM, n, H) == mine).all(1).mean())
+  print(
+    f"identical outcomes: numpy peer {100 * agree:.1f} % of {share} episodes, numba peer {100 * agree_numba:.1f} % "
+    f"of {args.episodes}",
+    flush=True,
+  )
+  numpy_args = [(k, numpy_episodes, model, cut(k, share), n, H) for k in range(args.processes)]
+  numba_args = [(k, numba_episodes, model, cut(k, quota), n, H) for k in range(args.processes)]
+  with Workers(_peer, numpy_args) as numpy_peers, Workers(_peer, numba_args) as numba_peers:
     rates = interleaved_rates(
       [
-        (
-          "jaxnav",
-          lambda: jax.block_until_ready(play(model, episodes, roadmap.BRM, args.exploration_steps)),
-          args.episodes,
-        ),
-        ("numpy", lambda: peers.run("play"), share * args.processes),
+        ("jaxnav", lambda: jax.block_until_ready(play(model, episodes, BRM, n)), args.episodes),
+        ("numpy", lambda: numpy_peers.run("play"), share * args.processes),
+        ("numba", lambda: numba_peers.run("play"), args.episodes),
       ],
       args.rounds,
     )
   med = {k: float(np.median(v)) for k, v in rates.items()}
   success = np.asarray(ours[0]).mean()
+  ratio, ratio_numba = (median_ratio(rates["jaxnav"], rates[k]) for k in ("numpy", "numba"))
   print(
-    f"jaxnav {med['jaxnav']:,.0f} vs numpy {med['numpy']:,.0f} BRM-guided episodes/s "
-    f"(ratio {median_ratio(rates['jaxnav'], rates['numpy']):.1f}); success {success:.3f}",
+    f"jaxnav {med['jaxnav']:,.0f} vs numpy {med['numpy']:,.0f} vs numba {med['numba']:,.0f} BRM-guided episodes/s "
+    f"(ratio {ratio:.1f}, ratio_numba {ratio_numba:.2f}); success {success:.3f}",
     flush=True,
   )
   return {
     "jaxnav_episodes_per_s": round(med["jaxnav"]),
     "numpy_episodes_per_s": round(med["numpy"]),
-    "ratio": round(median_ratio(rates["jaxnav"], rates["numpy"]), 2),
+    "numba_episodes_per_s": round(med["numba"]),
+    "ratio": round(ratio, 2),
+    "ratio_numba": round(ratio_numba, 3),
     "compile_s": round(compile_s, 2),
     "episodes": args.episodes,
     "numpy_episodes_per_process": share,
@@ -109,6 +123,8 @@ def run(args) -> dict:
     "horizon": args.horizon,
     "exploration_steps": args.exploration_steps,
     "identical_outcomes": agree,
+    "identical_outcomes_numba": agree_numba,
+    "numba_episodes_per_process": quota,
     "brm_success": round(float(success), 4),
     "rounds": args.rounds,
     "rates": {k: [round(r) for r in v] for k, v in rates.items()},

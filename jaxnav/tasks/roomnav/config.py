@@ -68,7 +68,12 @@ class RoomNavConfig(Budget):
     ("300", "500", "1000"),
     "H: episode limits scored, comma-separated (one play to the longest gives every shorter one)",
   )
-  eval_episodes: int = option(100, "test episodes per seed (each policy meets the same ones)", min=1)
+  eval_episodes: int = option(100, "test episodes per door bin (every policy and seed meets the same ones)", min=1)
+  door_bins: tuple = option(
+    ("1", "2", "3"),
+    "lower edges of the door bins test episodes are drawn in: doors from the spawn room to the nearest target room "
+    "(the last bin: that many or more), comma-separated",
+  )
   roadmap_episodes: int = option(
     2000, "test episodes of the graph level (roadmap go-to controller as the sub-policy; no physics)", min=1
   )
@@ -86,6 +91,17 @@ class RoomNavConfig(Budget):
     return sorted(int(h) for h in self.horizons)
 
   @property
+  def door_edges(self) -> list:
+    return [int(b) for b in self.door_bins]
+
+  @property
+  def door_labels(self) -> list:
+    """'1', '2', '≥ 3' (and 'a–b' for a wider bin)."""
+    e = self.door_edges
+    inner = [f"{a}" if b == a + 1 else f"{a}–{b - 1}" for a, b in zip(e, e[1:])]
+    return [f"{d} door{'s' * (d != '1')}" for d in inner] + [f"≥ {e[-1]} doors"]
+
+  @property
   def bins(self) -> list:
     return [float(b) for b in self.distance_bins]
 
@@ -93,9 +109,11 @@ class RoomNavConfig(Budget):
 def validate(cfg: RoomNavConfig, spec: SceneSpec) -> None:
   """SpecError (one line) naming the first impossible setting."""
   try:
-    ns, hs, bins = cfg.n_values, cfg.h_values, cfg.bins
+    ns, hs, bins, doors = cfg.n_values, cfg.h_values, cfg.bins, cfg.door_edges
   except ValueError as e:
-    raise SpecError(f"--exploration-steps, --horizons and --distance-bins take numbers ({e})") from None
+    raise SpecError(f"--exploration-steps, --horizons, --distance-bins and --door-bins take numbers ({e})") from None
+  if not doors or doors[0] < 1 or any(b <= a for a, b in zip(doors, doors[1:])):
+    raise SpecError("--door-bins must be increasing door counts from 1 up")
   if not ns or not hs or min(ns + hs) < 1:
     raise SpecError("--exploration-steps and --horizons need at least one value, each at least 1")
   if len(bins) < 2 or any(b <= a for a, b in zip(bins, bins[1:])):

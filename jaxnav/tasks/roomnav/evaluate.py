@@ -1,31 +1,58 @@
-"""Scoring guided episodes by horizon and distance, and BRM paired against another policy."""
+"""Scoring guided episodes by horizon, door bin and distance, and one policy paired against another: means and 95 %
+half-widths over every (seed, episode) pair, the bins weighted by their share of all houses for the overall figure."""
 
 import numpy as np
 
-from jaxnav.stats import mean_ci
+from jaxnav.stats import verdict
 
 
-def score(outcomes, horizons, metres: np.ndarray, bins) -> dict:
-  """{f"H{h}": {success, success_ci}} of (S, E) outcomes, and the success-vs-distance table per H:
-  {"by_distance": {f"H{h}": [success per bin]}, "bin_episodes": [...]}."""
+def pooled(x: np.ndarray, which: np.ndarray, share: np.ndarray) -> dict:
+  """Of (S, E) per-episode values: {mean, ci} overall (bin means weighted by `share`; variance Σ w² var / n) and
+  {mean, ci, episodes} per bin, each over the bin's S × n (seed, episode) pairs (normal, 1.96)."""
+  bins = []
+  for b in range(len(share)):
+    v = np.asarray(x, float)[:, which == b].ravel()
+    ci = 1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else None
+    bins.append({"mean": float(v.mean()) if v.size else None, "ci": ci, "episodes": int(v.size)})
+  full = [(w, b) for w, b in zip(share, bins) if b["episodes"] and w > 0]
+  total = sum(w for w, _ in full)
+  mean = sum(w * b["mean"] for w, b in full) / total
+  var = [(w / total) ** 2 * (b["ci"] / 1.96) ** 2 for w, b in full if b["ci"] is not None]
+  return {"mean": float(mean), "ci": float(1.96 * np.sqrt(sum(var))) if var else None, "bins": bins}
+
+
+def score(outcomes, horizons, which, share, metres: np.ndarray, metre_edges) -> dict:
+  """Of (S, E) outcomes: {f"H{h}": {success, success_ci, by_doors: [{mean, ci, episodes}]}}, the success by metres
+  from the spawn to the target room at every H ({"by_distance": {f"H{h}": [...]}, "bin_episodes"}) and the mean
+  sub-tasks proposed."""
   reached = np.asarray(outcomes.steps)  # (S, E)
-  out = {}
-  edges = np.asarray(bins, float)
-  which = np.clip(np.digitize(metres, edges) - 1, 0, len(edges) - 2)  # (E,) bin of each episode
-  table = {}
+  edges = np.asarray(metre_edges, float)
+  metre_bin = np.clip(np.digitize(metres, edges) - 1, 0, len(edges) - 2)
+  out, table = {}, {}
   for h in horizons:
     ok = reached <= h
-    out[f"H{h}"] = dict(zip(("success", "success_ci"), mean_ci(ok)))
-    table[f"H{h}"] = [float(ok[:, which == b].mean()) if (which == b).any() else None for b in range(len(edges) - 1)]
+    p = pooled(ok, which, share)
+    out[f"H{h}"] = {"success": p["mean"], "success_ci": p["ci"], "by_doors": p["bins"]}
+    table[f"H{h}"] = [
+      float(ok[:, metre_bin == b].mean()) if (metre_bin == b).any() else None for b in range(len(edges) - 1)
+    ]
   out["by_distance"] = table
-  out["bin_episodes"] = [int((which == b).sum()) for b in range(len(edges) - 1)]
+  out["bin_episodes"] = [int((metre_bin == b).sum()) for b in range(len(edges) - 1)]
   out["decisions"] = float(np.mean(outcomes.decisions))
   return out
 
 
-def paired(a, b, h: int) -> dict:
-  """a − b success at horizon h over the same episodes: mean and 95 % half-width over seeds (episodes if one)."""
-  d = (np.asarray(a.steps) <= h).astype(float) - (np.asarray(b.steps) <= h)
-  mean, ci = mean_ci(d)
-  verdict = "within noise" if ci is None or abs(mean) <= ci else ("holds" if mean > 0 else "reversed")
-  return {"diff": mean, "ci": ci, "verdict": verdict}
+def paired(a, b, h: int, which, share) -> dict:
+  """a − b success at horizon h on the same (seed, episode) pairs: {diff, ci, verdict} overall and per door bin
+  ("identical policies" where every pair came out the same), and each seed's overall difference."""
+  sa, sb = np.asarray(a.steps) <= h, np.asarray(b.steps) <= h
+  d = sa.astype(float) - sb
+  seeds = d.shape[0]
+  p = pooled(d, which, share)
+  one = lambda mean, ci, same: {"diff": mean, "ci": ci, "verdict": verdict(mean, ci, seeds, same)}  # noqa: E731
+  bins = [
+    one(q["mean"], q["ci"], bool((sa[:, which == k] == sb[:, which == k]).all())) if q["episodes"] else None
+    for k, q in enumerate(p["bins"])
+  ]
+  per_seed = [pooled(d[s : s + 1], which, share)["mean"] for s in range(seeds)]
+  return {**one(p["mean"], p["ci"], bool((sa == sb).all())), "by_doors": bins, "per_seed": per_seed}

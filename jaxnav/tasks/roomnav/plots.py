@@ -15,25 +15,29 @@ def _color(name):
   return COLORS.get(name.split("_N")[0], "#607d8b")
 
 
-def success_plot(summary: dict, groups: list, horizons: list, bins: list, path, title: str) -> None:
-  """Success vs metres from the spawn to the target room, one panel per H and row per group of policies (BRM Figs. 2,
-  4): groups [(row label, [policy names])]."""
-  centres = [(a + b) / 2 for a, b in zip(bins, bins[1:])]
+def success_plot(summary: dict, groups: list, horizons: list, labels: list, path, title: str) -> None:
+  """Success by door bin from the spawn room to the target room with 95 % intervals, one panel per H and row per group
+  of policies (BRM Figs. 2, 4): groups [(row label, [policy names])]."""
+  x = np.arange(len(labels))
   fig, axes = plt.subplots(
     len(groups), len(horizons), figsize=(4.2 * len(horizons), 3.4 * len(groups)), squeeze=False, sharey=True
   )
   for r, (label, names) in enumerate(groups):
     for c, h in enumerate(horizons):
       ax = axes[r, c]
-      for name in names:
-        ys = summary[name]["by_distance"][f"H{h}"]
-        ax.plot(centres, [np.nan if y is None else y for y in ys], "o-", color=_color(name), label=name)
+      for i, name in enumerate(names):
+        rows = summary[name][f"H{h}"]["by_doors"]
+        ys = np.array([np.nan if b["mean"] is None else b["mean"] for b in rows])
+        err = np.array([0.0 if b["ci"] is None else b["ci"] for b in rows])
+        shift = (i - (len(names) - 1) / 2) * 0.08  # side by side, so the intervals do not hide each other
+        ax.errorbar(x + shift, ys, err, fmt="o-", capsize=3, color=_color(name), label=name)
+      ax.set_xticks(x, labels, fontsize=8)
       ax.set_title(f"{label}, H = {h}", fontsize=10)
-      ax.set_xlabel("metres from spawn to target room")
+      ax.set_xlabel("from the spawn room to the target room")
       ax.set_ylim(-0.02, 1.02)
       ax.grid(alpha=0.3)
       if c == 0:
-        ax.set_ylabel("success")
+        ax.set_ylabel("success (95 % CI)")
         ax.legend(fontsize=7)
   fig.suptitle(title)
   fig.tight_layout()
@@ -113,51 +117,49 @@ def trajectory_plot(
   plt.close(fig)
 
 
-def table(summary: dict, names: list, horizons: list, bins: list, comparisons: dict, seeds: int, episodes: int) -> str:
-  """table.md: success per policy and H, success by distance at the longest H, and the paired comparisons."""
+def _pm(mean, ci, fmt=".3f", sign="") -> str:
+  return "–" if mean is None else f"{mean:{sign}{fmt}}" + ("" if ci is None else f" ± {ci:{fmt}}")
+
+
+def table(summary: dict, names: list, horizons: list, labels: list, bins: list, comparisons: dict, seeds: int) -> str:
+  """table.md: success per policy and H (bins weighted by their share of houses), by door bin at every H, by metres
+  at the longest H, and the paired comparisons overall and per door bin."""
   hs = [f"H{h}" for h in horizons]
+  first = summary[names[0]][hs[0]]["by_doors"]
+  count = ", ".join(f"{b['episodes'] // seeds} {label}" for b, label in zip(first, labels))
   lines = [
-    f"# RoomNav: success on unseen houses ({seeds} seed(s) x {episodes} episodes; ± = 95 % half-width)",
+    f"# RoomNav: success on unseen houses ({seeds} seed(s); episodes per seed: {count})",
+    "",
+    "± = 95 % half-width over the (seed, episode) pairs; overall = the door bins weighted by their share of houses.",
     "",
     "| policy | " + " | ".join(hs) + " | sub-tasks proposed |",
     "|---" * (len(hs) + 2) + "|",
   ]
   for name in names:
     row = summary[name]
-    cell = lambda h: f"{row[h]['success']:.3f}" + (
-      f" ± {row[h]['success_ci']:.3f}" if row[h]["success_ci"] is not None else ""
-    )  # noqa: E731
     plans = f"{row['decisions']:.1f}" if name.startswith(("brm", "lstm")) else "–"  # the others propose nothing
-    lines.append(f"| {name} | " + " | ".join(cell(h) for h in hs) + f" | {plans} |")
-  edges = [f"{a:g}–{b:g} m" for a, b in zip(bins, bins[1:])]
-  for h in hs:
-    lines += [
-      "",
-      f"## Success by metres from spawn to target room, {h}",
-      "",
-      "| policy | " + " | ".join(edges) + " |",
-      "|---" * (len(edges) + 1) + "|",
-    ]
-    for name in names:
-      vals = summary[name]["by_distance"][h]
-      lines.append(f"| {name} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in vals) + " |")
-    lines.append("| episodes | " + " | ".join(str(n) for n in summary[names[0]]["bin_episodes"]) + " |")
-  lines += [
-    "",
-    "## Paired differences in success (same episodes and seeds)",
-    "",
-    "| comparison | " + " | ".join(hs) + " |",
-    "|---" * (len(hs) + 1) + "|",
-  ]
-  for label, by_h in comparisons.items():
     lines.append(
-      f"| {label} | "
-      + " | ".join(
-        f"{by_h[h]['diff']:+.3f}"
-        + (f" ± {by_h[h]['ci']:.3f}" if by_h[h]["ci"] is not None else "")
-        + f" ({by_h[h]['verdict']})"
-        for h in hs
-      )
-      + " |"
+      f"| {name} | " + " | ".join(_pm(row[h]["success"], row[h]["success_ci"]) for h in hs) + f" | {plans} |"
     )
+  for h in hs:
+    lines += ["", f"## Success by doors from the spawn room to the target room, {h}", ""]
+    lines += ["| policy | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    for name in names:
+      lines.append(
+        f"| {name} | " + " | ".join(_pm(b["mean"], b["ci"], ".2f") for b in summary[name][h]["by_doors"]) + " |"
+      )
+  edges = [f"{a:g}–{b:g} m" for a, b in zip(bins, bins[1:])]
+  lines += ["", f"## Success by metres from the spawn to the target room, {hs[-1]}", ""]
+  lines += ["| policy | " + " | ".join(edges) + " |", "|---" * (len(edges) + 1) + "|"]
+  for name in names:
+    vals = summary[name]["by_distance"][hs[-1]]
+    lines.append(f"| {name} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in vals) + " |")
+  lines.append("| episodes | " + " | ".join(str(n) for n in summary[names[0]]["bin_episodes"]) + " |")
+  lines += ["", "## Paired differences in success (the same episodes and seeds)", ""]
+  lines += ["| comparison | episodes | " + " | ".join(hs) + " |", "|---" * (len(hs) + 2) + "|"]
+  cell = lambda r: "–" if r is None else f"{_pm(r['diff'], r['ci'], sign='+')} ({r['verdict']})"  # noqa: E731
+  for label, by_h in comparisons.items():
+    lines.append(f"| {label} | overall | " + " | ".join(cell(by_h[h]) for h in hs) + " |")
+    for k, bin_label in enumerate(labels):
+      lines.append(f"| {label} | {bin_label} | " + " | ".join(cell(by_h[h]["by_doors"][k]) for h in hs) + " |")
   return "\n".join(lines) + "\n"

@@ -121,42 +121,69 @@ def _cross(ep: Episode, s: State, decide, planned, draw, policy, N, horizon: int
   )
 
 
-def make_play(horizon: int, num_types: int, buffer: int | None = None):
+def make_play(horizon: int, num_types: int, buffer: int | None = None, stages: tuple | None = None):
   """play(model, episodes (E,), policy, N) -> (success (E,), steps (E,), decisions (E,)): the E episodes crossing by
-  crossing in one loop, until all have ended. The planner pays only for decisions: at each crossing the episodes
-  that decide are gathered into `buffer` slots (default E // 8; about 6 % decide at a given crossing,
-  eval/bench/README.md), planned and scattered back; when more decide than fit, every episode is planned (the
-  same outcomes either way)."""
+  crossing until all have ended, paying only for the episodes still running and, for the planner, only for the
+  ones that decide:
+  - the running episodes are gathered into ever smaller batches (`stages`; default E, E / 2, E / 4, ... down to 64):
+    a batch plays until its running episodes fit the next one (half the episodes end within two crossings, a few
+    run to the horizon);
+  - in each batch the deciders are gathered into half its slots (`buffer` in the first batch) for the posterior and
+    Bellman-Ford; when more decide than fit (every episode decides at the first crossing), the whole batch is
+    planned.
+  The same outcomes either way (eval/bench/README.md: what each part buys)."""
   K = num_types
 
   def play(model: brm.Model, eps: Episode, policy, N):
     E = eps.target.shape[0]
-    size = min(E, buffer or max(1, E // 8))
+    sizes = stages or _stages(E)
     plan_all = jax.vmap(lambda ep, s: _plan(model, ep, s, K))
     cross = jax.vmap(lambda ep, s, d, p, dr: _cross(ep, s, d, p, dr, policy, N, horizon, K))
+    last = eps.draws.shape[1]
 
-    def compact(decide, s):
-      idx = jnp.nonzero(decide, size=size, fill_value=0)[0]  # (size,); spare slots replan episode 0, harmlessly
-      take = lambda x: x[idx]  # noqa: E731
-      planned = plan_all(jax.tree_util.tree_map(take, eps), jax.tree_util.tree_map(take, s))
-      return jnp.zeros(E, jnp.int32).at[idx].set(planned)
+    def run(eps, s, i, slots, until):
+      """Crossings of one batch from crossing i while more than `until` of its episodes run: (i, state)."""
+      n = eps.target.shape[0]
 
-    def step(carry):
-      i, s = carry
-      decide, s = jax.vmap(_observe)(s)
-      if size == E:
-        planned = plan_all(eps, s)
-      else:
-        planned = jax.lax.cond(decide.sum() > size, lambda: plan_all(eps, s), lambda: compact(decide, s))
-      return i + 1, cross(eps, s, decide, planned, eps.draws[:, i])
+      def compact(decide, s):
+        idx = jnp.nonzero(decide, size=slots, fill_value=0)[0]  # (slots,); spare slots replan episode 0, harmlessly
+        take = lambda x: x[idx]  # noqa: E731
+        planned = plan_all(jax.tree_util.tree_map(take, eps), jax.tree_util.tree_map(take, s))
+        return jnp.zeros(n, jnp.int32).at[idx].set(planned)
 
-    # crossing by crossing until every episode has ended (a finished one would only stand still) or the draws run out
-    s0 = jax.vmap(lambda ep: _start(ep, horizon, K))(eps)
-    more = lambda c: (c[0] < eps.draws.shape[1]) & c[1].alive.any()  # noqa: E731
-    _, s = jax.lax.while_loop(more, step, (jnp.int32(0), s0))
+      def step(carry):
+        i, s = carry
+        decide, s = jax.vmap(_observe)(s)
+        if slots >= n:
+          planned = plan_all(eps, s)
+        else:
+          planned = jax.lax.cond(decide.sum() > slots, lambda: plan_all(eps, s), lambda: compact(decide, s))
+        return i + 1, cross(eps, s, decide, planned, eps.draws[:, i])
+
+      more = lambda c: (c[0] < last) & (c[1].alive.sum() > until)  # noqa: E731
+      return jax.lax.while_loop(more, step, (i, s))
+
+    s = jax.vmap(lambda ep: _start(ep, horizon, K))(eps)
+    i, s = run(eps, s, jnp.int32(0), min(E, buffer or max(1, E // 2)), sizes[1] if len(sizes) > 1 else 0)
+    for k, size in enumerate(sizes[1:], 1):
+      # the running episodes (at most `size`) into a batch of their own; spare slots (index E) hold no episode
+      idx = jnp.nonzero(s.alive, size=size, fill_value=E)[0]
+      take = lambda x: x.at[idx].get(mode="fill", fill_value=0)  # noqa: E731
+      sub = jax.tree_util.tree_map(take, s)._replace(alive=s.alive.at[idx].get(mode="fill", fill_value=False))
+      until = sizes[k + 1] if k + 1 < len(sizes) else 0
+      i, sub = run(jax.tree_util.tree_map(take, eps), sub, i, max(1, size // 2), until)
+      s = jax.tree_util.tree_map(lambda a, b: a.at[idx].set(b, mode="drop"), s, sub)
     return s.reached <= horizon, s.reached, s.decisions
 
   return play
+
+
+def _stages(E: int) -> tuple:
+  """E, E // 2, E // 4, ... while a batch keeps at least 64 episodes."""
+  sizes = [E]
+  while sizes[-1] // 2 >= 64:
+    sizes.append(sizes[-1] // 2)
+  return tuple(sizes)
 
 
 def crossings_for(spec, horizon: int) -> int:

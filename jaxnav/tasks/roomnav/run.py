@@ -17,6 +17,7 @@ from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.roomnav import brm, guided, plots, roadmap
 from jaxnav.tasks.roomnav import controller as ctrl
+from jaxnav.tasks.roomnav import episodes as room_episodes
 from jaxnav.tasks.roomnav import evaluate as room_eval
 from jaxnav.tasks.roomnav import prior as room_prior
 from jaxnav.tasks.roomnav import trainer as room_trainer
@@ -57,8 +58,8 @@ def train_subpolicy(cfg: RoomNavConfig, job: Job, key):
 
 def search_psi(cfg: RoomNavConfig, env, play, sub_params, ctrl_params, model: brm.Model, key):
   """ψ_y by local search (BRM Eq. 5): each round scores the star of candidates around the current (ψ0, ψ1) by BRM's
-  success on the same validation episodes (horizon min H, N the first), per seed, and moves to the best; (S, 2)
-  and the rounds' log."""
+  success on the same validation episodes and random draws (horizon min H, N the first), per seed, and moves to
+  the best; (S, 2) and the rounds' log."""
   seeds = jax.tree_util.tree_leaves(sub_params)[0].shape[0]
   tasks = room_trainer.split_tasks(env, cfg.validation_seed, cfg.validation_episodes)
   n = cfg.n_values[0]
@@ -75,7 +76,7 @@ def search_psi(cfg: RoomNavConfig, env, play, sub_params, ctrl_params, model: br
   log = []
   for r in range(cfg.psi_search_rounds):
     cands = np.stack([room_prior.psi_candidates(*p) for p in psi])  # (S, 5, 2)
-    got = np.asarray(score(jnp.asarray(cands, jnp.float32), jax.random.fold_in(key, r)))
+    got = np.asarray(score(jnp.asarray(cands, jnp.float32), key))  # every round the same draws: candidates compare
     best = got.argmax(1)
     psi = cands[np.arange(seeds), best]
     log.append({"candidates": cands.tolist(), "success": got.tolist(), "chosen": psi.tolist()})
@@ -187,12 +188,21 @@ def policy_runs(cfg: RoomNavConfig) -> list:
 
 
 def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models: brm.Model, key, out: Path):
-  """Every policy on the same test episodes (seeds vmapped), up to the longest H: (summary, files)."""
+  """Every policy on the same test episodes, `eval_episodes` per door bin (seeds vmapped), up to the longest H:
+  (summary, files)."""
   t0 = time.perf_counter()
   env = room_trainer.make_env(cfg, spec, max(cfg.h_values))
   sub_net, ctrl_net = nets(cfg, env)
   play = jax.jit(jax.vmap(guided.make_play(env, sub_net, ctrl_net), (0, 0, 0, None, 0, None, None)))
-  tasks = jax.jit(lambda: room_trainer.split_tasks(env, cfg.unseen_seed, cfg.eval_episodes))()
+  test = room_episodes.stratified(env, cfg.unseen_seed, cfg.eval_episodes, cfg.door_edges)
+  tasks, which, share = test.tasks, test.which, test.share
+  counts = np.bincount(which, minlength=len(share))
+  print(
+    "[eval] test episodes per door bin: "
+    + ", ".join(f"{label} {n} (share of houses {w:.2f})" for label, n, w in zip(cfg.door_labels, counts, share))
+    + f", from {test.drawn} houses",
+    flush=True,
+  )
   metres = np.asarray(jax.jit(lambda t: guided.spawn_metres(spec, t))(tasks))
   seeds = jax.tree_util.tree_leaves(sub_params)[0].shape[0]
   keys = jax.random.split(key, seeds)
@@ -201,7 +211,7 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
     o, s = play(sub_params, ctrl_params, models, tasks, keys, policy, n)
     outcomes[name] = jax.tree_util.tree_map(np.asarray, o)
     steps[name] = s
-    summary[name] = room_eval.score(outcomes[name], cfg.h_values, metres, cfg.bins)
+    summary[name] = room_eval.score(outcomes[name], cfg.h_values, which, share, metres, cfg.bins)
     print(
       f"[eval] {name}: " + ", ".join(f"H{h} {summary[name][f'H{h}']['success']:.3f}" for h in cfg.h_values), flush=True
     )
@@ -209,9 +219,9 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
   comparisons = {f"brm − pure_subpolicy (N {n0})": {}, f"brm − lstm_controller (N {n0})": {}, "brm − random": {}}
   for h in cfg.h_values:
     for label, other in zip(comparisons, ("pure_subpolicy", "lstm_controller", "random")):
-      comparisons[label][f"H{h}"] = room_eval.paired(outcomes["brm"], outcomes[other], h)
+      comparisons[label][f"H{h}"] = room_eval.paired(outcomes["brm"], outcomes[other], h, which, share)
   names = [name for name, _, _ in policy_runs(cfg)]
-  text = plots.table(summary, names, cfg.h_values, cfg.bins, comparisons, seeds, cfg.eval_episodes)
+  text = plots.table(summary, names, cfg.h_values, cfg.door_labels, cfg.bins, comparisons, seeds)
   (out / "table.md").write_text(text)
   print(text)
   groups = [
@@ -221,7 +231,7 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
     summary,
     groups,
     cfg.h_values,
-    cfg.bins,
+    cfg.door_labels,
     out / "success_vs_distance.png",
     "RoomNav on unseen houses: random, pure sub-policy, BRM (BRM Fig. 2)",
   )
@@ -229,7 +239,7 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
     summary,
     [(f"N = {n0}", ["pure_subpolicy", "lstm_controller", "brm"])],
     cfg.h_values,
-    cfg.bins,
+    cfg.door_labels,
     out / "controller_vs_brm.png",
     "BRM vs the LSTM controller (BRM Fig. 4)",
   )
@@ -257,13 +267,14 @@ def report(cfg: RoomNavConfig, spec: SceneSpec, sub_params, ctrl_params, models:
     summary["roadmap_controller"],
     [(f"N = {n}", [f"{p}_N{n}" for p in ("random", "pure_subpolicy", "brm")]) for n in cfg.n_values],
     cfg.h_values,
-    cfg.bins,
+    cfg.door_labels,
     out / "roadmap.png",
     "Graph level, the roadmap go-to controller as the sub-policy (no physics)",
   )
   files.append("roadmap.png")
   summary["comparisons"] = comparisons
   summary["distance_bins"] = cfg.bins
+  summary["door_bins"] = {"labels": cfg.door_labels, "share": share.round(4).tolist(), "houses_drawn": test.drawn}
   summary["eval_s"] = round(time.perf_counter() - t0, 1)
   return summary, files
 
@@ -275,6 +286,10 @@ def graph_level(cfg: RoomNavConfig, spec: SceneSpec, env, models: brm.Model, key
   crossings = roadmap.crossings_for(spec, horizon)
   tasks = jax.jit(lambda: room_trainer.split_tasks(env, cfg.unseen_seed, cfg.roadmap_episodes))()
   metres = np.asarray(jax.jit(lambda t: guided.spawn_metres(spec, t))(tasks))
+  which = room_episodes.bin_of(
+    np.asarray(jax.jit(jax.vmap(lambda p: room_episodes.spawn_doors(spec, p)))(tasks)), cfg.door_edges
+  )
+  share = np.bincount(which, minlength=len(cfg.door_edges)) / which.size  # a plain sample: weights = frequencies
   episodes = jax.jit(jax.vmap(lambda p, k: roadmap.episode_of(spec, p, k, crossings)))(
     tasks, jax.random.split(jax.random.fold_in(key, 1), cfg.roadmap_episodes)
   )
@@ -284,7 +299,7 @@ def graph_level(cfg: RoomNavConfig, spec: SceneSpec, env, models: brm.Model, key
     for name, policy in (("random", roadmap.RANDOM), ("pure_subpolicy", roadmap.PURE), ("brm", roadmap.BRM)):
       success, steps, decisions = play(models, episodes, policy, n)
       out[f"{name}_N{n}"] = room_eval.score(
-        guided.Outcome(success, steps, decisions, None), cfg.h_values, metres, cfg.bins
+        guided.Outcome(success, steps, decisions, None), cfg.h_values, which, share, metres, cfg.bins
       )
   print(
     "[graph level] " + ", ".join(f"{k} H{horizon} {v[f'H{horizon}']['success']:.3f}" for k, v in out.items()),
