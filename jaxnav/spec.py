@@ -362,14 +362,17 @@ def load_spec(path: str | Path | None = None) -> SceneSpec:
 def _read(path: Path, seen: tuple = ()) -> dict:
   """A spec file's table; `base = "other.toml"` (relative to the file) starts from that spec's table, the file's
   own tables overriding it key by key (e.g. a larger grid of the same rooms and objects)."""
+  where = f"base {path}: " if seen else ""
   if path.resolve() in seen:
-    raise SpecError(f"base: {path} includes itself")
+    raise SpecError(f"{where}includes itself (through {' -> '.join(p.name for p in seen)})")
   try:
     raw = tomllib.loads(path.read_text())
   except FileNotFoundError:
-    raise SpecError(f"base: no such spec file {path}" if seen else "no such spec file") from None
+    raise SpecError(f"{where}no such spec file") from None
+  except (OSError, UnicodeDecodeError) as e:
+    raise SpecError(f"{where}cannot be read ({e.__class__.__name__})") from None
   except tomllib.TOMLDecodeError as e:
-    raise SpecError(f"not valid TOML ({e})") from None
+    raise SpecError(f"{where}not valid TOML ({e})") from None
   base = raw.pop("base", None)
   if base is None:
     return raw

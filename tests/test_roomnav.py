@@ -205,7 +205,9 @@ def test_spawn_doors_counts_the_fewest_doors_to_a_target_room(spec, houses):
   drawn = episodes.stratified(env, 1_000_000, 6, [1, 2, 3])
   np.testing.assert_array_equal(drawn.which, np.repeat([0, 1, 2], 6))
   np.testing.assert_array_equal(np.minimum(drawn.doors, 3), np.repeat([1, 2, 3], 6))
-  assert drawn.share.sum() == pytest.approx(1) and drawn.drawn >= 18
+  plain = room_trainer.split_tasks(env, 1_000_000, drawn.drawn)  # the shares are those of every house drawn
+  doors = np.asarray(jax.vmap(lambda p: episodes.spawn_doors(spec, p))(plain))
+  np.testing.assert_allclose(drawn.share, np.bincount(episodes.bin_of(doors, [1, 2, 3]), minlength=3) / doors.size)
 
 
 def test_pooled_success_weights_the_bins_by_their_share():
@@ -241,8 +243,17 @@ def test_compacted_planner_gives_the_full_batch_outcomes(spec, houses):
     a = jax.jit(roadmap.make_play(horizon, spec.num_rooms, buffer=64, stages=(64,)))(model, eps, policy, 20)
     for x, y in zip(a, staged(model, eps, policy, 20)):
       np.testing.assert_array_equal(x, y)
-  alive_after = lambda n: (np.asarray(full[1]) > n).sum()  # noqa: E731
-  assert alive_after(150) > 4  # some episodes outlast the first batches: the later ones played them
+  assert (np.asarray(full[1]) > horizon).any()  # an episode runs to the horizon: every batch played it
+  # and under vmap over models (the recipe's graph level), where the conds run both branches
+  models = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), model)._replace(psi0=jnp.array([brm.PSI_0, 0.01]))
+  both = jax.jit(
+    jax.vmap(roadmap.make_play(horizon, spec.num_rooms, buffer=4, stages=(64, 16, 4)), (0, None, None, None))
+  )
+  for k in range(2):
+    alone = jax.jit(roadmap.make_play(horizon, spec.num_rooms, stages=(64,)))
+    one = alone(jax.tree_util.tree_map(lambda x: x[k], models), eps, roadmap.BRM, 20)
+    for x, y in zip(one, both(models, eps, roadmap.BRM, 20)):
+      np.testing.assert_array_equal(x, y[k])
 
 
 def test_controller_returns_are_discounted_per_decision():
@@ -265,6 +276,7 @@ def test_controller_returns_are_discounted_per_decision():
     (["--psi0", "2"], "probabilities in (0, 1)"),
     (["--distance-bins", "5,3"], "increasing edges"),
     (["--prior-houses", "9999"], "exceeds --pool"),
+    (["--door-bins", "2,4"], "starting at 1"),
   ],
 )
 def test_bad_roomnav_settings_exit_2(argv, message, capsys, tmp_path):

@@ -92,6 +92,6 @@ def test_a_spec_extends_its_base_table_by_table(tmp_path):
   np.testing.assert_array_equal(large.room_affinity, default.room_affinity)
   (tmp_path / "loop.toml").write_text('base = "loop.toml"\n')
   (tmp_path / "orphan.toml").write_text('base = "nowhere.toml"\n')
-  for name, message in (("loop.toml", "includes itself"), ("orphan.toml", "base: no such spec file")):
+  for name, message in (("loop.toml", "includes itself"), ("orphan.toml", "nowhere.toml: no such spec file")):
     with pytest.raises(SpecError, match=message):
       load_spec(tmp_path / name)

@@ -1,6 +1,7 @@
 """The roomnav bench's strongest peer: numpy_brm's episodes compiled by numba — the loop over episodes, the posterior
-and Bellman-Ford all in one machine-code function per process, float32 as jaxnav (the same near-ties);
-tests/test_roomnav.py checks it gives jaxnav's outcomes on every episode."""
+and Bellman-Ford all in one machine-code function per process, float32 as jaxnav. libm's log and exp are not XLA's,
+so a path-cost near-tie could still part them; tests/test_roomnav.py and the bench check the outcomes agree on
+every episode they play."""
 
 import numba
 import numpy as np
@@ -11,8 +12,8 @@ INF = np.float32(np.inf)
 
 
 @numba.njit(cache=True)
-def _plan(rooms, psi0, psi1, pos, neg, current, goal, d, cost):
-  """BRM's sub-target from type `current` (d, cost: (K,), (K, K) float32 scratch)."""
+def _plan(rooms, psi0, psi1, pos, neg, current, goal, d, best, cost):
+  """BRM's sub-target from type `current` (d, best, cost: (K,), (K,), (K, K) float32 scratch)."""
   if current == goal:
     return goal
   K = rooms.shape[0]
@@ -28,7 +29,7 @@ def _plan(rooms, psi0, psi1, pos, neg, current, goal, d, cost):
     d[k] = INF
   d[goal] = 0.0
   for _ in range(K - 1):
-    best = d.copy()  # one Bellman-Ford round reads the previous round's costs only, as jaxnav's
+    best[:] = d  # one Bellman-Ford round reads the previous round's costs only, as jaxnav's
     for i in range(K):
       for j in range(K):
         best[i] = min(best[i], cost[i, j] + d[j])
@@ -48,7 +49,7 @@ def play_all(rooms, psi0, psi1, room_type, door, cost, spawn, target, draws, pol
   E, K = room_type.shape[0], rooms.shape[0]
   out = np.zeros((E, 3), np.int64)
   pos, neg = np.zeros((K, K), np.float32), np.zeros((K, K), np.float32)
-  d, scratch = np.zeros(K, np.float32), np.zeros((K, K), np.float32)
+  d, best, scratch = np.zeros(K, np.float32), np.zeros(K, np.float32), np.zeros((K, K), np.float32)
   bits = np.zeros(K, np.bool_)
   doors = np.zeros(room_type.shape[1], np.int64)
   for e in range(E):
@@ -68,7 +69,7 @@ def play_all(rooms, psi0, psi1, room_type, door, cost, spawn, target, draws, pol
               elif i != j and bits[i] != bits[j]:
                 neg[i, j] += 1.0
         if policy == BRM:
-          sub = _plan(rooms, psi0, psi1, pos, neg, room_type[e, cell], target[e], d, scratch)
+          sub = _plan(rooms, psi0, psi1, pos, neg, room_type[e, cell], target[e], d, best, scratch)
         else:
           sub = target[e]
         bits[:] = False

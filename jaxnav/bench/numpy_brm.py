@@ -11,7 +11,7 @@ EPS = 1e-4  # the posterior's floor and 1 − its ceiling, as jaxnav's
 def log_posterior(rooms, psi0, psi1, pos, neg):
   w0 = np.log1p(-rooms) + neg * np.log1p(-psi0) + pos * np.log(psi0)
   w1 = np.log(rooms) + neg * np.log(psi1) + pos * np.log1p(-psi1)
-  return np.clip(-np.logaddexp(w0 - w1, 0.0), np.log(EPS), np.log1p(-EPS))
+  return np.clip(-np.logaddexp(w0 - w1, 0.0), np.float32(np.log(EPS)), np.float32(np.log1p(-EPS)))  # stays float32
 
 
 def plan(log_p, current: int, goal: int) -> int:

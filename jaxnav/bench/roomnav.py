@@ -2,12 +2,14 @@
 controller as the sub-policy), jaxnav's vmapped program against numpy looping over episodes and against the same
 loop compiled by numba, each one process per core."""
 
+import contextlib
+import importlib.util
 import time
 
 import jax
 import numpy as np
 
-from jaxnav.bench import numba_brm, numpy_brm
+from jaxnav.bench import numpy_brm
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.spec import load_spec
@@ -44,6 +46,8 @@ def numpy_episodes(model: brm.Model, episodes, policy: int, n: int, horizon: int
 
 def numba_episodes(model: brm.Model, episodes, policy: int, n: int, horizon: int) -> np.ndarray:
   """(E, 3) success, steps, decisions of each episode by the numba peer (one compiled loop over them)."""
+  from jaxnav.bench import numba_brm  # numba: the bench extra
+
   m = jax.tree_util.tree_map(np.asarray, model)
   e = jax.tree_util.tree_map(np.asarray, episodes)
   return numba_brm.play_all(
@@ -85,37 +89,40 @@ def run(args) -> dict:
   share, quota = args.numpy_episodes, -(-args.episodes // args.processes)
   cut = lambda k, n: jax.tree_util.tree_map(lambda x: np.asarray(x[k * n : (k + 1) * n]), episodes)  # noqa: E731
   agree = float((numpy_episodes(model, cut(0, share), BRM, n, H) == mine[:share]).all(1).mean())
-  agree_numba = float((numba_episodes(model, episodes, BRM, n, H) == mine).all(1).mean())
-  print(
-    f"identical outcomes: numpy peer {100 * agree:.1f} % of {share} episodes, numba peer {100 * agree_numba:.1f} % "
-    f"of {args.episodes}",
-    flush=True,
-  )
+  print(f"identical outcomes: numpy peer {100 * agree:.1f} % of {share} episodes", flush=True)
   numpy_args = [(k, numpy_episodes, model, cut(k, share), n, H) for k in range(args.processes)]
-  numba_args = [(k, numba_episodes, model, cut(k, quota), n, H) for k in range(args.processes)]
-  with Workers(_peer, numpy_args) as numpy_peers, Workers(_peer, numba_args) as numba_peers:
-    rates = interleaved_rates(
-      [
-        ("jaxnav", lambda: jax.block_until_ready(play(model, episodes, BRM, n)), args.episodes),
-        ("numpy", lambda: numpy_peers.run("play"), share * args.processes),
-        ("numba", lambda: numba_peers.run("play"), args.episodes),
-      ],
-      args.rounds,
-    )
+  timed = [
+    ("jaxnav", lambda: jax.block_until_ready(play(model, episodes, BRM, n)), args.episodes),
+    ("numpy", lambda: numpy_peers.run("play"), share * args.processes),
+  ]
+  with contextlib.ExitStack() as stack:
+    numpy_peers = stack.enter_context(Workers(_peer, numpy_args))
+    if importlib.util.find_spec("numba") is None:
+      agree_numba = None
+      print("numba is not installed (pip install -e '.[bench]'): no numba column", flush=True)
+    else:
+      agree_numba = float((numba_episodes(model, episodes, BRM, n, H) == mine).all(1).mean())
+      print(f"identical outcomes: numba peer {100 * agree_numba:.1f} % of {args.episodes} episodes", flush=True)
+      numba_args = [(k, numba_episodes, model, cut(k, quota), n, H) for k in range(args.processes)]
+      numba_peers = stack.enter_context(Workers(_peer, numba_args))
+      timed.append(("numba", lambda: numba_peers.run("play"), args.episodes))
+    rates = interleaved_rates(timed, args.rounds)
   med = {k: float(np.median(v)) for k, v in rates.items()}
   success = np.asarray(ours[0]).mean()
-  ratio, ratio_numba = (median_ratio(rates["jaxnav"], rates[k]) for k in ("numpy", "numba"))
+  ratio = median_ratio(rates["jaxnav"], rates["numpy"])
+  ratio_numba = median_ratio(rates["jaxnav"], rates["numba"]) if "numba" in rates else None
   print(
-    f"jaxnav {med['jaxnav']:,.0f} vs numpy {med['numpy']:,.0f} vs numba {med['numba']:,.0f} BRM-guided episodes/s "
-    f"(ratio {ratio:.1f}, ratio_numba {ratio_numba:.2f}); success {success:.3f}",
+    f"jaxnav {med['jaxnav']:,.0f} vs numpy {med['numpy']:,.0f} BRM-guided episodes/s (ratio {ratio:.1f})"
+    + (f", vs numba {med['numba']:,.0f} (ratio_numba {ratio_numba:.2f})" if ratio_numba else "")
+    + f"; success {success:.3f}",
     flush=True,
   )
   return {
     "jaxnav_episodes_per_s": round(med["jaxnav"]),
     "numpy_episodes_per_s": round(med["numpy"]),
-    "numba_episodes_per_s": round(med["numba"]),
+    "numba_episodes_per_s": round(med["numba"]) if ratio_numba else None,
     "ratio": round(ratio, 2),
-    "ratio_numba": round(ratio_numba, 3),
+    "ratio_numba": round(ratio_numba, 3) if ratio_numba else None,
     "compile_s": round(compile_s, 2),
     "episodes": args.episodes,
     "numpy_episodes_per_process": share,

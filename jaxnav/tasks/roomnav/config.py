@@ -96,7 +96,7 @@ class RoomNavConfig(Budget):
 
   @property
   def door_labels(self) -> list:
-    """'1', '2', '≥ 3' (and 'a–b' for a wider bin)."""
+    """'1 door', '2 doors', '≥ 3 doors' (and 'a–b doors' for a wider bin)."""
     e = self.door_edges
     inner = [f"{a}" if b == a + 1 else f"{a}–{b - 1}" for a, b in zip(e, e[1:])]
     return [f"{d} door{'s' * (d != '1')}" for d in inner] + [f"≥ {e[-1]} doors"]
@@ -112,8 +112,8 @@ def validate(cfg: RoomNavConfig, spec: SceneSpec) -> None:
     ns, hs, bins, doors = cfg.n_values, cfg.h_values, cfg.bins, cfg.door_edges
   except ValueError as e:
     raise SpecError(f"--exploration-steps, --horizons, --distance-bins and --door-bins take numbers ({e})") from None
-  if not doors or doors[0] < 1 or any(b <= a for a, b in zip(doors, doors[1:])):
-    raise SpecError("--door-bins must be increasing door counts from 1 up")
+  if not doors or doors[0] != 1 or any(b <= a for a, b in zip(doors, doors[1:])):
+    raise SpecError("--door-bins must be increasing door counts starting at 1 (a target room is at least a door away)")
   if not ns or not hs or min(ns + hs) < 1:
     raise SpecError("--exploration-steps and --horizons need at least one value, each at least 1")
   if len(bins) < 2 or any(b <= a for a, b in zip(bins, bins[1:])):

@@ -137,6 +137,8 @@ def make_play(horizon: int, num_types: int, buffer: int | None = None, stages: t
   def play(model: brm.Model, eps: Episode, policy, N):
     E = eps.target.shape[0]
     sizes = stages or _stages(E)
+    if sizes[0] != E or any(b >= a for a, b in zip(sizes, sizes[1:])):
+      raise ValueError(f"stages {sizes} must start at the {E} episodes and shrink")
     plan_all = jax.vmap(lambda ep, s: _plan(model, ep, s, K))
     cross = jax.vmap(lambda ep, s, d, p, dr: _cross(ep, s, d, p, dr, policy, N, horizon, K))
     last = eps.draws.shape[1]
@@ -169,7 +171,7 @@ def make_play(horizon: int, num_types: int, buffer: int | None = None, stages: t
       # the running episodes (at most `size`) into a batch of their own; spare slots (index E) hold no episode
       idx = jnp.nonzero(s.alive, size=size, fill_value=E)[0]
       take = lambda x: x.at[idx].get(mode="fill", fill_value=0)  # noqa: E731
-      sub = jax.tree_util.tree_map(take, s)._replace(alive=s.alive.at[idx].get(mode="fill", fill_value=False))
+      sub = jax.tree_util.tree_map(take, s)  # a spare slot's alive is the fill: False
       until = sizes[k + 1] if k + 1 < len(sizes) else 0
       i, sub = run(jax.tree_util.tree_map(take, eps), sub, i, max(1, size // 2), until)
       s = jax.tree_util.tree_map(lambda a, b: a.at[idx].set(b, mode="drop"), s, sub)
