@@ -156,7 +156,7 @@ def test_bench_bad_flags_exit_2_with_one_line():
     ),
     (
       ("roomnav", "--episodes", "64", "--numpy-episodes", "8", "--processes", "2", "--horizon", "300", "--rounds", "1"),
-      "ratio",
+      "ratio_numba",
     ),
   ],
 )
