@@ -187,27 +187,25 @@ def test_spawn_doors_counts_the_fewest_doors_to_a_target_room(spec, houses):
   _, test = houses
   grid = make_grid(spec)
   got = np.asarray(jax.vmap(lambda p: episodes.spawn_doors(spec, p))(test))
+  doors = np.asarray(jax.vmap(lambda l: l.room_adjacency(grid))(test.layout))
+  kinds, spawns, targets = (np.asarray(x) for x in (test.layout.room_type, test.layout.spawn_cell, test.target))
   for i in range(len(got)):
-    one = jax.tree_util.tree_map(lambda x: x[i], test)
-    door, kind = np.asarray(one.layout.room_adjacency(grid)), np.asarray(one.layout.room_type)
-    dist, frontier = {int(one.layout.spawn_cell): 0}, [int(one.layout.spawn_cell)]
+    dist, frontier = {int(spawns[i]): 0}, [int(spawns[i])]
     while frontier:
       nxt = []
       for c in frontier:
-        for n in np.flatnonzero(door[c]):
+        for n in np.flatnonzero(doors[i, c]):
           if n not in dist:
             dist[n] = dist[c] + 1
             nxt.append(n)
       frontier = nxt
-    assert got[i] == min(d for c, d in dist.items() if kind[c] == int(one.target)), i
+    assert got[i] == min(d for c, d in dist.items() if kinds[i, c] == targets[i]), i
   assert set(got) >= {1, 2} and got.max() >= 3
-  env = room_trainer.make_env(RoomNavConfig(), spec, 50)
-  drawn = episodes.stratified(env, 1_000_000, 6, [1, 2, 3])
+  drawn = episodes.stratified(RoomNav(spec), 10**6, 6, [1, 2, 3])  # the houses fixture's test seeds, from the first
   np.testing.assert_array_equal(drawn.which, np.repeat([0, 1, 2], 6))
   np.testing.assert_array_equal(np.minimum(drawn.doors, 3), np.repeat([1, 2, 3], 6))
-  plain = room_trainer.split_tasks(env, 1_000_000, drawn.drawn)  # the shares are those of every house drawn
-  doors = np.asarray(jax.vmap(lambda p: episodes.spawn_doors(spec, p))(plain))
-  np.testing.assert_allclose(drawn.share, np.bincount(episodes.bin_of(doors, [1, 2, 3]), minlength=3) / doors.size)
+  assert drawn.drawn <= len(got)  # so the shares are those of the fixture's first houses
+  np.testing.assert_allclose(drawn.share, np.bincount(np.minimum(got[: drawn.drawn], 3) - 1, minlength=3) / drawn.drawn)
 
 
 def test_pooled_success_weights_the_bins_by_their_share():

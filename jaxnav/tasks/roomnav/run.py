@@ -342,7 +342,7 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   cfg, trained, run_seed = loaded
   cfg = dataclasses.replace(cfg, eval_episodes=episodes or cfg.eval_episodes)
   seed = seed if seed is not None else (run_seed or 0)
-  print(f"jaxnav.eval: roomnav ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes) -> {out}", flush=True)
+  print(f"jaxnav.eval: roomnav ({cfg.seeds} seed(s), {cfg.eval_episodes} episodes per door bin) -> {out}", flush=True)
   key = jax.random.split(jax.random.key(seed), 5)[4]
   models = brm.Model(**{k: jnp.asarray(v) for k, v in trained["model"].items()})
   summary, files = report(cfg, spec, trained["subpolicy"], trained["controller"], models, key, out)
