@@ -48,19 +48,15 @@ TABLE = collision_driver._COLLISION_FUNC  # noqa: SLF001 - mujoco-mjx's collider
 GENERAL = TABLE[SPHERE_BOX]  # mujoco-mjx's own sphere–box collider (sphere_convex)
 assert GENERAL.ncon == sphere_box.ncon  # one contact per pair either way: mjx sizes Data by it outside the swap
 _swap = threading.RLock()  # one thread traces with the swap at a time; nested uses keep it until the outermost ends
-_depth = 0
 
 
 @contextlib.contextmanager
 def analytic_sphere_box():
   """While inside, mjx traces sphere–box pairs with `sphere_box` (tracing only: compiled programs keep theirs)."""
-  global _depth
   with _swap:
-    _depth += 1
+    before = TABLE[SPHERE_BOX]  # GENERAL, or sphere_box inside an outer use
     TABLE[SPHERE_BOX] = sphere_box
     try:
       yield
     finally:
-      _depth -= 1
-      if _depth == 0:
-        TABLE[SPHERE_BOX] = GENERAL
+      TABLE[SPHERE_BOX] = before

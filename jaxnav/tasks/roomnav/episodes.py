@@ -25,9 +25,9 @@ class Stratified(NamedTuple):
 def spawn_doors(spec, params) -> jax.Array:
   """() doors to cross from one task's spawn room to the nearest room of its target type (breadth-first over the
   door graph; C + 1 where none is reachable)."""
-  layout = params.layout
-  C = make_grid(spec).num_cells
-  door = layout.room_adjacency(make_grid(spec))
+  layout, grid = params.layout, make_grid(spec)
+  C = grid.num_cells
+  door = layout.room_adjacency(grid)
   goal = layout.room_type == params.target  # (C,)
 
   def hop(i, c):
@@ -56,15 +56,15 @@ def stratified(env, first: int, per_bin: int, edges: list) -> Stratified:
     t = room_trainer.split_tasks(env, seed, chunk)
     return t, jax.vmap(lambda p: spawn_doors(env.spec, p))(t)
 
-  parts, doors = [], []
+  parts, doors = [], np.zeros(0, int)
   for k in range(MAX_DRAWS):
     t, d = draw(first + k * chunk)
     parts.append(t)
-    doors.append(np.asarray(d))
-    which = bin_of(np.concatenate(doors), edges)
-    if min(np.bincount(which, minlength=B)) >= per_bin:
+    doors = np.concatenate([doors, np.asarray(d)])
+    count = np.bincount(bin_of(doors, edges), minlength=B)
+    if count.min() >= per_bin:
       break
+  which = bin_of(doors, edges)
   pick = np.concatenate([np.flatnonzero(which == b)[:per_bin] for b in range(B)])
   tasks = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x)[pick], *parts)
-  all_doors = np.concatenate(doors)
-  return Stratified(tasks, all_doors[pick], which[pick], np.bincount(which, minlength=B) / which.size, which.size)
+  return Stratified(tasks, doors[pick], which[pick], count / doors.size, doors.size)
