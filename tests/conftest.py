@@ -134,6 +134,7 @@ SHARED_RUNS = {
   "keys-maml": "test_keys_maml",
   "objnav-none": "test_objnav",
   "objnav-maml": "test_objnav_maml",
+  "objnav-savn": "test_savn",
   "roomnav-none": "test_roomnav",
 }
 

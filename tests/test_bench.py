@@ -216,6 +216,8 @@ def test_bench_savn_json(tmp_path):
     "2",
     "--horizon",
     "24",
+    "--short-horizon",
+    "24",
     "--updates",
     "1",
     "--rounds",
@@ -233,6 +235,11 @@ def test_bench_savn_json(tmp_path):
   result = json.loads(out.stdout.strip().splitlines()[-1])
   assert result["jaxnav_episodes_per_s"] > 0 and result["adaptations"] == 4
   assert (result.get("ratio_loop", 0) > 0 and result.get("ratio_vmap", 0) > 0) or "not installed" in result["torch"]
+  fresh = result["fresh_start"]
+  assert fresh["jaxnav_episodes_per_s"] > 0 and fresh["done_bias"] == 0.0
+  if "ratio_loop" in result:  # the Done bias makes the study's episodes outlast a fresh network's on every side
+    lengths, short = result["mean_episode_steps"], fresh["mean_episode_steps"]
+    assert all(lengths[k] > short[k] for k in ("jaxnav", "torch_loop", "torch_vmap")), (lengths, short)
   assert (tmp_path / "savn.json").exists()
   bad = run("jaxnav.bench", "savn", "--batch", "3", "--torch-processes", "2")
   assert bad.returncode == 2 and "does not split evenly" in bad.stderr

@@ -68,7 +68,7 @@ CASES = {
   ("objnav", "savn"): (
     "tiny",
     "--agent savn --envs 4 --episodes 8 --pool 8 --eval-episodes 4 --trajectories 2 --train-horizon 24 "
-    "--eval-horizon 24 --hidden 8 --log-every 1".split(),
+    "--eval-horizon 24 --hidden 8 --log-every 1 --start-steps 80 --start-envs 4".split(),
     {"savn": {"seen_scenes", "unseen_scenes", "unseen_targets"}, "random": {"unseen_scenes"}},
   ),
   ("objnav", "maml"): (

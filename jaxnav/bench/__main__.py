@@ -150,7 +150,14 @@ def main(argv=None):
     "SAVN meta-training episodes/s: jaxnav vs allenai/savn's PyTorch loop and torch.func",
     [
       ("--batch", int, 64, "episodes per meta-update (jaxnav, torch.func; split over the PyTorch processes)"),
-      ("--horizon", int, 60, "steps per episode"),
+      ("--horizon", int, 100, "steps per episode at most (the SAVN recipe's training horizon)"),
+      (
+        "--done-bias",
+        float,
+        -4.0,
+        "the start's Done logit bias on every side: episodes as long as the recipe's navigating start's",
+      ),
+      ("--short-horizon", int, 60, "horizon of the second row, a fresh network's 4-step episodes (0: skip it)"),
       ("--updates", int, 2, "jaxnav: meta-updates per timed jitted chunk"),
       ("--torch-loop-episodes", int, 4, "PyTorch loop: episodes per process per timed round"),
       ("--torch-vmap-updates", int, 1, "torch.func: batched updates per process per timed round"),

@@ -140,6 +140,7 @@ class LoopTrainer:
     self.loss = LearnedLoss(adaptation.every)
     self.adaptation, self.learning, self.horizon = adaptation, learning, horizon
     self.opt = adam(list(self.net.parameters()) + list(self.loss.parameters()), learning.lr)
+    self.steps = self.episodes = 0  # played so far (the bench reports their mean length)
 
   def episode(self, env) -> None:
     k, A = self.adaptation.every, self.net.num_actions
@@ -168,6 +169,7 @@ class LoopTrainer:
         theta = {n: p if g is None else p - self.adaptation.lr * g for (n, p), g in zip(theta.items(), grads)}
         adapted += 1
     n = len(actions)
+    self.steps, self.episodes = self.steps + n, self.episodes + 1
     loss = a2c(
       torch.stack(logits)[:, None],
       torch.stack(values)[:, None],
@@ -200,6 +202,7 @@ class VmapTrainer:
     self.params = list(self.net.parameters()) + list(self.loss.parameters())
     self.opt = adam(self.params, learning.lr)
     self.env_s = 0.0
+    self.steps = self.episodes = 0  # played so far (the bench reports their mean length)
 
   def update(self) -> None:
     B, k, A = len(self.envs), self.adaptation.every, self.net.num_actions
@@ -234,6 +237,7 @@ class VmapTrainer:
         theta = self.batched.adapt(theta, torch.stack(rows[-k:]), alive)
       if not alive.any():
         break
+    self.steps, self.episodes = self.steps + int(torch.stack(lives).sum()), self.episodes + B
     loss = a2c(
       torch.stack(logits),
       torch.stack(values),

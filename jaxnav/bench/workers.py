@@ -12,22 +12,21 @@ def pin(k: int) -> None:
 
 
 def _serve(conn, setup, args) -> None:
-  """A worker: work = setup(*args), then 'ready'; per order, work(order) and 'done', until None. An error is
-  sent back as one line instead of leaving the parent waiting."""
+  """A worker: work = setup(*args), then 'ready'; per order, ("done", work(order)), until None. An error is sent
+  back as one line instead of leaving the parent waiting."""
   try:
     work = setup(*args)
     conn.send("ready")
     while (order := conn.recv()) is not None:
-      work(order)
-      conn.send("done")
+      conn.send(("done", work(order)))
   except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
     conn.send(f"error: {type(e).__name__}: {e}")
 
 
 class Workers:
   """One spawned process per entry of `args`, each running `setup(*args[k])` (a module-level function returning
-  `work(order)`); `run(order)` gives every worker the order and returns when the last one is done. A context
-  manager: leaving it ends the workers, also on errors."""
+  `work(order)`); `run(order)` gives every worker the order and returns what each work(order) returned, when the
+  last one is done. A context manager: leaving it ends the workers, also on errors."""
 
   def __init__(self, setup, args: list[tuple]):
     ctx = multiprocessing.get_context("spawn")
@@ -45,16 +44,19 @@ class Workers:
       self.close()
       raise
 
-  def _replies(self):
+  def _replies(self) -> list:
+    out = []
     for c in self.conns:
       reply = c.recv()
-      if reply.startswith("error"):
+      if isinstance(reply, str) and reply.startswith("error"):
         raise RuntimeError(f"bench worker: {reply}")
+      out.append(reply[1] if isinstance(reply, tuple) else reply)
+    return out
 
-  def run(self, order) -> None:
+  def run(self, order) -> list:
     for c in self.conns:
       c.send(order)
-    self._replies()
+    return self._replies()
 
   def close(self) -> None:
     for c in self.conns:

@@ -271,10 +271,11 @@ def make_actor_critic(
       x = carry[0]
     return (carry, *heads(params, x, g))
 
-  def unroll(params, carry, obs, prev_action, start):
+  def unroll(params, carry, obs, prev_action, start, states=False):
     """apply over a (T, b) stretch of steps from recurrent state `carry`, the core zeroed where `start`: (logits
-    (T, b, A), values (T, b)). The encoder, the LSTM's input gates and the heads run once over all T·b steps; only
-    the recurrence h W_h is scanned (a per-step scan of the whole network pays each layer's fixed cost T times)."""
+    (T, b, A), values (T, b)), with `states` also the core's outputs (T, b, hidden) and its last carry. The
+    encoder, the LSTM's input gates and the heads run once over all T·b steps; only the recurrence h W_h is scanned
+    (a per-step scan of the whole network pays each layer's fixed cost T times). b may be absent (one episode)."""
     x, g = encode(params, obs, prev_action)  # (T, b, hidden)
     if core == "lstm":
 
@@ -283,8 +284,9 @@ def make_actor_critic(
         c = lstm_recur(params["core"], reset(c, begin), gates_in)
         return c, c[0]
 
-      _, x = jax.lax.scan(step, carry, (lstm_input(params["core"], x), start))
-    return heads(params, x, g)
+      carry, x = jax.lax.scan(step, carry, (lstm_input(params["core"], x), start))
+    logits, values = heads(params, x, g)
+    return (logits, values, x, carry) if states else (logits, values)
 
   def initial_carry(shape):
     return (jnp.zeros(shape + (hidden,)),) * 2 if core == "lstm" else ()

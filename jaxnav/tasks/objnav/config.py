@@ -206,6 +206,19 @@ class SavnConfig:
   adaptations: int = option(4, "inner steps per episode at most (distil-adapt: 4)", min=0)
   inner_lr: float = option(0.01, "inner SGD step size α (distil-adapt: 0.01)")
   first_order: bool = option(False, "drop the second-order terms of the meta-gradient (SAVN keeps them)")
+  start_steps: int = option(
+    0,
+    "PPO env steps per seed that train each run's network (the objnav study's PPO) before its meta-training "
+    "starts from it (0: meta-train from a fresh network)",
+    min=0,
+  )
+  start_envs: int = option(128, "the PPO start's auto-resetting envs per seed", min=1)
+  start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
+  pilot_gate: float = option(
+    0.0,
+    "the plain network's PPO start must reach this greedy unseen_scenes success before any meta-training (0: no "
+    "gate)",
+  )
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
   scenes: Scenes = option(factory=lambda: Scenes(train_horizon=60))
@@ -218,6 +231,26 @@ class SavnConfig:
   @property
   def updates(self) -> int:
     return max(1, self.episodes // self.envs)
+
+
+def start_config(cfg: SavnConfig) -> ObjNavConfig:
+  """The objnav study's PPO (rollouts of 20, PPO's learning settings) that trains a SAVN run's start: the SAVN
+  config's seeds, network, houses and priors, `start_envs` envs, `start_steps` per seed."""
+  return dataclasses.replace(
+    ObjNavConfig(),
+    algo=("ppo",),
+    seeds=cfg.seeds,
+    envs=cfg.start_envs,
+    env_steps=max(cfg.start_steps, 1),
+    false_done=cfg.start_false_done,
+    network=cfg.network,
+    scenes=cfg.scenes,
+    priors=cfg.priors,
+    eval_episodes=cfg.eval_episodes,
+    c_twin_episodes=0,
+    trajectories=0,
+    pilot_gate=cfg.pilot_gate,
+  )
 
 
 def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
@@ -240,9 +273,11 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
       raise SpecError(
         f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every {cfg.adapt_every} steps"
       )
+  if cfg.pilot_gate and not cfg.start_steps:
+    raise SpecError("--pilot-gate gates the PPO start: it needs --start-steps > 0")
   validate(
     dataclasses.replace(
-      ObjNavConfig(),
+      start_config(cfg) if cfg.start_steps else ObjNavConfig(),
       learning=cfg.learning,
       network=cfg.network,
       scenes=cfg.scenes,

@@ -27,6 +27,8 @@ class Episodes(NamedTuple):
   done_at: jax.Array  # (.., 2) where Done was called (NaN if never)
   path: jax.Array  # (H, E, 2) positions after each step (NaN once finished)
   to_success: jax.Array = None  # metres from the final position to the nearest success viewpoint (scoring only)
+  inner_steps: jax.Array = None  # int32, the SAVN inner steps an adapting episode took (None: it does not adapt)
+  changed: jax.Array = None  # bool: adaptation changed a greedy action of the episode (savn.changed_actions)
 
 
 def end_distance(env: ObjectNav, tasks: EnvParams, final) -> jax.Array:
@@ -122,7 +124,8 @@ def score(episodes: Episodes, facts: dict) -> dict:
   """{success, spl, soft_spl, success_l5, spl_l5, to_success, false_stop, length, each with `_ci`; by_distance}:
   the l5 fields over episodes whose nearest success viewpoint is ≥ 5 moves away; to_success the metres left to it
   at the end; false_stop the share of episodes that called Done without success; length the env steps taken;
-  by_distance {"a-b" moves: {success, success_ci, episodes}} per DISTANCE_BINS."""
+  by_distance {"a-b" moves: {success, success_ci, episodes}} per DISTANCE_BINS; for an adapting player also
+  inner_steps (per episode) and changed (the share of episodes whose greedy actions adaptation changed)."""
   success, weighted = np.asarray(episodes.success, float), spl(episodes, facts["optimal_metres"])
   called = ~np.isnan(np.asarray(episodes.done_at)[..., 0])
   moves = facts["optimal_steps"]
@@ -137,6 +140,11 @@ def score(episodes: Episodes, facts: dict) -> dict:
     ("to_success", np.asarray(episodes.to_success, float)),
     ("false_stop", (called & ~np.asarray(episodes.success)).astype(float)),
     ("length", np.asarray(episodes.steps, float)),
+    *(
+      [("inner_steps", np.asarray(episodes.inner_steps, float)), ("changed", np.asarray(episodes.changed, float))]
+      if episodes.inner_steps is not None
+      else []
+    ),
   ):
     out[name], out[f"{name}_ci"] = mean_ci(values)
   out["by_distance"] = {}

@@ -60,16 +60,11 @@ def any_alive(alive, pooled: tuple = ()) -> jax.Array:
 
 
 def run_steps(net, theta, core, obs, prev):
-  """The network over recorded steps from recurrent state `core` (one episode, no resets): (core, logits (n, A),
-  values (n,), the learned loss's input (n, hidden + A))."""
-
-  def f(core, x):
-    o, p = x
-    core, logits, value = net.apply(theta, core, o, p)
-    return core, (logits, value, jnp.concatenate([core[0], jax.nn.softmax(logits)], -1))
-
-  core, (logits, values, features) = jax.lax.scan(f, core, (obs, prev))
-  return core, logits, values, features
+  """The network over n recorded steps of one episode from recurrent state `core` (no resets; `net.unroll`: the
+  encoder and the heads once over the n steps, only the recurrence stepped): (core, logits (n, A), values (n,),
+  the learned loss's input (n, hidden + A))."""
+  logits, values, hidden, core = net.unroll(theta, core, obs, prev, jnp.zeros(prev.shape, bool), states=True)
+  return core, logits, values, jnp.concatenate([hidden, jax.nn.softmax(logits)], -1)
 
 
 def segment_loss(net, every: int, phi, theta, batch):
@@ -94,21 +89,77 @@ def segments(adaptation: Adaptation, horizon: int) -> int:
   return -(-horizon // k)
 
 
+def _swap(tree):
+  return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), tree)
+
+
+def adapt_going(net, adaptation: Adaptation, theta, axis, phi, core, seg: Step, going, buffer: int, pooled=()):
+  """The inner step of the B episodes still running after a segment (going (B,) bool): θ (B, ...) per episode,
+  from θ shared by all (`axis` None) or each episode's own (`axis` 0). The running episodes are gathered into
+  `buffer` slots and only they compute the step; more of them than slots (in any seed pooled over `pooled`), the
+  whole batch computes it, those that ended with lr 0. Both give each episode the same θ."""
+  n = going.shape[0]
+
+  def full(th):
+    return jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (axis, None, 0, 0, 0))(th, phi, core, seg, going)
+
+  if buffer >= n:
+    return full(theta)
+
+  def compact(th):
+    idx = jnp.nonzero(going, size=buffer, fill_value=n)[0]  # empty slots point past the batch: dropped below
+    pick = lambda x: jnp.take(x, idx, 0, mode="clip")  # noqa: E731
+    mine = th if axis is None else jax.tree_util.tree_map(pick, th)
+    new = jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (axis, None, 0, 0, 0))(
+      mine, phi, jax.tree_util.tree_map(pick, core), jax.tree_util.tree_map(pick, seg), idx < n
+    )
+    every = th if axis == 0 else jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), th)
+    return jax.tree_util.tree_map(lambda b, x: b.at[idx].set(x, mode="drop"), every, new)
+
+  crowded = (jnp.sum(going) > buffer).astype(jnp.int32)
+  for name in pooled:
+    crowded = jax.lax.psum(crowded, name)
+  return jax.lax.cond(crowded == 0, compact, full, theta)
+
+
 def play(
-  env: ObjectNav, net, adaptation: Adaptation, theta, phi, tasks, obs, state, key, mode, horizon: int, pooled=()
+  env: ObjectNav,
+  net,
+  adaptation: Adaptation,
+  theta,
+  phi,
+  tasks,
+  obs,
+  state,
+  key,
+  mode,
+  horizon: int,
+  pooled=(),
+  buffer: int | None = None,
 ):
   """A batch of B episodes (tasks, obs, state: (B, ...) leaves; mode an index into evaluate.MODES) from θ₀ and φ:
-  (Step (B, H'), θ (B, ...)), H' the horizon rounded up to whole segments, the steps past it dead. Episodes run in
-  segments of `every` steps; a segment no episode of the batch is alive in is skipped (a `lax.cond` on the whole
-  batch, pooled over `pooled`: see any_alive), so a batch costs what its longest episode needs, not the horizon."""
+  (Step (B, H'), θ (B, ...) each episode's last, or θ₀ itself without adaptations), H' the horizon rounded up to
+  whole segments, the steps past it dead. Episodes run in segments of `every` steps, all with the one θ₀ until
+  their first inner step (a matrix product for the batch, not one matrix-vector product per episode); a segment no
+  episode of the batch is alive in is skipped (a `lax.cond` on the whole batch, pooled over `pooled`: see
+  any_alive), so a batch costs what its longest episode needs, not the horizon. The inner steps are computed for the
+  running episodes only, gathered into `buffer` slots (default B // 2; adapt_going)."""
   k, times, num_actions = adaptation.every, adaptation.times, env.num_actions
-  per_episode = 0 if times else None  # vmap axis of θ: each episode's own copy, or one shared by all
   n = jax.tree_util.tree_leaves(obs)[0].shape[0]
+  buffer = n // 2 if buffer is None else buffer
 
-  def step_one(theta, c, key, task):
-    obs, state, core, prev, alive, pose = c
+  def forward(own, c, j):
+    """The network's step for the batch: θ₀ for all (one matrix product) in the first segment, before anybody
+    adapts, each episode's own θ after."""
+    obs, _, core, prev = c[:4]
+    shared = lambda: jax.vmap(net.apply, (None, 0, 0, 0))(theta, core, obs, prev)  # noqa: E731
+    if not times:
+      return shared()
+    return jax.lax.cond(j == 0, shared, lambda: jax.vmap(net.apply)(own, core, obs, prev))
+
+  def act_one(c, key, task, core, logits):
+    obs, state, _, prev, alive, pose = c
     k_act, k_env = jax.random.split(key)
-    core, logits, _ = net.apply(theta, core, obs, prev)
     logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
     action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
     obs2, state, reward, done, info = env.step(k_env, state, action, task)
@@ -116,23 +167,23 @@ def play(
     out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
     return (obs2, state, core, action, alive & ~done, here), out
 
-  step = jax.vmap(step_one, (per_episode, 0, 0, 0))
-
   def live(c, key, j):
-    env_c, theta = c
-    core = env_c[2]
-    env_c, seg = jax.lax.scan(
-      lambda e, kk: step(theta, e, jax.random.split(kk, n), tasks), env_c, jax.random.split(key, k)
-    )
-    seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)  # (B, k, ...)
+    env_c, own = c
+
+    def step(e, kk):
+      core, logits, _ = forward(own, e, j)
+      return jax.vmap(act_one)(e, jax.random.split(kk, n), tasks, core, logits)
+
+    after, seg = jax.lax.scan(step, env_c, jax.random.split(key, k))
+    seg = _swap(seg)  # (B, k, ...)
     if times:
-      theta = jax.lax.cond(
+      own = jax.lax.cond(
         j < times,
-        lambda th: jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (0, None, 0, 0, 0))(th, phi, core, seg, env_c[4]),
+        lambda th: adapt_going(net, adaptation, th, 0, phi, env_c[2], seg, after[4], buffer, pooled),
         lambda th: th,
-        theta,
+        own,
       )
-    return (env_c, theta), seg
+    return (after, own), seg
 
   def dead(c):
     """A segment of an all-ended batch: zeros of live's (B, k, ...) segment, built from the carry's leaves (not
@@ -157,47 +208,57 @@ def play(
     jnp.ones(n, bool),
     tasks.layout.spawn[:, :2],
   )
-  if times:
-    theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
   m = segments(adaptation, horizon)
-  (_, theta), segs = jax.lax.scan(segment, (start, theta), (jax.random.split(key, m), jnp.arange(m)))
-  return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1).reshape((n, m * k) + x.shape[3:]), segs), theta
+  own = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta) if times else ()
+  (_, own), segs = jax.lax.scan(segment, (start, own), (jax.random.split(key, m), jnp.arange(m)))
+  segs = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1).reshape((n, m * k) + x.shape[3:]), segs)
+  return segs, own if times else theta
 
 
 def replay(net, adaptation: Adaptation, theta, phi, steps: Step, pooled=()):
   """The recorded episodes' network outputs (logits (B, H', A), values (B, H')) as a differentiable function of θ₀
-  and φ: the observations and actions are constants, the network and the adaptations recomputed."""
+  and φ: the observations and actions are constants, the network and the adaptations recomputed. The adapting
+  segments one by one (one no episode is alive in skipped), then the rest of the episodes in one unroll with each
+  episode's last θ (skipped if every episode ended before it: at the study's episode lengths one unroll of the
+  rest beats segments skipped one by one); without adaptations the whole episodes in one unroll."""
   k, times = adaptation.every, adaptation.times
   n, length = steps.action.shape
+  core = net.initial_carry((n,))
+  if not times:
+    _, logits, values, _ = jax.vmap(partial(run_steps, net), (None, 0, 0, 0))(theta, core, steps.obs, steps.prev_action)
+    return logits, values
   m = length // k
   segs = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x.reshape((n, m, k) + x.shape[2:]), 0, 1), steps)
+  going = segs.alive[:, :, -1] & ~segs.done[:, :, -1]  # (m, B): still running after the segment: it adapts
+  blank = lambda like: jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), like)  # noqa: E731
 
-  def live(c, seg, j):
-    theta, core = c
-    if times:
+  def inner(c, x):  # an adapting segment; skipped once every episode has ended
+    seg, go = x
 
-      def inner(th):
-        going = seg.alive[:, -1] & ~seg.done[:, -1]  # adapted while still running
-        return jax.vmap(partial(adapt, net, adaptation), (0, None, 0, 0, 0))(th, phi, core, seg, going)
-
-      def outer(th):  # past the last inner step: the segment replayed with the last θ
-        out = jax.vmap(partial(run_steps, net), (0, 0, 0, 0))(th, core, seg.obs, seg.prev_action)
-        return th, {"loss": jnp.zeros(n), "core": out[0], "logits": out[1], "values": out[2]}
-
-      theta, out = jax.lax.cond(j < times, inner, outer, theta)
+    def live(c):
+      theta, core = c
+      theta, out = jax.vmap(partial(adapt, net, adaptation), (0, None, 0, 0, 0))(theta, phi, core, seg, go)
       return (theta, out["core"]), (out["logits"], out["values"])
-    core, logits, values, _ = jax.vmap(partial(run_steps, net), (None, 0, 0, 0))(theta, core, seg.obs, seg.prev_action)
-    return (theta, core), (logits, values)
 
-  def segment(c, x):
-    seg, j = x
-    blank = jax.eval_shape(lambda: live(c, seg, j)[1])
-    dead = lambda c: (c, jax.tree_util.tree_map(lambda b: jnp.zeros(b.shape, b.dtype), blank))  # noqa: E731
-    return jax.lax.cond(any_alive(seg.alive, pooled), lambda c: live(c, seg, j), dead, c)
+    like = jax.eval_shape(live, c)[1]
+    return jax.lax.cond(any_alive(seg.alive, pooled), live, lambda c: (c, blank(like)), c)
 
-  if times:
-    theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
-  _, (logits, values) = jax.lax.scan(segment, (theta, net.initial_carry((n,))), (segs, jnp.arange(m)))
+  theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+  first = jax.tree_util.tree_map(lambda x: x[:times], (segs, going))
+  (theta, core), adapting = jax.lax.scan(inner, (theta, core), first)
+
+  def rest(core):  # past the last inner step, in one piece: each episode's last θ
+    tail = jax.tree_util.tree_map(lambda x: x[:, times * k :], steps)
+    _, logits, values, _ = jax.vmap(partial(run_steps, net))(theta, core, tail.obs, tail.prev_action)
+    return jax.tree_util.tree_map(
+      lambda x: jnp.swapaxes(x.reshape((n, m - times, k) + x.shape[2:]), 0, 1), (logits, values)
+    )
+
+  logits, values = adapting  # (m, B, k, ...)
+  if m > times:
+    like = jax.eval_shape(rest, core)
+    tail = jax.lax.cond(any_alive(segs.alive[times:], pooled), rest, lambda c: blank(like), core)
+    logits, values = (jnp.concatenate([adapting[i], tail[i]]) for i in range(2))
   return (
     jnp.swapaxes(logits, 0, 1).reshape((n, length, logits.shape[-1])),
     jnp.swapaxes(values, 0, 1).reshape((n, length)),
@@ -227,7 +288,8 @@ def spl(played: Episodes, optimal) -> jax.Array:
 
 def make_play(env: ObjectNav, net, adaptation: Adaptation):
   """jit(play_all(params (S, ...) {"net", "loss"}, tasks (E,), keys (S,), mode)) -> Episodes (S, ...): every seed
-  plays each task once from its spawn for the env's horizon, adapting as it goes (evaluate.make_play's shape)."""
+  plays each task once from its spawn for the env's horizon, adapting as it goes (evaluate.make_play's shape), with
+  each episode's inner steps and whether adaptation changed a greedy action (changed_actions)."""
   horizon = env.spec.actions["max_steps"]
 
   def play_all(params, tasks, keys, mode):
@@ -237,19 +299,36 @@ def make_play(env: ObjectNav, net, adaptation: Adaptation):
       k_reset, k_play = jax.random.split(key)
       obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, n), tasks)
       steps, _ = play(env, net, adaptation, p["net"], p["loss"], tasks, obs, state, k_play, mode, horizon, ("seeds",))
-      return episodes_of(steps, env, tasks)
+      played = episodes_of(steps, env, tasks)
+      if not adaptation.times:
+        return played
+      changed = changed_actions(net, adaptation, p["net"], p["loss"], steps, ("seeds",))
+      return played._replace(inner_steps=adapted_steps(steps, adaptation), changed=changed)
 
     return jax.vmap(seed, axis_name="seeds")(params, keys)
 
   return jax.jit(play_all)
 
 
-def inner_steps(steps: Step, adaptation: Adaptation) -> jax.Array:
-  """() the mean number of inner steps the episodes (steps: (B, H) leaves) took: one per segment they outlived."""
+def adapted_steps(steps: Step, adaptation: Adaptation) -> jax.Array:
+  """(B,) int32: the inner steps each episode (steps: (B, H) leaves) took, one per segment it outlived."""
   if not adaptation.times:
-    return jnp.float32(0.0)
+    return jnp.zeros(steps.alive.shape[0], jnp.int32)
   ends = jnp.arange(1, adaptation.times + 1) * adaptation.every - 1
-  return jnp.sum(steps.alive[:, ends] & ~steps.done[:, ends], 1).mean()
+  return jnp.sum(steps.alive[:, ends] & ~steps.done[:, ends], 1)
+
+
+def inner_steps(steps: Step, adaptation: Adaptation) -> jax.Array:
+  """() the mean number of inner steps the episodes (steps: (B, H) leaves) took."""
+  return adapted_steps(steps, adaptation).mean()
+
+
+def changed_actions(net, adaptation: Adaptation, theta, phi, steps: Step, pooled=()) -> jax.Array:
+  """(B,) bool: at some step of the episode the adapted parameters' greedy action is not θ₀'s on the same
+  observations (both replayed along the episode as it was played)."""
+  adapted, _ = replay(net, adaptation, theta, phi, steps, pooled)
+  start, _ = replay(net, adaptation._replace(times=0), theta, phi, steps)
+  return jnp.any(steps.alive & (jnp.argmax(adapted, -1) != jnp.argmax(start, -1)), 1)
 
 
 class MetaState(NamedTuple):
@@ -290,15 +369,17 @@ def _optimizer(cfg):
   return optim.clipped(optim.adam(cfg.learning.lr), cfg.learning.max_grad_norm)
 
 
-def meta_init(cfg, net, adaptation: Adaptation, key, tasks) -> MetaState:
-  """Every seed's θ₀ (with the tasks' prior graphs), φ and optimizer state (leading axis S)."""
+def meta_init(cfg, net, adaptation: Adaptation, key, tasks, start=None) -> MetaState:
+  """Every seed's θ₀ (with the tasks' prior graphs; or each seed's own `start` (S, ...), a trained network), φ and
+  optimizer state (leading axis S)."""
 
-  def seed(key):
+  def seed(key, start):
     k_net, k_loss, k_run = jax.random.split(key, 3)
-    params = {"net": net.with_prior(net.init(k_net), tasks.graphs), "loss": learned_loss(adaptation.every).init(k_loss)}
+    theta = net.with_prior(net.init(k_net), tasks.graphs) if start is None else start
+    params = {"net": theta, "loss": learned_loss(adaptation.every).init(k_loss)}
     return MetaState(params, _optimizer(cfg).init(params), k_run, jnp.zeros((), jnp.int32))
 
-  return jax.vmap(seed, out_axes=AXES)(jax.random.split(key, cfg.seeds))
+  return jax.vmap(seed, out_axes=AXES)(jax.random.split(key, cfg.seeds), start)
 
 
 def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaState, tasks):

@@ -16,9 +16,9 @@ from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import compare, savn
-from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, validate_savn
-from jaxnav.tasks.objnav.run import report
-from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
+from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, start_config, validate_savn
+from jaxnav.tasks.objnav.run import pilot_gate, report, train_one
+from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net, make_trainer, training_tasks
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
@@ -28,8 +28,15 @@ def adaptation(cfg: SavnConfig, adapts: bool) -> savn.Adaptation:
   return savn.Adaptation(cfg.adapt_every, cfg.adaptations if adapts else 0, cfg.inner_lr, cfg.first_order)
 
 
+def start_names(cfg: SavnConfig) -> dict:
+  """{agent: the resumable name of its PPO start} for the agents the runs use (none without --start-steps)."""
+  if not cfg.start_steps:
+    return {}
+  return {agent: f"start_{agent}" for _, agent, _ in savn_methods(cfg.agent)}
+
+
 def checkpoints(cfg: SavnConfig) -> list:
-  return [(name, cfg) for name in cfg.agent]
+  return [(name, start_config(cfg)) for name in start_names(cfg).values()] + [(name, cfg) for name in cfg.agent]
 
 
 def player(cfg: SavnConfig):
@@ -43,20 +50,64 @@ def player(cfg: SavnConfig):
   return make
 
 
+def train_starts(cfg: SavnConfig, job: Job, key, k_eval):
+  """Each agent's PPO start, resumably (the objnav study's trainer): ({agent: params (S, ...)}, {name: curves},
+  {name: timing}, the pilot gate's record or None). With --pilot-gate the plain network's start is scored on
+  unseen_scenes first; below the gate no other start trains (the record says so)."""
+  sc = start_config(cfg)
+  starts, curves, timing, gate = {}, {}, {}, None
+  for agent, name in start_names(cfg).items():
+    trainer = make_trainer(sc, job.spec, "ppo", agent=agent)
+    tasks = jax.jit(lambda trainer=trainer: training_tasks(trainer, sc))()
+    params, curves[name], timing[name] = train_one(sc, job, name, "ppo", agent, key, tasks)
+    starts[agent] = params
+    if agent == "plain" and cfg.pilot_gate:
+      gate = pilot_gate(sc, job, name, agent, params, k_eval)
+      if not gate["passed"]:
+        break
+  return starts, curves, timing, gate
+
+
+def scores(cfg: SavnConfig, spec: SceneSpec, trained: dict, key, out: Path):
+  """report's (summary, files) for the runs, each adapting as it was trained to, and the adapting runs' table; the
+  random policy plays through the first run's player, so its unused adaptation figures are dropped."""
+  summary, files = report(cfg, spec, trained, key, out, player(cfg), compare.SAVN_LAYOUTS)
+  for score in summary.get("random", {}).values():
+    for field in ("inner_steps", "changed"):
+      score.pop(field, None), score.pop(f"{field}_ci", None)
+  if any(adapts for _, _, adapts in savn_methods(trained)):
+    adapting_table(summary, out / "table.md")
+  return summary, files
+
+
 def run_savn(cfg: SavnConfig, job: Job):
-  """Meta-trains every run (the same houses and seed keys), saves, evaluates with adaptation, plots."""
+  """Trains each agent's PPO start (with --start-steps), meta-trains every run from it (the same houses and seed
+  keys), saves, evaluates with adaptation, plots."""
   k_train, k_eval = jax.random.split(jax.random.key(job.run.seed))
   env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   trained, curves, timing = {}, {}, {}
   (job.out / "checkpoints").mkdir(exist_ok=True)
+  starts, start_curves, start_timing, gate = train_starts(cfg, job, jax.random.fold_in(k_train, 1), k_eval)
+  if start_curves:
+    np.savez_compressed(
+      job.out / "start_curves.npz", **{f"{a}.{k}": v for a, c in start_curves.items() for k, v in c.items()}
+    )
+    sc = start_config(cfg)
+    curves_plot(start_curves, sc.envs * sc.rollout, job.out / "start_curves.png", None)
+  if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
+    summary = {"pilot_gate": gate, "run": {"seeds": cfg.seeds, **start_timing}}
+    return summary, ["pilot/", "start_curves.png", "start_curves.npz"]
   for name, agent, adapts in savn_methods(cfg.agent):
     net = make_net(cfg, job.spec, env.num_actions, agent)
     a = adaptation(cfg, adapts)
-    init, run = partial(savn.meta_init, cfg, net, a), partial(savn.meta_run, cfg, env, net, a)
+    init = partial(savn.meta_init, cfg, net, a, start=starts.get(agent))
+    run = partial(savn.meta_run, cfg, env, net, a)
     what = (
       f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
-      f"steps" + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else ", no adaptation")
+      f"steps"
+      + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else ", no adaptation")
+      + (f", from the {agent} network's PPO start" if agent in starts else "")
     )
     state, curves[name], t = resumable(
       job, name, cfg, init, run, k_train, SAVN_CURVES, cfg.seeds, cfg.updates, None, what, args=(tasks,)
@@ -72,11 +123,7 @@ def run_savn(cfg: SavnConfig, job: Job):
       "episodes_per_s": round(rate, 1),
     }
   np.savez_compressed(job.out / "curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
-  summary, files = (
-    report(cfg, job.spec, trained, k_eval, job.out, player(cfg), compare.SAVN_LAYOUTS)
-    if cfg.eval_episodes
-    else ({}, [])
-  )
+  summary, files = scores(cfg, job.spec, trained, k_eval, job.out) if cfg.eval_episodes else ({}, [])
   curves_plot(
     curves,
     cfg.envs,
@@ -84,8 +131,38 @@ def run_savn(cfg: SavnConfig, job: Job):
     summary.get("random", {}).get("seen_scenes"),
     xlabel="meta-training episodes per seed",
   )
-  summary["run"] = {"seeds": cfg.seeds, "episodes_per_seed": cfg.updates * cfg.envs, **timing}
-  return summary, files + ["curves.png", "curves.npz", "checkpoints/"]
+  if gate is not None:
+    summary["pilot_gate"] = gate
+    files.append("pilot/")
+  summary["run"] = {"seeds": cfg.seeds, "episodes_per_seed": cfg.updates * cfg.envs, **start_timing, **timing}
+  start_files = ["start_curves.png", "start_curves.npz"] if start_curves else []
+  return summary, files + start_files + ["curves.png", "curves.npz", "checkpoints/"]
+
+
+def adapting_table(summary: dict, path: Path) -> None:
+  """Appends to table.md (and prints) each adapting run's inner steps per episode and the share of episodes whose
+  greedy actions adaptation changed, per split, greedy and sampled."""
+  lines = [
+    "## Adaptation while navigating: inner steps per episode / episodes whose greedy actions it changed (%)",
+    "",
+    "| run | split | inner steps (greedy) | changed (greedy) | inner steps (sampled) | changed (sampled) |",
+    "|---|---|---|---|---|---|",
+  ]
+  for name, by_split in summary.items():
+    for split, score in by_split.items() if isinstance(by_split, dict) else ():
+      if not (isinstance(score, dict) and "inner_steps" in score) or name.endswith("_sampled"):
+        continue
+      sampled = summary.get(f"{name}_sampled", {}).get(split, {})
+      cells = [
+        f"{x.get('inner_steps', float('nan')):.2f} | {100 * x.get('changed', float('nan')):.1f} ± "
+        f"{100 * (x.get('changed_ci') or 0):.1f}"
+        for x in (score, sampled)
+      ]
+      lines.append(f"| {name} | {split} | " + " | ".join(cells) + " |")
+  text = "\n".join(lines) + "\n"
+  with path.open("a") as f:
+    f.write("\n" + text)
+  print(text, flush=True)
 
 
 def load(path: Path, spec: SceneSpec):
@@ -111,10 +188,7 @@ def load(path: Path, spec: SceneSpec):
 def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   """jaxnav.eval's step: re-scores loaded checkpoints, adapting as they were trained to -> (summary, files)."""
 
-  def score(cfg, trained, key):
-    return report(cfg, spec, trained, key, out, player(cfg), compare.SAVN_LAYOUTS)
-
-  return rescore(loaded, episodes, seed, out, score, "seeds")
+  return rescore(loaded, episodes, seed, out, lambda cfg, trained, key: scores(cfg, spec, trained, key, out), "seeds")
 
 
 SAVN = Task(
