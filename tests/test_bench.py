@@ -239,7 +239,9 @@ def test_bench_savn_json(tmp_path):
   assert fresh["jaxnav_episodes_per_s"] > 0 and fresh["done_bias"] == 0.0
   if "ratio_loop" in result:  # the Done bias makes the study's episodes outlast a fresh network's on every side
     lengths, short = result["mean_episode_steps"], fresh["mean_episode_steps"]
-    assert all(lengths[k] > short[k] for k in ("jaxnav", "torch_loop", "torch_vmap")), (lengths, short)
+    assert all(min(lengths[k]) > max(short[k]) for k in ("jaxnav", "torch_loop", "torch_vmap")), (lengths, short)
   assert (tmp_path / "savn.json").exists()
   bad = run("jaxnav.bench", "savn", "--batch", "3", "--torch-processes", "2")
   assert bad.returncode == 2 and "does not split evenly" in bad.stderr
+  bad = run("jaxnav.bench", "savn", "--short-horizon", "12")
+  assert bad.returncode == 2 and "--short-horizon 12 is shorter than 4 adaptations every 6 steps" in bad.stderr

@@ -120,34 +120,28 @@ def test_episodes_adapt_their_own_parameters_while_running(tiny_savn):
   np.testing.assert_array_equal(greedy[alive], np.asarray(steps.action)[alive])
 
 
-@pytest.mark.parametrize("axis", [None, 0])
-def test_inner_steps_of_the_running_episodes_only_equal_the_whole_batch(tiny_savn, axis):
+def test_inner_steps_of_the_running_episodes_only_equal_the_whole_batch(tiny_savn):
   """adapt_going: the running episodes gathered into 2 slots give every episode the θ the whole batch's step gives
-  (those that ended keep theirs), from θ₀ shared or per episode; 3 running of 2 slots falls back to the batch."""
+  (those that ended keep theirs); 3 running of 2 slots falls back to the batch; none running, θ as it was."""
   spec, cfg, env, net, tasks = tiny_savn
   adaptation = savn.Adaptation(lr=0.5)
   params, steps, _ = played(env, net, tasks, adaptation, n=4)
   seg = jax.tree_util.tree_map(lambda x: x[:, :6], steps)
   core = net.initial_carry((4,))
-  theta = params["net"]
-  if axis == 0:  # each episode's own θ
-    theta = jax.tree_util.tree_map(
-      lambda p: p[None] * (1 + 0.05 * jnp.arange(4.0)).reshape((4,) + (1,) * p.ndim), theta
-    )
-  before = np.asarray(
-    theta["mix"]["w"] if axis == 0 else jnp.broadcast_to(theta["mix"]["w"], (4,) + theta["mix"]["w"].shape)
-  )
-  for going in ([True, False, True, False], [True, True, True, False]):
+  scale = (1 + 0.05 * jnp.arange(4.0)).reshape(4, 1, 1)
+  theta = jax.tree_util.tree_map(lambda p: p[None] * scale.reshape((4,) + (1,) * p.ndim), params["net"])  # own θs
+  before = np.asarray(theta["mix"]["w"])
+  for going in ([True, False, True, False], [True, True, True, False], [False] * 4):
     go = jnp.array(going)
     f = lambda buffer: jax.jit(  # noqa: E731
-      lambda th: savn.adapt_going(net, adaptation, th, axis, params["loss"], core, seg, go, buffer)
+      lambda th: savn.adapt_going(net, adaptation, th, params["loss"], core, seg, go, buffer)
     )(theta)
     whole, few = f(4), f(2)
     for a, b in zip(jax.tree_util.tree_leaves(whole), jax.tree_util.tree_leaves(few)):
       np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
-    w = np.asarray(few["mix"]["w"])
-    np.testing.assert_array_equal(w[~np.array(going)], before[~np.array(going)])  # ended: θ kept
-    assert np.abs(w[np.array(going)] - before[np.array(going)]).max() > 0  # running: adapted
+    w, ran = np.asarray(few["mix"]["w"]), np.array(going)
+    np.testing.assert_array_equal(w[~ran], before[~ran])  # ended: θ kept
+    assert not ran.any() or np.abs(w[ran] - before[ran]).max() > 0  # running: adapted
 
 
 def test_changed_actions_needs_a_step_that_moves_the_greedy_action(tiny_savn):
@@ -186,7 +180,7 @@ def test_savn_meta_trains_from_a_ppo_start_and_reports_its_adaptation(trained):
     (["--train-horizon", "10"], "--train-horizon 10 is shorter than --adaptations 4 x --adapt-every 6"),
     (["--inner-lr", "0"], "--inner-lr must be positive"),
     (["--episodes", "0"], "--episodes must be at least 1"),
-    (["--pilot-gate", "0.3"], "--pilot-gate gates the PPO start: it needs --start-steps > 0"),
+    (["--pilot-gate", "0.3"], "--pilot-gate gates the plain network's PPO start: it needs --start-steps > 0"),
     (["--start-steps", "100", "--start-envs", "6"], "--minibatches 4 does not divide --envs 6"),
   ],
 )

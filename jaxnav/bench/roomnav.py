@@ -59,7 +59,7 @@ def _peer(core: int, play, model, episodes, n: int, horizon: int):
   """A worker: pinned to one core, it plays its share of the episodes per order (once first: numba compiles)."""
   pin(core)
   play(model, jax.tree_util.tree_map(lambda x: x[:1], episodes), numpy_brm.BRM, n, horizon)
-  return lambda order: play(model, episodes, numpy_brm.BRM, n, horizon)
+  return lambda order: play(model, episodes, numpy_brm.BRM, n, horizon) and None  # nothing sent back
 
 
 def run(args) -> dict:

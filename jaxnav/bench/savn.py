@@ -62,8 +62,8 @@ def _torch_trainer(kind: str, spec, cfg: SavnConfig, done_bias: float, k: int, *
 
 
 def _loop_setup(spec, scenes, cfg: SavnConfig, done_bias: float, k: int):
-  """Worker k of the loop peer: allenai/savn's worker, one gymnasium env per scene, cycled through; returns the
-  steps per episode it played so far."""
+  """Worker k of the loop peer: allenai/savn's worker, one gymnasium env per scene, cycled through; each order
+  returns the steps and episodes it played so far."""
   trainer = _torch_trainer("LoopTrainer", spec, cfg, done_bias, k)
   envs = [mujoco_c.MujocoObjectNav(spec, *s) for s in scenes]
   done = [0]
@@ -72,7 +72,7 @@ def _loop_setup(spec, scenes, cfg: SavnConfig, done_bias: float, k: int):
     for _ in range(episodes):
       trainer.episode(envs[done[0] % len(envs)])
       done[0] += 1
-    return trainer.steps / max(trainer.episodes, 1)
+    return trainer.steps, trainer.episodes
 
   work(1)  # warm-up
   return work
@@ -85,7 +85,7 @@ def _vmap_setup(spec, scenes, cfg: SavnConfig, done_bias: float, k: int):
   def work(updates: int):
     for _ in range(updates):
       trainer.update()
-    return trainer.steps / max(trainer.episodes, 1)
+    return trainer.steps, trainer.episodes
 
   work(1)  # warm-up
   return work
@@ -130,8 +130,13 @@ def workload(args, spec, horizon: int, done_bias: float, torch_ok: bool) -> dict
   with Workers(_loop_setup, share) as loop, Workers(_vmap_setup, share) as batched:
 
     def peer(name, workers, count):
-      def call():
-        lengths[name] = statistics.mean(workers.run(count))
+      played = [np.zeros(2)]  # steps, episodes of all workers so far
+
+      def call():  # a round's mean episode length (the peers train on, so their episodes drift)
+        total = np.sum(workers.run(count), 0)
+        steps, episodes = total - played[0]
+        lengths.setdefault(name, []).append(float(steps / max(episodes, 1)))
+        played[0] = total
 
       return call
 
@@ -143,10 +148,7 @@ def workload(args, spec, horizon: int, done_bias: float, torch_ok: bool) -> dict
   med = {k: statistics.median(v) for k, v in rates.items()}
   return {
     **out,
-    "mean_episode_steps": {
-      "jaxnav": round(statistics.mean(lengths["jaxnav"]), 1),
-      **{k: round(lengths[k], 1) for k in ("torch_loop", "torch_vmap")},
-    },
+    "mean_episode_steps": {k: [round(x, 1) for x in v] for k, v in lengths.items()},  # per round
     "jaxnav_episodes_per_s": round(med["jaxnav"], 1),
     "torch_loop_episodes_per_s": round(med["torch_loop"], 1),
     "torch_vmap_episodes_per_s": round(med["torch_vmap"], 1),
@@ -160,11 +162,15 @@ def run(args) -> dict:
   spec = load_spec(args.spec)
   if args.batch % args.torch_processes:
     raise SpecError(f"--batch {args.batch} does not split evenly over --torch-processes {args.torch_processes}")
+  cfg = bench_config(args.batch, args.horizon, args.pool)
+  need = cfg.adapt_every * cfg.adaptations
+  for flag, h in (("--horizon", args.horizon), ("--short-horizon", args.short_horizon or need)):
+    if h < need:
+      raise SpecError(f"{flag} {h} is shorter than {cfg.adaptations} adaptations every {cfg.adapt_every} steps")
   try:
     import torch
   except ImportError:
     torch = None
-  cfg = bench_config(args.batch, args.horizon, args.pool)
   study = workload(args, spec, args.horizon, args.done_bias, torch is not None)
   out = {
     "benchmark": "savn",

@@ -273,11 +273,17 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
       raise SpecError(
         f"{flag} {horizon} is shorter than --adaptations {cfg.adaptations} x --adapt-every {cfg.adapt_every} steps"
       )
-  if cfg.pilot_gate and not cfg.start_steps:
-    raise SpecError("--pilot-gate gates the PPO start: it needs --start-steps > 0")
+  if cfg.pilot_gate and not (cfg.start_steps and "plain" in [agent for _, agent, _ in savn_methods(cfg.agent)]):
+    raise SpecError("--pilot-gate gates the plain network's PPO start: it needs --start-steps > 0 and a plain run")
+  if cfg.start_steps:  # the start's own PPO settings, and the meta-training's
+    validate(start_config(cfg), spec)
+    error = learning_error(cfg.learning)
+    if error:
+      raise SpecError(error)
+    return
   validate(
     dataclasses.replace(
-      start_config(cfg) if cfg.start_steps else ObjNavConfig(),
+      ObjNavConfig(),
       learning=cfg.learning,
       network=cfg.network,
       scenes=cfg.scenes,

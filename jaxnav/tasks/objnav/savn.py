@@ -93,15 +93,21 @@ def _swap(tree):
   return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), tree)
 
 
-def adapt_going(net, adaptation: Adaptation, theta, axis, phi, core, seg: Step, going, buffer: int, pooled=()):
-  """The inner step of the B episodes still running after a segment (going (B,) bool): θ (B, ...) per episode,
-  from θ shared by all (`axis` None) or each episode's own (`axis` 0). The running episodes are gathered into
-  `buffer` slots and only they compute the step; more of them than slots (in any seed pooled over `pooled`), the
-  whole batch computes it, those that ended with lr 0. Both give each episode the same θ."""
+def per_episode(theta, n: int):
+  """θ (...) broadcast to n episodes' copies (n, ...)."""
+  return jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+
+
+def adapt_going(net, adaptation: Adaptation, theta, phi, core, seg: Step, going, buffer: int, pooled=()):
+  """The inner step of the B episodes still running after a segment (going (B,) bool) on their own θ (B, ...).
+  The running episodes are gathered into `buffer` slots and only they compute the step; more of them than slots
+  (in any seed pooled over `pooled`), the whole batch computes it, those that ended with lr 0; none running, no
+  step. All three give each episode the same θ."""
   n = going.shape[0]
+  step = jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (0, None, 0, 0, 0))
 
   def full(th):
-    return jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (axis, None, 0, 0, 0))(th, phi, core, seg, going)
+    return step(th, phi, core, seg, going)
 
   if buffer >= n:
     return full(theta)
@@ -109,17 +115,14 @@ def adapt_going(net, adaptation: Adaptation, theta, axis, phi, core, seg: Step, 
   def compact(th):
     idx = jnp.nonzero(going, size=buffer, fill_value=n)[0]  # empty slots point past the batch: dropped below
     pick = lambda x: jnp.take(x, idx, 0, mode="clip")  # noqa: E731
-    mine = th if axis is None else jax.tree_util.tree_map(pick, th)
-    new = jax.vmap(lambda *a: adapt(net, adaptation, *a)[0], (axis, None, 0, 0, 0))(
-      mine, phi, jax.tree_util.tree_map(pick, core), jax.tree_util.tree_map(pick, seg), idx < n
-    )
-    every = th if axis == 0 else jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), th)
-    return jax.tree_util.tree_map(lambda b, x: b.at[idx].set(x, mode="drop"), every, new)
+    mine, core_s, seg_s = (jax.tree_util.tree_map(pick, x) for x in (th, core, seg))
+    new = step(mine, phi, core_s, seg_s, idx < n)
+    return jax.tree_util.tree_map(lambda b, x: b.at[idx].set(x, mode="drop"), th, new)
 
-  crowded = (jnp.sum(going) > buffer).astype(jnp.int32)
-  for name in pooled:
-    crowded = jax.lax.psum(crowded, name)
-  return jax.lax.cond(crowded == 0, compact, full, theta)
+  def some(th):
+    return jax.lax.cond(any_alive(jnp.sum(going) > buffer, pooled), full, compact, th)
+
+  return jax.lax.cond(any_alive(going, pooled), some, lambda th: th, theta)
 
 
 def play(
@@ -146,7 +149,7 @@ def play(
   running episodes only, gathered into `buffer` slots (default B // 2; adapt_going)."""
   k, times, num_actions = adaptation.every, adaptation.times, env.num_actions
   n = jax.tree_util.tree_leaves(obs)[0].shape[0]
-  buffer = n // 2 if buffer is None else buffer
+  buffer = max(1, n // 2) if buffer is None else buffer
 
   def forward(own, c, j):
     """The network's step for the batch: θ₀ for all (one matrix product) in the first segment, before anybody
@@ -179,7 +182,7 @@ def play(
     if times:
       own = jax.lax.cond(
         j < times,
-        lambda th: adapt_going(net, adaptation, th, 0, phi, env_c[2], seg, after[4], buffer, pooled),
+        lambda th: adapt_going(net, adaptation, th, phi, env_c[2], seg, after[4], buffer, pooled),
         lambda th: th,
         own,
       )
@@ -209,7 +212,7 @@ def play(
     tasks.layout.spawn[:, :2],
   )
   m = segments(adaptation, horizon)
-  own = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta) if times else ()
+  own = per_episode(theta, n) if times else ()
   (_, own), segs = jax.lax.scan(segment, (start, own), (jax.random.split(key, m), jnp.arange(m)))
   segs = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1).reshape((n, m * k) + x.shape[3:]), segs)
   return segs, own if times else theta
@@ -243,7 +246,7 @@ def replay(net, adaptation: Adaptation, theta, phi, steps: Step, pooled=()):
     like = jax.eval_shape(live, c)[1]
     return jax.lax.cond(any_alive(seg.alive, pooled), live, lambda c: (c, blank(like)), c)
 
-  theta = jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
+  theta = per_episode(theta, n)
   first = jax.tree_util.tree_map(lambda x: x[:times], (segs, going))
   (theta, core), adapting = jax.lax.scan(inner, (theta, core), first)
 
@@ -324,11 +327,12 @@ def inner_steps(steps: Step, adaptation: Adaptation) -> jax.Array:
 
 
 def changed_actions(net, adaptation: Adaptation, theta, phi, steps: Step, pooled=()) -> jax.Array:
-  """(B,) bool: at some step of the episode the adapted parameters' greedy action is not θ₀'s on the same
-  observations (both replayed along the episode as it was played)."""
+  """(B,) bool: at some step after its first inner step the adapted parameters' greedy action is not θ₀'s on the
+  same observations (both replayed along the episode as it was played)."""
   adapted, _ = replay(net, adaptation, theta, phi, steps, pooled)
   start, _ = replay(net, adaptation._replace(times=0), theta, phi, steps)
-  return jnp.any(steps.alive & (jnp.argmax(adapted, -1) != jnp.argmax(start, -1)), 1)
+  after = steps.alive & (jnp.arange(steps.alive.shape[1]) >= adaptation.every)  # before the first step θ is θ₀
+  return jnp.any(after & (jnp.argmax(adapted, -1) != jnp.argmax(start, -1)), 1)
 
 
 class MetaState(NamedTuple):

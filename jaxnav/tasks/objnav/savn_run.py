@@ -32,7 +32,9 @@ def start_names(cfg: SavnConfig) -> dict:
   """{agent: the resumable name of its PPO start} for the agents the runs use (none without --start-steps)."""
   if not cfg.start_steps:
     return {}
-  return {agent: f"start_{agent}" for _, agent, _ in savn_methods(cfg.agent)}
+  agents = list(dict.fromkeys(agent for _, agent, _ in savn_methods(cfg.agent)))
+  agents.sort(key=lambda a: a != "plain")  # plain first (the pilot gate scores it), the rest in the runs' order
+  return {agent: f"start_{agent}" for agent in agents}
 
 
 def checkpoints(cfg: SavnConfig) -> list:
