@@ -89,10 +89,6 @@ def segments(adaptation: Adaptation, horizon: int) -> int:
   return -(-horizon // k)
 
 
-def _swap(tree):
-  return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), tree)
-
-
 def per_episode(theta, n: int):
   """θ (...) broadcast to n episodes' copies (n, ...)."""
   return jax.tree_util.tree_map(lambda p: jnp.broadcast_to(p, (n,) + p.shape), theta)
@@ -178,7 +174,7 @@ def play(
       return jax.vmap(act_one)(e, jax.random.split(kk, n), tasks, core, logits)
 
     after, seg = jax.lax.scan(step, env_c, jax.random.split(key, k))
-    seg = _swap(seg)  # (B, k, ...)
+    seg = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), seg)  # (B, k, ...)
     if times:
       own = jax.lax.cond(
         j < times,

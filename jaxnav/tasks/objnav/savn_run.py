@@ -75,10 +75,11 @@ def scores(cfg: SavnConfig, spec: SceneSpec, trained: dict, key, out: Path):
   random policy plays through the first run's player, so its unused adaptation figures are dropped."""
   summary, files = report(cfg, spec, trained, key, out, player(cfg), compare.SAVN_LAYOUTS)
   for score in summary.get("random", {}).values():
-    for field in ("inner_steps", "changed"):
-      score.pop(field, None), score.pop(f"{field}_ci", None)
-  if any(adapts for _, _, adapts in savn_methods(trained)):
-    adapting_table(summary, out / "table.md")
+    for field in ("inner_steps", "inner_steps_ci", "changed", "changed_ci"):
+      score.pop(field, None)
+  adapting = [name for name, _, adapts in savn_methods(trained) if adapts]
+  if adapting:
+    adapting_table(summary, adapting, out / "table.md")
   return summary, files
 
 
@@ -141,7 +142,7 @@ def run_savn(cfg: SavnConfig, job: Job):
   return summary, files + start_files + ["curves.png", "curves.npz", "checkpoints/"]
 
 
-def adapting_table(summary: dict, path: Path) -> None:
+def adapting_table(summary: dict, runs: list, path: Path) -> None:
   """Appends to table.md (and prints) each adapting run's inner steps per episode and the share of episodes whose
   greedy actions adaptation changed, per split, greedy and sampled."""
   lines = [
@@ -150,15 +151,11 @@ def adapting_table(summary: dict, path: Path) -> None:
     "| run | split | inner steps (greedy) | changed (greedy) | inner steps (sampled) | changed (sampled) |",
     "|---|---|---|---|---|---|",
   ]
-  for name, by_split in summary.items():
-    for split, score in by_split.items() if isinstance(by_split, dict) else ():
-      if not (isinstance(score, dict) and "inner_steps" in score) or name.endswith("_sampled"):
-        continue
-      sampled = summary.get(f"{name}_sampled", {}).get(split, {})
+  for name in runs:
+    for split, greedy in summary[name].items():
       cells = [
-        f"{x.get('inner_steps', float('nan')):.2f} | {100 * x.get('changed', float('nan')):.1f} ± "
-        f"{100 * (x.get('changed_ci') or 0):.1f}"
-        for x in (score, sampled)
+        f"{x['inner_steps']:.2f} | {100 * x['changed']:.1f} ± {100 * (x['changed_ci'] or 0):.1f}"
+        for x in (greedy, summary[f"{name}_sampled"][split])
       ]
       lines.append(f"| {name} | {split} | " + " | ".join(cells) + " |")
   text = "\n".join(lines) + "\n"
