@@ -59,7 +59,11 @@ def _peer(core: int, play, model, episodes, n: int, horizon: int):
   """A worker: pinned to one core, it plays its share of the episodes per order (once first: numba compiles)."""
   pin(core)
   play(model, jax.tree_util.tree_map(lambda x: x[:1], episodes), numpy_brm.BRM, n, horizon)
-  return lambda order: play(model, episodes, numpy_brm.BRM, n, horizon) and None  # nothing sent back
+
+  def work(order) -> None:  # nothing sent back: the outcomes stay in the worker, out of the timed reply
+    play(model, episodes, numpy_brm.BRM, n, horizon)
+
+  return work
 
 
 def run(args) -> dict:
