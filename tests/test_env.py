@@ -80,6 +80,32 @@ def test_target_becomes_visible_at_its_landmark(env):
   assert obs["views"][1, 2 + env.spec.num_furniture + int(params.target)]
 
 
+def test_auto_success_ends_the_episode_on_sight_whatever_the_action(env):
+  """auto_success (text-MAML, MGRL): the step that brings the target into view succeeds and ends the episode; a Done
+  elsewhere is a step like any other."""
+  auto = ObjectNav(env.spec, auto_success=True)
+  params = jax.jit(auto.sample_params)(jax.random.key(7))
+  layout = jax.tree_util.tree_map(np.asarray, params.layout)
+  slot = int(np.flatnonzero(layout.target_class == int(params.target))[0])
+  node = np.asarray(jaxnav.make_grid(auto.spec).node_pos)[layout.approach_node(layout.target_furn[slot])]
+  d = layout.target_pos[slot] - node
+  facing = np.arctan2(d[1], d[0])
+  step = jax.jit(auto.step)
+
+  def state_at(yaw):
+    data = world.reset_data(auto.world, jnp.array([node[0], node[1], yaw], jnp.float32))
+    return auto.reset(jax.random.key(0), params)[1].replace(data=data, visible=jnp.array(False))
+
+  away = state_at(facing - np.deg2rad(auto.spec.actions["turn_deg"]))
+  _, after, reward, done, info = step(jax.random.key(0), away, jnp.int32(LEFT), params)
+  assert bool(after.visible) and bool(done) and bool(info["success"]) and not bool(info["truncated"])
+  assert float(reward) == pytest.approx(STEP_PENALTY + SUCCESS_REWARD)
+  behind = state_at(facing + np.pi)
+  _, after, reward, done, info = step(jax.random.key(0), behind, jnp.int32(DONE), params)
+  assert not bool(after.visible) and not bool(done) and not bool(info["success"])
+  assert float(reward) == pytest.approx(STEP_PENALTY)
+
+
 def test_reset_and_step_compile_once(env):
   traces = {"reset": 0, "step": 0}
 

@@ -1,11 +1,40 @@
-"""text-MAML in the MJX houses: tests/test_cli.py's tiny run adapts every method from its own start; bad settings
-exit 2 with one line."""
+"""text-MAML in the MJX houses: tests/test_cli.py's tiny run (from a PPO start, success on sight) adapts every
+method from its own start; a network without Done; bad settings exit 2 with one line."""
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxnav.algos.a2c_ppo import entropy
+from jaxnav.envs.objnav import DONE, ObjectNav
+from jaxnav.nn.actor_critic import Network, from_config
+from jaxnav.spec import default_spec
 from jaxnav.tasks.objnav.maml import SCENARIOS
+from jaxnav.tasks.objnav.trainer import without_done
 from jaxnav.train import main as train_main
+
+
+def test_a_network_without_done_never_calls_it_and_keeps_finite_gradients():
+  """without_done masks the Done logit in apply and unroll: probability 0, the other actions' logits unchanged,
+  and the entropy's gradient finite."""
+  env = ObjectNav(default_spec())
+  net = from_config(Network(hidden=8), env.spec, env.num_actions)
+  masked = without_done(net)
+  params = net.init(jax.random.key(0))
+  one, _ = jax.jit(lambda k: env.reset(k, env.sample_params(k)))(jax.random.key(1))
+  obs = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 3), one)  # three steps of one episode
+  prev = jnp.full(3, 4)
+  plain, _ = net.unroll(params, net.initial_carry(()), obs, prev, jnp.zeros(3, bool))
+  logits, _ = masked.unroll(params, net.initial_carry(()), obs, prev, jnp.zeros(3, bool))
+  np.testing.assert_array_equal(np.delete(logits, DONE, -1), np.delete(plain, DONE, -1))
+  assert float(jax.nn.softmax(logits)[..., DONE].max()) == 0.0
+  _, step_logits, _ = masked.apply(params, net.initial_carry(()), jax.tree_util.tree_map(lambda x: x[0], obs), prev[0])
+  assert int(jnp.argmax(step_logits)) != DONE and float(jax.nn.softmax(step_logits)[DONE]) == 0.0
+  grads = jax.grad(lambda p: entropy(masked.unroll(p, net.initial_carry(()), obs, prev, jnp.zeros(3, bool))[0]).sum())(
+    params
+  )
+  assert all(bool(jnp.isfinite(g).all()) for g in jax.tree_util.tree_leaves(grads))
 
 
 def test_run_adapts_every_method_from_its_own_start(trained):
@@ -14,13 +43,15 @@ def test_run_adapts_every_method_from_its_own_start(trained):
   (before each update, after the last)."""
   _, out = trained("objnav", "maml")
   with np.load(out / "curves.npz") as curves:
-    for scenario in SCENARIOS:
-      for field in ("success", "spl"):
-        no_adapt, finetune = curves[f"{scenario}.no_adapt.{field}"], curves[f"{scenario}.finetune.{field}"]
-        np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
-        np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
-      assert curves[f"{scenario}.maml.success"].shape == (1, 2, 3)  # (seeds, tasks, adapt-updates 2 + 1)
-  assert (out / "adaptation.png").stat().st_size > 10_000
+    for setting in ("auto",):
+      for scenario in SCENARIOS:
+        for field in ("success", "spl"):
+          no_adapt, finetune = (curves[f"{setting}.{scenario}.{m}.{field}"] for m in ("no_adapt", "finetune"))
+          np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
+          np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
+        assert curves[f"{setting}.{scenario}.maml.success"].shape == (1, 2, 3)  # (seeds, tasks, updates 2 + 1)
+      assert (out / f"adaptation_{setting}.png").stat().st_size > 10_000
+  assert (out / "start_curves.npz").exists()
 
 
 @pytest.mark.parametrize(
@@ -31,6 +62,10 @@ def test_run_adapts_every_method_from_its_own_start(trained):
     (["--outer-lr", "-1"], "--outer-lr must be positive"),
     (["--model-support", "nope"], "unknown rule set"),
     (["--iterations", "0"], "--iterations must be at least 1"),
+    (["--success", "done,done"], "--success 'done'"),
+    (["--success", "sight"], "--success 'sight'"),
+    (["--pilot-gate", "0.3"], "needs --start-steps"),
+    (["--min-moves", "500", "--houses", "2"], "whose task needs a search"),
   ],
 )
 def test_maml_bad_settings_exit_2(argv, message, capsys, tmp_path):

@@ -39,11 +39,16 @@ class ObjectNav:
   Houses come from `generator(key) -> Layout` (default: the spec's sampler under placement model `rules`); a
   fixed one (`jaxnav.layout.fixed_generator`) gives tests a deterministic house. `false_done` is added to the
   reward of a Done without the target in view (0: SAVN's reward; negative: a penalty that never points towards the
-  target).
+  target). `auto_success`: an episode succeeds (and ends) the moment the target comes into view within the
+  distance, judged on the view after the step (`false_done` unused), Done stays put like any other non-move (text-MAML's and MGRL's success; the policy that has no Done
+  action is the network's: jaxnav.tasks.objnav.trainer.without_done).
   """
 
-  def __init__(self, spec: SceneSpec | None = None, rules=None, generator=None, false_done: float = 0.0):
+  def __init__(
+    self, spec: SceneSpec | None = None, rules=None, generator=None, false_done: float = 0.0, auto_success=False
+  ):
     self.false_done = false_done  # added to the reward of a Done without the target in view (SAVN: 0)
+    self.auto_success = auto_success
     self.spec = spec if spec is not None else default_spec()
     self.rules = jnp.asarray(self.spec.ruleset("keys") if rules is None else rules, jnp.float32)
     self.generator = generator if generator is not None else layout_lib.make_generator(self.spec, self.rules)
@@ -100,6 +105,10 @@ class ObjectNav:
     del key  # the dynamics are deterministic
     data, state, reward, done, info = self._transition(params, state, action)
     obs, visible = self.observe(data, params)
+    if self.auto_success:  # judged on the view after the step, whatever the action
+      reward = STEP_PENALTY + jnp.where(visible, SUCCESS_REWARD, 0.0)
+      done = visible | (state.t >= self.spec.actions["max_steps"])
+      info = {**info, "success": visible, "truncated": done & ~visible}
     return obs, state.replace(data=data, visible=visible), reward, done, info
 
   def _drive(self, params: EnvParams, state: EnvState, action):

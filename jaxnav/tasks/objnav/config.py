@@ -186,16 +186,14 @@ def savn_methods(names) -> list:
   return out
 
 
-SAVN_METHODS = ("gcn_input", "savn", "gtn_critic", "gtn_critic_savn")  # distil-adapt's Table 1
-
-
 @dataclasses.dataclass(frozen=True)
 class SavnConfig:
   """SAVN and distil-adapt on objnav: episodic A2C agents, some adapting every few steps with SAVN's learned loss,
   meta-trained in the batched MJX houses and scored on the three splits adapting as they go."""
 
+  # the default: SAVN against its own fine-tune (distil-adapt's Table 1, five runs, is train/objnav_savn.toml's)
   agent: tuple = option(
-    SAVN_METHODS,
+    ("a2c", "savn"),
     "runs, comma-separated: an agent (" + ", ".join(AGENTS) + "), the same with "
     "_savn (it adapts), or savn (the plain network adapting)",
   )
@@ -233,13 +231,13 @@ class SavnConfig:
     return max(1, self.episodes // self.envs)
 
 
-def start_config(cfg: SavnConfig) -> ObjNavConfig:
-  """The objnav study's PPO (rollouts of 20, PPO's learning settings) that trains a SAVN run's start: the SAVN
-  config's seeds, network, houses and priors, `start_envs` envs, `start_steps` per seed."""
+def start_config(cfg) -> ObjNavConfig:
+  """The objnav study's PPO (rollouts of 20, PPO's learning settings) that trains a meta-learner's start (SAVN's or
+  text-MAML's config): the config's seeds, network, houses and priors, `start_envs` envs, `start_steps` per seed."""
   return dataclasses.replace(
     ObjNavConfig(),
     algo=("ppo",),
-    seeds=cfg.seeds,
+    seeds=cfg.maml.seeds if hasattr(cfg, "maml") else cfg.seeds,
     envs=cfg.start_envs,
     env_steps=max(cfg.start_steps, 1),
     false_done=cfg.start_false_done,
@@ -294,6 +292,12 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
   )
 
 
+SUCCESS_SETTINGS = {  # how a text-MAML episode succeeds (MetaConfig.success)
+  "done": "success by a Done with the target in view",
+  "auto": "success on sight (the target in view within the distance ends the episode; no Done action)",
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class MetaConfig:
   """text-MAML on objnav: tasks (scene type, target), Algorithm 1's meta-training and Algorithm 2's adaptation."""
@@ -317,12 +321,30 @@ class MetaConfig:
       task_episodes=16,
     )
   )
+  success: tuple = option(
+    tuple(SUCCESS_SETTINGS),
+    "success settings, each meta-trained and scored on its own, comma-separated: done (a Done with the target in "
+    "view: SAVN's) and auto (the target coming into view within the distance, no Done action: text-MAML's, MGRL's)",
+  )
+  start_steps: int = option(
+    0,
+    "PPO env steps per seed that train the network (the objnav study's PPO, in its houses) before the meta-training "
+    "and the plain agent start from it (0: a fresh network); the auto setting plays the same start without Done",
+    min=0,
+  )
+  start_envs: int = option(128, "the PPO start's auto-resetting envs per seed", min=1)
+  start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
+  pilot_gate: float = option(
+    0.0, "the PPO start must reach this greedy unseen_scenes success before any meta-training (0: no gate)"
+  )
+  eval_episodes: int = option(200, "the PPO start's evaluation episodes (the pilot gate's unseen_scenes)", min=1)
   grid_inner_lr: tuple = option((), "the grid search's alphas, comma-separated (empty: no grid)")
   grid_outer_lr: tuple = option((), "the grid search's betas, comma-separated")
   grid_iterations: tuple = option((), "the grid search's N: meta-updates at which each (alpha, beta) is scored")
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
-  scenes: Scenes = option(factory=lambda: Scenes(pool=1, train_horizon=60))
+  # the start's PPO trains in the objnav study's pool; text-MAML plays its own houses for train_horizon steps
+  scenes: Scenes = option(factory=Scenes)
   priors: Priors = option(factory=lambda: Priors(prior_houses=1))
 
 
@@ -351,8 +373,36 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
     spec.ruleset(cfg.model_support)
   if cfg.network.core != "lstm":
     raise SpecError("--core ff is not supported by the episodic trainers (use --core lstm)")
-  scenes = dataclasses.replace(cfg.scenes, min_moves=0)  # text-MAML draws and scores its own episodes
+  bad = [x for x in cfg.success if x not in SUCCESS_SETTINGS or cfg.success.count(x) > 1]
+  if bad or not cfg.success:
+    raise SpecError(
+      f"--success {(bad or [''])[0]!r}: name each of {', '.join(SUCCESS_SETTINGS)} at most once, at least one"
+    )
+  if cfg.pilot_gate and not cfg.start_steps:
+    raise SpecError("--pilot-gate gates the network's PPO start: it needs --start-steps > 0")
+  if cfg.start_steps:
+    validate(start_config(cfg), spec)
+  scenes = dataclasses.replace(cfg.scenes, min_moves=0)  # the study's splits' probe: text-MAML's houses are below
   validate(
     dataclasses.replace(ObjNavConfig(), learning=cfg.learning, network=cfg.network, scenes=scenes, priors=cfg.priors),
     spec,
   )
+  check_searchable(cfg, spec)
+
+
+def check_searchable(cfg: MetaConfig, spec: SceneSpec) -> None:
+  """SpecError unless, in a probe draw of text-MAML's houses, every scenario (and the grid's validation) has a task
+  some house of which needs a search (the scores' episodes: at least `min_moves` moves, the target out of view)."""
+  from jaxnav.algos import text_maml
+  from jaxnav.tasks.objnav import maml
+
+  env = ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
+  search = np.asarray(jax.jit(lambda k: maml.houses(cfg, env, k).search)(jax.random.key(0)))
+  seen, unseen = text_maml.seen_models(cfg.maml), maml.unseen_targets(spec, cfg)
+  sets = {**text_maml.scenarios(maml.SCENARIOS, seen, unseen), "validation": (seen, ~unseen)}
+  for name, (models, targets) in sets.items():
+    if not np.asarray(text_maml.task_weights(search, models, targets)).any():
+      raise SpecError(
+        f"--min-moves {cfg.scenes.min_moves}, --houses {cfg.houses}: no task of {name} has a house whose task needs "
+        "a search (raise --houses or lower --min-moves)"
+      )

@@ -4,13 +4,15 @@ unfamiliar tasks with a few policy-gradient steps (Algorithm 2), and the vmapped
 A task is (scene type, target): a scene type is a placement model (where targets lie), its episodes are houses of
 that model holding the target. Meta-training draws tasks from the training models × trained targets; the three
 scenarios then adapt to held-out targets in seen scene types (`unseen_target`), trained targets under new placement
-models (`unseen_scene_type`) or both (`both_unseen`), in houses no method trained in, against the episodic A2C
-agent without adaptation (`no_adapt`), the same agent fine-tuned with the same budget (`finetune`) and a blank
-network trained on the task alone (`scratch`). The inner loss is the episodic A2C loss of K fresh episodes played
-by the parameters being adapted (jaxnav.algos.maml samples inside the loss); every episode of a batch is one vmap.
-The study's design, Algorithms 1 and 2 and the summary are jaxnav.algos.text_maml's; this module supplies the
-houses, the episodes (`sample`, `play`), the loss and the greedy score, as module-level functions of (cfg, env, net,
-...): bind them with functools.partial, vmap over seeds and grid points.
+models (`unseen_scene_type`) or both (`both_unseen`), in houses no method trained in (scored on episodes that need
+a search), against the episodic A2C agent without adaptation (`no_adapt`), the same agent fine-tuned with the same
+budget (`finetune`) and a blank network trained on the task alone (`scratch`); with a navigating start (a
+PPO-trained network) the meta-training and the plain agent both continue from it. The inner loss is the episodic
+A2C loss of K fresh episodes played by the parameters being adapted (jaxnav.algos.maml samples inside the loss);
+every episode of a batch is one vmap. The study's design, Algorithms 1 and 2 and the summary are
+jaxnav.algos.text_maml's; this module supplies the houses, the episodes (`sample`, `play`), the loss and the greedy
+score, as module-level functions of (cfg, env, net, ...): bind them with functools.partial, vmap over seeds and grid
+points.
 """
 
 from functools import partial
@@ -25,7 +27,7 @@ from jaxnav import world as world_lib
 from jaxnav.algos import text_maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.layout import categorical, sample_layout
-from jaxnav.splits import held_out, success_distance
+from jaxnav.splits import held_out, success_distance, task_distance
 from jaxnav.tasks.objnav import savn
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
@@ -40,11 +42,14 @@ def scene_types(spec, cfg) -> np.ndarray:
 
 
 class Houses(NamedTuple):
-  """H houses of each of M scene types: layouts and geoms (M, H, ...), and which targets each holds (M, H, T)."""
+  """H houses of each of M scene types: layouts and geoms (M, H, ...), which targets each holds (M, H, T), and for
+  which of them its task needs a search (M, H, T): the nearest success viewpoint at least `min_moves` moves from
+  the spawn, the target out of view there (the objnav study's evaluation tasks; SAVN and text-MAML report L ≥ 5)."""
 
   layout: object
   geoms: object
   hosts: jax.Array
+  search: jax.Array
 
 
 class MetaState(NamedTuple):
@@ -64,22 +69,31 @@ def unseen_targets(spec, cfg) -> np.ndarray:
   return held_out(spec, cfg.scenes.held_out_targets)
 
 
-def houses(cfg, spec, key) -> Houses:
-  """cfg.houses houses of each scene type (its placement model), with the targets each holds."""
+def houses(cfg, env: ObjectNav, key) -> Houses:
+  """cfg.houses houses of each scene type (its placement model), with the targets each holds and those whose task
+  needs a search (every hosted target with --min-moves 0)."""
+  spec = env.spec
   rules = jnp.asarray(scene_types(spec, cfg))  # (M, T, F)
+  targets = jnp.arange(spec.num_targets)
 
   def one(k, r):
     layout = sample_layout(k, spec, r)
-    hosts = jnp.any(layout.target_mask[:, None] & (layout.target_class[:, None] == jnp.arange(spec.num_targets)), 0)
-    return layout, world_lib.layout_geoms(spec, layout), hosts
+    geoms = world_lib.layout_geoms(spec, layout)
+    hosts = jnp.any(layout.target_mask[:, None] & (layout.target_class[:, None] == targets), 0)
+    if not cfg.scenes.min_moves:
+      return layout, geoms, hosts, hosts
+    moves, visible = jax.vmap(lambda t: task_distance(env, EnvParams(layout, geoms, t)))(targets)  # (T,) each
+    return layout, geoms, hosts, hosts & (moves >= cfg.scenes.min_moves) & ~visible
 
   per_model = lambda k, r: jax.vmap(lambda kk: one(kk, r))(jax.random.split(k, cfg.houses))  # noqa: E731
   return Houses(*jax.vmap(per_model)(jax.random.split(key, rules.shape[0]), rules))
 
 
-def training_weights(cfg, spec, h: Houses):
-  """(M, T) weights of the meta-training tasks: seen scene types, trained targets, held by some house."""
-  return text_maml.task_weights(h.hosts, text_maml.seen_models(cfg.maml), ~unseen_targets(spec, cfg))
+def training_weights(cfg, spec, h: Houses, search: bool = False):
+  """(M, T) weights of the meta-training tasks: seen scene types, trained targets, held by some house (`search`:
+  by some house whose task needs a search: the validation tasks)."""
+  hosts = h.search if search else h.hosts
+  return text_maml.task_weights(hosts, text_maml.seen_models(cfg.maml), ~unseen_targets(spec, cfg))
 
 
 class Batch(NamedTuple):
@@ -92,10 +106,11 @@ class Batch(NamedTuple):
   act: jax.Array  # () key of the sampled actions
 
 
-def sample(h: Houses, key, task, n: int) -> Batch:
-  """n episodes of task (model, target) in houses of that model holding the target."""
+def sample(h: Houses, key, task, n: int, search: bool = False) -> Batch:
+  """n episodes of task (model, target) in houses of that model holding the target (`search`: only those whose
+  task needs a search; the scores')."""
   k_house, k_start, k_act = jax.random.split(key, 3)
-  weights = h.hosts[task[0], :, task[1]].astype(jnp.float32)
+  weights = (h.search if search else h.hosts)[task[0], :, task[1]].astype(jnp.float32)
   house = jax.vmap(lambda k: categorical(k, weights))(jax.random.split(k_house, n))
   return Batch(task, house, jax.random.split(k_start, n), k_act)
 
@@ -128,16 +143,17 @@ def loss(cfg, env: ObjectNav, net, h: Houses, theta, batch: Batch):
 
 
 def score(cfg, env: ObjectNav, net, h: Houses, theta, key, task) -> dict:
-  """{"success", "spl"} of the greedy policy on `task_episodes` episodes of the task (the same ones for a key)."""
-  success, spl = outcome(*play(env, net, theta, sample(h, key, task, cfg.maml.task_episodes), h, 0))
+  """{"success", "spl"} of the greedy policy on `task_episodes` episodes of the task that need a search (the same
+  ones for a key)."""
+  success, spl = outcome(*play(env, net, theta, sample(h, key, task, cfg.maml.task_episodes, True), h, 0))
   return {"success": success, "spl": spl}
 
 
-def init(net, key, alpha, beta) -> MetaState:
-  """One seed's meta-parameters {"params", "lr"} and plain agent, with their Adam(β) states; α may be traced (the
-  grid)."""
+def init(net, key, alpha, beta, start=None) -> MetaState:
+  """One seed's meta-parameters {"params", "lr"} and plain agent, with their Adam(β) states, both from `start` (a
+  navigating network's parameters; None: a fresh network); α may be traced (the grid)."""
   k_net, k_run = jax.random.split(key)
-  theta = net.init(k_net)
+  theta = net.init(k_net) if start is None else start
   opt = optim.adam(beta)
   meta, meta_opt = text_maml.meta_init(theta, alpha, opt)
   return MetaState(
@@ -185,10 +201,10 @@ def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key):
   starts = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.maml.inner_lr)
   sets = text_maml.scenarios(SCENARIOS, text_maml.seen_models(cfg.maml), unseen_targets(env.spec, cfg))
   k_tasks, k_adapt = jax.random.split(key)
-  return text_maml.evaluate(cfg.maml, adapt(cfg, env, net, h), starts, sets, h.hosts, k_tasks, k_adapt)
+  return text_maml.evaluate(cfg.maml, adapt(cfg, env, net, h), starts, sets, h.search, k_tasks, k_adapt)
 
 
 def validate(cfg, env: ObjectNav, net, meta, key, h: Houses):
   """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types
-  and targets, in validation houses)."""
-  return text_maml.validate(cfg.maml, adapt(cfg, env, net, h), meta, training_weights(cfg, env.spec, h), key)
+  and targets, in validation houses, scored on episodes that need a search)."""
+  return text_maml.validate(cfg.maml, adapt(cfg, env, net, h), meta, training_weights(cfg, env.spec, h, True), key)

@@ -1,6 +1,7 @@
 """`python -m jaxnav.train --task objnav --meta maml`: text-MAML in the MJX houses for `seeds` seeds vmapped, as a
-resumable run; the three scenarios × four methods adapted and scored, the paired verdicts, the adaptation curves,
-and (with --grid-*) the vmapped (N, α, β) grid search."""
+resumable run, from a navigating PPO start (with --start-steps) and in each success setting (a Done, or success on
+sight); the three scenarios × four methods adapted and scored, the paired verdicts, the adaptation curves, and (with
+--grid-*) the vmapped (N, α, β) grid search."""
 
 import dataclasses
 import itertools
@@ -15,8 +16,9 @@ from jaxnav import checkpoint, plots
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
 from jaxnav.tasks.objnav import maml as om
-from jaxnav.tasks.objnav.config import MetaConfig, grid_points, validate_meta
-from jaxnav.tasks.objnav.trainer import make_env, make_net
+from jaxnav.tasks.objnav.config import SUCCESS_SETTINGS, MetaConfig, grid_points, start_config, validate_meta
+from jaxnav.tasks.objnav.run import train_starts
+from jaxnav.tasks.objnav.trainer import make_env, make_net, without_done
 from jaxnav.workflow import Job, Task, resumable
 
 FIELDS = {"success": "%", "spl": "%"}
@@ -29,8 +31,22 @@ PAPER = {
 }
 
 
+def setting_name(setting: str) -> str:
+  """The resumable name of a success setting's meta-training (the Done setting keeps the name it always had)."""
+  return "maml" if setting == "done" else f"maml_{setting}"
+
+
+def setting_env(cfg: MetaConfig, spec, setting: str):
+  """(env, net) of a success setting: on sight, the env ends an episode when the target comes into view and the
+  network's Done is masked."""
+  env = make_env(cfg, spec, cfg.scenes.train_horizon, auto_success=setting == "auto")
+  net = make_net(cfg, spec, env.num_actions, "plain")
+  return env, without_done(net) if setting == "auto" else net
+
+
 def checkpoints(cfg: MetaConfig) -> list:
-  return [("maml", cfg)]
+  start = [("start_plain", start_config(cfg))] if cfg.start_steps else []
+  return start + [(setting_name(s), cfg) for s in cfg.success]
 
 
 def summarise(results: dict) -> dict:
@@ -39,24 +55,26 @@ def summarise(results: dict) -> dict:
   return text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
 
 
-def table(summary: dict, cfg: MetaConfig) -> str:
-  """table.md: success / SPL (%) after adaptation per scenario and method, the paper's beside, and the verdicts."""
+def table(summary: dict, cfg: MetaConfig, setting: str) -> str:
+  """table.md's part of one success setting: success / SPL (%) after adaptation per scenario and method, the
+  paper's beside, and the verdicts."""
   title = (
-    f"# objnav text-MAML: success / SPL (%) after {cfg.maml.adapt_updates} adaptation updates of "
-    f"{cfg.maml.trajectories} episodes (no_adapt: none), greedy, {cfg.maml.eval_tasks} tasks × "
+    f"# objnav text-MAML, {SUCCESS_SETTINGS[setting]}: success / SPL (%) after {cfg.maml.adapt_updates} "
+    f"adaptation updates of {cfg.maml.trajectories} episodes (no_adapt: none), greedy, {cfg.maml.eval_tasks} tasks × "
     f"{cfg.maml.task_episodes} episodes per scenario"
   )
   return text_maml.table(summary, om.SCENARIOS, FIELDS, tuple(FIELDS), title, PAPER)
 
 
-def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses) -> dict:
-  """text-MAML §IV: every (α, β) meta-trained in one vmapped program from the same start, scored at each N by the
-  success after adaptation on validation tasks: {"alpha", "beta", "N", "success" (N, points), "best"}."""
+def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses, start=None) -> dict:
+  """text-MAML §IV: every (α, β) meta-trained in one vmapped program from the same start (`start`: one network's
+  parameters; None: fresh), scored at each N by the success after adaptation on validation tasks: {"alpha",
+  "beta", "N", "success" (N, points), "best"}."""
   alphas, betas, ns = grid_points(cfg)
   points = list(itertools.product(alphas, betas))
   a, b = (jnp.asarray([p[i] for p in points], jnp.float32) for i in (0, 1))
   k_init, k_val = jax.random.split(key)
-  state = jax.jit(jax.vmap(partial(om.init, net), (None, 0, 0), om.AXES))(k_init, a, b)
+  state = jax.jit(jax.vmap(partial(om.init, net), (None, 0, 0, None), om.AXES))(k_init, a, b, start)
   advance = jax.jit(
     lambda st, n, h: jax.vmap(lambda s, beta: om.advance(cfg, env, net, s, n, h, beta), (om.AXES, 0), (om.AXES, 0))(
       st, b
@@ -87,11 +105,11 @@ def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses) -> dict:
   }
 
 
-def grid_table(grid: dict) -> str:
+def grid_table(grid: dict, setting: str) -> str:
   head = [f"α {p['alpha']:g}, β {p['beta']:g}" for p in grid["points"]]
   lines = [
-    "## text-MAML §IV grid search: success after adaptation on validation tasks (seen scene types and "
-    "targets, new houses; seed 0)",
+    f"## text-MAML §IV grid search, {SUCCESS_SETTINGS[setting]}: success after adaptation on validation tasks (seen "
+    "scene types and targets, new houses; seed 0)",
     "",
     "| N | " + " | ".join(head) + " |",
     "|---" * (len(head) + 1) + "|",
@@ -105,78 +123,108 @@ def grid_table(grid: dict) -> str:
   )
 
 
-def run_maml(cfg: MetaConfig, job: Job):
-  """Meta-trains (and trains the plain agent) resumably, adapts every method on the scenarios, writes the tables,
-  the adaptation and training curves, the grid and the parameters."""
-  env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
-  net = make_net(cfg, job.spec, env.num_actions, "plain")
-  k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
-  houses, test_houses, val_houses = (jax.jit(partial(om.houses, cfg, env.spec))(k) for k in (k_houses, k_test, k_val))
+def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, start, k_train, k_eval):
+  """One success setting: meta-training and the plain agent from `start` (params (S, ...) or None), resumably, then
+  every method adapted on the scenarios: (results, curves, params, timing)."""
+  env, net = setting_env(cfg, job.spec, setting)
   tm = cfg.maml
-  init = lambda keys, h: jax.vmap(partial(om.init, net), (0, None, None), om.AXES)(keys, tm.inner_lr, tm.outer_lr)  # noqa: E731
+
+  def init(keys, h):
+    return jax.vmap(lambda k, s: om.init(net, k, tm.inner_lr, tm.outer_lr, s), out_axes=om.AXES)(keys, start)
 
   def run(st, n, h):
     return jax.vmap(lambda s: om.advance(cfg, env, net, s, n, h, tm.outer_lr), (om.AXES,), (om.AXES, 0))(st)
 
   what = (
-    f"{cfg.maml.seeds} seed(s) x {cfg.maml.iterations} meta-updates of {cfg.maml.meta_batch} tasks x "
-    f"{cfg.maml.trajectories} episodes x {cfg.maml.inner_steps + 1} (inner + outer), the plain agent on as many"
+    f"{SUCCESS_SETTINGS[setting]}: {tm.seeds} seed(s) x {tm.iterations} meta-updates of {tm.meta_batch} tasks x "
+    f"{tm.trajectories} episodes x {tm.inner_steps + 1} (inner + outer), the plain agent on as many"
+    + (", both from the PPO start" if start is not None else "")
   )
+  name = setting_name(setting)
   state, curves, timing = resumable(
     job,
-    "maml",
+    name,
     cfg,
     init,
     run,
-    jax.random.split(k_train, cfg.maml.seeds),
+    jax.random.split(k_train, tm.seeds),
     text_maml.CURVES,
-    cfg.maml.seeds,
-    cfg.maml.iterations,
+    tm.seeds,
+    tm.iterations,
     None,
     what,
     args=(houses,),
   )
   print(
-    f"[maml] adapting {len(METHODS)} methods on {len(om.SCENARIOS)} scenarios x {cfg.maml.eval_tasks} tasks ...",
-    flush=True,
+    f"[{name}] adapting {len(METHODS)} methods on {len(om.SCENARIOS)} scenarios x {tm.eval_tasks} tasks ...", flush=True
   )
   t0 = time.perf_counter()
-  seeds = jax.random.split(k_eval, cfg.maml.seeds)
+  seeds = jax.random.split(k_eval, tm.seeds)
   results = jax.jit(jax.vmap(lambda p, k: om.evaluate(cfg, env, net, p, k, test_houses, jax.random.fold_in(k, 1))))(
     state.params, seeds
   )
-  results = jax.tree_util.tree_map(np.asarray, results)
+  results = jax.tree_util.tree_map(np.asarray, results)  # waits for it
   timing["eval_s"] = time.perf_counter() - t0
-  summary = summarise(results)
-  text = table(summary, cfg)
+  episodes = tm.seeds * tm.iterations * tm.episodes_per_update
+  timing["episodes_per_s"] = episodes / max(timing["train_wall_s"], 1e-9)
+  return results, curves, jax.tree_util.tree_map(np.asarray, state.params), timing
+
+
+def run_maml(cfg: MetaConfig, job: Job):
+  """Trains the PPO start (with --start-steps, gated), then per success setting meta-trains (and trains the plain
+  agent) resumably and adapts every method on the scenarios; writes the tables, the adaptation and training curves,
+  the grid (in the first setting) and the parameters."""
+  k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
+  env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
+  draw = jax.jit(partial(om.houses, cfg, env))
+  houses, test_houses, val_houses = (draw(k) for k in (k_houses, k_test, k_val))
+  starts, gate, timing, files = {}, None, {}, []
+  if cfg.start_steps:
+    starts, gate, timing, files = train_starts(
+      start_config(cfg), job, {"plain": "start_plain"}, jax.random.fold_in(k_train, 1), k_eval
+    )
+    if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
+      return {"pilot_gate": gate, "run": {"seeds": cfg.maml.seeds, **timing}}, files
+  start = starts.get("plain")
+  summary, text, arrays, params = {}, [], {}, {}
+  for setting in cfg.success:
+    results, curves, params[setting], timing[setting] = train_setting(
+      cfg, job, setting, houses, test_houses, start, k_train, k_eval
+    )
+    summary[setting] = summarise(results)
+    text.append(table(summary[setting], cfg, setting))
+    plots.maml_adaptation(
+      results, om.SCENARIOS, job.out / f"adaptation_{setting}.png", f"objnav text-MAML ({setting}): greedy success"
+    )
+    plots.maml_training(curves, job.out / f"meta_training_{setting}.png", "episodic A2C (no_adapt's agent)")
+    arrays.update({f"{setting}.{k}": v for k, v in curves.items()})
+    arrays.update({f"{setting}.{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in FIELDS})
+    files += [f"adaptation_{setting}.png", f"meta_training_{setting}.png"]
   if cfg.grid_inner_lr:
     t0 = time.perf_counter()
-    summary["grid"] = grid_search(cfg, env, net, k_grid, houses, val_houses)
+    env, net = setting_env(cfg, job.spec, cfg.success[0])
+    first = None if start is None else jax.tree_util.tree_map(lambda x: x[0], start)
+    summary["grid"] = grid_search(cfg, env, net, k_grid, houses, val_houses, first)
     timing["grid_s"] = time.perf_counter() - t0
-    text += "\n" + grid_table(summary["grid"])
+    text.append(grid_table(summary["grid"], cfg.success[0]))
+  text = "\n".join(text)
   (job.out / "table.md").write_text(text)
   print(text)
-  plots.maml_adaptation(results, om.SCENARIOS, job.out / "adaptation.png", "objnav text-MAML: greedy success")
-  plots.maml_training(curves, job.out / "meta_training.png", "episodic A2C (no_adapt's agent)")
-  np.savez_compressed(
-    job.out / "curves.npz",
-    **{k: v for k, v in curves.items()},
-    **{f"{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in FIELDS},
-  )
+  np.savez_compressed(job.out / "curves.npz", **arrays)
   (job.out / "checkpoints").mkdir(exist_ok=True)
   checkpoint.save(
     job.out / "checkpoints" / "maml.npz",
-    jax.tree_util.tree_map(np.asarray, state.params),
+    params,
     {"task": "objnav", "meta": "maml", "seed": job.run.seed, "config": dataclasses.asdict(cfg)},
   )
-  episodes = cfg.maml.seeds * cfg.maml.iterations * cfg.maml.episodes_per_update
+  if gate is not None:
+    summary["pilot_gate"] = gate
   summary["run"] = {
     "seeds": cfg.maml.seeds,
     "meta_training_episodes_per_seed": cfg.maml.iterations * cfg.maml.episodes_per_update,
-    "episodes_per_s": round(episodes / max(timing["train_wall_s"], 1e-9), 1),
-    **{k: round(v, 2) for k, v in timing.items()},
+    **jax.tree_util.tree_map(lambda v: round(v, 2), timing),
   }
-  return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
+  return summary, ["table.md", "curves.npz", "checkpoints/maml.npz"] + files
 
 
 MAML = Task(MetaConfig, validate_meta, run_maml, agents=("plain",), resumable=True, checkpoints=checkpoints)

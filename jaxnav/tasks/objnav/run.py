@@ -59,6 +59,27 @@ def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key
   return devices.to_host(state.params), curves, {k: round(v, 2) for k, v in timing.items()}
 
 
+def train_starts(sc: ObjNavConfig, job: Job, names: dict, key, k_eval):
+  """The meta-learners' starts: each network's PPO training (train_one, resumably) for names {agent: resumable
+  name}: ({agent: params (S, ...)}, the gate's record or None, {name: timing}, files written). With
+  `sc.pilot_gate` the plain network's start is scored on unseen_scenes first; below the gate no other start trains
+  (the record says so). The starts' curves go to start_curves.npz and .png."""
+  starts, curves, timing, gate = {}, {}, {}, None
+  for agent, name in names.items():
+    trainer = make_trainer(sc, job.spec, "ppo", agent=agent)
+    tasks = jax.jit(lambda trainer=trainer: training_tasks(trainer, sc))()
+    starts[agent], curves[name], timing[name] = train_one(sc, job, name, "ppo", agent, key, tasks)
+    if agent == "plain" and sc.pilot_gate:
+      gate = pilot_gate(sc, job, name, agent, starts[agent], k_eval)
+      if not gate["passed"]:
+        break
+  if not curves:
+    return starts, gate, timing, []
+  np.savez_compressed(job.out / "start_curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
+  curves_plot(curves, sc.envs * sc.rollout, job.out / "start_curves.png", None)
+  return starts, gate, timing, ["start_curves.png", "start_curves.npz"] + (["pilot/"] if gate else [])
+
+
 def run_study(cfg: ObjNavConfig, job: Job):
   """Trains each agent under each algorithm (the same houses and seed keys), saves, evaluates, plots: (summary,
   files)."""

@@ -17,8 +17,8 @@ from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import compare, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, start_config, validate_savn
-from jaxnav.tasks.objnav.run import pilot_gate, report, train_one
-from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net, make_trainer, training_tasks
+from jaxnav.tasks.objnav.run import report, train_starts
+from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
@@ -52,24 +52,6 @@ def player(cfg: SavnConfig):
   return make
 
 
-def train_starts(cfg: SavnConfig, job: Job, key, k_eval):
-  """Each agent's PPO start, resumably (the objnav study's trainer): ({agent: params (S, ...)}, {name: curves},
-  {name: timing}, the pilot gate's record or None). With --pilot-gate the plain network's start is scored on
-  unseen_scenes first; below the gate no other start trains (the record says so)."""
-  sc = start_config(cfg)
-  starts, curves, timing, gate = {}, {}, {}, None
-  for agent, name in start_names(cfg).items():
-    trainer = make_trainer(sc, job.spec, "ppo", agent=agent)
-    tasks = jax.jit(lambda trainer=trainer: training_tasks(trainer, sc))()
-    params, curves[name], timing[name] = train_one(sc, job, name, "ppo", agent, key, tasks)
-    starts[agent] = params
-    if agent == "plain" and cfg.pilot_gate:
-      gate = pilot_gate(sc, job, name, agent, params, k_eval)
-      if not gate["passed"]:
-        break
-  return starts, curves, timing, gate
-
-
 def scores(cfg: SavnConfig, spec: SceneSpec, trained: dict, key, out: Path):
   """report's (summary, files) for the runs, each adapting as it was trained to, and the adapting runs' table; the
   random policy plays through the first run's player, so its unused adaptation figures are dropped."""
@@ -91,16 +73,11 @@ def run_savn(cfg: SavnConfig, job: Job):
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   trained, curves, timing = {}, {}, {}
   (job.out / "checkpoints").mkdir(exist_ok=True)
-  starts, start_curves, start_timing, gate = train_starts(cfg, job, jax.random.fold_in(k_train, 1), k_eval)
-  if start_curves:
-    np.savez_compressed(
-      job.out / "start_curves.npz", **{f"{a}.{k}": v for a, c in start_curves.items() for k, v in c.items()}
-    )
-    sc = start_config(cfg)
-    curves_plot(start_curves, sc.envs * sc.rollout, job.out / "start_curves.png", None)
+  starts, gate, start_timing, start_files = train_starts(
+    start_config(cfg), job, start_names(cfg), jax.random.fold_in(k_train, 1), k_eval
+  )
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
-    summary = {"pilot_gate": gate, "run": {"seeds": cfg.seeds, **start_timing}}
-    return summary, ["pilot/", "start_curves.png", "start_curves.npz"]
+    return {"pilot_gate": gate, "run": {"seeds": cfg.seeds, **start_timing}}, start_files
   for name, agent, adapts in savn_methods(cfg.agent):
     net = make_net(cfg, job.spec, env.num_actions, agent)
     a = adaptation(cfg, adapts)
@@ -136,9 +113,7 @@ def run_savn(cfg: SavnConfig, job: Job):
   )
   if gate is not None:
     summary["pilot_gate"] = gate
-    files.append("pilot/")
   summary["run"] = {"seeds": cfg.seeds, "episodes_per_seed": cfg.updates * cfg.envs, **start_timing, **timing}
-  start_files = ["start_curves.png", "start_curves.npz"] if start_curves else []
   return summary, files + start_files + ["curves.png", "curves.npz", "checkpoints/"]
 
 

@@ -23,9 +23,9 @@ class EpisodicTasks(NamedTuple):
   graphs: priors.Graphs
 
 
-def make_env(cfg, spec: SceneSpec, horizon: int, false_done: float = 0.0) -> ObjectNav:
+def make_env(cfg, spec: SceneSpec, horizon: int, false_done: float = 0.0, auto_success: bool = False) -> ObjectNav:
   spec = with_horizon(spec, horizon)
-  return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset), false_done=false_done)
+  return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset), false_done=false_done, auto_success=auto_success)
 
 
 def make_net(cfg, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None):
@@ -41,6 +41,27 @@ def make_net(cfg, spec: SceneSpec, num_actions: int, agent: str = "plain", targe
     return {**params, "policy": {**params["policy"], "b": params["policy"]["b"].at[DONE].set(bias)}}
 
   return net._replace(init=init)
+
+
+NEVER = -1e9  # a logit no action is drawn at; finite, so its probability times its log-probability stays 0
+
+
+def without_done(net: actor_critic.ActorCritic) -> actor_critic.ActorCritic:
+  """The network with no Done action: its Done logit masked in every output (the auto-success setting, where the
+  env ends an episode on sight). The parameters keep their shape, so a start trained with Done plays without it."""
+
+  def mask(logits):
+    return logits.at[..., DONE].set(NEVER)
+
+  def apply(params, carry, obs, prev_action):
+    carry, logits, value = net.apply(params, carry, obs, prev_action)
+    return carry, mask(logits), value
+
+  def unroll(*args, **kwargs):
+    logits, *rest = net.unroll(*args, **kwargs)
+    return (mask(logits), *rest)
+
+  return net._replace(apply=apply, unroll=unroll)
 
 
 def training_params(env: ObjectNav, cfg, n: int):
