@@ -322,7 +322,7 @@ class MetaConfig:
     )
   )
   success: tuple = option(
-    tuple(SUCCESS_SETTINGS),
+    ("done",),
     "success settings, each meta-trained and scored on its own, comma-separated: done (a Done with the target in "
     "view: SAVN's) and auto (the target coming into view within the distance, no Done action: text-MAML's, MGRL's)",
   )
