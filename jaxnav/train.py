@@ -172,6 +172,9 @@ def main(argv=None) -> int:
   try:  # a resumable task checkpoints on SIGINT/SIGTERM; any other stops at once
     with stop_signals() if task.resumable else contextlib.nullcontext([]) as stop:
       summary, files = task.run(cfg, Job(name, run, spec, out, log, stop))
+  except SpecError as e:  # a setting only the run's own draws can judge (before any training)
+    print(f"error: {e}", file=sys.stderr)
+    return 2
   except Stopped as e:
     hint = "" if e.code == NONFINITE_EXIT else f"; continue with: {PROG} --resume {out}"
     print(f"stopped: {e} ({out}/resume/){hint}", file=sys.stderr)

@@ -82,8 +82,8 @@ def test_target_becomes_visible_at_its_landmark(env):
 
 def test_auto_success_ends_the_episode_on_sight_whatever_the_action(env):
   """auto_success (text-MAML, MGRL): the step that brings the target into view succeeds and ends the episode; a Done
-  elsewhere is a step like any other."""
-  auto = ObjectNav(env.spec, auto_success=True)
+  elsewhere is a step like any other (no false-Done cost)."""
+  auto = ObjectNav(env.spec, false_done=-1.0, auto_success=True)
   params = jax.jit(auto.sample_params)(jax.random.key(7))
   layout = jax.tree_util.tree_map(np.asarray, params.layout)
   slot = int(np.flatnonzero(layout.target_class == int(params.target))[0])

@@ -9,7 +9,8 @@ import pytest
 from jaxnav.algos.a2c_ppo import entropy
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn.actor_critic import Network, from_config
-from jaxnav.spec import default_spec
+from jaxnav.spec import SpecError, default_spec
+from jaxnav.tasks.objnav.config import MetaConfig, check_searchable
 from jaxnav.tasks.objnav.maml import SCENARIOS
 from jaxnav.tasks.objnav.trainer import without_done
 from jaxnav.train import main as train_main
@@ -30,7 +31,9 @@ def test_a_network_without_done_never_calls_it_and_keeps_finite_gradients():
   np.testing.assert_array_equal(np.delete(logits, DONE, -1), np.delete(plain, DONE, -1))
   assert float(jax.nn.softmax(logits)[..., DONE].max()) == 0.0
   _, step_logits, _ = masked.apply(params, net.initial_carry(()), jax.tree_util.tree_map(lambda x: x[0], obs), prev[0])
-  assert int(jnp.argmax(step_logits)) != DONE and float(jax.nn.softmax(step_logits)[DONE]) == 0.0
+  _, plain_step, _ = net.apply(params, net.initial_carry(()), jax.tree_util.tree_map(lambda x: x[0], obs), prev[0])
+  np.testing.assert_array_equal(np.delete(step_logits, DONE), np.delete(plain_step, DONE))
+  assert float(jax.nn.softmax(step_logits)[DONE]) == 0.0
   grads = jax.grad(lambda p: entropy(masked.unroll(p, net.initial_carry(()), obs, prev, jnp.zeros(3, bool))[0]).sum())(
     params
   )
@@ -43,14 +46,14 @@ def test_run_adapts_every_method_from_its_own_start(trained):
   (before each update, after the last)."""
   _, out = trained("objnav", "maml")
   with np.load(out / "curves.npz") as curves:
-    for setting in ("auto",):
-      for scenario in SCENARIOS:
-        for field in ("success", "spl"):
-          no_adapt, finetune = (curves[f"{setting}.{scenario}.{m}.{field}"] for m in ("no_adapt", "finetune"))
-          np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
-          np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
-        assert curves[f"{setting}.{scenario}.maml.success"].shape == (1, 2, 3)  # (seeds, tasks, updates 2 + 1)
-      assert (out / f"adaptation_{setting}.png").stat().st_size > 10_000
+    setting = "auto"  # the tiny run's one setting
+    for scenario in SCENARIOS:
+      for field in ("success", "spl"):
+        no_adapt, finetune = (curves[f"{setting}.{scenario}.{m}.{field}"] for m in ("no_adapt", "finetune"))
+        np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
+        np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
+      assert curves[f"{setting}.{scenario}.maml.success"].shape == (1, 2, 3)  # (seeds, tasks, updates 2 + 1)
+    assert (out / f"adaptation_{setting}.png").stat().st_size > 10_000
   assert (out / "start_curves.npz").exists()
 
 
@@ -75,3 +78,14 @@ def test_maml_bad_settings_exit_2(argv, message, capsys, tmp_path):
   err = capsys.readouterr().err
   assert e.value.code == 2 and message in err and err.count("\n") == 1, err
   assert not out.exists()
+
+
+def test_the_run_checks_its_own_houses_for_episodes_that_need_a_search():
+  """The run repeats the flags' probe on the houses it drew: a scenario whose test houses hold no task that needs a
+  search is one clear SpecError (its scores would sample from no task), the validation houses only with a grid."""
+  cfg, spec = MetaConfig(), default_spec()
+  m = cfg.maml.train_models + cfg.maml.unseen_models
+  some, none = np.ones((m, 2, spec.num_targets), bool), np.zeros((m, 2, spec.num_targets), bool)
+  check_searchable(cfg, spec, some, none)  # no grid: the validation houses are not scored
+  with pytest.raises(SpecError, match="no task of unseen_target"):
+    check_searchable(cfg, spec, none, some)

@@ -40,9 +40,9 @@ class ObjectNav:
   fixed one (`jaxnav.layout.fixed_generator`) gives tests a deterministic house. `false_done` is added to the
   reward of a Done without the target in view (0: SAVN's reward; negative: a penalty that never points towards the
   target). `auto_success`: an episode succeeds (and ends) the moment the target comes into view within the
-  distance, judged on the view after the step (`false_done` unused), Done stays put like any other non-move
-  (text-MAML's and MGRL's success; the policy that has no Done action is the network's:
-  jaxnav.tasks.objnav.trainer.without_done).
+  distance, judged on the view after the step (`false_done` unused; a target in view at the spawn succeeds on the
+  first step that keeps it there), Done stays put like any other non-move (text-MAML's and MGRL's success; the
+  policy that has no Done action is the network's: jaxnav.tasks.objnav.trainer.without_done).
   """
 
   def __init__(

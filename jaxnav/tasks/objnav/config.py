@@ -390,17 +390,22 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
   check_searchable(cfg, spec)
 
 
-def check_searchable(cfg: MetaConfig, spec: SceneSpec) -> None:
-  """SpecError unless, in a probe draw of text-MAML's houses, every scenario (and the grid's validation) has a task
-  some house of which needs a search (the scores' episodes: at least `min_moves` moves, the target out of view)."""
+def check_searchable(cfg: MetaConfig, spec: SceneSpec, test_search=None, val_search=None) -> None:
+  """SpecError unless every scenario (and, with a grid, its validation) has a task some house of which needs a
+  search (the scores' episodes: at least `min_moves` moves, the target out of view), in the run's test and
+  validation houses' `search` (M, H, T), or else in a probe draw (the flags' check, before the run's draws)."""
   from jaxnav.algos import text_maml
   from jaxnav.tasks.objnav import maml
 
-  env = ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
-  search = np.asarray(jax.jit(lambda k: maml.houses(cfg, env, k).search)(jax.random.key(0)))
+  if test_search is None:
+    env = ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
+    test_search = val_search = jax.jit(lambda k: maml.houses(cfg, env, k).search)(jax.random.key(0))
   seen, unseen = text_maml.seen_models(cfg.maml), maml.unseen_targets(spec, cfg)
-  sets = {**text_maml.scenarios(maml.SCENARIOS, seen, unseen), "validation": (seen, ~unseen)}
+  sets = text_maml.scenarios(maml.SCENARIOS, seen, unseen)
+  if cfg.grid_inner_lr:
+    sets["validation"] = (seen, ~unseen)
   for name, (models, targets) in sets.items():
+    search = np.asarray(val_search if name == "validation" else test_search)
     if not np.asarray(text_maml.task_weights(search, models, targets)).any():
       raise SpecError(
         f"--min-moves {cfg.scenes.min_moves}, --houses {cfg.houses}: no task of {name} has a house whose task needs "

@@ -16,7 +16,14 @@ from jaxnav import checkpoint, plots
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
 from jaxnav.tasks.objnav import maml as om
-from jaxnav.tasks.objnav.config import SUCCESS_SETTINGS, MetaConfig, grid_points, start_config, validate_meta
+from jaxnav.tasks.objnav.config import (
+  SUCCESS_SETTINGS,
+  MetaConfig,
+  check_searchable,
+  grid_points,
+  start_config,
+  validate_meta,
+)
 from jaxnav.tasks.objnav.run import train_starts
 from jaxnav.tasks.objnav.trainer import make_env, make_net, without_done
 from jaxnav.workflow import Job, Task, resumable
@@ -32,7 +39,7 @@ PAPER = {
 
 
 def setting_name(setting: str) -> str:
-  """The resumable name of a success setting's meta-training (the Done setting keeps the name it always had)."""
+  """The resumable name of a success setting's meta-training (the Done setting's is `maml`)."""
   return "maml" if setting == "done" else f"maml_{setting}"
 
 
@@ -178,13 +185,11 @@ def run_maml(cfg: MetaConfig, job: Job):
   env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
   draw = jax.jit(partial(om.houses, cfg, env))
   houses, test_houses, val_houses = (draw(k) for k in (k_houses, k_test, k_val))
-  starts, gate, timing, files = {}, None, {}, []
-  if cfg.start_steps:
-    starts, gate, timing, files = train_starts(
-      start_config(cfg), job, {"plain": "start_plain"}, jax.random.fold_in(k_train, 1), k_eval
-    )
-    if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
-      return {"pilot_gate": gate, "run": {"seeds": cfg.maml.seeds, **timing}}, files
+  check_searchable(cfg, job.spec, test_houses.search, val_houses.search)  # the flags' probe drew other houses
+  names = {"plain": "start_plain"} if cfg.start_steps else {}
+  starts, gate, timing, files = train_starts(start_config(cfg), job, names, jax.random.fold_in(k_train, 1), k_eval)
+  if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
+    return {"pilot_gate": gate, "run": {"seeds": cfg.maml.seeds, **timing}}, files
   start = starts.get("plain")
   summary, text, arrays, params = {}, [], {}, {}
   for setting in cfg.success:

@@ -63,7 +63,14 @@ def train_starts(sc: ObjNavConfig, job: Job, names: dict, key, k_eval):
   """The meta-learners' starts: each network's PPO training (train_one, resumably) for names {agent: resumable
   name}: ({agent: params (S, ...)}, the gate's record or None, {name: timing}, files written). With
   `sc.pilot_gate` the plain network's start is scored on unseen_scenes first; below the gate no other start trains
-  (the record says so). The starts' curves go to start_curves.npz and .png."""
+  (the record says so). The starts' curves go to start_curves.npz and .png; no names: a note that the
+  meta-learners start from a fresh network."""
+  if not names:
+    print(
+      "[note] no --start-steps: meta-training starts from a fresh network, whose policy does not navigate yet, so "
+      "adaptation has little to change (a pipeline check; the recipes start from the objnav PPO agent)",
+      flush=True,
+    )
   starts, curves, timing, gate = {}, {}, {}, None
   for agent, name in names.items():
     trainer = make_trainer(sc, job.spec, "ppo", agent=agent)
