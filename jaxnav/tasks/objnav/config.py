@@ -312,7 +312,7 @@ class MetaConfig:
       seeds=1,
       train_models=4,
       unseen_models=2,
-      iterations=60,
+      iterations=50,  # two chunks of --log-every 25: one compilation of each program
       meta_batch=8,
       trajectories=8,
       inner_lr=0.05,
