@@ -1,6 +1,7 @@
 """The objnav study's config: actor-critic agents (A2C, PPO) trained in the batched MJX houses, and their evaluation."""
 
 import dataclasses
+from functools import partial
 
 import jax
 import numpy as np
@@ -396,10 +397,11 @@ def check_searchable(cfg: MetaConfig, spec: SceneSpec, test_search=None, val_sea
   validation houses' `search` (M, H, T), or else in a probe draw (the flags' check, before the run's draws)."""
   from jaxnav.algos import text_maml
   from jaxnav.tasks.objnav import maml
+  from jaxnav.tasks.objnav.trainer import make_env
 
-  if test_search is None:
-    env = ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset))
-    test_search = val_search = jax.jit(lambda k: maml.houses(cfg, env, k).search)(jax.random.key(0))
+  if test_search is None:  # the run's own draw program, so that the run finds it in the compile cache
+    env = make_env(cfg, spec, cfg.scenes.train_horizon)
+    test_search = val_search = jax.jit(partial(maml.houses, cfg, env))(jax.random.key(0)).search
   seen, unseen = text_maml.seen_models(cfg.maml), maml.unseen_targets(spec, cfg)
   sets = text_maml.scenarios(maml.SCENARIOS, seen, unseen)
   if cfg.grid_inner_lr:
