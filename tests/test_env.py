@@ -66,6 +66,25 @@ def test_a_false_done_costs_what_the_option_says(env):
   assert float(reward) == pytest.approx(STEP_PENALTY)
 
 
+def test_the_progress_reward_pays_the_metres_gained_towards_success(env):
+  """--progress (Habitat's term): each step's reward is SAVN's plus `progress` × the metres the step took off the
+  distance to the nearest success viewpoint, so over an episode the extra rewards sum to progress × (distance at
+  the spawn − distance at the end)."""
+  dense = ObjectNav(env.spec, progress=2.0)
+  params = jax.jit(dense.sample_params)(jax.random.key(4))
+  _, state = jax.jit(dense.reset)(jax.random.key(0), params)
+  step, sparse_step = jax.jit(dense.step), jax.jit(env.step)
+  distance = jax.jit(lambda s: splits.success_distance(env.spec, params, s.data.qpos[:2]))
+  start, extra = float(distance(state)), 0.0
+  for action in (MOVE, MOVE, LEFT, MOVE, MOVE, MOVE):
+    _, after, reward, _, _ = step(jax.random.key(0), state, jnp.int32(action), params)
+    _, _, sparse, _, _ = sparse_step(jax.random.key(0), state, jnp.int32(action), params)
+    gained = float(distance(state)) - float(distance(after))
+    assert float(reward) - float(sparse) == pytest.approx(2.0 * gained, abs=1e-5)
+    extra, state = extra + float(reward) - float(sparse), after
+  assert extra == pytest.approx(2.0 * (start - float(distance(state))), abs=1e-4) and extra != 0.0
+
+
 def test_target_becomes_visible_at_its_landmark(env):
   """Standing at the approach pose of the target's landmark, facing the target, the scan sees it."""
   params = jax.jit(env.sample_params)(jax.random.key(7))

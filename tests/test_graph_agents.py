@@ -162,7 +162,10 @@ def test_mgrl_distance_features_on_a_hand_computed_case():
   np.testing.assert_allclose(d, [[0, 1, 1 - 2**-0.5], [1, 0, 1 - 2**-0.5], [1 - 2**-0.5] * 2 + [0]], atol=1e-6)
   visible = jnp.array([[True, True, False], [False, False, False], [False, True, True]])  # left, front, right
   to_target = jnp.asarray(d[2])  # the target is node 2
-  np.testing.assert_allclose(graph.view_distances(visible, to_target), [1 - 2**-0.5, 1.0, 0.0], atol=1e-6)
+  # a view that sees nothing reads the largest distance of any node (here 1 − 1/√2)
+  np.testing.assert_allclose(graph.view_distances(visible, to_target), [1 - 2**-0.5, 1 - 2**-0.5, 0.0], atol=1e-6)
+  z = np.asarray(graph.standardised(jnp.asarray(d)))
+  np.testing.assert_allclose(z, (d - d.mean(1, keepdims=True)) / d.std(1, keepdims=True), rtol=1e-5)
   emb = graph.mgrl_gcn(8, 4)
   x = jax.random.normal(jax.random.key(1), (3, 5))
   out = emb.apply(emb.init(jax.random.key(2), 5), x, jnp.asarray([[0, 1, 0], [1, 0, 0], [0, 0, 0.0]]))
@@ -192,6 +195,8 @@ def random_obs(spec, shape, key):
     ("gcn_input", "lstm", "cosine"),
     ("gtn_critic", "lstm", "one-hot"),
     ("plain", "lstm", "match"),
+    ("plain", "lstm", "word"),
+    ("mgrl", "lstm", "word"),
     ("gtn_policy", "lstm", "cosine"),
     ("mgrl_graph_only", "lstm", "cosine"),
   ],
@@ -214,12 +219,15 @@ def test_unroll_is_apply_step_by_step(agent, core, target):
     np.testing.assert_allclose(values[t], step_value, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("target, depends", [("cosine", True), ("one-hot", False), ("match", False)])
-def test_one_hot_targets_remove_the_target_cosine(monkeypatch, target, depends):
-  """With one-hot targets (and the learned match) the network's output no longer depends on how similar the
-  target's word is to the rays' and views' classes (nor on the target's word vector): the same parameters and
-  observations give the same logits and values when those similarities and words are redrawn; with the cosine
-  input they change."""
+@pytest.mark.parametrize(
+  "target, on_cosine, on_words",
+  [("cosine", True, True), ("word", False, True), ("one-hot", False, False), ("match", False, False)],
+)
+def test_target_inputs_read_what_they_say(monkeypatch, target, on_cosine, on_words):
+  """The network's output depends on how similar the target's word is to the rays' and views' classes only with the
+  cosine input, and on the target's word vector only with the word and cosine inputs (the papers' input reads the
+  word, never a cosine): the same parameters and observations give the same logits and values when those are
+  redrawn, where they are not read."""
   spec, n = default_spec(), 8
   obs = random_obs(spec, (n,), jax.random.key(0))
   classes, words, cosine = actor_critic.class_tables(spec)
@@ -232,9 +240,35 @@ def test_one_hot_targets_remove_the_target_cosine(monkeypatch, target, depends):
 
   rng = np.random.default_rng(0)
   other_cosine = rng.uniform(-1, 1, cosine.shape).astype(np.float32)
-  redrawn = outputs(other_cosine, rng.normal(size=words.shape).astype(np.float32))
-  same = all(np.allclose(a, b) for a, b in zip(outputs(cosine, words), redrawn))
-  assert same != depends
+  other_words = rng.normal(size=words.shape).astype(np.float32)
+  base = outputs(cosine, words)
+  differs = lambda other: not all(np.allclose(a, b) for a, b in zip(base, other))  # noqa: E731
+  assert differs(outputs(other_cosine, words)) == on_cosine
+  assert differs(outputs(cosine, other_words)) == on_words
+
+
+def test_mgrl_view_distances_carry_their_contrast_at_initialisation(spec):
+  """MGRL's three view distances from the network's first parameters, over random views of the default spec's
+  objects under a prior of 160 edges: the raw 1 − cos spreads over less than 0.01 (an 'object in view' bit), the
+  standardised features both MGRL arms read spread over at least 0.05; and the two arms read them alike, the
+  graph-only arm without the visual inputs alone (MGRL's ablation)."""
+  nodes = priors.num_nodes(spec)
+  upper = np.triu(np.random.default_rng(0).random((nodes, nodes)) < 160 / (nodes * (nodes - 1) / 2), 1)
+  adj = jnp.asarray(upper | upper.T, jnp.float32)
+  node_words = jnp.asarray(actor_critic.class_tables(spec)[0][priors.FIRST_OBJECT_CLASS :, 2:])
+  visible = jax.random.bernoulli(jax.random.key(3), 0.1, (512, 3, nodes))
+  target = jax.random.randint(jax.random.key(4), (512,), 0, spec.num_targets)
+  target_node = spec.num_furniture + target
+  for agent in ("mgrl", "mgrl_graph_only"):
+    params = make_actor_critic(spec, len(ACTIONS), hidden=16, agent=agent).init(jax.random.key(1))
+    h = graph.mgrl_gcn(actor_critic.MGRL_HIDDEN, actor_critic.MGRL_DIM).apply(params["graph"]["net"], node_words, adj)
+    raw = graph.target_distances(h)[target_node]  # (512, N)
+    seen = np.asarray(visible.any(-1))  # views that see an object
+    spread = lambda d: float(np.asarray(graph.view_distances(visible, d))[seen].std())  # noqa: E731
+    assert spread(raw) < 0.01 and spread(graph.standardised(raw)) >= 0.05, (agent, spread(raw))
+  full, alone = (set(actor_critic.input_names(a, "word")["encoder"]) for a in ("mgrl", "mgrl_graph_only"))
+  assert alone < full and "mgrl view distances" in alone
+  assert full - alone == {"ray class words", "view classes", "room bits", "target word", "target word on each ray"}
 
 
 @pytest.mark.parametrize("agent", AGENTS)

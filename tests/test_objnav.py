@@ -281,6 +281,7 @@ def test_claims_name_identical_policies_apart_from_noise():
       "a2c": base,
       "gcn_input": dict(base),
       "mgrl": {**base, "steps": base["steps"] + 1},
+      "mgrl_graph_only": dict(base),
       "random": {"success": np.zeros((3, 40), bool), "spl": np.zeros((3, 40)), "steps": base["steps"]},
     }
     for split in SPLITS
@@ -291,13 +292,15 @@ def test_claims_name_identical_policies_apart_from_noise():
   assert verdicts["a2c > random"] == "holds"
   # the same claims between the PPO runs of the same agents
   names = {"a2c": "ppo", "gcn_input": "gcn_input_ppo", "mgrl": "mgrl_ppo", "random": "random"}
+  names["mgrl_graph_only"] = "mgrl_graph_only_ppo"
   ppo = {split: {names[a]: v for a, v in runs.items()} for split, runs in outcomes.items()}
   ppo_verdicts = {r["claim"]: r["unseen_scenes"]["success"]["verdict"] for r in compare.claims(ppo, "ppo")}
   assert ppo_verdicts["gcn_input_ppo > ppo"] == "identical policies"
   assert ppo_verdicts["mgrl_ppo > ppo"] == "within noise" and ppo_verdicts["ppo > random"] == "holds"
-  # seeds for a ± 3-point half-width from the spread measured: ±5 points over 4 seeds is sd 5·2/3.18 = 3.14,
-  # (1.96 · 3.14 / 3)² = 4.2 -> 5 seeds; none from one seed (its interval is over episodes)
-  assert compare.seeds_needed(0.05, 4) == 5 and compare.seeds_needed(0.02, 1) is None
+  # each claim's primary split is the paper's: MGRL's full-over-graph-only on seen scenes, its reversal on new ones
+  split = {r["claim"]: r["split"] for r in compare.claims(outcomes)}
+  assert split["mgrl > mgrl_graph_only"] == "seen_scenes" and split["mgrl_graph_only > mgrl"] == "unseen_scenes"
+  assert all("unseen_targets" not in r for r in compare.claims(outcomes, unseen_targets=False))
 
 
 def test_a_failed_pilot_gate_stops_the_comparison(tiny_spec_file, tmp_path, capsys):

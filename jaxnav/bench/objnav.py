@@ -227,7 +227,7 @@ def jaxnav_calls(
   the same state. `env_only`: with the env stepped alone (a second config on the same batch needs it once);
   `brax_net`: jaxnav's trainer with brax's networks (brax_mlp_net) instead of the config's."""
   n, t = updates, cfg.rollout
-  env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done)
+  env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
   trainer = make_trainer(cfg, spec, "ppo", env=env, shards=d, net=brax_mlp_net(env) if brax_net else None)
   env, auto = trainer.env.env, AutoReset(trainer.env)  # the plain env (the peers get it), the stepped one
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()

@@ -1,10 +1,11 @@
-"""Embodied object-goal navigation on MJX: discrete actions, semantic ray-scan observations, SAVN's reward."""
+"""Embodied object-goal navigation on MJX: discrete actions, semantic ray-scan observations, SAVN's reward (and
+Habitat's progress term beside it)."""
 
 import jax
 import jax.numpy as jnp
 
+from jaxnav import geodesic, struct
 from jaxnav import layout as layout_lib
-from jaxnav import struct
 from jaxnav import world as world_lib
 from jaxnav.mjx import mjx
 from jaxnav.spec import SceneSpec, default_spec
@@ -42,13 +43,22 @@ class ObjectNav:
   target). `auto_success`: an episode succeeds (and ends) the moment the target comes into view within the
   distance, judged on the view after the step (`false_done` unused; a target in view at the spawn succeeds on the
   first step that keeps it there), Done stays put like any other non-move (text-MAML's and MGRL's success; the
-  policy that has no Done action is the network's: jaxnav.tasks.objnav.trainer.without_done).
+  policy that has no Done action is the network's: jaxnav.tasks.objnav.trainer.without_done). `progress` adds
+  that many reward units per metre the step brought the robot nearer its nearest success viewpoint (negative when
+  it moved away): Habitat's ObjectNav reward (Batra et al. 2020) on top of SAVN's; 0 keeps SAVN's sparse one.
   """
 
   def __init__(
-    self, spec: SceneSpec | None = None, rules=None, generator=None, false_done: float = 0.0, auto_success=False
+    self,
+    spec: SceneSpec | None = None,
+    rules=None,
+    generator=None,
+    false_done: float = 0.0,
+    auto_success=False,
+    progress: float = 0.0,
   ):
     self.false_done = false_done  # added to the reward of a Done without the target in view (SAVN: 0)
+    self.progress = progress  # reward per metre nearer the nearest success viewpoint (Habitat; SAVN: 0)
     self.auto_success = auto_success
     self.spec = spec if spec is not None else default_spec()
     self.rules = jnp.asarray(self.spec.ruleset("keys") if rules is None else rules, jnp.float32)
@@ -110,6 +120,9 @@ class ObjectNav:
       reward = STEP_PENALTY + jnp.where(visible, SUCCESS_REWARD, 0.0)
       done = visible | (state.t >= self.spec.actions["max_steps"])
       info = {**info, "success": visible, "truncated": done & ~visible}
+    if self.progress:  # a potential difference: the same in every house whatever the spawn, so it ranks no policy
+      before, after = (geodesic.success_distance(self.spec, params, q[:2]) for q in (self.pose(state), data.qpos))
+      reward = reward + self.progress * (before - after)
     return obs, state.replace(data=data, visible=visible), reward, done, info
 
   def _drive(self, params: EnvParams, state: EnvState, action):

@@ -16,12 +16,14 @@ from jaxnav.nn.layers import dense, lstm, lstm_input, lstm_recur
 from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
-# How the target enters: "cosine", its word vector and each ray's and view's word-vector cosine with it (what lets
-# held-out targets be tried at all, and a semantic shortcut the papers' baselines lack); "one-hot", a one-hot
-# target and no cosine (distil-adapt's input): the rays' classes still carry their word vectors; "match", a
-# one-hot target and, where the cosine was, a learned match: a free embedding per target (no word vector) dotted
-# with each class's projection, so which classes go with a target is learnt from reward, not given.
-TARGET_INPUTS = ("cosine", "one-hot", "match")
+# How the target enters: "word", its projected word vector beside the rays' class word vectors and nothing else
+# (distil-adapt's and MGRL's input: the target's GloVe vector, no per-ray or per-view comparison with it), tiled
+# onto every ray's unit as SAVN's encoder tiles it onto every cell of the image features before its 1x1 conv;
+# "cosine", the word vector and each ray's and view's word-vector cosine with it (a semantic shortcut the papers'
+# networks lack); "one-hot", a one-hot target with no word and no cosine (no semantics at all: a held-out target's
+# row is never trained); "match", a one-hot target and, where the cosine was, a learned match: a free embedding per
+# target dotted with each class's projection, so which classes go with a target is learnt from reward, not given.
+TARGET_INPUTS = ("word", "cosine", "one-hot", "match")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
 # agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
 # only (distil-adapt's V = W1·G + W2·f) or the policy only; "plain" has no graph.
@@ -58,8 +60,8 @@ class Network:
   class_dim: int = option(16, "learned projection of the word vectors", min=1)
   target: str = option(
     "cosine",
-    "how the target enters: cosine (its word vector and each ray's and view's cosine with it) or one-hot "
-    "(distil-adapt's input: no target cosine, the semantic shortcut the graph priors would add) or match (one-hot, "
+    "how the target enters: word (its word vector, no cosine with it: distil-adapt's and MGRL's input), cosine "
+    "(its word vector and each ray's and view's cosine with it), one-hot (no word, no cosine) or match (one-hot, "
     "and a learned target-class match where the cosine was)",
     choices=TARGET_INPUTS,
   )
@@ -80,6 +82,24 @@ class ActorCritic(NamedTuple):
   reset: Callable
   with_prior: Callable
   learn_structure: Callable
+
+
+def input_names(agent: str, target_input: str) -> dict:
+  """{part: sorted inputs}: what the encoder and each head of `agent` read under `target_input` (a run's record
+  that its arms differ only in what a claim is about)."""
+  family, place = AGENTS[canonical_agent(agent)]
+  g = {"gcn": "gcn node outputs", "gtn": "gtn node outputs", "mgrl": "mgrl view distances", None: None}[family]
+  heads = {"policy": [g] if place == "policy" else [], "critic": [g] if place == "critic" else []}
+  if place == "alone":  # graph-only MGRL: MGRL's ablation removes the visual features, nothing else
+    return {"encoder": sorted(["ray depths", g, "previous action"]), **heads}
+  target = {
+    "word": ["target word", "target word on each ray"],
+    "cosine": ["target word", "target cosines"],
+    "one-hot": ["target one-hot"],
+    "match": ["target one-hot", "learned target matches"],
+  }[target_input]
+  visual = ["ray depths", "ray class words", "view classes", "room bits", "previous action"]
+  return {"encoder": sorted(visual + target + ([g] if place == "input" else [])), **heads}
 
 
 def class_tables(spec: SceneSpec, targets=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -117,20 +137,24 @@ def make_actor_critic(
   - gtn: distil-adapt: the GTN's meta-path adjacencies over the room-type channels, a GCN on each with the same
     node features, one output per node and channel, a dense layer of those;
   - mgrl: MGRL: node embeddings by its 2-layer GCN over word vectors, the distances 1 − cos to the target of the
-    nearest object seen in each of the left, front and right views; its structure update adds a pair seen close
+    nearest object seen in each of the left, front and right views (as z-scores over the nodes:
+    graph.standardised); its structure update adds a pair seen close
     at consecutive steps once seen `structure_count` times (1: the paper's rule). "alone" (graph-only MGRL: no
     visual features) feeds the core those three distances, the rays' depths (the geometry AI2-THOR's grid gives
     any agent for free: a move into a wall fails there) and the previous action.
 
-  `target_input` (TARGET_INPUTS): "one-hot" drops every target cosine and gives the target as a one-hot vector;
-  "match" gives it one-hot too and puts a learned target–class score where each cosine was.
+  `target_input` (TARGET_INPUTS): "word" drops every target cosine (the papers' input); "one-hot" drops them too
+  and gives the target as a one-hot vector; "match" gives it one-hot and puts a learned target–class score where
+  each cosine was.
   """
   if core not in CORES:
     raise ValueError(f"core {core!r} is unknown (choose from {', '.join(CORES)})")
   if target_input not in TARGET_INPUTS:
     raise ValueError(f"target input {target_input!r} is unknown (choose from {', '.join(TARGET_INPUTS)})")
   cosine_in = target_input == "cosine"
-  scored = target_input != "one-hot"  # a per-ray and per-view target score: the given cosine or a learned match
+  word_in = target_input in ("word", "cosine")  # the target's projected word vector is an input
+  tiled = target_input == "word"  # ... of every ray's unit too (SAVN's tiling; the cosine input predates it)
+  scored = target_input in ("cosine", "match")  # a per-ray and per-view target score: the cosine or a learned match
   agent = canonical_agent(agent)
   if agent not in AGENTS:
     raise ValueError(f"agent {agent!r} is unknown (choose from {', '.join(AGENTS)})")
@@ -154,7 +178,7 @@ def make_actor_critic(
       + 3 * num_classes
       + (3 if scored else 0)
       + spec.num_rooms
-      + (class_dim if cosine_in else num_targets)
+      + (class_dim if word_in else num_targets)
       + num_actions
       + 1
       + (graph_out if place == "input" else 0)
@@ -196,11 +220,11 @@ def make_actor_critic(
       params.update(
         {
           "project": project.init(ks[0], classes.shape[1]),
-          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + scored),
+          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + scored + (class_dim if tiled else 0)),
           "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
         }
       )
-      if cosine_in:
+      if word_in:
         params["target_project"] = target_project.init(ks[1], target_words.shape[1])
       elif scored:  # (T, class_dim), drawn like a layer's weights: no word vector, no prior
         params["target_match"] = jax.random.normal(ks[1], (num_targets, class_dim)) / jnp.sqrt(class_dim)
@@ -216,6 +240,7 @@ def make_actor_critic(
     adj = jax.lax.stop_gradient(p["adj"])  # the prior is counted (and MGRL's grown), not learnt by gradient
     if family == "mgrl":
       distance = graph.target_distances(graph_net.apply(p["net"], node_words, adj))[target_node]  # (T, N)
+      distance = graph.standardised(distance)  # the same scale in both MGRL arms
       return graph.view_distances(obs["views"][..., priors.FIRST_OBJECT_CLASS :], distance[obs["target"]])
     score = graph.node_scores(obs["classes"], obs["depth"], nodes, max_range)  # (..., N)
     return jax.nn.relu(readout.apply(p["readout"], graph_net.apply(p["net"], adj, score, words)))
@@ -244,10 +269,12 @@ def make_actor_critic(
       view_sim = [jnp.max(views * sim[..., None, :] - (1 - views), -1)]  # (..., 3): −1 where a view sees nothing
     else:
       view_sim = []
-    if cosine_in:
-      target_in = target_project.apply(params["target_project"], target_words)[target]
+    if word_in:
+      target_in = target_project.apply(params["target_project"], target_words)[target]  # (..., class_dim)
     else:
       target_in = jax.nn.one_hot(target, num_targets)
+    if tiled:  # the same for every ray: one (..., RAY_FEATURES) term per env, not per ray
+      ray = ray + (target_in @ w[class_dim + 1 :])[..., None, :]
     ray = jax.nn.relu(ray + bias)  # (..., R, RAY_FEATURES)
     ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
     room = obs["room"].astype(jnp.float32)

@@ -133,13 +133,23 @@ def mgrl_gcn(hidden: int, out_dim: int) -> Layer:
 
 
 def target_distances(embeddings: jax.Array) -> jax.Array:
-  """(N, N) MGRL's relative distances 1 − cos(h_i, h_j) between every pair of node embeddings (N, d)."""
+  """(N, N) MGRL's relative distances 1 − cos(h_i, h_j) between every pair of node embeddings (N, d), computed as
+  |u_i − u_j|² / 2 of the unit vectors (the same number without 1 − cos's cancellation near 0)."""
   unit = embeddings / jnp.maximum(jnp.linalg.norm(embeddings, axis=-1, keepdims=True), 1e-8)
-  return 1.0 - unit @ unit.T
+  return 0.5 * jnp.sum(jnp.square(unit[:, None] - unit[None]), -1)
+
+
+def standardised(distance: jax.Array) -> jax.Array:
+  """(..., N) distances as z-scores over the N nodes (each row its own mean and spread). MGRL's softmax embeddings
+  start near uniform, so their distances spread over ~1e-4 and read as constant beside the other inputs; as
+  z-scores the same ordering of objects (which is nearer the target) has unit spread from the first update."""
+  mean = distance.mean(-1, keepdims=True)
+  return (distance - mean) / (distance.std(-1, keepdims=True) + 1e-9)
 
 
 def view_distances(visible: jax.Array, distance: jax.Array) -> jax.Array:
-  """MGRL's d0, d1, d2: per view, the distance to the target of the nearest (in the graph) object it sees; 1, the
-  largest distance, where a view sees no object (MGRL's Fig. 3; its text says 0, which would read as 'at the
-  target'). visible: (..., 3, N) bool, distance: (..., N) -> (..., 3)."""
-  return jnp.min(jnp.where(visible, distance[..., None, :], 1.0), -1)
+  """MGRL's d0, d1, d2: per view, the distance to the target of the nearest (in the graph) object it sees; the
+  largest distance of any node where a view sees no object (MGRL's Fig. 3; its text says 0, which would read as
+  'at the target'). visible: (..., 3, N) bool, distance: (..., N) -> (..., 3)."""
+  farthest = distance.max(-1, keepdims=True)  # (..., 1)
+  return jnp.min(jnp.where(visible, distance[..., None, :], farthest[..., None]), -1)

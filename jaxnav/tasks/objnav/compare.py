@@ -4,36 +4,44 @@ and seeds, their 95 % intervals and a verdict in words; the tables in distil-ada
 import numpy as np
 
 from jaxnav.splits import SPLITS
-from jaxnav.stats import T_975, paired, verdict
+from jaxnav.stats import paired, seeds_needed, verdict
 from jaxnav.tasks.objnav.trainer import run_name
 
-# (paper, better, worse, what the paper reports). distil-adapt's numbers survive for Table 1 only (its Tables 2 and
-# 4 lost theirs in the text copy); its "A3C" row has no numbers, the ordering is its text's.
+# (paper, better, worse, the split the paper makes the claim on, what the paper reports): pre-registered, each
+# claim's primary test is greedy success on that split, paired over the same episodes and seeds (Student t over the
+# seeds' mean differences, 95 %); the other splits are reported beside it. distil-adapt's numbers survive for
+# Table 1 only (its Tables 2 and 4 lost theirs in the text copy); its "A3C" row has no numbers, the ordering is its
+# text's. Its tables are on unseen scenes (AI2-THOR's test rooms); MGRL's Table 3 claims full > graph-only on seen
+# scenes and reports the reverse on new ones (its own reversal, a claim of its own here).
 CLAIMS = [
   (
     "distil-adapt",
     "gtn_critic",
     "gcn_input",
+    "unseen_scenes",
     "text: the GTN critic above the scene-prior GCN (Table 1's 43.8 vs 35.13 is the full method, which adapts)",
   ),
-  ("distil-adapt", "gcn_input", "a2c", "Table 1 / text: the scene-prior GCN above plain A3C"),
-  ("distil-adapt", "gtn_critic", "gtn_input", "Table 2: the graph in the critic above the graph as input"),
-  ("distil-adapt", "gtn_input", "gtn_policy", "Table 2 / text: input above the policy"),
-  ("MGRL", "mgrl", "a2c", "Table 1: 61.4 / 64.4 / 61.22 vs 59.9 / 58.8 / 58.89 success"),
-  ("MGRL", "a2c", "random", "Table 1: 59.9 / 58.8 / 58.89 vs 50.4 / 36.4 / 55.67"),
-  ("MGRL", "mgrl", "mgrl_graph_only", "Table 3: 73.2 vs 71.0 on seen scenes (60.12 vs 63.12 on new ones)"),
-  ("MGRL", "mgrl", "gcn_input", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
-  ("MGRL", "mgrl_graph_only", "random", "Tables 1 and 3: graph-only 71.0 / 63.12 vs random 50.4 / 55.67"),
-  ("distil-adapt", "gtn_critic_savn", "savn", "Table 1: 43.8 vs 40.86 success, 17.27 vs 16.15 SPL"),
-  ("distil-adapt", "savn", "gcn_input", "Table 1: 40.86 vs 35.13 success, 16.15 vs 15.47 SPL"),
+  ("distil-adapt", "gcn_input", "a2c", "unseen_scenes", "Table 1 / text: the scene-prior GCN above plain A3C"),
+  ("distil-adapt", "gtn_critic", "gtn_input", "unseen_scenes", "Table 2: the graph in the critic above as input"),
+  ("distil-adapt", "gtn_input", "gtn_policy", "unseen_scenes", "Table 2 / text: input above the policy"),
+  ("MGRL", "mgrl", "a2c", "unseen_scenes", "Table 1, test 3 (new scenes of all types): 61.22 vs 58.89 success"),
+  ("MGRL", "mgrl", "mgrl_graph_only", "seen_scenes", "Table 3: 73.2 vs 71.0 on seen scenes"),
+  ("MGRL", "mgrl_graph_only", "mgrl", "unseen_scenes", "Table 3's reversal: 63.12 vs 60.12 on new scenes"),
+  ("MGRL", "mgrl", "gcn_input", "unseen_scenes", "Table 2: 60.12 vs Yang et al.'s 56.9 (new scenes)"),
+  ("MGRL", "a2c", "random", "unseen_scenes", "Table 1: 59.9 / 58.8 / 58.89 vs 50.4 / 36.4 / 55.67"),
+  ("MGRL", "mgrl_graph_only", "random", "unseen_scenes", "Tables 1 and 3: graph-only 71.0 / 63.12 vs random"),
+  ("distil-adapt", "gtn_critic_savn", "savn", "unseen_scenes", "Table 1: 43.8 vs 40.86 success, 17.27 vs 16.15 SPL"),
+  ("distil-adapt", "savn", "gcn_input", "unseen_scenes", "Table 1: 40.86 vs 35.13 success, 16.15 vs 15.47 SPL"),
   (
     "distil-adapt",
     "gtn_critic_savn",
     "gtn_critic",
+    "unseen_scenes",
     "text: the test-time gradients add to the graph critic, most on L≥5 (33.68 vs SAVN's 28.70)",
   ),
-  ("SAVN", "savn", "a2c", "SAVN Table 1 / distil-adapt text: adapting above the same network without"),
+  ("SAVN", "savn", "a2c", "unseen_scenes", "SAVN Table 1 / distil-adapt text: adapting above the same network"),
 ]
+HALF_WIDTH_GOAL = 0.06  # a primary claim's pre-registered 95 % half-width (points of success): wider is underpowered
 
 # The papers' own figures beside ours (their simulators, houses and horizons: a reference, not a match).
 PAPER_TABLES = {
@@ -66,15 +74,17 @@ def trained_as(agent: str, algo: str) -> str:
   return run_name(algo, "plain" if agent == "a2c" else agent)
 
 
-def claims(outcomes: dict, algo: str = "a2c") -> list[dict]:
+def claims(outcomes: dict, algo: str = "a2c", unseen_targets: bool = True) -> list[dict]:
   """The claims whose two agents were run under `algo`: outcomes {split: {run: {"success", "spl", "steps": (S,
-  E)}}} -> [{paper, claim, reported, split: {metric: {diff, ci, verdict}}}]."""
-  out, splits = [], [s for s in SPLITS if s in outcomes]
-  for paper, better, worse, reported in CLAIMS:
+  E)}}} -> [{paper, claim, split (the claim's own), reported, split: {metric: {diff, ci, verdict}}}]. A primary
+  test (the claim's split, success) wider than HALF_WIDTH_GOAL is "underpowered" with the seeds it would need.
+  `unseen_targets` False: no claim is tested there (arms whose held-out targets' inputs were never trained)."""
+  out, splits = [], [s for s in SPLITS if s in outcomes and (unseen_targets or s != "unseen_targets")]
+  for paper, better, worse, claimed, reported in CLAIMS:
     better, worse = trained_as(better, algo), trained_as(worse, algo)
     if not splits or not all(a in outcomes[splits[0]] for a in (better, worse)):
       continue
-    row = {"paper": paper, "claim": f"{better} > {worse}", "reported": reported}
+    row = {"paper": paper, "claim": f"{better} > {worse}", "split": claimed, "reported": reported}
     for split in splits:
       a, b = outcomes[split][better], outcomes[split][worse]
       row[split] = {}
@@ -82,19 +92,11 @@ def claims(outcomes: dict, algo: str = "a2c") -> list[dict]:
       for metric in ("success", "spl"):
         mean, half = paired(a[metric], b[metric])
         seeds = a[metric].shape[0]
-        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, seeds, same)}
-        row[split][metric]["seeds_for_3_points"] = seeds_needed(half, seeds)
+        goal = HALF_WIDTH_GOAL if (split, metric) == (claimed, "success") else None
+        row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, seeds, same, goal)}
+        row[split][metric]["seeds_for_goal"] = seeds_needed(half, seeds, HALF_WIDTH_GOAL)
     out.append(row)
   return out
-
-
-def seeds_needed(half: float | None, seeds: int, target: float = 0.03) -> int | None:
-  """Seeds that would bring a paired difference's 95 % half-width to `target` at the spread its `seeds` showed,
-  n = (1.96 sd / target)² (None with one seed, whose interval is over episodes; at least 2)."""
-  if seeds < 2 or half is None:
-    return None
-  sd = half * np.sqrt(seeds) / T_975.get(seeds - 1, 1.96)
-  return max(2, int(np.ceil((1.96 * sd / target) ** 2)))
 
 
 def _pct(x, ci=None) -> str:
@@ -106,15 +108,20 @@ def claims_table(rows: list[dict]) -> str:
   lines = [
     "## The papers' orderings on jaxnav's houses (paired over the same episodes; mean ± 95 % half-width, points)",
     "",
-    "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | seeds for ± 3 (success) | the paper |",
+    "Each claim's primary test (pre-registered): greedy success on the split the paper makes it on (**bold**); "
+    f"wider than ± {100 * HALF_WIDTH_GOAL:.0f} points there it is underpowered.",
+    "",
+    f"| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | seeds for ± {100 * HALF_WIDTH_GOAL:.0f} "
+    "(success) | the paper |",
     "|---|---|---|---|---|---|---|---|",
   ]
   for r in rows:
     for split in (s for s in SPLITS if s in r):
       s, p = r[split]["success"], r[split]["spl"]
+      name = f"**{split}**" if split == r.get("split") else split
       lines.append(
-        f"| {r['paper']} | {r['claim']} | {split} | {_pct(s['diff'], s['ci'])} | "
-        f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {s.get('seeds_for_3_points') or '–'} | "
+        f"| {r['paper']} | {r['claim']} | {name} | {_pct(s['diff'], s['ci'])} | "
+        f"{_pct(p['diff'], p['ci'])} | {s['verdict']} / {p['verdict']} | {s.get('seeds_for_goal') or '–'} | "
         f"{r['reported']} |"
       )
   return "\n".join(lines) + "\n"

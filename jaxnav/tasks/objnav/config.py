@@ -70,6 +70,11 @@ class ObjNavConfig(Budget):
   false_done: float = option(
     0.0, "training reward added to a Done without the target in view (SAVN: 0; negative: a penalty)"
   )
+  progress: float = option(
+    0.0,
+    "training reward per metre nearer the nearest success viewpoint (Habitat's ObjectNav reward, 1 there; 0: "
+    "SAVN's sparse reward alone)",
+  )
   done_bias: float = option(0.0, "initial bias of the Done logit (negative: a fresh policy calls Done less often)")
   scenes: Scenes = option(factory=Scenes)
   priors: Priors = option(factory=Priors)
@@ -80,8 +85,8 @@ class ObjNavConfig(Budget):
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
   pilot_gate: float = option(
     0.0,
-    "the first run's greedy unseen_scenes success it must reach before the other runs train and any comparison is "
-    "made (0: no gate)",
+    "the 95 % lower bound of the first run's greedy validation success must reach this before the other runs train "
+    "and any comparison is made (0: no gate)",
   )
 
 
@@ -107,8 +112,8 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
       "unseen splits would share training houses"
     )
   check_splits(cfg.scenes, cfg.eval_episodes)
-  if not 0 <= cfg.pilot_gate <= 1 or (cfg.pilot_gate and "unseen_scenes" not in cfg.scenes.splits):
-    raise SpecError(f"--pilot-gate {cfg.pilot_gate} must lie in [0, 1] and needs the unseen_scenes split")
+  if not 0 <= cfg.pilot_gate <= 1 or (cfg.pilot_gate and VALIDATION not in cfg.scenes.splits):
+    raise SpecError(f"--pilot-gate {cfg.pilot_gate} must lie in [0, 1] and needs the validation split")
   if cfg.pilot_gate and not cfg.eval_episodes:
     raise SpecError("--pilot-gate needs evaluation episodes (--eval-episodes > 0)")
   if cfg.false_done > 0:
@@ -215,8 +220,8 @@ class SavnConfig:
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
   pilot_gate: float = option(
     0.0,
-    "the plain network's PPO start must reach this greedy unseen_scenes success before any meta-training (0: no "
-    "gate)",
+    "the 95 % lower bound of the plain network's PPO start's greedy validation success must reach this before any "
+    "meta-training (0: no gate)",
   )
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
@@ -336,9 +341,11 @@ class MetaConfig:
   start_envs: int = option(128, "the PPO start's auto-resetting envs per seed", min=1)
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
   pilot_gate: float = option(
-    0.0, "the PPO start must reach this greedy unseen_scenes success before any meta-training (0: no gate)"
+    0.0,
+    "the 95 % lower bound of the PPO start's greedy validation success must reach this before any meta-training "
+    "(0: no gate)",
   )
-  eval_episodes: int = option(200, "the PPO start's evaluation episodes (the pilot gate's unseen_scenes)", min=1)
+  eval_episodes: int = option(200, "the PPO start's evaluation episodes (the pilot gate's validation)", min=1)
   grid_inner_lr: tuple = option((), "the grid search's alphas, comma-separated (empty: no grid)")
   grid_outer_lr: tuple = option((), "the grid search's betas, comma-separated")
   grid_iterations: tuple = option((), "the grid search's N: meta-updates at which each (alpha, beta) is scored")

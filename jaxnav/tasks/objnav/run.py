@@ -3,6 +3,7 @@ the batched MJX houses as resumable runs, then scored on the three splits beside
 MuJoCo C twin, the papers' orderings tested; and loading them for jaxnav.eval."""
 
 import dataclasses
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -11,13 +12,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import checkpoint, devices
+from jaxnav import checkpoint, devices, stats
 from jaxnav.algos.on_policy import CURVES
 from jaxnav.envs.objnav import ACTIONS
-from jaxnav.nn.actor_critic import AGENTS, canonical_agent
+from jaxnav.nn.actor_critic import AGENTS, canonical_agent, input_names
 from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
-from jaxnav.splits import EVAL_SPLITS, SPLITS, held_out, navigable_tasks, optimal_steps, seeded_tasks, split_seeds
+from jaxnav.splits import (
+  EVAL_SPLITS,
+  SPLITS,
+  VALIDATION,
+  held_out,
+  navigable_tasks,
+  optimal_steps,
+  seeded_tasks,
+  split_seeds,
+)
 from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
@@ -43,6 +53,14 @@ def state_sharding(d: int, like):
   split = devices.batch_sharding(d, like.env, axis=1)
   whole = devices.replicated(split, like)
   return whole._replace(env=split)
+
+
+def record_arms(cfg: ObjNavConfig, path: Path) -> None:
+  """Adds to the run's config.json what each arm's network reads ("arms": {run: {algo, agent, inputs}}): every
+  other setting is the one config all arms share."""
+  saved = json.loads(path.read_text()) if path.exists() else {}
+  arms = {n: {"algo": a, "agent": g, "inputs": input_names(g, cfg.network.target)} for n, a, g in runs(cfg)}
+  path.write_text(json.dumps({**saved, "arms": arms}, indent=2) + "\n")
 
 
 def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key, tasks):
@@ -102,6 +120,8 @@ def run_study(cfg: ObjNavConfig, job: Job):
   )
   trained, curves, timing, gate = {}, {}, {}, None
   (job.out / "checkpoints").mkdir(exist_ok=True)
+  if devices.is_primary():
+    record_arms(cfg, job.out / "config.json")
   for i, (name, algo, agent) in enumerate(runs(cfg)):
     params, curves[name], t = train_one(cfg, job, name, algo, agent, k_train, tasks)
     if devices.is_primary():
@@ -154,21 +174,24 @@ def run_study(cfg: ObjNavConfig, job: Job):
 
 
 def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) -> dict:
-  """Scores the first run on unseen_scenes (the episodes and keys the full evaluation uses, so the same figure)
-  against `cfg.pilot_gate`; prints and returns {run, success, success_ci, gate, passed}. Every process scores it
-  (all must agree to go on); process 0 writes pilot/table.md."""
-  only = dataclasses.replace(cfg, scenes=dataclasses.replace(cfg.scenes, splits=("unseen_scenes",)))
+  """Scores the first run on the validation split (never a test split: the gate decides what runs next) against
+  `cfg.pilot_gate`, passed only where the 95 % lower bound clears it; prints and returns {run, split, success,
+  success_ci, lower_bound, gate, passed}. Every process scores it (all must agree to go on); process 0 writes
+  pilot/table.md."""
+  only = dataclasses.replace(cfg, scenes=dataclasses.replace(cfg.scenes, splits=(VALIDATION,)))
   only = dataclasses.replace(only, c_twin_episodes=0, trajectories=0)
   with tempfile.TemporaryDirectory() as scratch:
     out = job.out / "pilot" if devices.is_primary() else Path(scratch)
     out.mkdir(exist_ok=True)
     summary, _ = report(only, job.spec, {name: (agent, params)}, key, out, layouts={})
-  score = summary[name]["unseen_scenes"]
-  gate = {"run": name, "success": score["success"], "success_ci": score["success_ci"], "gate": cfg.pilot_gate}
-  gate["passed"] = not devices.any_process(bool(score["success"] < cfg.pilot_gate))  # every process the same
+  score = summary[name][VALIDATION]
+  mean, half = score["success"], score["success_ci"]
+  gate = {"run": name, "split": VALIDATION, "success": mean, "success_ci": half, "gate": cfg.pilot_gate}
+  gate["lower_bound"] = mean - (half or 0.0) if half is not None else None
+  gate["passed"] = not devices.any_process(not stats.gate(mean, half, cfg.pilot_gate))  # every process the same
   print(
-    f"[pilot gate] {name}: unseen_scenes success {100 * gate['success']:.1f} ± {100 * (gate['success_ci'] or 0):.1f} "
-    f"% against the gate of {100 * cfg.pilot_gate:.0f} %: "
+    f"[pilot gate] {name}: validation success {100 * mean:.1f} ± {100 * (half or 0):.1f} % (95 % lower bound "
+    f"{100 * (gate['lower_bound'] or 0):.1f} %) against the gate of {100 * cfg.pilot_gate:.0f} %: "
     + ("passed, the other runs train" if gate["passed"] else "FAILED, no comparison is run (fix the base learner)"),
     flush=True,
   )
@@ -223,10 +246,10 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
     print(f"[eval] {split}: " + ", ".join(f"{a} {summary[a][split]['success']:.3f}" for a in outcomes), flush=True)
     if split == shown and trained and cfg.trajectories:
       best = next(iter(trained))
-      ok, n = np.asarray(outcomes[best].success[0]), cfg.trajectories
+      ok, k = np.asarray(outcomes[best].success[0]), cfg.trajectories  # k: not n, the table's episode count
       wins, losses = list(np.flatnonzero(ok)), list(np.flatnonzero(~ok))
-      half = (n + 1) // 2  # successes first, failures after; too few of one kind, the rest fill in
-      picks = (wins[:half] + losses[: n // 2] + wins[half:] + losses[n // 2 :])[:n]
+      half = (k + 1) // 2  # successes first, failures after; too few of one kind, the rest fill in
+      picks = (wins[:half] + losses[: k // 2] + wins[half:] + losses[k // 2 :])[:k]
       plots.trajectories_plot(
         env.spec,
         tasks,
@@ -250,7 +273,8 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
           flush=True,
         )
   algos = getattr(cfg, "algo", ("a2c",))  # SAVN's runs are A2C's
-  verdicts = [row for algo in algos for row in compare.claims(paired, algo)]
+  addressable = cfg.network.target in ("word", "cosine")  # a held-out target's input was trained: a claim there
+  verdicts = [row for algo in algos for row in compare.claims(paired, algo, addressable)]
   text = (
     plots.table(summary, seeds, n, c_twin, rooms)
     + "\n"

@@ -23,9 +23,12 @@ class EpisodicTasks(NamedTuple):
   graphs: priors.Graphs
 
 
-def make_env(cfg, spec: SceneSpec, horizon: int, false_done: float = 0.0, auto_success: bool = False) -> ObjectNav:
+def make_env(
+  cfg, spec: SceneSpec, horizon: int, false_done: float = 0.0, auto_success: bool = False, progress: float = 0.0
+) -> ObjectNav:
   spec = with_horizon(spec, horizon)
-  return ObjectNav(spec, spec.ruleset(cfg.scenes.ruleset), false_done=false_done, auto_success=auto_success)
+  rules = spec.ruleset(cfg.scenes.ruleset)
+  return ObjectNav(spec, rules, false_done=false_done, auto_success=auto_success, progress=progress)
 
 
 def make_net(cfg, spec: SceneSpec, num_actions: int, agent: str = "plain", targets=None):
@@ -90,7 +93,7 @@ def make_trainer(
   fixed house); `shards`: the devices the env batch is split over; `net` replaces the agent's network (the bench
   races brax's MLPs)."""
   if env is None:  # the training env: the reward may penalise a false Done (evaluation never reads rewards)
-    env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done)
+    env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
   if net is None:
     net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
   stats = EpisodeStats(env, lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))
