@@ -42,7 +42,8 @@ def sgd(lr, momentum: float = 0.0) -> Optimizer:
 
 
 def adam(lr, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8, amsgrad: bool = False) -> Optimizer:
-  """Adam (Kingma & Ba 2015) with bias correction; `amsgrad` keeps the running maximum of v (SAVN uses it)."""
+  """Adam (Kingma & Ba 2015) with bias correction; `amsgrad` keeps the running maximum of v (SAVN uses it). `lr`: a
+  number, or a schedule lr(step) of the step about to be taken (1, 2, ...)."""
 
   def init(params):
     zeros = tmap(jnp.zeros_like, params)
@@ -59,7 +60,8 @@ def adam(lr, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8, amsgrad: boo
     t = count.astype(jnp.float32)
     m_scale, v_scale = 1 / (1 - b1**t), 1 / (1 - b2**t)
     second = new["v_max"] if amsgrad else v
-    params = tmap(lambda p, m, v: p - lr * (m * m_scale) / (jnp.sqrt(v * v_scale) + eps), params, m, second)
+    rate = lr(count) if callable(lr) else lr
+    params = tmap(lambda p, m, v: p - rate * (m * m_scale) / (jnp.sqrt(v * v_scale) + eps), params, m, second)
     return params, new
 
   return Optimizer(init, update)

@@ -12,7 +12,7 @@ from jaxnav import priors
 from jaxnav.envs.objnav import ACTIONS, ObjectNav
 from jaxnav.layout import SLOTS_PER_ROOM
 from jaxnav.nn import actor_critic, graph
-from jaxnav.nn.actor_critic import AGENTS, make_actor_critic
+from jaxnav.nn.actor_critic import AGENTS, TARGET_INPUTS, make_actor_critic
 from jaxnav.spec import default_spec
 from jaxnav.splits import layout_keys
 from jaxnav.tasks.objnav.config import ObjNavConfig, Scenes
@@ -268,7 +268,7 @@ def test_mgrl_view_distances_carry_their_contrast_at_initialisation(spec):
     assert spread(raw) < 0.01 and spread(graph.standardised(raw)) >= 0.05, (agent, spread(raw))
   full, alone = (set(actor_critic.input_names(a, "word")["encoder"]) for a in ("mgrl", "mgrl_graph_only"))
   assert alone < full and "mgrl view distances" in alone
-  assert full - alone == {"ray class words", "view classes", "room bits", "target word", "target word on each ray"}
+  assert full - alone == {"ray class words", "view classes", "room bits", "target word", "target word gating the rays"}
 
 
 @pytest.mark.parametrize("agent", AGENTS)
@@ -311,3 +311,16 @@ def test_bad_graph_settings_exit_2(tmp_path, capsys, argv, message):
   assert train_main(["--task", "objnav"] + argv + ["--out", str(out)]) == 2
   err = capsys.readouterr().err
   assert message in err and err.count("\n") == 1 and not out.exists()
+
+
+def test_each_target_input_has_the_parameters_it_reads(spec):
+  """Only what a target input reads is a parameter (a checkpoint of each mode keeps its shape): the word vector's
+  projection for word and cosine, the gate for word, the free target embeddings for match."""
+  keys = {t: set(make_actor_critic(spec, len(ACTIONS), target_input=t).init(jax.random.key(0))) for t in TARGET_INPUTS}
+  common = {"mix", "policy", "value", "core", "project", "ray_unit", "rays"}
+  assert keys == {
+    "cosine": common | {"target_project"},
+    "word": common | {"target_project", "ray_gate"},
+    "one-hot": common,
+    "match": common | {"target_match"},
+  }

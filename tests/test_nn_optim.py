@@ -117,3 +117,14 @@ def test_adam_learns_a_regression_and_lr_grid_vmaps():
 
   losses = jax.jit(jax.vmap(fit))(jnp.array([1e-4, 1e-2, 3e-2]))
   assert losses[1] < 0.01 and losses[2] < 0.01 and losses[0] > losses[1]
+
+
+def test_adam_follows_a_learning_rate_schedule():
+  """A schedule lr(step) is read at the step about to be taken: Adam's first step moves each parameter by lr(1)
+  (its normalised step is 1), and a schedule at 0 leaves them where they are."""
+  params, grads = {"w": jnp.ones(3)}, {"w": jnp.array([0.5, -2.0, 1.0])}
+  opt = optim.adam(lambda step: 0.1 / step)
+  moved, state = opt.update(grads, opt.init(params), params)
+  np.testing.assert_allclose(moved["w"], 1.0 - 0.1 * np.sign(grads["w"]), rtol=1e-5)
+  still = optim.adam(lambda step: 0.0 * step)
+  np.testing.assert_allclose(still.update(grads, still.init(params), params)[0]["w"], params["w"])

@@ -39,6 +39,7 @@ class Learning:
   minibatches: int = option(4, "PPO: minibatches per epoch (they split the envs, keeping sequences whole)", min=1)
   clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
   a2c_normalise: bool = option(False, "A2C: normalise the advantages over each rollout (PPO does, per minibatch)")
+  anneal: bool = option(False, "the learning rate falls linearly from --lr to 0 over the run (cleanrl's anneal_lr)")
 
 
 class Budget:
@@ -167,14 +168,23 @@ def make_trainer(
   rollout: int,
   seeds: int,
   shards: int = 1,
+  updates: int | None = None,
 ) -> Trainer:
   """The trainer of one algorithm ('a2c' or 'ppo') and network `net` (jaxnav.nn.actor_critic) on `env`, an
   `EpisodeStats`-wrapped env: `envs` auto-resetting envs per seed, `rollout` steps per update, `seeds` vmapped;
-  `shards`: the devices the env batch is split over (PPO shuffles within each one's envs)."""
+  `shards`: the devices the env batch is split over (PPO shuffles within each one's envs); `updates`: the run's
+  length, which `learning.anneal` needs."""
   if algo not in ALGOS:
     raise ValueError(f"algo {algo!r} is unknown (choose from {', '.join(ALGOS)})")
   auto, L = AutoReset(env), learning
-  opt = optim.clipped(optim.adam(L.lr), L.max_grad_norm)
+  if L.anneal and not updates:
+    raise ValueError("learning.anneal needs the run's number of updates")
+  steps = updates * (L.epochs * L.minibatches if algo == "ppo" else 1) if L.anneal else 1  # optimizer steps
+
+  def lr(count):  # count: the optimizer step about to be taken, from 1
+    return L.lr * jnp.maximum(0.0, 1.0 - (count - 1) / steps) if L.anneal else L.lr
+
+  opt = optim.clipped(optim.adam(lr), L.max_grad_norm)
   B, T, A = envs, rollout, env.num_actions
   vstep = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
 

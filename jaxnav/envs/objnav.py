@@ -120,9 +120,10 @@ class ObjectNav:
       reward = STEP_PENALTY + jnp.where(visible, SUCCESS_REWARD, 0.0)
       done = visible | (state.t >= self.spec.actions["max_steps"])
       info = {**info, "success": visible, "truncated": done & ~visible}
-    if self.progress:  # a potential difference: the same in every house whatever the spawn, so it ranks no policy
+    if self.progress:  # a difference of potentials: over an episode it sums to the metres gained, whatever the path
       before, after = (geodesic.success_distance(self.spec, params, q[:2]) for q in (self.pose(state), data.qpos))
-      reward = reward + self.progress * (before - after)
+      gained = jnp.where(jnp.isfinite(before) & jnp.isfinite(after), before - after, 0.0)  # inf: no way in
+      reward = reward + self.progress * gained
     return obs, state.replace(data=data, visible=visible), reward, done, info
 
   def _drive(self, params: EnvParams, state: EnvState, action):

@@ -17,14 +17,18 @@ from jaxnav.spec import SceneSpec
 
 CORES = ("lstm", "ff")
 # How the target enters: "word", its projected word vector beside the rays' class word vectors and nothing else
-# (distil-adapt's and MGRL's input: the target's GloVe vector, no per-ray or per-view comparison with it), tiled
-# onto every ray's unit as SAVN's encoder tiles it onto every cell of the image features before its 1x1 conv;
+# (distil-adapt's and MGRL's input: the target's GloVe vector, no per-ray or per-view comparison with it); the
+# word also gates every ray's features channel by channel (Chaplot et al. 2018's gated attention, the
+# target-conditioned encoder of target-driven navigation), so which classes matter for a target is learnt;
 # "cosine", the word vector and each ray's and view's word-vector cosine with it (a semantic shortcut the papers'
 # networks lack); "one-hot", a one-hot target with no word and no cosine (no semantics at all: a held-out target's
 # row is never trained); "match", a one-hot target and, where the cosine was, a learned match: a free embedding per
 # target dotted with each class's projection, so which classes go with a target is learnt from reward, not given.
 TARGET_INPUTS = ("word", "cosine", "one-hot", "match")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
+GATED_RAY_FEATURES = (
+  16  # with the gate: a target picks channels, so the classes it goes with need channels of their own
+)
 # agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
 # only (distil-adapt's V = W1·G + W2·f) or the policy only; "plain" has no graph.
 AGENTS = {
@@ -93,7 +97,7 @@ def input_names(agent: str, target_input: str) -> dict:
   if place == "alone":  # graph-only MGRL: MGRL's ablation removes the visual features, nothing else
     return {"encoder": sorted(["ray depths", g, "previous action"]), **heads}
   target = {
-    "word": ["target word", "target word on each ray"],
+    "word": ["target word", "target word gating the rays"],
     "cosine": ["target word", "target cosines"],
     "one-hot": ["target one-hot"],
     "match": ["target one-hot", "learned target matches"],
@@ -143,7 +147,8 @@ def make_actor_critic(
     visual features) feeds the core those three distances, the rays' depths (the geometry AI2-THOR's grid gives
     any agent for free: a move into a wall fails there) and the previous action.
 
-  `target_input` (TARGET_INPUTS): "word" drops every target cosine (the papers' input); "one-hot" drops them too
+  `target_input` (TARGET_INPUTS): "word" drops every target cosine (the papers' input) and gates each ray's
+  GATED_RAY_FEATURES channels by sigmoid(W · the target's projected word); "one-hot" drops the cosines too
   and gives the target as a one-hot vector; "match" gives it one-hot and puts a learned target–class score where
   each cosine was.
   """
@@ -153,7 +158,7 @@ def make_actor_critic(
     raise ValueError(f"target input {target_input!r} is unknown (choose from {', '.join(TARGET_INPUTS)})")
   cosine_in = target_input == "cosine"
   word_in = target_input in ("word", "cosine")  # the target's projected word vector is an input
-  tiled = target_input == "word"  # ... of every ray's unit too (SAVN's tiling; the cosine input predates it)
+  gated = target_input == "word"  # ... and gates every ray's features
   scored = target_input in ("cosine", "match")  # a per-ray and per-view target score: the cosine or a learned match
   agent = canonical_agent(agent)
   if agent not in AGENTS:
@@ -165,7 +170,9 @@ def make_actor_critic(
   target_node = spec.num_furniture + jnp.arange(spec.num_targets)  # (T,) node of each target
   node_words = classes[priors.FIRST_OBJECT_CLASS :, 2:]  # (N, D) word vectors
   project, target_project = dense(class_dim, bias=False), dense(class_dim, bias=False)
-  ray_unit, ray_layer, depth_layer, mix = dense(RAY_FEATURES), dense(hidden), dense(hidden), dense(hidden)
+  ray_width = GATED_RAY_FEATURES if gated else RAY_FEATURES
+  ray_unit, ray_layer, depth_layer, mix = dense(ray_width), dense(hidden), dense(hidden), dense(hidden)
+  ray_gate = dense(ray_width)
   cell = lstm(hidden)
   policy_head, value_head = dense(num_actions), dense(1)
   graph_out = {"gcn": hidden, "gtn": hidden, "mgrl": 3, None: 0}[family]
@@ -220,13 +227,15 @@ def make_actor_critic(
       params.update(
         {
           "project": project.init(ks[0], classes.shape[1]),
-          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + scored + (class_dim if tiled else 0)),
-          "rays": ray_layer.init(ks[2], rays * RAY_FEATURES),
+          "ray_unit": ray_unit.init(ks[7], class_dim + 1 + scored),
+          "rays": ray_layer.init(ks[2], rays * ray_width),
         }
       )
       if word_in:
         params["target_project"] = target_project.init(ks[1], target_words.shape[1])
-      elif scored:  # (T, class_dim), drawn like a layer's weights: no word vector, no prior
+      if gated:
+        params["ray_gate"] = ray_gate.init(jax.random.fold_in(ks[1], 1), class_dim)
+      if target_input == "match":  # (T, class_dim), drawn like a layer's weights: no word vector, no prior
         params["target_match"] = jax.random.normal(ks[1], (num_targets, class_dim)) / jnp.sqrt(class_dim)
     params["policy"]["w"] = params["policy"]["w"] * 0.01  # a near-uniform first policy (PPO practice)
     if core == "lstm":
@@ -258,7 +267,7 @@ def make_actor_critic(
     target = obs["target"]  # (...)
     cls = obs["classes"].astype(jnp.int32)  # (..., R)
     # the ray unit on [embedded[cls], depth, cosine] is (embedded W_e)[cls] + depth w_d + cosine w_c + b: the
-    # class part is a (C, RAY_FEATURES) table computed once per call and looked up per ray (exact algebra)
+    # class part is a (C, ray_width) table computed once per call and looked up per ray (exact algebra)
     w, bias = params["ray_unit"]["w"], params["ray_unit"]["b"]
     ray = (embedded @ w[:class_dim])[cls] + (obs["depth"] / max_range)[..., None] * w[class_dim]
     views = obs["views"].astype(jnp.float32)  # (..., 3, C)
@@ -273,9 +282,9 @@ def make_actor_critic(
       target_in = target_project.apply(params["target_project"], target_words)[target]  # (..., class_dim)
     else:
       target_in = jax.nn.one_hot(target, num_targets)
-    if tiled:  # the same for every ray: one (..., RAY_FEATURES) term per env, not per ray
-      ray = ray + (target_in @ w[class_dim + 1 :])[..., None, :]
-    ray = jax.nn.relu(ray + bias)  # (..., R, RAY_FEATURES)
+    ray = jax.nn.relu(ray + bias)  # (..., R, ray_width)
+    if gated:  # one gate per env, the same for every ray
+      ray = ray * jax.nn.sigmoid(ray_gate.apply(params["ray_gate"], target_in))[..., None, :]
     ray = jax.nn.relu(ray_layer.apply(params["rays"], ray.reshape(ray.shape[:-2] + (-1,))))
     room = obs["room"].astype(jnp.float32)
     x = jnp.concatenate(

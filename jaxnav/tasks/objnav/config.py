@@ -67,8 +67,10 @@ class ObjNavConfig(Budget):
   env_steps: int = option(4_000_000, "training env steps per seed", min=1)
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
+  # -1: a false Done costs what 100 steps of search do, so giving up early stops paying (chosen on validation:
+  # eval/objnav/README.md, "The false-Done penalty, measured")
   false_done: float = option(
-    0.0, "training reward added to a Done without the target in view (SAVN: 0; negative: a penalty)"
+    -1.0, "training reward added to a Done without the target in view (SAVN: 0; negative: a penalty)"
   )
   progress: float = option(
     0.0,
@@ -114,8 +116,8 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   check_splits(cfg.scenes, cfg.eval_episodes)
   if not 0 <= cfg.pilot_gate <= 1 or (cfg.pilot_gate and VALIDATION not in cfg.scenes.splits):
     raise SpecError(f"--pilot-gate {cfg.pilot_gate} must lie in [0, 1] and needs the validation split")
-  if cfg.pilot_gate and not cfg.eval_episodes:
-    raise SpecError("--pilot-gate needs evaluation episodes (--eval-episodes > 0)")
+  if cfg.pilot_gate and cfg.eval_episodes < 2:
+    raise SpecError("--pilot-gate needs an interval: at least 2 evaluation episodes (--eval-episodes)")
   if cfg.false_done > 0:
     raise SpecError(f"--false-done {cfg.false_done}: a reward for a false Done would pay for giving up (use <= 0)")
   if cfg.scenes.train_tasks not in TRAIN_TASKS:
@@ -259,6 +261,8 @@ def start_config(cfg) -> ObjNavConfig:
 
 def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
   """SpecError (one line) naming the first impossible setting."""
+  if cfg.learning.anneal:
+    raise SpecError("--anneal: the meta-training keeps SAVN's constant learning rate (the on-policy trainer anneals)")
   try:
     savn_methods(cfg.agent)
   except ValueError as e:
@@ -367,6 +371,10 @@ def grid_points(cfg: MetaConfig) -> tuple[list, list, list]:
 
 def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
   """SpecError (one line) naming the first impossible setting."""
+  if cfg.learning.anneal:
+    raise SpecError(
+      "--anneal: text-MAML's meta-training keeps a constant learning rate (the on-policy trainer anneals)"
+    )
   if not (cfg.maml.inner_lr > 0 and cfg.maml.outer_lr > 0):
     raise SpecError("--inner-lr and --outer-lr must be positive")
   try:

@@ -80,7 +80,7 @@ def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key
 def train_starts(sc: ObjNavConfig, job: Job, names: dict, key, k_eval):
   """The meta-learners' starts: each network's PPO training (train_one, resumably) for names {agent: resumable
   name}: ({agent: params (S, ...)}, the gate's record or None, {name: timing}, files written). With
-  `sc.pilot_gate` the plain network's start is scored on unseen_scenes first; below the gate no other start trains
+  `sc.pilot_gate` the plain network's start is scored on validation first (pilot_gate); failing it no other start trains
   (the record says so). The starts' curves go to start_curves.npz and .png; no names: a note that the
   meta-learners start from a fresh network."""
   if not names:
@@ -187,11 +187,12 @@ def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) 
   score = summary[name][VALIDATION]
   mean, half = score["success"], score["success_ci"]
   gate = {"run": name, "split": VALIDATION, "success": mean, "success_ci": half, "gate": cfg.pilot_gate}
-  gate["lower_bound"] = mean - (half or 0.0) if half is not None else None
+  gate["lower_bound"] = None if half is None else mean - half
   gate["passed"] = not devices.any_process(not stats.gate(mean, half, cfg.pilot_gate))  # every process the same
+  bound = "no interval" if half is None else f"± {100 * half:.1f} %, 95 % lower bound {100 * (mean - half):.1f} %"
   print(
-    f"[pilot gate] {name}: validation success {100 * mean:.1f} ± {100 * (half or 0):.1f} % (95 % lower bound "
-    f"{100 * (gate['lower_bound'] or 0):.1f} %) against the gate of {100 * cfg.pilot_gate:.0f} %: "
+    f"[pilot gate] {name}: validation success {100 * mean:.1f} % ({bound}) against the gate of "
+    f"{100 * cfg.pilot_gate:.0f} %: "
     + ("passed, the other runs train" if gate["passed"] else "FAILED, no comparison is run (fix the base learner)"),
     flush=True,
   )

@@ -97,7 +97,7 @@ def make_trainer(
   if net is None:
     net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
   stats = EpisodeStats(env, lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))
-  return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, shards)
+  return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, shards, cfg.updates)
 
 
 def training_tasks(trainer: on_policy.Trainer, cfg) -> on_policy.Tasks:

@@ -29,7 +29,7 @@ def make_trainer(cfg: RoomNavConfig, env: RoomNav) -> on_policy.Trainer:
   """The sub-policy's on-policy trainer; SPL's optimal path is the metres from the spawn to the target room."""
   stats = EpisodeStats(env, lambda p: room_distance(env.spec, p.layout, p.target, p.layout.spawn[:2]))
   return on_policy.make_trainer(
-    stats, subpolicy_net(cfg, env), cfg.learning, cfg.algo, cfg.envs, cfg.rollout, cfg.seeds
+    stats, subpolicy_net(cfg, env), cfg.learning, cfg.algo, cfg.envs, cfg.rollout, cfg.seeds, updates=cfg.updates
   )
 
 
