@@ -303,6 +303,28 @@ def test_claims_name_identical_policies_apart_from_noise():
   assert all("unseen_targets" not in r for r in compare.claims(outcomes, unseen_targets=False))
 
 
+def test_the_primary_test_is_the_sampled_policy_on_the_papers_split():
+  """With both policies scored, each claim is tested for the sampled one (the primary measure: "underpowered" where
+  its half-width on the paper's split is over the goal) and for the argmax beside it (never "underpowered")."""
+  rng = np.random.default_rng(1)
+  noisy = {"success": rng.random((3, 40)) < 0.5, "spl": rng.random((3, 40)), "steps": rng.integers(1, 200, (3, 40))}
+  flat = {"success": np.zeros((3, 40), bool), "spl": np.zeros((3, 40)), "steps": np.ones((3, 40), int)}
+  runs = {"ppo": noisy, "mgrl_ppo": flat, "random": flat}
+  outcomes = {split: {**runs, "ppo_sampled": noisy, "mgrl_ppo_sampled": flat} for split in SPLITS}
+  rows = {(r["claim"], r["policy"]): r for r in compare.claims(outcomes, "ppo")}
+  sampled, greedy = rows["mgrl_ppo_sampled > ppo_sampled", "sampled"], rows["mgrl_ppo > ppo", "greedy"]
+  assert sampled["split"] == "unseen_scenes" and sampled["unseen_scenes"]["success"]["verdict"] == "reversed"
+  assert greedy["unseen_scenes"]["success"]["verdict"] == "reversed"
+  # a difference of 0 with a wide interval: underpowered for the primary test only
+  outcomes = {split: {**runs, "mgrl_ppo": noisy, "ppo_sampled": flat, "mgrl_ppo_sampled": noisy} for split in SPLITS}
+  outcomes = {s: {**o, "ppo_sampled": {**noisy, "success": noisy["success"][::-1]}} for s, o in outcomes.items()}
+  row = {(r["claim"], r["policy"]): r for r in compare.claims(outcomes, "ppo")}[
+    "mgrl_ppo_sampled > ppo_sampled", "sampled"
+  ]
+  assert row["unseen_scenes"]["success"]["verdict"].startswith("underpowered (needs ")
+  assert not row["seen_scenes"]["success"]["verdict"].startswith("underpowered")
+
+
 def test_a_failed_pilot_gate_stops_the_comparison(tiny_spec_file, tmp_path, capsys):
   """The first run (the plain network) scored against an unreachable gate: the graph agent after it never trains,
   no comparison is made, and the summary and the output say why."""

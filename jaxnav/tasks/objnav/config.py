@@ -87,8 +87,8 @@ class ObjNavConfig(Budget):
   trajectories: int = option(6, "sample episodes drawn in trajectories.png", min=0)
   pilot_gate: float = option(
     0.0,
-    "the 95 % lower bound of the first run's greedy validation success must reach this before the other runs train "
-    "and any comparison is made (0: no gate)",
+    "the 95 % lower bound of the first run's validation success (actions sampled from the policy) must reach this "
+    "before the other runs train and any comparison is made (0: no gate)",
   )
 
 
@@ -222,8 +222,8 @@ class SavnConfig:
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
   pilot_gate: float = option(
     0.0,
-    "the 95 % lower bound of the plain network's PPO start's greedy validation success must reach this before any "
-    "meta-training (0: no gate)",
+    "the 95 % lower bound of the plain network's PPO start's validation success (actions sampled from the policy) "
+    "must reach this before any meta-training (0: no gate)",
   )
   learning: Learning = option(factory=Learning)
   network: Network = option(factory=Network)
@@ -346,8 +346,8 @@ class MetaConfig:
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
   pilot_gate: float = option(
     0.0,
-    "the 95 % lower bound of the PPO start's greedy validation success must reach this before any meta-training "
-    "(0: no gate)",
+    "the 95 % lower bound of the PPO start's validation success (actions sampled from the policy) must reach this "
+    "before any meta-training (0: no gate)",
   )
   eval_episodes: int = option(200, "the PPO start's evaluation episodes (the pilot gate's validation)", min=1)
   grid_inner_lr: tuple = option((), "the grid search's alphas, comma-separated (empty: no grid)")

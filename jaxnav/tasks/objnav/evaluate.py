@@ -124,7 +124,8 @@ def score(episodes: Episodes, facts: dict) -> dict:
   """{success, spl, soft_spl, success_l5, spl_l5, to_success, false_stop, length, each with `_ci`; by_distance}:
   the l5 fields over episodes whose nearest success viewpoint is ≥ 5 moves away; to_success the metres left to it
   at the end; false_stop the share of episodes that called Done without success; length the env steps taken;
-  by_distance {"a-b" moves: {success, success_ci, episodes}} per DISTANCE_BINS; for an adapting player also
+  by_distance {"a-b" moves: {success, success_ci, episodes}} per DISTANCE_BINS; per_seed {success, spl}: each
+  seed's mean over the episodes (what the intervals are computed from); for an adapting player also
   inner_steps (per episode) and changed (the share of episodes whose greedy actions adaptation changed)."""
   success, weighted = np.asarray(episodes.success, float), spl(episodes, facts["optimal_metres"])
   called = ~np.isnan(np.asarray(episodes.done_at)[..., 0])
@@ -147,6 +148,7 @@ def score(episodes: Episodes, facts: dict) -> dict:
     ),
   ):
     out[name], out[f"{name}_ci"] = mean_ci(values)
+  out["per_seed"] = {k: [round(float(x), 4) for x in v.mean(1)] for k, v in (("success", success), ("spl", weighted))}
   out["by_distance"] = {}
   for name, mine in distance_bins(moves).items():
     if mine.any():

@@ -174,8 +174,9 @@ def run_study(cfg: ObjNavConfig, job: Job):
 
 
 def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) -> dict:
-  """Scores the first run on the validation split (never a test split: the gate decides what runs next) against
-  `cfg.pilot_gate`, passed only where the 95 % lower bound clears it; prints and returns {run, split, success,
+  """Scores the first run on the validation split (never a test split: the gate decides what runs next) by the
+  comparison's primary measure (compare.PRIMARY_POLICY) against `cfg.pilot_gate`, passed only where the 95 % lower
+  bound clears it; prints and returns {run, split, success,
   success_ci, lower_bound, gate, passed}. Every process scores it (all must agree to go on); process 0 writes
   pilot/table.md."""
   only = dataclasses.replace(cfg, scenes=dataclasses.replace(cfg.scenes, splits=(VALIDATION,)))
@@ -184,14 +185,16 @@ def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) 
     out = job.out / "pilot" if devices.is_primary() else Path(scratch)
     out.mkdir(exist_ok=True)
     summary, _ = report(only, job.spec, {name: (agent, params)}, key, out, layouts={})
-  score = summary[name][VALIDATION]
+  policy = compare.PRIMARY_POLICY  # the comparison's primary measure
+  score = summary[name + ("_sampled" if policy == "sampled" else "")][VALIDATION]
   mean, half = score["success"], score["success_ci"]
-  gate = {"run": name, "split": VALIDATION, "success": mean, "success_ci": half, "gate": cfg.pilot_gate}
+  gate = {"run": name, "split": VALIDATION, "policy": policy, "success": mean, "success_ci": half}
+  gate["gate"] = cfg.pilot_gate
   gate["lower_bound"] = None if half is None else mean - half
   gate["passed"] = not devices.any_process(not stats.gate(mean, half, cfg.pilot_gate))  # every process the same
   bound = "no interval" if half is None else f"± {100 * half:.1f} %, 95 % lower bound {100 * (mean - half):.1f} %"
   print(
-    f"[pilot gate] {name}: validation success {100 * mean:.1f} % ({bound}) against the gate of "
+    f"[pilot gate] {name}: validation success ({policy}) {100 * mean:.1f} % ({bound}) against the gate of "
     f"{100 * cfg.pilot_gate:.0f} %: "
     + ("passed, the other runs train" if gate["passed"] else "FAILED, no comparison is run (fix the base learner)"),
     flush=True,
