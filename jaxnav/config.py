@@ -46,7 +46,8 @@ def add_flags(parser: argparse.ArgumentParser, cls, title: str | None = None) ->
   """One flag per (flattened) field of `cls`, with its default and help; tuples of names are comma-separated."""
   group = parser.add_argument_group(title) if title else parser
   for f, default in flat_fields(cls):
-    kw = {"help": f.metadata.get("help") or f.name, "dest": f.name}
+    text = f.metadata.get("help") or f.name
+    kw = {"help": text.replace("%", "%%"), "dest": f.name}  # argparse formats help with %: a literal % is %%
     if f.type is bool:
       group.add_argument(flag(f.name), action="store_true", **kw)
     elif f.type is tuple:

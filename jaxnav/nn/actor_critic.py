@@ -26,9 +26,8 @@ CORES = ("lstm", "ff")
 # target dotted with each class's projection, so which classes go with a target is learnt from reward, not given.
 TARGET_INPUTS = ("word", "cosine", "one-hot", "match")
 RAY_FEATURES = 8  # per ray, from its class, depth and target cosine by one layer shared by every ray
-GATED_RAY_FEATURES = (
-  16  # with the gate: a target picks channels, so the classes it goes with need channels of their own
-)
+# with the gate a target picks channels, so the classes that go with each target need channels of their own
+GATED_RAY_FEATURES = 16
 # agent -> (graph network, where its features go): the input of the encoder (so policy and value), the critic
 # only (distil-adapt's V = W1·G + W2·f) or the policy only; "plain" has no graph.
 AGENTS = {
