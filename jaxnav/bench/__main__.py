@@ -126,7 +126,7 @@ def main(argv=None):
     "training env steps/s of each graph agent vs the plain network (A2C or PPO); the GTN layer vs PyTorch",
     [
       ("--algo", str, "ppo", "the training algorithm timed: a2c or ppo (the recipe's)"),
-      ("--target", str, "match", "how the target enters the network: cosine, one-hot or match"),
+      ("--target", str, "match", "how the target enters the network: word, cosine, one-hot or match"),
       (
         "--agents",
         _names,

@@ -141,8 +141,8 @@ def make_actor_critic(
     node features, one output per node and channel, a dense layer of those;
   - mgrl: MGRL: node embeddings by its 2-layer GCN over word vectors, the distances 1 − cos to the target of the
     nearest object seen in each of the left, front and right views (as z-scores over the nodes:
-    graph.standardised); its structure update adds a pair seen close
-    at consecutive steps once seen `structure_count` times (1: the paper's rule). "alone" (graph-only MGRL: no
+    graph.standardised); its structure update adds a pair seen close at consecutive steps once seen
+    `structure_count` times (1: the paper's rule). "alone" (graph-only MGRL: no
     visual features) feeds the core those three distances, the rays' depths (the geometry AI2-THOR's grid gives
     any agent for free: a move into a wall fails there) and the previous action.
 

@@ -80,8 +80,8 @@ def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key
 def train_starts(sc: ObjNavConfig, job: Job, names: dict, key, k_eval):
   """The meta-learners' starts: each network's PPO training (train_one, resumably) for names {agent: resumable
   name}: ({agent: params (S, ...)}, the gate's record or None, {name: timing}, files written). With
-  `sc.pilot_gate` the plain network's start is scored on validation first (pilot_gate); failing it no other start trains
-  (the record says so). The starts' curves go to start_curves.npz and .png; no names: a note that the
+  `sc.pilot_gate` the plain network's start is scored on validation first (pilot_gate); failing it, no other start
+  trains (the record says so). The starts' curves go to start_curves.npz and .png; no names: a note that the
   meta-learners start from a fresh network."""
   if not names:
     print(
@@ -176,9 +176,8 @@ def run_study(cfg: ObjNavConfig, job: Job):
 def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) -> dict:
   """Scores the first run on the validation split (never a test split: the gate decides what runs next) by the
   comparison's primary measure (compare.PRIMARY_POLICY) against `cfg.pilot_gate`, passed only where the 95 % lower
-  bound clears it; prints and returns {run, split, success,
-  success_ci, lower_bound, gate, passed}. Every process scores it (all must agree to go on); process 0 writes
-  pilot/table.md."""
+  bound clears it; prints and returns {run, split, policy, success, success_ci, gate, lower_bound, passed}. Every
+  process scores it (all must agree to go on); process 0 writes pilot/table.md."""
   only = dataclasses.replace(cfg, scenes=dataclasses.replace(cfg.scenes, splits=(VALIDATION,)))
   only = dataclasses.replace(only, c_twin_episodes=0, trajectories=0)
   with tempfile.TemporaryDirectory() as scratch:
@@ -189,8 +188,7 @@ def pilot_gate(cfg: ObjNavConfig, job: Job, name: str, agent: str, params, key) 
   score = summary[name + ("_sampled" if policy == "sampled" else "")][VALIDATION]
   mean, half = score["success"], score["success_ci"]
   gate = {"run": name, "split": VALIDATION, "policy": policy, "success": mean, "success_ci": half}
-  gate["gate"] = cfg.pilot_gate
-  gate["lower_bound"] = None if half is None else mean - half
+  gate.update(gate=cfg.pilot_gate, lower_bound=None if half is None else mean - half)
   gate["passed"] = not devices.any_process(not stats.gate(mean, half, cfg.pilot_gate))  # every process the same
   bound = "no interval" if half is None else f"± {100 * half:.1f} %, 95 % lower bound {100 * (mean - half):.1f} %"
   print(
