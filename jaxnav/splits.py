@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.envs.objnav import EnvParams, ObjectNav
-from jaxnav.geodesic import cell_of, success_distance  # noqa: F401  (where the studies import them from)
+from jaxnav.geodesic import success_distance
 from jaxnav.spec import SceneSpec, SpecError
 
 SPLITS = ("seen_scenes", "unseen_scenes", "unseen_targets")  # the test splits

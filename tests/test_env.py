@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import jaxnav  # registers jaxnav/ObjectNav-v0
-from jaxnav import splits, world
+from jaxnav import geodesic, splits, world
 from jaxnav.envs.objnav import DONE, LEFT, MOVE, RIGHT, STEP_PENALTY, SUCCESS_REWARD, ObjectNav
 from jaxnav.layout import fixed_generator, make_grid, spawn_distance
 from jaxnav.wrappers.autoreset import AutoReset, task_params
@@ -74,7 +74,7 @@ def test_the_progress_reward_pays_the_metres_gained_towards_success(env):
   params = jax.jit(dense.sample_params)(jax.random.key(4))
   _, state = jax.jit(dense.reset)(jax.random.key(0), params)
   step, sparse_step = jax.jit(dense.step), jax.jit(env.step)
-  distance = jax.jit(lambda s: splits.success_distance(env.spec, params, s.data.qpos[:2]))
+  distance = jax.jit(lambda s: geodesic.success_distance(env.spec, params, s.data.qpos[:2]))
   start, extra = float(distance(state)), 0.0
   for action in (MOVE, MOVE, LEFT, MOVE, MOVE, MOVE):
     _, after, reward, _, _ = step(jax.random.key(0), state, jnp.int32(action), params)
@@ -302,10 +302,10 @@ def test_success_distance_runs_to_the_nearest_viewpoint(env):
   one = jax.tree_util.tree_map(lambda x: x[single[0]], tasks)
   layout = jax.tree_util.tree_map(lambda x: x[single[0]], host.layout)
   t = layout.target_pos[int(np.flatnonzero(layout.target_class == int(one.target))[0])]
-  distance = jax.jit(lambda xy: splits.success_distance(env.spec, one, xy))
+  distance = jax.jit(lambda xy: geodesic.success_distance(env.spec, one, xy))
   assert float(distance(jnp.asarray(t))) == 0.0
   reach = env.spec.sensor["visible_distance"] + env.spec.target_half_size
-  centre = make_grid(env.spec).cell_center[int(splits.cell_of(env.spec, jnp.asarray(t)))]
+  centre = make_grid(env.spec).cell_center[int(geodesic.cell_of(env.spec, jnp.asarray(t)))]
   assert float(distance(jnp.asarray(centre))) == pytest.approx(max(0.0, np.linalg.norm(centre - t) - reach), 1e-5)
 
   def approach(p):  # the roadmap's metres from the spawn to the approach pose of the nearest instance
@@ -313,6 +313,6 @@ def test_success_distance_runs_to_the_nearest_viewpoint(env):
     dist = spawn_distance(p.layout, make_grid(env.spec))[slots]
     return jnp.min(jnp.where(p.layout.target_class == p.target, dist, jnp.inf))
 
-  start = np.asarray(jax.vmap(lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))(tasks))
+  start = np.asarray(jax.vmap(lambda p: geodesic.success_distance(env.spec, p, p.layout.spawn[:2]))(tasks))
   roadmap = np.asarray(jax.vmap(approach)(tasks))
   assert (start <= roadmap + 1e-5).all() and (start < roadmap - 0.5).any()

@@ -177,12 +177,14 @@ def make_trainer(
   if algo not in ALGOS:
     raise ValueError(f"algo {algo!r} is unknown (choose from {', '.join(ALGOS)})")
   auto, L = AutoReset(env), learning
-  if L.anneal and not updates:
-    raise ValueError("learning.anneal needs the run's number of updates")
-  steps = updates * (L.epochs * L.minibatches if algo == "ppo" else 1) if L.anneal else 1  # optimizer steps
+  lr = L.lr
+  if L.anneal:
+    if not updates:
+      raise ValueError("learning.anneal needs the run's number of updates")
+    steps = updates * (L.epochs * L.minibatches if algo == "ppo" else 1)  # optimizer steps in the run
 
-  def lr(count):  # count: the optimizer step about to be taken, from 1
-    return L.lr * jnp.maximum(0.0, 1.0 - (count - 1) / steps) if L.anneal else L.lr
+    def lr(count):  # count: the optimizer step about to be taken, from 1
+      return L.lr * jnp.maximum(0.0, 1.0 - (count - 1) / steps)
 
   opt = optim.clipped(optim.adam(lr), L.max_grad_norm)
   B, T, A = envs, rollout, env.num_actions

@@ -11,7 +11,8 @@ import numpy as np
 
 from jaxnav import mujoco_c
 from jaxnav.envs.objnav import DONE, EnvParams, ObjectNav
-from jaxnav.splits import cell_of, optimal_steps, success_distance
+from jaxnav.geodesic import cell_of, success_distance
+from jaxnav.splits import optimal_steps
 from jaxnav.stats import mean_ci
 from jaxnav.wrappers.episode import spl as episode_spl
 

@@ -26,8 +26,9 @@ from jaxnav import optim
 from jaxnav import world as world_lib
 from jaxnav.algos import text_maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
+from jaxnav.geodesic import success_distance
 from jaxnav.layout import categorical, sample_layout
-from jaxnav.splits import held_out, success_distance, task_distance
+from jaxnav.splits import held_out, task_distance
 from jaxnav.tasks.objnav import savn
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")

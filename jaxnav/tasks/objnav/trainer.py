@@ -5,7 +5,7 @@ from typing import NamedTuple
 
 import jax
 
-from jaxnav import priors, splits
+from jaxnav import geodesic, priors, splits
 from jaxnav.algos import on_policy
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn import actor_critic
@@ -96,7 +96,7 @@ def make_trainer(
     env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
   if net is None:
     net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
-  stats = EpisodeStats(env, lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))
+  stats = EpisodeStats(env, lambda p: geodesic.success_distance(env.spec, p, p.layout.spawn[:2]))
   return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, shards, cfg.updates)
 
 
@@ -109,7 +109,7 @@ def training_tasks(trainer: on_policy.Trainer, cfg) -> on_policy.Tasks:
 def episodic_tasks(env: ObjectNav, cfg) -> EpisodicTasks:
   """The training pool (layout seeds 0 .. pool − 1, trained targets), each task's metres to success, the priors."""
   params = training_params(env, cfg, cfg.scenes.pool)
-  optimal = jax.vmap(lambda p: splits.success_distance(env.spec, p, p.layout.spawn[:2]))(params)
+  optimal = jax.vmap(lambda p: geodesic.success_distance(env.spec, p, p.layout.spawn[:2]))(params)
   return EpisodicTasks(AutoReset(env).pool_of(params), optimal, prior_graphs(cfg, env.spec, params.layout))
 
 
