@@ -49,7 +49,7 @@ def add_flags(parser: argparse.ArgumentParser, cls, title: str | None = None) ->
     text = f.metadata.get("help") or f.name
     kw = {"help": text.replace("%", "%%"), "dest": f.name}  # argparse formats help with %: a literal % is %%
     if f.type is bool:
-      group.add_argument(flag(f.name), action="store_true", **kw)
+      group.add_argument(flag(f.name), action=argparse.BooleanOptionalAction, default=default, **kw)
     elif f.type is tuple:
       group.add_argument(flag(f.name), default=",".join(default), **kw)
     else:
@@ -194,14 +194,18 @@ class ArgumentParser(argparse.ArgumentParser):
   def _recipe_value(self, path, key, action, value):
     if isinstance(value, list) and all(isinstance(v, str) for v in value):
       value = ",".join(value)  # lists of names are comma-separated flags
-    if isinstance(action, argparse._StoreTrueAction):
+    if isinstance(action, (argparse._StoreTrueAction, argparse.BooleanOptionalAction)):
       ok = isinstance(value, bool)
     elif action.type in (int, float):
       ok = isinstance(value, (int, float) if action.type is float else int) and not isinstance(value, bool)
     else:
       ok = isinstance(value, str)
     if not ok:
-      kind = "true/false" if isinstance(action, argparse._StoreTrueAction) else getattr(action.type, "__name__", "str")
+      kind = (
+        "true/false"
+        if isinstance(action, (argparse._StoreTrueAction, argparse.BooleanOptionalAction))
+        else getattr(action.type, "__name__", "str")
+      )
       self.error(f"--config {path}: {key} = {value!r} should be {kind}")
     if action.choices is not None and value not in action.choices:
       self.error(f"--config {path}: {key} = {value!r} is not one of {', '.join(map(str, action.choices))}")

@@ -1,5 +1,7 @@
 """Scale-out with JAX's own runtime: agents sharded over a 1-D device mesh; multi-host via jax.distributed."""
 
+import os
+
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -15,6 +17,24 @@ def check(devices: int, batch: int, what: str = "agents") -> None:
     raise ValueError(f"--devices {devices}: only {have} device{'s' * (have > 1)} available{hint}")
   if batch % devices:
     raise ValueError(f"--devices {devices}: the batch of {batch} {what} does not divide evenly over {devices} devices")
+
+
+def cores() -> int:
+  """The CPU cores this process may run on: the host devices a CPU run splits its batch over by default."""
+  return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def use_host_devices(n: int) -> None:
+  """On a CPU, `n` host devices (--devices N needs them), unless XLA_FLAGS already sets how many: set before jax
+  starts its backend; a no-op for accelerators."""
+  flags = os.environ.get("XLA_FLAGS", "")
+  if n > 1 and "host_platform_device_count" not in flags:
+    os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}"
+
+
+def fitting(batch: int) -> int:
+  """The most devices, of all there are (every process's), that split `batch` evenly."""
+  return max(d for d in range(1, jax.device_count() + 1) if batch % d == 0)
 
 
 def agent_sharding(devices: int, like):
@@ -39,9 +59,9 @@ def replicated(sharding_tree, like):
 
 
 def initialize_distributed(coordinator, num_processes: int, process_id: int) -> None:
-  """jax.distributed.initialize, so jax.devices() lists every process's devices. A None coordinator is read from
-  $JAX_COORDINATOR_ADDRESS or a detected cluster (SLURM, Open MPI, ...)."""
-  jax.distributed.initialize(coordinator, num_processes, process_id)
+  """jax.distributed.initialize, so jax.devices() lists every process's devices. A None coordinator and a process
+  id of -1 are read from $JAX_COORDINATOR_ADDRESS or a detected cluster (SLURM, Open MPI, ...)."""
+  jax.distributed.initialize(coordinator, num_processes, None if process_id < 0 else process_id)
 
 
 def to_host(tree):

@@ -29,12 +29,15 @@ def parse(argv):
   p = ArgumentParser(
     prog="python -m jaxnav.eval", description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
   )
-  p.add_argument("--task", default="keys", help=f"task, one of: {', '.join(SCORED)}")
+  p.add_argument(
+    "--task", default=None, help=f"task, one of: {', '.join(SCORED)} (default: the run directory's, else objnav)"
+  )
   p.add_argument(
     "--meta",
-    default="none",
+    default=None,
     help="the meta-learning the run used: none, or "
-    + ", ".join(sorted({m for (_, m), t in TASKS.items() if m != "none" and t.evaluate is not None})),
+    + ", ".join(sorted({m for (_, m), t in TASKS.items() if m != "none" and t.evaluate is not None}))
+    + " (default: the run directory's, else none)",
   )
   p.add_argument("--checkpoint", required=True, help="a run directory of jaxnav.train, or one checkpoint .npz")
   p.add_argument(
@@ -64,6 +67,8 @@ def parse(argv):
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty directory")
   add_compile_cache_flags(p)
   args = p.parse_args(argv)
+  made = run_settings(Path(args.checkpoint))
+  args.task, args.meta = args.task or made.get("task", "objnav"), args.meta or made.get("meta", "none")
   if args.task not in SCORED:
     p.exit(2, f"error: --task {args.task!r} has no evaluation yet (choose from {', '.join(SCORED)})\n")
   task = TASKS.get((args.task, args.meta))
@@ -73,6 +78,16 @@ def parse(argv):
   if args.eval_episodes is not None and args.eval_episodes < 1:
     p.exit(2, f"error: --eval-episodes must be at least 1, got {args.eval_episodes}\n")
   return args
+
+
+def run_settings(checkpoint: Path) -> dict:
+  """The config.json of a jaxnav.train run directory ({} for a checkpoint file, or one that cannot be read: the
+  loader names the problem)."""
+  try:
+    saved = json.loads((checkpoint / "config.json").read_text())
+  except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    return {}
+  return saved if isinstance(saved, dict) else {}
 
 
 WHY = {

@@ -1,13 +1,14 @@
 """Training CLI: `python -m jaxnav.train [--task T] [--meta M] [flags]`; `--task T --help` lists task T's flags.
 
-With no flags: a small version of the keys study (8 GCN agents, a few minutes). Every run writes DIR/config.json
-and DIR/summary.json (plus the task's plots and tables) and says where they went.
+With no flags: the main job, an MGRL graph-prior actor-critic trained with PPO in the batched MJX houses and
+scored against random on unseen houses (one seed, minutes). Every run writes DIR/config.json and DIR/summary.json
+(plus the task's plots, tables and video) and says where they went.
 """
 
 import argparse
 import contextlib
+import dataclasses
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from jaxnav.nn.actor_critic import canonical_agent
 from jaxnav.progress import RunLog
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
-from jaxnav.workflow import RUN_CONTROL, Job, RunConfig, check_resume, run_dir, write_config
+from jaxnav.workflow import Job, RunConfig, check_resume, resumed_defaults, run_dir, write_config
 
 PROG = "python -m jaxnav.train"
 NAMES = sorted({name for name, _ in TASKS})
@@ -60,7 +61,7 @@ def choose(argv):
   known, _ = pre.parse_known_args(argv)
   resumed = saved_config(known.resume) if known.resume else {}
   saved = read_recipe(known.config, fail) if known.config else resumed
-  task, meta = known.task or saved.get("task") or "keys", known.meta or saved.get("meta") or "none"
+  task, meta = known.task or saved.get("task") or "objnav", known.meta or saved.get("meta") or "none"
   if task not in NAMES:
     fail(f"--task {task!r} is unknown (choose from {', '.join(NAMES)})")
   if (task, meta) not in TASKS:
@@ -99,9 +100,7 @@ def parse(argv):
   saved = {}
   if resume:  # the run's settings become the defaults; a flag changing one is refused below (task.evaluation's aside)
     actions = {a.dest: a for a in p._actions}
-    saved = {k: v for k, v in resumed.items() if k in actions and k not in RUN_CONTROL}
-    if owns_agent(task) and saved.get("agent") == "actor_critic":
-      saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
+    saved = resumed_defaults(resumed, set(actions), owns_agent(task))
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
       if not isinstance(v, (str, type(None)) if default is None else type(default)):  # None: optional, e.g. --spec
@@ -125,7 +124,7 @@ def parse(argv):
     fail(str(e))
   if not owns_agent(task) and canonical_agent(args.agent) not in task.agents:  # old names: AGENT_ALIASES
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
-  if not 0 <= run.process_id < run.num_processes:
+  if run.process_id >= run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")
   sharded = ", ".join(
     f"--task {t}" + (f" --meta {m}" if m != "none" else "") for (t, m), x in TASKS.items() if x.shards
@@ -134,9 +133,7 @@ def parse(argv):
     fail(f"--num-processes > 1 runs sharded studies ({sharded}) and needs the same --out on every process")
   if run.devices > 1 and not task.shards:
     fail(f"--devices shards a study's batch ({sharded}); --task {name} --meta {meta} runs on one device")
-  if run.devices > 1 and "host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    # on a CPU, --devices N needs N host devices; set before jax starts its backend (a no-op for accelerators)
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={run.devices}"
+  devices.use_host_devices(run.devices or (devices.cores() if task.shards else 1))
   if run.tensorboard:
     try:
       import tensorboardX  # noqa: F401
@@ -153,6 +150,9 @@ def main(argv=None) -> int:
       devices.initialize_distributed(run.coordinator, run.num_processes, run.process_id)
     spec = load_spec(run.spec)
     task.validate(cfg, spec)
+    if not run.devices:  # every device that splits the batch evenly (config.json records how many)
+      run = dataclasses.replace(run, devices=devices.fitting(task.shards(cfg)[0]) if task.shards else 1)
+      args.devices = run.devices
     if task.shards:
       devices.check(run.devices, *task.shards(cfg))
     out = run_dir(run.out, f"{name}-{args.agent.replace(',', '+')}", run.overwrite, devices.is_primary())
@@ -183,7 +183,7 @@ def main(argv=None) -> int:
     if log is not None:
       log.close()
   if summary is None:
-    print(f"process {run.process_id}: training done; process 0 writes {out}")
+    print(f"worker process: training done; process 0 writes {out}")
     return 0
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
   files = (

@@ -33,18 +33,38 @@ class RunConfig:
     None, "continue the interrupted run in this directory with its saved config (bitwise as if uninterrupted)"
   )
   tensorboard: bool = option(False, "also write TensorBoard events to DIR/tensorboard")
-  devices: int = option(1, "shard the agents over this many devices", min=1)
+  devices: int = option(
+    0,
+    "shard the study's batch over this many devices (0: as many of the devices there are as divide the batch; on a "
+    "CPU one host device per core)",
+    min=0,
+  )
   coordinator: str = option(
-    None, "multi-host: jax.distributed coordinator address HOST:PORT (with --num-processes, --process-id)"
+    None,
+    "multi-host: jax.distributed coordinator address HOST:PORT (None: $JAX_COORDINATOR_ADDRESS or the cluster's, "
+    "e.g. SLURM's)",
   )
   num_processes: int = option(1, "multi-host: processes in the job", min=1)
-  process_id: int = option(0, "multi-host: this process's index")
+  process_id: int = option(
+    -1, "multi-host: this process's index (-1: the cluster's, e.g. $SLURM_PROCID; a single process: 0)", min=-1
+  )
 
 
 # settings a resumed run may change; it keeps the rest (seed, spec and chunking decide what it computes)
 RUN_CONTROL = tuple(
   f.name for f in dataclasses.fields(RunConfig) if f.name not in ("seed", "spec", "log_every", "checkpoint_every")
 ) + ("config", "compile_cache", "no_compile_cache")
+
+
+def resumed_defaults(resumed: dict, flags: set, owns_agent: bool) -> dict:
+  """A run's saved settings (its config.json's) that become a resumed run's flag defaults: all but run control,
+  with what older versions wrote read as they meant it."""
+  saved = {k: v for k, v in resumed.items() if k in flags and k not in RUN_CONTROL}
+  if owns_agent and saved.get("agent") == "actor_critic":
+    saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
+  if "shuffle_blocks" in flags and "shuffle_blocks" not in resumed:
+    saved["shuffle_blocks"] = resumed.get("devices", 1)  # before the flag, PPO shuffled within each device's envs
+  return saved
 
 
 class Task(NamedTuple):

@@ -30,7 +30,7 @@ def test_recipe_sets_defaults_and_flags_override(tmp_path):
   recipe = write(tmp_path, 'task = "keys"\n[study]\nmodels = 7\nlr = 0.5\nheld-out-targets = ["fork", "milk"]\n')
   cfg = parse(["--config", recipe, "--lr", "0.01"])[3]
   assert cfg.models == 7 and cfg.lr == 0.01 and cfg.splits.held_out_targets == ("fork", "milk")
-  assert parse([])[3].models == 4  # a recipe changes nothing beyond its own parse
+  assert parse(["--task", "keys"])[3].models == 4  # a recipe changes nothing beyond its own parse
 
 
 @pytest.mark.parametrize(
@@ -46,7 +46,7 @@ def test_recipe_sets_defaults_and_flags_override(tmp_path):
 )
 def test_bad_recipes_exit_2_with_one_line(tmp_path, capsys, text, message):
   with pytest.raises(SystemExit) as e:
-    parse(["--config", write(tmp_path, text)])
+    parse(["--config", write(tmp_path, 'task = "keys"\n' + text)])
   err = capsys.readouterr().err
   assert e.value.code == 2 and message in err and err.count("\n") == 1
 

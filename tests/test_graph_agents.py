@@ -104,8 +104,8 @@ def test_close_objects_reads_the_scan():
 def test_training_grows_mgrls_graph():
   """One update in the default houses: MGRL's graph starts as the counted prior and gains the pairs its envs saw
   close at consecutive steps (the other agents' graphs get no gradient: see the test above)."""
-  cfg = ObjNavConfig(envs=16, rollout=20, seeds=1, scenes=Scenes(pool=64))
-  trainer = make_trainer(cfg, default_spec(), "a2c", agent="mgrl")
+  cfg = ObjNavConfig(envs=16, rollout=20, seeds=1, scenes=Scenes(pool=64), priors=priors.Priors(structure_count=1))
+  trainer = make_trainer(cfg, default_spec(), "a2c", agent="mgrl")  # the paper's rule: an edge at the first meeting
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   after, _ = jax.jit(lambda s, t: trainer.run(s, 1, t))(state, tasks)

@@ -19,7 +19,7 @@ from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys.config import MamlConfig, Splits
 from jaxnav.train import main
 
-TINY = ["--meta", "maml", *KEYS_MAML]
+TINY = ["--task", "keys", "--meta", "maml", *KEYS_MAML]
 
 
 @pytest.fixture(scope="module")
@@ -107,12 +107,12 @@ def test_onehot_targets_carry_no_word_similarity(spec):
 
 def test_bad_maml_flags_exit_2_with_one_line(capsys, tmp_path):
   for args in (
-    ("--meta", "reptile"),
+    ("--task", "keys", "--meta", "reptile"),
     ("--task", "objnav", "--meta", "reptile"),
-    ("--meta", "maml", "--iterations", "0"),
-    ("--meta", "maml", "--held-out-targets", "unicorn"),
-    ("--meta", "maml", "--inner-lr", "-1"),
-    ("--meta", "maml", "--target-encoding", "bits"),
+    ("--task", "keys", "--meta", "maml", "--iterations", "0"),
+    ("--task", "keys", "--meta", "maml", "--held-out-targets", "unicorn"),
+    ("--task", "keys", "--meta", "maml", "--inner-lr", "-1"),
+    ("--task", "keys", "--meta", "maml", "--target-encoding", "bits"),
   ):
     try:  # in-process: argparse exits, a bad config returns 2
       code = main(list(args) + ["--out", str(tmp_path / "never")])

@@ -1,6 +1,7 @@
 """The objnav study: GAE and the PPO/A2C losses against hand computations, a tiny house learnt end to end, one
 compilation per chunk size, the CLIs on a tiny run (train, eval, bad input)."""
 
+import dataclasses
 import json
 import shutil
 
@@ -13,7 +14,7 @@ from tiny import CASES, tiny_config, tiny_spec
 
 from jaxnav import checkpoint, load_policy
 from jaxnav.algos import a2c_ppo as ac
-from jaxnav.algos.on_policy import shard_local_minibatches
+from jaxnav.algos.on_policy import Learning, block_minibatches
 from jaxnav.envs.objnav import ACTIONS, DONE
 from jaxnav.eval import main as eval_main
 from jaxnav.eval import overridden
@@ -26,8 +27,10 @@ from jaxnav.tasks.objnav import compare
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.config import ObjNavConfig, SavnConfig, check_splits
 from jaxnav.tasks.objnav.policy import choose
+from jaxnav.tasks.objnav.run import state_sharding
 from jaxnav.tasks.objnav.trainer import make_net, make_trainer, training_tasks
 from jaxnav.train import main as train_main
+from jaxnav.train import parse
 
 
 def numpy_gae(rewards, values, dones, last_value, gamma, lam):
@@ -112,17 +115,34 @@ def test_a2c_loss_on_a_hand_computed_case():
   assert loss == pytest.approx(policy + 0.5 * 0.25, abs=1e-6)
 
 
-def test_ppo_minibatches_shuffle_within_each_device_block():
-  """Every env once per epoch; each minibatch takes an equal share of every device's block of envs."""
+def test_ppo_minibatches_shuffle_within_each_block():
+  """Every env once per epoch; each minibatch takes an equal share of every block of envs."""
   T, B, M, shards = 3, 16, 4, 2
   envs = jnp.broadcast_to(jnp.arange(B), (T, B))
-  (mb,) = shard_local_minibatches(jax.random.key(0), (envs,), B, M, shards)  # (M, T, B/M)
+  (mb,) = block_minibatches(jax.random.key(0), (envs,), B, M, shards)  # (M, T, B/M)
   mb = np.asarray(mb)
   assert mb.shape == (M, T, B // M) and (mb == mb[:, :1]).all()  # whole sequences move together
   assert sorted(mb[:, 0].ravel()) == list(range(B))
   blocks = mb[:, 0] // (B // shards)  # (M, B/M) the block of each env
   assert (blocks.reshape(M, shards, -1) == np.arange(shards)[None, :, None]).all()
   assert not (mb[:, 0].ravel() == np.arange(B)).all()  # shuffled
+
+
+def test_a_ppo_update_is_the_same_on_one_device_and_on_two():
+  """The minibatch shuffle is a learning setting (--shuffle-blocks), not the device count: one PPO update of the
+  env batch split over both host devices (conftest) gives the parameters it gives on one, to float tolerance."""
+  learning = Learning(shuffle_blocks=2, minibatches=2, epochs=1)
+  cfg = dataclasses.replace(tiny_config(), envs=8, seeds=1, learning=learning)
+  spec = tiny_spec()
+  trainer = make_trainer(cfg, spec, "ppo")
+  tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
+  init = jax.jit(trainer.init)(jax.random.key(0), tasks)
+  ran = []
+  for d in (1, 2):
+    state = init if d == 1 else jax.device_put(init, state_sharding(d, init))
+    ran.append(jax.jit(lambda s, t: trainer.run(s, 1, t)[0].params)(state, tasks))
+  for a, b in zip(*map(jax.tree_util.tree_leaves, ran)):
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
 
 
 @pytest.fixture(scope="module")
@@ -231,6 +251,15 @@ def test_run_scores_every_split_replays_the_c_twin_and_plots(trained):
     assert (out / png).stat().st_size > 10_000, png
   gif = (out / "video.gif").read_bytes()  # the best run's episodes, frame by frame
   assert gif[:6] == b"GIF89a" and len(gif) > 20_000
+  assert json.loads((out / "config.json").read_text())["devices"] == 2  # omitted: both of conftest's host devices
+
+
+def test_the_main_job_is_mgrl_with_ppo_in_the_mjx_houses():
+  """`python -m jaxnav.train` with no flags: the graph comparison's best agent and learner, every device."""
+  name, _, _, cfg, run = parse([])
+  assert name == "objnav" and cfg.agent == ("mgrl",) and cfg.algo == ("ppo",) and cfg.seeds == 1
+  assert cfg.network.target == "word" and cfg.learning.anneal and cfg.priors.structure_count == 1000
+  assert run.devices == 0 and run.process_id == -1  # resolved when jax starts: every device, the cluster's rank
 
 
 def test_a_run_loads_as_a_policy_that_plays_the_gymnasium_env(trained, tiny_spec_file, tmp_path):
@@ -444,7 +473,7 @@ def test_two_processes_train_like_two_devices(trained, tmp_path, two_processes):
   """The tiny objnav PPO run (its env batch over 2 devices): in 2 processes of one device each (Gloo collectives)
   the same training curves as in one process, to float tolerance; process 0 writes the run."""
   base, out = trained("objnav", "none")
-  assert jax.device_count() == 2 and "--devices" in CASES["objnav", "none"][1]  # conftest's XLA_FLAGS
+  assert jax.device_count() == 2  # conftest's XLA_FLAGS
   two = tmp_path / "two"
   codes, logs = two_processes([*base, *CASES["objnav", "none"][1], "--eval-episodes", "0", "--out", str(two)])
   assert codes == [0, 0], logs

@@ -23,7 +23,7 @@ from jaxnav.tasks.keys.run import train_variant
 from jaxnav.train import main
 from jaxnav.workflow import Job, RunConfig
 
-TINY, FULL = KEYS_TINY, KEYS_FULL
+TINY, FULL = ["--task", "keys", *KEYS_TINY], ["--task", "keys", *KEYS_FULL]
 
 
 def arrays(path):
@@ -101,7 +101,7 @@ def test_eval_refuses_foreign_missing_and_corrupt_checkpoints(run, tmp_path, cap
     (tmp_path / "missing", "no such checkpoint"),
     (tmp_path / "corrupt.npz", "not a readable"),
   ):
-    code = jaxnav_eval.main(["--checkpoint", str(bad), "--out", str(tmp_path / "never")])
+    code = jaxnav_eval.main(["--task", "keys", "--checkpoint", str(bad), "--out", str(tmp_path / "never")])
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1, err
   assert not (tmp_path / "never").exists()
@@ -236,6 +236,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
   (tmp_path / "busy").mkdir()
   (tmp_path / "busy" / "keep.txt").write_text("results")
   argv = [a.format(tmp=tmp_path) for a in argv]
+  argv = argv if {"--task", "--config"} & set(argv) else ["--task", "keys", *argv]  # the keys task's flags
   code, err = exit_code(argv + ([] if "--out" in argv else ["--out", str(tmp_path / "never")]), capsys)
   assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err, err
   assert not (tmp_path / "never").exists() and (tmp_path / "busy" / "keep.txt").read_text() == "results"

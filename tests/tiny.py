@@ -61,8 +61,8 @@ CASES = {
   ("keys", "maml"): ("default", KEYS_MAML, {"maml": {"unseen_target", "unseen_model", "both_unseen"}}),
   ("objnav", "none"): (
     "tiny",
-    "--algo ppo --envs 8 --rollout 5 --env-steps 200 --pool 8 --eval-episodes 8 --c-twin-episodes 2 "
-    "--trajectories 2 --eval-horizon 20 --hidden 16 --minibatches 2 --epochs 1 --log-every 5 --devices 2".split(),
+    "--algo ppo --agent plain --envs 8 --rollout 5 --env-steps 200 --pool 8 --eval-episodes 8 --c-twin-episodes 2 "
+    "--trajectories 2 --eval-horizon 20 --hidden 16 --minibatches 2 --epochs 1 --log-every 5".split(),
     {"ppo": {"seen_scenes", "unseen_scenes", "unseen_targets"}, "c_twin": {"ppo"}},
   ),
   ("objnav", "savn"): (

@@ -40,6 +40,19 @@ class Learning:
   clip: float = option(0.2, "PPO: clipping ε of the ratio and the value")
   a2c_normalise: bool = option(False, "A2C: normalise the advantages over each rollout (PPO does, per minibatch)")
   anneal: bool = option(False, "the learning rate falls linearly from --lr to 0 over the run (cleanrl's anneal_lr)")
+  shuffle_blocks: int = option(
+    1,
+    "PPO: the env batch is shuffled within this many equal blocks, each minibatch taking a share of every block "
+    "(a multiple of --devices keeps the shuffle on each device; any --devices gives the same run)",
+    min=1,
+  )
+
+
+def minibatch_error(L: Learning, envs: int) -> str | None:
+  """PPO's minibatches take an equal share of every shuffle block: one line unless they cut `envs` evenly."""
+  if envs % (L.minibatches * L.shuffle_blocks):
+    return f"--minibatches {L.minibatches} x --shuffle-blocks {L.shuffle_blocks} does not divide --envs {envs}"
+  return None
 
 
 class Budget:
@@ -135,18 +148,19 @@ class Trainer(NamedTuple):
   net: object
 
 
-def shard_local_minibatches(key, xs, batch: int, minibatches: int, shards: int):
-  """PPO's shuffled minibatches of whole env sequences: xs (pytree of (T, B, ...)) -> (M, T, B/M, ...). Each shard
-  of the env batch (--devices splits it in `shards` blocks) is permuted within itself and every minibatch takes an
-  equal share of each block, so the shuffle moves no data between devices (a global permutation gathers it all)."""
-  per = batch // shards
+def block_minibatches(key, xs, batch: int, minibatches: int, blocks: int):
+  """PPO's shuffled minibatches of whole env sequences: xs (pytree of (T, B, ...)) -> (M, T, B/M, ...). The env
+  batch is cut into `blocks` contiguous blocks, each permuted within itself, and every minibatch takes an equal share
+  of each block. The result does not depend on how the batch is split over devices; where `blocks` is a multiple of
+  the devices, the shuffle moves no data between them (a global permutation, blocks = 1, gathers it all)."""
+  per = batch // blocks
 
-  def split(x):  # (T, B, ...) -> (M, T, shards · per/M, ...), each shard's envs permuted within it
-    blocks = x.reshape(x.shape[:1] + (shards, per) + x.shape[2:])
-    perms = jax.vmap(lambda k: jax.random.permutation(k, per))(jax.random.split(key, shards))  # (shards, per)
-    blocks = jax.vmap(lambda b, i: b[:, i], (1, 0), 1)(blocks, perms)  # (T, shards, per)
-    blocks = blocks.reshape(x.shape[:1] + (shards, minibatches, per // minibatches) + x.shape[2:])
-    return jnp.moveaxis(blocks, 2, 0).reshape((minibatches, x.shape[0], batch // minibatches) + x.shape[2:])
+  def split(x):  # (T, B, ...) -> (M, T, blocks · per/M, ...), each block's envs permuted within it
+    parts = x.reshape(x.shape[:1] + (blocks, per) + x.shape[2:])
+    perms = jax.vmap(lambda k: jax.random.permutation(k, per))(jax.random.split(key, blocks))  # (blocks, per)
+    parts = jax.vmap(lambda b, i: b[:, i], (1, 0), 1)(parts, perms)  # (T, blocks, per)
+    parts = parts.reshape(x.shape[:1] + (blocks, minibatches, per // minibatches) + x.shape[2:])
+    return jnp.moveaxis(parts, 2, 0).reshape((minibatches, x.shape[0], batch // minibatches) + x.shape[2:])
 
   return jax.tree_util.tree_map(split, xs)
 
@@ -167,13 +181,11 @@ def make_trainer(
   envs: int,
   rollout: int,
   seeds: int,
-  shards: int = 1,
   updates: int | None = None,
 ) -> Trainer:
   """The trainer of one algorithm ('a2c' or 'ppo') and network `net` (jaxnav.nn.actor_critic) on `env`, an
   `EpisodeStats`-wrapped env: `envs` auto-resetting envs per seed, `rollout` steps per update, `seeds` vmapped;
-  `shards`: the devices the env batch is split over (PPO shuffles within each one's envs); `updates`: the run's
-  length, which `learning.anneal` needs."""
+  `updates`: the run's length, which `learning.anneal` needs."""
   if algo not in ALGOS:
     raise ValueError(f"algo {algo!r} is unknown (choose from {', '.join(ALGOS)})")
   auto, L = AutoReset(env), learning
@@ -258,7 +270,7 @@ def make_trainer(
 
     def epoch(c, k):
       first_core = jax.tree_util.tree_map(lambda x: x[None], core)  # (1, B, h): shuffled along with the steps
-      batches = shard_local_minibatches(k, (traj, adv, ret, first_core), B, L.minibatches, shards)
+      batches = block_minibatches(k, (traj, adv, ret, first_core), B, L.minibatches, L.shuffle_blocks)
       return jax.lax.scan(minibatch, c, batches)
 
     (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, L.epochs))

@@ -17,9 +17,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import devices as devices_lib
+from jaxnav.algos.on_policy import Learning
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.nn import graph
-from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH, TARGET_INPUTS, canonical_agent
+from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH, TARGET_INPUTS, Network, canonical_agent
+from jaxnav.priors import Priors
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
 from jaxnav.tasks.objnav.run import state_sharding
@@ -37,14 +39,17 @@ def bench_config(
     seeds=seeds,
     envs=envs,
     rollout=rollout,
-    network=dataclasses.replace(cfg.network, target=target),
+    learning=Learning(),
+    network=dataclasses.replace(Network(), target=target),
+    priors=Priors(),
     scenes=dataclasses.replace(cfg.scenes, pool=pool),
   )
 
 
 def training_call(cfg: ObjNavConfig, spec: SceneSpec, agent: str, updates: int, d: int):
   """(call running `updates` updates of every seed from the same state, compile s, the training Tasks)."""
-  trainer = make_trainer(cfg, spec, cfg.algo[0], shards=d, agent=agent)
+  cfg = dataclasses.replace(cfg, learning=dataclasses.replace(cfg.learning, shuffle_blocks=d))  # each device's own
+  trainer = make_trainer(cfg, spec, cfg.algo[0], agent=agent)
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
   pinned = {}

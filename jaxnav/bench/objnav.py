@@ -25,10 +25,12 @@ from brax.training import distribution, networks, types
 from brax.training.agents.ppo import networks as ppo_networks
 
 from jaxnav import devices as devices_lib
+from jaxnav.algos.on_policy import Learning
 from jaxnav.bench.timing import interleaved_rates, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.mujoco_c import export_scene
 from jaxnav.nn import actor_critic, layers
+from jaxnav.nn.actor_critic import Network
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
 from jaxnav.tasks.objnav.trainer import make_env, make_trainer, training_tasks
@@ -51,7 +53,8 @@ def bench_config(envs: int, rollout: int, pool: int, core: str = "ff") -> ObjNav
     seeds=1,
     envs=envs,
     rollout=rollout,
-    network=dataclasses.replace(cfg.network, core=core, hidden=HIDDEN),
+    learning=Learning(),
+    network=Network(core=core, hidden=HIDDEN),
     scenes=dataclasses.replace(cfg.scenes, pool=pool),
   )
 
@@ -227,8 +230,9 @@ def jaxnav_calls(
   the same state. `env_only`: with the env stepped alone (a second config on the same batch needs it once);
   `brax_net`: jaxnav's trainer with brax's networks (brax_mlp_net) instead of the config's."""
   n, t = updates, cfg.rollout
+  cfg = dataclasses.replace(cfg, learning=dataclasses.replace(cfg.learning, shuffle_blocks=d))  # each device's own
   env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
-  trainer = make_trainer(cfg, spec, "ppo", env=env, shards=d, net=brax_mlp_net(env) if brax_net else None)
+  trainer = make_trainer(cfg, spec, "ppo", env=env, net=brax_mlp_net(env) if brax_net else None)
   env, auto = trainer.env.env, AutoReset(trainer.env)  # the plain env (the peers get it), the stepped one
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)

@@ -6,7 +6,7 @@ from functools import partial
 import jax
 import numpy as np
 
-from jaxnav.algos.on_policy import ALGOS, Budget, Learning, learning_error
+from jaxnav.algos.on_policy import ALGOS, Budget, Learning, learning_error, minibatch_error
 from jaxnav.algos.text_maml import Settings
 from jaxnav.config import option
 from jaxnav.envs.objnav import ObjectNav
@@ -54,19 +54,21 @@ class ObjNavConfig(Budget):
   """The objnav study: `seeds` agents per algorithm trained in one program, evaluated on the three test splits and
   the validation split."""
 
-  # PPO navigates where A2C at these budgets stops at the nearest view (eval/objnav/README.md)
+  # The defaults are the main job: the graph comparison's best agent (MGRL, eval/objnav/graph_agents/) with its
+  # learner, chosen on validation (eval/objnav/learner_pilot/). PPO navigates where A2C at these budgets stops at the
+  # nearest view (eval/objnav/README.md).
   algo: tuple = option(("ppo",), "algorithms to train, comma-separated: a2c, ppo")
   agent: tuple = option(
-    ("plain",),
+    ("mgrl",),
     f"agents to train with each algorithm, comma-separated: {', '.join(AGENTS)} "
     "(plain: no graph; 'a2c' is its old name)",
   )
   seeds: int = option(1, "independent agents per algorithm, trained in one vmapped program", min=1)
   envs: int = option(128, "auto-resetting envs per seed (the batch --devices shards)", min=1)
   rollout: int = option(20, "env steps per rollout (A3C's t_max)", min=1)
-  env_steps: int = option(4_000_000, "training env steps per seed", min=1)
-  learning: Learning = option(factory=Learning)
-  network: Network = option(factory=Network)
+  env_steps: int = option(2_000_000, "training env steps per seed", min=1)
+  learning: Learning = option(factory=lambda: Learning(anneal=True, shuffle_blocks=2))
+  network: Network = option(factory=lambda: Network(target="word"))
   # -1: a false Done costs what 100 steps of search do, so giving up early stops paying (chosen on validation:
   # eval/objnav/README.md, "The false-Done penalty, measured")
   false_done: float = option(
@@ -79,7 +81,9 @@ class ObjNavConfig(Budget):
   )
   done_bias: float = option(0.0, "initial bias of the Done logit (negative: a fresh policy calls Done less often)")
   scenes: Scenes = option(factory=Scenes)
-  priors: Priors = option(factory=Priors)
+  # MGRL: an edge once a pair is seen close at consecutive steps 1,000 times (about once per 4,000 env steps of a
+  # seed), fixed before the graph comparison ran
+  priors: Priors = option(factory=lambda: Priors(structure_count=1000))
   eval_episodes: int = option(
     500, "evaluation episodes per split (each seed meets the same ones; 0: train only)", min=0
   )
@@ -107,8 +111,8 @@ def validate(cfg: ObjNavConfig, spec: SceneSpec) -> None:
   P = cfg.priors
   if not (0 < P.room_threshold <= 1 and 0 < P.near_threshold <= 1 and 0 <= P.min_share_of_houses < 1):
     raise SpecError("--room-threshold and --near-threshold must lie in (0, 1], --min-share-of-houses in [0, 1)")
-  if cfg.envs % cfg.learning.minibatches and "ppo" in cfg.algo:
-    raise SpecError(f"--minibatches {cfg.learning.minibatches} does not divide --envs {cfg.envs}")
+  if "ppo" in cfg.algo and minibatch_error(cfg.learning, cfg.envs):
+    raise SpecError(minibatch_error(cfg.learning, cfg.envs))
   if cfg.scenes.unseen_seed < cfg.scenes.pool:
     raise SpecError(
       f"--unseen-seed {cfg.scenes.unseen_seed} must be at least --pool {cfg.scenes.pool}: the "
@@ -246,6 +250,7 @@ def start_config(cfg) -> ObjNavConfig:
   return dataclasses.replace(
     ObjNavConfig(),
     algo=("ppo",),
+    learning=Learning(),  # PPO's own settings, not the main job's annealed schedule
     seeds=cfg.maml.seeds if hasattr(cfg, "maml") else cfg.seeds,
     envs=cfg.start_envs,
     env_steps=max(cfg.start_steps, 1),

@@ -65,7 +65,7 @@ def record_arms(cfg: ObjNavConfig, path: Path) -> None:
 
 def train_one(cfg: ObjNavConfig, job: Job, name: str, algo: str, agent: str, key, tasks):
   """Trains every seed of one agent under one algorithm, resumably: (params (S, ...), curves, timing)."""
-  trainer = make_trainer(cfg, job.spec, algo, shards=job.run.devices, agent=agent)
+  trainer = make_trainer(cfg, job.spec, algo, agent=agent)
   sharding = state_sharding(job.run.devices, jax.eval_shape(trainer.init, key, tasks))
   what = (
     f"{cfg.seeds} seed(s) x {cfg.envs} envs x {cfg.updates} updates of {cfg.rollout} steps "

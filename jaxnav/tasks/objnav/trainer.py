@@ -85,19 +85,17 @@ def make_trainer(
   spec: SceneSpec,
   algo: str = "a2c",
   env: ObjectNav | None = None,
-  shards: int = 1,
   agent: str = "plain",
   net: actor_critic.ActorCritic | None = None,
 ) -> on_policy.Trainer:
   """The on-policy trainer of one algorithm and agent; `env` replaces the default training env (tests: a tiny
-  fixed house); `shards`: the devices the env batch is split over; `net` replaces the agent's network (the bench
-  races brax's MLPs)."""
+  fixed house); `net` replaces the agent's network (the bench races brax's MLPs)."""
   if env is None:  # the training env: the reward may penalise a false Done (evaluation never reads rewards)
     env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
   if net is None:
     net = make_net(cfg, env.spec, env.num_actions, agent, env.target_names)
   stats = EpisodeStats(env, lambda p: geodesic.success_distance(env.spec, p, p.layout.spawn[:2]))
-  return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, shards, cfg.updates)
+  return on_policy.make_trainer(stats, net, cfg.learning, algo, cfg.envs, cfg.rollout, cfg.seeds, cfg.updates)
 
 
 def training_tasks(trainer: on_policy.Trainer, cfg) -> on_policy.Tasks:

@@ -3,7 +3,7 @@ and the evaluation grid of horizons H and exploration steps N."""
 
 import dataclasses
 
-from jaxnav.algos.on_policy import ALGOS, Budget, Learning
+from jaxnav.algos.on_policy import ALGOS, Budget, Learning, minibatch_error
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import Network
 from jaxnav.spec import SceneSpec, SpecError
@@ -127,8 +127,8 @@ def validate(cfg: RoomNavConfig, spec: SceneSpec) -> None:
       "layout seeds must not overlap: --pool <= --validation-seed and --validation-seed + "
       "--validation-episodes <= --unseen-seed"
     )
-  if cfg.algo == "ppo" and cfg.envs % cfg.learning.minibatches:
-    raise SpecError(f"--minibatches {cfg.learning.minibatches} does not divide --envs {cfg.envs}")
+  if cfg.algo == "ppo" and minibatch_error(cfg.learning, cfg.envs):
+    raise SpecError(minibatch_error(cfg.learning, cfg.envs))
   L, C = cfg.learning, cfg.controller
   if not (L.lr > 0 and C.controller_lr > 0 and 0 <= L.gamma <= 1 and 0 <= C.controller_gamma <= 1):
     raise SpecError("learning rates must be positive and discounts within [0, 1]")
