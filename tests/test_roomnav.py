@@ -208,17 +208,28 @@ def test_spawn_doors_counts_the_fewest_doors_to_a_target_room(spec, houses):
   np.testing.assert_allclose(drawn.share, np.bincount(np.minimum(got[: drawn.drawn], 3) - 1, minlength=3) / drawn.drawn)
 
 
-def test_pooled_success_weights_the_bins_by_their_share():
+def test_pooled_success_is_an_interval_over_the_seeds_own_means():
+  """Over 3 seeds: each seed's bin means, weighted by the bins' share, then a Student t over the 3 seeds' values
+  (t(2) = 4.303), by hand; the per-seed values are saved. One seed: a normal interval over its episodes."""
   from jaxnav.tasks.roomnav.evaluate import pooled
 
-  x = np.array([[1, 0, 1, 1], [0, 0, 0, 1]], float)  # 2 seeds x (2 episodes of bin 0, 2 of bin 1)
-  which = np.array([0, 0, 1, 1])
-  got = pooled(x, which, np.array([0.75, 0.25]))
-  assert got["bins"][0]["mean"] == pytest.approx(0.25) and got["bins"][1]["mean"] == pytest.approx(0.75)
-  assert got["mean"] == pytest.approx(0.75 * 0.25 + 0.25 * 0.75)
-  half = lambda v: 1.96 * np.std(v, ddof=1) / 2  # noqa: E731  (4 (seed, episode) pairs per bin)
-  assert got["bins"][0]["ci"] == pytest.approx(half([1, 0, 0, 0]))
-  assert got["ci"] == pytest.approx(np.hypot(0.75 * half([1, 0, 0, 0]), 0.25 * half([1, 1, 0, 1])))
+  x = np.array(
+    [[1, 0, 1, 1, 1], [0, 0, 0, 1, 0], [1, 1, 1, 0, 1]], float
+  )  # 3 seeds x (2 episodes of bin 0, 3 of bin 1)
+  which, share = np.array([0, 0, 1, 1, 1]), np.array([0.75, 0.25, 0.0])  # bin 2: no episodes
+  got = pooled(x, which, share)
+  bin0, bin1 = np.array([0.5, 0.0, 1.0]), np.array([1.0, 1 / 3, 2 / 3])
+  overall = 0.75 * bin0 + 0.25 * bin1  # each seed's weighted success: 0.625, 0.0833, 0.9167
+  half = lambda v: 4.302653 * np.std(v, ddof=1) / np.sqrt(3)  # noqa: E731
+  np.testing.assert_allclose(got["per_seed"], overall)
+  assert got["mean"] == pytest.approx(overall.mean()) and got["ci"] == pytest.approx(half(overall), rel=1e-5)
+  assert got["bins"][1]["mean"] == pytest.approx(bin1.mean()) and got["bins"][1]["ci"] == pytest.approx(half(bin1))
+  np.testing.assert_allclose(got["bins"][0]["per_seed"], bin0)
+  assert got["bins"][0]["episodes"] == 6 and got["bins"][2]["episodes"] == 0 and got["bins"][2]["mean"] is None
+  one = pooled(x[:1], which, share)  # one seed: over episodes, and the seeds' spread is not in it
+  assert one["mean"] == pytest.approx(overall[0]) and one["bins"][0]["ci"] == pytest.approx(
+    1.96 * np.std([1, 0], ddof=1) / np.sqrt(2)
+  )
 
 
 def test_compacted_planner_gives_the_full_batch_outcomes(spec, houses):

@@ -1,27 +1,57 @@
 """Scoring guided episodes by horizon, door bin and distance, and one policy paired against another: means and 95 %
-half-widths over every (seed, episode) pair, the bins weighted by their share of all houses for the overall figure."""
+half-widths over the training seeds (Student t over each seed's mean; one seed: over its episodes), the bins
+weighted by their share of all houses for the overall figure."""
 
 import numpy as np
 
-from jaxnav.stats import verdict
+from jaxnav.stats import t975, verdict
+
+
+def weighted(bin_means: np.ndarray, share: np.ndarray) -> np.ndarray:
+  """(..., K) bin means -> (...) their mean weighted by `share`, over the bins that hold episodes (NaN: empty; the
+  weights renormalised over the rest)."""
+  w = np.where(np.isnan(bin_means), 0.0, np.asarray(share, float))
+  return np.nansum(bin_means * w, -1) / w.sum(-1)
+
+
+def over_seeds(per_seed: np.ndarray) -> tuple[float, float]:
+  """(mean, Student-t 95 % half-width) of S ≥ 2 seeds' values."""
+  s = per_seed.size
+  return float(per_seed.mean()), float(t975(s - 1) * per_seed.std(ddof=1) / np.sqrt(s))
 
 
 def pooled(x: np.ndarray, which: np.ndarray, share: np.ndarray) -> dict:
-  """Of (S, E) per-episode values: {mean, ci} overall (bin means weighted by `share`; variance Σ w² var / n) and
-  {mean, ci, episodes} per bin, each over the bin's S × n (seed, episode) pairs (normal, 1.96). The seeds play the
-  same episodes, and their spread enters only through the pairs' variance: `paired` also gives each seed's
-  difference, to read beside it."""
+  """Of (S, E) per-episode values (every seed plays the same E episodes): {mean, ci, per_seed} overall (each seed's
+  bin means weighted by `share`) and {mean, ci, episodes, per_seed} per door bin. With S ≥ 2 seeds every interval
+  is a Student t over the S seeds' own means, so the spread between training seeds is the spread it reports; one
+  seed's is over its episodes (normal, 1.96; overall variance Σ w² var / n), which leaves that spread out."""
+  x = np.asarray(x, float)
+  seeds, k = x.shape[0], len(share)
+  means = np.full((seeds, k), np.nan)  # (S, K) each seed's mean per bin
+  for b in range(k):
+    if (which == b).any():
+      means[:, b] = x[:, which == b].mean(1)
+  overall = weighted(means, share)  # (S,)
   bins = []
-  for b in range(len(share)):
-    v = np.asarray(x, float)[:, which == b].ravel()
-    ci = 1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else None
-    bins.append({"mean": float(v.mean()) if v.size else None, "ci": ci, "episodes": int(v.size)})
-  full = [(w, b) for w, b in zip(share, bins) if b["episodes"] and w > 0]  # empty bins: the weights renormalised
-  total = sum(w for w, _ in full)
-  mean = sum(w * b["mean"] for w, b in full) / total
-  known = all(b["ci"] is not None for _, b in full)
-  var = sum((w / total) ** 2 * (b["ci"] / 1.96) ** 2 for w, b in full) if known else None
-  return {"mean": float(mean), "ci": float(1.96 * np.sqrt(var)) if known else None, "bins": bins}
+  for b in range(k):
+    n = int((which == b).sum()) * seeds
+    if not n:
+      bins.append({"mean": None, "ci": None, "episodes": 0, "per_seed": None})
+      continue
+    v = x[:, which == b]
+    mean, ci = over_seeds(means[:, b]) if seeds > 1 else (float(v.mean()), None)
+    if seeds == 1 and v.size > 1:
+      ci = float(1.96 * v.std(ddof=1) / np.sqrt(v.size))
+    bins.append({"mean": mean, "ci": ci, "episodes": n, "per_seed": means[:, b].tolist()})
+  if seeds > 1:
+    mean, ci = over_seeds(overall)
+  else:
+    full = [(w, q) for w, q in zip(share, bins) if q["episodes"] and w > 0]
+    total = sum(w for w, _ in full)
+    known = all(q["ci"] is not None for _, q in full)
+    var = sum((w / total) ** 2 * (q["ci"] / 1.96) ** 2 for w, q in full) if known else None
+    mean, ci = float(overall[0]), float(1.96 * np.sqrt(var)) if known else None
+  return {"mean": mean, "ci": ci, "per_seed": overall.tolist(), "bins": bins}
 
 
 def score(outcomes, horizons, which, share, metres: np.ndarray, metre_edges) -> dict:
@@ -35,7 +65,7 @@ def score(outcomes, horizons, which, share, metres: np.ndarray, metre_edges) -> 
   for h in horizons:
     ok = reached <= h
     p = pooled(ok, which, share)
-    out[f"H{h}"] = {"success": p["mean"], "success_ci": p["ci"], "by_doors": p["bins"]}
+    out[f"H{h}"] = {"success": p["mean"], "success_ci": p["ci"], "per_seed": p["per_seed"], "by_doors": p["bins"]}
     table[f"H{h}"] = [
       float(ok[:, metre_bin == b].mean()) if (metre_bin == b).any() else None for b in range(len(edges) - 1)
     ]
@@ -45,19 +75,26 @@ def score(outcomes, horizons, which, share, metres: np.ndarray, metre_edges) -> 
   return out
 
 
+GOAL = (
+  0.05  # a claim's 95 % half-width goal: wider and holding 0, the verdict is underpowered (with the seeds it needs)
+)
+
+
 def paired(a, b, h: int, which, share) -> dict:
   """a − b success at horizon h on the same (seed, episode) pairs: {diff, ci, verdict} overall and per door bin
-  ("identical policies" where every pair came out the same, "identical outcomes" within a bin), and each seed's
-  overall difference."""
+  ("identical policies" where every pair came out the same, "identical outcomes" within a bin), each an interval
+  over the seeds' own differences, and each seed's difference (overall and per bin)."""
   sa, sb = np.asarray(a.steps) <= h, np.asarray(b.steps) <= h
   d = sa.astype(float) - sb
   seeds = d.shape[0]
   p = pooled(d, which, share)
-  one = lambda mean, ci, same: {"diff": mean, "ci": ci, "verdict": verdict(mean, ci, seeds, same)}  # noqa: E731
+  one = lambda mean, ci, same: {"diff": mean, "ci": ci, "verdict": verdict(mean, ci, seeds, same, GOAL)}  # noqa: E731
   same = lambda k: bool((sa[:, which == k] == sb[:, which == k]).all())  # noqa: E731
-  bins = [one(q["mean"], q["ci"], same(k)) if q["episodes"] else None for k, q in enumerate(p["bins"])]
+  bins = [
+    {**one(q["mean"], q["ci"], same(k)), "per_seed": q["per_seed"]} if q["episodes"] else None
+    for k, q in enumerate(p["bins"])
+  ]
   for r in bins:  # within one bin, the same outcome on every pair says no more than that
     if r is not None and r["verdict"] == "identical policies":
       r["verdict"] = "identical outcomes"
-  per_seed = [pooled(d[s : s + 1], which, share)["mean"] for s in range(seeds)]
-  return {**one(p["mean"], p["ci"], bool((sa == sb).all())), "by_doors": bins, "per_seed": per_seed}
+  return {**one(p["mean"], p["ci"], bool((sa == sb).all())), "by_doors": bins, "per_seed": p["per_seed"]}
