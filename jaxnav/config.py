@@ -194,18 +194,15 @@ class ArgumentParser(argparse.ArgumentParser):
   def _recipe_value(self, path, key, action, value):
     if isinstance(value, list) and all(isinstance(v, str) for v in value):
       value = ",".join(value)  # lists of names are comma-separated flags
-    if isinstance(action, (argparse._StoreTrueAction, argparse.BooleanOptionalAction)):
+    switch = isinstance(action, (argparse._StoreTrueAction, argparse.BooleanOptionalAction))  # a true/false flag
+    if switch:
       ok = isinstance(value, bool)
     elif action.type in (int, float):
       ok = isinstance(value, (int, float) if action.type is float else int) and not isinstance(value, bool)
     else:
       ok = isinstance(value, str)
     if not ok:
-      kind = (
-        "true/false"
-        if isinstance(action, (argparse._StoreTrueAction, argparse.BooleanOptionalAction))
-        else getattr(action.type, "__name__", "str")
-      )
+      kind = "true/false" if switch else getattr(action.type, "__name__", "str")
       self.error(f"--config {path}: {key} = {value!r} should be {kind}")
     if action.choices is not None and value not in action.choices:
       self.error(f"--config {path}: {key} = {value!r} is not one of {', '.join(map(str, action.choices))}")

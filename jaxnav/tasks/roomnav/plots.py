@@ -127,7 +127,14 @@ def table(summary: dict, names: list, horizons: list, labels: list, bins: list, 
   lines = [
     f"# RoomNav: success on unseen houses ({seeds} seed(s); episodes per seed: {count})",
     "",
-    "± = 95 % half-width over the (seed, episode) pairs; overall = the door bins weighted by their share of houses.",
+    (
+      "± = 95 % Student-t half-width over the seeds' own means (a seed's overall: its door bins weighted by their "
+      "share of houses)"
+      if seeds > 1
+      else "± = 95 % half-width over the episodes of the one seed (the spread between training seeds is not in it); "
+      "overall = the door bins weighted by their share of houses"
+    )
+    + ".",
     "",
     "| policy | " + " | ".join(hs) + " | sub-tasks proposed |",
     "|---" * (len(hs) + 2) + "|",
