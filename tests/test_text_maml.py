@@ -67,3 +67,26 @@ def test_one_seed_intervals_come_from_tasks_and_say_so():
   assert claim["maml > no_adapt"]["verdict"] == "holds (1 seed)"
   assert claim["maml > finetune"]["verdict"] == "identical policies"  # every paired difference is 0
   assert summary["maml"]["a"]["success_ci"] > 0  # over the 6 tasks
+
+
+def test_the_adaptation_claim_is_after_minus_before_within_each_start():
+  """Hand-made curves (3 seeds x 2 tasks x 3 scores): maml gains 0.2, 0.3 and 0.1 from its first score to its
+  last, on the same episodes of its own start; finetune's curve is flat. The claim is after − before per seed, a
+  Student t over the 3 seeds (t(2) = 4.303), not a difference between starts; wider than 5 points and holding 0,
+  it is underpowered, with the seeds the spread needs."""
+  gain = np.array([0.2, 0.3, 0.1])[:, None, None]  # (S, 1, 1)
+  start = np.array([[0.1, 0.5], [0.0, 0.4], [0.3, 0.3]])[..., None]  # (S, tasks, 1): each seed's own start
+  maml = np.concatenate([start, start + gain / 2, start + gain], -1)  # (S, tasks, U + 1)
+  flat = np.repeat(start, 3, -1)
+  results = {s: {m: {"success": flat} for m in METHODS} for s in SCENARIOS}
+  for s in SCENARIOS:
+    results[s]["maml"] = {"success": maml}
+  summary = text_maml.summarise(results, SCENARIOS, ("success",), ("success",))
+  rows = {row["claim"]: row["a"]["success"] for row in summary["adaptation"]}
+  mine = rows["maml: after > before"]
+  assert mine["diff"] == pytest.approx(0.2) and mine["ci"] == pytest.approx(4.302653 * 0.1 / np.sqrt(3), rel=1e-5)
+  # ± 24.8 points holds 0 and is over the 5-point goal: at sd 0.1, t(17) · 0.1 / √18 = 0.0497 takes 18 seeds
+  assert mine["verdict"] == "underpowered (needs 18 seeds)"
+  assert rows["finetune: after > before"]["verdict"] == "identical policies"
+  text = text_maml.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
+  assert "| maml: after > before | a | +20.0 ± 24.8 | underpowered (needs 18 seeds) |" in text

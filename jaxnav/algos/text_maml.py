@@ -24,6 +24,8 @@ from jaxnav.stats import mean_ci, paired, verdict
 
 METHODS = ("no_adapt", "finetune", "maml", "scratch")
 CURVES = ("inner_success", "outer_success", "plain_success")  # train's curves: MAML before/after the inner step, plain
+ADAPTERS = ("maml", "finetune")  # the primary claims: each one's adaptation, after − before, within its own start
+GOAL = 0.05  # a primary claim's 95 % half-width goal: wider and holding 0, the verdict says underpowered
 RIVALS = ("no_adapt", "finetune", "scratch")  # MAML's paired claims, against each
 REPORTED = {  # what the claim against each rival rests on
   "no_adapt": "text-MAML Table 1 / §IV: adapting beats not",
@@ -262,6 +264,10 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
         row[f"{f}_curve"] = [float(x) for x in r[f].mean((0, 1))]
       row["seeds"] = int(r[fields[0]].shape[0])
       summary[method][scenario] = row
+  summary["adaptation"] = [
+    {"claim": f"{method}: after > before", **adaptation_effect(results, method, scenarios, claim_fields)}
+    for method in ADAPTERS
+  ]
   claims = []
   for other in RIVALS:
     row = {"claim": f"maml > {other}", "reported": REPORTED[other]}
@@ -276,6 +282,22 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
     claims.append(row)
   summary["claims"] = claims
   return summary
+
+
+def adaptation_effect(results: dict, method: str, scenarios: tuple, fields: tuple) -> dict:
+  """{scenario: {field: {diff, ci, verdict}}}: the method's score after its last update minus before its first, on
+  the same evaluation episodes from the same start, each seed's mean over its tasks, a Student t over the seeds
+  (over tasks for one seed); "underpowered" where the half-width is over GOAL and holds 0."""
+  out = {}
+  for scenario in scenarios:
+    out[scenario] = {}
+    for f in fields:
+      curve = np.asarray(results[scenario][method][f], float)  # (S, tasks, U + 1)
+      before, after = curve[..., 0], curve[..., -1]
+      mean, half = paired(after, before)
+      same = np.array_equal(after, before)
+      out[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, curve.shape[0], same, GOAL)}
+  return out
 
 
 def percent(x: float, ci: float | None = None, sign: bool = False) -> str:
@@ -308,6 +330,18 @@ def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, ti
   for scenario in scenarios:
     cells = [_cell(summary[m][scenario], fields) for m in METHODS] + ([paper[scenario]] if paper else [])
     lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+  lines += [
+    "",
+    "## Adaptation's own effect: after − before, the same start and episodes (primary; points)",
+    "",
+    "| claim | scenario | " + " | ".join(f"Δ {f}" for f in claim_fields) + " | verdict |",
+    "|---" * (len(claim_fields) + 3) + "|",
+  ]
+  for row in summary.get("adaptation", []):  # summaries written before these claims have none
+    for scenario in scenarios:
+      d = [row[scenario][f] for f in claim_fields]
+      cells = [percent(x["diff"], x["ci"], sign=True) for x in d] + [" / ".join(x["verdict"] for x in d)]
+      lines.append(f"| {row['claim']} | {scenario} | " + " | ".join(cells) + " |")
   lines += [
     "",
     "## MAML against each other method (paired over the same tasks and episodes; points)",
