@@ -80,6 +80,11 @@ def to_host(tree):
   return jax.tree_util.tree_map(gather, tree)
 
 
+def process_index() -> int:
+  """This process's index in the job (0 on one host)."""
+  return jax.process_index()
+
+
 def is_primary() -> bool:
   """Whether this process writes the run's files (process 0 of a multi-host job; always, on one host)."""
   return jax.process_index() == 0

@@ -183,7 +183,7 @@ def main(argv=None) -> int:
     if log is not None:
       log.close()
   if summary is None:
-    print(f"worker process: training done; process 0 writes {out}")
+    print(f"process {devices.process_index()}: training done; process 0 writes {out}")
     return 0
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
   files = (

@@ -153,7 +153,7 @@ def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> 
     meta, want = checkpoint.read_meta(path), resume_meta(task_name, run, name, c)
     have = {k: meta.get(k) for k in want}
     if isinstance(have["config"], dict):  # written before some fields were grouped: compare as grouped now
-      have["config"] = regroup(type(c), c, have["config"])
+      have["config"] = recorded(regroup(type(c), c, have["config"]), want["config"])
     for config in (have["config"], want["config"]):  # the training is the same whatever its scoring
       for k in task.evaluation if isinstance(config, dict) else ():
         config.pop(k, None)
@@ -163,6 +163,18 @@ def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> 
       raise checkpoint.CheckpointError(
         f"{path}: written by a different run (differs in {', '.join(diff)}); it cannot continue this one"
       )
+
+
+def recorded(have: dict, want: dict) -> dict:
+  """An asdict'ed saved config with the fields it has no record of (added after it was written) taken from
+  `want`: what they meant then is resumed_defaults' to say (shuffle_blocks: the saved --devices)."""
+  out = dict(have)
+  for k, v in want.items():
+    if k not in out:
+      out[k] = v
+    elif isinstance(v, dict) and isinstance(out[k], dict):
+      out[k] = recorded(out[k], v)
+  return out
 
 
 def _differences(have: dict, want: dict) -> list:

@@ -129,8 +129,9 @@ def test_ppo_minibatches_shuffle_within_each_block():
 
 
 def test_a_ppo_update_is_the_same_on_one_device_and_on_two():
-  """The minibatch shuffle is a learning setting (--shuffle-blocks), not the device count: one PPO update of the
-  env batch split over both host devices (conftest) gives the parameters it gives on one, to float tolerance."""
+  """Sharding the env batch changes no result: one PPO update (shuffled in 2 blocks, --shuffle-blocks) of the env
+  batch split over both host devices (conftest) gives the parameters it gives on one, to float tolerance. The
+  study passes the trainer no device count (the shuffle is a learning setting), so this is the whole of it."""
   learning = Learning(shuffle_blocks=2, minibatches=2, epochs=1)
   cfg = dataclasses.replace(tiny_config(), envs=8, seeds=1, learning=learning)
   spec = tiny_spec()

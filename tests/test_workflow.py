@@ -21,7 +21,7 @@ from jaxnav.progress import RunLog
 from jaxnav.tasks.keys.config import KeysConfig, Splits
 from jaxnav.tasks.keys.run import train_variant
 from jaxnav.train import main
-from jaxnav.workflow import Job, RunConfig
+from jaxnav.workflow import Job, RunConfig, recorded, resumed_defaults
 
 TINY, FULL = ["--task", "keys", *KEYS_TINY], ["--task", "keys", *KEYS_FULL]
 
@@ -240,3 +240,14 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
   code, err = exit_code(argv + ([] if "--out" in argv else ["--out", str(tmp_path / "never")]), capsys)
   assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err, err
   assert not (tmp_path / "never").exists() and (tmp_path / "busy" / "keep.txt").read_text() == "results"
+
+
+def test_a_run_saved_before_a_setting_existed_resumes_as_it_ran():
+  """A config.json and a checkpoint written before --shuffle-blocks: the resumed run shuffles as the old one did
+  (within each of its --devices' envs), and the checkpoint's config reads as the current one's."""
+  saved = {"task": "objnav", "devices": 2, "lr": 5e-4, "agent": "actor_critic", "out": "runs/old"}
+  defaults = resumed_defaults(saved, {"lr", "agent", "shuffle_blocks", "out"}, owns_agent=True)
+  assert defaults == {"lr": 5e-4, "agent": "a2c", "shuffle_blocks": 2}  # out is run control: a flag may move it
+  old = {"learning": {"lr": 5e-4}, "seeds": 1}
+  now = {"learning": {"lr": 5e-4, "shuffle_blocks": 2}, "seeds": 1}
+  assert recorded(old, now) == now and recorded({**old, "seeds": 2}, now)["seeds"] == 2  # what it records stays

@@ -55,7 +55,7 @@ KEYS_MAML = (
 CASES = {
   ("keys", "none"): (
     "default",
-    KEYS_FULL + ["--tensorboard"],
+    KEYS_FULL + ["--tensorboard", "--devices", "1"],  # one device: tests/test_workflow.py shards against it
     {"unseen_envs": {"gcn", "random", "oracle"}, "embodied": {"gcn", "random", "oracle"}},
   ),
   ("keys", "maml"): ("default", KEYS_MAML, {"maml": {"unseen_target", "unseen_model", "both_unseen"}}),

@@ -1,11 +1,11 @@
 """`python -m jaxnav.bench objnav`: PPO training in env steps/s, jaxnav's trainer vs brax's PPO and PyTorch on MuJoCo C.
 
 Every side trains the objnav actor-critic task with PPO on B envs, T-step rollouts and jaxnav's PPO settings
-(ObjNavConfig().learning): jaxnav's trainer in jitted chunks of updates, with a feed-forward core ("ff", hidden 64)
-and with the objnav study's own LSTM core; the same env stepped with random actions only (what training costs
-beyond the env); brax's own `ppo.train` on BraxObjectNav with a categorical head on brax's MLPs (64, 64), and
-jaxnav's trainer given those very MLPs (network for network); and a PyTorch PPO in cleanrl's shape (ppo.py,
-ppo_atari_lstm.py for the LSTM), a port of jaxnav's network, on MuJoCo C twins of the same tasks, one
+(`Learning()`, a constant learning rate): jaxnav's trainer in jitted chunks of updates, with a feed-forward core
+("ff", hidden 64) and with the objnav study's own LSTM core; the same env stepped with random actions only (what
+training costs beyond the env); brax's own `ppo.train` on BraxObjectNav with a categorical head on brax's MLPs
+(64, 64), and jaxnav's trainer given those very MLPs (network for network); and a PyTorch PPO in cleanrl's shape
+(ppo.py, ppo_atari_lstm.py for the LSTM), a port of jaxnav's network, on MuJoCo C twins of the same tasks, one
 single-threaded process per core each training its own agent.
 """
 

@@ -250,6 +250,7 @@ def start_config(cfg) -> ObjNavConfig:
   return dataclasses.replace(
     ObjNavConfig(),
     algo=("ppo",),
+    agent=("plain",),  # as the start's checkpoints record it (the starts name their networks themselves)
     learning=Learning(),  # PPO's own settings, not the main job's annealed schedule
     seeds=cfg.maml.seeds if hasattr(cfg, "maml") else cfg.seeds,
     envs=cfg.start_envs,
