@@ -105,7 +105,7 @@ def parse(argv):
       default = actions[k].default
       if not isinstance(v, (str, type(None)) if default is None else type(default)):  # None: optional, e.g. --spec
         fail(f"--resume {resume}: its config.json was written by another version of jaxnav ({k} = {v!r})")
-    p.set_defaults(**saved)
+    p.set_defaults(**saved, devices=resumed.get("devices", 0))  # resumed on the devices it ran on, unless told
   args = p.parse_args(argv)
   if resume:
     changed = [k for k, v in saved.items() if getattr(args, k) != v and k not in task.evaluation]

@@ -41,9 +41,10 @@ def tiny_config(**kw) -> ObjNavConfig:
   )
 
 
-KEYS_TINY = (
-  "--models 2 --inits 2 --train-episodes 60 --eval-episodes 8 --houses 16 --log-every 5 --checkpoint-every 10".split()
-)
+KEYS_TINY = (  # on one device: tests/test_workflow.py shards against it and compares resumed runs bit for bit
+  "--models 2 --inits 2 --train-episodes 60 --eval-episodes 8 --houses 16 --log-every 5 --checkpoint-every 10 "
+  "--devices 1"
+).split()
 KEYS_FULL = KEYS_TINY + ["--pretrain-steps", "100", "--embodied-episodes", "2"]  # both variants, the robot too
 KEYS_MAML = (
   "--seeds 2 --iterations 4 --meta-batch 2 --trajectories 4 --houses 4 --train-models 2 --unseen-models 2 "
@@ -55,7 +56,7 @@ KEYS_MAML = (
 CASES = {
   ("keys", "none"): (
     "default",
-    KEYS_FULL + ["--tensorboard", "--devices", "1"],  # one device: tests/test_workflow.py shards against it
+    KEYS_FULL + ["--tensorboard"],
     {"unseen_envs": {"gcn", "random", "oracle"}, "embodied": {"gcn", "random", "oracle"}},
   ),
   ("keys", "maml"): ("default", KEYS_MAML, {"maml": {"unseen_target", "unseen_model", "both_unseen"}}),

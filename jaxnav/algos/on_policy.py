@@ -51,7 +51,8 @@ class Learning:
 def minibatch_error(L: Learning, envs: int) -> str | None:
   """PPO's minibatches take an equal share of every shuffle block: one line unless they cut `envs` evenly."""
   if envs % (L.minibatches * L.shuffle_blocks):
-    return f"--minibatches {L.minibatches} x --shuffle-blocks {L.shuffle_blocks} does not divide --envs {envs}"
+    blocks = f" x --shuffle-blocks {L.shuffle_blocks}" if L.shuffle_blocks > 1 else ""
+    return f"--minibatches {L.minibatches}{blocks} does not divide --envs {envs}"
   return None
 
 
