@@ -316,6 +316,28 @@ def _cell(r: dict, fields: dict) -> str:
   return " / ".join(parts)
 
 
+def claim_rows(title: str, rows: list, scenarios: tuple, claim_fields: tuple, source: bool = False) -> list:
+  """A table section's lines: each claim's paired difference in every claim field, per scenario, with its
+  verdicts (and, with `source`, what the claim rests on)."""
+  lines = [
+    "",
+    f"## {title}",
+    "",
+    "| claim | scenario | "
+    + " | ".join(f"Δ {f}" for f in claim_fields)
+    + " | verdict |"
+    + (" source |" if source else ""),
+    "|---" * (len(claim_fields) + 3 + source) + "|",
+  ]
+  for row in rows:
+    for scenario in scenarios:
+      d = [row[scenario][f] for f in claim_fields]
+      cells = [percent(x["diff"], x["ci"], sign=True) for x in d] + [" / ".join(x["verdict"] for x in d)]
+      cells += [row["reported"]] if source else []
+      lines.append(f"| {row['claim']} | {scenario} | " + " | ".join(cells) + " |")
+  return lines
+
+
 def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, title: str, paper: dict | None = None):
   """Markdown: each field after adaptation per scenario and method (fields {name: unit}; "%" in points), the
   paper's figures beside where given ({"name": ..., scenario: ...}), then MAML's paired claims and verdicts."""
@@ -330,31 +352,17 @@ def table(summary: dict, scenarios: tuple, fields: dict, claim_fields: tuple, ti
   for scenario in scenarios:
     cells = [_cell(summary[m][scenario], fields) for m in METHODS] + ([paper[scenario]] if paper else [])
     lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
-  lines += [
-    "",
-    "## Adaptation's own effect: after − before, the same start and episodes (primary; points)",
-    "",
-    "| claim | scenario | " + " | ".join(f"Δ {f}" for f in claim_fields) + " | verdict |",
-    "|---" * (len(claim_fields) + 3) + "|",
-  ]
-  for row in summary.get("adaptation", []):  # summaries written before these claims have none
-    for scenario in scenarios:
-      d = [row[scenario][f] for f in claim_fields]
-      cells = [percent(x["diff"], x["ci"], sign=True) for x in d] + [" / ".join(x["verdict"] for x in d)]
-      lines.append(f"| {row['claim']} | {scenario} | " + " | ".join(cells) + " |")
-  lines += [
-    "",
-    "## MAML against each other method (paired over the same tasks and episodes; points)",
-    "",
-    "| claim | scenario | " + " | ".join(f"Δ {f}" for f in claim_fields) + " | verdict | source |",
-    "|---" * (len(claim_fields) + 4) + "|",
-  ]
-  for row in summary["claims"]:
-    for scenario in scenarios:
-      d = [row[scenario][f] for f in claim_fields]
-      cells = [percent(x["diff"], x["ci"], sign=True) for x in d] + [
-        " / ".join(x["verdict"] for x in d),
-        row["reported"],
-      ]
-      lines.append(f"| {row['claim']} | {scenario} | " + " | ".join(cells) + " |")
+  lines += claim_rows(
+    "Adaptation's own effect: after − before, the same start and episodes (primary; points)",
+    summary.get("adaptation", []),  # summaries written before these claims have none
+    scenarios,
+    claim_fields,
+  )
+  lines += claim_rows(
+    "MAML against each other method (paired over the same tasks and episodes; points)",
+    summary["claims"],
+    scenarios,
+    claim_fields,
+    source=True,
+  )
   return "\n".join(lines) + "\n"
