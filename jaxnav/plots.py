@@ -48,19 +48,20 @@ def curves_plot(
   plt.close(fig)
 
 
-def maml_adaptation(results: dict, scenarios, path, title: str, field: str = "success") -> None:
+def maml_adaptation(results: dict, scenarios, path, title: str, field: str = "success", every: int = 1) -> None:
   """text-MAML Fig. 5: `field` during adaptation to new tasks per scenario and method (results {scenario:
-  {method: {field: (seeds, tasks, U + 1)}}}), mean over seeds × tasks with the band of the seeds' means."""
+  {method: {field: (seeds, tasks, P)}}}, scored every `every` updates), mean over seeds × tasks with the band of
+  the seeds' means."""
   methods = [m for m in results[scenarios[0]] if m != "tasks"]
   fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 4), sharey=True)
   for ax, scenario in zip(np.atleast_1d(axes), scenarios):
     for method in methods:
       per_seed = np.asarray(results[scenario][method][field], float).mean(1)  # (seeds, U + 1)
-      x = np.arange(per_seed.shape[-1])
+      x = every * np.arange(per_seed.shape[-1])
       ax.plot(x, per_seed.mean(0), marker="o", label=method)
       ax.fill_between(x, per_seed.min(0), per_seed.max(0), alpha=0.2)
     ax.set_title(scenario)
-    ax.set_xlabel("adaptation updates (scored before each and after the last)")
+    ax.set_xlabel("adaptation updates")
     ax.grid(alpha=0.3)
   np.atleast_1d(axes)[0].set_ylabel(field)
   np.atleast_1d(axes)[0].legend(loc="best")

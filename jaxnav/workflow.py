@@ -64,6 +64,10 @@ def resumed_defaults(resumed: dict, flags: set, owns_agent: bool) -> dict:
     saved["agent"] = "a2c"  # objnav runs made before the graph agents named their one network "actor_critic"
   if "shuffle_blocks" in flags and "shuffle_blocks" not in resumed:
     saved["shuffle_blocks"] = resumed.get("devices", 1)  # before the flag, PPO shuffled within each device's envs
+  if "start_from" in flags and "start_from" not in resumed:
+    saved["start_from"] = ""  # meta-learners made before the flag started fresh or from --start-steps
+  if "start_anneal" in flags and "start_anneal" not in resumed:
+    saved["start_anneal"] = False  # before the flag, a meta-learner's PPO start kept its learning rate
   return saved
 
 

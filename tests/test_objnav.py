@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from tiny import CASES, tiny_config, tiny_spec
 
-from jaxnav import checkpoint, load_policy
+from jaxnav import checkpoint, load_policy, stats
 from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos.on_policy import Learning, block_minibatches
 from jaxnav.envs.objnav import ACTIONS, DONE
@@ -392,6 +392,24 @@ def test_the_primary_test_is_the_sampled_policy_on_the_papers_split():
   ]
   assert row["unseen_scenes"]["success"]["verdict"].startswith("underpowered (needs ")
   assert not row["seen_scenes"]["success"]["verdict"].startswith("underpowered")
+
+
+def test_the_adaptation_against_itself_frozen_has_the_tighter_goal():
+  """savn against its own θ₀ with the inner steps off, paired over 3 seeds, mean difference 0 and a 95 % half-width
+  of 5.5 points: "underpowered" under that claim's 5-point goal, while the same numbers between two separately
+  trained runs (the 6-point goal) are "within noise"."""
+  # per-seed mean differences −a, 0, +a: sd a, half-width t(2)·a/√3 = 0.055
+  d = np.array([-1.0, 0.0, 1.0]) * 0.055 * np.sqrt(3) / stats.t975(2)
+  worse = np.zeros((3, 50))
+  better = worse + d[:, None]
+  run = lambda x: {"success": x, "spl": x, "steps": np.ones((3, 50), int)}  # noqa: E731
+  sampled = {"savn_frozen_sampled": run(worse), "savn_sampled": run(better), "a2c_sampled": run(worse)}
+  outcomes = {s: sampled for s in SPLITS}
+  outcomes = {s: {**o, **{k.removesuffix("_sampled"): v for k, v in o.items()}} for s, o in outcomes.items()}
+  rows = {(r["claim"], r["policy"]): r["unseen_scenes"]["success"] for r in compare.claims(outcomes)}
+  frozen, apart = rows["savn_sampled > savn_frozen_sampled", "sampled"], rows["savn_sampled > a2c_sampled", "sampled"]
+  assert abs(frozen["ci"] - 0.055) < 1e-9 and frozen["goal"] == compare.ADAPTATION_GOAL
+  assert frozen["verdict"].startswith("underpowered (needs ") and apart["verdict"] == "within noise"
 
 
 def test_a_failed_pilot_gate_stops_the_comparison(tiny_spec_file, tmp_path, capsys):

@@ -1,6 +1,8 @@
 """text-MAML in the MJX houses: tests/test_cli.py's tiny run (from a PPO start, success on sight) adapts every
 method from its own start; a network without Done; bad settings exit 2 with one line."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,8 +55,15 @@ def test_run_adapts_every_method_from_its_own_start(trained):
         np.testing.assert_array_equal(no_adapt[..., 0], finetune[..., 0])
         np.testing.assert_array_equal(no_adapt, np.broadcast_to(no_adapt[..., :1], no_adapt.shape))
       assert curves[f"{setting}.{scenario}.maml.success"].shape == (1, 2, 3)  # (seeds, tasks, updates 2 + 1)
+      assert curves[f"{setting}.{scenario}.maml.validation_success"].shape == (1, 2, 3)  # where it stops
     assert (out / f"adaptation_{setting}.png").stat().st_size > 10_000
   assert (out / "start_curves.npz").exists()
+  # α chosen on validation for finetune and maml, each seed's own; the episodes adaptation changed, per method
+  summary = json.loads((out / "summary.json").read_text())[setting]
+  for method in ("finetune", "maml"):
+    assert summary["adapt_lr"][method]["chosen"][0] in (0.01, 0.1)
+  assert summary["no_adapt"]["unseen_target"]["changed"] == 0.0  # α = 0: the same actions
+  assert 0 <= summary["maml"]["unseen_target"]["stop_point"] <= 2
 
 
 @pytest.mark.parametrize(
@@ -69,6 +78,9 @@ def test_run_adapts_every_method_from_its_own_start(trained):
     (["--success", "sight"], "--success 'sight'"),
     (["--pilot-gate", "0.3"], "needs --start-steps"),
     (["--min-moves", "500", "--houses", "2"], "whose task needs a search"),
+    (["--hidden", "32"], "--start-from objnav_ppo: its network has --hidden 64; run with those flags"),
+    (["--adapt-lrs", "0.1,x"], "--adapt-lrs takes numbers"),
+    (["--adapt-updates", "10", "--score-every", "3"], "--score-every 3 does not divide --adapt-updates 10"),
   ],
 )
 def test_maml_bad_settings_exit_2(argv, message, capsys, tmp_path):

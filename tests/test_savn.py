@@ -157,7 +157,7 @@ def test_changed_actions_needs_a_step_that_moves_the_greedy_action(tiny_savn):
 def test_savn_meta_trains_from_a_ppo_start_and_reports_its_adaptation(trained):
   """tests/test_cli.py's tiny SAVN run (--start-steps): the plain network's PPO start trained first (its curves
   and timing), and each split's adapting scores carry the inner steps per episode and the share of episodes whose
-  greedy actions adaptation changed, also in table.md."""
+  greedy actions adaptation changed, also in table.md; and the same θ₀ frozen, its claim."""
   import json
 
   _, out = trained("objnav", "savn")
@@ -169,6 +169,10 @@ def test_savn_meta_trains_from_a_ppo_start_and_reports_its_adaptation(trained):
     assert 0 <= score["inner_steps"] <= 4 and 0 <= score["changed"] <= 1
   assert "inner_steps" not in summary["random"]["unseen_scenes"]
   assert "Adaptation while navigating" in (out / "table.md").read_text()
+  # the same θ₀ played with its inner steps off, over the same episodes: the adaptation's own effect, paired
+  assert "inner_steps" not in summary["savn_frozen"]["unseen_scenes"]
+  claim = {(r["claim"], r["policy"]): r for r in summary["claims"]}["savn_sampled > savn_frozen_sampled", "sampled"]
+  assert claim["split"] == "unseen_scenes" and claim["unseen_scenes"]["success"]["goal"] == 0.05
 
 
 @pytest.mark.parametrize(
@@ -182,6 +186,9 @@ def test_savn_meta_trains_from_a_ppo_start_and_reports_its_adaptation(trained):
     (["--episodes", "0"], "--episodes must be at least 1"),
     (["--pilot-gate", "0.3"], "--pilot-gate gates the plain network's PPO start: it needs --start-steps > 0"),
     (["--start-steps", "100", "--start-envs", "6"], "--minibatches 4 does not divide --envs 6"),
+    (["--agent", "a2c,gcn_input"], "--agent gcn_input needs --start-steps > 0 (its own PPO start) or --start-from"),
+    (["--target", "word"], "--start-from objnav_ppo: its network has --target cosine; run with those flags"),
+    (["--start-from", "/nonexistent/run"], "/nonexistent/run"),
   ],
 )
 def test_savn_bad_settings_exit_2(argv, message, capsys, tmp_path):

@@ -90,3 +90,31 @@ def test_the_adaptation_claim_is_after_minus_before_within_each_start():
   assert rows["finetune: after > before"]["verdict"] == "identical policies"
   text = text_maml.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
   assert "| maml: after > before | a | +20.0 ± 24.8 | underpowered (needs 18 seeds) |" in text
+
+
+def test_algorithm_2_stops_where_its_validation_score_is_best():
+  """Scored every 2 of 4 updates (3 points) with a validation score beside the test one: the curves have 3 points,
+  the first the start's; `final` takes each (seed, task)'s test value at the first point of best validation
+  success, not the last one nor the test's own best, and the claims use it."""
+  loss, sample, score = quadratic_pieces()
+  tm = Settings(adapt_updates=4, score_every=2)
+  task = jnp.asarray([2, 0], jnp.int32)
+  far = lambda p, key, task: {"success": -jnp.abs(p - 1.0).sum()}  # noqa: E731  best near θ = (1, 1)
+  curve = text_maml.adapt_and_score(tm, loss, sample, score, jax.random.key(0), jnp.zeros(2), 0.25, task, far)
+  p, expected = np.zeros(2), []
+  for _ in range(5):
+    expected.append(-np.abs(p - [2, 0]).sum())
+    p = p - 0.25 * 2 * (p - [2, 0])
+  np.testing.assert_allclose(curve["success"], expected[::2], rtol=1e-6)  # -2, -0.5, -0.125
+  assert curve["validation_success"].shape == (3,)
+  # hand-made: validation best at point 1 for task 0 (tied with point 2: the first), at point 0 for task 1
+  test = np.array([[[0.1, 0.4, 0.9], [0.5, 0.2, 0.8]]])  # (S 1, tasks 2, P 3)
+  validation = np.array([[[0.0, 0.6, 0.6], [0.7, 0.1, 0.3]]])
+  stopped = text_maml.final({"success": test, "validation_success": validation}, "success")
+  np.testing.assert_array_equal(stopped, [[0.4, 0.5]])
+  np.testing.assert_array_equal(text_maml.final({"success": test}, "success"), [[0.9, 0.8]])
+  results = {s: {m: {"success": test, "validation_success": validation} for m in METHODS} for s in SCENARIOS}
+  summary = text_maml.summarise(results, SCENARIOS, ("success",), ("success",))
+  assert summary["maml"]["a"]["success"] == pytest.approx(0.45) and summary["maml"]["a"]["stop_point"] == 0.5
+  effect = {row["claim"]: row["a"]["success"] for row in summary["adaptation"]}["maml: after > before"]
+  assert effect["diff"] == pytest.approx((0.4 - 0.1 + 0.5 - 0.5) / 2)

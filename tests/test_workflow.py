@@ -244,10 +244,14 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
 
 def test_a_run_saved_before_a_setting_existed_resumes_as_it_ran():
   """A config.json and a checkpoint written before --shuffle-blocks: the resumed run shuffles as the old one did
-  (within each of its --devices' envs), and the checkpoint's config reads as the current one's."""
+  (within each of its --devices' envs), and the checkpoint's config reads as the current one's; the same for the
+  meta-learners' starts."""
   saved = {"task": "objnav", "devices": 2, "lr": 5e-4, "agent": "actor_critic", "out": "runs/old"}
   defaults = resumed_defaults(saved, {"lr", "agent", "shuffle_blocks", "out"}, owns_agent=True)
   assert defaults == {"lr": 5e-4, "agent": "a2c", "shuffle_blocks": 2}  # out is run control: a flag may move it
+  # a meta-learner made before --start-from and --start-anneal started fresh (or from its own constant-lr PPO)
+  meta = resumed_defaults({"task": "objnav", "meta": "savn"}, {"start_from", "start_anneal"}, owns_agent=True)
+  assert meta == {"start_from": "", "start_anneal": False}
   old = {"learning": {"lr": 5e-4}, "seeds": 1}
   now = {"learning": {"lr": 5e-4, "shuffle_blocks": 2}, "seeds": 1}
   assert recorded(old, now) == now and recorded({**old, "seeds": 2}, now)["seeds"] == 2  # what it records stays

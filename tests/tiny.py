@@ -76,7 +76,7 @@ CASES = {
     "tiny",
     "--iterations 2 --meta-batch 2 --trajectories 2 --houses 4 --eval-tasks 2 --task-episodes 2 --adapt-updates 2 "
     "--train-horizon 12 --hidden 8 --log-every 1 --first-order --start-steps 80 --start-envs 4 --pool 8 "
-    "--success auto".split(),
+    "--success auto --adapt-lrs 0.01,0.1 --adapt-stop validation".split(),
     {"auto": {"maml", "no_adapt", "claims"}, "run": {"start_plain", "auto"}},
   ),
   ("roomnav", "none"): (

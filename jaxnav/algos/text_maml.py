@@ -53,7 +53,8 @@ class Settings:
   outer_lr: float = option(1e-3, "beta: outer Adam learning rate (also the plain agent's)")
   learn_inner_lr: bool = option(False, "meta-learn alpha per parameter array (distil-adapt's α per parameter set)")
   first_order: bool = option(False, "first-order MAML (no second derivatives)")
-  adapt_updates: int = option(10, "Algorithm 2 updates per test task", min=0)
+  adapt_updates: int = option(10, "Algorithm 2 updates per test task (with a validation score: the cap)", min=0)
+  score_every: int = option(1, "Algorithm 2's updates between two scores of the policy", min=1)
   eval_tasks: int = option(8, "test tasks per scenario (objnav: also the validation tasks of its grid)", min=1)
   task_episodes: int = option(
     100, "evaluation episodes per test task, scored before each adaptation update and after the last", min=1
@@ -63,6 +64,13 @@ class Settings:
   def episodes_per_update(self) -> int:
     """Episodes one outer update consumes: K per inner step and K for the outer loss, per task."""
     return self.meta_batch * self.trajectories * (self.inner_steps + 1)
+
+
+def settings_error(tm: Settings) -> str | None:
+  """The first impossible combination of Settings, as one line (None: none)."""
+  if tm.adapt_updates % tm.score_every:
+    return f"--score-every {tm.score_every} does not divide --adapt-updates {tm.adapt_updates}"
+  return None
 
 
 def model_stack(spec: SceneSpec, first: int, n: int, unseen_first: int, unseen_n: int, support: str) -> np.ndarray:
@@ -106,14 +114,16 @@ def test_tasks(key, hosts, sets: dict, n: int) -> jax.Array:
   return jnp.concatenate(draws)
 
 
-def method_starts(plain, meta: dict, scratch, inner_lr: float):
+def method_starts(plain, meta: dict, scratch, inner_lr, maml_lr=None):
   """Every method's (parameters, α) for Algorithm 2, stacked on a leading axis in METHODS' order: no_adapt is the
-  plain agent with α = 0, finetune the plain agent, maml the meta-trained {"params", "lr"}, scratch a blank net."""
+  plain agent with α = 0, finetune the plain agent and scratch a blank net with α = inner_lr, maml the meta-trained
+  {"params", "lr"} (or α = maml_lr, where it was chosen on validation); the α's may be traced."""
   base_lr = maml.inner_lr(plain, inner_lr, per="leaf")
+  meta_lr = meta["lr"] if maml_lr is None else maml.inner_lr(meta["params"], maml_lr, per="leaf")
   starts = {
     "no_adapt": (plain, jax.tree_util.tree_map(jnp.zeros_like, base_lr)),
     "finetune": (plain, base_lr),
-    "maml": (meta["params"], meta["lr"]),
+    "maml": (meta["params"], meta_lr),
     "scratch": (scratch, base_lr),
   }
   return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[starts[m] for m in METHODS])
@@ -204,24 +214,47 @@ def train(tm: Settings, loss, sample, opt, weights, meta, plain, meta_keys, plai
 # --- Algorithm 2: adaptation to a new task, and the test of every method
 
 
-def adapt_and_score(tm: Settings, loss, sample, score, key, params, lr, task) -> dict:
+def adapt_and_score(tm: Settings, loss, sample, score, key, params, lr, task, validation=None) -> dict:
   """Algorithm 2 on one task: `adapt_updates` SGD steps (α = lr) of K fresh episodes each; the policy scored on
-  the same evaluation episodes before each step and after the last: {field: (U + 1,)}."""
+  the same evaluation episodes before the first step and after every `score_every`: {field: (P,)}, P = U / every
+  + 1 points. With a `validation` score (its own episodes of the task), also {"validation_<field>": (P,)}: where
+  that stops improving is where Algorithm 2 stops (final)."""
   k_adapt, k_eval = jax.random.split(key)
-  updates = tm.adapt_updates
-  keys = jnp.concatenate([jax.random.split(k_adapt, updates), k_adapt[None]])  # the last one is never used
+  updates, every = tm.adapt_updates, tm.score_every
+  points = updates // every + 1
+  # the last point's keys are never used (no steps after the last score)
+  keys = jnp.concatenate([jax.random.split(k_adapt, updates), jnp.broadcast_to(k_adapt, (every,))])
 
-  def step(p, xs):
-    u, k = xs
+  def scores(p):
     now = score(p, k_eval, task)
-    # One scan of U + 1 scores, the last without a step after it, traces `score` once, not twice. u is the scan's
-    # counter, never batched, so under a vmap this stays a branch.
-    p = jax.lax.cond(
-      u < updates, lambda p: maml.sgd_step(loss, p, lr, sample(k, task, tm.trajectories))[0], lambda p: p, p
-    )
-    return p, now
+    if validation is not None:
+      now = {**now, **{f"validation_{f}": v for f, v in validation(p, k_eval, task).items()}}
+    return now
 
-  return jax.lax.scan(step, params, (jnp.arange(updates + 1), keys))[1]
+  def step(p, k):
+    return maml.sgd_step(loss, p, lr, sample(k, task, tm.trajectories))[0]
+
+  def steps(p, ks):  # one step as it always was; several, a scan
+    return step(p, ks[0]) if every == 1 else jax.lax.scan(lambda p, k: (step(p, k), None), p, ks)[0]
+
+  def point(p, xs):
+    i, ks = xs
+    now = scores(p)
+    # One scan of P scores, the last without steps after it, traces `score` once, not twice. i is the scan's
+    # counter, never batched, so under a vmap this stays a branch.
+    return jax.lax.cond(i < points - 1, steps, lambda p, ks: p, p, ks), now
+
+  return jax.lax.scan(point, params, (jnp.arange(points), keys.reshape((points, every) + keys.shape[1:])))[1]
+
+
+def final(curve: dict, field: str) -> np.ndarray:
+  """(...) a field after Algorithm 2 from its curves {field: (..., P)}: at the last point, or, where a validation
+  score was kept, at the first point with the best validation success (early stopping on validation)."""
+  values = np.asarray(curve[field], float)
+  if "validation_success" not in curve:
+    return values[..., -1]
+  stop = np.argmax(np.asarray(curve["validation_success"], float), -1)
+  return np.take_along_axis(values, stop[..., None], -1)[..., 0]
 
 
 def adapt_tasks(adapt, params, lr, tasks, key) -> dict:
@@ -237,6 +270,15 @@ def evaluate(tm: Settings, adapt, starts, sets: dict, hosts, key_tasks, key_adap
   tasks = test_tasks(key_tasks, hosts, sets, tm.eval_tasks)
   scores = jax.vmap(lambda p, lr: adapt_tasks(adapt, p, lr, tasks, key_adapt))(*starts)  # (methods, S · tasks, ..)
   return by_scenario(scores, tasks, tuple(sets), tm.eval_tasks)
+
+
+def validation_curves(tm: Settings, adapt, params, lrs, weights, key) -> jax.Array:
+  """(A, P) Algorithm 2's mean success curve from `params` with each α of `lrs` (A,), on new tasks drawn from
+  `weights` (validate's, the same tasks and episodes for every α): where α is chosen on validation."""
+  k_tasks, k_adapt = jax.random.split(key)
+  tasks = sample_tasks(k_tasks, weights, tm.eval_tasks)
+  per_lr = lambda a: adapt_tasks(adapt, params, maml.inner_lr(params, a, per="leaf"), tasks, k_adapt)  # noqa: E731
+  return jax.vmap(lambda a: per_lr(a)["success"].mean(0))(lrs)
 
 
 def validate(tm: Settings, adapt, meta, weights, key):
@@ -256,13 +298,16 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
   summary = {m: {} for m in METHODS}
   for scenario in scenarios:
     for method in METHODS:
-      r = {f: np.asarray(results[scenario][method][f], float) for f in fields}  # (S, tasks, U + 1)
+      curve = results[scenario][method]
+      r = {f: np.asarray(curve[f], float) for f in fields}  # (S, tasks, P)
       row = {}
       for f in fields:
-        row[f], row[f"{f}_ci"] = mean_ci(r[f][..., -1])
+        row[f], row[f"{f}_ci"] = mean_ci(final(curve, f))
         row[f"{f}_after_one_update"] = float(r[f][..., min(1, r[f].shape[-1] - 1)].mean())
         row[f"{f}_curve"] = [float(x) for x in r[f].mean((0, 1))]
       row["seeds"] = int(r[fields[0]].shape[0])
+      if "validation_success" in curve:  # where Algorithm 2 stopped: the mean point index (0: before any update)
+        row["stop_point"] = float(np.argmax(np.asarray(curve["validation_success"]), -1).mean())
       summary[method][scenario] = row
   summary["adaptation"] = [
     {"claim": f"{method}: after > before", **adaptation_effect(results, method, scenarios, claim_fields)}
@@ -274,8 +319,7 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
     for scenario in scenarios:
       row[scenario] = {}
       for f in claim_fields:
-        a = np.asarray(results[scenario]["maml"][f], float)[..., -1]
-        b = np.asarray(results[scenario][other][f], float)[..., -1]
+        a, b = final(results[scenario]["maml"], f), final(results[scenario][other], f)
         mean, half = paired(a, b)
         same = np.array_equal(a, b)
         row[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, a.shape[0], same)}
@@ -285,18 +329,18 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
 
 
 def adaptation_effect(results: dict, method: str, scenarios: tuple, fields: tuple) -> dict:
-  """{scenario: {field: {diff, ci, verdict}}}: the method's score after its last update minus before its first, on
-  the same evaluation episodes from the same start, each seed's mean over its tasks, a Student t over the seeds
-  (over tasks for one seed); "underpowered" where the half-width is over GOAL and holds 0."""
+  """{scenario: {field: {diff, ci, verdict}}}: the method's score after Algorithm 2 (final) minus before its first
+  update, on the same evaluation episodes from the same start, each seed's mean over its tasks, a Student t over the
+  seeds (over tasks for one seed); "underpowered" where the half-width is over GOAL and holds 0."""
   out = {}
   for scenario in scenarios:
     out[scenario] = {}
     for f in fields:
-      curve = np.asarray(results[scenario][method][f], float)  # (S, tasks, U + 1)
-      before, after = curve[..., 0], curve[..., -1]
+      curve = results[scenario][method]
+      before, after = np.asarray(curve[f], float)[..., 0], final(curve, f)  # (S, tasks)
       mean, half = paired(after, before)
       same = np.array_equal(after, before)
-      out[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, curve.shape[0], same, GOAL)}
+      out[scenario][f] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, after.shape[0], same, GOAL)}
   return out
 
 

@@ -7,6 +7,8 @@ from jaxnav.splits import SPLITS
 from jaxnav.stats import paired, seeds_needed, verdict
 from jaxnav.tasks.objnav.trainer import run_name
 
+FROZEN = "_frozen"  # an adapting run played from its meta-trained θ₀ with its inner steps off
+
 # (paper, better, worse, the split the paper makes the claim on, what the paper reports): pre-registered, each
 # claim's primary test is greedy success on that split, paired over the same episodes and seeds (Student t over the
 # seeds' mean differences, 95 %); the other splits are reported beside it. distil-adapt's numbers survive for
@@ -40,8 +42,19 @@ CLAIMS = [
     "text: the test-time gradients add to the graph critic, most on L≥5 (33.68 vs SAVN's 28.70)",
   ),
   ("SAVN", "savn", "a2c", "unseen_scenes", "SAVN Table 1 / distil-adapt text: adapting above the same network"),
+  # the adaptation's own effect: one meta-trained θ₀ and φ played over the same episodes with its inner steps and
+  # with them switched off (FROZEN), so the spread between training seeds cancels in each seed's difference
+  ("SAVN", "savn", "savn" + FROZEN, "unseen_scenes", "SAVN §4: the inner steps themselves improve navigation"),
+  (
+    "distil-adapt",
+    "gtn_critic_savn",
+    "gtn_critic_savn" + FROZEN,
+    "unseen_scenes",
+    "text: the test-time gradients help the full method (the same θ₀, inner steps on against off)",
+  ),
 ]
 HALF_WIDTH_GOAL = 0.06  # a primary claim's pre-registered 95 % half-width (points of success): wider is underpowered
+ADAPTATION_GOAL = 0.05  # the same for the adaptation's own effect (within one meta-trained θ₀)
 # The primary measure's policy: actions sampled from π, as SAVN's agents act at test time (and as PPO trained it);
 # its argmax (greedy) is reported beside. On validation the sampled policy's seeds spread half as much
 # (eval/objnav/learner_pilot/: sd 3.4 against 6.2 points over 6 seeds).
@@ -82,8 +95,9 @@ def claims(outcomes: dict, algo: str = "a2c", unseen_targets: bool = True) -> li
   """The claims whose two agents were run under `algo`, for the policy sampled from π (the primary measure) and
   its argmax: outcomes {split: {run: {"success", "spl", "steps": (S, E)}}} (sampled runs named `<run>_sampled`)
   -> [{paper, claim, policy, primary split (the paper's own), reported, split: {metric: {diff, ci, verdict}}}]. A
-  primary test (PRIMARY_POLICY, the claim's split, success) wider than HALF_WIDTH_GOAL is "underpowered" with the
-  seeds it would need. `unseen_targets` False: no claim is tested there (held-out targets' inputs never trained)."""
+  primary test (PRIMARY_POLICY, the claim's split, success) wider than its goal (HALF_WIDTH_GOAL; ADAPTATION_GOAL
+  for an adapting run against itself FROZEN) is "underpowered" with the seeds it would need. `unseen_targets`
+  False: no claim is tested there (held-out targets' inputs never trained)."""
   out, splits = [], [s for s in SPLITS if s in outcomes and (unseen_targets or s != "unseen_targets")]
   for policy in (PRIMARY_POLICY, "greedy"):
     suffix = "_sampled" if policy == "sampled" else ""
@@ -92,6 +106,7 @@ def claims(outcomes: dict, algo: str = "a2c", unseen_targets: bool = True) -> li
       if not splits or not all(a in outcomes[splits[0]] for a in (better, worse)):
         continue
       row = {"paper": paper, "claim": f"{better} > {worse}", "policy": policy, "split": claimed, "reported": reported}
+      goal = ADAPTATION_GOAL if worse.removesuffix(suffix).endswith(FROZEN) else HALF_WIDTH_GOAL
       for split in splits:
         a, b = outcomes[split][better], outcomes[split][worse]
         row[split] = {}
@@ -100,9 +115,13 @@ def claims(outcomes: dict, algo: str = "a2c", unseen_targets: bool = True) -> li
           mean, half = paired(a[metric], b[metric])
           seeds = a[metric].shape[0]
           primary = (policy, split, metric) == (PRIMARY_POLICY, claimed, "success")
-          goal = HALF_WIDTH_GOAL if primary else None
-          row[split][metric] = {"diff": mean, "ci": half, "verdict": verdict(mean, half, seeds, same, goal)}
-          row[split][metric]["seeds_for_goal"] = seeds_needed(half, seeds, HALF_WIDTH_GOAL)
+          row[split][metric] = {
+            "diff": mean,
+            "ci": half,
+            "verdict": verdict(mean, half, seeds, same, goal if primary else None),
+            "seeds_for_goal": seeds_needed(half, seeds, goal),
+            "goal": goal,
+          }
       out.append(row)
   return out
 
@@ -118,10 +137,11 @@ def claims_table(rows: list[dict]) -> str:
     "",
     f"Each claim's primary test (pre-registered): the {PRIMARY_POLICY} policy's success on the split the paper makes "
     "it on (**bold**); "
-    f"wider than ± {100 * HALF_WIDTH_GOAL:.0f} points there it is underpowered.",
+    f"wider than ± {100 * HALF_WIDTH_GOAL:.0f} points there (± {100 * ADAPTATION_GOAL:.0f} for an adapting run "
+    f"against itself with its inner steps off, `{FROZEN[1:]}`) it is underpowered.",
     "",
-    f"| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | seeds for ± {100 * HALF_WIDTH_GOAL:.0f} "
-    "(success) | the paper |",
+    "| paper | claim | split | Δ success | Δ SPL | verdict (success / SPL) | seeds for its goal (success) "
+    "| the paper |",
     "|---|---|---|---|---|---|---|---|",
   ]
   for r in rows:

@@ -6,6 +6,7 @@ from functools import partial
 import jax
 import numpy as np
 
+from jaxnav.algos import text_maml
 from jaxnav.algos.on_policy import ALGOS, Budget, Learning, learning_error, minibatch_error
 from jaxnav.algos.text_maml import Settings
 from jaxnav.config import option
@@ -16,6 +17,7 @@ from jaxnav.spec import SceneSpec, SpecError
 from jaxnav.splits import EVAL_SPLITS, HELD_OUT_TARGETS, VALIDATION, held_out, navigable_tasks, task_distance
 
 TRAIN_TASKS = ("full", "search")
+PACKAGED_START = "objnav_ppo"  # jaxnav/weights/objnav_ppo: plain PPO with the cosine target, 4M env steps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,11 +222,19 @@ class SavnConfig:
   start_steps: int = option(
     0,
     "PPO env steps per seed that train each run's network (the objnav study's PPO) before its meta-training "
-    "starts from it (0: meta-train from a fresh network)",
+    "starts from it (0: start from --start-from)",
     min=0,
+  )
+  start_from: str = option(
+    PACKAGED_START,
+    "with --start-steps 0: the trained objnav run (or checkpoint) whose plain network the runs start from, each seed "
+    f"from its first seed ({PACKAGED_START}: jaxnav's packaged PPO agent; '': a fresh network)",
   )
   start_envs: int = option(128, "the PPO start's auto-resetting envs per seed", min=1)
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
+  start_anneal: bool = option(
+    True, "the PPO start's learning rate falls linearly to 0 (the graph comparison's learner, chosen on validation)"
+  )
   pilot_gate: float = option(
     0.0,
     "the 95 % lower bound of the plain network's PPO start's validation success (actions sampled from the policy) "
@@ -251,7 +261,7 @@ def start_config(cfg) -> ObjNavConfig:
     ObjNavConfig(),
     algo=("ppo",),
     agent=("plain",),  # as the start's checkpoints record it (the starts name their networks themselves)
-    learning=Learning(),  # PPO's own settings, not the main job's annealed schedule
+    learning=Learning(anneal=cfg.start_anneal),  # PPO's own settings (the graph comparison's learner: annealed)
     seeds=cfg.maml.seeds if hasattr(cfg, "maml") else cfg.seeds,
     envs=cfg.start_envs,
     env_steps=max(cfg.start_steps, 1),
@@ -291,6 +301,14 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
       )
   if cfg.pilot_gate and not (cfg.start_steps and "plain" in [agent for _, agent, _ in savn_methods(cfg.agent)]):
     raise SpecError("--pilot-gate gates the plain network's PPO start: it needs --start-steps > 0 and a plain run")
+  if not cfg.start_steps and cfg.start_from:
+    other = [name for name, agent, _ in savn_methods(cfg.agent) if agent != "plain"]
+    if other:
+      raise SpecError(
+        f"--start-from {cfg.start_from} starts the plain network: --agent {other[0]} needs --start-steps > 0 (its "
+        "own PPO start) or --start-from ''"
+      )
+    check_start(cfg, spec)
   if cfg.start_steps:  # the start's own PPO settings, and the meta-training's
     validate(start_config(cfg), spec)
     error = learning_error(cfg.learning)
@@ -308,6 +326,13 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
     ),
     spec,
   )
+
+
+def check_start(cfg, spec: SceneSpec) -> None:
+  """CheckpointError unless --start-from names a trained objnav run whose plain network is this config's."""
+  from jaxnav.tasks.objnav.run import loaded_start  # the run's loader (it imports this module)
+
+  loaded_start(cfg.start_from, spec, cfg.network, 1)
 
 
 SUCCESS_SETTINGS = {  # how a text-MAML episode succeeds (MetaConfig.success)
@@ -339,6 +364,17 @@ class MetaConfig:
       task_episodes=16,
     )
   )
+  adapt_lrs: tuple = option(
+    (),
+    "Algorithm 2's step sizes α, comma-separated: finetune's and maml's chosen among them on validation, each "
+    "seed's own (empty: --inner-lr, and maml's meta-learnt one)",
+  )
+  adapt_stop: str = option(
+    "last",
+    "where Algorithm 2 stops: last (after --adapt-updates) or validation (at the score, every --score-every updates "
+    "up to --adapt-updates, whose success on the task's episodes in validation houses is best: the first of equals)",
+    choices=("last", "validation"),
+  )
   success: tuple = option(
     ("done",),
     "success settings, each meta-trained and scored on its own, comma-separated: done (a Done with the target in "
@@ -347,11 +383,20 @@ class MetaConfig:
   start_steps: int = option(
     0,
     "PPO env steps per seed that train the network (the objnav study's PPO, in its houses) before the meta-training "
-    "and the plain agent start from it (0: a fresh network); the auto setting plays the same start without Done",
+    "and the plain agent start from it (0: start from --start-from); the auto setting plays the start without Done",
     min=0,
+  )
+  start_from: str = option(
+    PACKAGED_START,
+    "with --start-steps 0: the trained objnav run (or checkpoint) whose plain network the meta-training and the "
+    f"plain agent start from, each seed from its first seed ({PACKAGED_START}: jaxnav's packaged PPO agent; '': a "
+    "fresh network)",
   )
   start_envs: int = option(128, "the PPO start's auto-resetting envs per seed", min=1)
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
+  start_anneal: bool = option(
+    True, "the PPO start's learning rate falls linearly to 0 (the graph comparison's learner, chosen on validation)"
+  )
   pilot_gate: float = option(
     0.0,
     "the 95 % lower bound of the PPO start's validation success (actions sampled from the policy) must reach this "
@@ -386,6 +431,14 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
   if not (cfg.maml.inner_lr > 0 and cfg.maml.outer_lr > 0):
     raise SpecError("--inner-lr and --outer-lr must be positive")
   try:
+    lrs = [float(a) for a in cfg.adapt_lrs]
+  except ValueError as e:
+    raise SpecError(f"--adapt-lrs takes numbers ({e})") from None
+  if any(a <= 0 for a in lrs):
+    raise SpecError("--adapt-lrs must be positive")
+  if text_maml.settings_error(cfg.maml):
+    raise SpecError(text_maml.settings_error(cfg.maml))
+  try:
     alphas, betas, ns = grid_points(cfg)
   except ValueError as e:
     raise SpecError(f"--grid-inner-lr, --grid-outer-lr and --grid-iterations take numbers ({e})") from None
@@ -404,6 +457,8 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
     )
   if cfg.pilot_gate and not cfg.start_steps:
     raise SpecError("--pilot-gate gates the network's PPO start: it needs --start-steps > 0")
+  if not cfg.start_steps and cfg.start_from:
+    check_start(cfg, spec)
   if cfg.start_steps:
     validate(start_config(cfg), spec)
   scenes = dataclasses.replace(cfg.scenes, min_moves=0)  # the study's splits' probe: text-MAML's houses are below
@@ -418,7 +473,6 @@ def check_searchable(cfg: MetaConfig, spec: SceneSpec, test_search=None, val_sea
   """SpecError unless every scenario (and, with a grid, its validation) has a task some house of which needs a
   search (the scores' episodes: at least `min_moves` moves, the target out of view), in the run's test and
   validation houses' `search` (M, H, T), or else in a probe draw (the flags' check, before the run's draws)."""
-  from jaxnav.algos import text_maml
   from jaxnav.tasks.objnav import maml
   from jaxnav.tasks.objnav.trainer import make_env
 

@@ -143,11 +143,20 @@ def loss(cfg, env: ObjectNav, net, h: Houses, theta, batch: Batch):
   return value, {**metrics, "success": success, "spl": spl}
 
 
+def actions_played(steps) -> jax.Array:
+  """(n,) uint32: a hash of each episode's action sequence (steps (n, H)), to tell which episodes an adaptation
+  changed (two sequences alike hash alike; different ones almost never do)."""
+  powers = jnp.cumprod(jnp.full(steps.action.shape[-1], 31, jnp.uint32))  # wraps around: a polynomial hash
+  codes = jnp.where(steps.alive, steps.action.astype(jnp.uint32) + 1, 0)
+  return jnp.sum(codes * powers, -1, dtype=jnp.uint32)
+
+
 def score(cfg, env: ObjectNav, net, h: Houses, theta, key, task) -> dict:
-  """{"success", "spl"} of the greedy policy on `task_episodes` episodes of the task that need a search (the same
-  ones for a key)."""
-  success, spl = outcome(*play(env, net, theta, sample(h, key, task, cfg.maml.task_episodes, True), h, 0))
-  return {"success": success, "spl": spl}
+  """{"success", "spl", "actions" (n,) actions_played} of the greedy policy on `task_episodes` episodes of the task
+  that need a search (the same ones for a key)."""
+  steps, optimal = play(env, net, theta, sample(h, key, task, cfg.maml.task_episodes, True), h, 0)
+  success, spl = outcome(steps, optimal)
+  return {"success": success, "spl": spl, "actions": actions_played(steps)}
 
 
 def init(net, key, alpha, beta, start=None) -> MetaState:
@@ -185,24 +194,45 @@ def advance(cfg, env: ObjectNav, net, state: MetaState, n: int, h: Houses, beta)
   ), curves
 
 
-def adapt(cfg, env: ObjectNav, net, h: Houses):
-  """Algorithm 2 in houses h: adapt(key, params, lr, task) -> {"success", "spl"} (U + 1,), greedy."""
+def adapt(cfg, env: ObjectNav, net, h: Houses, validation: Houses | None = None):
+  """Algorithm 2 in houses h: adapt(key, params, lr, task) -> {"success", "spl", "actions"} (P, ...), greedy; with
+  `validation` houses (and --adapt-stop validation), also the task's score on episodes in those, where Algorithm 2
+  stops."""
+  stops = validation is not None and cfg.adapt_stop == "validation"
   return partial(
     text_maml.adapt_and_score,
     cfg.maml,
     partial(loss, cfg, env, net, h),
     partial(sample, h),
     partial(score, cfg, env, net, h),
+    validation=partial(score, cfg, env, net, validation) if stops else None,
   )
 
 
-def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key):
-  """Every method on each scenario's test tasks (the same tasks and episodes for every method):
-  {scenario: {method: {"success", "spl"} (tasks, U + 1)}, "tasks": (tasks, 2)}."""
-  starts = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), cfg.maml.inner_lr)
+def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key, validation: Houses | None = None, lrs=None):
+  """Every method on each scenario's test tasks (the same tasks and episodes for every method), adapting in houses
+  h (stopping on `validation` houses' episodes of the task, see adapt) with α = lrs {"finetune", "maml"} (chosen
+  on validation; None: --inner-lr, and maml's own): {scenario: {method: {field: (tasks, P, ...)}}, "tasks":
+  (tasks, 2)}."""
+  finetune_lr, maml_lr = (cfg.maml.inner_lr, None) if lrs is None else (lrs["finetune"], lrs["maml"])
+  starts = text_maml.method_starts(params["plain"], params["maml"], net.init(init_key), finetune_lr, maml_lr)
   sets = text_maml.scenarios(SCENARIOS, text_maml.seen_models(cfg.maml), unseen_targets(env.spec, cfg))
   k_tasks, k_adapt = jax.random.split(key)
-  return text_maml.evaluate(cfg.maml, adapt(cfg, env, net, h), starts, sets, h.search, k_tasks, k_adapt)
+  play = adapt(cfg, env, net, h, validation)
+  return text_maml.evaluate(cfg.maml, play, starts, sets, h.search, k_tasks, k_adapt)
+
+
+def lr_curves(cfg, env: ObjectNav, net, params, key, h: Houses) -> dict:
+  """{"finetune", "maml"}: (A, P) Algorithm 2's validation success curves with each α of --adapt-lrs, from the
+  plain agent and from the meta-trained parameters, on new tasks of the training kind (seen scene types and
+  targets) in validation houses h."""
+  lrs = jnp.asarray([float(a) for a in cfg.adapt_lrs], jnp.float32)
+  curves = partial(text_maml.validation_curves, cfg.maml, adapt(cfg, env, net, h))
+  weights = training_weights(cfg, env.spec, h, True)
+  return {
+    "finetune": curves(params["plain"], lrs, weights, key),
+    "maml": curves(params["maml"]["params"], lrs, weights, key),
+  }
 
 
 def validate(cfg, env: ObjectNav, net, meta, key, h: Houses):

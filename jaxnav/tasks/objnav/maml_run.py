@@ -24,7 +24,7 @@ from jaxnav.tasks.objnav.config import (
   start_config,
   validate_meta,
 )
-from jaxnav.tasks.objnav.run import train_starts
+from jaxnav.tasks.objnav.run import given_starts, train_starts
 from jaxnav.tasks.objnav.trainer import make_env, make_net, without_done
 from jaxnav.workflow import Job, Task, resumable
 
@@ -58,19 +58,46 @@ def checkpoints(cfg: MetaConfig) -> list:
 
 def summarise(results: dict) -> dict:
   """summary.json's body (text_maml.summarise): greedy success and SPL after adaptation per method and scenario,
-  MAML's paired claims on both."""
-  return text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
+  MAML's paired claims on both; and each method's share of evaluation episodes whose greedy actions its adaptation
+  changed ("changed": the last update's against the first's, over seeds, tasks and episodes)."""
+  summary = text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
+  for scenario in om.SCENARIOS:
+    for method in METHODS:
+      played = np.asarray(results[scenario][method]["actions"])  # (S, tasks, U + 1, episodes)
+      summary[method][scenario]["changed"] = float((played[..., -1, :] != played[..., 0, :]).mean())
+  return summary
+
+
+def changed_table(summary: dict) -> str:
+  """table.md's lines: the share of episodes whose greedy actions each method's adaptation changed."""
+  lines = [
+    "",
+    "## Episodes whose greedy actions adaptation changed (after the last update against before the first; %)",
+    "",
+    "| scenario | " + " | ".join(METHODS) + " |",
+    "|---" * (len(METHODS) + 1) + "|",
+  ]
+  for scenario in om.SCENARIOS:
+    cells = [f"{100 * summary[m][scenario]['changed']:.1f}" for m in METHODS]
+    lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"
 
 
 def table(summary: dict, cfg: MetaConfig, setting: str) -> str:
   """table.md's part of one success setting: success / SPL (%) after adaptation per scenario and method, the
   paper's beside, and the verdicts."""
-  title = (
-    f"# objnav text-MAML, {SUCCESS_SETTINGS[setting]}: success / SPL (%) after {cfg.maml.adapt_updates} "
-    f"adaptation updates of {cfg.maml.trajectories} episodes (no_adapt: none), greedy, {cfg.maml.eval_tasks} tasks × "
-    f"{cfg.maml.task_episodes} episodes per scenario"
+  tm = cfg.maml
+  budget = (
+    f"Algorithm 2 stopped where the task's validation success was best (scored every {tm.score_every}, at most "
+    f"{tm.adapt_updates} updates)"
+    if cfg.adapt_stop == "validation"
+    else f"{tm.adapt_updates} adaptation updates"
   )
-  return text_maml.table(summary, om.SCENARIOS, FIELDS, tuple(FIELDS), title, PAPER)
+  title = (
+    f"# objnav text-MAML, {SUCCESS_SETTINGS[setting]}: success / SPL (%) after {budget} of {tm.trajectories} "
+    f"episodes (no_adapt: none), greedy, {tm.eval_tasks} tasks × {tm.task_episodes} episodes per scenario"
+  )
+  return text_maml.table(summary, om.SCENARIOS, FIELDS, tuple(FIELDS), title, PAPER) + changed_table(summary)
 
 
 def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses, start=None) -> dict:
@@ -130,9 +157,10 @@ def grid_table(grid: dict, setting: str) -> str:
   )
 
 
-def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, start, k_train, k_eval):
+def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, val_houses, start, k_train, k_eval):
   """One success setting: meta-training and the plain agent from `start` (params (S, ...) or None), resumably, then
-  every method adapted on the scenarios: (results, curves, params, timing)."""
+  every method adapted on the scenarios (stopping on val_houses' episodes with --adapt-stop validation): (results,
+  curves, params, timing)."""
   env, net = setting_env(cfg, job.spec, setting)
   tm = cfg.maml
 
@@ -145,7 +173,7 @@ def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, 
   what = (
     f"{SUCCESS_SETTINGS[setting]}: {tm.seeds} seed(s) x {tm.iterations} meta-updates of {tm.meta_batch} tasks x "
     f"{tm.trajectories} episodes x {tm.inner_steps + 1} (inner + outer), the plain agent on as many"
-    + (", both from the PPO start" if start is not None else "")
+    + (", both from the trained start" if start is not None else "")
   )
   name = setting_name(setting)
   state, curves, timing = resumable(
@@ -167,14 +195,32 @@ def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, 
   )
   t0 = time.perf_counter()
   seeds = jax.random.split(k_eval, tm.seeds)
-  results = jax.jit(jax.vmap(lambda p, k: om.evaluate(cfg, env, net, p, k, test_houses, jax.random.fold_in(k, 1))))(
-    state.params, seeds
+  lrs, chosen = chosen_lrs(cfg, env, net, state.params, seeds, val_houses) if cfg.adapt_lrs else (None, None)
+  evaluate = lambda p, k, lr: om.evaluate(  # noqa: E731
+    cfg, env, net, p, k, test_houses, jax.random.fold_in(k, 1), val_houses, lr
   )
+  results = jax.jit(jax.vmap(evaluate))(state.params, seeds, lrs)
   results = jax.tree_util.tree_map(np.asarray, results)  # waits for it
   timing["eval_s"] = time.perf_counter() - t0
   episodes = tm.seeds * tm.iterations * tm.episodes_per_update
   timing["episodes_per_s"] = episodes / max(timing["train_wall_s"], 1e-9)
-  return results, curves, jax.tree_util.tree_map(np.asarray, state.params), timing
+  return results, curves, jax.tree_util.tree_map(np.asarray, state.params), timing, chosen
+
+
+def chosen_lrs(cfg: MetaConfig, env, net, params, seeds, val_houses):
+  """Algorithm 2's α for finetune and for maml, each seed's own, chosen on validation among --adapt-lrs: the one
+  whose validation success curve peaks highest (the first of equals): ({method: (S,) α}, summary record)."""
+  candidates = np.asarray([float(a) for a in cfg.adapt_lrs])
+  score = lambda p, k: om.lr_curves(cfg, env, net, p, jax.random.fold_in(k, 2), val_houses)  # noqa: E731
+  curves = jax.tree_util.tree_map(np.asarray, jax.jit(jax.vmap(score))(params, seeds))  # {method: (S, A, P)}
+  best = {m: c.max(-1) for m, c in curves.items()}  # (S, A): each α's validation success where it stops
+  lrs = {m: candidates[np.argmax(b, -1)] for m, b in best.items()}
+  record = {
+    m: {"candidates": candidates.tolist(), "validation_success": b.tolist(), "chosen": lrs[m].tolist()}
+    for m, b in best.items()
+  }
+  print("[alpha] chosen on validation: " + ", ".join(f"{m} {lrs[m].tolist()}" for m in lrs), flush=True)
+  return {m: jnp.asarray(v, jnp.float32) for m, v in lrs.items()}, record
 
 
 def run_maml(cfg: MetaConfig, job: Job):
@@ -190,20 +236,29 @@ def run_maml(cfg: MetaConfig, job: Job):
   starts, gate, timing, files = train_starts(start_config(cfg), job, names, jax.random.fold_in(k_train, 1), k_eval)
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
     return {"pilot_gate": gate, "run": {"seeds": cfg.maml.seeds, **timing}}, files
+  if not cfg.start_steps:
+    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.maml.seeds)
   start = starts.get("plain")
   summary, text, arrays, params = {}, [], {}, {}
   for setting in cfg.success:
-    results, curves, params[setting], timing[setting] = train_setting(
-      cfg, job, setting, houses, test_houses, start, k_train, k_eval
+    results, curves, params[setting], timing[setting], chosen = train_setting(
+      cfg, job, setting, houses, test_houses, val_houses, start, k_train, k_eval
     )
     summary[setting] = summarise(results)
+    if chosen is not None:
+      summary[setting]["adapt_lr"] = chosen
     text.append(table(summary[setting], cfg, setting))
     plots.maml_adaptation(
-      results, om.SCENARIOS, job.out / f"adaptation_{setting}.png", f"objnav text-MAML ({setting}): greedy success"
+      results,
+      om.SCENARIOS,
+      job.out / f"adaptation_{setting}.png",
+      f"objnav text-MAML ({setting}): greedy success",
+      every=cfg.maml.score_every,
     )
     plots.maml_training(curves, job.out / f"meta_training_{setting}.png", "episodic A2C (no_adapt's agent)")
     arrays.update({f"{setting}.{k}": v for k, v in curves.items()})
-    arrays.update({f"{setting}.{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in FIELDS})
+    kept = [f for f in results[om.SCENARIOS[0]]["maml"] if f != "actions"]  # the fields, their validation scores
+    arrays.update({f"{setting}.{s}.{m}.{f}": results[s][m][f] for s in om.SCENARIOS for m in METHODS for f in kept})
     files += [f"adaptation_{setting}.png", f"meta_training_{setting}.png"]
   if cfg.grid_inner_lr:
     t0 = time.perf_counter()

@@ -31,7 +31,7 @@ from jaxnav.splits import (
 from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
-from jaxnav.tasks.objnav.config import ObjNavConfig, validate
+from jaxnav.tasks.objnav.config import PACKAGED_START, ObjNavConfig, validate
 from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, training_tasks
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
@@ -81,14 +81,7 @@ def train_starts(sc: ObjNavConfig, job: Job, names: dict, key, k_eval):
   """The meta-learners' starts: each network's PPO training (train_one, resumably) for names {agent: resumable
   name}: ({agent: params (S, ...)}, the gate's record or None, {name: timing}, files written). With
   `sc.pilot_gate` the plain network's start is scored on validation first (pilot_gate); failing it, no other start
-  trains (the record says so). The starts' curves go to start_curves.npz and .png; no names: a note that the
-  meta-learners start from a fresh network."""
-  if not names:
-    print(
-      "[note] no --start-steps: meta-training starts from a fresh network, whose policy does not navigate yet, so "
-      "adaptation has little to change (a pipeline check; the recipes start from the objnav PPO agent)",
-      flush=True,
-    )
+  trains (the record says so). The starts' curves go to start_curves.npz and .png."""
   starts, curves, timing, gate = {}, {}, {}, None
   for agent, name in names.items():
     trainer = make_trainer(sc, job.spec, "ppo", agent=agent)
@@ -103,6 +96,39 @@ def train_starts(sc: ObjNavConfig, job: Job, names: dict, key, k_eval):
   np.savez_compressed(job.out / "start_curves.npz", **{f"{a}.{k}": v for a, c in curves.items() for k, v in c.items()})
   curves_plot(curves, sc.envs * sc.rollout, job.out / "start_curves.png", None)
   return starts, gate, timing, ["start_curves.png", "start_curves.npz"] + (["pilot/"] if gate else [])
+
+
+def start_path(start: str) -> Path:
+  """The run directory (or checkpoint) a meta-learner's --start-from names: PACKAGED_START is jaxnav's own."""
+  return Path(__file__).parents[2] / "weights" / start if start == PACKAGED_START else Path(start)
+
+
+def given_starts(start: str, spec: SceneSpec, network, seeds: int) -> dict:
+  """A meta-learner's start without a PPO run of its own: {"plain": params (seeds, ...)} from --start-from
+  (loaded_start), or {} with a note when it is '' (a fresh network)."""
+  if not start:
+    print(
+      "[note] --start-from '' and no --start-steps: meta-training starts from a fresh network, whose policy does not "
+      "navigate yet, so adaptation has little to change (a pipeline check)",
+      flush=True,
+    )
+    return {}
+  print(f"[start] the plain network of {start_path(start)}, each seed from its first seed", flush=True)
+  return {"plain": loaded_start(start, spec, network, seeds)}
+
+
+def loaded_start(start: str, spec: SceneSpec, network, seeds: int):
+  """The plain network of a trained objnav run (or checkpoint) `start`, its first seed copied to each of `seeds`:
+  params (seeds, ...); CheckpointError naming why it does not fit (no plain network, another network shape)."""
+  cfg, trained, _ = load(start_path(start), spec)
+  plain = [params for agent, params in trained.values() if agent == "plain"]
+  if not plain:
+    raise checkpoint.CheckpointError(f"--start-from {start}: it holds no plain network to start from")
+  differ = [f.name for f in dataclasses.fields(network) if getattr(cfg.network, f.name) != getattr(network, f.name)]
+  if differ:
+    theirs = ", ".join(f"--{f.replace('_', '-')} {getattr(cfg.network, f)}" for f in differ)
+    raise checkpoint.CheckpointError(f"--start-from {start}: its network has {theirs}; run with those flags")
+  return jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[:1], seeds, 0), plain[0])
 
 
 def run_study(cfg: ObjNavConfig, job: Job):

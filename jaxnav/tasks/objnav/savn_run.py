@@ -17,7 +17,7 @@ from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import compare, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, start_config, validate_savn
-from jaxnav.tasks.objnav.run import report, train_starts
+from jaxnav.tasks.objnav.run import given_starts, report, train_starts
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
@@ -41,21 +41,34 @@ def checkpoints(cfg: SavnConfig) -> list:
   return [(name, start_config(cfg)) for name in start_names(cfg).values()] + [(name, cfg) for name in cfg.agent]
 
 
+def with_frozen(trained: dict) -> dict:
+  """The runs, each adapting one followed by itself with its inner steps off (`<name>_frozen`: the same θ₀ and φ),
+  so that the adaptation's own effect is paired within one meta-trained network."""
+  out = {}
+  for name, agent, adapts in savn_methods(trained):
+    out[name] = trained[name]
+    if adapts:
+      out[name + compare.FROZEN] = trained[name]
+  return out
+
+
 def player(cfg: SavnConfig):
-  """report's player: each run plays its episodes with its own adaptation (none for the plain agents)."""
-  adapts = {name: a for name, _, a in savn_methods(cfg.agent)}
+  """report's player: each run plays its episodes with its own adaptation (none for the plain agents and for an
+  adapting run played frozen)."""
 
   def make(env, name, agent):
     net = make_net(cfg, env.spec, env.num_actions, agent)
-    return savn.make_play(env, net, adaptation(cfg, adapts[name]))
+    adapts = not name.endswith(compare.FROZEN) and savn_methods([name])[0][2]
+    return savn.make_play(env, net, adaptation(cfg, adapts))
 
   return make
 
 
 def scores(cfg: SavnConfig, spec: SceneSpec, trained: dict, key, out: Path):
-  """report's (summary, files) for the runs, each adapting as it was trained to, and the adapting runs' table; the
-  random policy plays through the first run's player, so its unused adaptation figures are dropped."""
-  summary, files = report(cfg, spec, trained, key, out, player(cfg), compare.SAVN_LAYOUTS)
+  """report's (summary, files) for the runs, each adapting as it was trained to and each adapting one also
+  frozen, and the adapting runs' table; the random policy plays through the first run's player, so its unused
+  adaptation figures are dropped."""
+  summary, files = report(cfg, spec, with_frozen(trained), key, out, player(cfg), compare.SAVN_LAYOUTS)
   for score in summary.get("random", {}).values():
     for field in ("inner_steps", "inner_steps_ci", "changed", "changed_ci"):
       score.pop(field, None)
@@ -78,6 +91,8 @@ def run_savn(cfg: SavnConfig, job: Job):
   )
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
     return {"pilot_gate": gate, "run": {"seeds": cfg.seeds, **start_timing}}, start_files
+  if not cfg.start_steps:
+    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.seeds)
   for name, agent, adapts in savn_methods(cfg.agent):
     net = make_net(cfg, job.spec, env.num_actions, agent)
     a = adaptation(cfg, adapts)
@@ -87,7 +102,7 @@ def run_savn(cfg: SavnConfig, job: Job):
       f"{cfg.seeds} seed(s) x {cfg.updates} meta-updates of {cfg.envs} episodes of {cfg.scenes.train_horizon} "
       f"steps"
       + (f", each adapting {cfg.adaptations}x every {cfg.adapt_every} steps" if adapts else ", no adaptation")
-      + (f", from the {agent} network's PPO start" if agent in starts else "")
+      + (f", from the {agent} network's start" if agent in starts else "")
     )
     state, curves[name], t = resumable(
       job, name, cfg, init, run, k_train, SAVN_CURVES, cfg.seeds, cfg.updates, None, what, args=(tasks,)
