@@ -56,7 +56,7 @@ def maml_adaptation(results: dict, scenarios, path, title: str, field: str = "su
   fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 4), sharey=True)
   for ax, scenario in zip(np.atleast_1d(axes), scenarios):
     for method in methods:
-      per_seed = np.asarray(results[scenario][method][field], float).mean(1)  # (seeds, U + 1)
+      per_seed = np.asarray(results[scenario][method][field], float).mean(1)  # (seeds, P)
       x = every * np.arange(per_seed.shape[-1])
       ax.plot(x, per_seed.mean(0), marker="o", label=method)
       ax.fill_between(x, per_seed.min(0), per_seed.max(0), alpha=0.2)

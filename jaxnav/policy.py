@@ -12,7 +12,7 @@ def load_policy(path, agent: str | None = None, seed: int | None = None, sample:
   validation) at `seed` (default: its best seed there); `sample` draws actions from pi, else takes the argmax;
   `spec` the houses it was trained on (default: the run's config.json's, else the built-in default).
 
-    policy = jaxnav.load_policy("eval/weights/objnav_ppo")
+    policy = jaxnav.load_policy("eval/weights/objnav_mgrl")
     env = gymnasium.make("jaxnav/ObjectNav-v0"); obs, _ = env.reset(seed=0); carry = policy.initial_carry()
     action, carry = policy.act(obs, carry); obs, reward, terminated, truncated, info = env.step(action)
   """

@@ -80,6 +80,7 @@ def test_run_adapts_every_method_from_its_own_start(trained):
     (["--min-moves", "500", "--houses", "2"], "whose task needs a search"),
     (["--hidden", "32"], "--start-from objnav_ppo: its network has --hidden 64; run with those flags"),
     (["--adapt-lrs", "0.1,x"], "--adapt-lrs takes numbers"),
+    (["--held-out-targets", "spoon"], "--start-from objnav_ppo: it held out spoon,juice,socks,keys, not spoon"),
     (["--adapt-updates", "10", "--score-every", "3"], "--score-every 3 does not divide --adapt-updates 10"),
   ],
 )
@@ -101,3 +102,29 @@ def test_the_run_checks_its_own_houses_for_episodes_that_need_a_search():
   check_searchable(cfg, spec, some, none)  # no grid: the validation houses are not scored
   with pytest.raises(SpecError, match="no task of unseen_target"):
     check_searchable(cfg, spec, none, some)
+
+
+def test_a_test_task_needs_validation_episodes_to_stop_on():
+  """With --adapt-stop validation, the test tasks are drawn only among those some validation house also holds as a
+  search (one here: scene type 0, target 2); stopping after the last update, among all the test houses'."""
+  from jaxnav.tasks.objnav import maml as om
+
+  search, val = np.ones((2, 3, 4), bool), np.zeros((2, 3, 4), bool)
+  val[0, 1, 2] = True
+  test, validation = (om.Houses(None, None, None, jnp.asarray(x)) for x in (search, val))
+  hosts = np.asarray(om.test_hosts(MetaConfig(adapt_stop="validation"), test, validation))
+  assert hosts.shape == search.shape and np.argwhere(hosts.any(1)).tolist() == [[0, 2]]
+  np.testing.assert_array_equal(om.test_hosts(MetaConfig(), test, validation), search)
+
+
+def test_the_action_hash_tells_sequences_apart_and_ignores_dead_steps():
+  from jaxnav.tasks.objnav import maml as om
+
+  class Steps:  # the two fields actions_played reads, (n, H)
+    def __init__(self, action, alive):
+      self.action, self.alive = jnp.asarray(action), jnp.asarray(alive)
+
+  alive = [[True, True, True, False]] * 3
+  codes = om.actions_played(Steps([[0, 1, 2, 3], [0, 2, 1, 3], [0, 1, 2, 0]], alive))
+  assert codes[0] != codes[1] and codes[0] == codes[2]  # another order differs; a step after the end does not count
+  assert codes.dtype == jnp.uint32

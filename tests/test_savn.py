@@ -209,3 +209,18 @@ def test_eval_refuses_a_foreign_checkpoint(tmp_path, capsys):
   path = checkpoint.save(tmp_path / "a2c.npz", {"w": np.zeros(3)}, {"task": "objnav"})
   assert eval_main(["--task", "objnav", "--meta", "savn", "--checkpoint", str(path), "--out", str(tmp_path / "e")]) == 2
   assert "not objnav --meta savn" in capsys.readouterr().err
+
+
+def test_the_meta_learners_start_from_the_packaged_agent_every_seed_alike():
+  """--start-from objnav_ppo (the default): the packaged run's plain network, copied to each seed."""
+  from jaxnav.spec import default_spec
+  from jaxnav.splits import HELD_OUT_TARGETS
+  from jaxnav.tasks.objnav.run import load, loaded_start, start_path
+
+  spec = default_spec()
+  start = loaded_start("objnav_ppo", spec, Network(), HELD_OUT_TARGETS, 3)
+  _, trained, _ = load(start_path("objnav_ppo"), spec)
+  ((agent, params),) = trained.values()
+  assert agent == "plain"
+  for mine, theirs in zip(jax.tree_util.tree_leaves(start), jax.tree_util.tree_leaves(params)):
+    assert mine.shape == (3,) + theirs.shape[1:] and (mine == np.asarray(theirs)[:1]).all()

@@ -106,7 +106,7 @@ def test_algorithm_2_stops_where_its_validation_score_is_best():
     expected.append(-np.abs(p - [2, 0]).sum())
     p = p - 0.25 * 2 * (p - [2, 0])
   np.testing.assert_allclose(curve["success"], expected[::2], rtol=1e-6)  # -2, -0.5, -0.125
-  assert curve["validation_success"].shape == (3,)
+  np.testing.assert_allclose(curve["validation_success"], [-2.0, -1.5, -1.875], rtol=1e-6)  # |θ − 1| at θ 0, 1.5, 1.875
   # hand-made: validation best at point 1 for task 0 (tied with point 2: the first), at point 0 for task 1
   test = np.array([[[0.1, 0.4, 0.9], [0.5, 0.2, 0.8]]])  # (S 1, tasks 2, P 3)
   validation = np.array([[[0.0, 0.6, 0.6], [0.7, 0.1, 0.3]]])
@@ -118,3 +118,18 @@ def test_algorithm_2_stops_where_its_validation_score_is_best():
   assert summary["maml"]["a"]["success"] == pytest.approx(0.45) and summary["maml"]["a"]["stop_point"] == 0.5
   effect = {row["claim"]: row["a"]["success"] for row in summary["adaptation"]}["maml: after > before"]
   assert effect["diff"] == pytest.approx((0.4 - 0.1 + 0.5 - 0.5) / 2)
+
+
+def test_scoring_every_few_updates_keeps_each_updates_episodes():
+  """With episodes that depend on their key, Algorithm 2 scored every 2 updates walks the same path as scored
+  after each: its curve is every other point of the other's."""
+  loss, _, score = quadratic_pieces()
+  noisy = lambda key, task, n: task.astype(jnp.float32) + jax.random.normal(key, (2,))  # noqa: E731
+  task = jnp.asarray([2, 0], jnp.int32)
+  run = lambda every: text_maml.adapt_and_score(  # noqa: E731
+    Settings(adapt_updates=4, score_every=every), loss, noisy, score, jax.random.key(3), jnp.zeros(2), 0.25, task
+  )["success"]
+  np.testing.assert_allclose(run(2), run(1)[::2], rtol=1e-6)
+  assert text_maml.settings_error(Settings(adapt_updates=4, score_every=3)) == (
+    "--score-every 3 does not divide --adapt-updates 4"
+  )

@@ -57,7 +57,7 @@ class Settings:
   score_every: int = option(1, "Algorithm 2's updates between two scores of the policy", min=1)
   eval_tasks: int = option(8, "test tasks per scenario (objnav: also the validation tasks of its grid)", min=1)
   task_episodes: int = option(
-    100, "evaluation episodes per test task, scored before each adaptation update and after the last", min=1
+    100, "evaluation episodes per test task, scored before the first adaptation update and every --score-every", min=1
   )
 
   @property
@@ -227,8 +227,9 @@ def adapt_and_score(tm: Settings, loss, sample, score, key, params, lr, task, va
 
   def scores(p):
     now = score(p, k_eval, task)
-    if validation is not None:
-      now = {**now, **{f"validation_{f}": v for f, v in validation(p, k_eval, task).items()}}
+    if validation is not None:  # its own episodes (other houses, other keys); the fields it scores, no more
+      kept = validation(p, jax.random.fold_in(k_eval, 1), task)
+      now = {**now, **{f"validation_{f}": kept[f] for f in ("success", "spl") if f in kept}}
     return now
 
   def step(p, k):
@@ -247,25 +248,32 @@ def adapt_and_score(tm: Settings, loss, sample, score, key, params, lr, task, va
   return jax.lax.scan(point, params, (jnp.arange(points), keys.reshape((points, every) + keys.shape[1:])))[1]
 
 
-def final(curve: dict, field: str) -> np.ndarray:
-  """(...) a field after Algorithm 2 from its curves {field: (..., P)}: at the last point, or, where a validation
-  score was kept, at the first point with the best validation success (early stopping on validation)."""
-  values = np.asarray(curve[field], float)
+def stop_point(curve: dict) -> np.ndarray:
+  """(...) int: the point where Algorithm 2 stopped, from its curves {field: (..., P)}: the last, or, where a
+  validation score was kept, the first with the best validation success (early stopping on validation)."""
   if "validation_success" not in curve:
-    return values[..., -1]
-  stop = np.argmax(np.asarray(curve["validation_success"], float), -1)
-  return np.take_along_axis(values, stop[..., None], -1)[..., 0]
+    first = next(iter(curve.values()))
+    return np.full(np.shape(first)[:-1], np.shape(first)[-1] - 1)
+  return np.argmax(np.asarray(curve["validation_success"], float), -1)
+
+
+def final(curve: dict, field: str) -> np.ndarray:
+  """(...) or (..., E): a field after Algorithm 2 from its curves {field: (..., P) or (..., P, E)}: at its
+  stop_point."""
+  values, stop = np.asarray(curve[field]), stop_point(curve)
+  at = stop.reshape(stop.shape + (1,) * (values.ndim - stop.ndim))
+  return np.take_along_axis(values, at, stop.ndim).squeeze(stop.ndim)
 
 
 def adapt_tasks(adapt, params, lr, tasks, key) -> dict:
-  """Algorithm 2 from one start on each of (n, 2) tasks, keys split from `key`: {field: (n, U + 1)}."""
+  """Algorithm 2 from one start on each of (n, 2) tasks, keys split from `key`: {field: (n, P)}."""
   keys = jax.random.split(key, tasks.shape[0])
   return jax.vmap(adapt, (0, None, None, 0))(keys, params, lr, tasks)
 
 
 def evaluate(tm: Settings, adapt, starts, sets: dict, hosts, key_tasks, key_adapt) -> dict:
   """Every method from its start (`method_starts`) on each scenario's test tasks, the same tasks and episodes for
-  every method; adapt(key, params, lr, task) is Algorithm 2: {scenario: {method: {field: (tasks, U + 1)}},
+  every method; adapt(key, params, lr, task) is Algorithm 2: {scenario: {method: {field: (tasks, P)}},
   "tasks": (tasks, 2)}."""
   tasks = test_tasks(key_tasks, hosts, sets, tm.eval_tasks)
   scores = jax.vmap(lambda p, lr: adapt_tasks(adapt, p, lr, tasks, key_adapt))(*starts)  # (methods, S · tasks, ..)
@@ -307,7 +315,7 @@ def summarise(results: dict, scenarios: tuple, fields: tuple, claim_fields: tupl
         row[f"{f}_curve"] = [float(x) for x in r[f].mean((0, 1))]
       row["seeds"] = int(r[fields[0]].shape[0])
       if "validation_success" in curve:  # where Algorithm 2 stopped: the mean point index (0: before any update)
-        row["stop_point"] = float(np.argmax(np.asarray(curve["validation_success"]), -1).mean())
+        row["stop_point"] = float(stop_point(curve).mean())
       summary[method][scenario] = row
   summary["adaptation"] = [
     {"claim": f"{method}: after > before", **adaptation_effect(results, method, scenarios, claim_fields)}

@@ -103,5 +103,5 @@ def validate_maml(cfg: MamlConfig, spec: SceneSpec) -> None:
     raise SpecError(f"target encoding must be word or onehot, got {cfg.target_encoding!r}")
   if not (cfg.maml.inner_lr > 0 and cfg.maml.outer_lr > 0 and cfg.entropy >= 0):
     raise SpecError("--inner-lr and --outer-lr must be positive, --entropy >= 0")
-  if text_maml.settings_error(cfg.maml):
-    raise SpecError(text_maml.settings_error(cfg.maml))
+  if error := text_maml.settings_error(cfg.maml):
+    raise SpecError(error)

@@ -165,7 +165,7 @@ def advance(cfg: MamlConfig, spec: SceneSpec, st: StudyState, n: int):
 
 def finish(cfg: MamlConfig, spec: SceneSpec, st: StudyState) -> dict:
   """Algorithm 2 for every method on the three scenarios' test tasks (the same episodes for every method):
-  {scenario: {method: {"success", "steps"} (tasks, U + 1)}, "tasks"}, and the parameters."""
+  {scenario: {method: {"success", "steps"} (tasks, P)}, "tasks"}, and the parameters."""
   loss = partial(reinforce_loss, cfg, spec, st.target_vec)
   sample = partial(sample_episodes, cfg, spec, st.houses, st.can_host)
   adapt = partial(text_maml.adapt_and_score, cfg.maml, loss, sample, partial(score, cfg, loss, sample))

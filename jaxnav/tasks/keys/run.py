@@ -164,7 +164,8 @@ def run_maml(cfg: MamlConfig, job: Job):
     text += "\n" + km.ablation_table(summary["ablation_target_encoding"])
   (out / "table.md").write_text(text)
   print(text)
-  plots.maml_adaptation(main, km.SCENARIOS, out / "adaptation.png", "keys task: adaptation to unfamiliar tasks")
+  title = "keys task: adaptation to unfamiliar tasks"
+  plots.maml_adaptation(main, km.SCENARIOS, out / "adaptation.png", title, every=cfg.maml.score_every)
   plots.maml_training(main["curves"], out / "meta_training.png", "plain REINFORCE agent (no_adapt's)")
   np.savez_compressed(
     out / "curves.npz",

@@ -329,10 +329,11 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
 
 
 def check_start(cfg, spec: SceneSpec) -> None:
-  """CheckpointError unless --start-from names a trained objnav run whose plain network is this config's."""
+  """CheckpointError unless --start-from names a trained objnav run whose plain network (and held-out targets) are
+  this config's."""
   from jaxnav.tasks.objnav.run import loaded_start  # the run's loader (it imports this module)
 
-  loaded_start(cfg.start_from, spec, cfg.network, 1)
+  loaded_start(cfg.start_from, spec, cfg.network, cfg.scenes.held_out_targets, 1)
 
 
 SUCCESS_SETTINGS = {  # how a text-MAML episode succeeds (MetaConfig.success)
@@ -436,8 +437,8 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
     raise SpecError(f"--adapt-lrs takes numbers ({e})") from None
   if any(a <= 0 for a in lrs):
     raise SpecError("--adapt-lrs must be positive")
-  if text_maml.settings_error(cfg.maml):
-    raise SpecError(text_maml.settings_error(cfg.maml))
+  if error := text_maml.settings_error(cfg.maml):
+    raise SpecError(error)
   try:
     alphas, betas, ns = grid_points(cfg)
   except ValueError as e:
@@ -470,9 +471,10 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
 
 
 def check_searchable(cfg: MetaConfig, spec: SceneSpec, test_search=None, val_search=None) -> None:
-  """SpecError unless every scenario (and, with a grid, its validation) has a task some house of which needs a
-  search (the scores' episodes: at least `min_moves` moves, the target out of view), in the run's test and
-  validation houses' `search` (M, H, T), or else in a probe draw (the flags' check, before the run's draws)."""
+  """SpecError unless every scenario (and, with a grid or --adapt-lrs, the validation tasks) has a task some house
+  of which needs a search (the scores' episodes: at least `min_moves` moves, the target out of view; with
+  --adapt-stop validation, in the validation houses too), in the run's test and validation houses' `search` (M, H,
+  T), or else in a probe draw (the flags' check, before the run's draws)."""
   from jaxnav.tasks.objnav import maml
   from jaxnav.tasks.objnav.trainer import make_env
 
@@ -481,8 +483,10 @@ def check_searchable(cfg: MetaConfig, spec: SceneSpec, test_search=None, val_sea
     test_search = val_search = jax.jit(partial(maml.houses, cfg, env))(jax.random.key(0)).search
   seen, unseen = text_maml.seen_models(cfg.maml), maml.unseen_targets(spec, cfg)
   sets = text_maml.scenarios(maml.SCENARIOS, seen, unseen)
-  if cfg.grid_inner_lr:
+  if cfg.grid_inner_lr or cfg.adapt_lrs:
     sets["validation"] = (seen, ~unseen)
+  if cfg.adapt_stop == "validation":  # a test task also needs validation episodes (maml.test_hosts)
+    test_search = np.asarray(test_search) & np.asarray(val_search).any(1, keepdims=True)
   for name, (models, targets) in sets.items():
     search = np.asarray(val_search if name == "validation" else test_search)
     if not np.asarray(text_maml.task_weights(search, models, targets)).any():

@@ -219,7 +219,15 @@ def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key, validat
   sets = text_maml.scenarios(SCENARIOS, text_maml.seen_models(cfg.maml), unseen_targets(env.spec, cfg))
   k_tasks, k_adapt = jax.random.split(key)
   play = adapt(cfg, env, net, h, validation)
-  return text_maml.evaluate(cfg.maml, play, starts, sets, h.search, k_tasks, k_adapt)
+  return text_maml.evaluate(cfg.maml, play, starts, sets, test_hosts(cfg, h, validation), k_tasks, k_adapt)
+
+
+def test_hosts(cfg, h: Houses, validation: Houses | None) -> jax.Array:
+  """(M, H, T) the test houses whose task needs a search; where Algorithm 2 stops on validation, only for the tasks
+  some validation house also holds that way (a task with no validation episodes could never stop late)."""
+  if validation is None or cfg.adapt_stop != "validation":
+    return h.search
+  return h.search & validation.search.any(1, keepdims=True)
 
 
 def lr_curves(cfg, env: ObjectNav, net, params, key, h: Houses) -> dict:

@@ -59,12 +59,14 @@ def checkpoints(cfg: MetaConfig) -> list:
 def summarise(results: dict) -> dict:
   """summary.json's body (text_maml.summarise): greedy success and SPL after adaptation per method and scenario,
   MAML's paired claims on both; and each method's share of evaluation episodes whose greedy actions its adaptation
-  changed ("changed": the last update's against the first's, over seeds, tasks and episodes)."""
+  changed ("changed": where Algorithm 2 stopped against before its first update, over seeds, tasks and
+  episodes)."""
   summary = text_maml.summarise(results, om.SCENARIOS, tuple(FIELDS), tuple(FIELDS))
   for scenario in om.SCENARIOS:
     for method in METHODS:
-      played = np.asarray(results[scenario][method]["actions"])  # (S, tasks, U + 1, episodes)
-      summary[method][scenario]["changed"] = float((played[..., -1, :] != played[..., 0, :]).mean())
+      curve = results[scenario][method]
+      before = np.asarray(curve["actions"])[..., 0, :]  # (S, tasks, episodes)
+      summary[method][scenario]["changed"] = float((text_maml.final(curve, "actions") != before).mean())
   return summary
 
 
@@ -72,7 +74,7 @@ def changed_table(summary: dict) -> str:
   """table.md's lines: the share of episodes whose greedy actions each method's adaptation changed."""
   lines = [
     "",
-    "## Episodes whose greedy actions adaptation changed (after the last update against before the first; %)",
+    "## Episodes whose greedy actions adaptation changed (where Algorithm 2 stopped against before it; %)",
     "",
     "| scenario | " + " | ".join(METHODS) + " |",
     "|---" * (len(METHODS) + 1) + "|",
@@ -208,12 +210,14 @@ def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, 
 
 
 def chosen_lrs(cfg: MetaConfig, env, net, params, seeds, val_houses):
-  """Algorithm 2's α for finetune and for maml, each seed's own, chosen on validation among --adapt-lrs: the one
-  whose validation success curve peaks highest (the first of equals): ({method: (S,) α}, summary record)."""
+  """Algorithm 2's α for finetune (scratch takes it too) and for maml, each seed's own, chosen on validation among
+  --adapt-lrs: the one whose validation success is best where Algorithm 2 stops (the first of equals): ({method:
+  (S,) α}, summary record)."""
   candidates = np.asarray([float(a) for a in cfg.adapt_lrs])
   score = lambda p, k: om.lr_curves(cfg, env, net, p, jax.random.fold_in(k, 2), val_houses)  # noqa: E731
   curves = jax.tree_util.tree_map(np.asarray, jax.jit(jax.vmap(score))(params, seeds))  # {method: (S, A, P)}
-  best = {m: c.max(-1) for m, c in curves.items()}  # (S, A): each α's validation success where it stops
+  # (S, A): each α's validation success where Algorithm 2 would stop: its best point, or its last
+  best = {m: c.max(-1) if cfg.adapt_stop == "validation" else c[..., -1] for m, c in curves.items()}
   lrs = {m: candidates[np.argmax(b, -1)] for m, b in best.items()}
   record = {
     m: {"candidates": candidates.tolist(), "validation_success": b.tolist(), "chosen": lrs[m].tolist()}
@@ -237,7 +241,7 @@ def run_maml(cfg: MetaConfig, job: Job):
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
     return {"pilot_gate": gate, "run": {"seeds": cfg.maml.seeds, **timing}}, files
   if not cfg.start_steps:
-    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.maml.seeds)
+    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.scenes.held_out_targets, cfg.maml.seeds)
   start = starts.get("plain")
   summary, text, arrays, params = {}, [], {}, {}
   for setting in cfg.success:

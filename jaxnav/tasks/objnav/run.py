@@ -103,7 +103,7 @@ def start_path(start: str) -> Path:
   return Path(__file__).parents[2] / "weights" / start if start == PACKAGED_START else Path(start)
 
 
-def given_starts(start: str, spec: SceneSpec, network, seeds: int) -> dict:
+def given_starts(start: str, spec: SceneSpec, network, held_out_targets, seeds: int) -> dict:
   """A meta-learner's start without a PPO run of its own: {"plain": params (seeds, ...)} from --start-from
   (loaded_start), or {} with a note when it is '' (a fresh network)."""
   if not start:
@@ -114,21 +114,28 @@ def given_starts(start: str, spec: SceneSpec, network, seeds: int) -> dict:
     )
     return {}
   print(f"[start] the plain network of {start_path(start)}, each seed from its first seed", flush=True)
-  return {"plain": loaded_start(start, spec, network, seeds)}
+  return {"plain": loaded_start(start, spec, network, held_out_targets, seeds)}
 
 
-def loaded_start(start: str, spec: SceneSpec, network, seeds: int):
+def loaded_start(start: str, spec: SceneSpec, network, held_out_targets, seeds: int):
   """The plain network of a trained objnav run (or checkpoint) `start`, its first seed copied to each of `seeds`:
-  params (seeds, ...); CheckpointError naming why it does not fit (no plain network, another network shape)."""
+  params (seeds, ...); CheckpointError naming why it does not fit (not one plain network, another network shape,
+  other held-out targets)."""
   cfg, trained, _ = load(start_path(start), spec)
-  plain = [params for agent, params in trained.values() if agent == "plain"]
-  if not plain:
-    raise checkpoint.CheckpointError(f"--start-from {start}: it holds no plain network to start from")
+  plain = {name: params for name, (agent, params) in trained.items() if agent == "plain"}
+  if len(plain) != 1:
+    which = f"several plain networks ({', '.join(plain)}): name one checkpoint file" if plain else "no plain network"
+    raise checkpoint.CheckpointError(f"--start-from {start}: it holds {which}")
   differ = [f.name for f in dataclasses.fields(network) if getattr(cfg.network, f.name) != getattr(network, f.name)]
   if differ:
     theirs = ", ".join(f"--{f.replace('_', '-')} {getattr(cfg.network, f)}" for f in differ)
     raise checkpoint.CheckpointError(f"--start-from {start}: its network has {theirs}; run with those flags")
-  return jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[:1], seeds, 0), plain[0])
+  if tuple(cfg.scenes.held_out_targets) != tuple(held_out_targets):  # else a held-out target was trained on
+    raise checkpoint.CheckpointError(
+      f"--start-from {start}: it held out {','.join(cfg.scenes.held_out_targets)}, not "
+      f"{','.join(held_out_targets)}: pass --held-out-targets {','.join(cfg.scenes.held_out_targets)}"
+    )
+  return jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[:1], seeds, 0), next(iter(plain.values())))
 
 
 def run_study(cfg: ObjNavConfig, job: Job):

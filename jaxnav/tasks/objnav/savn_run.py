@@ -3,6 +3,7 @@ agents with and without SAVN's test-time adaptation (`--agent gcn_input,savn,gtn
 meta-trained as resumable runs, then scored on the three splits adapting as they go, beside the random policy,
 with the papers' orderings tested; and loading them for jaxnav.eval."""
 
+import dataclasses
 from functools import partial
 from pathlib import Path
 
@@ -92,7 +93,7 @@ def run_savn(cfg: SavnConfig, job: Job):
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
     return {"pilot_gate": gate, "run": {"seeds": cfg.seeds, **start_timing}}, start_files
   if not cfg.start_steps:
-    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.seeds)
+    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.scenes.held_out_targets, cfg.seeds)
   for name, agent, adapts in savn_methods(cfg.agent):
     net = make_net(cfg, job.spec, env.num_actions, agent)
     a = adaptation(cfg, adapts)
@@ -155,8 +156,10 @@ def adapting_table(summary: dict, runs: list, path: Path) -> None:
 
 
 def load(path: Path, spec: SceneSpec):
-  """(SavnConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint; CheckpointError if foreign."""
+  """(SavnConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint; CheckpointError if foreign.
+  The config's --start-from is dropped: scoring a trained run needs no start."""
   c, files = read_run(path, SavnConfig, "objnav", "savn")
+  c = dataclasses.replace(c, start_from="")  # trained: where its training started is spent (and not re-checked)
   trained, seed, cfg = {}, None, c
   for f, meta in files:
     try:
