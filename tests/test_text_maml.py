@@ -113,6 +113,11 @@ def test_algorithm_2_stops_where_its_validation_score_is_best():
   stopped = text_maml.final({"success": test, "validation_success": validation}, "success")
   np.testing.assert_array_equal(stopped, [[0.4, 0.5]])
   np.testing.assert_array_equal(text_maml.final({"success": test}, "success"), [[0.9, 0.8]])
+  # a field with episodes after the points (S, tasks, P, E), read at the stop either way
+  actions = np.arange(1 * 2 * 3 * 4).reshape(1, 2, 3, 4)
+  for kept, stop in (({"validation_success": validation}, [1, 0]), ({}, [2, 2])):
+    read = text_maml.final({"actions": actions, "success": test, **kept}, "actions")
+    np.testing.assert_array_equal(read, [[actions[0, 0, stop[0]], actions[0, 1, stop[1]]]])
   results = {s: {m: {"success": test, "validation_success": validation} for m in METHODS} for s in SCENARIOS}
   summary = text_maml.summarise(results, SCENARIOS, ("success",), ("success",))
   assert summary["maml"]["a"]["success"] == pytest.approx(0.45) and summary["maml"]["a"]["stop_point"] == 0.5

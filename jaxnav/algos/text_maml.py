@@ -252,8 +252,8 @@ def stop_point(curve: dict) -> np.ndarray:
   """(...) int: the point where Algorithm 2 stopped, from its curves {field: (..., P)}: the last, or, where a
   validation score was kept, the first with the best validation success (early stopping on validation)."""
   if "validation_success" not in curve:
-    first = next(iter(curve.values()))
-    return np.full(np.shape(first)[:-1], np.shape(first)[-1] - 1)
+    points = np.shape(curve["success"])  # (..., P): every score has a success
+    return np.full(points[:-1], points[-1] - 1)
   return np.argmax(np.asarray(curve["validation_success"], float), -1)
 
 
