@@ -155,7 +155,7 @@ def main(argv=None) -> int:
       args.devices = run.devices
     if task.shards:
       devices.check(run.devices, *task.shards(cfg))
-    out = run_dir(run.out, f"{name}-{args.agent.replace(',', '+')}", run.overwrite, devices.is_primary())
+    out = run_dir(run.out, f"{name}-{args.agent.replace(',', '+')}", run.overwrite, devices.is_primary(), run.resume)
     if run.resume:
       check_resume(name, task, cfg, run, out)
   except (SpecError, CheckpointError, OSError, ValueError, RuntimeError) as e:

@@ -21,7 +21,7 @@ from jaxnav.progress import RunLog
 from jaxnav.tasks.keys.config import KeysConfig, Splits
 from jaxnav.tasks.keys.run import train_variant
 from jaxnav.train import main
-from jaxnav.workflow import Job, RunConfig, recorded, resumed_defaults
+from jaxnav.workflow import Job, RunConfig, recorded, resumed_defaults, run_dir
 
 TINY, FULL = ["--task", "keys", *KEYS_TINY], ["--task", "keys", *KEYS_FULL]
 
@@ -255,3 +255,14 @@ def test_a_run_saved_before_a_setting_existed_resumes_as_it_ran():
   old = {"learning": {"lr": 5e-4}, "seeds": 1}
   now = {"learning": {"lr": 5e-4, "shuffle_blocks": 2}, "seeds": 1}
   assert recorded(old, now) == now and recorded({**old, "seeds": 2}, now)["seeds"] == 2  # what it records stays
+
+
+def test_a_run_without_resume_never_continues_an_earlier_runs_checkpoints(tmp_path):
+  """--overwrite into a directory an earlier run left resume/ checkpoints in: they are dropped (a fresh run with
+  other settings would otherwise continue from them); --resume keeps them; the results beside them stay."""
+  for resume, kept in (("", False), (str(tmp_path), True)):
+    (tmp_path / "resume").mkdir(exist_ok=True)
+    (tmp_path / "resume" / "a2c.npz").write_text("an earlier run's")
+    (tmp_path / "table.md").write_text("results")
+    assert run_dir(str(tmp_path), "x", overwrite=True, resume=resume) == tmp_path
+    assert (tmp_path / "resume" / "a2c.npz").exists() == kept and (tmp_path / "table.md").exists()
