@@ -308,7 +308,6 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
         f"--start-from {cfg.start_from} starts the plain network: --agent {other[0]} needs --start-steps > 0 (its "
         "own PPO start) or --start-from ''"
       )
-    check_start(cfg, spec)
   if cfg.start_steps:  # the start's own PPO settings, and the meta-training's
     validate(start_config(cfg), spec)
     error = learning_error(cfg.learning)
@@ -326,14 +325,6 @@ def validate_savn(cfg: SavnConfig, spec: SceneSpec) -> None:
     ),
     spec,
   )
-
-
-def check_start(cfg, spec: SceneSpec) -> None:
-  """CheckpointError unless --start-from names a trained objnav run whose plain network (and held-out targets) are
-  this config's."""
-  from jaxnav.tasks.objnav.run import loaded_start  # the run's loader (it imports this module)
-
-  loaded_start(cfg.start_from, spec, cfg.network, cfg.scenes.held_out_targets, 1)
 
 
 SUCCESS_SETTINGS = {  # how a text-MAML episode succeeds (MetaConfig.success)
@@ -458,8 +449,6 @@ def validate_meta(cfg: MetaConfig, spec: SceneSpec) -> None:
     )
   if cfg.pilot_gate and not cfg.start_steps:
     raise SpecError("--pilot-gate gates the network's PPO start: it needs --start-steps > 0")
-  if not cfg.start_steps and cfg.start_from:
-    check_start(cfg, spec)
   if cfg.start_steps:
     validate(start_config(cfg), spec)
   scenes = dataclasses.replace(cfg.scenes, min_moves=0)  # the study's splits' probe: text-MAML's houses are below

@@ -15,6 +15,7 @@ import numpy as np
 from jaxnav import checkpoint, plots
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
+from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import maml as om
 from jaxnav.tasks.objnav.config import (
   SUCCESS_SETTINGS,
@@ -24,7 +25,7 @@ from jaxnav.tasks.objnav.config import (
   start_config,
   validate_meta,
 )
-from jaxnav.tasks.objnav.run import given_starts, train_starts
+from jaxnav.tasks.objnav.run import check_start, given_starts, train_starts
 from jaxnav.tasks.objnav.trainer import make_env, make_net, without_done
 from jaxnav.workflow import Job, Task, resumable
 
@@ -291,4 +292,10 @@ def run_maml(cfg: MetaConfig, job: Job):
   return summary, ["table.md", "curves.npz", "checkpoints/maml.npz"] + files
 
 
-MAML = Task(MetaConfig, validate_meta, run_maml, agents=("plain",), resumable=True, checkpoints=checkpoints)
+def validate(cfg: MetaConfig, spec: SceneSpec) -> None:
+  """The config's checks (validate_meta), then the start it will load (run.check_start)."""
+  validate_meta(cfg, spec)
+  check_start(cfg, spec)
+
+
+MAML = Task(MetaConfig, validate, run_maml, agents=("plain",), resumable=True, checkpoints=checkpoints)

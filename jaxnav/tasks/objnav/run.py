@@ -103,6 +103,13 @@ def start_path(start: str) -> Path:
   return Path(__file__).parents[2] / "weights" / start if start == PACKAGED_START else Path(start)
 
 
+def check_start(cfg, spec: SceneSpec) -> None:
+  """A meta-learner's check beside its config's (savn_run, maml_run): CheckpointError unless a --start-from it
+  will load (with --start-steps 0) names a trained objnav run whose plain network and held-out targets are its."""
+  if not cfg.start_steps and cfg.start_from:
+    loaded_start(cfg.start_from, spec, cfg.network, cfg.scenes.held_out_targets, 1)
+
+
 def given_starts(start: str, spec: SceneSpec, network, held_out_targets, seeds: int) -> dict:
   """A meta-learner's start without a PPO run of its own: {"plain": params (seeds, ...)} from --start-from
   (loaded_start), or {} with a note when it is '' (a fresh network)."""

@@ -18,7 +18,7 @@ from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import compare, savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, start_config, validate_savn
-from jaxnav.tasks.objnav.run import given_starts, report, train_starts
+from jaxnav.tasks.objnav.run import check_start, given_starts, report, train_starts
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
@@ -183,9 +183,15 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   return rescore(loaded, episodes, seed, out, lambda cfg, trained, key: scores(cfg, spec, trained, key, out), "seeds")
 
 
+def validate(cfg: SavnConfig, spec: SceneSpec) -> None:
+  """The config's checks (validate_savn), then the start it will load (run.check_start)."""
+  validate_savn(cfg, spec)
+  check_start(cfg, spec)
+
+
 SAVN = Task(
   SavnConfig,
-  validate_savn,
+  validate,
   run_savn,
   agents=SavnConfig().agent,
   resumable=True,
