@@ -110,16 +110,19 @@ class Job(NamedTuple):
   stop: list  # the signals caught so far (jaxnav.fit.stop_signals)
 
 
-def run_dir(out: str | None, default_name: str, overwrite: bool, primary: bool = True, resume: str = "") -> Path:
-  """The run directory, checked writable and (without `overwrite`) empty; a run that does not `resume` it drops
-  the resumable checkpoints an earlier run left there (DIR/resume/), so that nothing continues from them; other
-  processes of a multi-host job only read it (process 0 writes)."""
+def run_dir(
+  out: str | None, default_name: str, overwrite: bool, primary: bool = True, resume: str | None = None
+) -> Path:
+  """The run directory, checked writable and (without `overwrite`) empty; a training run that does not `resume`
+  it ('') drops the resumable checkpoints an earlier run left there (DIR/resume/), so that nothing continues from
+  them (None, not a training run: they stay); other processes of a multi-host job only read it (process 0
+  writes)."""
   out = Path(out) if out else Path("runs") / f"{default_name}-{time.strftime('%Y%m%d-%H%M%S')}"
   if not primary:
     return out
   if out.exists() and any(out.iterdir()) and not overwrite:
     raise OSError(f"run directory {out} exists and is not empty (pass --overwrite to reuse it)")
-  if not resume and (out / "resume").is_dir():
+  if resume == "" and (out / "resume").is_dir():
     shutil.rmtree(out / "resume")
     print(f"[note] {out}/resume/ removed: an earlier run's checkpoints (--resume {out} continues one)", flush=True)
   out.mkdir(parents=True, exist_ok=True)

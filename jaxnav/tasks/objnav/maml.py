@@ -198,14 +198,13 @@ def adapt(cfg, env: ObjectNav, net, h: Houses, validation: Houses | None = None)
   """Algorithm 2 in houses h: adapt(key, params, lr, task) -> {"success", "spl", "actions"} (P, ...), greedy; with
   `validation` houses (and --adapt-stop validation), also the task's score on episodes in those, where Algorithm 2
   stops."""
-  stops = validation is not None and cfg.adapt_stop == "validation"
   return partial(
     text_maml.adapt_and_score,
     cfg.maml,
     partial(loss, cfg, env, net, h),
     partial(sample, h),
     partial(score, cfg, env, net, h),
-    validation=partial(score, cfg, env, net, validation) if stops else None,
+    validation=partial(score, cfg, env, net, validation) if stops_on(cfg, validation) else None,
   )
 
 
@@ -225,16 +224,20 @@ def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key, validat
 def test_hosts(cfg, h: Houses, validation: Houses | None) -> jax.Array:
   """(M, H, T) the test houses whose task needs a search; where Algorithm 2 stops on validation, only for the tasks
   some validation house also holds that way (a task with no validation episodes could never stop late)."""
-  if validation is None or cfg.adapt_stop != "validation":
+  if not stops_on(cfg, validation):
     return h.search
   return h.search & validation.search.any(1, keepdims=True)
 
 
-def lr_curves(cfg, env: ObjectNav, net, params, key, h: Houses) -> dict:
-  """{"finetune", "maml"}: (A, P) Algorithm 2's validation success curves with each α of --adapt-lrs, from the
+def stops_on(cfg, validation: Houses | None) -> bool:
+  """Algorithm 2 stops on the `validation` houses' episodes (--adapt-stop validation, and houses given)."""
+  return validation is not None and cfg.adapt_stop == "validation"
+
+
+def lr_curves(cfg, env: ObjectNav, net, params, key, h: Houses, lrs) -> dict:
+  """{"finetune", "maml"}: (A, P) Algorithm 2's validation success curves with each α of `lrs` (A,), from the
   plain agent and from the meta-trained parameters, on new tasks of the training kind (seen scene types and
   targets) in validation houses h."""
-  lrs = jnp.asarray([float(a) for a in cfg.adapt_lrs], jnp.float32)
   curves = partial(text_maml.validation_curves, cfg.maml, adapt(cfg, env, net, h))
   weights = training_weights(cfg, env.spec, h, True)
   return {

@@ -215,7 +215,8 @@ def chosen_lrs(cfg: MetaConfig, env, net, params, seeds, val_houses):
   --adapt-lrs: the one whose validation success is best where Algorithm 2 stops (the first of equals): ({method:
   (S,) α}, summary record)."""
   candidates = np.asarray([float(a) for a in cfg.adapt_lrs])
-  score = lambda p, k: om.lr_curves(cfg, env, net, p, jax.random.fold_in(k, 2), val_houses)  # noqa: E731
+  alphas = jnp.asarray(candidates, jnp.float32)
+  score = lambda p, k: om.lr_curves(cfg, env, net, p, jax.random.fold_in(k, 2), val_houses, alphas)  # noqa: E731
   curves = jax.tree_util.tree_map(np.asarray, jax.jit(jax.vmap(score))(params, seeds))  # {method: (S, A, P)}
   # (S, A): each α's validation success where Algorithm 2 would stop: its best point, or its last
   best = {m: c.max(-1) if cfg.adapt_stop == "validation" else c[..., -1] for m, c in curves.items()}
