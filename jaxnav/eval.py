@@ -63,6 +63,9 @@ def parse(argv):
   p.add_argument("--splits", default=None, help="objnav: splits to score, comma-separated (default: the run's)")
   p.add_argument("--video", type=int, default=None, help="objnav: episodes of the best agent in video.gif (0: none)")
   p.add_argument("--spec", default=None, help="scene spec the agents were trained on: a file or a built-in name")
+  p.add_argument("--benchmark", default=None, help="score on a frozen benchmark's stored episodes (e.g. objnav-v1)")
+  p.add_argument("--benchmark-split", default="test", help="--benchmark: the split, val or test")
+  p.add_argument("--policy", default="greedy", choices=("greedy", "sampled"), help="--benchmark: how agents act")
   p.add_argument("--out", default=None, help="output directory (default: runs/eval-<task>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty directory")
   add_compile_cache_flags(p)
@@ -115,9 +118,42 @@ def overridden(cfg, task: str, **values):
   return cfg
 
 
+def benchmark_main(args, argv) -> int:
+  """--benchmark: every agent of the run on the benchmark's stored episodes, one results row each."""
+  from jaxnav import benchmark
+
+  out = None
+  try:
+    if (args.task, args.meta) != ("objnav", "none"):
+      raise SpecError(
+        f"--benchmark scores objnav runs without meta-learning, not --task {args.task} --meta {args.meta}"
+      )
+    benchmark.load(args.benchmark, args.benchmark_split)  # names an unknown benchmark or split
+    out = run_dir(args.out, f"benchmark-{args.benchmark}", args.overwrite)
+    files = benchmark.score_checkpoint(
+      args.benchmark,
+      Path(args.checkpoint),
+      args.benchmark_split,
+      args.policy,
+      args.spec,
+      out,
+      ["-m", "jaxnav.eval"] + argv,
+    )
+  except (SpecError, CheckpointError, OSError) as e:
+    if out is not None and out.is_dir() and not any(out.iterdir()):
+      out.rmdir()  # made for this run, left empty
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  print(f"wrote {', '.join(map(str, files))}")
+  return 0
+
+
 def main(argv=None) -> int:
+  argv = sys.argv[1:] if argv is None else argv
   args = parse(argv)
   enable_compile_cache(args)
+  if args.benchmark:
+    return benchmark_main(args, argv)
   task = TASKS[args.task, args.meta]
   try:
     spec = load_spec(args.spec)

@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from jaxnav import checkpoint
-from jaxnav.workflow import Policy, checkpoint_files
+from jaxnav.workflow import Policy, checkpoint_files, run_spec
 
 
 def load_policy(path, agent: str | None = None, seed: int | None = None, sample: bool = False, spec=None) -> Policy:
@@ -23,15 +23,6 @@ def load_policy(path, agent: str | None = None, seed: int | None = None, sample:
   if task not in POLICIES:
     raise checkpoint.CheckpointError(f"{path}: a run of task {task!r}; policies load from {', '.join(POLICIES)} runs")
   return POLICIES[task](path, run_spec(path, spec), agent, seed, sample)
-
-
-def run_spec(path: Path, spec):
-  """`spec` (a SceneSpec, a file or a built-in name), else the one the run's config.json names, else the default."""
-  from jaxnav.spec import load_spec
-
-  if spec is None and (path / "config.json").is_file():
-    spec = json.loads((path / "config.json").read_text()).get("spec")
-  return spec if hasattr(spec, "grid") else load_spec(spec)
 
 
 def export_policy(path, out, agent: str | None = None, seed: int | None = None, spec=None) -> Path:

@@ -79,10 +79,17 @@ def navigable_tasks(env: ObjectNav, first, n: int, allowed, min_moves: int, trie
   (seeded_tasks') has its nearest success viewpoint at least `min_moves` moves away and its target out of view at
   the spawn; and (n,) bool whether each qualified (where fewer than n do, the rest are the first that did not)."""
   drawn = seeded_tasks(env, first, n * tries, allowed)
+  order, ok = navigable_order(env, drawn, n, min_moves)
+  return jax.tree_util.tree_map(lambda x: x[order], drawn), ok
+
+
+def navigable_order(env: ObjectNav, drawn: EnvParams, n: int, min_moves: int):
+  """((n,) indices into the tasks `drawn`, (n,) bool whether each needs a search): the first n that do (at least
+  `min_moves` moves to success, the target out of view at the spawn), then the first that do not."""
   moves, visible = jax.vmap(lambda p: task_distance(env, p))(drawn)
   ok = (moves >= min_moves) & ~visible
   order = jnp.argsort(~ok, stable=True)[:n]  # the qualifying seeds first, each group in seed order
-  return jax.tree_util.tree_map(lambda x: x[order], drawn), ok[order]
+  return order, ok[order]
 
 
 def split_tasks(env: ObjectNav, split: str, n: int, unseen: np.ndarray, unseen_seed: int, validation_seed: int):

@@ -349,3 +349,12 @@ def rescore(loaded, episodes, seed, out: Path, score: Callable, count: str):
   summary, files = score(cfg, trained, jax.random.split(jax.random.key(seed))[1])
   summary["run"] = {count: size, "eval_episodes": cfg.eval_episodes, "seed": seed, "config": dataclasses.asdict(cfg)}
   return summary, files
+
+
+def run_spec(path: Path, spec):
+  """`spec` (a SceneSpec, a file or a built-in name), else the one the run's config.json names, else the default."""
+  from jaxnav.spec import load_spec
+
+  if spec is None and (path / "config.json").is_file():
+    spec = json.loads((path / "config.json").read_text()).get("spec")
+  return spec if hasattr(spec, "grid") else load_spec(spec)

@@ -2,6 +2,7 @@
 
 from jaxnav.tasks.keys.run import MAML as KEYS_MAML
 from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY
+from jaxnav.tasks.objnav import benchmark as objnav_benchmark
 from jaxnav.tasks.objnav.maml_run import MAML as OBJNAV_MAML
 from jaxnav.tasks.objnav.policy import load_policy as objnav_policy
 from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
@@ -18,3 +19,4 @@ TASKS = {
 }
 
 POLICIES = {"objnav": objnav_policy}  # task -> (run path, spec, agent, seed, sample) -> jaxnav.policy.Policy
+BENCHMARKS = {"objnav": objnav_benchmark}  # task -> its frozen benchmarks (load, evaluate, score_run, table, ...)

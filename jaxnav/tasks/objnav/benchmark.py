@@ -1,0 +1,381 @@
+"""The frozen ObjectNav benchmarks: episode sets with each house stored as data (the Layout and geom arrays, not a
+seed), its spawn, target, distance to success and layout seed, one compressed file per split under a versioned
+name beside a manifest of content hashes and the spec the houses were built in (loading needs no generator); and
+scoring on them: a jaxnav run's agents, or any Python callable (a jitted JAX function, an SB3 model's predict)
+handed gymnasium's observations, played on the stored episodes in MJX, as JSON results rows and a table."""
+
+import dataclasses
+import hashlib
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxnav
+from jaxnav.checkpoint import CheckpointError
+from jaxnav.envs.objnav import ACTIONS, EnvParams, ObjectNav
+from jaxnav.layout import Layout
+from jaxnav.spec import SceneSpec, SpecError, load_spec, spec_file, with_horizon
+from jaxnav.splits import HELD_OUT_TARGETS, ROOT, held_out, navigable_order, seeded_tasks
+from jaxnav.tasks.objnav import evaluate as ev
+from jaxnav.tasks.objnav.run import load as load_run
+from jaxnav.tasks.objnav.trainer import make_net
+from jaxnav.workflow import run_spec
+from jaxnav.world import Geoms
+from jaxnav.wrappers.gym import to_numpy
+
+FILES = Path(__file__).parents[2] / "benchmarks"  # jaxnav/benchmarks/<name>/: installed with the package
+FACTS = ("optimal_metres", "optimal_steps", "room")  # evaluate.episode_facts, stored beside each house
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+  """A versioned ObjectNav benchmark: where its houses came from (used to freeze and to check them only), how
+  many episodes each split holds, which need a search, the horizon and how success is judged."""
+
+  name: str
+  spec: str = "default"  # the built-in spec the houses were drawn in (frozen beside them as spec.toml)
+  ruleset: str = "keys"  # the placement model
+  splits: tuple = (("val", 2_000_000), ("test", 3_000_000))  # (split, first layout seed): no study's houses
+  episodes: int = 500  # per split
+  min_moves: int = 5  # moves from the spawn to the nearest success viewpoint, at least (the target out of view)
+  search_tries: int = 8  # layout seeds per episode in search of ones that qualify
+  horizon: int = 200  # env steps per episode (the objnav study's evaluation horizon)
+  held_out_targets: tuple = HELD_OUT_TARGETS  # never targets here: the classes jaxnav's agents hold out
+  key: int = 0  # the seed of the sampled and random policies' actions
+
+  def directory(self, root: Path = FILES) -> Path:
+    return Path(root) / self.name
+
+
+OBJNAV_V1 = Protocol("objnav-v1")
+SUCCESS = "Done called with an instance of the target class in view within the sensor's visible distance"
+
+
+class EpisodeSet(NamedTuple):
+  """One split of a benchmark, as stored."""
+
+  tasks: EnvParams  # (E, ...) the houses, spawns (layout.spawn) and targets
+  facts: dict  # (E,) optimal_metres, optimal_steps (moves), room (the type of the target's room)
+  layout_seeds: np.ndarray  # (E,) the seed each house was drawn from (regenerate's check)
+  spec: SceneSpec  # the frozen spec, cut at the protocol's horizon
+
+
+def flat(tasks: EnvParams) -> dict:
+  """{"layout.room_active": (E, ...), ..., "target": (E,)} host arrays of every leaf."""
+  leaves = jax.tree_util.tree_flatten_with_path(tasks)[0]
+  return {jax.tree_util.keystr(p, simple=True, separator="."): np.asarray(x) for p, x in leaves}
+
+
+def unflat(arrays) -> EnvParams:
+  """EnvParams from flat's arrays, by field name (no generator, no tracing)."""
+  part = lambda cls, prefix: cls(**{f.name: arrays[f"{prefix}.{f.name}"] for f in dataclasses.fields(cls)})  # noqa: E731
+  return EnvParams(layout=part(Layout, "layout"), geoms=part(Geoms, "geoms"), target=arrays["target"])
+
+
+def content_hash(arrays: dict) -> str:
+  """sha256 over the arrays' names, dtypes, shapes and bytes (not the zip container, whose timestamps vary)."""
+  h = hashlib.sha256()
+  for name in sorted(arrays):
+    a = np.ascontiguousarray(arrays[name])
+    h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+    h.update(a.tobytes())
+  return h.hexdigest()
+
+
+def file_hash(path: Path) -> str:
+  return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def draw(protocol: Protocol, split: str):
+  """(tasks (E, ...), layout seeds (E,), spec) of a split drawn by today's generator: the first `episodes` layout
+  seeds from the split's first whose task needs a search; SpecError if too few do."""
+  spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
+  env = ObjectNav(spec, spec.ruleset(protocol.ruleset))
+  allowed = ~held_out(spec, protocol.held_out_targets)
+  first, n = dict(protocol.splits)[split], protocol.episodes
+
+  @jax.jit
+  def search():
+    drawn = seeded_tasks(env, first, n * protocol.search_tries, allowed)
+    order, ok = navigable_order(env, drawn, n, protocol.min_moves)
+    return jax.tree_util.tree_map(lambda x: x[order], drawn), first + order, ok
+
+  tasks, seeds, ok = search()
+  if not np.asarray(ok).all():
+    raise SpecError(f"{protocol.name} {split}: only {int(np.sum(ok))} of {n} episodes need a search")
+  return tasks, np.asarray(seeds, np.int64), spec
+
+
+def freeze(protocol: Protocol, root: Path = FILES) -> Path:
+  """Writes root/<name>/: <split>.npz per split (every house leaf, its facts and layout seed), spec.toml and
+  manifest.json (protocol, counts, content hashes, sizes, the code that drew them). Refuses to overwrite."""
+  out = protocol.directory(root)
+  if out.exists():
+    raise SpecError(f"{out} exists: a frozen benchmark is never redrawn (freeze a new version under a new name)")
+  out.mkdir(parents=True)
+  shutil.copyfile(spec_file(protocol.spec), out / "spec.toml")
+  splits = {}
+  for split, first in protocol.splits:
+    tasks, seeds, spec = draw(protocol, split)
+    env = ObjectNav(spec, generator=stored_only)
+    facts = ev.episode_facts(env, tasks)
+    arrays = {**flat(tasks), **{f"facts.{k}": np.asarray(v) for k, v in facts.items()}, "layout_seed": seeds}
+    np.savez_compressed(out / f"{split}.npz", **arrays)
+    splits[split] = {
+      "episodes": int(seeds.size),
+      "first_layout_seed": first,
+      "layout_seeds_searched": protocol.episodes * protocol.search_tries,
+      "content_sha256": content_hash(arrays),
+      "bytes": (out / f"{split}.npz").stat().st_size,
+      "moves_to_success": ev.distance_summary(facts, np.ones(seeds.size, bool)),
+    }
+    print(f"[freeze] {protocol.name} {split}: {ev.distance_line(splits[split]['moves_to_success'])}", flush=True)
+  manifest = {
+    "name": protocol.name,
+    "task": "objnav",
+    "protocol": dataclasses.asdict(protocol),
+    "success": SUCCESS,
+    "targets": [t for t, h in zip(spec.target_names, held_out(spec, protocol.held_out_targets)) if not h],
+    "spec_sha256": file_hash(out / "spec.toml"),
+    "splits": splits,
+    "drawn_with": {**code_version(), "jax": jax.__version__, "layout_root_key": ROOT},
+  }
+  (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+  return out
+
+
+def stored_only(key):
+  """The generator of a benchmark's env: its houses are stored, so drawing one is an error."""
+  raise RuntimeError("a benchmark env plays its stored houses; it draws none")
+
+
+def manifest(name: str, root: Path = FILES) -> dict:
+  """A frozen benchmark's manifest.json; SpecError naming the benchmarks there are if `name` is not one."""
+  path = Path(root) / name / "manifest.json"
+  if not path.is_file():
+    there = sorted(p.parent.name for p in Path(root).glob("*/manifest.json"))
+    raise SpecError(f"no benchmark {name!r} (there are: {', '.join(there) or 'none'})")
+  return json.loads(path.read_text())
+
+
+def load(name: str, split: str = "test", root: Path = FILES) -> EpisodeSet:
+  """A split of a frozen benchmark, checked against its manifest's hashes; SpecError naming what differs."""
+  m, here = manifest(name, root), Path(root) / name
+  if split not in m["splits"]:
+    raise SpecError(f"{name} has no split {split!r} (it has {', '.join(m['splits'])})")
+  if file_hash(here / "spec.toml") != m["spec_sha256"]:
+    raise SpecError(f"{here / 'spec.toml'}: changed since {name} was frozen (its hash differs from the manifest's)")
+  with np.load(here / f"{split}.npz") as f:
+    arrays = {k: f[k] for k in f.files}
+  if content_hash(arrays) != m["splits"][split]["content_sha256"]:
+    raise SpecError(f"{here / split}.npz: changed since {name} was frozen (its hash differs from the manifest's)")
+  spec = with_horizon(load_spec(here / "spec.toml"), m["protocol"]["horizon"])
+  facts = {k: arrays[f"facts.{k}"] for k in FACTS}
+  return EpisodeSet(unflat(arrays), facts, arrays["layout_seed"], spec)
+
+
+def protocol_of(manifest: dict) -> Protocol:
+  """The Protocol a manifest records."""
+  return Protocol(**{k: tuple(map(tuple, v)) if k == "splits" else v for k, v in manifest["protocol"].items()})
+
+
+def env_of(episodes: EpisodeSet) -> ObjectNav:
+  """The env that plays a benchmark's stored houses: SAVN's Done success, no house generator."""
+  return ObjectNav(episodes.spec, generator=stored_only)
+
+
+def regenerate(name: str, split: str, count: int | None = None, root: Path = FILES) -> dict:
+  """Today's generator against the stored houses: the first `count` episodes (None: all) redrawn from their
+  recorded layout seeds; {"episodes", "same", "changed": [the fields that differ]}: a generator change is reported,
+  the benchmark keeps its stored houses either way."""
+  protocol, stored = protocol_of(manifest(name, root)), load(name, split, root)
+  spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
+  env = ObjectNav(spec, spec.ruleset(protocol.ruleset))
+  allowed = ~held_out(spec, protocol.held_out_targets)
+  seeds = jnp.asarray(stored.layout_seeds[:count], jnp.int32)
+  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(ROOT), s))(seeds)
+  redrawn = flat(jax.jit(jax.vmap(lambda k: env.sample_params(k, allowed)))(keys))
+  kept = {k: v[: seeds.size] for k, v in flat(stored.tasks).items()}
+  same = np.ones(seeds.size, bool)
+  changed = []
+  for k, v in kept.items():
+    equal = np.array([np.array_equal(a, b, equal_nan=True) for a, b in zip(v, redrawn[k])], bool)
+    same &= equal
+    if not equal.all():
+      changed.append(k)
+  return {"episodes": int(seeds.size), "same": int(same.sum()), "changed": changed}
+
+
+PROTOCOLS = {OBJNAV_V1.name: OBJNAV_V1}  # what `python -m jaxnav.benchmark freeze` can draw
+METRICS = ("success", "spl", "soft_spl", "to_success", "false_stop", "length")  # the table's, each with its `_ci`
+
+
+@dataclasses.dataclass
+class HostPolicy:
+  """A callable policy as a network of evaluate.play's shape: each step hands the host the batch of observations
+  (jax.pure_callback) and the actions come back as one-hot logits. `policy(obs) -> action` takes one env's
+  observation in gymnasium's format (ObjectNav-v0's observation space); `batched`: the whole batch's (E, ...) at
+  once -> (E,) actions (as SB3's `model.predict` does)."""
+
+  policy: Callable
+  batched: bool = False
+  num_actions: int = len(ACTIONS)
+  error: str | None = None  # the first bad action, raised once the episodes are played
+
+  def initial_carry(self, shape):
+    return jnp.zeros(shape, jnp.int32)
+
+  def apply(self, params, carry, obs, prev):
+    out = jax.ShapeDtypeStruct(prev.shape, jnp.int32)
+    actions = jax.pure_callback(self.act, out, obs, vmap_method="sequential")
+    return carry, jax.nn.one_hot(actions, self.num_actions), jnp.zeros(prev.shape)
+
+  def act(self, obs) -> np.ndarray:
+    batch = to_numpy(obs)
+    n = batch["depth"].shape[0]
+    if self.batched:
+      actions = self.policy(batch)
+    else:
+      actions = [self.policy({k: v[i] if k != "target" else int(v[i]) for k, v in batch.items()}) for i in range(n)]
+    actions = np.broadcast_to(np.asarray(actions).astype(np.int64, copy=False), (n,))
+    bad = (actions < 0) | (actions >= self.num_actions)
+    if bad.any() and self.error is None:
+      self.error = f"the policy returned action {actions[bad][0]}; actions are 0..{self.num_actions - 1} {ACTIONS}"
+    return np.where(bad, 0, actions).astype(np.int32)
+
+
+def play(episodes: EpisodeSet, net, params, mode: str, key: int) -> ev.Episodes:
+  """Episodes (S, E) of the network (params (S, ...)) on every stored episode, actions by `mode` (evaluate.MODES);
+  seed s's sampled actions drawn from fold_in(key(key), s)."""
+  seeds = jax.tree_util.tree_leaves(params)[0].shape[0]
+  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(key), s))(jnp.arange(seeds))
+  tasks = jax.tree_util.tree_map(jnp.asarray, episodes.tasks)
+  return ev.make_play(env_of(episodes), net)(params, tasks, keys, ev.MODES.index(mode))
+
+
+def code_version() -> dict:
+  """The jaxnav version and, in a git checkout, its commit (and whether files differ from it)."""
+  here = Path(jaxnav.__file__).parent
+
+  def git(*args):
+    try:
+      done = subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+      return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+  commit = git("rev-parse", "HEAD")
+  dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+  return {"jaxnav": jaxnav.__version__, "commit": commit, "dirty": bool(dirty) if commit else None}
+
+
+def results_row(name: str, split: str, agent: str, mode: str, played: ev.Episodes, episodes: EpisodeSet, **extra):
+  """One JSON results row: the benchmark, the agent and how it acted, the field's metrics with 95 % intervals
+  (over the seeds' means with several seeds, else over episodes), by distance, each episode's outcome per seed
+  (for paired comparisons between rows), the code version; `extra` (source, command) as given."""
+  scored = ev.score(played, episodes.facts)
+  success = np.asarray(played.success)
+  return {
+    "benchmark": name,
+    "split": split,
+    "agent": agent,
+    "policy": mode,
+    "seeds": int(success.shape[0]),
+    "episodes": int(success.shape[1]),
+    "metrics": {k: scored[k] for m in METRICS for k in (m, f"{m}_ci")},
+    "by_distance": scored["by_distance"],
+    "per_seed": scored["per_seed"],
+    "outcomes": {
+      "success": ["".join("1" if s else "0" for s in row) for row in success],
+      "steps": np.asarray(played.steps).tolist(),
+    },
+    **extra,
+    "code": code_version(),
+  }
+
+
+def evaluate(policy: Callable, name: str, split: str = "test", batched: bool = False, agent: str = "callable", **extra):
+  """The results row of a callable policy (see HostPolicy) on benchmark `name`'s `split`; ValueError naming a bad
+  action."""
+  episodes = load(name, split)
+  net = HostPolicy(policy, batched)
+  played = play(episodes, net, jnp.zeros((1,)), "greedy", manifest(name)["protocol"]["key"])
+  if net.error:
+    raise ValueError(net.error)
+  return results_row(name, split, agent, "greedy", played, episodes, **extra)
+
+
+def random_row(name: str, split: str = "test", **extra) -> dict:
+  """The uniform random policy's results row (its actions drawn from the protocol's key: the same every run)."""
+  episodes = load(name, split)
+  played = play(episodes, HostPolicy(lambda obs: 0), jnp.zeros((1,)), "random", manifest(name)["protocol"]["key"])
+  return results_row(name, split, "random", "random", played, episodes, **extra)
+
+
+def same_world(a: SceneSpec, b: SceneSpec) -> bool:
+  """Whether two specs build the same houses, robot, sensor and actions (the name and horizon aside)."""
+
+  def plain(x):  # arrays, also inside dicts and tuples, as nested lists
+    if isinstance(x, dict):
+      return {k: plain(v) for k, v in x.items()}
+    return np.asarray(x).tolist() if isinstance(x, (np.ndarray, jax.Array, list, tuple)) else x
+
+  def world(spec):
+    return plain({**dataclasses.asdict(spec), "name": None, "actions": {**spec.actions, "max_steps": None}})
+
+  return world(a) == world(b)
+
+
+def score_run(path: Path, name: str, split: str = "test", mode: str = "greedy", spec=None, **extra) -> list:
+  """Results rows of every agent of a jaxnav objnav run (a run directory or one checkpoint), all its seeds, on
+  benchmark `name`'s `split`; CheckpointError or SpecError naming the problem."""
+  episodes = load(name, split)
+  spec = run_spec(Path(path), spec)
+  if not same_world(spec, episodes.spec):
+    raise SpecError(f"{path}: trained in houses of spec {spec.name!r}, not {name}'s (its spec.toml)")
+  cfg, trained, _ = load_run(Path(path), spec)
+  if not trained:
+    raise CheckpointError(f"{path}: no trained agents")
+  rows = []
+  for agent, (kind, params) in trained.items():
+    net = make_net(cfg, spec, len(ACTIONS), kind)
+    played = play(episodes, net, params, mode, manifest(name)["protocol"]["key"])
+    rows.append(results_row(name, split, agent, mode, played, episodes, **extra))
+  return rows
+
+
+def table(rows: list, name: str) -> str:
+  """The benchmark's results table (markdown), one line per row, by success on its split; each with its command."""
+  m = manifest(name)
+  counts = ", ".join(f"{s}: {v['episodes']} episodes" for s, v in m["splits"].items())
+  lines = [
+    f"# {name}",
+    "",
+    f"{counts}; success: {m['success']}; "
+    f"horizon {m['protocol']['horizon']} steps; every episode at least {m['protocol']['min_moves']} moves from "
+    "success, the target out of view at the spawn. 95 % intervals over training seeds where a row has several, "
+    "else over episodes. Generated by `python -m jaxnav.benchmark table` from the rows beside this file.",
+    "",
+    "| agent | split | policy | seeds | success | SPL | Soft-SPL | metres to success | false stops | steps | code "
+    "| command |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|",
+  ]
+
+  def cell(row, k, scale=100):
+    mean, ci = row["metrics"][k], row["metrics"][f"{k}_ci"]
+    return f"{scale * mean:.1f}" + (f" ± {scale * ci:.1f}" if ci is not None else "")
+
+  for r in sorted(rows, key=lambda r: (r["split"], -r["metrics"]["success"])):
+    code = (r["code"].get("commit") or r["code"]["jaxnav"])[:7]
+    lines.append(
+      f"| {r['agent']} | {r['split']} | {r['policy']} | {r['seeds']} | {cell(r, 'success')} | {cell(r, 'spl')} | "
+      f"{cell(r, 'soft_spl')} | {cell(r, 'to_success', 1)} | {cell(r, 'false_stop')} | {cell(r, 'length', 1)} | "
+      f"{code} | `{r.get('command', '')}` |"
+    )
+  return "\n".join(lines) + "\n"

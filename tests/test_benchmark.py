@@ -1,0 +1,113 @@
+"""The frozen benchmark: its files load without the house generator and match their hashes, the stored episodes
+replay as the committed rows say (and the MuJoCo C twin agrees), a generator change is reported, a foreign
+callable is scored, and the committed table is the one its rows make."""
+
+import json
+import shutil
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import jaxnav.benchmark as b
+from jaxnav import layout
+from jaxnav.envs.objnav import DONE, ObjectNav
+from jaxnav.spec import SpecError
+from jaxnav.tasks.objnav import benchmark as objnav_benchmark
+from jaxnav.tasks.objnav import evaluate as ev
+from jaxnav.tasks.objnav.run import load as load_run
+from jaxnav.tasks.objnav.trainer import make_net
+
+REPO = Path(__file__).parents[1]
+ROWS = REPO / "eval" / "benchmark" / "objnav-v1"
+PPO = REPO / "jaxnav" / "weights" / "objnav_ppo"
+
+
+def test_the_benchmark_loads_without_the_generator_and_checks_its_hashes(monkeypatch, tmp_path):
+  def gone(*args, **kwargs):
+    raise AssertionError("the house generator was called")
+
+  for name in ("make_generator", "sample_layout"):
+    monkeypatch.setattr(layout, name, gone)
+  monkeypatch.setattr(ObjectNav, "sample_params", gone)
+  m = objnav_benchmark.manifest("objnav-v1")
+  for split in ("val", "test"):
+    episodes = b.load("objnav-v1", split)
+    assert episodes.layout_seeds.size == m["splits"][split]["episodes"] >= 500
+    assert episodes.tasks.layout.node_dist.shape[0] == 500
+    assert episodes.facts["optimal_steps"].min() >= m["protocol"]["min_moves"]
+    assert episodes.spec.actions["max_steps"] == m["protocol"]["horizon"]
+  assert len(set(b.load("objnav-v1", "val").layout_seeds) & set(b.load("objnav-v1", "test").layout_seeds)) == 0
+  copy = tmp_path / "objnav-v1"
+  shutil.copytree(objnav_benchmark.FILES / "objnav-v1", copy)
+  with np.load(copy / "test.npz") as f:
+    arrays = {k: f[k] for k in f.files}
+  arrays["target"] = (arrays["target"] + 1) % 4  # one field edited
+  np.savez_compressed(copy / "test.npz", **arrays)
+  with pytest.raises(SpecError, match="changed since objnav-v1 was frozen"):
+    objnav_benchmark.load("objnav-v1", "test", root=tmp_path)
+  objnav_benchmark.load("objnav-v1", "val", root=tmp_path)  # the split left alone still loads
+
+
+def test_the_stored_episodes_replay_as_the_committed_row_and_the_c_twin_agrees():
+  """The packaged PPO agent on the stored test episodes in MJX gives each episode the outcome its committed row
+  records; its greedy policy on the MuJoCo C twin of the first 8 houses ends at least 7 of them the same way."""
+  episodes = b.load("objnav-v1", "test")
+  cfg, trained, _ = load_run(PPO, episodes.spec)
+  kind, params = trained["ppo"]
+  net = make_net(cfg, episodes.spec, 4, kind)
+  played = objnav_benchmark.play(episodes, net, params, "greedy", 0)
+  row = json.loads((ROWS / "ppo" / "ppo-test.json").read_text())
+  success = np.asarray(played.success)[0]
+  assert "".join("1" if s else "0" for s in success) == row["outcomes"]["success"][0]
+  assert np.asarray(played.steps)[0].tolist() == row["outcomes"]["steps"][0]
+  few = jax.tree_util.tree_map(lambda x: x[:8], episodes.tasks)
+  twin = ev.c_twin(objnav_benchmark.env_of(episodes), net, params, few)
+  assert (np.asarray(twin.success)[0] == success[:8]).sum() >= 7
+
+
+def test_regenerating_the_houses_reports_a_generator_change(monkeypatch):
+  same = objnav_benchmark.regenerate("objnav-v1", "test", 3)
+  assert same == {"episodes": 3, "same": 3, "changed": []}
+  make = layout.make_generator
+
+  def moved_spawn(spec, rules):  # a generator change: every spawn a little to the east
+    draw = make(spec, rules)
+    return lambda key: (lambda h: h.replace(spawn=h.spawn.at[0].add(0.01)))(draw(key))
+
+  monkeypatch.setattr(layout, "make_generator", moved_spawn)
+  moved = objnav_benchmark.regenerate("objnav-v1", "test", 3)
+  assert moved == {"episodes": 3, "same": 0, "changed": ["layout.spawn"]}
+
+
+def test_a_foreign_callable_is_scored_and_a_bad_action_named():
+  """A batched callable that calls Done at once fails every episode (each needs a search) with a false stop after
+  one step; a per-observation callable gets gymnasium's observations; an action out of range is named."""
+  row = b.evaluate(lambda obs: np.full(len(obs["depth"]), DONE), "objnav-v1", "val", batched=True, command="t")
+  m = row["metrics"]
+  assert (m["success"], m["false_stop"], m["length"]) == (0.0, 1.0, 1.0)
+  assert row["episodes"] == 500 and row["seeds"] == 1 and row["command"] == "t"
+  episodes = b.load("objnav-v1", "val")
+  assert m["to_success"] == pytest.approx(episodes.facts["optimal_metres"].mean(), rel=1e-3)  # one turn: no metres
+  seen = []
+  one = objnav_benchmark.HostPolicy(lambda obs: seen.append(obs) or 1)
+  batch = {
+    "depth": np.ones((2, 5)),
+    "classes": np.zeros((2, 5)),
+    "views": np.zeros((2, 3, 4)),
+    "room": np.zeros((2, 6)),
+    "target": np.array([3, 4]),
+  }
+  assert one.act(batch).tolist() == [1, 1]
+  assert seen[1]["target"] == 4 and isinstance(seen[1]["target"], int) and seen[1]["depth"].shape == (5,)
+  bad = objnav_benchmark.HostPolicy(lambda obs: [0, 9], batched=True)
+  assert bad.act(batch).tolist() == [0, 0] and "action 9" in bad.error
+
+
+def test_the_committed_table_is_the_one_its_rows_make(tmp_path):
+  out = tmp_path / "table.md"
+  assert b.main(["table", "objnav-v1", "--rows", str(ROWS), "--out", str(out)]) == 0
+  assert out.read_text() == (ROWS.parent / "objnav-v1.md").read_text()
+  assert b.main(["table", "objnav-v9"]) == 2
+  assert b.main(["check", "objnav-v1", "--episodes", "0"]) == 2
