@@ -6,6 +6,7 @@ handed gymnasium's observations, played on the stored episodes in MJX, as JSON r
 
 import dataclasses
 import hashlib
+import importlib.metadata
 import json
 import shutil
 import subprocess
@@ -16,7 +17,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import jaxnav
 from jaxnav.checkpoint import CheckpointError
 from jaxnav.envs.objnav import ACTIONS, EnvParams, ObjectNav
 from jaxnav.layout import Layout
@@ -30,6 +30,7 @@ from jaxnav.world import Geoms
 from jaxnav.wrappers.gym import to_numpy
 
 FILES = Path(__file__).parents[2] / "benchmarks"  # jaxnav/benchmarks/<name>/: installed with the package
+ROUNDING = 1e-5  # metres or radians: regenerate's tolerance for a float leaf
 FACTS = ("optimal_metres", "optimal_steps", "room")  # evaluate.episode_facts, stored beside each house
 
 
@@ -193,7 +194,8 @@ def env_of(episodes: EpisodeSet) -> ObjectNav:
 def regenerate(name: str, split: str, count: int | None = None, root: Path = FILES) -> dict:
   """Today's generator against the stored houses: the first `count` episodes (None: all) redrawn from their
   recorded layout seeds; {"episodes", "same", "changed": [the fields that differ]}: a generator change is reported,
-  the benchmark keeps its stored houses either way."""
+  the benchmark keeps its stored houses either way. Metres and angles count as the same within ROUNDING (XLA's
+  compile options alone move a spawn by one float32 ulp)."""
   protocol, stored = protocol_of(manifest(name, root)), load(name, split, root)
   spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
   env = ObjectNav(spec, spec.ruleset(protocol.ruleset))
@@ -205,7 +207,9 @@ def regenerate(name: str, split: str, count: int | None = None, root: Path = FIL
   same = np.ones(seeds.size, bool)
   changed = []
   for k, v in kept.items():
-    equal = np.array([np.array_equal(a, b, equal_nan=True) for a, b in zip(v, redrawn[k])], bool)
+    close = np.allclose if np.issubdtype(v.dtype, np.floating) else np.array_equal
+    tol = {"rtol": 0.0, "atol": ROUNDING} if close is np.allclose else {}
+    equal = np.array([close(a, b, equal_nan=True, **tol) for a, b in zip(v, redrawn[k])], bool)
     same &= equal
     if not equal.all():
       changed.append(k)
@@ -261,7 +265,7 @@ def play(episodes: EpisodeSet, net, params, mode: str, key: int) -> ev.Episodes:
 
 def code_version() -> dict:
   """The jaxnav version and, in a git checkout, its commit (and whether files differ from it)."""
-  here = Path(jaxnav.__file__).parent
+  here = Path(__file__).parent
 
   def git(*args):
     try:
@@ -272,7 +276,7 @@ def code_version() -> dict:
 
   commit = git("rev-parse", "HEAD")
   dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".")
-  return {"jaxnav": jaxnav.__version__, "commit": commit, "dirty": bool(dirty) if commit else None}
+  return {"jaxnav": importlib.metadata.version("jaxnav"), "commit": commit, "dirty": bool(dirty) if commit else None}
 
 
 def results_row(name: str, split: str, agent: str, mode: str, played: ev.Episodes, episodes: EpisodeSet, **extra):
