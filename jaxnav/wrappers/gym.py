@@ -1,5 +1,7 @@
 """Gymnasium interfaces to the jitted envs: `jaxnav/ObjectNav-v0` (and its batched vector env), `jaxnav/RoomNav-v0`."""
 
+import functools
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -50,6 +52,20 @@ def _make_env(spec, ruleset, max_episode_steps, env_class=ObjectNav) -> ObjectNa
   return env_class(spec, spec.ruleset(ruleset) if isinstance(ruleset, str) else ruleset)
 
 
+@functools.lru_cache(maxsize=16)
+def _compiled(spec, ruleset, max_episode_steps, env_class):
+  """(env, jitted reset(key) -> (obs, state, params), jitted step): one per spec name, so that the envs of a vector
+  of them (SB3's DummyVecEnv, gymnasium's SyncVectorEnv) share one compiled program rather than compile their own."""
+  env = _make_env(spec, ruleset, max_episode_steps, env_class)
+
+  def reset(key):
+    params = env.sample_params(key)
+    obs, state = env.reset(key, params)
+    return obs, state, params
+
+  return env, jax.jit(reset), jax.jit(env.step)
+
+
 class ObjectNavGym(gym.Env):
   """One jaxnav ObjectNav episode at a time; every reset samples a new house and target. `render_mode="rgb_array"`:
   `render()` gives a top-down frame (the house, the robot, its path and rays, the target's instances as stars)."""
@@ -61,17 +77,11 @@ class ObjectNavGym(gym.Env):
     if render_mode not in (None, *self.metadata["render_modes"]):
       raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or None, got {render_mode!r}")
     self.render_mode, self._canvas, self._poses = render_mode, None, []
-    self.env = _make_env(spec, ruleset, max_episode_steps, self.env_class)
+    named = (spec is None or isinstance(spec, str)) and isinstance(ruleset, str)  # hashable: compiled once
+    make = _compiled if named else _compiled.__wrapped__
+    self.env, self._reset, self._step = make(spec, ruleset, max_episode_steps, self.env_class)
     self.observation_space = observation_space(self.env.spec, len(self.env.target_names))
     self.action_space = gym.spaces.Discrete(self.env.num_actions)
-
-    def reset(key):
-      params = self.env.sample_params(key)
-      obs, state = self.env.reset(key, params)
-      return obs, state, params
-
-    self._reset = jax.jit(reset)
-    self._step = jax.jit(self.env.step)
 
   def reset(self, *, seed=None, options=None):
     super().reset(seed=seed)
