@@ -14,6 +14,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from jaxnav import frozen
 from jaxnav.checkpoint import CheckpointError
 from jaxnav.config import ArgumentParser
 from jaxnav.spec import SpecError
@@ -109,7 +110,7 @@ def main(argv=None) -> int:
         raise SpecError(f"no protocol for {args.name!r} (there are: {', '.join(bench.PROTOCOLS)})")
       print(f"wrote {bench.freeze(bench.PROTOCOLS[args.name])}")
       return 0
-    bench.manifest(args.name)  # names the benchmarks there are
+    frozen.manifest(args.name)  # names the benchmarks there are
     if args.command == "table":
       rows = read_rows(Path(args.rows or ROWS / args.name), args.name)
       out = Path(args.out or ROWS / f"{args.name}.md")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxnav.benchmark as b
-from jaxnav import layout
+from jaxnav import frozen, layout
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.spec import SpecError
 from jaxnav.tasks.objnav import benchmark as objnav_benchmark
@@ -31,7 +31,7 @@ def test_the_benchmark_loads_without_the_generator_and_checks_its_hashes(monkeyp
   for name in ("make_generator", "sample_layout"):
     monkeypatch.setattr(layout, name, gone)
   monkeypatch.setattr(ObjectNav, "sample_params", gone)
-  m = objnav_benchmark.manifest("objnav-v1")
+  m = frozen.manifest("objnav-v1")
   for split in ("val", "test"):
     episodes = b.load("objnav-v1", split)
     assert episodes.layout_seeds.size == m["splits"][split]["episodes"] >= 500
@@ -40,7 +40,7 @@ def test_the_benchmark_loads_without_the_generator_and_checks_its_hashes(monkeyp
     assert episodes.spec.actions["max_steps"] == m["protocol"]["horizon"]
   assert len(set(b.load("objnav-v1", "val").layout_seeds) & set(b.load("objnav-v1", "test").layout_seeds)) == 0
   copy = tmp_path / "objnav-v1"
-  shutil.copytree(objnav_benchmark.FILES / "objnav-v1", copy)
+  shutil.copytree(frozen.FILES / "objnav-v1", copy)
   with np.load(copy / "test.npz") as f:
     arrays = {k: f[k] for k in f.files}
   arrays["target"] = (arrays["target"] + 1) % 4  # one field edited
@@ -57,7 +57,7 @@ def test_the_stored_episodes_replay_as_the_committed_row_and_the_c_twin_agrees()
   cfg, trained, _ = load_run(PPO, episodes.spec)
   kind, params = trained["ppo"]
   net = make_net(cfg, episodes.spec, 4, kind)
-  played = objnav_benchmark.play(episodes, net, params, "greedy", 0)
+  played = objnav_benchmark.play(episodes, net, params, "greedy")
   row = json.loads((ROWS / "ppo" / "ppo-test.json").read_text())
   success = np.asarray(played.success)[0]
   assert "".join("1" if s else "0" for s in success) == row["outcomes"]["success"][0]

@@ -5,11 +5,6 @@ scoring on them: a jaxnav run's agents, or any Python callable (a jitted JAX fun
 handed gymnasium's observations, played on the stored episodes in MJX, as JSON results rows and a table."""
 
 import dataclasses
-import hashlib
-import importlib.metadata
-import json
-import shutil
-import subprocess
 from pathlib import Path
 from typing import Callable, NamedTuple
 
@@ -17,20 +12,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav import frozen
 from jaxnav.checkpoint import CheckpointError
 from jaxnav.envs.objnav import ACTIONS, EnvParams, ObjectNav
-from jaxnav.layout import Layout
-from jaxnav.spec import SceneSpec, SpecError, load_spec, spec_file, with_horizon
+from jaxnav.spec import SceneSpec, SpecError, load_spec, with_horizon
 from jaxnav.splits import HELD_OUT_TARGETS, ROOT, held_out, navigable_order, seeded_tasks
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.run import load as load_run
 from jaxnav.tasks.objnav.trainer import make_net
 from jaxnav.workflow import run_spec
-from jaxnav.world import Geoms
 from jaxnav.wrappers.gym import to_numpy
 
-FILES = Path(__file__).parents[2] / "benchmarks"  # jaxnav/benchmarks/<name>/: installed with the package
-ROUNDING = 1e-5  # metres or radians: regenerate's tolerance for a float leaf
 FACTS = ("optimal_metres", "optimal_steps", "room")  # evaluate.episode_facts, stored beside each house
 
 
@@ -50,9 +42,6 @@ class Protocol:
   held_out_targets: tuple = HELD_OUT_TARGETS  # never targets here: the classes jaxnav's agents hold out
   key: int = 0  # the seed of the sampled and random policies' actions
 
-  def directory(self, root: Path = FILES) -> Path:
-    return Path(root) / self.name
-
 
 OBJNAV_V1 = Protocol("objnav-v1")
 SUCCESS = "Done called with an instance of the target class in view within the sensor's visible distance"
@@ -65,32 +54,7 @@ class EpisodeSet(NamedTuple):
   facts: dict  # (E,) optimal_metres, optimal_steps (moves), room (the type of the target's room)
   layout_seeds: np.ndarray  # (E,) the seed each house was drawn from (regenerate's check)
   spec: SceneSpec  # the frozen spec, cut at the protocol's horizon
-
-
-def flat(tasks: EnvParams) -> dict:
-  """{"layout.room_active": (E, ...), ..., "target": (E,)} host arrays of every leaf."""
-  leaves = jax.tree_util.tree_flatten_with_path(tasks)[0]
-  return {jax.tree_util.keystr(p, simple=True, separator="."): np.asarray(x) for p, x in leaves}
-
-
-def unflat(arrays) -> EnvParams:
-  """EnvParams from flat's arrays, by field name (no generator, no tracing)."""
-  part = lambda cls, prefix: cls(**{f.name: arrays[f"{prefix}.{f.name}"] for f in dataclasses.fields(cls)})  # noqa: E731
-  return EnvParams(layout=part(Layout, "layout"), geoms=part(Geoms, "geoms"), target=arrays["target"])
-
-
-def content_hash(arrays: dict) -> str:
-  """sha256 over the arrays' names, dtypes, shapes and bytes (not the zip container, whose timestamps vary)."""
-  h = hashlib.sha256()
-  for name in sorted(arrays):
-    a = np.ascontiguousarray(arrays[name])
-    h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
-    h.update(a.tobytes())
-  return h.hexdigest()
-
-
-def file_hash(path: Path) -> str:
-  return hashlib.sha256(path.read_bytes()).hexdigest()
+  key: int  # the seed of the sampled and random policies' actions
 
 
 def draw(protocol: Protocol, split: str):
@@ -113,72 +77,34 @@ def draw(protocol: Protocol, split: str):
   return tasks, np.asarray(seeds, np.int64), spec
 
 
-def freeze(protocol: Protocol, root: Path = FILES) -> Path:
+def freeze(protocol: Protocol, root: Path = frozen.FILES) -> Path:
   """Writes root/<name>/: <split>.npz per split (every house leaf, its facts and layout seed), spec.toml and
-  manifest.json (protocol, counts, content hashes, sizes, the code that drew them). Refuses to overwrite."""
-  out = protocol.directory(root)
-  if out.exists():
-    raise SpecError(f"{out} exists: a frozen benchmark is never redrawn (freeze a new version under a new name)")
-  out.mkdir(parents=True)
-  shutil.copyfile(spec_file(protocol.spec), out / "spec.toml")
+  manifest.json (protocol, counts, hashes, sizes, the code that drew them). Refuses to overwrite."""
+  out = frozen.start(protocol.name, protocol.spec, root)
   splits = {}
   for split, first in protocol.splits:
     tasks, seeds, spec = draw(protocol, split)
-    env = ObjectNav(spec, generator=stored_only)
-    facts = ev.episode_facts(env, tasks)
-    arrays = {**flat(tasks), **{f"facts.{k}": np.asarray(v) for k, v in facts.items()}, "layout_seed": seeds}
-    np.savez_compressed(out / f"{split}.npz", **arrays)
+    facts = ev.episode_facts(ObjectNav(spec, generator=frozen.stored_only), tasks)
+    arrays = {**frozen.flat(tasks), **{f"facts.{k}": np.asarray(v) for k, v in facts.items()}, "layout_seed": seeds}
     splits[split] = {
       "episodes": int(seeds.size),
       "first_layout_seed": first,
       "layout_seeds_searched": protocol.episodes * protocol.search_tries,
-      "content_sha256": content_hash(arrays),
-      "bytes": (out / f"{split}.npz").stat().st_size,
+      **frozen.write_split(out, split, arrays),
       "moves_to_success": ev.distance_summary(facts, np.ones(seeds.size, bool)),
     }
     print(f"[freeze] {protocol.name} {split}: {ev.distance_line(splits[split]['moves_to_success'])}", flush=True)
-  manifest = {
-    "name": protocol.name,
-    "task": "objnav",
-    "protocol": dataclasses.asdict(protocol),
-    "success": SUCCESS,
-    "targets": [t for t, h in zip(spec.target_names, held_out(spec, protocol.held_out_targets)) if not h],
-    "spec_sha256": file_hash(out / "spec.toml"),
-    "splits": splits,
-    "drawn_with": {**code_version(), "jax": jax.__version__, "layout_root_key": ROOT},
-  }
-  (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+  targets = [t for t, h in zip(spec.target_names, held_out(spec, protocol.held_out_targets)) if not h]
+  entries = {"name": protocol.name, "task": "objnav", "protocol": dataclasses.asdict(protocol), "success": SUCCESS}
+  frozen.write_manifest(out, {**entries, "targets": targets, "splits": splits, "layout_root_key": ROOT})
   return out
 
 
-def stored_only(key):
-  """The generator of a benchmark's env: its houses are stored, so drawing one is an error."""
-  raise RuntimeError("a benchmark env plays its stored houses; it draws none")
-
-
-def manifest(name: str, root: Path = FILES) -> dict:
-  """A frozen benchmark's manifest.json; SpecError naming the benchmarks there are if `name` is not one."""
-  path = Path(root) / name / "manifest.json"
-  if not path.is_file():
-    there = sorted(p.parent.name for p in Path(root).glob("*/manifest.json"))
-    raise SpecError(f"no benchmark {name!r} (there are: {', '.join(there) or 'none'})")
-  return json.loads(path.read_text())
-
-
-def load(name: str, split: str = "test", root: Path = FILES) -> EpisodeSet:
+def load(name: str, split: str = "test", root: Path = frozen.FILES) -> EpisodeSet:
   """A split of a frozen benchmark, checked against its manifest's hashes; SpecError naming what differs."""
-  m, here = manifest(name, root), Path(root) / name
-  if split not in m["splits"]:
-    raise SpecError(f"{name} has no split {split!r} (it has {', '.join(m['splits'])})")
-  if file_hash(here / "spec.toml") != m["spec_sha256"]:
-    raise SpecError(f"{here / 'spec.toml'}: changed since {name} was frozen (its hash differs from the manifest's)")
-  with np.load(here / f"{split}.npz") as f:
-    arrays = {k: f[k] for k in f.files}
-  if content_hash(arrays) != m["splits"][split]["content_sha256"]:
-    raise SpecError(f"{here / split}.npz: changed since {name} was frozen (its hash differs from the manifest's)")
-  spec = with_horizon(load_spec(here / "spec.toml"), m["protocol"]["horizon"])
+  arrays, spec, m = frozen.read_split(name, split, root)
   facts = {k: arrays[f"facts.{k}"] for k in FACTS}
-  return EpisodeSet(unflat(arrays), facts, arrays["layout_seed"], spec)
+  return EpisodeSet(frozen.unflat(arrays), facts, arrays["layout_seed"], spec, m["protocol"]["key"])
 
 
 def protocol_of(manifest: dict) -> Protocol:
@@ -188,32 +114,20 @@ def protocol_of(manifest: dict) -> Protocol:
 
 def env_of(episodes: EpisodeSet) -> ObjectNav:
   """The env that plays a benchmark's stored houses: SAVN's Done success, no house generator."""
-  return ObjectNav(episodes.spec, generator=stored_only)
+  return ObjectNav(episodes.spec, generator=frozen.stored_only)
 
 
-def regenerate(name: str, split: str, count: int | None = None, root: Path = FILES) -> dict:
+def regenerate(name: str, split: str, count: int | None = None, root: Path = frozen.FILES) -> dict:
   """Today's generator against the stored houses: the first `count` episodes (None: all) redrawn from their
-  recorded layout seeds; {"episodes", "same", "changed": [the fields that differ]}: a generator change is reported,
-  the benchmark keeps its stored houses either way. Metres and angles count as the same within ROUNDING (XLA's
-  compile options alone move a spawn by one float32 ulp)."""
-  protocol, stored = protocol_of(manifest(name, root)), load(name, split, root)
+  recorded layout seeds (frozen.compare's report): a generator change is reported, the benchmark keeps its stored
+  houses either way."""
+  protocol, stored = protocol_of(frozen.manifest(name, root)), load(name, split, root)
   spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
   env = ObjectNav(spec, spec.ruleset(protocol.ruleset))
   allowed = ~held_out(spec, protocol.held_out_targets)
   seeds = jnp.asarray(stored.layout_seeds[:count], jnp.int32)
   keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(ROOT), s))(seeds)
-  redrawn = flat(jax.jit(jax.vmap(lambda k: env.sample_params(k, allowed)))(keys))
-  kept = {k: v[: seeds.size] for k, v in flat(stored.tasks).items()}
-  same = np.ones(seeds.size, bool)
-  changed = []
-  for k, v in kept.items():
-    close = np.allclose if np.issubdtype(v.dtype, np.floating) else np.array_equal
-    tol = {"rtol": 0.0, "atol": ROUNDING} if close is np.allclose else {}
-    equal = np.array([close(a, b, equal_nan=True, **tol) for a, b in zip(v, redrawn[k])], bool)
-    same &= equal
-    if not equal.all():
-      changed.append(k)
-  return {"episodes": int(seeds.size), "same": int(same.sum()), "changed": changed}
+  return frozen.compare(stored.tasks, jax.jit(jax.vmap(lambda k: env.sample_params(k, allowed)))(keys))
 
 
 PROTOCOLS = {OBJNAV_V1.name: OBJNAV_V1}  # what `python -m jaxnav.benchmark freeze` can draw
@@ -254,29 +168,13 @@ class HostPolicy:
     return np.where(bad, 0, actions).astype(np.int32)
 
 
-def play(episodes: EpisodeSet, net, params, mode: str, key: int) -> ev.Episodes:
+def play(episodes: EpisodeSet, net, params, mode: str) -> ev.Episodes:
   """Episodes (S, E) of the network (params (S, ...)) on every stored episode, actions by `mode` (evaluate.MODES);
-  seed s's sampled actions drawn from fold_in(key(key), s)."""
+  seed s's sampled actions drawn from fold_in(key(the protocol's key), s)."""
   seeds = jax.tree_util.tree_leaves(params)[0].shape[0]
-  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(key), s))(jnp.arange(seeds))
+  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(episodes.key), s))(jnp.arange(seeds))
   tasks = jax.tree_util.tree_map(jnp.asarray, episodes.tasks)
   return ev.make_play(env_of(episodes), net)(params, tasks, keys, ev.MODES.index(mode))
-
-
-def code_version() -> dict:
-  """The jaxnav version and, in a git checkout, its commit (and whether files differ from it)."""
-  here = Path(__file__).parent
-
-  def git(*args):
-    try:
-      done = subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-      return None
-    return done.stdout.strip() if done.returncode == 0 else None
-
-  commit = git("rev-parse", "HEAD")
-  dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".")
-  return {"jaxnav": importlib.metadata.version("jaxnav"), "commit": commit, "dirty": bool(dirty) if commit else None}
 
 
 def results_row(name: str, split: str, agent: str, mode: str, played: ev.Episodes, episodes: EpisodeSet, **extra):
@@ -300,7 +198,7 @@ def results_row(name: str, split: str, agent: str, mode: str, played: ev.Episode
       "steps": np.asarray(played.steps).tolist(),
     },
     **extra,
-    "code": code_version(),
+    "code": frozen.code_version(),
   }
 
 
@@ -309,7 +207,7 @@ def evaluate(policy: Callable, name: str, split: str = "test", batched: bool = F
   action."""
   episodes = load(name, split)
   net = HostPolicy(policy, batched)
-  played = play(episodes, net, jnp.zeros((1,)), "greedy", manifest(name)["protocol"]["key"])
+  played = play(episodes, net, jnp.zeros((1,)), "greedy")
   if net.error:
     raise ValueError(net.error)
   return results_row(name, split, agent, "greedy", played, episodes, **extra)
@@ -318,22 +216,8 @@ def evaluate(policy: Callable, name: str, split: str = "test", batched: bool = F
 def random_row(name: str, split: str = "test", **extra) -> dict:
   """The uniform random policy's results row (its actions drawn from the protocol's key: the same every run)."""
   episodes = load(name, split)
-  played = play(episodes, HostPolicy(lambda obs: 0), jnp.zeros((1,)), "random", manifest(name)["protocol"]["key"])
+  played = play(episodes, HostPolicy(lambda obs: 0), jnp.zeros((1,)), "random")
   return results_row(name, split, "random", "random", played, episodes, **extra)
-
-
-def same_world(a: SceneSpec, b: SceneSpec) -> bool:
-  """Whether two specs build the same houses, robot, sensor and actions (the name and horizon aside)."""
-
-  def plain(x):  # arrays, also inside dicts and tuples, as nested lists
-    if isinstance(x, dict):
-      return {k: plain(v) for k, v in x.items()}
-    return np.asarray(x).tolist() if isinstance(x, (np.ndarray, jax.Array, list, tuple)) else x
-
-  def world(spec):
-    return plain({**dataclasses.asdict(spec), "name": None, "actions": {**spec.actions, "max_steps": None}})
-
-  return world(a) == world(b)
 
 
 def score_run(path: Path, name: str, split: str = "test", mode: str = "greedy", spec=None, **extra) -> list:
@@ -341,7 +225,7 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "greedy", 
   benchmark `name`'s `split`; CheckpointError or SpecError naming the problem."""
   episodes = load(name, split)
   spec = run_spec(Path(path), spec)
-  if not same_world(spec, episodes.spec):
+  if not frozen.same_world(spec, episodes.spec):
     raise SpecError(f"{path}: trained in houses of spec {spec.name!r}, not {name}'s (its spec.toml)")
   cfg, trained, _ = load_run(Path(path), spec)
   if not trained:
@@ -349,14 +233,14 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "greedy", 
   rows = []
   for agent, (kind, params) in trained.items():
     net = make_net(cfg, spec, len(ACTIONS), kind)
-    played = play(episodes, net, params, mode, manifest(name)["protocol"]["key"])
+    played = play(episodes, net, params, mode)
     rows.append(results_row(name, split, agent, mode, played, episodes, **extra))
   return rows
 
 
 def table(rows: list, name: str) -> str:
   """The benchmark's results table (markdown), one line per row, by success on its split; each with its command."""
-  m = manifest(name)
+  m = frozen.manifest(name)
   counts = ", ".join(f"{s}: {v['episodes']} episodes" for s, v in m["splits"].items())
   lines = [
     f"# {name}",

@@ -1,0 +1,148 @@
+"""Frozen episode sets on disk: tasks (EnvParams, the houses as arrays) stored leaf by leaf in one compressed file
+per split, beside the spec they were built in and a manifest of content hashes; reading checks the hashes and needs
+no house generator. The tasks' benchmarks (jaxnav/tasks/*/benchmark.py) say what goes in them."""
+
+import dataclasses
+import hashlib
+import importlib.metadata
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxnav.envs.objnav import EnvParams
+from jaxnav.layout import Layout
+from jaxnav.spec import SceneSpec, SpecError, load_spec, spec_file, with_horizon
+from jaxnav.world import Geoms
+
+FILES = Path(__file__).parent / "benchmarks"  # jaxnav/benchmarks/<name>/: installed with the package
+ROUNDING = 1e-5  # metres or radians: a regenerated float leaf within this of the stored one is the same
+
+
+def flat(tasks: EnvParams) -> dict:
+  """{"layout.room_active": (E, ...), ..., "target": (E,)} host arrays of every leaf."""
+  leaves = jax.tree_util.tree_flatten_with_path(tasks)[0]
+  return {jax.tree_util.keystr(p, simple=True, separator="."): np.asarray(x) for p, x in leaves}
+
+
+def unflat(arrays) -> EnvParams:
+  """EnvParams from flat's arrays, by field name (no generator, no tracing)."""
+  part = lambda cls, prefix: cls(**{f.name: arrays[f"{prefix}.{f.name}"] for f in dataclasses.fields(cls)})  # noqa: E731
+  return EnvParams(layout=part(Layout, "layout"), geoms=part(Geoms, "geoms"), target=arrays["target"])
+
+
+def content_hash(arrays: dict) -> str:
+  """sha256 over the arrays' names, dtypes, shapes and bytes (not the zip container, whose timestamps vary)."""
+  h = hashlib.sha256()
+  for name in sorted(arrays):
+    a = np.ascontiguousarray(arrays[name])
+    h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+    h.update(a.tobytes())
+  return h.hexdigest()
+
+
+def file_hash(path: Path) -> str:
+  return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def start(name: str, spec: str, root: Path = FILES) -> Path:
+  """root/<name>/ made anew with the built-in spec `spec` copied in as spec.toml; SpecError if it exists."""
+  out = Path(root) / name
+  if out.exists():
+    raise SpecError(f"{out} exists: a frozen benchmark is never redrawn (freeze a new version under a new name)")
+  out.mkdir(parents=True)
+  shutil.copyfile(spec_file(spec), out / "spec.toml")
+  return out
+
+
+def write_split(out: Path, split: str, arrays: dict) -> dict:
+  """out/<split>.npz; its manifest entry {content_sha256, bytes}."""
+  np.savez_compressed(out / f"{split}.npz", **arrays)
+  return {"content_sha256": content_hash(arrays), "bytes": (out / f"{split}.npz").stat().st_size}
+
+
+def write_manifest(out: Path, entries: dict) -> None:
+  """out/manifest.json: `entries` with the spec's hash and the code that drew the episodes."""
+  drawn = {**code_version(), "jax": jax.__version__}
+  manifest = {**entries, "spec_sha256": file_hash(out / "spec.toml"), "drawn_with": drawn}
+  (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+
+
+def manifest(name: str, root: Path = FILES) -> dict:
+  """A frozen benchmark's manifest.json; SpecError naming the benchmarks there are if `name` is not one."""
+  path = Path(root) / name / "manifest.json"
+  if not path.is_file():
+    there = sorted(p.parent.name for p in Path(root).glob("*/manifest.json"))
+    raise SpecError(f"no benchmark {name!r} (there are: {', '.join(there) or 'none'})")
+  return json.loads(path.read_text())
+
+
+def read_split(name: str, split: str, root: Path = FILES) -> tuple[dict, SceneSpec, dict]:
+  """(arrays, the frozen spec cut at the protocol's horizon, manifest) of a split, checked against the manifest's
+  hashes; SpecError naming what differs."""
+  m, here = manifest(name, root), Path(root) / name
+  if split not in m["splits"]:
+    raise SpecError(f"{name} has no split {split!r} (it has {', '.join(m['splits'])})")
+  if file_hash(here / "spec.toml") != m["spec_sha256"]:
+    raise SpecError(f"{here / 'spec.toml'}: changed since {name} was frozen (its hash differs from the manifest's)")
+  with np.load(here / f"{split}.npz") as f:
+    arrays = {k: f[k] for k in f.files}
+  if content_hash(arrays) != m["splits"][split]["content_sha256"]:
+    raise SpecError(f"{here / split}.npz: changed since {name} was frozen (its hash differs from the manifest's)")
+  return arrays, with_horizon(load_spec(here / "spec.toml"), m["protocol"]["horizon"]), m
+
+
+def stored_only(key):
+  """The generator of a benchmark's env: its houses are stored, so drawing one is an error."""
+  raise RuntimeError("a benchmark env plays its stored houses; it draws none")
+
+
+def compare(stored: EnvParams, redrawn: EnvParams) -> dict:
+  """{"episodes", "same", "changed": [the leaves that differ]} of stored tasks against ones drawn again: integer
+  leaves exactly, float ones within ROUNDING (XLA's compile options alone move a spawn by one float32 ulp)."""
+  new = flat(redrawn)
+  n = next(iter(new.values())).shape[0]
+  same, changed = np.ones(n, bool), []
+  for k, v in flat(stored).items():
+    v = v[:n]
+    if np.issubdtype(v.dtype, np.floating):
+      equal = np.array([np.allclose(a, b, rtol=0.0, atol=ROUNDING, equal_nan=True) for a, b in zip(v, new[k])])
+    else:
+      equal = np.array([np.array_equal(a, b) for a, b in zip(v, new[k])], bool)
+    same &= equal
+    if not equal.all():
+      changed.append(k)
+  return {"episodes": int(n), "same": int(same.sum()), "changed": changed}
+
+
+def code_version() -> dict:
+  """The jaxnav version and, in a git checkout, its commit (and whether tracked files differ from it)."""
+  here = Path(__file__).parent
+
+  def git(*args):
+    try:
+      done = subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+      return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+  commit = git("rev-parse", "HEAD")
+  dirty = git("status", "--porcelain", "--untracked-files=no")
+  return {"jaxnav": importlib.metadata.version("jaxnav"), "commit": commit, "dirty": bool(dirty) if commit else None}
+
+
+def same_world(a: SceneSpec, b: SceneSpec) -> bool:
+  """Whether two specs build the same houses, robot, sensor and actions (the name and horizon aside)."""
+
+  def plain(x):  # arrays, also inside dicts and tuples, as nested lists
+    if isinstance(x, dict):
+      return {k: plain(v) for k, v in x.items()}
+    return np.asarray(x).tolist() if isinstance(x, (np.ndarray, jax.Array, list, tuple)) else x
+
+  def world(spec):
+    return plain({**dataclasses.asdict(spec), "name": None, "actions": {**spec.actions, "max_steps": None}})
+
+  return world(a) == world(b)
