@@ -80,9 +80,11 @@ def command(argv) -> str:
 
 
 def summary_line(row: dict) -> str:
+  """A row's success (and SPL) figures with their 95 % half-widths, in %."""
   m = row["metrics"]
+  shown = [k for k in m if k.startswith(("success", "spl")) and not k.endswith("_ci")]
   ci = lambda k: f" ± {100 * m[f'{k}_ci']:.1f}" if m[f"{k}_ci"] is not None else ""  # noqa: E731
-  return f"success {100 * m['success']:.1f}{ci('success')} %, SPL {100 * m['spl']:.1f}{ci('spl')} % on {row['split']}"
+  return ", ".join(f"{k} {100 * m[k]:.1f}{ci(k)} %" for k in shown) + f" on {row['split']}"
 
 
 def main(argv=None) -> int:
@@ -131,6 +133,8 @@ def main(argv=None) -> int:
         + ("" if same else f"; a generator change in {', '.join(report['changed'])} (the stored houses are kept)")
       )
       return 0
+    if not hasattr(bench, "random_row"):
+      raise SpecError(f"{args.name}'s random baseline plays a trained sub-policy: jaxnav.eval --benchmark scores it")
     from jaxnav.workflow import run_dir
 
     out = run_dir(args.out or ROWS / args.name / "random", "benchmark-random", args.overwrite)

@@ -65,7 +65,7 @@ def parse(argv):
   p.add_argument("--spec", default=None, help="scene spec the agents were trained on: a file or a built-in name")
   p.add_argument("--benchmark", default=None, help="score on a frozen benchmark's stored episodes (e.g. objnav-v1)")
   p.add_argument("--benchmark-split", default="test", help="--benchmark: the split, val or test")
-  p.add_argument("--policy", default="greedy", choices=("greedy", "sampled"), help="--benchmark: how agents act")
+  p.add_argument("--policy", default=None, choices=("greedy", "sampled"), help="--benchmark: how agents act")
   p.add_argument("--out", default=None, help="output directory (default: runs/eval-<task>-<time>)")
   p.add_argument("--overwrite", action="store_true", help="allow writing into an existing non-empty directory")
   add_compile_cache_flags(p)
@@ -124,17 +124,16 @@ def benchmark_main(args, argv) -> int:
 
   out = None
   try:
-    if (args.task, args.meta) != ("objnav", "none"):
-      raise SpecError(
-        f"--benchmark scores objnav runs without meta-learning, not --task {args.task} --meta {args.meta}"
-      )
+    task = args.benchmark.split("-")[0]
+    if (args.task, args.meta) != (task, "none"):
+      raise SpecError(f"--benchmark {args.benchmark} scores {task} runs without meta-learning, not --task {args.task}")
     benchmark.load(args.benchmark, args.benchmark_split)  # names an unknown benchmark or split
     out = run_dir(args.out, f"benchmark-{args.benchmark}", args.overwrite)
     files = benchmark.score_checkpoint(
       args.benchmark,
       Path(args.checkpoint),
       args.benchmark_split,
-      args.policy,
+      args.policy or {"roomnav": "sampled"}.get(task, "greedy"),  # as roomnav's policies were trained
       args.spec,
       out,
       ["-m", "jaxnav.eval"] + argv,

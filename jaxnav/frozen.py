@@ -65,7 +65,8 @@ def write_split(out: Path, split: str, arrays: dict) -> dict:
 
 
 def write_manifest(out: Path, entries: dict) -> None:
-  """out/manifest.json: `entries` with the spec's hash and the code that drew the episodes."""
+  """out/manifest.json: `entries` (name, task, protocol, horizon: the env steps an episode may take, splits, ...)
+  with the spec's hash and the code that drew the episodes."""
   drawn = {**code_version(), "jax": jax.__version__}
   manifest = {**entries, "spec_sha256": file_hash(out / "spec.toml"), "drawn_with": drawn}
   (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
@@ -92,7 +93,7 @@ def read_split(name: str, split: str, root: Path = FILES) -> tuple[dict, SceneSp
     arrays = {k: f[k] for k in f.files}
   if content_hash(arrays) != m["splits"][split]["content_sha256"]:
     raise SpecError(f"{here / split}.npz: changed since {name} was frozen (its hash differs from the manifest's)")
-  return arrays, with_horizon(load_spec(here / "spec.toml"), m["protocol"]["horizon"]), m
+  return arrays, with_horizon(load_spec(here / "spec.toml"), m["horizon"]), m
 
 
 def stored_only(key):
@@ -146,3 +147,21 @@ def same_world(a: SceneSpec, b: SceneSpec) -> bool:
     return plain({**dataclasses.asdict(spec), "name": None, "actions": {**spec.actions, "max_steps": None}})
 
   return world(a) == world(b)
+
+
+def row(name: str, split: str, agent: str, policy: str, shape: tuple, metrics: dict, **extra) -> dict:
+  """One JSON results row: the benchmark and split, the agent and how it acted, its seeds and episodes (`shape`,
+  (S, E)), its metrics, `extra` (outcomes, source, command, ...) and the code version."""
+  seeds, episodes = shape
+  head = {"benchmark": name, "split": split, "agent": agent, "policy": policy, "seeds": seeds, "episodes": episodes}
+  return {**head, "metrics": metrics, **extra, "code": code_version()}
+
+
+def cell(mean: float, ci: float | None, scale: float = 100) -> str:
+  """'mean ± half-width' of a table cell (scaled: shares in %); no half-width where there is none."""
+  return f"{scale * mean:.1f}" + (f" ± {scale * ci:.1f}" if ci is not None else "")
+
+
+def short(code: dict) -> str:
+  """A row's code version as a table shows it: the commit's first 7 digits, else the version."""
+  return (code.get("commit") or code["jaxnav"])[:7]

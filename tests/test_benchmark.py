@@ -1,6 +1,6 @@
-"""The frozen benchmark: its files load without the house generator and match their hashes, the stored episodes
+"""The frozen benchmarks: their files load without the house generator and match their hashes, the stored episodes
 replay as the committed rows say (and the MuJoCo C twin agrees), a generator change is reported, a foreign
-callable is scored, and the committed table is the one its rows make."""
+callable is scored, a RoomNav row weights its door bins, and the committed table is the one its rows make."""
 
 import json
 import shutil
@@ -18,6 +18,8 @@ from jaxnav.tasks.objnav import benchmark as objnav_benchmark
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.run import load as load_run
 from jaxnav.tasks.objnav.trainer import make_net
+from jaxnav.tasks.roomnav import benchmark as roomnav_benchmark
+from jaxnav.tasks.roomnav import guided
 
 REPO = Path(__file__).parents[1]
 ROWS = REPO / "eval" / "benchmark" / "objnav-v1"
@@ -48,6 +50,24 @@ def test_the_benchmark_loads_without_the_generator_and_checks_its_hashes(monkeyp
   with pytest.raises(SpecError, match="changed since objnav-v1 was frozen"):
     objnav_benchmark.load("objnav-v1", "test", root=tmp_path)
   objnav_benchmark.load("objnav-v1", "val", root=tmp_path)  # the split left alone still loads
+  rooms = b.load("roomnav-v1", "test")
+  assert np.bincount(rooms.which).tolist() == [200, 200, 200] and rooms.share.sum() == pytest.approx(1.0)
+  assert (rooms.doors[rooms.which == 0] == 1).all() and (rooms.doors[rooms.which == 2] >= 3).all()
+  assert rooms.spec.actions["max_steps"] == 1000 and (rooms.metres > 0).all()
+
+
+def test_a_roomnav_row_weights_the_door_bins_by_their_share():
+  """Hand-made arrivals: every 1-door episode at step 100, the rest never: success within any H is the 1-door
+  bin's share of all houses, 100 % in that bin and 0 in the others, over 2 seeds; the table shows it."""
+  rooms = b.load("roomnav-v1", "test")
+  steps = np.where(rooms.which == 0, 100, 1001)[None].repeat(2, 0)
+  outcome = guided.Outcome(steps <= 1000, steps, np.ones_like(steps), None)
+  row = roomnav_benchmark.results_row("roomnav-v1", "test", "hand", outcome, rooms, command="made by hand")
+  assert row["metrics"]["success_H300"] == pytest.approx(rooms.share[0]) and row["seeds"] == 2
+  assert row["metrics"]["success_H300_ci"] == pytest.approx(0.0)
+  assert [d["mean"] for d in row["by_doors"]["H1000"]] == [1.0, 0.0, 0.0]
+  line = roomnav_benchmark.table([row], "roomnav-v1").splitlines()[-1]
+  assert line.startswith(f"| hand | test | 2 | {100 * rooms.share[0]:.1f} ± 0.0 |") and "100.0 ± 0.0" in line
 
 
 def test_the_stored_episodes_replay_as_the_committed_row_and_the_c_twin_agrees():

@@ -7,6 +7,7 @@ from jaxnav.tasks.objnav.maml_run import MAML as OBJNAV_MAML
 from jaxnav.tasks.objnav.policy import load_policy as objnav_policy
 from jaxnav.tasks.objnav.run import STUDY as OBJNAV_STUDY
 from jaxnav.tasks.objnav.savn_run import SAVN as OBJNAV_SAVN
+from jaxnav.tasks.roomnav import benchmark as roomnav_benchmark
 from jaxnav.tasks.roomnav.run import ROOMNAV
 
 TASKS = {
@@ -19,4 +20,7 @@ TASKS = {
 }
 
 POLICIES = {"objnav": objnav_policy}  # task -> (run path, spec, agent, seed, sample) -> jaxnav.policy.Policy
-BENCHMARKS = {"objnav": objnav_benchmark}  # task -> its frozen benchmarks (load, evaluate, score_run, table, ...)
+BENCHMARKS = {
+  "objnav": objnav_benchmark,
+  "roomnav": roomnav_benchmark,
+}  # task -> its frozen benchmarks (load, evaluate, score_run, table, ...)

@@ -95,7 +95,8 @@ def freeze(protocol: Protocol, root: Path = frozen.FILES) -> Path:
     }
     print(f"[freeze] {protocol.name} {split}: {ev.distance_line(splits[split]['moves_to_success'])}", flush=True)
   targets = [t for t, h in zip(spec.target_names, held_out(spec, protocol.held_out_targets)) if not h]
-  entries = {"name": protocol.name, "task": "objnav", "protocol": dataclasses.asdict(protocol), "success": SUCCESS}
+  entries = {"name": protocol.name, "task": "objnav", "protocol": dataclasses.asdict(protocol)}
+  entries |= {"horizon": protocol.horizon, "success": SUCCESS}
   frozen.write_manifest(out, {**entries, "targets": targets, "splits": splits, "layout_root_key": ROOT})
   return out
 
@@ -178,28 +179,26 @@ def play(episodes: EpisodeSet, net, params, mode: str) -> ev.Episodes:
 
 
 def results_row(name: str, split: str, agent: str, mode: str, played: ev.Episodes, episodes: EpisodeSet, **extra):
-  """One JSON results row: the benchmark, the agent and how it acted, the field's metrics with 95 % intervals
-  (over the seeds' means with several seeds, else over episodes), by distance, each episode's outcome per seed
-  (for paired comparisons between rows), the code version; `extra` (source, command) as given."""
+  """One JSON results row (frozen.row): the field's metrics with 95 % intervals (over the seeds' means with several
+  seeds, else over episodes), by distance, each episode's outcome per seed (for paired comparisons between rows);
+  `extra` (source, command) as given."""
   scored = ev.score(played, episodes.facts)
   success = np.asarray(played.success)
-  return {
-    "benchmark": name,
-    "split": split,
-    "agent": agent,
-    "policy": mode,
-    "seeds": int(success.shape[0]),
-    "episodes": int(success.shape[1]),
-    "metrics": {k: scored[k] for m in METRICS for k in (m, f"{m}_ci")},
-    "by_distance": scored["by_distance"],
-    "per_seed": scored["per_seed"],
-    "outcomes": {
+  return frozen.row(
+    name,
+    split,
+    agent,
+    mode,
+    success.shape,
+    {k: scored[k] for m in METRICS for k in (m, f"{m}_ci")},
+    by_distance=scored["by_distance"],
+    per_seed=scored["per_seed"],
+    outcomes={
       "success": ["".join("1" if s else "0" for s in row) for row in success],
       "steps": np.asarray(played.steps).tolist(),
     },
     **extra,
-    "code": frozen.code_version(),
-  }
+  )
 
 
 def evaluate(policy: Callable, name: str, split: str = "test", batched: bool = False, agent: str = "callable", **extra):
@@ -256,11 +255,10 @@ def table(rows: list, name: str) -> str:
   ]
 
   def cell(row, k, scale=100):
-    mean, ci = row["metrics"][k], row["metrics"][f"{k}_ci"]
-    return f"{scale * mean:.1f}" + (f" ± {scale * ci:.1f}" if ci is not None else "")
+    return frozen.cell(row["metrics"][k], row["metrics"][f"{k}_ci"], scale)
 
   for r in sorted(rows, key=lambda r: (r["split"], -r["metrics"]["success"])):
-    code = (r["code"].get("commit") or r["code"]["jaxnav"])[:7]
+    code = frozen.short(r["code"])
     lines.append(
       f"| {r['agent']} | {r['split']} | {r['policy']} | {r['seeds']} | {cell(r, 'success')} | {cell(r, 'spl')} | "
       f"{cell(r, 'soft_spl')} | {cell(r, 'to_success', 1)} | {cell(r, 'false_stop')} | {cell(r, 'length', 1)} | "

@@ -96,14 +96,17 @@ class RoomNavConfig(Budget):
 
   @property
   def door_labels(self) -> list:
-    """'1 door', '2 doors', '≥ 3 doors' (and 'a–b doors' for a wider bin)."""
-    e = self.door_edges
-    inner = [f"{a}" if b == a + 1 else f"{a}–{b - 1}" for a, b in zip(e, e[1:])]
-    return [f"{d} door{'s' * (d != '1')}" for d in inner] + [f"≥ {e[-1]} doors"]
+    return door_labels(self.door_edges)
 
   @property
   def bins(self) -> list:
     return [float(b) for b in self.distance_bins]
+
+
+def door_labels(edges) -> list:
+  """'1 door', '2 doors', '≥ 3 doors' (and 'a–b doors' for a wider bin) of door bins' lower edges."""
+  inner = [f"{a}" if b == a + 1 else f"{a}–{b - 1}" for a, b in zip(edges, edges[1:])]
+  return [f"{d} door{'s' * (d != '1')}" for d in inner] + [f"≥ {edges[-1]} doors"]
 
 
 def validate(cfg: RoomNavConfig, spec: SceneSpec) -> None:

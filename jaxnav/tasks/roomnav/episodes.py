@@ -20,6 +20,7 @@ class Stratified(NamedTuple):
   which: np.ndarray  # (E,) int: each episode's bin
   share: np.ndarray  # (B,) the bins' frequencies over every house drawn (the overall figure's weights)
   drawn: int  # houses drawn to fill the bins
+  seeds: np.ndarray  # (E,) each task's layout seed
 
 
 def spawn_doors(spec, params) -> jax.Array:
@@ -67,4 +68,4 @@ def stratified(env, first: int, per_bin: int, edges: list) -> Stratified:
   which = bin_of(doors, edges)
   pick = np.concatenate([np.flatnonzero(which == b)[:per_bin] for b in range(B)])
   tasks = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x)[pick], *parts)
-  return Stratified(tasks, doors[pick], which[pick], count / doors.size, doors.size)
+  return Stratified(tasks, doors[pick], which[pick], count / doors.size, doors.size, first + pick)
