@@ -33,7 +33,8 @@ def _module(name: str):
 
 
 def load(name: str, split: str = "test"):
-  """The stored episodes of a split (an EpisodeSet: tasks, facts, layout seeds, spec)."""
+  """The stored episodes of a split, checked against the manifest's hashes: the task's EpisodeSet (objnav: tasks,
+  facts, layout seeds, spec, key; roomnav: tasks, doors, bins, metres, bin shares, layout seeds, spec, protocol)."""
   return _module(name).load(name, split)
 
 
@@ -42,8 +43,12 @@ def evaluate(policy, name: str = "objnav-v1", split: str = "test", batched: bool
   stored episodes of `split`. `policy(obs) -> action` takes one observation in the gymnasium env's format
   (jaxnav/ObjectNav-v0's observation space) and returns an action index; `batched=True`: a dict of (E, ...)
   arrays -> (E,) actions. It is called once per env step for every episode together; it keeps no episode state
-  (a recurrent foreign policy is not scored yet). `extra` (e.g. command=...) is stored in the row."""
-  return _module(name).evaluate(policy, name, split, batched, agent, **extra)
+  (a recurrent foreign policy is not scored yet). `extra` (e.g. command=...) is stored in the row. ValueError
+  naming a bad action; SpecError for a benchmark that scores jaxnav runs only (roomnav-v1)."""
+  module = _module(name)
+  if not hasattr(module, "evaluate"):
+    raise SpecError(f"{name} scores jaxnav runs only (python -m jaxnav.eval --benchmark {name} --checkpoint RUN)")
+  return module.evaluate(policy, name, split, batched, agent, **extra)
 
 
 def write_rows(rows: list, out: Path) -> list:
@@ -100,7 +105,7 @@ def main(argv=None) -> int:
   for s in (r, c):
     s.add_argument("--split", default="test", help="the split: val or test")
   r.add_argument("--out", default=None, help="folder for the row (default: eval/benchmark/NAME/random)")
-  r.add_argument("--overwrite", action="store_true", help="replace the rows in --out")
+  r.add_argument("--overwrite", action="store_true", help="replace the split's row in --out")
   c.add_argument("--episodes", type=int, default=None, help="houses redrawn from their seeds (default: all)")
   t.add_argument("--rows", default=None, help="folder of results rows (default: eval/benchmark/NAME)")
   t.add_argument("--out", default=None, help="the table (default: eval/benchmark/NAME.md)")
@@ -135,9 +140,12 @@ def main(argv=None) -> int:
       return 0
     if not hasattr(bench, "random_row"):
       raise SpecError(f"{args.name}'s random baseline plays a trained sub-policy: jaxnav.eval --benchmark scores it")
-    from jaxnav.workflow import run_dir
-
-    out = run_dir(args.out or ROWS / args.name / "random", "benchmark-random", args.overwrite)
+    bench.load(args.name, args.split)  # names an unknown split
+    out = Path(args.out or ROWS / args.name / "random")
+    target = out / f"random-{args.split}.json"
+    if target.exists() and not args.overwrite:
+      raise SpecError(f"{target} exists (pass --overwrite to replace it)")
+    out.mkdir(parents=True, exist_ok=True)
   except (SpecError, CheckpointError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2

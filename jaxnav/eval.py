@@ -124,10 +124,13 @@ def benchmark_main(args, argv) -> int:
 
   out = None
   try:
+    benchmark.load(args.benchmark, args.benchmark_split)  # names an unknown benchmark or split
     task = args.benchmark.split("-")[0]
     if (args.task, args.meta) != (task, "none"):
       raise SpecError(f"--benchmark {args.benchmark} scores {task} runs without meta-learning, not --task {args.task}")
-    benchmark.load(args.benchmark, args.benchmark_split)  # names an unknown benchmark or split
+    given = [flag(k) for k in ("eval_episodes", "seed", *WHY) if getattr(args, k) is not None]
+    if given:
+      raise SpecError(f"{given[0]} does not apply to --benchmark: its episodes, seeds and houses are fixed")
     out = run_dir(args.out, f"benchmark-{args.benchmark}", args.overwrite)
     files = benchmark.score_checkpoint(
       args.benchmark,

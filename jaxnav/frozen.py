@@ -2,12 +2,14 @@
 per split, beside the spec they were built in and a manifest of content hashes; reading checks the hashes and needs
 no house generator. The tasks' benchmarks (jaxnav/tasks/*/benchmark.py) say what goes in them."""
 
+import contextlib
 import dataclasses
 import hashlib
 import importlib.metadata
 import json
 import shutil
 import subprocess
+import tomllib
 from pathlib import Path
 
 import jax
@@ -16,6 +18,7 @@ import numpy as np
 from jaxnav.envs.objnav import EnvParams
 from jaxnav.layout import Layout
 from jaxnav.spec import SceneSpec, SpecError, load_spec, spec_file, with_horizon
+from jaxnav.workflow import run_spec
 from jaxnav.world import Geoms
 
 FILES = Path(__file__).parent / "benchmarks"  # jaxnav/benchmarks/<name>/: installed with the package
@@ -29,7 +32,14 @@ def flat(tasks: EnvParams) -> dict:
 
 
 def unflat(arrays) -> EnvParams:
-  """EnvParams from flat's arrays, by field name (no generator, no tracing)."""
+  """EnvParams from flat's arrays, by field name (no generator, no tracing); SpecError naming the leaves a stored
+  file lacks (a field this version of jaxnav added)."""
+  names = {
+    f"{prefix}.{f.name}" for cls, prefix in ((Layout, "layout"), (Geoms, "geoms")) for f in dataclasses.fields(cls)
+  }
+  missing = sorted(names - set(arrays))
+  if missing:
+    raise SpecError(f"the stored tasks lack {', '.join(missing)}: frozen by another version of jaxnav's houses")
   part = lambda cls, prefix: cls(**{f.name: arrays[f"{prefix}.{f.name}"] for f in dataclasses.fields(cls)})  # noqa: E731
   return EnvParams(layout=part(Layout, "layout"), geoms=part(Geoms, "geoms"), target=arrays["target"])
 
@@ -48,14 +58,26 @@ def file_hash(path: Path) -> str:
   return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def start(name: str, spec: str, root: Path = FILES) -> Path:
-  """root/<name>/ made anew with the built-in spec `spec` copied in as spec.toml; SpecError if it exists."""
-  out = Path(root) / name
+@contextlib.contextmanager
+def building(name: str, spec: str, root: Path = FILES):
+  """The folder a new benchmark version is written in (a hidden sibling, with the built-in spec `spec` copied in as
+  spec.toml), renamed to root/<name>/ once the body is done and removed if it fails; SpecError if that version
+  exists (a benchmark is never redrawn) or the spec has a base (the copy would not hold all of it)."""
+  out, partial = Path(root) / name, Path(root) / f".{name}.partial"
   if out.exists():
     raise SpecError(f"{out} exists: a frozen benchmark is never redrawn (freeze a new version under a new name)")
-  out.mkdir(parents=True)
-  shutil.copyfile(spec_file(spec), out / "spec.toml")
-  return out
+  source = spec_file(spec)
+  if "base" in tomllib.loads(source.read_text()):
+    raise SpecError(f"{source} extends another spec (base): freeze from a spec file that holds all of itself")
+  shutil.rmtree(partial, ignore_errors=True)
+  partial.mkdir(parents=True)
+  shutil.copyfile(source, partial / "spec.toml")
+  try:
+    yield partial
+  except BaseException:
+    shutil.rmtree(partial, ignore_errors=True)
+    raise
+  partial.rename(out)
 
 
 def write_split(out: Path, split: str, arrays: dict) -> dict:
@@ -103,16 +125,19 @@ def stored_only(key):
 
 def compare(stored: EnvParams, redrawn: EnvParams) -> dict:
   """{"episodes", "same", "changed": [the leaves that differ]} of stored tasks against ones drawn again: integer
-  leaves exactly, float ones within ROUNDING (XLA's compile options alone move a spawn by one float32 ulp)."""
+  leaves exactly, float ones within ROUNDING (XLA's compile options alone move a spawn by one float32 ulp), a leaf
+  of another shape wholly changed."""
   new = flat(redrawn)
   n = next(iter(new.values())).shape[0]
   same, changed = np.ones(n, bool), []
   for k, v in flat(stored).items():
-    v = v[:n]
-    if np.issubdtype(v.dtype, np.floating):
-      equal = np.array([np.allclose(a, b, rtol=0.0, atol=ROUNDING, equal_nan=True) for a, b in zip(v, new[k])])
+    v, w = v[:n], new.get(k)
+    if w is None or v.shape != w.shape:
+      equal = np.zeros(n, bool)
+    elif np.issubdtype(v.dtype, np.floating):
+      equal = np.array([np.allclose(a, b, rtol=0.0, atol=ROUNDING, equal_nan=True) for a, b in zip(v, w)], bool)
     else:
-      equal = np.array([np.array_equal(a, b) for a, b in zip(v, new[k])], bool)
+      equal = np.array([np.array_equal(a, b) for a, b in zip(v, w)], bool)
     same &= equal
     if not equal.all():
       changed.append(k)
@@ -120,7 +145,8 @@ def compare(stored: EnvParams, redrawn: EnvParams) -> dict:
 
 
 def code_version() -> dict:
-  """The jaxnav version and, in a git checkout, its commit (and whether tracked files differ from it)."""
+  """The jaxnav version and, where jaxnav runs from a git checkout of its own, its commit (and whether tracked files
+  differ from it); an installed copy inside some other repository records no commit."""
   here = Path(__file__).parent
 
   def git(*args):
@@ -130,9 +156,14 @@ def code_version() -> dict:
       return None
     return done.stdout.strip() if done.returncode == 0 else None
 
-  commit = git("rev-parse", "HEAD")
-  dirty = git("status", "--porcelain", "--untracked-files=no")
-  return {"jaxnav": importlib.metadata.version("jaxnav"), "commit": commit, "dirty": bool(dirty) if commit else None}
+  mine = git("rev-parse", "--show-toplevel") == str(here.parent.resolve())
+  commit = git("rev-parse", "HEAD") if mine else None
+  dirty = bool(git("status", "--porcelain", "--untracked-files=no")) if commit else None
+  try:
+    version = importlib.metadata.version("jaxnav")
+  except importlib.metadata.PackageNotFoundError:
+    version = "not installed"
+  return {"jaxnav": version, "commit": commit, "dirty": dirty}
 
 
 def same_world(a: SceneSpec, b: SceneSpec) -> bool:
@@ -147,6 +178,20 @@ def same_world(a: SceneSpec, b: SceneSpec) -> bool:
     return plain({**dataclasses.asdict(spec), "name": None, "actions": {**spec.actions, "max_steps": None}})
 
   return world(a) == world(b)
+
+
+def protocol_of(cls, manifest: dict):
+  """The protocol dataclass `cls` a manifest records (its JSON lists back to tuples)."""
+  tuples = lambda v: tuple(map(tuples, v)) if isinstance(v, list) else v  # noqa: E731
+  return cls(**{k: tuples(v) for k, v in manifest["protocol"].items()})
+
+
+def checked_spec(path: Path, spec, frozen_spec: SceneSpec, name: str) -> SceneSpec:
+  """The spec a run was trained in (workflow.run_spec); SpecError unless it builds the benchmark's houses."""
+  spec = run_spec(Path(path), spec)
+  if not same_world(spec, frozen_spec):
+    raise SpecError(f"{path}: trained in houses of spec {spec.name!r}, not {name}'s (its spec.toml)")
+  return spec
 
 
 def row(name: str, split: str, agent: str, policy: str, shape: tuple, metrics: dict, **extra) -> dict:

@@ -45,7 +45,12 @@ def held_out(spec: SceneSpec, names, minimum: int = 0) -> np.ndarray:
 
 def layout_keys(first: int, n: int) -> jax.Array:
   """(n,) keys of layout seeds first .. first + n − 1."""
-  return jax.vmap(lambda s: jax.random.fold_in(jax.random.key(ROOT), s))(first + jnp.arange(n))
+  return seed_keys(first + jnp.arange(n))
+
+
+def seed_keys(seeds) -> jax.Array:
+  """(n,) keys of the layout seeds `seeds` (n,)."""
+  return jax.vmap(lambda s: jax.random.fold_in(jax.random.key(ROOT), s))(jnp.asarray(seeds, jnp.int32))
 
 
 def training_params(env: ObjectNav, unseen: np.ndarray, n: int) -> EnvParams:

@@ -15,7 +15,7 @@ from jaxnav import checkpoint, devices
 from jaxnav.config import from_dict, option, regroup
 from jaxnav.fit import fit
 from jaxnav.progress import RunLog
-from jaxnav.spec import SceneSpec
+from jaxnav.spec import SceneSpec, load_spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -353,8 +353,6 @@ def rescore(loaded, episodes, seed, out: Path, score: Callable, count: str):
 
 def run_spec(path: Path, spec):
   """`spec` (a SceneSpec, a file or a built-in name), else the one the run's config.json names, else the default."""
-  from jaxnav.spec import load_spec
-
   if spec is None and (path / "config.json").is_file():
     spec = json.loads((path / "config.json").read_text()).get("spec")
   return spec if hasattr(spec, "grid") else load_spec(spec)

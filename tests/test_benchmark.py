@@ -41,6 +41,9 @@ def test_the_benchmark_loads_without_the_generator_and_checks_its_hashes(monkeyp
     assert episodes.facts["optimal_steps"].min() >= m["protocol"]["min_moves"]
     assert episodes.spec.actions["max_steps"] == m["protocol"]["horizon"]
   assert len(set(b.load("objnav-v1", "val").layout_seeds) & set(b.load("objnav-v1", "test").layout_seeds)) == 0
+  env = objnav_benchmark.env_of(episodes)  # plays the stored houses with the generator gone
+  obs, _ = jax.jit(env.reset)(jax.random.key(0), jax.tree_util.tree_map(lambda x: x[0], episodes.tasks))
+  assert obs["target"] == episodes.tasks.target[0] and np.isfinite(obs["depth"]).all()
   copy = tmp_path / "objnav-v1"
   shutil.copytree(frozen.FILES / "objnav-v1", copy)
   with np.load(copy / "test.npz") as f:
@@ -89,7 +92,7 @@ def test_the_stored_episodes_replay_as_the_committed_row_and_the_c_twin_agrees()
 
 def test_regenerating_the_houses_reports_a_generator_change(monkeypatch):
   same = objnav_benchmark.regenerate("objnav-v1", "test", 3)
-  assert same == {"episodes": 3, "same": 3, "changed": []}
+  assert same == {"episodes": 3, "same": 3, "changed": [], "spec_changed": False}
   make = layout.make_generator
 
   def moved_spawn(spec, rules):  # a generator change: every spawn a little to the east
@@ -98,13 +101,19 @@ def test_regenerating_the_houses_reports_a_generator_change(monkeypatch):
 
   monkeypatch.setattr(layout, "make_generator", moved_spawn)
   moved = objnav_benchmark.regenerate("objnav-v1", "test", 3)
-  assert moved == {"episodes": 3, "same": 0, "changed": ["layout.spawn"]}
+  assert moved == {"episodes": 3, "same": 0, "changed": ["layout.spawn"], "spec_changed": False}
+  stored = b.load("objnav-v1").tasks
+  bigger = np.pad(stored.layout.node_dist, ((0, 0), (0, 1), (0, 1)))
+  wider = stored.replace(layout=stored.layout.replace(node_dist=bigger))
+  report = frozen.compare(stored, wider)  # a leaf of another shape (a bigger roadmap): changed, not a crash
+  assert report["changed"] == ["layout.node_dist"] and report["same"] == 0
 
 
 def test_a_foreign_callable_is_scored_and_a_bad_action_named():
-  """A batched callable that calls Done at once fails every episode (each needs a search) with a false stop after
-  one step; a per-observation callable gets gymnasium's observations; an action out of range is named."""
-  row = b.evaluate(lambda obs: np.full(len(obs["depth"]), DONE), "objnav-v1", "val", batched=True, command="t")
+  """A callable that calls Done at once fails every episode (each needs a search) with a false stop after one
+  step; it gets gymnasium's observations one at a time, or the batch's; an action out of range, of another shape
+  or not whole is named; roomnav-v1 scores jaxnav runs only."""
+  row = b.evaluate(lambda obs: DONE, "objnav-v1", "val", command="t")
   m = row["metrics"]
   assert (m["success"], m["false_stop"], m["length"]) == (0.0, 1.0, 1.0)
   assert row["episodes"] == 500 and row["seeds"] == 1 and row["command"] == "t"
@@ -121,8 +130,42 @@ def test_a_foreign_callable_is_scored_and_a_bad_action_named():
   }
   assert one.act(batch).tolist() == [1, 1]
   assert seen[1]["target"] == 4 and isinstance(seen[1]["target"], int) and seen[1]["depth"].shape == (5,)
+  assert objnav_benchmark.HostPolicy(lambda obs: obs["target"] - 3, batched=True).act(batch).tolist() == [0, 1]
   bad = objnav_benchmark.HostPolicy(lambda obs: [0, 9], batched=True)
   assert bad.act(batch).tolist() == [0, 0] and "action 9" in bad.error
+  for wrong, said in (([0, 1, 2], "(3,) int64 for 2"), ([0.5, 1], "action 0.5"), ("move", "<U4 for 2")):
+    policy = objnav_benchmark.HostPolicy(lambda obs, w=wrong: w, batched=True)
+    assert policy.act(batch).tolist() == [0, 0] and said in policy.error
+  with pytest.raises(SpecError, match="scores jaxnav runs only"):
+    b.evaluate(lambda obs: 0, "roomnav-v1")
+
+
+def test_the_commands_refuse_what_they_cannot_do(tmp_path, capsys):
+  """Each names the problem in one line and exits 2, leaving nothing behind: a row already there, a benchmark or
+  split that does not exist, a random baseline RoomNav does not have, a flag the benchmark fixes, a run of
+  another task; a version that exists is never redrawn, and a failed freeze leaves no folder."""
+  assert b.main(["random", "objnav-v1"]) == 2  # the committed row stays
+  assert b.main(["random", "objnav-v1", "--split", "train", "--out", str(tmp_path / "r")]) == 2
+  assert b.main(["random", "roomnav-v1"]) == 2 and b.main(["freeze", "objnav-v1"]) == 2
+  from jaxnav import eval as eval_cli
+
+  bench = ["--benchmark", "objnav-v1"]
+  for argv in (["--benchmark", "objnav-v9"], [*bench, "--seed", "3"], ["--benchmark", "roomnav-v1"]):
+    out = tmp_path / "e"
+    assert eval_cli.main([*argv, "--checkpoint", str(PPO), "--out", str(out)]) == 2 and not out.exists()
+  errors = [line for line in capsys.readouterr().err.splitlines() if line]
+  assert len(errors) == 7 and all(line.startswith("error: ") for line in errors)
+  assert "random-test.json exists" in errors[0] and "no split 'train'" in errors[1] and "--seed" in errors[5]
+  with pytest.raises(SpecError, match="half-way"):
+    with frozen.building("objnav-v9", "default", tmp_path) as partial:
+      assert (partial / "spec.toml").is_file()
+      raise SpecError("half-way")
+  assert not list(tmp_path.glob("*objnav-v9*"))
+  with frozen.building("objnav-v9", "default", tmp_path):
+    pass
+  assert (tmp_path / "objnav-v9" / "spec.toml").is_file()
+  with pytest.raises(SpecError, match="never redrawn"):
+    frozen.building("objnav-v9", "default", tmp_path).__enter__()
 
 
 def test_the_committed_table_is_the_one_its_rows_make(tmp_path):

@@ -40,6 +40,18 @@ def test_check_env_passes_and_frames_show_the_robot_moving(env_id):
   assert np.linalg.norm(robot(first) - robot(second)) > 2  # pixels: the drawn robot went somewhere
 
 
+def test_envs_of_one_built_in_spec_share_their_program_and_keep_their_own_episodes():
+  """A vector of gym envs (SB3's DummyVecEnv) compiles once: envs of a built-in spec share reset/step, each its own
+  state; an env of a spec object of its own compiles its own."""
+  a, b = (gym.make("jaxnav/ObjectNav-v0").unwrapped for _ in range(2))
+  assert a._step is b._step and a._reset is b._reset and a.env is b.env
+  a.reset(seed=1)
+  b.reset(seed=2)
+  assert not np.array_equal(a._obs["depth"], b._obs["depth"]) or a._obs["target"] != b._obs["target"]
+  own = jaxnav.wrappers.gym.ObjectNavGym(spec=a.env.spec)
+  assert own._step is not a._step
+
+
 @pytest.fixture(scope="module")
 def vec():
   """Four auto-resetting envs through gymnasium's registry, compiled once for the vector-env tests (each resets)."""

@@ -43,7 +43,7 @@ def test_no_module_imports_one_that_imports_it_back():
 
 
 def test_clis_are_thin_and_task_free():
-  for cli in ("train.py", "eval.py"):
+  for cli in ("train.py", "eval.py", "benchmark.py", "scenes.py"):
     text = (ROOT / cli).read_text()
     assert len(text.splitlines()) <= 200, cli
     assert "jaxnav.tasks." not in text, cli  # they know the registry, not any task's modules
@@ -65,7 +65,7 @@ def test_no_task_imports_another_and_no_cli_or_shared_module_imports_a_task():
       mine, theirs = task_of(m), task_of(dep)
       if theirs and mine and mine != theirs:
         crossing.append(f"{m} -> {dep}")
-      if theirs and not mine and m != "jaxnav.tasks" and not m.startswith("jaxnav.bench"):
+      if theirs and not mine and m != "jaxnav.tasks" and not (m == "jaxnav.bench" or m.startswith("jaxnav.bench.")):
         shared.append(f"{m} -> {dep}")
   assert not crossing, f"a task importing another: {crossing}"
   assert not shared, f"a CLI or shared module importing a task: {shared}"

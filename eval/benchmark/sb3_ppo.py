@@ -43,9 +43,9 @@ def main(argv=None) -> int:
   model = PPO("MultiInputPolicy", envs, n_steps=256, batch_size=512, ent_coef=0.01, seed=args.seed, verbose=0)
   t0 = time.perf_counter()
   model.learn(total_timesteps=args.steps, progress_bar=False)
-  trained_s = time.perf_counter() - t0
-  print(f"[sb3] PPO trained for {args.steps:,} env steps in {trained_s:.0f} s", flush=True)
-  command = "python eval/benchmark/sb3_ppo.py " + " ".join(sys.argv[1:] if argv is None else argv)
+  train_s = time.perf_counter() - t0
+  print(f"[sb3] PPO trained for {args.steps:,} env steps in {train_s:.0f} s", flush=True)
+  command = benchmark.command(["eval/benchmark/sb3_ppo.py", *(sys.argv[1:] if argv is None else argv)])
   row = benchmark.evaluate(
     lambda obs: model.predict(obs, deterministic=True)[0],
     "objnav-v1",
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
     batched=True,
     agent="sb3_ppo",
     command=command,
-    source={"library": "stable-baselines3", "policy": "MultiInputPolicy", "env_steps": args.steps, "train_s": trained_s},
+    source={"library": "stable-baselines3", "policy": "MultiInputPolicy", "env_steps": args.steps, "train_s": train_s},
   )
   print(f"[objnav-v1] sb3_ppo: {benchmark.summary_line(row)}")
   out.mkdir(parents=True, exist_ok=True)

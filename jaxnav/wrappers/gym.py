@@ -14,7 +14,7 @@ from jaxnav import frames
 from jaxnav import layout as layout_lib
 from jaxnav.envs.objnav import ObjectNav
 from jaxnav.envs.roomnav import RoomNav
-from jaxnav.spec import load_spec, with_horizon
+from jaxnav.spec import built_in_specs, load_spec, with_horizon
 from jaxnav.wrappers.autoreset import AutoReset
 
 
@@ -54,8 +54,9 @@ def _make_env(spec, ruleset, max_episode_steps, env_class=ObjectNav) -> ObjectNa
 
 @functools.lru_cache(maxsize=16)
 def _compiled(spec, ruleset, max_episode_steps, env_class):
-  """(env, jitted reset(key) -> (obs, state, params), jitted step): one per spec name, so that the envs of a vector
-  of them (SB3's DummyVecEnv, gymnasium's SyncVectorEnv) share one compiled program rather than compile their own."""
+  """(env, jitted reset(key) -> (obs, state, params), jitted step): one per built-in spec name, so that the envs of
+  a vector of them (SB3's DummyVecEnv, gymnasium's SyncVectorEnv) share one compiled program rather than compile
+  their own. They share the env object too: its settings are not to be changed on one of them."""
   env = _make_env(spec, ruleset, max_episode_steps, env_class)
 
   def reset(key):
@@ -77,7 +78,8 @@ class ObjectNavGym(gym.Env):
     if render_mode not in (None, *self.metadata["render_modes"]):
       raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or None, got {render_mode!r}")
     self.render_mode, self._canvas, self._poses = render_mode, None, []
-    named = (spec is None or isinstance(spec, str)) and isinstance(ruleset, str)  # hashable: compiled once
+    # a built-in spec by name: compiled once per process (a file may change, a SceneSpec is not hashable)
+    named = (spec is None or spec in built_in_specs()) and isinstance(ruleset, str)
     make = _compiled if named else _compiled.__wrapped__
     self.env, self._reset, self._step = make(spec, ruleset, max_episode_steps, self.env_class)
     self.observation_space = observation_space(self.env.spec, len(self.env.target_names))

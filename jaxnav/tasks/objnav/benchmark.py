@@ -16,11 +16,10 @@ from jaxnav import frozen
 from jaxnav.checkpoint import CheckpointError
 from jaxnav.envs.objnav import ACTIONS, EnvParams, ObjectNav
 from jaxnav.spec import SceneSpec, SpecError, load_spec, with_horizon
-from jaxnav.splits import HELD_OUT_TARGETS, ROOT, held_out, navigable_order, seeded_tasks
+from jaxnav.splits import HELD_OUT_TARGETS, ROOT, held_out, navigable_order, seed_keys, seeded_tasks
 from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.run import load as load_run
 from jaxnav.tasks.objnav.trainer import make_net
-from jaxnav.workflow import run_spec
 from jaxnav.wrappers.gym import to_numpy
 
 FACTS = ("optimal_metres", "optimal_steps", "room")  # evaluate.episode_facts, stored beside each house
@@ -80,25 +79,25 @@ def draw(protocol: Protocol, split: str):
 def freeze(protocol: Protocol, root: Path = frozen.FILES) -> Path:
   """Writes root/<name>/: <split>.npz per split (every house leaf, its facts and layout seed), spec.toml and
   manifest.json (protocol, counts, hashes, sizes, the code that drew them). Refuses to overwrite."""
-  out = frozen.start(protocol.name, protocol.spec, root)
   splits = {}
-  for split, first in protocol.splits:
-    tasks, seeds, spec = draw(protocol, split)
-    facts = ev.episode_facts(ObjectNav(spec, generator=frozen.stored_only), tasks)
-    arrays = {**frozen.flat(tasks), **{f"facts.{k}": np.asarray(v) for k, v in facts.items()}, "layout_seed": seeds}
-    splits[split] = {
-      "episodes": int(seeds.size),
-      "first_layout_seed": first,
-      "layout_seeds_searched": protocol.episodes * protocol.search_tries,
-      **frozen.write_split(out, split, arrays),
-      "moves_to_success": ev.distance_summary(facts, np.ones(seeds.size, bool)),
-    }
-    print(f"[freeze] {protocol.name} {split}: {ev.distance_line(splits[split]['moves_to_success'])}", flush=True)
-  targets = [t for t, h in zip(spec.target_names, held_out(spec, protocol.held_out_targets)) if not h]
-  entries = {"name": protocol.name, "task": "objnav", "protocol": dataclasses.asdict(protocol)}
-  entries |= {"horizon": protocol.horizon, "success": SUCCESS}
-  frozen.write_manifest(out, {**entries, "targets": targets, "splits": splits, "layout_root_key": ROOT})
-  return out
+  with frozen.building(protocol.name, protocol.spec, root) as out:
+    for split, first in protocol.splits:
+      tasks, seeds, spec = draw(protocol, split)
+      facts = ev.episode_facts(ObjectNav(spec, generator=frozen.stored_only), tasks)
+      arrays = {**frozen.flat(tasks), **{f"facts.{k}": np.asarray(v) for k, v in facts.items()}, "layout_seed": seeds}
+      splits[split] = {
+        "episodes": int(seeds.size),
+        "first_layout_seed": first,
+        "layout_seeds_searched": protocol.episodes * protocol.search_tries,
+        **frozen.write_split(out, split, arrays),
+        "moves_to_success": ev.distance_summary(facts, np.ones(seeds.size, bool)),
+      }
+      print(f"[freeze] {protocol.name} {split}: {ev.distance_line(splits[split]['moves_to_success'])}", flush=True)
+    targets = [t for t, h in zip(spec.target_names, held_out(spec, protocol.held_out_targets)) if not h]
+    entries = {"name": protocol.name, "task": "objnav", "protocol": dataclasses.asdict(protocol)}
+    entries |= {"horizon": protocol.horizon, "success": SUCCESS, "targets": targets}
+    frozen.write_manifest(out, {**entries, "splits": splits, "layout_root_key": ROOT})
+  return Path(root) / protocol.name
 
 
 def load(name: str, split: str = "test", root: Path = frozen.FILES) -> EpisodeSet:
@@ -108,27 +107,22 @@ def load(name: str, split: str = "test", root: Path = frozen.FILES) -> EpisodeSe
   return EpisodeSet(frozen.unflat(arrays), facts, arrays["layout_seed"], spec, m["protocol"]["key"])
 
 
-def protocol_of(manifest: dict) -> Protocol:
-  """The Protocol a manifest records."""
-  return Protocol(**{k: tuple(map(tuple, v)) if k == "splits" else v for k, v in manifest["protocol"].items()})
-
-
 def env_of(episodes: EpisodeSet) -> ObjectNav:
   """The env that plays a benchmark's stored houses: SAVN's Done success, no house generator."""
   return ObjectNav(episodes.spec, generator=frozen.stored_only)
 
 
 def regenerate(name: str, split: str, count: int | None = None, root: Path = frozen.FILES) -> dict:
-  """Today's generator against the stored houses: the first `count` episodes (None: all) redrawn from their
-  recorded layout seeds (frozen.compare's report): a generator change is reported, the benchmark keeps its stored
-  houses either way."""
-  protocol, stored = protocol_of(frozen.manifest(name, root)), load(name, split, root)
+  """Today's generator and built-in spec against the stored houses: the first `count` episodes (None: all) redrawn
+  from their recorded layout seeds (frozen.compare's report, and "spec_changed": whether today's spec builds other
+  houses): a generator change is reported, the benchmark keeps its stored houses either way."""
+  protocol, stored = frozen.protocol_of(Protocol, frozen.manifest(name, root)), load(name, split, root)
   spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
   env = ObjectNav(spec, spec.ruleset(protocol.ruleset))
   allowed = ~held_out(spec, protocol.held_out_targets)
-  seeds = jnp.asarray(stored.layout_seeds[:count], jnp.int32)
-  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(ROOT), s))(seeds)
-  return frozen.compare(stored.tasks, jax.jit(jax.vmap(lambda k: env.sample_params(k, allowed)))(keys))
+  keys = seed_keys(stored.layout_seeds[:count])
+  report = frozen.compare(stored.tasks, jax.jit(jax.vmap(lambda k: env.sample_params(k, allowed)))(keys))
+  return {**report, "spec_changed": not frozen.same_world(spec, stored.spec)}
 
 
 PROTOCOLS = {OBJNAV_V1.name: OBJNAV_V1}  # what `python -m jaxnav.benchmark freeze` can draw
@@ -162,11 +156,27 @@ class HostPolicy:
       actions = self.policy(batch)
     else:
       actions = [self.policy({k: v[i] if k != "target" else int(v[i]) for k, v in batch.items()}) for i in range(n)]
-    actions = np.broadcast_to(np.asarray(actions).astype(np.int64, copy=False), (n,))
-    bad = (actions < 0) | (actions >= self.num_actions)
+    actions = np.asarray(actions)
+    if actions.size not in (1, n) or not np.issubdtype(actions.dtype, np.number):
+      self.error = self.error or f"the policy returned {actions.shape} {actions.dtype} for {n} observations"
+      return np.zeros(n, np.int32)
+    actions = np.broadcast_to(actions.reshape(-1), (n,))
+    bad = (actions < 0) | (actions >= self.num_actions) | (actions != np.round(actions))
     if bad.any() and self.error is None:
       self.error = f"the policy returned action {actions[bad][0]}; actions are 0..{self.num_actions - 1} {ACTIONS}"
     return np.where(bad, 0, actions).astype(np.int32)
+
+
+class Uniform(NamedTuple):
+  """The random policy's network: zero logits, whatever it sees (the random mode draws uniformly from them)."""
+
+  num_actions: int = len(ACTIONS)
+
+  def initial_carry(self, shape):
+    return jnp.zeros(shape, jnp.int32)
+
+  def apply(self, params, carry, obs, prev):
+    return carry, jnp.zeros(prev.shape + (self.num_actions,)), jnp.zeros(prev.shape)
 
 
 def play(episodes: EpisodeSet, net, params, mode: str) -> ev.Episodes:
@@ -215,7 +225,7 @@ def evaluate(policy: Callable, name: str, split: str = "test", batched: bool = F
 def random_row(name: str, split: str = "test", **extra) -> dict:
   """The uniform random policy's results row (its actions drawn from the protocol's key: the same every run)."""
   episodes = load(name, split)
-  played = play(episodes, HostPolicy(lambda obs: 0), jnp.zeros((1,)), "random")
+  played = play(episodes, Uniform(), jnp.zeros((1,)), "random")
   return results_row(name, split, "random", "random", played, episodes, **extra)
 
 
@@ -223,9 +233,7 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "greedy", 
   """Results rows of every agent of a jaxnav objnav run (a run directory or one checkpoint), all its seeds, on
   benchmark `name`'s `split`; CheckpointError or SpecError naming the problem."""
   episodes = load(name, split)
-  spec = run_spec(Path(path), spec)
-  if not frozen.same_world(spec, episodes.spec):
-    raise SpecError(f"{path}: trained in houses of spec {spec.name!r}, not {name}'s (its spec.toml)")
+  spec = frozen.checked_spec(path, spec, episodes.spec, name)
   cfg, trained, _ = load_run(Path(path), spec)
   if not trained:
     raise CheckpointError(f"{path}: no trained agents")

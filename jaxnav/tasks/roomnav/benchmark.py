@@ -16,14 +16,13 @@ from jaxnav.checkpoint import CheckpointError
 from jaxnav.envs.objnav import EnvParams
 from jaxnav.envs.roomnav import RoomNav
 from jaxnav.spec import SceneSpec, SpecError, load_spec, with_horizon
-from jaxnav.splits import ROOT
+from jaxnav.splits import ROOT, seed_keys
 from jaxnav.tasks.roomnav import brm, guided
 from jaxnav.tasks.roomnav import episodes as room_episodes
 from jaxnav.tasks.roomnav import evaluate as room_eval
 from jaxnav.tasks.roomnav.config import door_labels
 from jaxnav.tasks.roomnav.run import load as load_run
 from jaxnav.tasks.roomnav.run import nets
-from jaxnav.workflow import run_spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,67 +65,58 @@ class EpisodeSet(NamedTuple):
   protocol: Protocol
 
 
-def protocol_of(manifest: dict) -> Protocol:
-  tuples = ("splits", "door_bins", "horizons", "distance_bins")
-  return Protocol(
-    **{
-      k: tuple(map(tuple, v)) if k == "splits" else tuple(v) if k in tuples else v
-      for k, v in manifest["protocol"].items()
-    }
-  )
-
-
 def freeze(protocol: Protocol, root: Path = frozen.FILES) -> Path:
-  """Writes root/<name>/ (frozen.start, write_split, write_manifest): every split's stratified episodes, each bin
+  """Writes root/<name>/ (frozen.building, write_split, write_manifest): every split's stratified episodes, each bin
   full; SpecError if the houses leave one short. Refuses to overwrite."""
-  out = frozen.start(protocol.name, protocol.spec, root)
-  spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
-  env = RoomNav(spec, spec.ruleset(protocol.ruleset))
-  splits = {}
-  for split, first in protocol.splits:
-    test = room_episodes.stratified(env, first, protocol.per_bin, list(protocol.door_bins))
-    counts = np.bincount(test.which, minlength=len(protocol.door_bins))
-    if counts.min() < protocol.per_bin:
-      raise SpecError(f"{protocol.name} {split}: door bins filled only {counts.tolist()} of {protocol.per_bin}")
-    metres = np.asarray(jax.jit(lambda t: guided.spawn_metres(spec, t))(test.tasks))
-    arrays = {
-      **frozen.flat(test.tasks),
-      "facts.doors": np.asarray(test.doors),
-      "facts.bin": np.asarray(test.which),
-      "facts.metres": metres,
-      "share": np.asarray(test.share, np.float64),
-      "layout_seed": np.asarray(test.seeds, np.int64),
-    }
-    splits[split] = {
-      "episodes": int(test.which.size),
-      "per_bin": protocol.per_bin,
-      "first_layout_seed": first,
-      "houses_drawn": int(test.drawn),
-      "bin_share": np.round(test.share, 4).tolist(),
-      **frozen.write_split(out, split, arrays),
-    }
-    print(f"[freeze] {protocol.name} {split}: {counts.tolist()} episodes per door bin, from {test.drawn} houses")
-  entries = {"name": protocol.name, "task": "roomnav", "protocol": dataclasses.asdict(protocol)}
-  entries |= {"horizon": protocol.horizon, "success": SUCCESS}
-  frozen.write_manifest(out, {**entries, "splits": splits, "layout_root_key": ROOT})
-  return out
+  with frozen.building(protocol.name, protocol.spec, root) as out:
+    spec = with_horizon(load_spec(protocol.spec), protocol.horizon)
+    env = RoomNav(spec, spec.ruleset(protocol.ruleset))
+    splits = {}
+    for split, first in protocol.splits:
+      test = room_episodes.stratified(env, first, protocol.per_bin, list(protocol.door_bins))
+      counts = np.bincount(test.which, minlength=len(protocol.door_bins))
+      if counts.min() < protocol.per_bin:
+        raise SpecError(f"{protocol.name} {split}: door bins filled only {counts.tolist()} of {protocol.per_bin}")
+      metres = np.asarray(jax.jit(lambda t: guided.spawn_metres(spec, t))(test.tasks))
+      arrays = {
+        **frozen.flat(test.tasks),
+        "facts.doors": np.asarray(test.doors),
+        "facts.bin": np.asarray(test.which),
+        "facts.metres": metres,
+        "share": np.asarray(test.share, np.float64),
+        "layout_seed": np.asarray(test.seeds, np.int64),
+      }
+      splits[split] = {
+        "episodes": int(test.which.size),
+        "per_bin": protocol.per_bin,
+        "first_layout_seed": first,
+        "houses_drawn": int(test.drawn),
+        "bin_share": np.round(test.share, 4).tolist(),
+        **frozen.write_split(out, split, arrays),
+      }
+      print(f"[freeze] {protocol.name} {split}: {counts.tolist()} episodes per door bin, from {test.drawn} houses")
+    entries = {"name": protocol.name, "task": "roomnav", "protocol": dataclasses.asdict(protocol)}
+    entries |= {"horizon": protocol.horizon, "success": SUCCESS}
+    frozen.write_manifest(out, {**entries, "splits": splits, "layout_root_key": ROOT})
+  return Path(root) / protocol.name
 
 
 def load(name: str, split: str = "test", root: Path = frozen.FILES) -> EpisodeSet:
   """A split of a frozen RoomNav benchmark, checked against its manifest's hashes."""
   arrays, spec, m = frozen.read_split(name, split, root)
   facts = [arrays[f"facts.{k}"] for k in FACTS]
-  return EpisodeSet(frozen.unflat(arrays), *facts, arrays["share"], arrays["layout_seed"], spec, protocol_of(m))
+  return EpisodeSet(
+    frozen.unflat(arrays), *facts, arrays["share"], arrays["layout_seed"], spec, frozen.protocol_of(Protocol, m)
+  )
 
 
 def regenerate(name: str, split: str, count: int | None = None, root: Path = frozen.FILES) -> dict:
-  """Today's generator against the stored houses (frozen.compare's report), redrawn from their layout seeds."""
+  """Today's generator and built-in spec against the stored houses (objnav's benchmark.regenerate, for RoomNav)."""
   stored = load(name, split, root)
   spec = with_horizon(load_spec(stored.protocol.spec), stored.protocol.horizon)
   env = RoomNav(spec, spec.ruleset(stored.protocol.ruleset))
-  seeds = jnp.asarray(stored.layout_seeds[:count], jnp.int32)
-  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(ROOT), s))(seeds)
-  return frozen.compare(stored.tasks, jax.jit(jax.vmap(env.sample_params))(keys))
+  report = frozen.compare(stored.tasks, jax.jit(jax.vmap(env.sample_params))(seed_keys(stored.layout_seeds[:count])))
+  return {**report, "spec_changed": not frozen.same_world(spec, stored.spec)}
 
 
 def results_row(name: str, split: str, agent: str, outcome: guided.Outcome, episodes: EpisodeSet, **extra) -> dict:
@@ -159,9 +149,7 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "sampled",
   if mode != "sampled":
     raise SpecError(f"{name}: RoomNav's policies act as they were trained, sampling (not --policy {mode})")
   episodes = load(name, split)
-  spec = run_spec(Path(path), spec)
-  if not frozen.same_world(spec, episodes.spec):
-    raise SpecError(f"{path}: trained in houses of spec {spec.name!r}, not {name}'s (its spec.toml)")
+  spec = frozen.checked_spec(path, spec, episodes.spec, name)
   cfg, trained, _ = load_run(Path(path), spec)
   env = RoomNav(episodes.spec, generator=frozen.stored_only)
   sub_net, ctrl_net = nets(cfg, env)
@@ -184,7 +172,7 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "sampled",
 def table(rows: list, name: str) -> str:
   """The RoomNav benchmark's results table (markdown): success within each H, and per door bin at the longest."""
   m = frozen.manifest(name)
-  p = protocol_of(m)
+  p = frozen.protocol_of(Protocol, m)
   counts = ", ".join(f"{s}: {v['episodes']} episodes ({v['per_bin']} per door bin)" for s, v in m["splits"].items())
   labels = door_labels(p.door_bins)
   head = [f"success H{h}" for h in p.horizons] + [f"{d}, H{p.horizon}" for d in labels]
