@@ -146,7 +146,8 @@ def compare(stored: EnvParams, redrawn: EnvParams) -> dict:
 
 def code_version() -> dict:
   """The jaxnav version and, where jaxnav runs from a git checkout of its own, its commit (and whether tracked files
-  differ from it); an installed copy inside some other repository records no commit."""
+  differ from it, the stored episode sets aside: a re-freeze removes them first); an installed copy inside some other
+  repository records no commit."""
   here = Path(__file__).parent
 
   def git(*args):
@@ -158,7 +159,7 @@ def code_version() -> dict:
 
   mine = git("rev-parse", "--show-toplevel") == str(here.parent.resolve())
   commit = git("rev-parse", "HEAD") if mine else None
-  dirty = bool(git("status", "--porcelain", "--untracked-files=no")) if commit else None
+  dirty = bool(git("status", "--porcelain", "--untracked-files=no", "--", ":(top,exclude)jaxnav/benchmarks")) if commit else None
   try:
     version = importlib.metadata.version("jaxnav")
   except importlib.metadata.PackageNotFoundError:
