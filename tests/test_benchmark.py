@@ -133,9 +133,10 @@ def test_a_foreign_callable_is_scored_and_a_bad_action_named():
   assert objnav_benchmark.HostPolicy(lambda obs: obs["target"] - 3, batched=True).act(batch).tolist() == [0, 1]
   bad = objnav_benchmark.HostPolicy(lambda obs: [0, 9], batched=True)
   assert bad.act(batch).tolist() == [0, 0] and "action 9" in bad.error
-  for wrong, said in (([0, 1, 2], "(3,) int64 for 2"), ([0.5, 1], "action 0.5"), ("move", "<U4 for 2")):
+  wrongs = (([0, 1, 2], "(3,) int64 for 2", [0, 0]), ([0.5, 1], "action 0.5", [0, 1]), ("move", "<U4 for 2", [0, 0]))
+  for wrong, said, played in wrongs:  # a bad action is played as 0 (and raised at the end), a bad batch as all 0
     policy = objnav_benchmark.HostPolicy(lambda obs, w=wrong: w, batched=True)
-    assert policy.act(batch).tolist() == [0, 0] and said in policy.error
+    assert policy.act(batch).tolist() == played and said in policy.error
   with pytest.raises(SpecError, match="scores jaxnav runs only"):
     b.evaluate(lambda obs: 0, "roomnav-v1")
 
