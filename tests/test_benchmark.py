@@ -169,9 +169,10 @@ def test_the_commands_refuse_what_they_cannot_do(tmp_path, capsys):
     frozen.building("objnav-v9", "default", tmp_path).__enter__()
 
 
-def test_the_committed_table_is_the_one_its_rows_make(tmp_path):
-  out = tmp_path / "table.md"
-  assert b.main(["table", "objnav-v1", "--rows", str(ROWS), "--out", str(out)]) == 0
-  assert out.read_text() == (ROWS.parent / "objnav-v1.md").read_text()
+def test_the_committed_tables_are_the_ones_their_rows_make(tmp_path):
+  for name in ("objnav-v1", "roomnav-v1"):
+    out = tmp_path / f"{name}.md"
+    assert b.main(["table", name, "--rows", str(ROWS.parent / name), "--out", str(out)]) == 0
+    assert out.read_text() == (ROWS.parent / f"{name}.md").read_text()
   assert b.main(["table", "objnav-v9"]) == 2
   assert b.main(["check", "objnav-v1", "--episodes", "0"]) == 2
