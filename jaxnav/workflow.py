@@ -114,9 +114,9 @@ def run_dir(
   out: str | None, default_name: str, overwrite: bool, primary: bool = True, resume: str | None = None
 ) -> Path:
   """The run directory, checked writable and (without `overwrite`) empty; a training run that does not `resume`
-  it ('') drops the resumable checkpoints an earlier run left there (DIR/resume/), so that nothing continues from
-  them (None, not a training run: they stay); other processes of a multi-host job only read it (process 0
-  writes)."""
+  it ('') drops the resumable checkpoints and the metrics log an earlier run left there (DIR/resume/,
+  DIR/metrics.jsonl), so that nothing continues from them (None, not a training run: they stay); other processes
+  of a multi-host job only read it (process 0 writes)."""
   out = Path(out) if out else Path("runs") / f"{default_name}-{time.strftime('%Y%m%d-%H%M%S')}"
   if not primary:
     return out
@@ -125,6 +125,8 @@ def run_dir(
   if resume == "" and (out / "resume").is_dir():
     shutil.rmtree(out / "resume")
     print(f"[note] {out}/resume/ removed: an earlier run's checkpoints (--resume {out} continues one)", flush=True)
+  if resume == "" and (out / "metrics.jsonl").is_file():
+    (out / "metrics.jsonl").unlink()  # the log is appended to (a resumed run goes on after its checkpoint)
   out.mkdir(parents=True, exist_ok=True)
   probe = out / ".write-test"
   probe.write_text("")

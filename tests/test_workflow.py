@@ -258,11 +258,14 @@ def test_a_run_saved_before_a_setting_existed_resumes_as_it_ran():
 
 
 def test_a_run_without_resume_never_continues_an_earlier_runs_checkpoints(tmp_path):
-  """--overwrite into a directory an earlier run left resume/ checkpoints in: they are dropped (a fresh run with
-  other settings would otherwise continue from them); --resume keeps them; the results beside them stay."""
+  """--overwrite into a directory an earlier run left resume/ checkpoints and its metrics log in: they are dropped
+  (a fresh run with other settings would otherwise continue from them, or log after them); --resume keeps them;
+  the results beside them stay."""
   for resume, kept in (("", False), (str(tmp_path), True)):
     (tmp_path / "resume").mkdir(exist_ok=True)
     (tmp_path / "resume" / "a2c.npz").write_text("an earlier run's")
+    (tmp_path / "metrics.jsonl").write_text("{}\n")
     (tmp_path / "table.md").write_text("results")
     assert run_dir(str(tmp_path), "x", overwrite=True, resume=resume) == tmp_path
-    assert (tmp_path / "resume" / "a2c.npz").exists() == kept and (tmp_path / "table.md").exists()
+    assert (tmp_path / "resume" / "a2c.npz").exists() == kept == (tmp_path / "metrics.jsonl").exists()
+    assert (tmp_path / "table.md").exists()
