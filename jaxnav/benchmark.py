@@ -75,7 +75,8 @@ def score_checkpoint(name: str, checkpoint: Path, split: str, mode: str, spec, o
   """jaxnav.eval --benchmark: the rows of every agent of a run, written to `out`; the files."""
   rows = _module(name).score_run(checkpoint, name, split, mode, spec, source=str(checkpoint), command=command(argv))
   for row in rows:
-    print(f"[{name}] {row['agent']} ({row['policy']}, {row['seeds']} seeds): {summary_line(row)}", flush=True)
+    seeds = f"{row['seeds']} seed{'s' * (row['seeds'] != 1)}"
+    print(f"[{name}] {row['agent']} ({row['policy']}, {seeds}): {summary_line(row)}", flush=True)
   return write_rows(rows, out)
 
 
