@@ -159,7 +159,11 @@ def code_version() -> dict:
 
   mine = git("rev-parse", "--show-toplevel") == str(here.parent.resolve())
   commit = git("rev-parse", "HEAD") if mine else None
-  dirty = bool(git("status", "--porcelain", "--untracked-files=no", "--", ":(top,exclude)jaxnav/benchmarks")) if commit else None
+  dirty = (
+    bool(git("status", "--porcelain", "--untracked-files=no", "--", ":(top,exclude)jaxnav/benchmarks"))
+    if commit
+    else None
+  )
   try:
     version = importlib.metadata.version("jaxnav")
   except importlib.metadata.PackageNotFoundError:
