@@ -13,6 +13,7 @@ import tomllib
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.envs.objnav import EnvParams
@@ -169,6 +170,11 @@ def code_version() -> dict:
   except importlib.metadata.PackageNotFoundError:
     version = "not installed"
   return {"jaxnav": version, "commit": commit, "dirty": dirty}
+
+
+def seed_keys(key: int, seeds: int) -> jax.Array:
+  """(seeds,) keys of a benchmark's sampled actions, one per trained seed: fold_in(key(the protocol's key), s)."""
+  return jax.vmap(lambda s: jax.random.fold_in(jax.random.key(key), s))(jnp.arange(seeds))
 
 
 def same_world(a: SceneSpec, b: SceneSpec) -> bool:

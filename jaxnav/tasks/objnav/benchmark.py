@@ -183,7 +183,7 @@ def play(episodes: EpisodeSet, net, params, mode: str) -> ev.Episodes:
   """Episodes (S, E) of the network (params (S, ...)) on every stored episode, actions by `mode` (evaluate.MODES);
   seed s's sampled actions drawn from fold_in(key(the protocol's key), s)."""
   seeds = jax.tree_util.tree_leaves(params)[0].shape[0]
-  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(episodes.key), s))(jnp.arange(seeds))
+  keys = frozen.seed_keys(episodes.key, seeds)
   tasks = jax.tree_util.tree_map(jnp.asarray, episodes.tasks)
   return ev.make_play(env_of(episodes), net)(params, tasks, keys, ev.MODES.index(mode))
 

@@ -157,7 +157,7 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "sampled",
   seeds = jax.tree_util.tree_leaves(trained["subpolicy"])[0].shape[0]
   if not seeds:
     raise CheckpointError(f"{path}: no trained seeds")
-  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(episodes.protocol.key), s))(jnp.arange(seeds))
+  keys = frozen.seed_keys(episodes.protocol.key, seeds)
   models = brm.Model(**{k: jnp.asarray(v) for k, v in trained["model"].items()})
   tasks = jax.tree_util.tree_map(jnp.asarray, episodes.tasks)
   rows = []
