@@ -79,7 +79,7 @@ def test_the_stored_episodes_replay_as_the_committed_row_and_the_c_twin_agrees()
   episodes = b.load("objnav-v1", "test")
   cfg, trained, _ = load_run(PPO, episodes.spec)
   kind, params = trained["ppo"]
-  net = make_net(cfg, episodes.spec, 4, kind)
+  net = make_net(cfg.network, cfg.priors, episodes.spec, 4, kind)
   played = objnav_benchmark.play(episodes, net, params, "greedy")
   row = json.loads((ROWS / "ppo" / "ppo-test.json").read_text())
   success = np.asarray(played.success)[0]

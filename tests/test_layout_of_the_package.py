@@ -42,11 +42,38 @@ def test_no_module_imports_one_that_imports_it_back():
   assert graph["jaxnav.train"] and "jaxnav.tasks" in graph["jaxnav.train"]
 
 
-def test_clis_are_thin_and_task_free():
-  for cli in ("train.py", "eval.py", "benchmark.py", "scenes.py"):
-    text = (ROOT / cli).read_text()
-    assert len(text.splitlines()) <= 200, cli
-    assert "jaxnav.tasks." not in text, cli  # they know the registry, not any task's modules
+CLIS = ("jaxnav.train", "jaxnav.eval", "jaxnav.benchmark", "jaxnav.scenes")
+
+
+def test_clis_know_the_registry_not_a_task():
+  files = {module_name(p): p for p in ROOT.rglob("*.py")}
+  for cli in CLIS:
+    tasks = [m for m in imports(files[cli], set(files)) if task_of(m)]
+    assert not tasks, f"{cli} imports {tasks}: the CLIs know the registry (jaxnav.tasks), not any task's modules"
+
+
+def cli_side(module: str) -> bool:
+  """The CLIs and each task's run modules (run.py, *_run.py: what `python -m jaxnav.train` calls)."""
+  last = module.split(".")[-1]
+  return module in CLIS or bool(task_of(module)) and (last == "run" or last.endswith("_run"))
+
+
+def test_the_benches_import_library_functions_only():
+  """The benches race what the library exports (trainers, envs, networks), never a CLI-side module."""
+  files = {module_name(p): p for p in ROOT.rglob("*.py")}
+  bench = [m for m in files if m == "jaxnav.bench" or m.startswith("jaxnav.bench.")]
+  leaks = [f"{m} -> {dep}" for m in bench for dep in imports(files[m], set(files)) if cli_side(dep)]
+  assert not leaks, f"a bench importing a CLI-side module: {leaks}"
+
+
+def test_no_task_reads_its_config_by_name_lookup():
+  """Configs are typed: no getattr/hasattr in the task packages (a function takes the part of a config it reads)."""
+  calls = []
+  for path in (ROOT / "tasks").rglob("*.py"):
+    for node in ast.walk(ast.parse(path.read_text())):
+      if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("getattr", "hasattr"):
+        calls.append(f"{path.relative_to(ROOT.parent)}:{node.lineno} {node.func.id}")
+  assert not calls, f"name lookups in the task packages: {calls}"
 
 
 def task_of(module: str) -> str | None:

@@ -25,10 +25,10 @@ from jaxnav.splits import SPLITS
 from jaxnav.tasks.keys.config import KeysConfig
 from jaxnav.tasks.objnav import compare
 from jaxnav.tasks.objnav import evaluate as ev
-from jaxnav.tasks.objnav.config import ObjNavConfig, SavnConfig, check_splits
+from jaxnav.tasks.objnav.checks import check_splits
+from jaxnav.tasks.objnav.config import ObjNavConfig, SavnConfig
 from jaxnav.tasks.objnav.policy import choose
-from jaxnav.tasks.objnav.run import state_sharding
-from jaxnav.tasks.objnav.trainer import make_net, make_trainer, training_tasks
+from jaxnav.tasks.objnav.trainer import make_net, make_trainer, state_sharding, training_tasks
 from jaxnav.train import main as train_main
 from jaxnav.train import parse
 
@@ -506,8 +506,9 @@ def test_two_processes_train_like_two_devices(trained, tmp_path, two_processes):
 def test_done_bias_starts_the_done_logit_there():
   """--done-bias sets the fresh policy head's Done bias only (a fresh policy calls Done less often)."""
   spec = tiny_spec()
-  net = make_net(tiny_config(done_bias=-3.0), spec, len(ACTIONS))
+  cfg = tiny_config(done_bias=-3.0)
+  net = make_net(cfg.network, cfg.priors, spec, len(ACTIONS), done_bias=cfg.done_bias)
   b = np.asarray(net.init(jax.random.key(0))["policy"]["b"])
   assert b[DONE] == -3.0 and not np.delete(b, DONE).any()
-  plain = make_net(tiny_config(), spec, len(ACTIONS))
+  plain = make_net(cfg.network, cfg.priors, spec, len(ACTIONS))
   assert not np.asarray(plain.init(jax.random.key(0))["policy"]["b"]).any()

@@ -12,7 +12,8 @@ from jaxnav.algos.a2c_ppo import entropy
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn.actor_critic import Network, from_config
 from jaxnav.spec import SpecError, default_spec
-from jaxnav.tasks.objnav.config import MetaConfig, check_searchable
+from jaxnav.tasks.objnav.checks import check_searchable
+from jaxnav.tasks.objnav.config import MetaConfig
 from jaxnav.tasks.objnav.maml import SCENARIOS
 from jaxnav.tasks.objnav.trainer import without_done
 from jaxnav.train import main as train_main

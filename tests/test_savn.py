@@ -41,8 +41,8 @@ def test_learned_loss_is_savns_temporal_convolution():
 def tiny_savn():
   spec = tiny_spec()
   cfg = dataclasses.replace(tiny_config(), network=Network(hidden=4, class_dim=2))
-  env = make_env(cfg, spec, 30)
-  net = make_net(cfg, spec, env.num_actions, "plain")
+  env = make_env(cfg.scenes, spec, 30)
+  net = make_net(cfg.network, cfg.priors, spec, env.num_actions, "plain")
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   return spec, cfg, env, net, tasks
 

@@ -22,8 +22,8 @@ from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net  # no
 def test_torch_savn_matches_jaxnav_on_recorded_episodes():
   spec = tiny_spec()
   cfg = dataclasses.replace(tiny_config(), network=Network(hidden=8, class_dim=4))
-  env = make_env(cfg, spec, 30)
-  net = make_net(cfg, spec, env.num_actions, "plain")
+  env = make_env(cfg.scenes, spec, 30)
+  net = make_net(cfg.network, cfg.priors, spec, env.num_actions, "plain")
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   adaptation = savn.Adaptation(lr=0.5)
   params = {"net": net.init(jax.random.key(1)), "loss": learned_loss(adaptation.every).init(jax.random.key(2))}

@@ -12,7 +12,7 @@ from jaxnav.envs.objnav import DONE
 from jaxnav.spec import load_spec
 from jaxnav.tasks.objnav import savn
 from jaxnav.tasks.objnav.config import SavnConfig
-from jaxnav.tasks.objnav.savn_run import adaptation
+from jaxnav.tasks.objnav.savn import adaptation
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 from jaxnav.wrappers.autoreset import task_params
 
@@ -26,8 +26,8 @@ cfg = dataclasses.replace(
   priors=dataclasses.replace(cfg.priors, prior_houses=256),
 )
 spec = load_spec(None)
-env = make_env(cfg, spec, H)
-net = make_net(cfg, spec, env.num_actions, "plain")
+env = make_env(cfg.scenes, spec, H)
+net = make_net(cfg.network, cfg.priors, spec, env.num_actions, "plain")
 tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
 
 

@@ -12,7 +12,7 @@ from jaxnav.envs.objnav import DONE
 from jaxnav.spec import load_spec
 from jaxnav.tasks.objnav import savn
 from jaxnav.tasks.objnav.config import SavnConfig
-from jaxnav.tasks.objnav.savn_run import adaptation
+from jaxnav.tasks.objnav.savn import adaptation
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 
 H = int(sys.argv[1]) if len(sys.argv) > 1 else 100
@@ -27,8 +27,8 @@ cfg = dataclasses.replace(
   priors=dataclasses.replace(cfg.priors, prior_houses=256),
 )
 spec = load_spec(None)
-env = make_env(cfg, spec, H)
-net = make_net(cfg, spec, env.num_actions, "plain")
+env = make_env(cfg.scenes, spec, H)
+net = make_net(cfg.network, cfg.priors, spec, env.num_actions, "plain")
 a = adaptation(cfg, bool(adapts))
 tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
 state = jax.jit(partial(savn.meta_init, cfg, net, a))(jax.random.key(0), tasks)

@@ -24,8 +24,7 @@ from jaxnav.nn.actor_critic import AGENTS, GTN_CHANNELS, GTN_LAYERS, GTN_WIDTH, 
 from jaxnav.priors import Priors
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
-from jaxnav.tasks.objnav.run import state_sharding
-from jaxnav.tasks.objnav.trainer import make_trainer, training_tasks
+from jaxnav.tasks.objnav.trainer import make_trainer, state_sharding, training_tasks
 
 
 def bench_config(

@@ -33,7 +33,7 @@ from jaxnav.nn import actor_critic, layers
 from jaxnav.nn.actor_critic import Network
 from jaxnav.spec import SceneSpec, SpecError, load_spec
 from jaxnav.tasks.objnav.config import ObjNavConfig
-from jaxnav.tasks.objnav.trainer import make_env, make_trainer, training_tasks
+from jaxnav.tasks.objnav.trainer import make_env, make_trainer, state_sharding, training_tasks
 from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
 from jaxnav.wrappers.autoreset import rollout as env_rollout
 from jaxnav.wrappers.brax import BraxObjectNav, flat_observation
@@ -231,7 +231,7 @@ def jaxnav_calls(
   `brax_net`: jaxnav's trainer with brax's networks (brax_mlp_net) instead of the config's."""
   n, t = updates, cfg.rollout
   cfg = dataclasses.replace(cfg, learning=dataclasses.replace(cfg.learning, shuffle_blocks=d))  # each device's own
-  env = make_env(cfg, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
+  env = make_env(cfg.scenes, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
   trainer = make_trainer(cfg, spec, "ppo", env=env, net=brax_mlp_net(env) if brax_net else None)
   env, auto = trainer.env.env, AutoReset(trainer.env)  # the plain env (the peers get it), the stepped one
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
@@ -239,9 +239,9 @@ def jaxnav_calls(
   # env-only and the rollout profile start from the trainer's first envs (seed 0) and its parameters
   params, carry = jax.tree_util.tree_map(lambda x: x[0], (state.params, state.env))
   pinned = {}
-  if d > 1:  # as tasks/objnav/run.py's state_sharding: the env batch split, the rest replicated
-    split = devices_lib.batch_sharding(d, state.env, axis=1)
-    sharding = devices_lib.replicated(split, state)._replace(env=split)
+  sharding = state_sharding(d, state)  # the training's: the env batch split, the rest replicated
+  if sharding is not None:
+    split = sharding.env
     whole = devices_lib.replicated(split, tasks)
     pinned = {"in_shardings": (sharding, whole), "out_shardings": (sharding, None)}
     state, tasks = jax.device_put((state, tasks), (sharding, whole))

@@ -21,7 +21,6 @@ from jaxnav.envs.objnav import DONE
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks.objnav import savn
 from jaxnav.tasks.objnav.config import SavnConfig
-from jaxnav.tasks.objnav.savn_run import adaptation
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 
 
@@ -49,7 +48,7 @@ def _torch_trainer(kind: str, spec, cfg: SavnConfig, done_bias: float, k: int, *
   trainer = getattr(torch_savn, kind)(
     spec,
     *scenes,
-    adaptation(cfg, True),
+    savn.adaptation(cfg, True),
     cfg.learning,
     cfg.scenes.train_horizon,
     cfg.network.hidden,
@@ -104,8 +103,8 @@ def workload(args, spec, horizon: int, done_bias: float, torch_ok: bool) -> dict
   interleaved rounds: rates, mean episode lengths, ratios."""
   b, n, procs, rounds = args.batch, args.updates, args.torch_processes, args.rounds
   cfg = bench_config(b, horizon, args.pool)
-  env = make_env(cfg, spec, cfg.scenes.train_horizon)
-  net, a = make_net(cfg, spec, env.num_actions, "plain"), adaptation(cfg, True)
+  env = make_env(cfg.scenes, spec, cfg.scenes.train_horizon)
+  net, a = make_net(cfg.network, cfg.priors, spec, env.num_actions, "plain"), savn.adaptation(cfg, True)
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   state = start_state(cfg, net, a, tasks, done_bias)
   t0 = time.perf_counter()

@@ -239,7 +239,7 @@ def score_run(path: Path, name: str, split: str = "test", mode: str = "greedy", 
     raise CheckpointError(f"{path}: no trained agents")
   rows = []
   for agent, (kind, params) in trained.items():
-    net = make_net(cfg, spec, len(ACTIONS), kind)
+    net = make_net(cfg.network, cfg.priors, spec, len(ACTIONS), kind)
     played = play(episodes, net, params, mode)
     rows.append(results_row(name, split, agent, mode, played, episodes, **extra))
   return rows

@@ -17,14 +17,8 @@ from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import maml as om
-from jaxnav.tasks.objnav.config import (
-  SUCCESS_SETTINGS,
-  MetaConfig,
-  check_searchable,
-  grid_points,
-  start_config,
-  validate_meta,
-)
+from jaxnav.tasks.objnav.checks import check_searchable, validate_meta
+from jaxnav.tasks.objnav.config import SUCCESS_SETTINGS, MetaConfig, grid_points, start_config
 from jaxnav.tasks.objnav.run import check_start, given_starts, train_starts
 from jaxnav.tasks.objnav.trainer import make_env, make_net, without_done
 from jaxnav.workflow import Job, Task, resumable
@@ -47,13 +41,13 @@ def setting_name(setting: str) -> str:
 def setting_env(cfg: MetaConfig, spec, setting: str):
   """(env, net) of a success setting: on sight, the env ends an episode when the target comes into view and the
   network's Done is masked."""
-  env = make_env(cfg, spec, cfg.scenes.train_horizon, auto_success=setting == "auto")
-  net = make_net(cfg, spec, env.num_actions, "plain")
+  env = make_env(cfg.scenes, spec, cfg.scenes.train_horizon, auto_success=setting == "auto")
+  net = make_net(cfg.network, cfg.priors, spec, env.num_actions, "plain")
   return env, without_done(net) if setting == "auto" else net
 
 
 def checkpoints(cfg: MetaConfig) -> list:
-  start = [("start_plain", start_config(cfg))] if cfg.start_steps else []
+  start = [("start_plain", start_config(cfg, cfg.maml.seeds))] if cfg.start.start_steps else []
   return start + [(setting_name(s), cfg) for s in cfg.success]
 
 
@@ -234,16 +228,18 @@ def run_maml(cfg: MetaConfig, job: Job):
   agent) resumably and adapts every method on the scenarios; writes the tables, the adaptation and training curves,
   the grid (in the first setting) and the parameters."""
   k_houses, k_test, k_val, k_train, k_eval, k_grid = jax.random.split(jax.random.key(job.run.seed), 6)
-  env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
+  env = make_env(cfg.scenes, job.spec, cfg.scenes.train_horizon)
   draw = jax.jit(partial(om.houses, cfg, env))
   houses, test_houses, val_houses = (draw(k) for k in (k_houses, k_test, k_val))
   check_searchable(cfg, job.spec, test_houses.search, val_houses.search)  # the flags' probe drew other houses
-  names = {"plain": "start_plain"} if cfg.start_steps else {}
-  starts, gate, timing, files = train_starts(start_config(cfg), job, names, jax.random.fold_in(k_train, 1), k_eval)
+  names = {"plain": "start_plain"} if cfg.start.start_steps else {}
+  starts, gate, timing, files = train_starts(
+    start_config(cfg, cfg.maml.seeds), job, names, jax.random.fold_in(k_train, 1), k_eval
+  )
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
     return {"pilot_gate": gate, "run": {"seeds": cfg.maml.seeds, **timing}}, files
-  if not cfg.start_steps:
-    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.scenes.held_out_targets, cfg.maml.seeds)
+  if not cfg.start.start_steps:
+    starts = given_starts(cfg.start.start_from, job.spec, cfg.network, cfg.scenes.held_out_targets, cfg.maml.seeds)
   start = starts.get("plain")
   summary, text, arrays, params = {}, [], {}, {}
   for setting in cfg.success:

@@ -46,9 +46,9 @@ def load_policy(path: Path, spec: SceneSpec, agent: str | None = None, seed: int
   seeds = jax.tree_util.tree_leaves(params)[0].shape[0]
   if not 0 <= seed < seeds:
     raise CheckpointError(f"{path}: seed {seed} is not among the run's {seeds} seeds of {name}")
-  net = make_net(cfg, spec, len(ACTIONS), kind)
+  net = make_net(cfg.network, cfg.priors, spec, len(ACTIONS), kind)
   params = jax.tree_util.tree_map(lambda x: x[seed], params)
-  env = make_env(cfg, spec, cfg.scenes.eval_horizon)
+  env = make_env(cfg.scenes, spec, cfg.scenes.eval_horizon)
   like = jax.eval_shape(lambda k: env.reset(k, env.sample_params(k))[0], jax.random.key(0))  # the obs' dtypes
 
   @jax.jit

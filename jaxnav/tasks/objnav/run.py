@@ -31,8 +31,9 @@ from jaxnav.splits import (
 from jaxnav.stats import mean_ci
 from jaxnav.tasks.objnav import compare, plots
 from jaxnav.tasks.objnav import evaluate as ev
-from jaxnav.tasks.objnav.config import PACKAGED_START, ObjNavConfig, validate
-from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, training_tasks
+from jaxnav.tasks.objnav.checks import validate
+from jaxnav.tasks.objnav.config import PACKAGED_START, MetaConfig, ObjNavConfig, SavnConfig
+from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, state_sharding, training_tasks
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
 
 
@@ -44,15 +45,6 @@ def runs(cfg: ObjNavConfig) -> list:
 
 def checkpoints(cfg: ObjNavConfig) -> list:
   return [(name, cfg) for name, _, _ in runs(cfg)]
-
-
-def state_sharding(d: int, like):
-  """The env batch (axis 1 of the per-seed env state) split over `d` devices; parameters replicated."""
-  if d == 1:
-    return None
-  split = devices.batch_sharding(d, like.env, axis=1)
-  whole = devices.replicated(split, like)
-  return whole._replace(env=split)
 
 
 def record_arms(cfg: ObjNavConfig, path: Path) -> None:
@@ -103,11 +95,11 @@ def start_path(start: str) -> Path:
   return Path(__file__).parents[2] / "weights" / start if start == PACKAGED_START else Path(start)
 
 
-def check_start(cfg, spec: SceneSpec) -> None:
+def check_start(cfg: SavnConfig | MetaConfig, spec: SceneSpec) -> None:
   """A meta-learner's check beside its config's (savn_run, maml_run): CheckpointError unless a --start-from it
   will load (with --start-steps 0) names a trained objnav run whose plain network and held-out targets are its."""
-  if not cfg.start_steps and cfg.start_from:
-    loaded_start(cfg.start_from, spec, cfg.network, cfg.scenes.held_out_targets, 1)
+  if not cfg.start.start_steps and cfg.start.start_from:
+    loaded_start(cfg.start.start_from, spec, cfg.network, cfg.scenes.held_out_targets, 1)
 
 
 def given_starts(start: str, spec: SceneSpec, network, held_out_targets, seeds: int) -> dict:
@@ -133,9 +125,10 @@ def loaded_start(start: str, spec: SceneSpec, network, held_out_targets, seeds: 
   if len(plain) != 1:
     which = f"several plain networks ({', '.join(plain)}): name one checkpoint file" if plain else "no plain network"
     raise checkpoint.CheckpointError(f"--start-from {start}: it holds {which}")
-  differ = [f.name for f in dataclasses.fields(network) if getattr(cfg.network, f.name) != getattr(network, f.name)]
+  theirs, wanted = dataclasses.asdict(cfg.network), dataclasses.asdict(network)
+  differ = [f for f in wanted if theirs[f] != wanted[f]]
   if differ:
-    theirs = ", ".join(f"--{f.replace('_', '-')} {getattr(cfg.network, f)}" for f in differ)
+    theirs = ", ".join(f"--{f.replace('_', '-')} {theirs[f]}" for f in differ)
     raise checkpoint.CheckpointError(f"--start-from {start}: its network has {theirs}; run with those flags")
   if tuple(cfg.scenes.held_out_targets) != tuple(held_out_targets):  # else a held-out target was trained on
     raise checkpoint.CheckpointError(
@@ -246,11 +239,11 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
   (summary, files).
   summary[name][split][field]; also per room type, the C twin and the claims. `player(env, name, agent)` makes a
   run's evaluate.make_play-shaped player (default: the agent playing without adapting)."""
-  env = make_env(cfg, spec, cfg.scenes.eval_horizon)
-  nets = {agent: make_net(cfg, spec, env.num_actions, agent) for agent, _ in trained.values()}
+  env = make_env(cfg.scenes, spec, cfg.scenes.eval_horizon)
+  nets = {agent: make_net(cfg.network, cfg.priors, spec, env.num_actions, agent) for agent, _ in trained.values()}
   player = player or (lambda env, name, agent: ev.make_play(env, nets[agent]))
   plays = {name: player(env, name, agent) for name, (agent, _) in trained.items()}
-  twin_episodes = getattr(cfg, "c_twin_episodes", 0)  # the C twin replays plain policies only
+  twin_episodes = cfg.c_twin_episodes
   unseen = held_out(spec, cfg.scenes.held_out_targets)
   seeds, n = cfg.seeds, cfg.eval_episodes
   first_name, (_, first) = next(iter(trained.items()))  # the random policy runs its program; its parameters go unread
@@ -302,7 +295,7 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
           f"outcome in {100 * c_twin[algo]['same_outcome']:.1f} % of {c_twin[algo]['episodes']}",
           flush=True,
         )
-  algos = getattr(cfg, "algo", ("a2c",))  # SAVN's runs are A2C's
+  algos = cfg.algo
   addressable = cfg.network.target in ("word", "cosine")  # a held-out target's input was trained: a claim there
   verdicts = [row for algo in algos for row in compare.claims(paired, algo, addressable)]
   text = (
@@ -313,7 +306,7 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
   )
   (out / "table.md").write_text(text)
   print(text)
-  shows = bool(trained) and bool(cfg.trajectories or getattr(cfg, "video", 0))
+  shows = bool(trained) and bool(cfg.trajectories or cfg.video)
   files = ["table.md"] + (show_best(cfg, env.spec, summary, trained, *drawn, shown, out) if shows else [])
   summary = {
     **summary,
@@ -326,7 +319,9 @@ def report(cfg: ObjNavConfig, spec: SceneSpec, trained: dict, key, out: Path, pl
   return summary, files
 
 
-def show_best(cfg, spec: SceneSpec, summary: dict, trained: dict, tasks, facts, outcomes, split: str, out: Path):
+def show_best(
+  cfg: ObjNavConfig, spec: SceneSpec, summary: dict, trained: dict, tasks, facts, outcomes, split: str, out: Path
+):
   """trajectories.png and video.gif of the best run (greedy success on validation where it was scored, else on
   `split`) at its best seed there, playing `split`'s episodes: successes first, failures after; the files."""
   by = VALIDATION if VALIDATION in summary[next(iter(trained))] else split
@@ -344,7 +339,7 @@ def show_best(cfg, spec: SceneSpec, summary: dict, trained: dict, tasks, facts, 
   if cfg.trajectories:
     plots.trajectories_plot(spec, tasks, episodes, facts, picks(cfg.trajectories), out / "trajectories.png", title)
     files.append("trajectories.png")
-  if getattr(cfg, "video", 0) and episodes.path.shape[-1] == 3:  # SAVN's config has no video, its paths no heading
+  if cfg.video:
     plots.episode_video(spec, tasks, episodes, picks(cfg.video), out / "video.gif", f"{name} (seed {seed})")
     files.append("video.gif")
   print(f"[figures] {', '.join(files)}: {title}", flush=True)
@@ -363,7 +358,7 @@ def load(path: Path, spec: SceneSpec):
     agent = canonical_agent(meta.get("agent", "plain"))
     if agent not in AGENTS:
       raise checkpoint.CheckpointError(f"{f}: agent {agent!r} is unknown to this version of jaxnav")
-    net = make_net(cfg, spec, len(ACTIONS), agent)
+    net = make_net(cfg.network, cfg.priors, spec, len(ACTIONS), agent)
     like = jax.eval_shape(lambda k: jax.vmap(net.init)(jax.random.split(k, cfg.seeds)), jax.random.key(0))
     trained[meta.get("policy", f.stem)] = (agent, checkpoint.load(f, like)[0])
   order = [name for name, _, _ in runs(cfg)]

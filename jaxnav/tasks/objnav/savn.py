@@ -22,6 +22,7 @@ from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos import maml
 from jaxnav.envs.objnav import DONE, ObjectNav
 from jaxnav.nn.learned_loss import learned_loss
+from jaxnav.tasks.objnav.config import SavnConfig
 from jaxnav.tasks.objnav.evaluate import Episodes, end_distance
 from jaxnav.wrappers.autoreset import Pool, task_params
 from jaxnav.wrappers.episode import spl as episode_spl
@@ -48,6 +49,11 @@ class Step(NamedTuple):
   success: jax.Array  # bool: it ended here with the target in view
   pose: jax.Array  # (2,) where the robot stood before the step
   here: jax.Array  # (2,) where it stands after
+
+
+def adaptation(cfg: SavnConfig, adapts: bool) -> Adaptation:
+  """SAVN's adaptation of a run of `cfg`: its inner steps, or none for a run that does not adapt."""
+  return Adaptation(cfg.adapt_every, cfg.adaptations if adapts else 0, cfg.inner_lr, cfg.first_order)
 
 
 def any_alive(alive, pooled: tuple = ()) -> jax.Array:

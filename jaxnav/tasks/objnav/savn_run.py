@@ -17,7 +17,8 @@ from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.plots import curves_plot
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import compare, savn
-from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, start_config, validate_savn
+from jaxnav.tasks.objnav.checks import validate_savn
+from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, savn_scoring, start_config
 from jaxnav.tasks.objnav.run import check_start, given_starts, report, train_starts
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
 from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
@@ -25,13 +26,9 @@ from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_traine
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
 
 
-def adaptation(cfg: SavnConfig, adapts: bool) -> savn.Adaptation:
-  return savn.Adaptation(cfg.adapt_every, cfg.adaptations if adapts else 0, cfg.inner_lr, cfg.first_order)
-
-
 def start_names(cfg: SavnConfig) -> dict:
   """{agent: the resumable name of its PPO start} for the agents the runs use (none without --start-steps)."""
-  if not cfg.start_steps:
+  if not cfg.start.start_steps:
     return {}
   agents = list(dict.fromkeys(agent for _, agent, _ in savn_methods(cfg.agent)))
   agents.sort(key=lambda a: a != "plain")  # plain first (the pilot gate scores it), the rest in the runs' order
@@ -39,7 +36,9 @@ def start_names(cfg: SavnConfig) -> dict:
 
 
 def checkpoints(cfg: SavnConfig) -> list:
-  return [(name, start_config(cfg)) for name in start_names(cfg).values()] + [(name, cfg) for name in cfg.agent]
+  return [(name, start_config(cfg, cfg.seeds)) for name in start_names(cfg).values()] + [
+    (name, cfg) for name in cfg.agent
+  ]
 
 
 def with_frozen(trained: dict) -> dict:
@@ -58,9 +57,9 @@ def player(cfg: SavnConfig):
   adapting run played frozen)."""
 
   def make(env, name, agent):
-    net = make_net(cfg, env.spec, env.num_actions, agent)
+    net = make_net(cfg.network, cfg.priors, env.spec, env.num_actions, agent)
     adapts = not name.endswith(compare.FROZEN) and savn_methods([name])[0][2]
-    return savn.make_play(env, net, adaptation(cfg, adapts))
+    return savn.make_play(env, net, savn.adaptation(cfg, adapts))
 
   return make
 
@@ -69,7 +68,7 @@ def scores(cfg: SavnConfig, spec: SceneSpec, trained: dict, key, out: Path):
   """report's (summary, files) for the runs, each adapting as it was trained to and each adapting one also
   frozen, and the adapting runs' table; the random policy plays through the first run's player, so its unused
   adaptation figures are dropped."""
-  summary, files = report(cfg, spec, with_frozen(trained), key, out, player(cfg), compare.SAVN_LAYOUTS)
+  summary, files = report(savn_scoring(cfg), spec, with_frozen(trained), key, out, player(cfg), compare.SAVN_LAYOUTS)
   for score in summary.get("random", {}).values():
     for field in ("inner_steps", "inner_steps_ci", "changed", "changed_ci"):
       score.pop(field, None)
@@ -83,20 +82,20 @@ def run_savn(cfg: SavnConfig, job: Job):
   """Trains each agent's PPO start (with --start-steps), meta-trains every run from it (the same houses and seed
   keys), saves, evaluates with adaptation, plots."""
   k_train, k_eval = jax.random.split(jax.random.key(job.run.seed))
-  env = make_env(cfg, job.spec, cfg.scenes.train_horizon)
+  env = make_env(cfg.scenes, job.spec, cfg.scenes.train_horizon)
   tasks = jax.jit(lambda: episodic_tasks(env, cfg))()
   trained, curves, timing = {}, {}, {}
   (job.out / "checkpoints").mkdir(exist_ok=True)
   starts, gate, start_timing, start_files = train_starts(
-    start_config(cfg), job, start_names(cfg), jax.random.fold_in(k_train, 1), k_eval
+    start_config(cfg, cfg.seeds), job, start_names(cfg), jax.random.fold_in(k_train, 1), k_eval
   )
   if gate is not None and not gate["passed"]:  # the start does not navigate: nothing is meta-trained on it
     return {"pilot_gate": gate, "run": {"seeds": cfg.seeds, **start_timing}}, start_files
-  if not cfg.start_steps:
-    starts = given_starts(cfg.start_from, job.spec, cfg.network, cfg.scenes.held_out_targets, cfg.seeds)
+  if not cfg.start.start_steps:
+    starts = given_starts(cfg.start.start_from, job.spec, cfg.network, cfg.scenes.held_out_targets, cfg.seeds)
   for name, agent, adapts in savn_methods(cfg.agent):
-    net = make_net(cfg, job.spec, env.num_actions, agent)
-    a = adaptation(cfg, adapts)
+    net = make_net(cfg.network, cfg.priors, job.spec, env.num_actions, agent)
+    a = savn.adaptation(cfg, adapts)
     init = partial(savn.meta_init, cfg, net, a, start=starts.get(agent))
     run = partial(savn.meta_run, cfg, env, net, a)
     what = (
@@ -159,7 +158,8 @@ def load(path: Path, spec: SceneSpec):
   """(SavnConfig, {name: (agent, params)}, seed) from a run directory or one checkpoint; CheckpointError if foreign.
   The config's --start-from is dropped: scoring a trained run needs no start."""
   c, files = read_run(path, SavnConfig, "objnav", "savn")
-  c = dataclasses.replace(c, start_from="")  # trained: where its training started is spent (and not re-checked)
+  # trained: where its training started is spent (and not re-checked)
+  c = dataclasses.replace(c, start=dataclasses.replace(c.start, start_from=""))
   trained, seed, cfg = {}, None, c
   for f, meta in files:
     try:
@@ -167,7 +167,7 @@ def load(path: Path, spec: SceneSpec):
     except (KeyError, ValueError) as e:
       raise checkpoint.CheckpointError(f"{f}: it does not fit this version of jaxnav ({e})") from None
     seed = meta.get("seed")
-    net, loss = make_net(c, spec, len(ACTIONS), agent), learned_loss(c.adapt_every)
+    net, loss = make_net(c.network, c.priors, spec, len(ACTIONS), agent), learned_loss(c.adapt_every)
     like = jax.eval_shape(
       lambda k: jax.vmap(lambda kk: {"net": net.init(kk), "loss": loss.init(kk)})(jax.random.split(k, c.seeds)),
       jax.random.key(0),
