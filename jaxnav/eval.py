@@ -22,7 +22,7 @@ from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
 from jaxnav.workflow import run_dir
 
-SCORED = sorted({name for (name, meta), task in TASKS.items() if task.evaluate is not None})
+SCORED = sorted({name for (name, meta), task in TASKS.items() if task.scored})
 
 
 def parse(argv):
@@ -36,7 +36,7 @@ def parse(argv):
     "--meta",
     default=None,
     help="the meta-learning the run used: none, or "
-    + ", ".join(sorted({m for (_, m), t in TASKS.items() if m != "none" and t.evaluate is not None}))
+    + ", ".join(sorted({m for (_, m), t in TASKS.items() if m != "none" and t.scored}))
     + " (default: the run directory's, else none)",
   )
   p.add_argument("--checkpoint", required=True, help="a run directory of jaxnav.train, or one checkpoint .npz")
@@ -75,8 +75,8 @@ def parse(argv):
   if args.task not in SCORED:
     p.exit(2, f"error: --task {args.task!r} has no evaluation yet (choose from {', '.join(SCORED)})\n")
   task = TASKS.get((args.task, args.meta))
-  if task is None or task.evaluate is None:
-    metas = ", ".join(m for (t, m), x in TASKS.items() if t == args.task and x.evaluate is not None)
+  if task is None or not task.scored:
+    metas = ", ".join(m for (t, m), x in TASKS.items() if t == args.task and x.scored)
     p.exit(2, f"error: --meta {args.meta!r} has no evaluation for --task {args.task} (choose from {metas})\n")
   if args.eval_episodes is not None and args.eval_episodes < 1:
     p.exit(2, f"error: --eval-episodes must be at least 1, got {args.eval_episodes}\n")
@@ -173,7 +173,7 @@ def main(argv=None) -> int:
   except (SpecError, CheckpointError, OSError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
-  summary, files = task.evaluate(trained, spec, args.eval_episodes, args.seed, out)
+  summary, files = task.score(trained, spec, args.eval_episodes, args.seed, out)
   summary["run"]["checkpoint"] = str(args.checkpoint)
   (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
   (out / "config.json").write_text(

@@ -22,18 +22,20 @@ from jaxnav.config import (
   check_minimums,
   enable_compile_cache,
   flag,
-  flat_fields,
   read_recipe,
 )
 from jaxnav.fit import NONFINITE_EXIT, Stopped, stop_signals
-from jaxnav.nn.actor_critic import canonical_agent
 from jaxnav.progress import RunLog
 from jaxnav.spec import SpecError, load_spec
 from jaxnav.tasks import TASKS
 from jaxnav.workflow import Job, RunConfig, check_resume, resumed_defaults, run_dir, write_config
 
 PROG = "python -m jaxnav.train"
-NAMES = sorted({name for name, _ in TASKS})
+
+
+def names() -> list:
+  """The registered task names (read at parse time: a test may register one)."""
+  return sorted({name for name, _ in TASKS})
 
 
 def fail(message: str):
@@ -53,7 +55,7 @@ def saved_config(resume: str) -> dict:
 
 
 def choose(argv):
-  """(task, meta, Task, --resume DIR, DIR's config.json or {}) of this command: the task from its flags first,
+  """(task, meta, Study, --resume DIR, DIR's config.json or {}) of this command: the task from its flags first,
   then the recipe's, then the resumed run's."""
   pre = ArgumentParser(prog=PROG, add_help=False)
   for name in ("--task", "--meta", "--config", "--resume"):
@@ -62,29 +64,24 @@ def choose(argv):
   resumed = saved_config(known.resume) if known.resume else {}
   saved = read_recipe(known.config, fail) if known.config else resumed
   task, meta = known.task or saved.get("task") or "objnav", known.meta or saved.get("meta") or "none"
-  if task not in NAMES:
-    fail(f"--task {task!r} is unknown (choose from {', '.join(NAMES)})")
+  if task not in names():
+    fail(f"--task {task!r} is unknown (choose from {', '.join(names())})")
   if (task, meta) not in TASKS:
     metas = ", ".join(m for t, m in TASKS if t == task)
     fail(f"--meta {meta!r} is unknown for --task {task} (choose from {metas})")
   return task, meta, TASKS[task, meta], known.resume, resumed
 
 
-def owns_agent(task) -> bool:
-  """Whether the task's config has its own --agent (a list of agents to train) instead of the one-agent flag."""
-  return any(f.name == "agent" for f, _ in flat_fields(task.config))
-
-
 def parser(name: str, meta: str, task) -> ArgumentParser:
   """Every flag of `python -m jaxnav.train --task name --meta meta`, with its default and help text."""
   p = ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-  p.add_argument("--task", default=name, help=f"task, one of {', '.join(NAMES)} (with --help: its flags)")
+  p.add_argument("--task", default=name, help=f"task, one of {', '.join(names())} (with --help: its flags)")
   p.add_argument(
     "--meta",
     default=meta,
     help="meta-learning: none, or " + ", ".join(f"{m} (--task {t})" for t, m in TASKS if m != "none"),
   )
-  if not owns_agent(task):
+  if not task.owns_agent():
     p.add_argument("--agent", default=task.agents[0], help=f"agent, one of {', '.join(task.agents)}")
   p.add_argument("--config", default=None, help="TOML recipe (train/*.toml); flags given here override it")
   add_flags(p, task.config, f"--task {name}" + (f" --meta {meta}" if meta != "none" else "") + " settings")
@@ -94,13 +91,13 @@ def parser(name: str, meta: str, task) -> ArgumentParser:
 
 
 def parse(argv):
-  """(task name, Task, args, task config, RunConfig); exit 2 with one line on bad flags."""
+  """(task name, Study, args, task config, RunConfig); exit 2 with one line on bad flags."""
   name, meta, task, resume, resumed = choose(argv)
   p = parser(name, meta, task)
   saved = {}
   if resume:  # the run's settings become the defaults; a flag changing one is refused below (task.evaluation's aside)
     actions = {a.dest: a for a in p._actions}
-    saved = resumed_defaults(resumed, set(actions), owns_agent(task))
+    saved = resumed_defaults(resumed, set(actions), task.owns_agent())
     for k, v in saved.items():  # a None or another type: a config.json of another version
       default = actions[k].default
       if not isinstance(v, (str, type(None)) if default is None else type(default)):  # None: optional, e.g. --spec
@@ -122,18 +119,21 @@ def parse(argv):
     check_minimums(run)
   except ValueError as e:
     fail(str(e))
-  if not owns_agent(task) and canonical_agent(args.agent) not in task.agents:  # old names: AGENT_ALIASES
+  if not task.owns_agent() and args.agent not in task.agents:
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if run.process_id >= run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")
   sharded = ", ".join(
-    f"--task {t}" + (f" --meta {m}" if m != "none" else "") for (t, m), x in TASKS.items() if x.shards
+    f"--task {t}" + (f" --meta {m}" if m != "none" else "")
+    for (t, m), x in TASKS.items()
+    if x.shards(x.config()) is not None
   )
-  if run.num_processes > 1 and (not run.out or not task.shards):
+  shards = task.shards(cfg)
+  if run.num_processes > 1 and (not run.out or shards is None):
     fail(f"--num-processes > 1 runs sharded studies ({sharded}) and needs the same --out on every process")
-  if run.devices > 1 and not task.shards:
+  if run.devices > 1 and shards is None:
     fail(f"--devices shards a study's batch ({sharded}); --task {name} --meta {meta} runs on one device")
-  devices.use_host_devices(run.devices or (devices.cores() if task.shards else 1))
+  devices.use_host_devices(run.devices or (devices.cores() if shards is not None else 1))
   if run.tensorboard:
     try:
       import tensorboardX  # noqa: F401
@@ -150,11 +150,12 @@ def main(argv=None) -> int:
       devices.initialize_distributed(run.coordinator, run.num_processes, run.process_id)
     spec = load_spec(run.spec)
     task.validate(cfg, spec)
+    shards = task.shards(cfg)
     if not run.devices:  # every device that splits the batch evenly (config.json records how many)
-      run = dataclasses.replace(run, devices=devices.fitting(task.shards(cfg)[0]) if task.shards else 1)
+      run = dataclasses.replace(run, devices=devices.fitting(shards[0]) if shards is not None else 1)
       args.devices = run.devices
-    if task.shards:
-      devices.check(run.devices, *task.shards(cfg))
+    if shards is not None:
+      devices.check(run.devices, *shards)
     out = run_dir(run.out, f"{name}-{args.agent.replace(',', '+')}", run.overwrite, devices.is_primary(), run.resume)
     if run.resume:
       check_resume(name, task, cfg, run, out)
@@ -171,7 +172,7 @@ def main(argv=None) -> int:
   log = RunLog(out, run.tensorboard) if task.resumable and primary else None
   try:  # a resumable task checkpoints on SIGINT/SIGTERM; any other stops at once
     with stop_signals() if task.resumable else contextlib.nullcontext([]) as stop:
-      summary, files = task.run(cfg, Job(name, run, spec, out, log, stop))
+      summary, files = task.train(cfg, Job(name, run, spec, out, log, stop))
   except SpecError as e:  # a setting only the run's own draws can judge (before any training)
     print(f"error: {e}", file=sys.stderr)
     return 2

@@ -1,4 +1,4 @@
-"""The research workflow every task shares: run-control settings, the task record the CLIs dispatch on, the run
+"""The research workflow every task shares: run-control settings, the study the CLIs dispatch on, the run
 directory, and the resume driver (train in checkpointed chunks from where an interrupted run stopped)."""
 
 import dataclasses
@@ -12,7 +12,7 @@ import jax
 import numpy as np
 
 from jaxnav import checkpoint, devices
-from jaxnav.config import from_dict, option, regroup
+from jaxnav.config import flat_fields, from_dict, option, regroup
 from jaxnav.fit import fit
 from jaxnav.progress import RunLog
 from jaxnav.spec import SceneSpec, load_spec
@@ -72,21 +72,43 @@ def resumed_defaults(resumed: dict, flags: set, owns_agent: bool) -> dict:
   return saved
 
 
-class Task(NamedTuple):
-  """What the CLIs need of a task (one registry entry): its config class, how to check, run and score it."""
+class Study:
+  """A task's study as jaxnav.train and jaxnav.eval run it (one registry entry): a subclass names its config and
+  defines `train`; checking, resuming, sharding and re-scoring are optional. A config with an `agent` field has its
+  own --agent (the agents to train); otherwise `agents` are the CLI's --agent choices, the first the default."""
 
   config: type  # frozen dataclass: its fields are the task's flags and recipe keys
-  validate: Callable  # (cfg, spec) -> None, SpecError naming the first impossible setting
-  run: Callable  # (cfg, Job) -> (summary, [output files]); (None, []) on a worker process
-  agents: tuple = ()  # --agent choices, the first the default (a config with an `agent` field owns the flag)
+  agents: tuple = ("plain",)
   resumable: bool = False  # trains in checkpointed chunks: --resume, --log-every, NaN guard
-  shards: Callable = (
-    None  # (cfg) -> (count, noun): the batch --devices and the multi-host flags shard; None: one device
-  )
-  checkpoints: Callable = None  # (cfg) -> [(name, cfg)]: its resumable checkpoints, for --resume's checks
   evaluation: tuple = ()  # config fields only the scoring after training reads: a resumed run may change them
-  load: Callable = None  # (path, spec) -> trained, for jaxnav.eval (CheckpointError if foreign)
-  evaluate: Callable = None  # (trained, spec, episodes | None, seed | None, out) -> (summary, files)
+  scored: bool = False  # load and score re-score its runs (jaxnav.eval)
+
+  def owns_agent(self) -> bool:
+    """Whether the config has its own --agent (a list of agents to train) instead of the one-agent flag."""
+    return any(f.name == "agent" for f, _ in flat_fields(self.config))
+
+  def validate(self, cfg, spec: SceneSpec) -> None:
+    """SpecError (one line) naming the first impossible setting; the fields' minimums are checked before."""
+
+  def train(self, cfg, job: "Job") -> tuple[dict | None, list]:
+    """Trains and scores: (summary, [output files]) for DIR; (None, []) on a worker process of a multi-host job."""
+    raise NotImplementedError
+
+  def checkpoints(self, cfg) -> list:
+    """[(name, cfg)]: the resumable checkpoints a run of `cfg` writes, for --resume's checks."""
+    return []
+
+  def shards(self, cfg) -> tuple[int, str] | None:
+    """(count, noun) of the batch --devices and the multi-host flags shard; None: it runs on one device."""
+    return None
+
+  def load(self, path: Path, spec: SceneSpec):
+    """(config, trained, seed) of a run directory or one checkpoint; CheckpointError if foreign."""
+    raise NotImplementedError
+
+  def score(self, loaded, spec: SceneSpec, episodes: int | None, seed: int | None, out: Path) -> tuple[dict, list]:
+    """jaxnav.eval's step: the loaded run scored with `episodes` per split under `seed` (None: the run's)."""
+    raise NotImplementedError
 
 
 class Policy(NamedTuple):
@@ -158,7 +180,7 @@ def write_config(out: Path, flags: dict, cfg, saved: dict | None, evaluation: tu
     (out / "config.json").write_text(json.dumps({**base, "resolved": resolved}, indent=2) + "\n")
 
 
-def check_resume(task_name: str, task: Task, cfg, run: RunConfig, out: Path) -> None:
+def check_resume(task_name: str, task: Study, cfg, run: RunConfig, out: Path) -> None:
   """Refuses (CheckpointError) resumable checkpoints in `out` that another config or seed wrote."""
   for name, c in task.checkpoints(cfg):
     path = out / "resume" / f"{name}.npz"
@@ -298,6 +320,7 @@ def save_trained(job: Job, name: str, tree, cfg, timing: dict, count: float, uni
   checkpoints/NAME.npz with {"task", "policy": name, **meta, "seed", "config"}; returns the rate."""
   rate = count / max(timing["train_wall_s"], 1e-9)
   report_rate(name, timing, rate, unit, digits)
+  (job.out / "checkpoints").mkdir(exist_ok=True)
   checkpoint.save(
     job.out / "checkpoints" / f"{name}.npz",
     tree,

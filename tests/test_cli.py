@@ -24,7 +24,7 @@ def test_train_then_eval_reproduces_the_scores(task, trained, tmp_path):
   for key, subkeys in required.items():
     assert subkeys <= set(summary[key]), (key, sorted(summary[key]))
   assert (out / "table.md").read_text().strip() and list((out / "checkpoints").iterdir())
-  if TASKS[task].evaluate is None:
+  if not TASKS[task].scored:
     return
   again = tmp_path / "eval"
   assert eval_main(base + ["--checkpoint", str(out), "--out", str(again)]) == 0

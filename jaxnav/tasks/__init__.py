@@ -1,4 +1,4 @@
-"""The registry of tasks the CLIs run: (task, meta-learning) -> its Task record. A new task is a package + a line."""
+"""The registry of studies the CLIs run: (task, meta-learning) -> its Study. A new task is a package + a line."""
 
 from jaxnav.tasks.keys.run import MAML as KEYS_MAML
 from jaxnav.tasks.keys.run import STUDY as KEYS_STUDY

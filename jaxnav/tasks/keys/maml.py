@@ -25,7 +25,8 @@ from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out
 from jaxnav.tasks.keys import env, policy
 from jaxnav.tasks.keys import loss as loss_lib
-from jaxnav.tasks.keys.config import MamlConfig, validate_maml
+from jaxnav.tasks.keys.checks import validate_maml
+from jaxnav.tasks.keys.config import MamlConfig
 
 SCENARIOS = ("unseen_target", "unseen_model", "both_unseen")
 

@@ -4,6 +4,7 @@ write their tables, plots, curves and checkpoints to the run directory."""
 import dataclasses
 import time
 from functools import partial
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -11,13 +12,15 @@ import numpy as np
 from jaxnav import checkpoint, devices, plots
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
+from jaxnav.spec import SceneSpec
 from jaxnav.tasks.keys import evaluate as kev
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys import report
 from jaxnav.tasks.keys import trainer as ktrain
-from jaxnav.tasks.keys.config import KeysConfig, MamlConfig, validate_keys, validate_maml
+from jaxnav.tasks.keys.checks import validate_keys, validate_maml
+from jaxnav.tasks.keys.config import KeysConfig, MamlConfig
 from jaxnav.tasks.keys.plots import keys_curves, pretraining_curves
-from jaxnav.workflow import Job, Task, resumable, save_trained
+from jaxnav.workflow import Job, Study, resumable, save_trained
 
 
 def variants(cfg: KeysConfig) -> list:
@@ -187,15 +190,43 @@ def run_maml(cfg: MamlConfig, job: Job):
   return summary, ["table.md", "adaptation.png", "meta_training.png", "curves.npz", "checkpoints/maml.npz"]
 
 
-STUDY = Task(
-  KeysConfig,
-  validate_keys,
-  run_study,
-  agents=("gcn",),
-  resumable=True,
-  shards=lambda cfg: (cfg.agents, "agents"),
-  checkpoints=study_checkpoints,
-  load=report.load,
-  evaluate=report.evaluate,
-)
-MAML = Task(MamlConfig, validate_maml, run_maml, agents=("gcn",), resumable=True, checkpoints=maml_checkpoints)
+class KeysStudy(Study):
+  """--task keys: the keys paper's study, its agents sharded over devices and processes."""
+
+  config, agents, resumable, scored = KeysConfig, ("gcn",), True, True
+
+  def validate(self, cfg: KeysConfig, spec: SceneSpec) -> None:
+    validate_keys(cfg, spec)
+
+  def train(self, cfg: KeysConfig, job: Job):
+    return run_study(cfg, job)
+
+  def checkpoints(self, cfg: KeysConfig) -> list:
+    return study_checkpoints(cfg)
+
+  def shards(self, cfg: KeysConfig) -> tuple[int, str]:
+    return cfg.agents, "agents"
+
+  def load(self, path: Path, spec: SceneSpec):
+    return report.load(path, spec)
+
+  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
+    return report.evaluate(loaded, spec, episodes, seed, out)
+
+
+class KeysMaml(Study):
+  """--task keys --meta maml: text-MAML on the map graph."""
+
+  config, agents, resumable = MamlConfig, ("gcn",), True
+
+  def validate(self, cfg: MamlConfig, spec: SceneSpec) -> None:
+    validate_maml(cfg, spec)
+
+  def train(self, cfg: MamlConfig, job: Job):
+    return run_maml(cfg, job)
+
+  def checkpoints(self, cfg: MamlConfig) -> list:
+    return maml_checkpoints(cfg)
+
+
+STUDY, MAML = KeysStudy(), KeysMaml()

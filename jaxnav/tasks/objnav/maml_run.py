@@ -21,7 +21,7 @@ from jaxnav.tasks.objnav.checks import check_searchable, validate_meta
 from jaxnav.tasks.objnav.config import SUCCESS_SETTINGS, MetaConfig, grid_points, start_config
 from jaxnav.tasks.objnav.run import check_start, given_starts, train_starts
 from jaxnav.tasks.objnav.trainer import make_env, make_net, without_done
-from jaxnav.workflow import Job, Task, resumable
+from jaxnav.workflow import Job, Study, resumable
 
 FIELDS = {"success": "%", "spl": "%"}
 # text-MAML Table 1 (Matterport3D), its global model Ours(glo), mean of the four scene types: success / SPL (%)
@@ -289,10 +289,21 @@ def run_maml(cfg: MetaConfig, job: Job):
   return summary, ["table.md", "curves.npz", "checkpoints/maml.npz"] + files
 
 
-def validate(cfg: MetaConfig, spec: SceneSpec) -> None:
-  """The config's checks (validate_meta), then the start it will load (run.check_start)."""
-  validate_meta(cfg, spec)
-  check_start(cfg, spec)
+class MamlStudy(Study):
+  """--task objnav --meta maml: text-MAML in the MJX houses."""
+
+  config, agents, resumable = MetaConfig, ("plain",), True
+
+  def validate(self, cfg: MetaConfig, spec: SceneSpec) -> None:
+    """The config's checks, then the start it will load."""
+    validate_meta(cfg, spec)
+    check_start(cfg, spec)
+
+  def train(self, cfg: MetaConfig, job: Job):
+    return run_maml(cfg, job)
+
+  def checkpoints(self, cfg: MetaConfig) -> list:
+    return checkpoints(cfg)
 
 
-MAML = Task(MetaConfig, validate, run_maml, agents=("plain",), resumable=True, checkpoints=checkpoints)
+MAML = MamlStudy()

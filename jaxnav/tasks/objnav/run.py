@@ -34,7 +34,7 @@ from jaxnav.tasks.objnav import evaluate as ev
 from jaxnav.tasks.objnav.checks import validate
 from jaxnav.tasks.objnav.config import PACKAGED_START, MetaConfig, ObjNavConfig, SavnConfig
 from jaxnav.tasks.objnav.trainer import make_env, make_net, make_trainer, run_name, state_sharding, training_tasks
-from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
+from jaxnav.workflow import Job, Study, read_run, rescore, resumable, save_trained
 
 
 def runs(cfg: ObjNavConfig) -> list:
@@ -371,17 +371,31 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   return rescore(loaded, episodes, seed, out, lambda cfg, trained, key: report(cfg, spec, trained, key, out), "seeds")
 
 
-STUDY = Task(
-  ObjNavConfig,
-  validate,
-  run_study,
-  agents=tuple(AGENTS),
-  resumable=True,
-  shards=lambda cfg: (cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch")
-  if "ppo" in cfg.algo
-  else (cfg.envs, "envs per seed"),
-  checkpoints=checkpoints,
-  evaluation=("eval_episodes", "c_twin_episodes", "trajectories", "video"),
-  load=load,
-  evaluate=evaluate,
-)
+class ObjNavStudy(Study):
+  """--task objnav: actor-critic agents under A2C and PPO, their env batch sharded over devices and processes."""
+
+  config, agents, resumable, scored = ObjNavConfig, tuple(AGENTS), True, True
+  evaluation = ("eval_episodes", "c_twin_episodes", "trajectories", "video")
+
+  def validate(self, cfg: ObjNavConfig, spec: SceneSpec) -> None:
+    validate(cfg, spec)
+
+  def train(self, cfg: ObjNavConfig, job: Job):
+    return run_study(cfg, job)
+
+  def checkpoints(self, cfg: ObjNavConfig) -> list:
+    return checkpoints(cfg)
+
+  def shards(self, cfg: ObjNavConfig) -> tuple[int, str]:
+    if "ppo" in cfg.algo:
+      return cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch"
+    return cfg.envs, "envs per seed"
+
+  def load(self, path: Path, spec: SceneSpec):
+    return load(path, spec)
+
+  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
+    return evaluate(loaded, spec, episodes, seed, out)
+
+
+STUDY = ObjNavStudy()

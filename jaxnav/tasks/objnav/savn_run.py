@@ -21,7 +21,7 @@ from jaxnav.tasks.objnav.checks import validate_savn
 from jaxnav.tasks.objnav.config import SavnConfig, savn_methods, savn_scoring, start_config
 from jaxnav.tasks.objnav.run import check_start, given_starts, report, train_starts
 from jaxnav.tasks.objnav.trainer import episodic_tasks, make_env, make_net
-from jaxnav.workflow import Job, Task, read_run, rescore, resumable, save_trained
+from jaxnav.workflow import Job, Study, read_run, rescore, resumable, save_trained
 
 SAVN_CURVES = CURVES + ("inner_steps",)  # the mean inner steps an episode took
 
@@ -183,19 +183,27 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   return rescore(loaded, episodes, seed, out, lambda cfg, trained, key: scores(cfg, spec, trained, key, out), "seeds")
 
 
-def validate(cfg: SavnConfig, spec: SceneSpec) -> None:
-  """The config's checks (validate_savn), then the start it will load (run.check_start)."""
-  validate_savn(cfg, spec)
-  check_start(cfg, spec)
+class SavnStudy(Study):
+  """--task objnav --meta savn: SAVN and distil-adapt's Table 1."""
+
+  config, agents, resumable, scored = SavnConfig, SavnConfig().agent, True, True
+
+  def validate(self, cfg: SavnConfig, spec: SceneSpec) -> None:
+    """The config's checks, then the start it will load."""
+    validate_savn(cfg, spec)
+    check_start(cfg, spec)
+
+  def train(self, cfg: SavnConfig, job: Job):
+    return run_savn(cfg, job)
+
+  def checkpoints(self, cfg: SavnConfig) -> list:
+    return checkpoints(cfg)
+
+  def load(self, path: Path, spec: SceneSpec):
+    return load(path, spec)
+
+  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
+    return evaluate(loaded, spec, episodes, seed, out)
 
 
-SAVN = Task(
-  SavnConfig,
-  validate,
-  run_savn,
-  agents=SavnConfig().agent,
-  resumable=True,
-  checkpoints=checkpoints,
-  load=load,
-  evaluate=evaluate,
-)
+SAVN = SavnStudy()

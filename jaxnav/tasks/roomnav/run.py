@@ -21,8 +21,9 @@ from jaxnav.tasks.roomnav import episodes as room_episodes
 from jaxnav.tasks.roomnav import evaluate as room_eval
 from jaxnav.tasks.roomnav import prior as room_prior
 from jaxnav.tasks.roomnav import trainer as room_trainer
-from jaxnav.tasks.roomnav.config import RoomNavConfig, validate
-from jaxnav.workflow import Job, Task, read_run, report_rate, resumable
+from jaxnav.tasks.roomnav.checks import validate
+from jaxnav.tasks.roomnav.config import RoomNavConfig
+from jaxnav.workflow import Job, Study, read_run, report_rate, resumable
 
 RUNS = ("subpolicy", "controller")
 
@@ -350,13 +351,25 @@ def evaluate(loaded, spec: SceneSpec, episodes, seed, out: Path):
   return summary, files
 
 
-ROOMNAV = Task(
-  RoomNavConfig,
-  validate,
-  run_roomnav,
-  agents=("brm",),
-  resumable=True,
-  checkpoints=lambda cfg: [(name, cfg) for name in RUNS],
-  load=load,
-  evaluate=evaluate,
-)
+class RoomNavStudy(Study):
+  """--task roomnav: BRM's study (sub-policy, prior, ψ's search, the LSTM controller, scoring by horizon)."""
+
+  config, agents, resumable, scored = RoomNavConfig, ("brm",), True, True
+
+  def validate(self, cfg: RoomNavConfig, spec: SceneSpec) -> None:
+    validate(cfg, spec)
+
+  def train(self, cfg: RoomNavConfig, job: Job):
+    return run_roomnav(cfg, job)
+
+  def checkpoints(self, cfg: RoomNavConfig) -> list:
+    return [(name, cfg) for name in RUNS]
+
+  def load(self, path: Path, spec: SceneSpec):
+    return load(path, spec)
+
+  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
+    return evaluate(loaded, spec, episodes, seed, out)
+
+
+ROOMNAV = RoomNavStudy()
