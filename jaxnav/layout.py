@@ -1,6 +1,7 @@
 """Pure-JAX house sampler: rooms on a grid joined by doors, furniture by room type, targets by a hidden rule set."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -44,8 +45,13 @@ class Grid:
 
 
 def make_grid(spec: SceneSpec) -> Grid:
-  rows, cols = spec.grid
-  s = spec.cell_size
+  """The spec's room grid and roadmap, derived once per (grid, cell size, slot clearance) and shared (read-only)."""
+  return _grid(tuple(spec.grid), float(spec.cell_size), float(spec.slot_clearance))
+
+
+@functools.lru_cache(maxsize=16)
+def _grid(shape: tuple, s: float, slot_clearance: float) -> Grid:
+  rows, cols = shape
   center = np.array([[(c + 0.5) * s, (r + 0.5) * s] for r in range(rows) for c in range(cols)])
   edges, vertical, mid = [], [], []
   for r in range(rows):
@@ -74,7 +80,7 @@ def make_grid(spec: SceneSpec) -> Grid:
           ext_mid.append(m)
           ext_vertical.append(v)
   sign = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]], float)
-  approach = spec.slot_clearance - APPROACH_MARGIN
+  approach = slot_clearance - APPROACH_MARGIN
   n_c, n_e = len(center), len(edges)
   node_pos = np.concatenate([center, np.array(mid), (center[:, None, :] + approach * sign[None]).reshape(-1, 2)])
   node_edges, gate, cell = [], [], []
@@ -88,7 +94,7 @@ def make_grid(spec: SceneSpec) -> Grid:
       node_edges.append((x, n_c + n_e + x * SLOTS_PER_ROOM + k))
       gate.append(-1)
       cell.append(x)
-  return Grid(
+  grid = Grid(
     center,
     np.array(edges),
     np.array(vertical),
@@ -102,6 +108,9 @@ def make_grid(spec: SceneSpec) -> Grid:
     np.array(gate),
     np.array(cell),
   )
+  for array in dataclasses.astuple(grid):
+    array.setflags(write=False)  # shared by every caller of make_grid
+  return grid
 
 
 @struct.dataclass

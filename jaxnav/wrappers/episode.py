@@ -1,7 +1,7 @@
 """Episode statistics kept in the env state and reported when an episode ends (brax's EpisodeWrapper, PureJaxRL's
 LogWrapper): the return with every reward the env gives (shaping included), the length, success and SPL."""
 
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -57,3 +57,37 @@ class EpisodeStats:
     }
     state = EpisodeState(inner, state.optimal, total, length, metres, xy)
     return obs, state, reward, done, {**info, "episode": episode}
+
+
+class Record(NamedTuple):
+  """What an evaluation loop keeps of its E fixed episodes (each played once, to its end or the horizon: no
+  auto-reset), step by step, as EpisodeStats keeps training's: leaves (E,) or (E, 2)."""
+
+  alive: jax.Array  # bool: still running
+  position: jax.Array  # (E, 2) where the robot stands (where it stopped, once ended)
+  metres: jax.Array  # driven
+  success: jax.Array  # bool
+  steps: jax.Array  # int32, env steps taken
+  done_at: jax.Array  # (E, 2) where Done was called (NaN if never)
+
+
+def record_start(position: jax.Array) -> Record:
+  """The record of E episodes about to start at `position` (E, 2)."""
+  n = position.shape[0]
+  return Record(
+    jnp.ones(n, bool), position, jnp.zeros(n), jnp.zeros(n, bool), jnp.zeros(n, jnp.int32), jnp.full((n, 2), jnp.nan)
+  )
+
+
+def record_step(r: Record, info: dict, done: jax.Array, called: jax.Array) -> Record:
+  """The record after one env step of every episode (its info's "pose", "success" and "steps"; `done`: the step
+  ended it; `called`: its action was Done); an episode that had ended keeps its record."""
+  alive, here = r.alive, info["pose"][:, :2]
+  return Record(
+    alive & ~done,
+    jnp.where(alive[:, None], here, r.position),
+    r.metres + jnp.where(alive, jnp.linalg.norm(here - r.position, axis=-1), 0.0),
+    r.success | (alive & info["success"]),
+    jnp.where(alive, info["steps"], r.steps),
+    jnp.where((alive & called)[:, None], r.position, r.done_at),
+  )

@@ -6,6 +6,8 @@ Graph-level success counts picks; here the same pick sequence is executed by the
 (success weighted by optimal path length over the path actually driven, Anderson et al. 2018).
 """
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -26,6 +28,18 @@ def next_hop(adj: jax.Array, dist: jax.Array, here: jax.Array, goal: jax.Array) 
   return jnp.where(here == goal, goal, jnp.argmin(via))
 
 
+class Drive(NamedTuple):
+  """execute's carry: the MJX data, the picks reached, the node the robot is at and the one it drives to, metres
+  driven, and whether it has reached its last pick."""
+
+  data: object
+  k: jax.Array  # () int32
+  here: jax.Array  # () int32 node
+  waypoint: jax.Array  # () int32 node
+  metres: jax.Array  # () float32
+  done: jax.Array  # () bool
+
+
 def execute(
   world: world_lib.World, layout, geoms, picks: jax.Array, steps: jax.Array, goal_node: jax.Array, max_env_steps: int
 ):
@@ -36,7 +50,7 @@ def execute(
   adj, dist = layout.node_adj, layout.node_dist
   start = layout.spawn_cell  # room centres are the first roadmap nodes: the spawn's room centre is the way in
 
-  def body(carry, _):
+  def body(carry: Drive, _):
     data, k, here, waypoint, metres, done = carry
     pose = data.qpos[:3]
     at_waypoint = jnp.linalg.norm(pose[:2] - node_pos[waypoint]) < REACHED
@@ -48,13 +62,13 @@ def execute(
     new = world_lib.drive(world, geoms, data, goal)
     new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), data, new)
     metres = metres + jnp.linalg.norm(new.qpos[:2] - data.qpos[:2])
-    return (new, k, here, waypoint, metres, done), None
+    return Drive(new, k, here, waypoint, metres, done), None
 
   data = world_lib.reset_data(world, layout.spawn)
-  carry = (data, jnp.int32(0), start, start, jnp.float32(0.0), jnp.bool_(False))
-  (_, _, _, _, metres, done), _ = jax.lax.scan(body, carry, None, length=max_env_steps)
+  carry = Drive(data, jnp.int32(0), start, start, jnp.float32(0.0), jnp.bool_(False))
+  end, _ = jax.lax.scan(body, carry, None, length=max_env_steps)
   optimal = spawn_distance(layout, grid)[goal_node]
-  return done, metres, optimal
+  return end.done, end.metres, optimal
 
 
 def make_embodied(spec: SceneSpec, logits_fn, max_env_steps: int = 600):

@@ -14,6 +14,7 @@ from jaxnav.envs.objnav import DONE, EnvParams, ObjectNav
 from jaxnav.geodesic import cell_of, success_distance
 from jaxnav.splits import optimal_steps
 from jaxnav.stats import mean_ci
+from jaxnav.wrappers.episode import Record, record_start, record_step
 from jaxnav.wrappers.episode import spl as episode_spl
 
 MODES = ("greedy", "sampled", "random")  # how actions are chosen: argmax, sampled from π, uniform
@@ -32,6 +33,16 @@ class Episodes(NamedTuple):
   changed: jax.Array = None  # bool: adaptation changed a greedy action of the episode (savn.changed_actions)
 
 
+class Playing(NamedTuple):
+  """play's carry: the envs, the network's core and last action, and the episodes' record."""
+
+  obs: dict
+  state: object
+  core: object
+  prev: jax.Array  # (E,) the last action (num_actions before the first)
+  record: Record
+
+
 def end_distance(env: ObjectNav, tasks: EnvParams, final) -> jax.Array:
   """(E,) metres from each episode's final position (E, 2) to its nearest success viewpoint."""
   return jax.vmap(lambda p, xy: success_distance(env.spec, p, xy))(tasks, final)
@@ -43,37 +54,19 @@ def play(env: ObjectNav, net, tasks: EnvParams, key, params, mode) -> Episodes:
   n = jax.tree_util.tree_leaves(tasks)[0].shape[0]
   horizon, num_actions = env.spec.actions["max_steps"], env.num_actions
   obs, state = jax.vmap(env.reset)(jax.random.split(key, n), tasks)
-  start = tasks.layout.spawn[:, :2]
 
-  def step(c, k):
-    obs, state, core, prev, alive, pose, metres, success, steps, done_at = c
-    core, logits, _ = net.apply(params, core, obs, prev)
+  def step(c: Playing, k):
+    core, logits, _ = net.apply(params, c.core, c.obs, c.prev)
     logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
     action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k, logits))
-    obs, state, _, done, info = jax.vmap(env.step)(jax.random.split(k, n), state, action, tasks)
-    here = info["pose"][:, :2]
-    metres = metres + jnp.where(alive, jnp.linalg.norm(here - pose, axis=-1), 0.0)
-    success = success | (alive & info["success"])
-    steps = jnp.where(alive, info["steps"], steps)
-    done_at = jnp.where((alive & (action == DONE))[:, None], pose, done_at)
-    path = jnp.where(alive[:, None], info["pose"], jnp.nan)  # the heading too: videos draw the rays from it
-    here = jnp.where(alive[:, None], here, pose)  # the final position once the episode is over
-    return (obs, state, core, action, alive & ~done, here, metres, success, steps, done_at), path
+    obs, state, _, done, info = jax.vmap(env.step)(jax.random.split(k, n), c.state, action, tasks)
+    path = jnp.where(c.record.alive[:, None], info["pose"], jnp.nan)  # the heading too: videos draw the rays from it
+    return Playing(obs, state, core, action, record_step(c.record, info, done, action == DONE)), path
 
-  c0 = (
-    obs,
-    state,
-    net.initial_carry((n,)),
-    jnp.full(n, num_actions),
-    jnp.ones(n, bool),
-    start,
-    jnp.zeros(n),
-    jnp.zeros(n, bool),
-    jnp.zeros(n, jnp.int32),
-    jnp.full((n, 2), jnp.nan),
-  )
+  c0 = Playing(obs, state, net.initial_carry((n,)), jnp.full(n, num_actions), record_start(tasks.layout.spawn[:, :2]))
   c, path = jax.lax.scan(step, c0, jax.random.split(key, horizon))
-  return Episodes(c[7], c[8], c[6], c[9], path, end_distance(env, tasks, c[5]))
+  r = c.record
+  return Episodes(r.success, r.steps, r.metres, r.done_at, path, end_distance(env, tasks, r.position))
 
 
 def episode_facts(env: ObjectNav, tasks: EnvParams) -> dict:

@@ -127,6 +127,17 @@ def adapt_going(net, adaptation: Adaptation, theta, phi, core, seg: Step, going,
   return jax.lax.cond(any_alive(going, pooled), some, lambda th: th, theta)
 
 
+class Going(NamedTuple):
+  """play's carry of B episodes: the envs, the network's core and last action, who is still running and where."""
+
+  obs: dict
+  state: object
+  core: object
+  prev: jax.Array  # (B,) the last action (num_actions before the first)
+  alive: jax.Array  # (B,) bool
+  position: jax.Array  # (B, 2) where the robot stands
+
+
 def play(
   env: ObjectNav,
   net,
@@ -156,21 +167,19 @@ def play(
   def forward(own, c, j):
     """The network's step for the batch: θ₀ for all (one matrix product) in the first segment, before anybody
     adapts, each episode's own θ after."""
-    obs, _, core, prev = c[:4]
-    shared = lambda: jax.vmap(net.apply, (None, 0, 0, 0))(theta, core, obs, prev)  # noqa: E731
+    shared = lambda: jax.vmap(net.apply, (None, 0, 0, 0))(theta, c.core, c.obs, c.prev)  # noqa: E731
     if not times:
       return shared()
-    return jax.lax.cond(j == 0, shared, lambda: jax.vmap(net.apply)(own, core, obs, prev))
+    return jax.lax.cond(j == 0, shared, lambda: jax.vmap(net.apply)(own, c.core, c.obs, c.prev))
 
-  def act_one(c, key, task, core, logits):
-    obs, state, _, prev, alive, pose = c
+  def act_one(c: Going, key, task, core, logits):
     k_act, k_env = jax.random.split(key)
     logits = jnp.where(mode == 2, 0.0, logits)  # random: uniform
     action = jnp.where(mode == 0, jnp.argmax(logits, -1), jax.random.categorical(k_act, logits))
-    obs2, state, reward, done, info = env.step(k_env, state, action, task)
-    here = info["pose"][:2]
-    out = Step(obs, prev, action, reward, alive, alive & done, alive & info["success"], pose, here)
-    return (obs2, state, core, action, alive & ~done, here), out
+    obs, state, reward, done, info = env.step(k_env, c.state, action, task)
+    here, alive = info["pose"][:2], c.alive
+    out = Step(c.obs, c.prev, action, reward, alive, alive & done, alive & info["success"], c.position, here)
+    return Going(obs, state, core, action, alive & ~done, here), out
 
   def live(c, key, j):
     env_c, own = c
@@ -184,7 +193,7 @@ def play(
     if times:
       own = jax.lax.cond(
         j < times,
-        lambda th: adapt_going(net, adaptation, th, phi, env_c[2], seg, after[4], buffer, pooled),
+        lambda th: adapt_going(net, adaptation, th, phi, env_c.core, seg, after.alive, buffer, pooled),
         lambda th: th,
         own,
       )
@@ -193,25 +202,19 @@ def play(
   def dead(c):
     """A segment of an all-ended batch: zeros of live's (B, k, ...) segment, built from the carry's leaves (not
     by tracing live once more, which would trace the env step twice)."""
-    obs, _, _, prev, alive, pose = c[0]
+    g, _ = c
     zeros = lambda x, dtype=None: jnp.zeros((n, k) + x.shape[1:], dtype or x.dtype)  # noqa: E731
-    obs_z = jax.tree_util.tree_map(zeros, obs)
-    flags = zeros(alive)
-    return c, Step(
-      obs_z, zeros(prev), zeros(prev), zeros(alive, jnp.float32), flags, flags, flags, zeros(pose), zeros(pose)
-    )
+    obs_z = jax.tree_util.tree_map(zeros, g.obs)
+    flags, at = zeros(g.alive), zeros(g.position)
+    return c, Step(obs_z, zeros(g.prev), zeros(g.prev), zeros(g.alive, jnp.float32), flags, flags, flags, at, at)
 
   def segment(c, x):
     key, j = x
-    return jax.lax.cond(any_alive(c[0][4], pooled), lambda c: live(c, key, j), dead, c)
+    going, _ = c
+    return jax.lax.cond(any_alive(going.alive, pooled), lambda c: live(c, key, j), dead, c)
 
-  start = (
-    obs,
-    state,
-    net.initial_carry((n,)),
-    jnp.full(n, num_actions),
-    jnp.ones(n, bool),
-    tasks.layout.spawn[:, :2],
+  start = Going(
+    obs, state, net.initial_carry((n,)), jnp.full(n, num_actions), jnp.ones(n, bool), tasks.layout.spawn[:, :2]
   )
   m = segments(adaptation, horizon)
   own = per_episode(theta, n) if times else ()

@@ -80,6 +80,20 @@ class Outcome(NamedTuple):
 CHUNK = 50  # env steps per scanned chunk: play stops after the chunk in which the last episode ended
 
 
+class Guided(NamedTuple):
+  """The guided episodes' carry (E episodes): the envs, the guide, the sub-policy's core and last action, who is
+  still running, who needs a new sub-target, and the step each reached its target at (horizon + 1: not yet)."""
+
+  obs: dict
+  state: object
+  guide: Guide
+  core: object
+  prev: jax.Array
+  alive: jax.Array
+  need: jax.Array
+  reached_at: jax.Array
+
+
 def make_play(env: RoomNav, net, controller: ControllerNet):
   """play(sub_params, ctrl_params, model, tasks (E,), key, policy, N) -> (Outcome (E,), Step (H, E)): each task
   played once from its spawn, up to the env's horizon H, by POLICIES[policy] with exploration steps N (both
@@ -116,7 +130,7 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
       (zeros, zeros),
       jnp.zeros(n, jnp.int32),
     )
-    c0 = (
+    c0 = Guided(
       obs,
       state,
       guide,
@@ -127,7 +141,7 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
       jnp.full(n, horizon + 1, jnp.int32),
     )
 
-    def step(c, k):
+    def step(c: Guided, k):
       obs, state, guide, core, prev, alive, need, reached_at = c
       k_dec, k_act = jax.random.split(k)
       new, x = jax.vmap(decide, (None, None, 0, 0, 0, None, 0))(
@@ -149,7 +163,7 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
       success = alive & info["success"]
       reached_at = jnp.where(success, info["steps"], reached_at)
       record = Step(alive, decided, x, guide.sub, info["pose"][:, :2], success)
-      return (obs, state, guide, core, action, alive & ~done, (seg_t >= N) | arrived, reached_at), record
+      return Guided(obs, state, guide, core, action, alive & ~done, (seg_t >= N) | arrived, reached_at), record
 
     like = jax.eval_shape(lambda: jax.lax.scan(step, c0, jax.random.split(key, CHUNK))[1])
     buffer = jax.tree_util.tree_map(lambda s: jnp.zeros((chunks * CHUNK,) + s.shape[1:], s.dtype), like)
@@ -160,11 +174,14 @@ def make_play(env: RoomNav, net, controller: ControllerNet):
       buffer = jax.tree_util.tree_map(lambda b, r: jax.lax.dynamic_update_slice_in_dim(b, r, i * CHUNK, 0), buffer, rec)
       return i + 1, c, buffer
 
-    _, c, steps = jax.lax.while_loop(lambda carry: (carry[0] < chunks) & carry[1][5].any(), chunk, (0, c0, buffer))
+    def going(carry):
+      i, c, _ = carry
+      return (i < chunks) & c.alive.any()
+
+    _, c, steps = jax.lax.while_loop(going, chunk, (0, c0, buffer))
     steps = jax.tree_util.tree_map(lambda b: b[:horizon], steps)
-    guide = c[2]
-    post = jax.vmap(lambda g: brm.log_posterior(model, brm.observe(g.counts, g.bits)))(guide)
-    return Outcome(c[7] <= horizon, c[7], guide.decisions, post), steps
+    post = jax.vmap(lambda g: brm.log_posterior(model, brm.observe(g.counts, g.bits)))(c.guide)
+    return Outcome(c.reached_at <= horizon, c.reached_at, c.guide.decisions, post), steps
 
   return play
 

@@ -162,7 +162,10 @@ def make_play(horizon: int, num_types: int, buffer: int | None = None, stages: t
           planned = jax.lax.cond(decide.sum() > slots, lambda: plan_all(eps, s), lambda: compact(decide, s))
         return i + 1, cross(eps, s, decide, planned, eps.draws[:, i])
 
-      more = lambda c: (c[0] < last) & (c[1].alive.sum() > until)  # noqa: E731
+      def more(carry):
+        i, s = carry
+        return (i < last) & (s.alive.sum() > until)
+
       return jax.lax.while_loop(more, step, (i, s))
 
     s = jax.vmap(lambda ep: _start(ep, horizon, K))(eps)
