@@ -4,7 +4,6 @@ write their tables, plots, curves and checkpoints to the run directory."""
 import dataclasses
 import time
 from functools import partial
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -12,7 +11,6 @@ import numpy as np
 from jaxnav import checkpoint, devices, plots
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
-from jaxnav.spec import SceneSpec
 from jaxnav.tasks.keys import evaluate as kev
 from jaxnav.tasks.keys import maml as km
 from jaxnav.tasks.keys import report
@@ -195,23 +193,11 @@ class KeysStudy(Study):
 
   config, agents, resumable, scored = KeysConfig, ("gcn",), True, True
 
-  def validate(self, cfg: KeysConfig, spec: SceneSpec) -> None:
-    validate_keys(cfg, spec)
-
-  def train(self, cfg: KeysConfig, job: Job):
-    return run_study(cfg, job)
-
-  def checkpoints(self, cfg: KeysConfig) -> list:
-    return study_checkpoints(cfg)
+  validate, train, checkpoints = staticmethod(validate_keys), staticmethod(run_study), staticmethod(study_checkpoints)
+  load, score = staticmethod(report.load), staticmethod(report.evaluate)
 
   def shards(self, cfg: KeysConfig) -> tuple[int, str]:
     return cfg.agents, "agents"
-
-  def load(self, path: Path, spec: SceneSpec):
-    return report.load(path, spec)
-
-  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
-    return report.evaluate(loaded, spec, episodes, seed, out)
 
 
 class KeysMaml(Study):
@@ -219,14 +205,7 @@ class KeysMaml(Study):
 
   config, agents, resumable = MamlConfig, ("gcn",), True
 
-  def validate(self, cfg: MamlConfig, spec: SceneSpec) -> None:
-    validate_maml(cfg, spec)
-
-  def train(self, cfg: MamlConfig, job: Job):
-    return run_maml(cfg, job)
-
-  def checkpoints(self, cfg: MamlConfig) -> list:
-    return maml_checkpoints(cfg)
+  validate, train, checkpoints = staticmethod(validate_maml), staticmethod(run_maml), staticmethod(maml_checkpoints)
 
 
 STUDY, MAML = KeysStudy(), KeysMaml()

@@ -236,43 +236,32 @@ def grid_points(cfg: MetaConfig) -> tuple[list, list, list]:
   )
 
 
+def study_config(cfg: SavnConfig | MetaConfig, seeds: int, **fields) -> ObjNavConfig:
+  """The objnav study's config over a meta-learner's `seeds` seeds, network, houses, priors and evaluation
+  episodes, with `fields` set (no C twin and no video unless they say)."""
+  shared = dict(network=cfg.network, scenes=cfg.scenes, priors=cfg.priors, eval_episodes=cfg.eval_episodes)
+  return dataclasses.replace(ObjNavConfig(), seeds=seeds, **shared, c_twin_episodes=0, video=0, **fields)
+
+
 def start_config(cfg: SavnConfig | MetaConfig, seeds: int) -> ObjNavConfig:
   """The objnav study's PPO (rollouts of 20, PPO's learning settings) that trains a meta-learner's start (SAVN's or
-  text-MAML's config): `seeds` seeds, the config's network, houses and priors, its Start's envs, steps per seed,
-  false-Done reward, annealing and gate."""
+  text-MAML's config): its Start's envs, steps per seed, false-Done reward, annealing and gate."""
   start = cfg.start
-  return dataclasses.replace(
-    ObjNavConfig(),
+  return study_config(
+    cfg,
+    seeds,
     algo=("ppo",),
     agent=("plain",),  # as the start's checkpoints record it (the starts name their networks themselves)
     learning=Learning(anneal=start.start_anneal),  # PPO's own settings (the graph comparison's learner: annealed)
-    seeds=seeds,
     envs=start.start_envs,
     env_steps=max(start.start_steps, 1),
     false_done=start.start_false_done,
-    network=cfg.network,
-    scenes=cfg.scenes,
-    priors=cfg.priors,
-    eval_episodes=cfg.eval_episodes,
-    c_twin_episodes=0,
     trajectories=0,
-    video=0,
     pilot_gate=start.pilot_gate,
   )
 
 
 def savn_scoring(cfg: SavnConfig) -> ObjNavConfig:
-  """The objnav study's scoring settings for SAVN's runs (episodic A2C's): the config's seeds, network, houses,
-  priors, episodes and trajectories; no C twin and no video (the runs adapt while they play)."""
-  return dataclasses.replace(
-    ObjNavConfig(),
-    algo=("a2c",),
-    seeds=cfg.seeds,
-    network=cfg.network,
-    scenes=cfg.scenes,
-    priors=cfg.priors,
-    eval_episodes=cfg.eval_episodes,
-    c_twin_episodes=0,
-    trajectories=cfg.trajectories,
-    video=0,
-  )
+  """The objnav study's scoring of SAVN's runs (episodic A2C's), with their trajectories (the runs adapt while
+  they play: no C twin, no video)."""
+  return study_config(cfg, cfg.seeds, algo=("a2c",), trajectories=cfg.trajectories)

@@ -299,11 +299,7 @@ class MamlStudy(Study):
     validate_meta(cfg, spec)
     check_start(cfg, spec)
 
-  def train(self, cfg: MetaConfig, job: Job):
-    return run_maml(cfg, job)
-
-  def checkpoints(self, cfg: MetaConfig) -> list:
-    return checkpoints(cfg)
+  train, checkpoints = staticmethod(run_maml), staticmethod(checkpoints)
 
 
 MAML = MamlStudy()

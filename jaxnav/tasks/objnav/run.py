@@ -377,25 +377,13 @@ class ObjNavStudy(Study):
   config, agents, resumable, scored = ObjNavConfig, tuple(AGENTS), True, True
   evaluation = ("eval_episodes", "c_twin_episodes", "trajectories", "video")
 
-  def validate(self, cfg: ObjNavConfig, spec: SceneSpec) -> None:
-    validate(cfg, spec)
-
-  def train(self, cfg: ObjNavConfig, job: Job):
-    return run_study(cfg, job)
-
-  def checkpoints(self, cfg: ObjNavConfig) -> list:
-    return checkpoints(cfg)
+  validate, train, checkpoints = staticmethod(validate), staticmethod(run_study), staticmethod(checkpoints)
+  load, score = staticmethod(load), staticmethod(evaluate)
 
   def shards(self, cfg: ObjNavConfig) -> tuple[int, str]:
     if "ppo" in cfg.algo:
       return cfg.envs // cfg.learning.minibatches, "envs per PPO minibatch"
     return cfg.envs, "envs per seed"
-
-  def load(self, path: Path, spec: SceneSpec):
-    return load(path, spec)
-
-  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
-    return evaluate(loaded, spec, episodes, seed, out)
 
 
 STUDY = ObjNavStudy()

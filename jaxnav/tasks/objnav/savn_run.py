@@ -193,17 +193,8 @@ class SavnStudy(Study):
     validate_savn(cfg, spec)
     check_start(cfg, spec)
 
-  def train(self, cfg: SavnConfig, job: Job):
-    return run_savn(cfg, job)
-
-  def checkpoints(self, cfg: SavnConfig) -> list:
-    return checkpoints(cfg)
-
-  def load(self, path: Path, spec: SceneSpec):
-    return load(path, spec)
-
-  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
-    return evaluate(loaded, spec, episodes, seed, out)
+  train, checkpoints = staticmethod(run_savn), staticmethod(checkpoints)
+  load, score = staticmethod(load), staticmethod(evaluate)
 
 
 SAVN = SavnStudy()

@@ -356,20 +356,11 @@ class RoomNavStudy(Study):
 
   config, agents, resumable, scored = RoomNavConfig, ("brm",), True, True
 
-  def validate(self, cfg: RoomNavConfig, spec: SceneSpec) -> None:
-    validate(cfg, spec)
-
-  def train(self, cfg: RoomNavConfig, job: Job):
-    return run_roomnav(cfg, job)
+  validate, train = staticmethod(validate), staticmethod(run_roomnav)
+  load, score = staticmethod(load), staticmethod(evaluate)
 
   def checkpoints(self, cfg: RoomNavConfig) -> list:
     return [(name, cfg) for name in RUNS]
-
-  def load(self, path: Path, spec: SceneSpec):
-    return load(path, spec)
-
-  def score(self, loaded, spec: SceneSpec, episodes, seed, out: Path):
-    return evaluate(loaded, spec, episodes, seed, out)
 
 
 ROOMNAV = RoomNavStudy()
