@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxnav import tables
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS, Settings
 
@@ -55,7 +56,7 @@ def test_summary_verdicts_follow_the_data():
     r[..., 1].mean()
   )
   assert row["seeds"] == 4 and len(row["success_curve"]) == 4 and row["success_ci"] > 0
-  text = text_maml.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
+  text = tables.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
   assert text.count("| maml > no_adapt |") == 2 and "reversed" in text and "holds" in text
   assert all(m in text.splitlines()[2] for m in METHODS)
 
@@ -88,7 +89,7 @@ def test_the_adaptation_claim_is_after_minus_before_within_each_start():
   # ± 24.8 points holds 0 and is over the 5-point goal: at sd 0.1, t(17) · 0.1 / √18 = 0.0497 takes 18 seeds
   assert mine["verdict"] == "underpowered (needs 18 seeds)"
   assert rows["finetune: after > before"]["verdict"] == "identical policies"
-  text = text_maml.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
+  text = tables.table(summary, SCENARIOS, {"success": "%"}, ("success",), "# toy")
   assert "| maml: after > before | a | +20.0 ± 24.8 | underpowered (needs 18 seeds) |" in text
 
 

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav import optim, semantics
+from jaxnav import optim, semantics, tables
 from jaxnav.algos import text_maml
 from jaxnav.layout import categorical, place_objects, sample_layout
 from jaxnav.spec import SceneSpec
@@ -202,7 +202,7 @@ def table(summary: dict, cfg: MamlConfig) -> str:
     f"{cfg.maml.trajectories} episodes (no_adapt: none), {cfg.maml.eval_tasks} test tasks × "
     f"{cfg.maml.task_episodes} episodes per scenario"
   )
-  return text_maml.table(summary, SCENARIOS, FIELDS, ("success",), title)
+  return tables.table(summary, SCENARIOS, FIELDS, ("success",), title)
 
 
 def ablation_table(by_encoding: dict) -> str:
@@ -216,8 +216,7 @@ def ablation_table(by_encoding: dict) -> str:
   for scenario in SCENARIOS:
     for method in ("no_adapt", "maml"):
       cells = [
-        text_maml.percent(s[method][scenario]["success"], s[method][scenario]["success_ci"])
-        for s in by_encoding.values()
+        tables.percent(s[method][scenario]["success"], s[method][scenario]["success_ci"]) for s in by_encoding.values()
       ]
       lines.append(f"| {scenario} | {method} | " + " | ".join(cells) + " |")
   return "\n".join(lines) + "\n"

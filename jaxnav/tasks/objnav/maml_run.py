@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import checkpoint, plots
+from jaxnav import checkpoint, plots, tables
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
 from jaxnav.spec import SceneSpec
@@ -94,7 +94,7 @@ def table(summary: dict, cfg: MetaConfig, setting: str) -> str:
     f"# objnav text-MAML, {SUCCESS_SETTINGS[setting]}: success / SPL (%) after {budget} of {tm.trajectories} "
     f"episodes (no_adapt: none), greedy, {tm.eval_tasks} tasks × {tm.task_episodes} episodes per scenario"
   )
-  return text_maml.table(summary, om.SCENARIOS, FIELDS, tuple(FIELDS), title, PAPER) + changed_table(summary)
+  return tables.table(summary, om.SCENARIOS, FIELDS, tuple(FIELDS), title, PAPER) + changed_table(summary)
 
 
 def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses, start=None) -> dict:
