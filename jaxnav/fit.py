@@ -8,6 +8,7 @@ uninterrupted one, so it ends bitwise identical.
 import contextlib
 import signal
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +17,31 @@ import numpy as np
 from jaxnav import devices
 
 NONFINITE_EXIT = 3  # exit status of a run stopped by the NaN/inf guard (2 is bad input)
+
+
+class LearnerState(NamedTuple):
+  """Every seed's learner state (leading axis S) between chunks of updates, what a resumable checkpoint holds (the
+  episodic learners': SAVN's and text-MAML's meta-training, roomnav's controller)."""
+
+  params: dict
+  opt_state: dict
+  key: jax.Array
+  update: jax.Array  # () int32, updates done (one count shared by the seeds)
+
+
+SEED_AXES = LearnerState(0, 0, 0, None)  # its vmap axes: every leaf per seed but the shared update count
+
+
+def seed_updates(update, state, n: int, args=(), in_axes=(), axes=SEED_AXES, axis_name=None):
+  """The next `n` updates of every seed (n static): a vmap over the seeds (`axes` of the state, `in_axes` of the
+  `args`) of a scan of update(state, *args) -> (state, curves), the shared update count advanced once: (state,
+  curves {name: (S, n)})."""
+
+  def seed(s, *a):
+    return jax.lax.scan(lambda st, _: update(st, *a), s, None, length=n)
+
+  state, curves = jax.vmap(seed, (axes, *in_axes), (axes, 0), axis_name=axis_name)(state, *args)
+  return state._replace(update=state.update + n), curves
 
 
 class Stopped(Exception):

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 from jaxnav import optim
 from jaxnav.algos import a2c_ppo as ac
 from jaxnav.config import option
+from jaxnav.fit import seed_updates
 from jaxnav.wrappers.autoreset import AutoReset, Pool, VecState
 
 ALGOS = ("a2c", "ppo")
@@ -292,11 +293,6 @@ def make_trainer(
 
   def run(state: TrainState, n: int, tasks: Tasks):
     """The next `n` updates of every seed (n static)."""
-
-    def seed(s):
-      return jax.lax.scan(lambda st, _: update(st, tasks), s, None, length=n)
-
-    state, curves = jax.vmap(seed, (AXES,), (AXES, 0))(state)
-    return state._replace(update=state.update + n), curves
+    return seed_updates(lambda st: update(st, tasks), state, n, axes=AXES)
 
   return Trainer(tasks, init, run, rollout_, env, net)

@@ -26,6 +26,7 @@ from jaxnav import optim
 from jaxnav import world as world_lib
 from jaxnav.algos import text_maml
 from jaxnav.envs.objnav import EnvParams, ObjectNav
+from jaxnav.fit import LearnerState
 from jaxnav.geodesic import success_distance
 from jaxnav.layout import categorical, sample_layout
 from jaxnav.splits import held_out, task_distance
@@ -51,18 +52,6 @@ class Houses(NamedTuple):
   geoms: object
   hosts: jax.Array
   search: jax.Array
-
-
-class MetaState(NamedTuple):
-  """One seed's state between chunks of meta-training (what a resumable checkpoint holds)."""
-
-  params: dict  # {"maml": {"params": θ, "lr": α}, "plain": the episodic A2C agent's}
-  opt_state: dict
-  key: jax.Array
-  update: jax.Array  # () int32, shared by the seeds and the grid
-
-
-AXES = MetaState(0, 0, 0, None)
 
 
 def unseen_targets(spec, cfg) -> np.ndarray:
@@ -159,19 +148,19 @@ def score(cfg, env: ObjectNav, net, h: Houses, theta, key, task) -> dict:
   return {"success": success, "spl": spl, "actions": actions_played(steps)}
 
 
-def init(net, key, alpha, beta, start=None) -> MetaState:
+def init(net, key, alpha, beta, start=None) -> LearnerState:
   """One seed's meta-parameters {"params", "lr"} and plain agent, with their Adam(β) states, both from `start` (a
   navigating network's parameters; None: a fresh network); α may be traced (the grid)."""
   k_net, k_run = jax.random.split(key)
   theta = net.init(k_net) if start is None else start
   opt = optim.adam(beta)
   meta, meta_opt = text_maml.meta_init(theta, alpha, opt)
-  return MetaState(
+  return LearnerState(
     {"maml": meta, "plain": theta}, {"maml": meta_opt, "plain": opt.init(theta)}, k_run, jnp.zeros((), jnp.int32)
   )
 
 
-def advance(cfg, env: ObjectNav, net, state: MetaState, n: int, h: Houses, beta):
+def advance(cfg, env: ObjectNav, net, state: LearnerState, n: int, h: Houses, beta):
   """The next n meta-updates (Algorithm 1) and n updates of the plain agent on as many episodes of the same kind of
   tasks (n static): (state, curves (n,)); β may be traced (a vmapped grid)."""
   opt = optim.clipped(optim.adam(beta), cfg.learning.max_grad_norm)

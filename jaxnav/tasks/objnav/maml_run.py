@@ -15,6 +15,7 @@ import numpy as np
 from jaxnav import checkpoint, plots, tables
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
+from jaxnav.fit import SEED_AXES
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import maml as om
 from jaxnav.tasks.objnav.checks import check_searchable, validate_meta
@@ -105,9 +106,9 @@ def grid_search(cfg: MetaConfig, env, net, key, houses, val_houses, start=None) 
   points = list(itertools.product(alphas, betas))
   a, b = (jnp.asarray([p[i] for p in points], jnp.float32) for i in (0, 1))
   k_init, k_val = jax.random.split(key)
-  state = jax.jit(jax.vmap(partial(om.init, net), (None, 0, 0, None), om.AXES))(k_init, a, b, start)
+  state = jax.jit(jax.vmap(partial(om.init, net), (None, 0, 0, None), SEED_AXES))(k_init, a, b, start)
   advance = jax.jit(
-    lambda st, n, h: jax.vmap(lambda s, beta: om.advance(cfg, env, net, s, n, h, beta), (om.AXES, 0), (om.AXES, 0))(
+    lambda st, n, h: jax.vmap(lambda s, beta: om.advance(cfg, env, net, s, n, h, beta), (SEED_AXES, 0), (SEED_AXES, 0))(
       st, b
     ),
     static_argnums=1,
@@ -162,10 +163,10 @@ def train_setting(cfg: MetaConfig, job: Job, setting: str, houses, test_houses, 
   tm = cfg.maml
 
   def init(keys, h):
-    return jax.vmap(lambda k, s: om.init(net, k, tm.inner_lr, tm.outer_lr, s), out_axes=om.AXES)(keys, start)
+    return jax.vmap(lambda k, s: om.init(net, k, tm.inner_lr, tm.outer_lr, s), out_axes=SEED_AXES)(keys, start)
 
   def run(st, n, h):
-    return jax.vmap(lambda s: om.advance(cfg, env, net, s, n, h, tm.outer_lr), (om.AXES,), (om.AXES, 0))(st)
+    return jax.vmap(lambda s: om.advance(cfg, env, net, s, n, h, tm.outer_lr), (SEED_AXES,), (SEED_AXES, 0))(st)
 
   what = (
     f"{SUCCESS_SETTINGS[setting]}: {tm.seeds} seed(s) x {tm.iterations} meta-updates of {tm.meta_batch} tasks x "

@@ -21,6 +21,7 @@ from jaxnav import optim
 from jaxnav.algos import a2c_ppo as ac
 from jaxnav.algos import maml
 from jaxnav.envs.objnav import DONE, ObjectNav
+from jaxnav.fit import SEED_AXES, LearnerState, seed_updates
 from jaxnav.nn.learned_loss import learned_loss
 from jaxnav.tasks.objnav.config import SavnConfig
 from jaxnav.tasks.objnav.evaluate import Episodes, end_distance
@@ -340,18 +341,6 @@ def changed_actions(net, adaptation: Adaptation, theta, phi, steps: Step, pooled
   return jnp.any(after & (jnp.argmax(adapted, -1) != jnp.argmax(start, -1)), 1)
 
 
-class MetaState(NamedTuple):
-  """Every seed's meta-training state (leading axis S): what a resumable checkpoint holds."""
-
-  params: dict  # {"net": θ₀, "loss": φ}
-  opt_state: dict
-  key: jax.Array
-  update: jax.Array  # () int32, shared by the seeds
-
-
-AXES = MetaState(0, 0, 0, None)
-
-
 def meta_loss(net, adaptation: Adaptation, params, steps: Step, learning, critic=None, pooled=()):
   """The A2C loss of B recorded episodes (steps: (B, H) leaves) replayed from θ₀ with their adaptations, and the
   metrics: GAE over each episode, no bootstrap past its end (SAVN's R = 0 at the last step). The advantages and
@@ -378,7 +367,7 @@ def _optimizer(cfg):
   return optim.clipped(optim.adam(cfg.learning.lr), cfg.learning.max_grad_norm)
 
 
-def meta_init(cfg, net, adaptation: Adaptation, key, tasks, start=None) -> MetaState:
+def meta_init(cfg, net, adaptation: Adaptation, key, tasks, start=None) -> LearnerState:
   """Every seed's θ₀ (with the tasks' prior graphs; or each seed's own `start` (S, ...), a trained network), φ and
   optimizer state (leading axis S)."""
 
@@ -386,12 +375,12 @@ def meta_init(cfg, net, adaptation: Adaptation, key, tasks, start=None) -> MetaS
     k_net, k_loss, k_run = jax.random.split(key, 3)
     theta = net.with_prior(net.init(k_net), tasks.graphs) if start is None else start
     params = {"net": theta, "loss": learned_loss(adaptation.every).init(k_loss)}
-    return MetaState(params, _optimizer(cfg).init(params), k_run, jnp.zeros((), jnp.int32))
+    return LearnerState(params, _optimizer(cfg).init(params), k_run, jnp.zeros((), jnp.int32))
 
-  return jax.vmap(seed, out_axes=AXES)(jax.random.split(key, cfg.seeds), start)
+  return jax.vmap(seed, out_axes=SEED_AXES)(jax.random.split(key, cfg.seeds), start)
 
 
-def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaState, tasks):
+def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: LearnerState, tasks):
   """One seed's meta-update (under a vmap named "seeds"): (state, curves)."""
   B, horizon = cfg.envs, env.spec.actions["max_steps"]
   k_task, k_play, key = jax.random.split(state.key, 3)
@@ -418,11 +407,6 @@ def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaSta
   return state._replace(params=params, opt_state=opt_state, key=key), curves
 
 
-def meta_run(cfg, env: ObjectNav, net, adaptation: Adaptation, state: MetaState, n: int, tasks):
+def meta_run(cfg, env: ObjectNav, net, adaptation: Adaptation, state: LearnerState, n: int, tasks):
   """n meta-updates of every seed: (state, curves {name: (S, n)})."""
-
-  def seed(s):
-    return jax.lax.scan(lambda st, _: meta_update(cfg, env, net, adaptation, st, tasks), s, None, length=n)
-
-  state, curves = jax.vmap(seed, (AXES,), (AXES, 0), axis_name="seeds")(state)
-  return state._replace(update=state.update + n), curves
+  return seed_updates(lambda st: meta_update(cfg, env, net, adaptation, st, tasks), state, n, axis_name="seeds")

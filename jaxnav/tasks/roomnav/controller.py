@@ -2,27 +2,16 @@
 the MJX houses with the frozen sub-policy, −penalty a proposed sub-task, +bonus on reaching the target, the
 return discounted per proposal, normalised advantages. Vmapped over seeds; resumable chunks of updates."""
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
 from jaxnav import optim
 from jaxnav.algos import a2c_ppo as ac
+from jaxnav.fit import SEED_AXES, LearnerState, seed_updates
 from jaxnav.tasks.roomnav import guided
 from jaxnav.tasks.roomnav.config import Controller
 
 CURVES = ("success", "decisions", "loss", "entropy")
-
-
-class ControllerState(NamedTuple):
-  params: dict
-  opt_state: dict
-  key: jax.Array
-  update: jax.Array  # () int32
-
-
-AXES = ControllerState(0, 0, 0, None)
 
 
 def returns(steps: guided.Step, penalty: float, bonus: float, gamma: float) -> jax.Array:
@@ -63,7 +52,7 @@ def loss(net: guided.ControllerNet, params, steps: guided.Step, ret, entropy: fl
 
 
 def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_steps: int):
-  """init(key, sub_params (S, ...), model) -> ControllerState (S, ...); run(state, n, sub_params, model) ->
+  """init(key, sub_params (S, ...), model) -> LearnerState (S, ...); run(state, n, sub_params, model) ->
   (state, curves {name: (S, n)}). `tasks_of(key)` draws one update's training tasks; `n_steps` is N."""
   opt = optim.adam(cfg.controller_lr)
 
@@ -73,12 +62,12 @@ def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_s
     def one(k):
       k_p, k_run = jax.random.split(k)
       params = net.init(k_p)
-      return ControllerState(params, opt.init(params), k_run, jnp.zeros((), jnp.int32))
+      return LearnerState(params, opt.init(params), k_run, jnp.zeros((), jnp.int32))
 
     seeds = jax.tree_util.tree_leaves(sub_params)[0].shape[0]
-    return jax.vmap(one, out_axes=AXES)(jax.random.split(key, seeds))
+    return jax.vmap(one, out_axes=SEED_AXES)(jax.random.split(key, seeds))
 
-  def update(state: ControllerState, sub_params, model):
+  def update(state: LearnerState, sub_params, model):
     k_tasks, k_play, key = jax.random.split(state.key, 3)
     outcome, steps = play(sub_params, state.params, model, tasks_of(k_tasks), k_play, guided.LSTM, n_steps)
     ret = returns(steps, cfg.subtask_penalty, cfg.success_bonus, cfg.controller_gamma)
@@ -92,11 +81,7 @@ def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_s
     }
     return state._replace(params=params, opt_state=opt_state, key=key), curves
 
-  def run(state: ControllerState, n: int, sub_params, model):
-    def seed(s, sp, m):
-      return jax.lax.scan(lambda st, _: update(st, sp, m), s, None, length=n)
-
-    state, curves = jax.vmap(seed, (AXES, 0, 0), (AXES, 0))(state, sub_params, model)
-    return state._replace(update=state.update + n), curves
+  def run(state: LearnerState, n: int, sub_params, model):
+    return seed_updates(update, state, n, (sub_params, model), (0, 0))
 
   return init, run
