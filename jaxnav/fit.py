@@ -8,7 +8,7 @@ uninterrupted one, so it ends bitwise identical.
 import contextlib
 import signal
 import time
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -30,6 +30,14 @@ class LearnerState(NamedTuple):
 
 
 SEED_AXES = LearnerState(0, 0, 0, None)  # its vmap axes: every leaf per seed but the shared update count
+
+
+class Learner(NamedTuple):
+  """A study's training as pure functions, what workflow.resumable drives: init(key, *args) -> state (its
+  `update` counts the updates done); run(state, n, *args) -> (state, curves {name: (S, n)}) with n static."""
+
+  init: Callable
+  run: Callable
 
 
 def seed_updates(update, state, n: int, args=(), in_axes=(), axes=SEED_AXES, axis_name=None):

@@ -9,6 +9,7 @@ import numpy as np
 
 from jaxnav import optim, semantics
 from jaxnav.algos import reinforce
+from jaxnav.fit import Learner
 from jaxnav.layout import sample_layout
 from jaxnav.spec import SceneSpec, placement_models, random_ruleset
 from jaxnav.splits import held_out
@@ -79,14 +80,7 @@ class TrainState(NamedTuple):
   update: jax.Array  # () int32, updates done (the same for every agent)
 
 
-class Trainer(NamedTuple):
-  """init(key) -> TrainState; run(state, n) -> (state, curves {name: (A, n)}) with n static."""
-
-  init: Callable
-  run: Callable
-
-
-def make_trainer(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False) -> Trainer:
+def make_trainer(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False) -> Learner:
   """The study as init + resumable chunks of updates: vmap over agents of a scan over updates; `pretrained`:
   `cfg.pretrain_steps` proxy-task steps before REINFORCE."""
   furniture_vec = jnp.asarray(semantics.class_vectors(spec)[0])
@@ -155,7 +149,7 @@ def make_trainer(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False) -> 
     state, curves = jax.vmap(lambda s, r: run_agent(s, r, n), in_axes=(axes, 0), out_axes=(axes, 0))(state, rules_all)
     return state._replace(update=state.update + n), curves
 
-  return Trainer(init, run)
+  return Learner(init, run)
 
 
 def make_train(cfg: KeysConfig, spec: SceneSpec, pretrained: bool = False):

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 
 from jaxnav import optim
 from jaxnav.algos import a2c_ppo as ac
-from jaxnav.fit import SEED_AXES, LearnerState, seed_updates
+from jaxnav.fit import SEED_AXES, Learner, LearnerState, seed_updates
 from jaxnav.tasks.roomnav import guided
 from jaxnav.tasks.roomnav.config import Controller
 
@@ -51,7 +51,7 @@ def loss(net: guided.ControllerNet, params, steps: guided.Step, ret, entropy: fl
   return ac.a2c_loss(logits, values, steps.sub, adv, ret, 0.5, entropy, mask=mask)
 
 
-def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_steps: int):
+def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_steps: int) -> Learner:
   """init(key, sub_params (S, ...), model) -> LearnerState (S, ...); run(state, n, sub_params, model) ->
   (state, curves {name: (S, n)}). `tasks_of(key)` draws one update's training tasks; `n_steps` is N."""
   opt = optim.adam(cfg.controller_lr)
@@ -84,4 +84,4 @@ def make_trainer(cfg: Controller, play, net: guided.ControllerNet, tasks_of, n_s
   def run(state: LearnerState, n: int, sub_params, model):
     return seed_updates(update, state, n, (sub_params, model), (0, 0))
 
-  return init, run
+  return Learner(init, run)
