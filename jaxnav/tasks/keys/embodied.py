@@ -17,6 +17,7 @@ from jaxnav.layout import make_grid, sample_layout, spawn_distance
 from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out
 from jaxnav.tasks.keys import env, policy
+from jaxnav.tasks.keys.config import KeysConfig
 from jaxnav.tasks.keys.trainer import agent_rules
 
 REACHED = 0.15  # m: a waypoint counts as reached this close to its node
@@ -103,7 +104,7 @@ def make_embodied(spec: SceneSpec, logits_fn, max_env_steps: int = 600):
   return embodied
 
 
-def evaluate(cfg, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
+def evaluate(cfg: KeysConfig, spec: SceneSpec, trained: dict, key: jax.Array) -> dict:
   """{policy: metrics} of random, oracle and every trained parameter set {name: (A, ...) params} on unseen
   houses: the first `cfg.embodied_agents` agents × `cfg.embodied_episodes` episodes each, one compilation."""
   furniture_vec, target_vec = map(jnp.asarray, semantics.class_vectors(spec))

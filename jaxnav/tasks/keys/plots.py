@@ -3,8 +3,10 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
+from jaxnav.tasks.keys.config import KeysConfig
 
-def _smoothed(values: np.ndarray, cfg, window: int = 25):
+
+def _smoothed(values: np.ndarray, cfg: KeysConfig, window: int = 25):
   """(episodes (U',), per-agent moving averages (A, U')) of per-update values (A, U): a handful of episodes per
   update make raw per-agent curves too noisy for a percentile band."""
   window = max(1, min(window, values.shape[1]))
@@ -14,7 +16,7 @@ def _smoothed(values: np.ndarray, cfg, window: int = 25):
   return episodes, smooth
 
 
-def keys_curves(curves: dict, cfg, path) -> None:
+def keys_curves(curves: dict, cfg: KeysConfig, path) -> None:
   """The keys paper Fig. 4: reward, success and steps per update, mean over agents with the 5–95 % band."""
   fig, axes = plt.subplots(1, 3, figsize=(14, 4))
   for ax, name in zip(axes, ("reward", "success", "steps")):
@@ -32,7 +34,7 @@ def keys_curves(curves: dict, cfg, path) -> None:
   plt.close(fig)
 
 
-def pretraining_curves(curves: dict, cfg, path) -> None:
+def pretraining_curves(curves: dict, cfg: KeysConfig, path) -> None:
   """The keys paper's "faster convergence": mean success per update with and without proxy-task pre-training."""
   fig, ax = plt.subplots(figsize=(7, 4.5))
   for name, c in curves.items():

@@ -29,14 +29,16 @@ from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.fit import LearnerState
 from jaxnav.geodesic import success_distance
 from jaxnav.layout import categorical, sample_layout
+from jaxnav.spec import SceneSpec
 from jaxnav.splits import held_out, task_distance
 from jaxnav.tasks.objnav import savn
+from jaxnav.tasks.objnav.config import MetaConfig
 
 SCENARIOS = ("unseen_target", "unseen_scene_type", "both_unseen")
 PLAIN = savn.Adaptation(times=0)  # episodes that do not adapt while they run: episodic A2C
 
 
-def scene_types(spec, cfg) -> np.ndarray:
+def scene_types(spec: SceneSpec, cfg: MetaConfig) -> np.ndarray:
   """(M, T, F): the training scene types' placement models, then the unseen ones (the keys study's models)."""
   return text_maml.model_stack(
     spec, cfg.model_seed, cfg.maml.train_models, cfg.maml.unseen_model_seed, cfg.maml.unseen_models, cfg.model_support
@@ -54,12 +56,12 @@ class Houses(NamedTuple):
   search: jax.Array
 
 
-def unseen_targets(spec, cfg) -> np.ndarray:
+def unseen_targets(spec: SceneSpec, cfg: MetaConfig) -> np.ndarray:
   """(T,) bool: the held-out targets."""
   return held_out(spec, cfg.scenes.held_out_targets)
 
 
-def houses(cfg, env: ObjectNav, key) -> Houses:
+def houses(cfg: MetaConfig, env: ObjectNav, key) -> Houses:
   """cfg.houses houses of each scene type (its placement model), with the targets each holds and those whose task
   needs a search (every hosted target with --min-moves 0)."""
   spec = env.spec
@@ -79,7 +81,7 @@ def houses(cfg, env: ObjectNav, key) -> Houses:
   return Houses(*jax.vmap(per_model)(jax.random.split(key, rules.shape[0]), rules))
 
 
-def training_weights(cfg, spec, h: Houses, search: bool = False):
+def training_weights(cfg: MetaConfig, spec: SceneSpec, h: Houses, search: bool = False):
   """(M, T) weights of the meta-training tasks: seen scene types, trained targets, held by some house (`search`:
   by some house whose task needs a search: the validation tasks)."""
   hosts = h.search if search else h.hosts
@@ -124,7 +126,7 @@ def outcome(steps, optimal):
   return played.success.astype(jnp.float32).mean(), savn.spl(played, optimal).mean()
 
 
-def loss(cfg, env: ObjectNav, net, h: Houses, theta, batch: Batch):
+def loss(cfg: MetaConfig, env: ObjectNav, net, h: Houses, theta, batch: Batch):
   """The inner (and outer) loss: the batch played by stop_gradient(θ), its A2C loss replayed with θ."""
   steps, optimal = play(env, net, jax.lax.stop_gradient(theta), batch, h, 1)
   value, metrics = savn.meta_loss(net, PLAIN, {"net": theta, "loss": None}, steps, cfg.learning)
@@ -140,7 +142,7 @@ def actions_played(steps) -> jax.Array:
   return jnp.sum(codes * powers, -1, dtype=jnp.uint32)
 
 
-def score(cfg, env: ObjectNav, net, h: Houses, theta, key, task) -> dict:
+def score(cfg: MetaConfig, env: ObjectNav, net, h: Houses, theta, key, task) -> dict:
   """{"success", "spl", "actions" (n,) actions_played} of the greedy policy on `task_episodes` episodes of the task
   that need a search (the same ones for a key)."""
   steps, optimal = play(env, net, theta, sample(h, key, task, cfg.maml.task_episodes, True), h, 0)
@@ -160,7 +162,7 @@ def init(net, key, alpha, beta, start=None) -> LearnerState:
   )
 
 
-def advance(cfg, env: ObjectNav, net, state: LearnerState, n: int, h: Houses, beta):
+def advance(cfg: MetaConfig, env: ObjectNav, net, state: LearnerState, n: int, h: Houses, beta):
   """The next n meta-updates (Algorithm 1) and n updates of the plain agent on as many episodes of the same kind of
   tasks (n static): (state, curves (n,)); β may be traced (a vmapped grid)."""
   opt = optim.clipped(optim.adam(beta), cfg.learning.max_grad_norm)
@@ -183,7 +185,7 @@ def advance(cfg, env: ObjectNav, net, state: LearnerState, n: int, h: Houses, be
   ), curves
 
 
-def adapt(cfg, env: ObjectNav, net, h: Houses, validation: Houses | None = None):
+def adapt(cfg: MetaConfig, env: ObjectNav, net, h: Houses, validation: Houses | None = None):
   """Algorithm 2 in houses h: adapt(key, params, lr, task) -> {"success", "spl", "actions"} (P, ...), greedy; with
   `validation` houses (and --adapt-stop validation), also the task's score on episodes in those, where Algorithm 2
   stops."""
@@ -197,7 +199,9 @@ def adapt(cfg, env: ObjectNav, net, h: Houses, validation: Houses | None = None)
   )
 
 
-def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key, validation: Houses | None = None, lrs=None):
+def evaluate(
+  cfg: MetaConfig, env: ObjectNav, net, params, key, h: Houses, init_key, validation: Houses | None = None, lrs=None
+):
   """Every method on each scenario's test tasks (the same tasks and episodes for every method), adapting in houses
   h (stopping on `validation` houses' episodes of the task, see adapt) with α = lrs {"finetune", "maml"} (chosen
   on validation; None: --inner-lr, and maml's own): {scenario: {method: {field: (tasks, P, ...)}}, "tasks":
@@ -210,7 +214,7 @@ def evaluate(cfg, env: ObjectNav, net, params, key, h: Houses, init_key, validat
   return text_maml.evaluate(cfg.maml, play, starts, sets, test_hosts(cfg, h, validation), k_tasks, k_adapt)
 
 
-def test_hosts(cfg, h: Houses, validation: Houses | None) -> jax.Array:
+def test_hosts(cfg: MetaConfig, h: Houses, validation: Houses | None) -> jax.Array:
   """(M, H, T) the test houses whose task needs a search; where Algorithm 2 stops on validation, only for the tasks
   some validation house also holds that way (a task with no validation episodes could never stop late)."""
   if not stops_on(cfg, validation):
@@ -218,12 +222,12 @@ def test_hosts(cfg, h: Houses, validation: Houses | None) -> jax.Array:
   return h.search & validation.search.any(1, keepdims=True)
 
 
-def stops_on(cfg, validation: Houses | None) -> bool:
+def stops_on(cfg: MetaConfig, validation: Houses | None) -> bool:
   """Algorithm 2 stops on the `validation` houses' episodes (--adapt-stop validation, and houses given)."""
   return validation is not None and cfg.adapt_stop == "validation"
 
 
-def lr_curves(cfg, env: ObjectNav, net, params, key, h: Houses, lrs) -> dict:
+def lr_curves(cfg: MetaConfig, env: ObjectNav, net, params, key, h: Houses, lrs) -> dict:
   """{"finetune", "maml"}: (A, P) Algorithm 2's validation success curves with each α of `lrs` (A,), from the
   plain agent and from the meta-trained parameters, on new tasks of the training kind (seen scene types and
   targets) in validation houses h."""
@@ -235,7 +239,7 @@ def lr_curves(cfg, env: ObjectNav, net, params, key, h: Houses, lrs) -> dict:
   }
 
 
-def validate(cfg, env: ObjectNav, net, meta, key, h: Houses):
+def validate(cfg: MetaConfig, env: ObjectNav, net, meta, key, h: Houses):
   """text-MAML §IV's grid criterion: success after adaptation on new tasks of the training kind (seen scene types
   and targets, in validation houses, scored on episodes that need a search)."""
   return text_maml.validate(cfg.maml, adapt(cfg, env, net, h), meta, training_weights(cfg, env.spec, h, True), key)

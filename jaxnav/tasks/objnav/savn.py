@@ -363,11 +363,11 @@ def meta_loss(net, adaptation: Adaptation, params, steps: Step, learning, critic
 # episodes an update drawn from the training pool, with the project's clipped Adam on θ₀ and φ together.
 
 
-def _optimizer(cfg):
+def _optimizer(cfg: SavnConfig):
   return optim.clipped(optim.adam(cfg.learning.lr), cfg.learning.max_grad_norm)
 
 
-def meta_init(cfg, net, adaptation: Adaptation, key, tasks, start=None) -> LearnerState:
+def meta_init(cfg: SavnConfig, net, adaptation: Adaptation, key, tasks, start=None) -> LearnerState:
   """Every seed's θ₀ (with the tasks' prior graphs; or each seed's own `start` (S, ...), a trained network), φ and
   optimizer state (leading axis S)."""
 
@@ -380,7 +380,7 @@ def meta_init(cfg, net, adaptation: Adaptation, key, tasks, start=None) -> Learn
   return jax.vmap(seed, out_axes=SEED_AXES)(jax.random.split(key, cfg.seeds), start)
 
 
-def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: LearnerState, tasks):
+def meta_update(cfg: SavnConfig, env: ObjectNav, net, adaptation: Adaptation, state: LearnerState, tasks):
   """One seed's meta-update (under a vmap named "seeds"): (state, curves)."""
   B, horizon = cfg.envs, env.spec.actions["max_steps"]
   k_task, k_play, key = jax.random.split(state.key, 3)
@@ -407,6 +407,6 @@ def meta_update(cfg, env: ObjectNav, net, adaptation: Adaptation, state: Learner
   return state._replace(params=params, opt_state=opt_state, key=key), curves
 
 
-def meta_run(cfg, env: ObjectNav, net, adaptation: Adaptation, state: LearnerState, n: int, tasks):
+def meta_run(cfg: SavnConfig, env: ObjectNav, net, adaptation: Adaptation, state: LearnerState, n: int, tasks):
   """n meta-updates of every seed: (state, curves {name: (S, n)})."""
   return seed_updates(lambda st: meta_update(cfg, env, net, adaptation, st, tasks), state, n, axis_name="seeds")
