@@ -14,6 +14,7 @@ from jaxnav.algos.text_maml import Settings
 from jaxnav.config import flat_fields, from_dict
 from jaxnav.tasks import TASKS
 from jaxnav.tasks.keys.config import KeysConfig, MamlConfig
+from jaxnav.tasks.objnav.config import MetaConfig, SavnConfig, Start
 from jaxnav.train import parse, parser
 from jaxnav.workflow import RunConfig, check_resume, resume_meta
 
@@ -104,6 +105,18 @@ def test_a_config_written_before_text_mamls_settings_were_grouped_still_reads():
   cfg = from_dict(MamlConfig, resolved)
   assert (cfg.maml.iterations, cfg.maml.meta_batch, cfg.maml.trajectories) == (7, 3, Settings().trajectories)
   assert from_dict(MamlConfig, json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
+
+
+def test_the_committed_meta_runs_configs_written_before_the_start_part_still_read():
+  """SAVN's and text-MAML's runs recorded their PPO start's settings (start_steps, ..., pilot_gate) at the top level
+  before they became the Start part: they read into it, and the flat layout's round trip is the grouped one."""
+  root = Path(__file__).parents[1] / "eval" / "objnav_meta"
+  for cls, run, steps in ((SavnConfig, "savn", 2_000_000), (MetaConfig, "maml", 4_000_000)):
+    resolved = json.loads((root / run / "config.json").read_text())["resolved"]
+    assert "start_steps" in resolved and "start" not in resolved  # the old layout
+    cfg = from_dict(cls, resolved)
+    assert cfg.start == Start(start_steps=steps, pilot_gate=0.25)
+    assert from_dict(cls, json.loads(json.dumps(dataclasses.asdict(cfg)))) == cfg
 
 
 def test_resume_takes_a_checkpoint_written_before_the_grouping_and_refuses_another_config(tmp_path):
