@@ -286,6 +286,7 @@ def main(argv=None):
   except SpecError as e:
     parser.exit(2, f"bench: {e}\n")
   result["command"] = "python -m jaxnav.bench " + " ".join(argv if argv is not None else sys.argv[1:])
+  result["platform"] = platform()
   if args.out:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -293,6 +294,18 @@ def main(argv=None):
     suffix = f"_{args.devices}dev" if getattr(args, "devices", default) != default and args.which != "devices" else ""
     (out / f"{args.which.replace('-', '_')}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
   print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+
+
+def platform() -> dict:
+  """What the bench ran on: jax's backend, its devices' kind and count, and the host's CPUs."""
+  import jax
+
+  return {
+    "backend": jax.default_backend(),
+    "device_kind": jax.devices()[0].device_kind,
+    "devices": jax.device_count(),
+    "cpus": os.cpu_count(),
+  }
 
 
 if __name__ == "__main__":
