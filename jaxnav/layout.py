@@ -108,8 +108,8 @@ def _grid(shape: tuple, s: float, slot_clearance: float) -> Grid:
     np.array(gate),
     np.array(cell),
   )
-  for array in dataclasses.astuple(grid):
-    array.setflags(write=False)  # shared by every caller of make_grid
+  for field in dataclasses.fields(grid):
+    getattr(grid, field.name).setflags(write=False)  # shared by every caller of make_grid
   return grid
 
 

@@ -119,7 +119,7 @@ def parse(argv):
     check_minimums(run)
   except ValueError as e:
     fail(str(e))
-  if not task.owns_agent() and args.agent not in task.agents:
+  if not task.owns_agent() and task.agent_name(args.agent) not in task.agents:
     fail(f"--agent {args.agent!r} is unknown for --task {name} (choose from {', '.join(task.agents)})")
   if run.process_id >= run.num_processes:
     fail(f"--process-id {run.process_id} must be within [0, --num-processes {run.num_processes})")

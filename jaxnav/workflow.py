@@ -87,6 +87,10 @@ class Study:
     """Whether the config has its own --agent (a list of agents to train) instead of the one-agent flag."""
     return any(f.name == "agent" for f, _ in flat_fields(self.config))
 
+  def agent_name(self, name: str) -> str:
+    """The one-agent flag's value as this study names it now (an older name mapped to its new one)."""
+    return name
+
   def validate(self, cfg, spec: SceneSpec) -> None:
     """SpecError (one line) naming the first impossible setting; the fields' minimums are checked before."""
 

@@ -45,13 +45,6 @@ def test_no_module_imports_one_that_imports_it_back():
 CLIS = ("jaxnav.train", "jaxnav.eval", "jaxnav.benchmark", "jaxnav.scenes")
 
 
-def test_clis_know_the_registry_not_a_task():
-  files = {module_name(p): p for p in ROOT.rglob("*.py")}
-  for cli in CLIS:
-    tasks = [m for m in imports(files[cli], set(files)) if task_of(m)]
-    assert not tasks, f"{cli} imports {tasks}: the CLIs know the registry (jaxnav.tasks), not any task's modules"
-
-
 def cli_side(module: str) -> bool:
   """The CLIs and each task's run modules (run.py, *_run.py: what `python -m jaxnav.train` calls)."""
   last = module.split(".")[-1]

@@ -196,7 +196,7 @@ def summarise(results: dict) -> dict:
 
 
 def table(summary: dict, cfg: MamlConfig) -> str:
-  """table.md (text_maml.table): success@10 (%) and steps per scenario and method, MAML's paired claims."""
+  """table.md (jaxnav.tables.table): success@10 (%) and steps per scenario and method, MAML's paired claims."""
   title = (
     f"# keys text-MAML: success@10 (%) and steps after {cfg.maml.adapt_updates} adaptation updates of "
     f"{cfg.maml.trajectories} episodes (no_adapt: none), {cfg.maml.eval_tasks} test tasks × "

@@ -52,14 +52,16 @@ class Start:
 
   start_steps: int = option(
     0,
-    "PPO env steps per seed that train the network (the objnav study's PPO, in its houses) before the meta-training "
-    "starts from it (0: start from --start-from)",
+    "PPO env steps per seed that train each run's network (the objnav study's PPO, in its houses) before the "
+    "meta-training starts from it (text-MAML: its plain agent too; the auto setting plays the start without Done; "
+    "0: start from --start-from)",
     min=0,
   )
   start_from: str = option(
     PACKAGED_START,
-    "with --start-steps 0: the trained objnav run (or checkpoint) whose plain network the meta-training starts "
-    f"from, each seed from its first seed ({PACKAGED_START}: jaxnav's packaged PPO agent; '': a fresh network)",
+    "with --start-steps 0: the trained objnav run (or checkpoint) whose plain network the meta-training (and "
+    f"text-MAML's plain agent) start from, each seed from its first seed ({PACKAGED_START}: jaxnav's packaged PPO "
+    "agent; '': a fresh network)",
   )
   start_envs: int = option(128, "the PPO start's auto-resetting envs per seed", min=1)
   start_false_done: float = option(-1.0, "the PPO start's training reward for a Done without the target in view")
@@ -240,7 +242,7 @@ def study_config(cfg: SavnConfig | MetaConfig, seeds: int, **fields) -> ObjNavCo
   """The objnav study's config over a meta-learner's `seeds` seeds, network, houses, priors and evaluation
   episodes, with `fields` set (no C twin and no video unless they say)."""
   shared = dict(network=cfg.network, scenes=cfg.scenes, priors=cfg.priors, eval_episodes=cfg.eval_episodes)
-  return dataclasses.replace(ObjNavConfig(), seeds=seeds, **shared, c_twin_episodes=0, video=0, **fields)
+  return dataclasses.replace(ObjNavConfig(), **{**shared, "seeds": seeds, "c_twin_episodes": 0, "video": 0, **fields})
 
 
 def start_config(cfg: SavnConfig | MetaConfig, seeds: int) -> ObjNavConfig:

@@ -16,6 +16,7 @@ from jaxnav import checkpoint, plots, tables
 from jaxnav.algos import text_maml
 from jaxnav.algos.text_maml import METHODS
 from jaxnav.fit import SEED_AXES
+from jaxnav.nn.actor_critic import canonical_agent
 from jaxnav.spec import SceneSpec
 from jaxnav.tasks.objnav import maml as om
 from jaxnav.tasks.objnav.checks import check_searchable, validate_meta
@@ -294,6 +295,7 @@ class MamlStudy(Study):
   """--task objnav --meta maml: text-MAML in the MJX houses."""
 
   config, agents, resumable = MetaConfig, ("plain",), True
+  agent_name = staticmethod(canonical_agent)  # "a2c": the plain network's old name
 
   def validate(self, cfg: MetaConfig, spec: SceneSpec) -> None:
     """The config's checks, then the start it will load."""

@@ -125,10 +125,10 @@ def loaded_start(start: str, spec: SceneSpec, network, held_out_targets, seeds: 
   if len(plain) != 1:
     which = f"several plain networks ({', '.join(plain)}): name one checkpoint file" if plain else "no plain network"
     raise checkpoint.CheckpointError(f"--start-from {start}: it holds {which}")
-  theirs, wanted = dataclasses.asdict(cfg.network), dataclasses.asdict(network)
-  differ = [f for f in wanted if theirs[f] != wanted[f]]
+  have, wanted = dataclasses.asdict(cfg.network), dataclasses.asdict(network)
+  differ = [f for f in wanted if have[f] != wanted[f]]
   if differ:
-    theirs = ", ".join(f"--{f.replace('_', '-')} {theirs[f]}" for f in differ)
+    theirs = ", ".join(f"--{f.replace('_', '-')} {have[f]}" for f in differ)
     raise checkpoint.CheckpointError(f"--start-from {start}: its network has {theirs}; run with those flags")
   if tuple(cfg.scenes.held_out_targets) != tuple(held_out_targets):  # else a held-out target was trained on
     raise checkpoint.CheckpointError(

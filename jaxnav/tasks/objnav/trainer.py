@@ -52,13 +52,12 @@ def make_net(
   """The actor-critic of `network` for `agent` (MGRL grows its graph by `priors`' structure count); its Done logit
   starts at `done_bias`."""
   net = actor_critic.from_config(network, spec, num_actions, agent, targets, priors.structure_count)
-  bias = done_bias
-  if not bias:
+  if not done_bias:
     return net
 
   def init(key):
     params = net.init(key)
-    return {**params, "policy": {**params["policy"], "b": params["policy"]["b"].at[DONE].set(bias)}}
+    return {**params, "policy": {**params["policy"], "b": params["policy"]["b"].at[DONE].set(done_bias)}}
 
   return net._replace(init=init)
 
