@@ -16,6 +16,7 @@ from jaxnav.config import (
   check_minimums,
   enable_compile_cache,
   flag,
+  flat_fields,
   with_field,
 )
 from jaxnav.spec import SpecError, load_spec
@@ -47,21 +48,10 @@ def parse(argv):
     help="episodes per agent, split and policy (default: the training run's)",
   )
   p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the training run's)")
-  p.add_argument(
-    "--unseen-seed",
-    type=int,
-    default=None,
-    help="first layout seed of the unseen houses to score on: another set of new houses (default: the run's)",
-  )
-  p.add_argument(
-    "--min-moves",
-    type=int,
-    default=None,
-    help="objnav: the evaluation tasks' least moves to success, target out of view (0: the papers' unfiltered "
-    "episodes; default: the run's)",
-  )
-  p.add_argument("--splits", default=None, help="objnav: splits to score, comma-separated (default: the run's)")
-  p.add_argument("--video", type=int, default=None, help="objnav: episodes of the best agent in video.gif (0: none)")
+  for name, (field, tasks) in rescoring_fields().items():  # the run's settings a new scoring may change
+    kind = field.type if field.type in (int, float) else str
+    help = f"{field.metadata.get('help') or name} ({', '.join(tasks)}; default: the run's)"
+    p.add_argument(flag(name), type=kind, default=None, help=help.replace("%", "%%"))
   p.add_argument("--spec", default=None, help="scene spec the agents were trained on: a file or a built-in name")
   p.add_argument("--benchmark", default=None, help="score on a frozen benchmark's stored episodes (e.g. objnav-v1)")
   p.add_argument("--benchmark-split", default="test", help="--benchmark: the split, val or test")
@@ -93,7 +83,17 @@ def run_settings(checkpoint: Path) -> dict:
   return saved if isinstance(saved, dict) else {}
 
 
-WHY = {
+def rescoring_fields() -> dict:
+  """{name: (its config field, the tasks whose config has it)} of the settings in WHY."""
+  out = {}
+  for (task, _), study in TASKS.items():
+    for field, _ in flat_fields(study.config):
+      if field.name in WHY:
+        out.setdefault(field.name, (field, []))[1].append(task)
+  return {name: (field, sorted(set(tasks))) for name, (field, tasks) in out.items()}
+
+
+WHY = {  # the settings jaxnav.eval may change, and what a task without one lacks
   "unseen_seed": "has no unseen houses to move",
   "min_moves": "has no minimum distance",
   "splits": "has no such splits",
