@@ -156,7 +156,8 @@ def main(argv=None) -> int:
       args.devices = run.devices
     if shards is not None:
       devices.check(run.devices, *shards)
-    out = run_dir(run.out, f"{name}-{args.agent.replace(',', '+')}", run.overwrite, devices.is_primary(), run.resume)
+    name_of = f"{name}-{args.agent.replace(',', '+')}"  # a fresh run ('' resumes nothing) drops what one left there
+    out = run_dir(run.out, name_of, run.overwrite, devices.is_primary(), run.resume or "")
     if run.resume:
       check_resume(name, task, cfg, run, out)
   except (SpecError, CheckpointError, OSError, ValueError, RuntimeError) as e:

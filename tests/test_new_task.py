@@ -58,3 +58,9 @@ def test_the_readme_example_registers_trains_and_resumes_a_new_task(pointnav, ti
   assert (out / "resume" / "ppo.npz").is_file() and (out / "metrics.jsonl").read_text().strip()
   assert train_main(["--resume", str(out)]) == 0  # finished: resumed at its last update, the same summary
   assert json.loads((out / "summary.json").read_text())["success"] == summary["success"]
+  log = (out / "metrics.jsonl").read_text()
+  capsys.readouterr()
+  assert train_main(base + ["--out", str(out), "--overwrite"]) == 0  # a fresh run there: it continues nothing
+  assert "resuming" not in capsys.readouterr().out
+  assert (out / "metrics.jsonl").read_text().count("\n") == log.count("\n")
+  assert json.loads((out / "summary.json").read_text())["success"] == summary["success"]
