@@ -8,10 +8,13 @@ task qualifies. Training uses seeds [0, pool); the unseen test splits
 start at `unseen_seed` and the validation split at `validation_seed`, so no two of them share a house.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.config import option
 from jaxnav.envs.objnav import EnvParams, ObjectNav
 from jaxnav.geodesic import success_distance
 from jaxnav.spec import SceneSpec, SpecError
@@ -21,6 +24,20 @@ VALIDATION = "validation"  # unseen houses of their own, trained targets: every 
 EVAL_SPLITS = SPLITS + (VALIDATION,)
 HELD_OUT_TARGETS = ("spoon", "juice", "socks", "keys")  # the default unseen target classes (the keys paper's four)
 ROOT = 2019  # the root key of every layout seed
+
+
+@dataclasses.dataclass(frozen=True)
+class Houses:
+  """The layout seeds of a study's splits in the procedural houses (objnav's, roomnav's): training houses
+  0 .. pool − 1, validation houses from `validation_seed`, test houses from `unseen_seed`; each task's checks say
+  how far its splits reach, so that no two share a house."""
+
+  # a pool of 1,024 objnav tasks is learnt by heart, more generalise (eval/objnav/README.md, the default run)
+  pool: int = option(8192, "training houses (layout seeds 0 .. pool − 1)", min=1)
+  validation_seed: int = option(
+    500_000, "first layout seed of the validation houses (houses of neither the pool nor the test splits)", min=1
+  )
+  unseen_seed: int = option(1_000_000, "first layout seed of the unseen test houses (must exceed pool)", min=1)
 
 
 def held_out(spec: SceneSpec, names, minimum: int = 0) -> np.ndarray:

@@ -8,21 +8,18 @@ from jaxnav.algos.text_maml import Settings
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import AGENTS, Network, canonical_agent
 from jaxnav.priors import Priors
-from jaxnav.splits import EVAL_SPLITS, HELD_OUT_TARGETS
+from jaxnav.splits import EVAL_SPLITS, HELD_OUT_TARGETS, Houses
 
 TRAIN_TASKS = ("full", "search")
 PACKAGED_START = "objnav_ppo"  # jaxnav/weights/objnav_ppo: plain PPO with the cosine target, 4M env steps
 
 
 @dataclasses.dataclass(frozen=True)
-class Scenes:
-  # a pool of 1,024 tasks is learnt by heart, more generalise (eval/objnav/README.md, the default run)
-  pool: int = option(8192, "training tasks (layout seeds 0 .. pool−1, trained targets)", min=1)
+class Scenes(Houses):
+  """The objnav study's houses and tasks: the splits' layout seeds (Houses), the held-out targets, how evaluation
+  tasks are drawn and the episode limits."""
+
   held_out_targets: tuple = option(HELD_OUT_TARGETS, "comma-separated target classes kept for the unseen_targets split")
-  unseen_seed: int = option(1_000_000, "first layout seed of the unseen test splits (must exceed pool)", min=1)
-  validation_seed: int = option(
-    500_000, "first layout seed of the validation split (houses of neither the pool nor the test splits)", min=1
-  )
   splits: tuple = option(
     EVAL_SPLITS, f"splits to score, comma-separated: {', '.join(EVAL_SPLITS)} (tune on validation only)"
   )

@@ -6,6 +6,7 @@ import dataclasses
 from jaxnav.algos.on_policy import ALGOS, Budget, Learning
 from jaxnav.config import option
 from jaxnav.nn.actor_critic import Network
+from jaxnav.splits import Houses
 from jaxnav.tasks.roomnav import brm
 
 PRIORS = ("mle", "explore")
@@ -14,7 +15,11 @@ PRIORS = ("mle", "explore")
 @dataclasses.dataclass(frozen=True)
 class Controller:
   """The LSTM controller baseline (BRM §5.4, appendix D): 50 hidden units over (s_s, B, last sub-task, target),
-  trained by A2C with −0.1 a proposed sub-task and +2 on success."""
+  trained by A2C with −0.1 a proposed sub-task and +2 on success.
+
+  Its own learner, not the shared `Learning`: one update per batch of whole episodes, returns over proposed
+  sub-tasks with these rewards, no value head or PPO epochs; its fields carry a `controller_` prefix because flags
+  are flat and the sub-policy's `Learning` already owns --lr, --gamma and --entropy."""
 
   controller_hidden: int = option(50, "LSTM controller: hidden units", min=1)
   controller_updates: int = option(25, "LSTM controller: A2C updates, each on a batch of whole episodes", min=1)
@@ -28,7 +33,7 @@ class Controller:
 
 
 @dataclasses.dataclass(frozen=True)
-class RoomNavConfig(Budget):
+class RoomNavConfig(Houses, Budget):
   """RoomNav (BRM): a target-room-conditioned sub-policy trained by the project's actor-critic; BRM's graph prior
   learnt from training houses, its noise searched on validation houses; random, the pure sub-policy, BRM and the
   LSTM controller scored on unseen houses for every H and N."""
@@ -43,9 +48,7 @@ class RoomNavConfig(Budget):
   # a similar success, when the study was set up; A2C at 5e-4 learnt nothing in the default budget
   learning: Learning = option(factory=lambda: Learning(lr=1e-3, epochs=2, minibatches=2))
   network: Network = option(factory=Network)
-  pool: int = option(4096, "training houses (layout seeds 0 .. pool−1)", min=1)
-  validation_seed: int = option(500_000, "first layout seed of the validation houses (ψ_y's local search)", min=1)
-  unseen_seed: int = option(1_000_000, "first layout seed of the test houses", min=1)
+  pool: int = option(4096, "training houses (layout seeds 0 .. pool − 1; the validation houses: ψ_y's search)", min=1)
   prior: str = option(
     "mle",
     "how ψ_z is learnt: mle (door connectivity of the training houses) or explore "
