@@ -32,6 +32,14 @@ def use_host_devices(n: int) -> None:
     os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}"
 
 
+def exact_matmuls(backend: str | None = None) -> None:
+  """float32 matmuls computed in float32 on an accelerator (a GPU's default is TF32, a 10-bit mantissa, which moves
+  the MJX physics away from MuJoCo C's the CLIs compare it with); a CPU computes them so already, and its programs
+  stay as they are. Call before the first program is traced."""
+  if (backend or jax.default_backend()) != "cpu":
+    jax.config.update("jax_default_matmul_precision", "highest")
+
+
 def fitting(batch: int) -> int:
   """The most devices, of all there are (every process's), that split `batch` evenly."""
   return max(d for d in range(1, jax.device_count() + 1) if batch % d == 0)

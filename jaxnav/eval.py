@@ -9,6 +9,7 @@ import json
 import sys
 from pathlib import Path
 
+from jaxnav import devices
 from jaxnav.checkpoint import CheckpointError
 from jaxnav.config import (
   ArgumentParser,
@@ -154,6 +155,7 @@ def main(argv=None) -> int:
   argv = sys.argv[1:] if argv is None else argv
   args = parse(argv)
   enable_compile_cache(args)
+  devices.exact_matmuls()
   if args.benchmark:
     return benchmark_main(args, argv)
   task = TASKS[args.task, args.meta]

@@ -40,15 +40,36 @@ class Learner(NamedTuple):
   run: Callable
 
 
-def seed_updates(update, state, n: int, args=(), in_axes=(), axes=SEED_AXES, axis_name=None):
-  """The next `n` updates of every seed (n static): a vmap over the seeds (`axes` of the state, `in_axes` of the
-  `args`) of a scan of update(state, *args) -> (state, curves), the shared update count advanced once: (state,
-  curves {name: (S, n)})."""
+def seed_updates(update, state, n: int, args=(), in_axes=(), axes=SEED_AXES, axis_name=None, in_turn=False):
+  """The next `n` updates of every seed (n static): a scan of update(state, *args) -> (state, curves) for every
+  seed (`axes` of the state, `in_axes` of the `args`), the shared update count advanced once: (state, curves
+  {name: (S, n)}). The seeds are vmapped, or with `in_turn` run one after another in the same program
+  (`lax.map`): for learners whose own batch already fills the cores, where a vmap only turns every matmul into a
+  slower batched one (objnav's PPO, 128 envs per seed: 1.5x faster for one seed, 1.2x for six;
+  eval/bench/README.md)."""
 
   def seed(s, *a):
     return jax.lax.scan(lambda st, _: update(st, *a), s, None, length=n)
 
-  state, curves = jax.vmap(seed, (axes, *in_axes), (axes, 0), axis_name=axis_name)(state, *args)
+  if not in_turn:
+    state, curves = jax.vmap(seed, (axes, *in_axes), (axes, 0), axis_name=axis_name)(state, *args)
+    return state._replace(update=state.update + n), curves
+  if axis_name is not None or any(ax not in (0, None) for ax in (*axes, *in_axes)):
+    raise ValueError("in_turn maps over a leading seed axis (axes and in_axes 0 or None), with no axis_name")
+  mapped = [i for i, ax in enumerate(axes) if ax == 0]  # the state's per-seed fields
+  per_arg = [i for i, ax in enumerate(in_axes) if ax == 0]
+
+  def one(xs):
+    fields, own = xs
+    s = state._replace(**{state._fields[i]: f for i, f in zip(mapped, fields)})
+    a = list(args)
+    for i, x in zip(per_arg, own):
+      a[i] = x
+    s, curves = seed(s, *a)
+    return [s[i] for i in mapped], curves
+
+  fields, curves = jax.lax.map(one, ([state[i] for i in mapped], [args[i] for i in per_arg]))
+  state = state._replace(**{state._fields[i]: f for i, f in zip(mapped, fields)})
   return state._replace(update=state.update + n), curves
 
 

@@ -133,7 +133,7 @@ def parse(argv):
     fail(f"--num-processes > 1 runs sharded studies ({sharded}) and needs the same --out on every process")
   if run.devices > 1 and shards is None:
     fail(f"--devices shards a study's batch ({sharded}); --task {name} --meta {meta} runs on one device")
-  devices.use_host_devices(run.devices or (devices.cores() if shards is not None else 1))
+  devices.use_host_devices(run.devices or ((task.cpu_devices or devices.cores()) if shards is not None else 1))
   if run.tensorboard:
     try:
       import tensorboardX  # noqa: F401
@@ -148,6 +148,7 @@ def main(argv=None) -> int:
   try:
     if run.num_processes > 1:
       devices.initialize_distributed(run.coordinator, run.num_processes, run.process_id)
+    devices.exact_matmuls()
     spec = load_spec(run.spec)
     task.validate(cfg, spec)
     shards = task.shards(cfg)

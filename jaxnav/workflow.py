@@ -82,6 +82,7 @@ class Study:
   resumable: bool = False  # trains in checkpointed chunks: --resume, --log-every, NaN guard
   evaluation: tuple = ()  # config fields only the scoring after training reads: a resumed run may change them
   scored: bool = False  # load and score re-score its runs (jaxnav.eval)
+  cpu_devices: int = 0  # the host devices a CPU run shards over unless --devices says (0: one per core)
 
   def owns_agent(self) -> bool:
     """Whether the config has its own --agent (a list of agents to train) instead of the one-agent flag."""

@@ -40,6 +40,8 @@ def test_bench_env_json(tmp_path):
       "2",
       "--c-processes",
       "2",
+      "--batch-rows",
+      "4,32",
     ],
     capture_output=True,
     text=True,
@@ -47,6 +49,10 @@ def test_bench_env_json(tmp_path):
   )
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
+  rows = result["batch_rows"]  # each about --batch x --steps env steps, at least one step per env
+  assert [(r["batch"], r["steps"], r["devices"]) for r in rows] == [(4, 4, 2), (32, 1, 2)]
+  assert all(r["physics_steps_per_s"] > 0 for r in rows)
+  assert result["platform"]["backend"] == "cpu" and result["platform"]["devices"] == 2
   for key in (
     "mjx_steps_per_s",
     "mujoco_c_steps_per_s",

@@ -56,7 +56,7 @@ FIGURES = [
   (
     "eval/bench/objnav.json",
     "the study's LSTM network trains at {jaxnav_lstm_steps_per_s:k.1}k env steps/s against "
-    "{env_only_lstm_steps_per_s:k.1}k for the env alone ({train_over_env_lstm:.2f}) and {ratio_torch_lstm:.2f}× "
+    "{env_only_steps_per_s:k.1}k for the env alone ({train_over_env_lstm:.2f}) and {ratio_torch_lstm:.2f}× "
     "PyTorch's LSTM PPO; feed-forward {jaxnav_steps_per_s:k.1}k vs {env_only_steps_per_s:k.1}k "
     "({train_over_env:.2f}), {ratio_torch:.2f}× PyTorch; network for network {ratio_brax_same_net:.2f}× brax",
   ),

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from tiny import KEYS_FULL, KEYS_TINY
@@ -269,3 +270,45 @@ def test_a_run_without_resume_never_continues_an_earlier_runs_checkpoints(tmp_pa
     assert run_dir(str(tmp_path), "x", overwrite=True, resume=resume) == tmp_path
     assert (tmp_path / "resume" / "a2c.npz").exists() == kept == (tmp_path / "metrics.jsonl").exists()
     assert (tmp_path / "table.md").exists()
+
+
+def test_matmuls_are_exact_float32_on_an_accelerator_and_cpu_programs_stay_as_they_are():
+  """The CLIs' precision setting: a GPU's TF32 default is turned off (the physics is compared with MuJoCo C), a CPU's
+  programs are left as they were compiled before (same cache keys, same results)."""
+  from jaxnav import devices
+
+  before = jax.config.jax_default_matmul_precision
+  try:
+    devices.exact_matmuls("cpu")
+    assert jax.config.jax_default_matmul_precision == before
+    devices.exact_matmuls("gpu")
+    assert jax.config.jax_default_matmul_precision == "highest"
+  finally:
+    jax.config.update("jax_default_matmul_precision", before)
+
+
+def test_seeds_in_turn_train_as_the_vmapped_seeds_do():
+  """fit.seed_updates with `in_turn` (lax.map over the seeds, the on-policy trainer's path on a one-device CPU)
+  gives the vmap's states and curves: per-seed state fields and per-seed args mapped, shared ones passed whole."""
+  from jaxnav.fit import LearnerState, seed_updates
+
+  def update(st, scale, offset):  # per-seed scale (S,), shared offset ()
+    k, sub = jax.random.split(st.key)
+    w = st.params["w"] * scale + offset + jax.random.normal(sub, st.params["w"].shape)
+    return st._replace(params={"w": w}, opt_state={"m": st.opt_state["m"] + w}, key=k), {"norm": jnp.sum(w**2)}
+
+  S = 3
+  state = LearnerState({"w": jnp.ones((S, 4))}, {"m": jnp.zeros((S, 4))}, jax.random.split(jax.random.key(0), S), 0)
+  args, axes = (jnp.array([0.5, 1.0, 1.5]), jnp.float32(0.1)), (0, None)
+  vmapped = seed_updates(update, state, 5, args, axes)
+  in_turn = seed_updates(update, state, 5, args, axes, in_turn=True)
+  assert in_turn[0].update == vmapped[0].update == 5
+  for a, b in zip(
+    jax.tree_util.tree_leaves((vmapped[0].params, vmapped[0].opt_state, vmapped[1])),
+    jax.tree_util.tree_leaves((in_turn[0].params, in_turn[0].opt_state, in_turn[1])),
+  ):
+    np.testing.assert_allclose(a, b, rtol=1e-6)
+  assert vmapped[1]["norm"].shape == in_turn[1]["norm"].shape == (S, 5)
+  np.testing.assert_array_equal(jax.random.key_data(vmapped[0].key), jax.random.key_data(in_turn[0].key))
+  with pytest.raises(ValueError, match="in_turn"):
+    seed_updates(update, state, 1, args, axes, axis_name="seeds", in_turn=True)

@@ -203,6 +203,10 @@ def make_trainer(
   opt = optim.clipped(optim.adam(lr), L.max_grad_norm)
   B, T, A = envs, rollout, env.num_actions
   vstep = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
+  # the seeds one after another where one CPU device has every core: each seed's env batch already fills them, and
+  # a vmap over seeds only makes every matmul a slower batched one (eval/bench/README.md); vmapped on accelerators
+  # and over several host devices, where the batched program is the faster one
+  in_turn = jax.default_backend() == "cpu" and jax.device_count() == 1
 
   def tasks(params, prior=None) -> Tasks:
     return Tasks(auto.pool_of(params), prior)
@@ -293,6 +297,6 @@ def make_trainer(
 
   def run(state: TrainState, n: int, tasks: Tasks):
     """The next `n` updates of every seed (n static)."""
-    return seed_updates(lambda st: update(st, tasks), state, n, axes=AXES)
+    return seed_updates(lambda st: update(st, tasks), state, n, axes=AXES, in_turn=in_turn)
 
   return Trainer(tasks, init, run, rollout_, env, net)

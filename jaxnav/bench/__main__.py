@@ -11,6 +11,11 @@ from pathlib import Path
 from jaxnav.config import ArgumentParser
 
 CORES = os.cpu_count() or 1
+ALL_DEVICES = "devices to shard the {} over (default 0: every device of the default backend; on a CPU one per core)"
+STUDY_DEVICES = (
+  "devices to shard the env batch over (default 1: the objnav study's on a CPU, whose one device spreads the batch "
+  "over every core; 0: every device of the default backend)"
+)
 MODULES = {
   "env": "env",
   "collider": "collider",
@@ -68,7 +73,13 @@ def main(argv=None):
       ("--c-steps", int, 200, "vector-env steps per timed MuJoCo C run"),
       ("--c-processes", int, CORES, "processes of the lean MuJoCo C loop (default: one per core)"),
       ("--rollout-steps", int, 500, "physics steps per mujoco.rollout trajectory"),
-      ("--devices", int, CORES, "host CPU devices to shard the batch over (default: one per core)"),
+      ("--devices", int, 0, ALL_DEVICES.format("batch")),
+      (
+        "--batch-rows",
+        _ints,
+        (1024, 8192, 65536),
+        "batch sizes the jitted scan is also timed at, after the rounds ('': none)",
+      ),
     ],
   )
   command(
@@ -80,7 +91,7 @@ def main(argv=None):
       ("--steps", int, 40, "env steps per timed call"),
       ("--pool", int, 1024, "houses in the auto-reset pool (at least --batch)"),
       ("--episodes", int, 16, "whole episodes compared with MuJoCo C"),
-      ("--devices", int, CORES, "host CPU devices to shard the batch over (default: one per core)"),
+      ("--devices", int, 0, ALL_DEVICES.format("batch")),
     ],
   )
   command(
@@ -115,8 +126,7 @@ def main(argv=None):
       ),
       ("--rounds", int, 3, "interleaved timing rounds (and brax's timed epochs)"),
       ("--pool", int, 8192, "jaxnav's training tasks (houses the auto-reset draws from; the study's)"),
-      ("--lstm-devices", int, 1, "host CPU devices of the LSTM sides (default: the default objnav config's 1)"),
-      ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)"),
+      ("--devices", int, 1, STUDY_DEVICES),
     ],
     repeats=0,
   )
@@ -140,7 +150,7 @@ def main(argv=None):
       ("--rounds", int, 3, "interleaved timing rounds"),
       ("--gtn-repeats", int, 10, "interleaved rounds of the GTN layer's timing"),
       ("--pool", int, 256, "training tasks (houses the auto-reset draws from)"),
-      ("--devices", int, CORES, "host CPU devices to shard the env batch over (default: one per core)"),
+      ("--devices", int, 1, STUDY_DEVICES),
     ],
     repeats=0,
   )
@@ -232,7 +242,6 @@ def main(argv=None):
     "c_processes",
     "rollout_steps",
     "repeats",
-    "devices",
     "models",
     "inits",
     "episodes",
@@ -260,13 +269,17 @@ def main(argv=None):
   ):
     if getattr(args, name, 1) < 1:
       parser.exit(2, f"bench: --{name.replace('_', '-')} must be at least 1\n")
+  if getattr(args, "devices", 0) < 0:
+    parser.exit(2, "bench: --devices must be at least 0 (0: every device)\n")
   if args.which == "env" and args.c_envs < args.c_processes:
     parser.exit(
       2, f"bench: --c-envs {args.c_envs} leaves some of the {args.c_processes} --c-processes without an env\n"
     )
-  if getattr(args, "devices", 1) > 1 and args.which != "devices":  # before jax initialises its backend
+  every_device = getattr(args, "devices", None) == 0
+  host_devices = CORES if every_device else getattr(args, "devices", 1)
+  if host_devices > 1 and args.which != "devices":  # before jax initialises its backend (a no-op on a GPU)
     os.environ["XLA_FLAGS"] = (
-      os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={args.devices}"
+      os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={host_devices}"
     )
   if args.which == "roomnav" and args.numpy_episodes * args.processes > args.episodes:
     parser.exit(2, "bench: --numpy-episodes x --processes must not exceed --episodes (the peer plays jaxnav's)\n")
@@ -279,7 +292,14 @@ def main(argv=None):
       2, f"bench: devices compares 1 with --devices N >= 2 that divides the {args.models * args.inits} agents\n"
     )
   # imported only now: XLA_FLAGS (--devices) must be set before jax starts its backend
+  import jax
+
+  from jaxnav.devices import exact_matmuls
   from jaxnav.spec import SpecError
+
+  exact_matmuls()
+  if every_device:
+    args.devices = jax.device_count()
 
   try:
     result = importlib.import_module(f"jaxnav.bench.{MODULES[args.which]}").run(args)
@@ -291,7 +311,8 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     default = sub.choices[args.which].get_default("devices")
-    suffix = f"_{args.devices}dev" if getattr(args, "devices", default) != default and args.which != "devices" else ""
+    told = getattr(args, "devices", default) != default and not every_device and args.which != "devices"
+    suffix = f"_{args.devices}dev" if told else ""
     (out / f"{args.which.replace('-', '_')}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
   print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 

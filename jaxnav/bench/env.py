@@ -6,6 +6,7 @@ import time
 
 import gymnasium as gym
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import rollout
@@ -13,12 +14,12 @@ from mujoco import rollout
 from jaxnav import devices as devices_lib
 from jaxnav import world as world_lib
 from jaxnav.bench.mujoco_batch import BatchObjectNav
-from jaxnav.bench.timing import interleaved_rates, median_ratio
+from jaxnav.bench.timing import interleaved_rates, median_rate, median_ratio
 from jaxnav.bench.workers import Workers, pin
 from jaxnav.envs.objnav import MOVE, RIGHT
 from jaxnav.mujoco_c import MujocoObjectNav, batch_observation, export_scene, lean_envs, lean_rollout
 from jaxnav.spec import load_spec
-from jaxnav.wrappers.autoreset import AutoReset, random_actions, task_params
+from jaxnav.wrappers.autoreset import AutoReset, VecState, random_actions, task_params
 from jaxnav.wrappers.autoreset import rollout as env_rollout
 from jaxnav.wrappers.gym import ObjectNavVector
 
@@ -47,6 +48,36 @@ def _batch_setup(spec, scenes, actions, nthread):
 
   run(None)  # warm-up
   return run
+
+
+def batch_rows(auto: AutoReset, pool, sizes, work: int, devices: int, repeats: int) -> list:
+  """[{batch, physics_steps_per_s, compile_s}]: the jitted scan of auto-resetting steps at each batch size of
+  `sizes` on the default backend, episodes started in the pool's tasks in turn, each call about `work` env steps
+  (at least one step per env): how the env scales with the batch."""
+  size = jax.tree_util.tree_leaves(pool.params)[0].shape[0]
+  rows = []
+  for b in sizes:
+    steps = max(1, work // b)
+    task = jnp.arange(b, dtype=jnp.int32) % size
+    obs, state = jax.tree_util.tree_map(lambda x: x[task], (pool.obs, pool.state))
+    vstate = VecState(state=state, task=task)
+    d = devices if b % devices == 0 else 1
+    if d > 1:
+      obs, vstate = jax.device_put((obs, vstate), devices_lib.agent_sharding(d, (obs, vstate)))
+    t = time.perf_counter()
+    scan = jax.jit(
+      lambda obs, vstate, key, n=steps: env_rollout(auto, key, obs, vstate, pool, n, random_actions(MOVES_AND_TURNS))
+    )
+    scan = scan.lower(obs, vstate, jax.random.key(2)).compile()
+    compile_s = time.perf_counter() - t
+    call = lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3)))  # noqa: E731
+    call()  # warm-up
+    rate, _ = median_rate(call, b * steps * auto.env.spec.physics["substeps"], repeats)
+    rows.append(
+      {"batch": b, "steps": steps, "devices": d, "physics_steps_per_s": round(rate), "compile_s": round(compile_s, 2)}
+    )
+    print(f"[env] batch {b:,}: {rate:,.0f} physics steps/s ({steps} steps per call, {d} device(s))", flush=True)
+  return rows
 
 
 def run(args) -> dict:
@@ -139,6 +170,7 @@ def run(args) -> dict:
       args.repeats,
     )
   sync.close()
+  rows = batch_rows(auto, pool, args.batch_rows, b * n, d, args.repeats) if args.batch_rows else []
   med = {k: float(np.median(v)) for k, v in rates.items()}
   return {
     "benchmark": "env",
@@ -171,8 +203,10 @@ def run(args) -> dict:
       "controller and observation vectorised in numpy, the scan by Batch.ray (bench/mujoco_batch.py)",
       "c_rollout": "mujoco.rollout, physics only, no observation",
     },
+    "batch_rows": rows,
     "repeats": args.repeats,
-    "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
+    "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios; batch_rows: median of "
+    "repeats, after the rounds",
     "rates": {k: [round(r) for r in v] for k, v in rates.items()},
     "mujoco_c_envs": args.c_envs,
     "obstacle_geoms": sum(world_lib.geom_counts(spec).values()),

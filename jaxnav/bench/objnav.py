@@ -14,6 +14,7 @@ import multiprocessing
 import os
 import platform
 import statistics
+import threading
 import time
 
 import brax
@@ -120,50 +121,75 @@ def categorical_networks(
   )
 
 
-def brax_ppo(env, cfg: ObjNavConfig, updates: int, rounds: int) -> dict:
-  """brax's ppo.train on BraxObjectNav(env) with jaxnav's PPO settings: WARMUP_EPOCHS epochs, then `rounds` timed
-  epochs of `updates` training steps, each one T-step unroll of every env and epochs × minibatches SGD steps.
-  Returns brax's own training/sps of each timed epoch, the compile time and the time to the first epoch's end."""
-  from brax.training.agents.ppo import train as ppo
+class BraxEpochs:
+  """brax's ppo.train on BraxObjectNav(env) with jaxnav's PPO settings, in a thread of its own that pauses in its
+  progress callback after every epoch (`updates` training steps, each one T-step unroll of every env and
+  epochs × minibatches SGD steps): `epoch()` runs the next one and returns brax's own training/sps of it, so that
+  brax's epochs take their turns in the same interleaved rounds as the other sides. `epochs`: how many in all."""
 
-  L, b, t = cfg.learning, cfg.envs, cfg.rollout
-  progress = []  # (wall time, training/sps) at the end of each epoch
-  start = time.perf_counter()
-  epochs = WARMUP_EPOCHS + rounds
-  # run_evals=False: no evaluator, so each progress call follows exactly one training epoch
-  ppo.train(
-    BraxObjectNav(env),
-    num_timesteps=epochs * updates * b * t,
-    num_evals=epochs + 1,
-    run_evals=False,
-    num_eval_envs=8,
-    num_envs=b,
-    episode_length=env.spec.actions["max_steps"],
-    unroll_length=t,
-    batch_size=b // L.minibatches,
-    num_minibatches=L.minibatches,
-    num_updates_per_batch=L.epochs,
-    learning_rate=L.lr,
-    entropy_cost=L.entropy,
-    discounting=L.gamma,
-    gae_lambda=L.gae_lambda,
-    clipping_epsilon=L.clip,
-    clipping_epsilon_value=L.clip,
-    vf_loss_coefficient=L.value_coef,
-    max_grad_norm=L.max_grad_norm,
-    normalize_advantage=True,
-    network_factory=categorical_networks,
-    seed=0,
-    progress_fn=lambda step, m: progress.append((time.perf_counter(), float(m["training/sps"]))),
-  )
-  work = updates * b * t
-  rates = [sps for _, sps in progress[WARMUP_EPOCHS:]]
-  warmup_s = sum(work / sps for _, sps in progress[:WARMUP_EPOCHS])
-  return {
-    "rates": rates,
-    "compile_s": warmup_s - WARMUP_EPOCHS * work / statistics.median(rates),
-    "first_epoch_done_s": progress[0][0] - start,
-  }
+  def __init__(self, env, cfg: ObjNavConfig, updates: int, epochs: int):
+    from brax.training.agents.ppo import train as ppo
+
+    L, b, t = cfg.learning, cfg.envs, cfg.rollout
+    self._go, self._done = threading.Semaphore(0), threading.Semaphore(0)
+    self.sps, self.ends, self.error = [], [], None  # per epoch: brax's training/sps, when it ended
+
+    def progress(step, metrics):
+      self.sps.append(float(metrics["training/sps"]))
+      self.ends.append(time.perf_counter())
+      self._done.release()
+      self._go.acquire()  # paused until the next epoch's turn
+
+    def train():
+      try:
+        self._go.acquire()
+        self.start = time.perf_counter()
+        # run_evals=False: no evaluator, so each progress call follows exactly one training epoch
+        ppo.train(
+          BraxObjectNav(env),
+          num_timesteps=epochs * updates * b * t,
+          num_evals=epochs + 1,
+          run_evals=False,
+          num_eval_envs=8,
+          num_envs=b,
+          episode_length=env.spec.actions["max_steps"],
+          unroll_length=t,
+          batch_size=b // L.minibatches,
+          num_minibatches=L.minibatches,
+          num_updates_per_batch=L.epochs,
+          learning_rate=L.lr,
+          entropy_cost=L.entropy,
+          discounting=L.gamma,
+          gae_lambda=L.gae_lambda,
+          clipping_epsilon=L.clip,
+          clipping_epsilon_value=L.clip,
+          vf_loss_coefficient=L.value_coef,
+          max_grad_norm=L.max_grad_norm,
+          normalize_advantage=True,
+          network_factory=categorical_networks,
+          seed=0,
+          progress_fn=progress,
+        )
+      except BaseException as e:  # raised again by epoch(), in the bench's thread
+        self.error = e
+      finally:
+        self._done.release()
+
+    self._thread = threading.Thread(target=train, daemon=True)
+    self._thread.start()
+
+  def epoch(self) -> float:
+    """brax's next epoch (the first also starts the run and compiles): its training/sps."""
+    self._go.release()
+    self._done.acquire()
+    if self.error is not None:
+      raise self.error
+    return self.sps[-1]
+
+  def close(self) -> None:
+    """Lets the run finish (after its last epoch)."""
+    self._go.release()
+    self._thread.join()
 
 
 # ----------------------------------------------------------------------------------------- the PyTorch peer
@@ -223,16 +249,22 @@ def brax_mlp_net(env) -> actor_critic.ActorCritic:
 
 
 def jaxnav_calls(
-  cfg: ObjNavConfig, spec: SceneSpec, updates: int, d: int, env_only: bool = True, brax_net: bool = False
+  cfg: ObjNavConfig,
+  spec: SceneSpec,
+  updates: int,
+  d: int,
+  env_only: bool = True,
+  brax_net: bool = False,
+  agent: str = "plain",
 ):
   """jaxnav's sides compiled and warmed up on `d` devices: ({name: call timing one chunk's worth of env steps},
   {name: compile s}, the training env, the trainer's first B tasks as host EnvParams). Every call restarts from
   the same state. `env_only`: with the env stepped alone (a second config on the same batch needs it once);
-  `brax_net`: jaxnav's trainer with brax's networks (brax_mlp_net) instead of the config's."""
+  `brax_net`: jaxnav's trainer with brax's networks (brax_mlp_net) instead of the `agent`'s."""
   n, t = updates, cfg.rollout
   cfg = dataclasses.replace(cfg, learning=dataclasses.replace(cfg.learning, shuffle_blocks=d))  # each device's own
   env = make_env(cfg.scenes, spec, cfg.scenes.train_horizon, cfg.false_done, progress=cfg.progress)
-  trainer = make_trainer(cfg, spec, "ppo", env=env, net=brax_mlp_net(env) if brax_net else None)
+  trainer = make_trainer(cfg, spec, "ppo", env=env, agent=agent, net=brax_mlp_net(env) if brax_net else None)
   env, auto = trainer.env.env, AutoReset(trainer.env)  # the plain env (the peers get it), the stepped one
   tasks = jax.jit(lambda: training_tasks(trainer, cfg))()
   state = jax.jit(trainer.init)(jax.random.key(0), tasks)
@@ -302,7 +334,6 @@ def run(args) -> dict:
     raise SpecError("objnav's PyTorch side needs torch (pip install torch, the bench extra)") from None
   try:
     devices_lib.check(d, b)
-    devices_lib.check(args.lstm_devices, b)
   except ValueError as e:
     raise SpecError(str(e)) from None
   if b % p:
@@ -316,11 +347,9 @@ def run(args) -> dict:
       raise SpecError(f"{what} of --batch {b} ({b // parts} envs) does not split into {m} PPO minibatches")
 
   calls, compiled, env, host = jaxnav_calls(cfg, spec, n, d)
-  # the study's own core (the default objnav config's LSTM) on the same batch and on the default config's devices
-  # (--lstm-devices, 1: on 2 host devices its PPO update runs 2x slower, eval/bench/README.md), with its env alone
-  lstm, dl = bench_config(b, t, args.pool, "lstm"), args.lstm_devices
-  lstm_calls, lstm_compiled, _, _ = jaxnav_calls(lstm, spec, n, dl, env_only=dl != d)
-  lstm_env = "env_only_lstm" if dl != d else "env_only"  # the env alone on the LSTM sides' devices
+  # the study's own core (the default objnav config's LSTM) on the same batch and devices
+  lstm = bench_config(b, t, args.pool, "lstm")
+  lstm_calls, lstm_compiled, _, _ = jaxnav_calls(lstm, spec, n, d, env_only=False)
   calls.update({f"{k}_lstm": call for k, call in lstm_calls.items()})
   compiled.update({f"{k}_lstm": c for k, c in lstm_compiled.items()})
   # network for network against brax: jaxnav's trainer given brax's two MLPs on brax's flat observation
@@ -341,47 +370,53 @@ def run(args) -> dict:
       [(env.spec, scenes[k * share : (k + 1) * share], c.learning, c.network, t, k, times[core][k]) for k in range(p)],
     )
 
+  # ---------------- brax's PPO: its warm-up (compiling) epochs now, then one epoch in each round
+  brax_side = BraxEpochs(env, cfg, n, WARMUP_EPOCHS + rounds)
+  for _ in range(WARMUP_EPOCHS):
+    brax_side.epoch()
+
   work, torch_work = n * b * t, args.torch_updates * b * t
-  with workers(cfg) as ff_workers, workers(lstm) as lstm_workers:
-    rates = interleaved_rates(
-      [(name, call, work) for name, call in calls.items()]
-      + [
-        ("torch", lambda: ff_workers.run(args.torch_updates), torch_work),
-        ("torch_lstm", lambda: lstm_workers.run(args.torch_updates), torch_work),
-      ],
-      rounds,
-    )
+  try:
+    with workers(cfg) as ff_workers, workers(lstm) as lstm_workers:
+      rates = interleaved_rates(
+        [(name, call, work) for name, call in calls.items()]
+        + [
+          ("brax", brax_side.epoch, work),
+          ("torch", lambda: ff_workers.run(args.torch_updates), torch_work),
+          ("torch_lstm", lambda: lstm_workers.run(args.torch_updates), torch_work),
+        ],
+        rounds,
+      )
+  finally:
+    brax_side.close()
   env_s, torch_total_s = (sum(x[i] for x in times["ff"]) for i in (0, 1))
   lstm_env_s, lstm_total_s = (sum(x[i] for x in times["lstm"]) for i in (0, 1))
-
-  # ---------------- brax's PPO, in its own call after the rounds (its epochs are its rounds)
-  brax_run = brax_ppo(env, cfg, n, rounds)
+  brax_own = brax_side.sps[WARMUP_EPOCHS:]  # brax's own training/sps of its timed epochs
+  brax_warmup_s = sum(work / sps for sps in brax_side.sps[:WARMUP_EPOCHS])
 
   med = {k: statistics.median(v) for k, v in rates.items()}
-  brax_median = statistics.median(brax_run["rates"])
   seconds = lambda name: work / med[name]  # noqa: E731 - a chunk's worth of steps, at that side's median rate
   return {
     "benchmark": "objnav",
     "jaxnav_steps_per_s": round(med["jaxnav"]),
     "env_only_steps_per_s": round(med["env_only"]),
     "train_over_env": round(median_ratio(rates["jaxnav"], rates["env_only"]), 3),
-    "brax_ppo_steps_per_s": round(brax_median),
+    "brax_ppo_steps_per_s": round(med["brax"]),
     "torch_steps_per_s": round(med["torch"]),
-    "ratio_brax": round(med["jaxnav"] / brax_median, 3),
+    "ratio_brax": round(median_ratio(rates["jaxnav"], rates["brax"]), 3),
     "jaxnav_brax_net_steps_per_s": round(med["jaxnav_brax_net"]),
-    "ratio_brax_same_net": round(med["jaxnav_brax_net"] / brax_median, 3),
+    "ratio_brax_same_net": round(median_ratio(rates["jaxnav_brax_net"], rates["brax"]), 3),
     "ratio_torch": round(median_ratio(rates["jaxnav"], rates["torch"]), 3),
     "jaxnav_lstm_steps_per_s": round(med["jaxnav_lstm"]),
-    "env_only_lstm_steps_per_s": round(med[lstm_env]),
-    "train_over_env_lstm": round(median_ratio(rates["jaxnav_lstm"], rates[lstm_env]), 3),
+    "train_over_env_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["env_only"]), 3),
     "torch_lstm_steps_per_s": round(med["torch_lstm"]),
     "ratio_torch_lstm": round(median_ratio(rates["jaxnav_lstm"], rates["torch_lstm"]), 3),
     "jaxnav_lstm_compile_s": round(compiled["jaxnav_lstm"], 2),
     "jaxnav_compile_s": round(compiled["jaxnav"], 2),
     "env_only_compile_s": round(compiled["env_only"], 2),
     "jaxnav_rollout_compile_s": round(compiled["jaxnav_rollout"], 2),
-    "brax_compile_s": round(brax_run["compile_s"], 2),
-    "brax_first_epoch_done_s": round(brax_run["first_epoch_done_s"], 2),
+    "brax_compile_s": round(brax_warmup_s - WARMUP_EPOCHS * work / statistics.median(brax_own), 2),
+    "brax_first_epoch_done_s": round(brax_side.ends[0] - brax_side.start, 2),
     "profile": {
       "jaxnav_chunk_s": round(seconds("jaxnav"), 3),
       "jaxnav_rollout_s": round(seconds("jaxnav_rollout"), 3),
@@ -403,7 +438,6 @@ def run(args) -> dict:
     "torch_updates": args.torch_updates,
     "torch_processes": p,
     "devices": d,
-    "lstm_devices": dl,
     "pool": args.pool,
     "rounds": rounds,
     "ppo": {
@@ -414,8 +448,7 @@ def run(args) -> dict:
     },
     "sides": {
       "jaxnav": "make_trainer(cfg, spec, 'ppo').run: `updates` PPO updates in one jitted chunk (core ff)",
-      "jaxnav_lstm": "the same with the objnav study's LSTM core (the default ObjNavConfig's network, hidden 64), on "
-      "lstm_devices devices beside the env alone on them (env_only_lstm)",
+      "jaxnav_lstm": "the same with the objnav study's LSTM core (the default ObjNavConfig's network, hidden 64)",
       "jaxnav_brax_net": "the same trainer with brax's networks (bench.objnav.brax_mlp_net: policy and value MLPs "
       "(64, 64), ReLU, on BraxObjectNav's flat observation): ratio_brax_same_net races trainer for trainer",
       "env_only": "the trainer's env and envs, uniform random actions, autoreset.rollout scanned in one call",
@@ -427,11 +460,11 @@ def run(args) -> dict:
     },
     "statistic": "median over interleaved rounds; ratios: median of the rounds' ratios",
     "notes": [
-      f"brax's rates are its own training/sps of the epochs after {WARMUP_EPOCHS} warm-up (compiling) epochs, "
-      "in its own call after the interleaved rounds: ratio_brax is a median over a median, not a median of "
-      "per-round ratios",
+      f"brax's ppo.train runs in a thread of its own, paused in its progress callback after each epoch: after "
+      f"{WARMUP_EPOCHS} warm-up (compiling) epochs, one epoch of `updates` training steps is its turn in each "
+      "interleaved round, timed as every side's call is (brax_own_sps: brax's own training/sps of those epochs)",
       "brax_compile_s: its warm-up epochs' time beyond as many steady epochs'; brax_first_epoch_done_s: from "
-      "the call to the end of its first epoch (env reset and init included)",
+      "the run's start to the end of its first epoch (env reset and init included)",
       "brax's AutoResetWrapper restarts each env in the house it reset to; jaxnav draws a pool task per "
       "episode; the MuJoCo C envs restart in their own scene",
       "torch rate: the processes' summed env steps over the wall time of the slowest; torch fractions: "
@@ -440,7 +473,7 @@ def run(args) -> dict:
       "updates; jaxnav_update_s = chunk − rollout (GAE + PPO epochs)",
     ],
     "rates": {k: [round(r) for r in v] for k, v in rates.items()},
-    "brax_rates": [round(r) for r in brax_run["rates"]],
+    "brax_own_sps": [round(r) for r in brax_own],
     "versions": {
       "jax": jax.__version__,
       "brax": brax.__version__,

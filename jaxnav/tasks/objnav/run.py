@@ -376,6 +376,9 @@ class ObjNavStudy(Study):
 
   config, agents, resumable, scored = ObjNavConfig, tuple(AGENTS), True, True
   evaluation = ("eval_episodes", "c_twin_episodes", "trajectories", "video")
+  # one: a single device's program already spreads each seed's env batch over every core, and more host devices
+  # only split each PPO minibatch and all-reduce its gradient (1.3x faster for one seed; eval/bench/README.md)
+  cpu_devices = 1
 
   validate, train, checkpoints = staticmethod(validate), staticmethod(run_study), staticmethod(checkpoints)
   load, score = staticmethod(load), staticmethod(evaluate)
