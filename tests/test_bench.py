@@ -50,7 +50,7 @@ def test_bench_env_json(tmp_path):
   assert out.returncode == 0, out.stderr
   result = json.loads(out.stdout.strip().splitlines()[-1])
   rows = result["batch_rows"]  # each about --batch x --steps env steps, at least one step per env
-  assert [(r["batch"], r["steps"], r["devices"]) for r in rows] == [(4, 4, 2), (32, 1, 2)]
+  assert [(r["batch"], r["steps"]) for r in rows] == [(4, 4), (32, 1)]
   assert all(r["physics_steps_per_s"] > 0 for r in rows)
   assert result["platform"]["backend"] == "cpu" and result["platform"]["devices"] == 2
   for key in (

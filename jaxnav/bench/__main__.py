@@ -78,7 +78,7 @@ def main(argv=None):
         "--batch-rows",
         _ints,
         (1024, 8192, 65536),
-        "batch sizes the jitted scan is also timed at, after the rounds ('': none)",
+        "batch sizes the jitted scan is also timed at on one device, after the rounds ('': none)",
       ),
     ],
   )

@@ -50,20 +50,19 @@ def _batch_setup(spec, scenes, actions, nthread):
   return run
 
 
-def batch_rows(auto: AutoReset, pool, sizes, work: int, devices: int, repeats: int) -> list:
-  """[{batch, physics_steps_per_s, compile_s}]: the jitted scan of auto-resetting steps at each batch size of
-  `sizes` on the default backend, episodes started in the pool's tasks in turn, each call about `work` env steps
-  (at least one step per env): how the env scales with the batch."""
+def batch_rows(auto: AutoReset, pool, sizes, work: int, repeats: int) -> list:
+  """[{batch, steps, physics_steps_per_s, compile_s}]: the jitted scan of auto-resetting steps on one device of the
+  default backend at each batch size of `sizes`, episodes started in the pool's tasks in turn, each call about
+  `work` env steps (at least one step per env): how one device's env scales with the batch. One device: sharded
+  over 2 host devices the 65,536-env program hung in jaxlib's batched LAPACK calls (every thread waiting)."""
   size = jax.tree_util.tree_leaves(pool.params)[0].shape[0]
+  device = jax.devices()[0]
   rows = []
   for b in sizes:
     steps = max(1, work // b)
     task = jnp.arange(b, dtype=jnp.int32) % size
     obs, state = jax.tree_util.tree_map(lambda x: x[task], (pool.obs, pool.state))
-    vstate = VecState(state=state, task=task)
-    d = devices if b % devices == 0 else 1
-    if d > 1:
-      obs, vstate = jax.device_put((obs, vstate), devices_lib.agent_sharding(d, (obs, vstate)))
+    obs, vstate = jax.device_put((obs, VecState(state=state, task=task)), device)
     t = time.perf_counter()
     scan = jax.jit(
       lambda obs, vstate, key, n=steps: env_rollout(auto, key, obs, vstate, pool, n, random_actions(MOVES_AND_TURNS))
@@ -73,10 +72,8 @@ def batch_rows(auto: AutoReset, pool, sizes, work: int, devices: int, repeats: i
     call = lambda: jax.block_until_ready(scan(obs, vstate, jax.random.key(3)))  # noqa: E731
     call()  # warm-up
     rate, _ = median_rate(call, b * steps * auto.env.spec.physics["substeps"], repeats)
-    rows.append(
-      {"batch": b, "steps": steps, "devices": d, "physics_steps_per_s": round(rate), "compile_s": round(compile_s, 2)}
-    )
-    print(f"[env] batch {b:,}: {rate:,.0f} physics steps/s ({steps} steps per call, {d} device(s))", flush=True)
+    rows.append({"batch": b, "steps": steps, "physics_steps_per_s": round(rate), "compile_s": round(compile_s, 2)})
+    print(f"[env] batch {b:,}: {rate:,.0f} physics steps/s ({steps} steps per call)", flush=True)
   return rows
 
 
@@ -170,7 +167,7 @@ def run(args) -> dict:
       args.repeats,
     )
   sync.close()
-  rows = batch_rows(auto, pool, args.batch_rows, b * n, d, args.repeats) if args.batch_rows else []
+  rows = batch_rows(auto, pool, args.batch_rows, b * n, args.repeats) if args.batch_rows else []
   med = {k: float(np.median(v)) for k, v in rates.items()}
   return {
     "benchmark": "env",
