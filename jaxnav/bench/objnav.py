@@ -133,12 +133,14 @@ class BraxEpochs:
     L, b, t = cfg.learning, cfg.envs, cfg.rollout
     self._go, self._done = threading.Semaphore(0), threading.Semaphore(0)
     self.sps, self.ends, self.error = [], [], None  # per epoch: brax's training/sps, when it ended
+    self._closing = False
 
     def progress(step, metrics):
       self.sps.append(float(metrics["training/sps"]))
       self.ends.append(time.perf_counter())
       self._done.release()
-      self._go.acquire()  # paused until the next epoch's turn
+      if not self._closing:
+        self._go.acquire()  # paused until the next epoch's turn
 
     def train():
       try:
@@ -187,7 +189,8 @@ class BraxEpochs:
     return self.sps[-1]
 
   def close(self) -> None:
-    """Lets the run finish (after its last epoch)."""
+    """Lets the run finish: its remaining epochs (none after the last round) without pausing."""
+    self._closing = True
     self._go.release()
     self._thread.join()
 

@@ -86,7 +86,9 @@ class ObjNavConfig(Budget):
     f"agents to train with each algorithm, comma-separated: {', '.join(AGENTS)} "
     "(plain: no graph; 'a2c' is its old name)",
   )
-  seeds: int = option(1, "independent agents per algorithm, trained in one vmapped program", min=1)
+  seeds: int = option(
+    1, "independent agents per algorithm, trained in one program (vmapped; in turn on a one-device CPU)", min=1
+  )
   envs: int = option(128, "auto-resetting envs per seed (the batch --devices shards)", min=1)
   rollout: int = option(20, "env steps per rollout (A3C's t_max)", min=1)
   env_steps: int = option(2_000_000, "training env steps per seed", min=1)

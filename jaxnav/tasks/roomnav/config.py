@@ -39,7 +39,9 @@ class RoomNavConfig(Houses, Budget):
   LSTM controller scored on unseen houses for every H and N."""
 
   algo: str = option("ppo", "the sub-policy's actor-critic algorithm", choices=ALGOS)
-  seeds: int = option(1, "independent sub-policies (and controllers), trained in one vmapped program", min=1)
+  seeds: int = option(
+    1, "independent sub-policies (and controllers), trained in one program (the sub-policies in turn on a CPU)", min=1
+  )
   envs: int = option(128, "auto-resetting envs per seed in sub-policy training", min=1)
   rollout: int = option(20, "env steps per rollout", min=1)
   env_steps: int = option(640_000, "sub-policy training env steps per seed", min=1)
